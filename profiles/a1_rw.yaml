@@ -1,0 +1,25 @@
+# Unitree A1 with the two-axis reaction-wheel module on its back (FACTS §2).
+inherits: a1
+name: a1_rw
+description: Unitree A1 with the two-axis reaction-wheel module
+model:
+  wheel_module_mjcf: models/wheel_module.xml
+wheels:
+  - name: roll
+    joint: roll_wheel_joint
+    axis_in_base: [1.0, 0.0, 0.0]
+    spin_inertia_kgm2: 1.89e-3
+    torque_max_nm: 5.0
+    speed_max_rpm: 1900.0       # the hardware run limit; the motors are rated 3800 RPM
+  - name: pitch
+    joint: pitch_wheel_joint
+    axis_in_base: [0.0, 1.0, 0.0]
+    spin_inertia_kgm2: 5.28e-3
+    torque_max_nm: 5.0
+    speed_max_rpm: 1900.0
+hardware:
+  can_interface: socketcan
+  can_channel: can0
+  can_bitrate: 1000000
+  wheel_driver: odrive
+  wheel_node_ids: [0, 1]

@@ -1,0 +1,5 @@
+"""`python -m quadcal` entry point."""
+
+from quadcal.cli.main import main
+
+main()

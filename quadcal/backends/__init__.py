@@ -1,0 +1,19 @@
+"""Backends by name. Opening one imports its heavy dependencies only then."""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+from quadcal.backends.base import Backend, StartPose
+from quadcal.errors import InputError
+from quadcal.profile import ProfileFile
+
+BACKENDS = {"mujoco": "quadcal.backends.mujoco_sim:MujocoBackend"}
+
+
+def open_backend(name: str, profile_file: ProfileFile, start: StartPose) -> Backend:
+    """Construct the named backend for a profile; a simulator starts at `start`."""
+    if name not in BACKENDS:
+        raise InputError(f"unknown backend '{name}' (known: {', '.join(BACKENDS)})")
+    module, cls = BACKENDS[name].split(":")
+    return getattr(import_module(module), cls)(profile_file.profile, start=start)

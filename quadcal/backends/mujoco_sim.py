@@ -1,0 +1,200 @@
+"""The MuJoCo backend: the simulated robot behind the Backend protocol.
+
+Physics runs at the MJCF/profile step (`simulation.physics_dt_s`, 1 kHz or finer); one `advance()` is
+control_dt / physics_dt physics steps (a whole number, checked). The joint servo law
+tau = tau_ff + kp (q_des − q) + kd (dq_des − dq) is evaluated at every physics step, as the A1's motor
+drivers do, then clamped to the actuator range. Sensors are what the robot has: encoders, the IMU
+(orientation, gyro, accelerometer at the `imu` site), foot-contact force and wheel speeds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from quadcal.backends.base import LEG_NAMES, Command, GroundTruth, SensorState, StartPose
+from quadcal.errors import BackendError, InputError
+from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco
+from quadcal.model.kinematics import rpy_to_quat_wxyz
+from quadcal.profile import Profile
+
+DAMPING_MODE_KD_NM_S_PER_RAD = 3.0  # passive damping of the motors in Unitree's damping mode
+
+
+class MujocoBackend:
+    """Simulated A1 (with the wheel module when the profile has one)."""
+
+    name = "mujoco"
+
+    def __init__(self, profile: Profile, *, start: StartPose = StartPose(), scene_mjcf: Path | None = None):
+        import mujoco
+
+        self._mj = mujoco
+        self.model = load_mujoco(profile, scene_mjcf)
+        self.data = mujoco.MjData(self.model)
+        self.physics_dt_s = float(self.model.opt.timestep)
+        self.control_dt_s = profile.control.control_dt_s
+        ratio = self.control_dt_s / self.physics_dt_s
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise InputError(f"control.control_dt_s {self.control_dt_s:g} is not a whole multiple of "
+                             f"simulation.physics_dt_s {self.physics_dt_s:g}")
+        self.substeps = int(round(ratio))
+        self.n_wheels = len(profile.wheels)
+        m = self.model
+
+        def jid(name: str) -> int:
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if i < 0:
+                raise BackendError(f"{profile.model.robot_mjcf}: MJCF has no joint '{name}'")
+            return i
+
+        legs = [jid(n) for n in MJCF_JOINT_NAMES]
+        self._qadr = m.jnt_qposadr[legs]
+        self._vadr = m.jnt_dofadr[legs]
+        self._leg_act = np.array([self._actuator_for(j) for j in legs])
+        wheels = [jid(w.joint) for w in profile.wheels]
+        self._wheel_vadr = m.jnt_dofadr[wheels].astype(int)
+        self._wheel_qadr = m.jnt_qposadr[wheels].astype(int)
+        self._wheel_act = np.array([self._actuator_for(j) for j in wheels], dtype=int)
+        self._leg_ctrl_max = m.actuator_ctrlrange[self._leg_act, 1]
+        self._wheel_ctrl_max = m.actuator_ctrlrange[self._wheel_act, 1] if wheels else np.zeros(0)
+        self._sensor = {name: self._sensor_slice(name) for name in
+                        ["imu_quat", "imu_gyro", "imu_acc"] + [f"{leg}_foot_touch" for leg in LEG_NAMES]}
+        self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        self._lock_eq = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"lock_{n}")
+                                  for n in MJCF_JOINT_NAMES])
+        foot_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot_geom") for leg in LEG_NAMES}
+        self._foot_geom_index = {g: i for i, g in enumerate(
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot_geom") for leg in LEG_NAMES)}
+        robot_bodies = self._subtree(self._trunk)
+        self._robot_geom = np.isin(m.geom_bodyid, list(robot_bodies))
+        self._foot_geoms = foot_geoms
+        self._cmd = Command.zero(self.n_wheels)
+        self.reset(start)
+
+    # --- set-up -------------------------------------------------------------------------------
+    def _actuator_for(self, joint_id: int) -> int:
+        m = self.model
+        hits = np.flatnonzero((m.actuator_trnid[:, 0] == joint_id) &
+                              (m.actuator_trntype == self._mj.mjtTrn.mjTRN_JOINT))
+        if len(hits) != 1:
+            raise BackendError(f"MJCF joint {self._mj.mj_id2name(m, self._mj.mjtObj.mjOBJ_JOINT, joint_id)} "
+                               "needs exactly one motor actuator")
+        return int(hits[0])
+
+    def _sensor_slice(self, name: str) -> slice:
+        i = self._mj.mj_name2id(self.model, self._mj.mjtObj.mjOBJ_SENSOR, name)
+        if i < 0:
+            raise BackendError(f"MJCF has no sensor '{name}'")
+        adr, dim = int(self.model.sensor_adr[i]), int(self.model.sensor_dim[i])
+        return slice(adr, adr + dim)
+
+    def _subtree(self, root: int) -> set[int]:
+        out = {root}
+        for b in range(self.model.nbody):
+            p = b
+            while p > 0:
+                if p in out:
+                    out.add(b)
+                    break
+                p = int(self.model.body_parentid[p])
+        return out
+
+    def reset(self, start: StartPose) -> None:
+        """Place the robot at the start pose, at rest, and clear commands, wrenches and locks."""
+        mj, d = self._mj, self.data
+        mj.mj_resetData(self.model, d)
+        d.qpos[0:3] = start.base_pos_world_m
+        d.qpos[3:7] = rpy_to_quat_wxyz(*start.base_rpy_rad)
+        if start.q_joint_rad is not None:
+            d.qpos[self._qadr] = start.q_joint_rad
+        d.eq_active[self._lock_eq] = 0
+        self._cmd = Command.zero(self.n_wheels)
+        mj.mj_forward(self.model, d)
+
+    # --- Backend protocol ---------------------------------------------------------------------
+    def read_state(self) -> SensorState:
+        d, s = self.data, self._sensor
+        return SensorState(
+            t_s=float(d.time),
+            q_joint_rad=d.qpos[self._qadr].copy(),
+            dq_joint_rad_s=d.qvel[self._vadr].copy(),
+            tau_joint_nm=d.actuator_force[self._leg_act].copy(),
+            imu_quat_wxyz=d.sensordata[s["imu_quat"]].copy(),
+            imu_gyro_rad_s=d.sensordata[s["imu_gyro"]].copy(),
+            imu_acc_m_s2=d.sensordata[s["imu_acc"]].copy(),
+            wheel_speed_rad_s=d.qvel[self._wheel_vadr].copy(),
+            foot_force_n=np.array([d.sensordata[s[f"{leg}_foot_touch"]][0] for leg in LEG_NAMES]),
+        )
+
+    def write_command(self, cmd: Command) -> None:
+        self._cmd = cmd
+
+    def advance(self) -> None:
+        mj, m, d, c = self._mj, self.model, self.data, self._cmd
+        for _ in range(self.substeps):
+            q, dq = d.qpos[self._qadr], d.qvel[self._vadr]
+            if c.damping_only:
+                tau = -DAMPING_MODE_KD_NM_S_PER_RAD * dq
+            else:
+                tau = c.tau_joint_nm + c.kp_nm_per_rad * (c.q_des_rad - q) + c.kd_nm_s_per_rad * (c.dq_des_rad_s - dq)
+            d.ctrl[self._leg_act] = np.clip(tau, -self._leg_ctrl_max, self._leg_ctrl_max)
+            if self.n_wheels:
+                wheel_tau = np.zeros(self.n_wheels) if c.damping_only else c.tau_wheel_nm
+                d.ctrl[self._wheel_act] = np.clip(wheel_tau, -self._wheel_ctrl_max, self._wheel_ctrl_max)
+            mj.mj_step(m, d)
+        if not np.all(np.isfinite(d.qpos)):
+            raise BackendError("MuJoCo simulation diverged (non-finite state)")
+
+    def close(self) -> None:
+        """Nothing to release for a simulation."""
+
+    def truth(self) -> GroundTruth:
+        d = self.data
+        contact = np.zeros(4, dtype=bool)
+        non_foot = False
+        for k in range(d.ncon):
+            g1, g2 = int(d.contact.geom1[k]), int(d.contact.geom2[k])
+            for a, b in ((g1, g2), (g2, g1)):
+                if self._robot_geom[a] and not self._robot_geom[b]:
+                    if a in self._foot_geom_index:
+                        contact[self._foot_geom_index[a]] = True
+                    else:
+                        non_foot = True
+        return GroundTruth(
+            t_s=float(d.time),
+            base_pos_world_m=d.qpos[0:3].copy(),
+            base_quat_wxyz=d.qpos[3:7].copy(),
+            base_lin_vel_world_m_s=d.qvel[0:3].copy(),
+            base_ang_vel_base_rad_s=d.qvel[3:6].copy(),
+            com_world_m=d.subtree_com[self._trunk].copy(),
+            foot_contact=contact,
+            non_foot_contact=non_foot,
+        )
+
+    def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
+        """Rigidly hold the leg joints at q (equality constraints); None releases them."""
+        if q_joint_rad is None:
+            self.data.eq_active[self._lock_eq] = 0
+            return
+        self.model.eq_data[self._lock_eq, 0] = q_joint_rad
+        self.data.eq_active[self._lock_eq] = 1
+
+    def apply_wrench(self, body: str, force_world_n: np.ndarray, torque_world_nm: np.ndarray,
+                     point_in_body_m: np.ndarray | None = None) -> None:
+        """External wrench on `body` (at a point given in the body frame, default its origin) until changed."""
+        mj, d = self._mj, self.data
+        b = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, body)
+        if b < 0:
+            raise InputError(f"no body named '{body}' in the model")
+        f = np.asarray(force_world_n, dtype=float)
+        point = np.zeros(3) if point_in_body_m is None else np.asarray(point_in_body_m, dtype=float)
+        p_world = d.xpos[b] + d.xmat[b].reshape(3, 3) @ point
+        # xfrc_applied acts at the body's CoM: move the force's line of action there.
+        d.xfrc_applied[b, 0:3] = f
+        d.xfrc_applied[b, 3:6] = np.asarray(torque_world_nm, dtype=float) + np.cross(p_world - d.xipos[b], f)
+
+    def wheel_angles_rad(self) -> np.ndarray:
+        """Wheel rotor angles (encoders), used for kinematics only."""
+        return self.data.qpos[self._wheel_qadr].copy()

@@ -1,0 +1,65 @@
+"""The `quadcal` command: a click group whose subcommands are imported only when run.
+
+Only this package prints. Errors a person can cause end in one line on stderr and an exit code:
+0 ok, 1 failure, 2 usage or bad input, 3 finished but lossy, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib import import_module
+
+import click
+
+from quadcal import __version__
+from quadcal.errors import QuadcalError
+
+# name -> (module:attribute, one-line help). Listed here so `--help` needs no heavy import.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "drop-test": ("quadcal.cli.drop_test:drop_test", "Reorient in mid-air with the reaction wheels alone."),
+    "log": ("quadcal.cli.log:log", "Read the MCAP logs runs write (summarize)."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        module, attr = COMMANDS[name][0].split(":")
+        return getattr(import_module(module), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="quadcal")
+def cli() -> None:
+    """Calibration and experiments for quadruped robots (Unitree A1, optional reaction-wheel module)."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: run the group, turn errors into one line and an exit code."""
+    try:
+        cli.main(args=argv, prog_name="quadcal", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except (click.exceptions.Abort, KeyboardInterrupt):
+        click.echo("quadcal: interrupted", err=True)
+        sys.exit(130)
+    except QuadcalError as exc:
+        click.echo(f"quadcal: error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"quadcal: error: {where}{exc.strerror or exc}", err=True)
+        sys.exit(1)
+    sys.exit(0)

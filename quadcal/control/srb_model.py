@@ -1,0 +1,100 @@
+"""Linearized single-rigid-body (SRB) quadruped model with optional reaction wheels (thesis eq. 2.15).
+
+State  x = [Θ (rpy, rad), r (CoM, world, m), ω (world, rad/s), v (CoM, world, m/s), ρ (wheel momenta, N·m·s)]
+Input  u = [f_FR, f_FL, f_RR, f_RL (ground-reaction forces, world, N), τ_w (wheel torques, N·m)]
+
+Continuous model, linearized about roll = pitch = 0 at yaw ψ, Coriolis terms dropped (eq. 2.14):
+
+    Θ̇ = R_z(ψ)ᵀ ω                       ṙ = v
+    ω̇ = I_W⁻¹ (Σ_i [p_i]× f_i − R_z(ψ) Aᵀ τ_w)     v̇ = Σ_i f_i / m + g
+    ρ̇ = τ_w
+
+with I_W = R_z I_B R_zᵀ, p_i the foot position minus the CoM (world) and A the (n_w, 3) wheel spin axes in
+the base frame. Sign convention: τ_w is the torque the motor applies TO wheel j about its axis, so the wheel's
+axial momentum grows as ρ̇_j = τ_w,j and the body receives the reaction −Aᵀ τ_w (base frame).
+
+A² = 0 (only the Θ and r rows are non-zero and they depend only on ω and v), which makes the
+zero-order-hold discretization a two-term series; see `discretize_zoh_nilpotent`.
+"""
+
+import numpy as np
+
+GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])
+N_LEGS = 4
+N_BASE_STATES = 12
+N_FORCES = 3 * N_LEGS
+
+THETA = slice(0, 3)
+POS = slice(3, 6)
+OMEGA = slice(6, 9)
+VEL = slice(9, 12)
+
+
+def rot_z(yaw_rad: np.ndarray) -> np.ndarray:
+    """Rotation matrices R_z(ψ) (..., 3, 3) taking yaw-frame vectors to the world frame."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    out = np.zeros(np.shape(yaw_rad) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1] = c, -s
+    out[..., 1, 0], out[..., 1, 1] = s, c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices [v]× (..., 3, 3) with [v]× w = v × w."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def continuous_model(
+    yaw_rad: np.ndarray,
+    feet_rel_com_world_m: np.ndarray,
+    mass_kg: float,
+    inertia_base_kgm2: np.ndarray,
+    wheel_axes_in_base: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous ẋ = A x + B u + c for each of N linearization points.
+
+    yaw_rad (N,), feet_rel_com_world_m (N, 4, 3), wheel_axes_in_base (n_w, 3) (n_w may be 0).
+    Returns A (N, nx, nx), B (N, nx, nu) and the gravity term c (nx,), with nx = nu = 12 + n_w.
+    """
+    n_steps, n_w = len(yaw_rad), len(wheel_axes_in_base)
+    nx, nu = N_BASE_STATES + n_w, N_FORCES + n_w
+    rz = rot_z(yaw_rad)
+    rz_t = np.swapaxes(rz, -1, -2)
+    inertia_inv_base = np.linalg.inv(inertia_base_kgm2)
+    inertia_inv_world = rz @ inertia_inv_base @ rz_t
+
+    a = np.zeros((n_steps, nx, nx))
+    a[:, THETA, OMEGA] = rz_t
+    a[:, POS, VEL] = np.eye(3)
+
+    b = np.zeros((n_steps, nx, nu))
+    moment_arms = inertia_inv_world[:, None] @ skew(feet_rel_com_world_m)  # (N, 4, 3, 3)
+    b[:, OMEGA, :N_FORCES] = moment_arms.transpose(0, 2, 1, 3).reshape(n_steps, 3, N_FORCES)
+    b[:, VEL, :N_FORCES] = np.tile(np.eye(3) / mass_kg, N_LEGS)
+    b[:, OMEGA, N_FORCES:] = -rz @ (inertia_inv_base @ wheel_axes_in_base.T)
+    b[:, N_BASE_STATES:, N_FORCES:] = np.eye(n_w)
+
+    c = np.zeros(nx)
+    c[VEL] = GRAVITY_WORLD_M_S2
+    return a, b, c
+
+
+def discretize_zoh_nilpotent(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, dt_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact zero-order hold of ẋ = A x + B u + c over dt, valid only when A² = 0 (true for the SRB model).
+
+    With M = [[A, B, c], [0, 0, 0]], M³ = 0, so exp(M dt) = I + M dt + M² dt²/2 and
+        A_d = I + A dt,   B_d = (I dt + A dt²/2) B,   c_d = (I dt + A dt²/2) c.
+    Batched over leading axes of a and b; returns A_d, B_d and c_d (..., nx).
+    """
+    half_dt2_a = 0.5 * dt_s * dt_s * a
+    ad = np.eye(a.shape[-1]) + dt_s * a
+    bd = dt_s * b + half_dt2_a @ b
+    cd = dt_s * c + half_dt2_a @ c
+    return ad, bd, cd

@@ -1,0 +1,78 @@
+"""What an experiment is: a small object with hooks that the one runner calls.
+
+    setup(ctx)            once, before the first tick (robot pose, controllers)
+    step(ctx, state)      every control tick: SensorState -> Command (the safety layer filters it)
+    done(ctx, state)      True ends the run before its maximum duration
+    metrics(ctx)          after the loop: a JSON-able dict, the run's summary
+    targets(metrics)      pass/fail lines against the experiment's targets, for the report
+    plot(ctx, out_dir)    PNG files for the report
+
+An experiment never reads `ctx.backend.truth()` inside `step`; ground truth is for metrics only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from quadcal.backends.base import Backend, Command, SensorState, StartPose
+from quadcal.profile import ProfileFile
+
+
+@dataclass
+class RunContext:
+    profile_file: ProfileFile
+    backend: Backend
+    params: Any
+    events: list[tuple[float, str]] = field(default_factory=list)
+    recorder_hook: Callable[[str, float, dict[str, Any]], None] | None = None
+
+    @property
+    def profile(self):
+        return self.profile_file.profile
+
+    def event(self, t_s: float, message: str) -> None:
+        """Note something that happened (recorded on /events by the runner)."""
+        self.events.append((t_s, message))
+
+    def record(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
+        """Log an experiment-specific message (e.g. /mpc) on its own topic."""
+        if self.recorder_hook is not None:
+            self.recorder_hook(topic, t_s, msg)
+
+
+@dataclass(frozen=True)
+class Target:
+    name: str
+    passed: bool | None
+    detail: str
+
+
+class Experiment:
+    """Base class: override the hooks you need."""
+
+    name = "experiment"
+    max_duration_s: float = 10.0
+
+    def start_pose(self, profile_file: ProfileFile) -> StartPose:
+        """Where a simulated run starts (the real robot is placed by hand)."""
+        return StartPose()
+
+    def setup(self, ctx: RunContext) -> None:
+        pass
+
+    def step(self, ctx: RunContext, state: SensorState) -> Command:
+        raise NotImplementedError
+
+    def done(self, ctx: RunContext, state: SensorState) -> bool:
+        return False
+
+    def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        return {}
+
+    def targets(self, metrics: dict[str, Any]) -> list[Target]:
+        return []
+
+    def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
+        return []

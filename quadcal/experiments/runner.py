@@ -1,0 +1,206 @@
+"""The one fixed-rate loop every experiment runs in: read state → experiment → safety → write → record.
+
+The runner owns timing (the backend's `advance()` paces the loop at control_dt), the safety layer and the
+recorder. Whatever ends the loop — done(), the time limit, a safety stop, Ctrl-C or an exception — the
+same safe stop is sent, the log is finished and, unless an exception escaped, summary.json is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadcal import __version__
+from quadcal.backends.base import Backend, Command, GroundTruth, SensorState
+from quadcal.errors import SafetyStop
+from quadcal.experiments.base import Experiment, RunContext
+from quadcal.profile import ProfileFile
+from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
+from quadcal.safety import SafetyLayer
+
+STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC = "/state", "/command", "/truth"
+TF_PERIOD_S = 0.02
+
+
+def _array_schema(title: str, fields: dict[str, str]) -> dict[str, Any]:
+    props = {name: ({"type": "array", "items": {"type": "number"}, "description": d} if d.endswith("[]")
+                    else {"type": "number", "description": d}) for name, d in fields.items()}
+    return {"title": title, "type": "object", "properties": props}
+
+
+STATE_SCHEMA = _array_schema("quadcal.SensorState", {
+    "t_s": "time s", "q_joint_rad": "joints FR,FL,RR,RL x hip,thigh,calf []", "dq_joint_rad_s": "[]",
+    "tau_joint_nm": "[]", "imu_quat_wxyz": "[]", "imu_gyro_rad_s": "[]", "imu_acc_m_s2": "[]",
+    "wheel_speed_rad_s": "[]", "foot_force_n": "[]"})
+COMMAND_SCHEMA = _array_schema("quadcal.Command", {
+    "tau_joint_nm": "[]", "q_des_rad": "[]", "dq_des_rad_s": "[]", "kp_nm_per_rad": "[]",
+    "kd_nm_s_per_rad": "[]", "tau_wheel_nm": "[]", "damping_only": "0 or 1"})
+TRUTH_SCHEMA = _array_schema("quadcal.GroundTruth", {
+    "t_s": "time s", "base_pos_world_m": "[]", "base_quat_wxyz": "[]", "base_lin_vel_world_m_s": "[]",
+    "base_ang_vel_base_rad_s": "[]", "com_world_m": "[]", "foot_contact": "[]", "non_foot_contact": "0 or 1"})
+
+
+@dataclass
+class RunOutcome:
+    out_dir: Path
+    summary: dict[str, Any]
+    safety_stop: str | None
+    interrupted: bool
+    report_error: str | None = None
+
+
+def default_out_dir(command: str, profile_name: str, root: Path = Path("logs")) -> Path:
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S_%fZ")
+    return root / f"{stamp}_{command}_{profile_name}"
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _json_section(mapping: dict[str, Any]) -> dict[str, str]:
+    return {k: json.dumps(_plain(v)) for k, v in mapping.items()}
+
+
+class _Recording:
+    """The runner's view of the recorder: fixed topics, plus free-form ones experiments add."""
+
+    def __init__(self, recorder: Recorder):
+        self.recorder = recorder
+        recorder.add_channel(STATE_TOPIC, "quadcal.SensorState", STATE_SCHEMA)
+        recorder.add_channel(COMMAND_TOPIC, "quadcal.Command", COMMAND_SCHEMA)
+        self._truth_added = False
+        self._extra: set[str] = set()
+        self._next_tf_s = 0.0
+
+    def tick(self, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
+        t_ns = int(round(state.t_s * 1e9))
+        self.recorder.write(STATE_TOPIC, t_ns, {
+            "t_s": state.t_s, "q_joint_rad": state.q_joint_rad, "dq_joint_rad_s": state.dq_joint_rad_s,
+            "tau_joint_nm": state.tau_joint_nm, "imu_quat_wxyz": state.imu_quat_wxyz,
+            "imu_gyro_rad_s": state.imu_gyro_rad_s, "imu_acc_m_s2": state.imu_acc_m_s2,
+            "wheel_speed_rad_s": state.wheel_speed_rad_s, "foot_force_n": state.foot_force_n})
+        self.recorder.write(COMMAND_TOPIC, t_ns, {
+            "tau_joint_nm": cmd.tau_joint_nm, "q_des_rad": cmd.q_des_rad, "dq_des_rad_s": cmd.dq_des_rad_s,
+            "kp_nm_per_rad": cmd.kp_nm_per_rad, "kd_nm_s_per_rad": cmd.kd_nm_s_per_rad,
+            "tau_wheel_nm": cmd.tau_wheel_nm, "damping_only": int(cmd.damping_only)})
+        if truth is None:
+            return
+        if not self._truth_added:
+            self.recorder.add_channel(TRUTH_TOPIC, "quadcal.GroundTruth", TRUTH_SCHEMA)
+            self._truth_added = True
+        self.recorder.write(TRUTH_TOPIC, t_ns, {
+            "t_s": truth.t_s, "base_pos_world_m": truth.base_pos_world_m, "base_quat_wxyz": truth.base_quat_wxyz,
+            "base_lin_vel_world_m_s": truth.base_lin_vel_world_m_s,
+            "base_ang_vel_base_rad_s": truth.base_ang_vel_base_rad_s, "com_world_m": truth.com_world_m,
+            "foot_contact": truth.foot_contact.astype(int), "non_foot_contact": int(truth.non_foot_contact)})
+        if state.t_s >= self._next_tf_s:
+            w, x, y, z = truth.base_quat_wxyz
+            self.recorder.write_transform(t_ns, "world", "base", truth.base_pos_world_m, (x, y, z, w))
+            self._next_tf_s = state.t_s + TF_PERIOD_S
+
+    def extra(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
+        if topic not in self._extra:
+            self.recorder.add_channel(topic, f"quadcal{topic.replace('/', '.')}", PERMISSIVE_SCHEMA)
+            self._extra.add(topic)
+        self.recorder.write(topic, int(round(t_s * 1e9)), msg)
+
+    def flush_events(self, ctx: RunContext, level: int = 2) -> None:
+        for t_s, message in ctx.events:
+            self.recorder.log_event(int(round(t_s * 1e9)), message, level=level)
+        ctx.events.clear()
+
+
+def run_experiment(experiment: Experiment, backend: Backend, profile_file: ProfileFile, params: Any,
+                   out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = ()
+                   ) -> RunOutcome:
+    """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir."""
+    from quadcal.record.report import write_report
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    profile = profile_file.profile
+    run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
+                "backend": backend.name, "profile": profile.name, "profile_path": str(profile_file.path),
+                "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None)}
+    metadata = {"run": _json_section(run_meta), "params": _json_section(_plain(params)),
+                "profile": {"resolved": json.dumps(profile_file.resolved_dict())}}
+    attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
+    safety = SafetyLayer(profile)
+    ctx = RunContext(profile_file=profile_file, backend=backend, params=params)
+    safety_stop: str | None = None
+    interrupted = False
+    ticks = 0
+    wall0 = time.perf_counter()
+    t_first = t_last = 0.0
+    with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
+        rec = _Recording(recorder)
+        ctx.recorder_hook = rec.extra
+        try:
+            experiment.setup(ctx)
+            state = backend.read_state()
+            t_first = state.t_s
+            while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
+                cmd = safety.filter(experiment.step(ctx, state), state)
+                backend.write_command(cmd)
+                rec.tick(state, cmd, backend.truth())
+                rec.flush_events(ctx)
+                backend.advance()
+                ticks += 1
+                t_last = state.t_s
+                state = backend.read_state()
+        except SafetyStop as stop:
+            safety_stop = str(stop)
+            backend.write_command(safety.safe_command())
+            ctx.event(backend.read_state().t_s, f"safety stop: {stop}")
+            rec.flush_events(ctx, level=4)
+        except KeyboardInterrupt:
+            interrupted = True
+            backend.write_command(safety.safe_command())
+            ctx.event(t_last, "interrupted (Ctrl-C): safe stop sent")
+            rec.flush_events(ctx, level=3)
+        except BaseException as exc:
+            backend.write_command(safety.safe_command())
+            ctx.event(t_last, f"run aborted by {type(exc).__name__}: {exc}; safe stop sent")
+            rec.flush_events(ctx, level=5)
+            raise
+        finally:
+            backend.close()
+        wall_s = time.perf_counter() - wall0
+        sim_s = t_last - t_first + (backend.control_dt_s if ticks else 0.0)
+        metrics = experiment.metrics(ctx)
+        summary = {
+            "command": experiment.name, "profile": profile.name, "backend": backend.name,
+            "params": _plain(params), "metrics": _plain(metrics), "safety_stop": safety_stop,
+            "interrupted": interrupted, "ticks": ticks, "duration_s": sim_s, "wall_time_s": wall_s,
+            "realtime_factor": (sim_s / wall_s) if wall_s > 0 else None,
+            "safety_counters": _plain(safety.counters), "version": __version__, "log": "run.mcap",
+        }
+        recorder.add_metadata("metrics", _json_section(summary["metrics"]))
+        recorder.add_metadata("outcome", _json_section({k: summary[k] for k in (
+            "safety_stop", "interrupted", "ticks", "duration_s", "wall_time_s", "realtime_factor")}))
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    report_error = None
+    try:
+        write_report(out_dir, summary, experiment.targets(summary["metrics"]), experiment.plot(ctx, out_dir))
+    except Exception as exc:  # a report problem must not lose the run: the log and summary are already written
+        report_error = f"{type(exc).__name__}: {exc}"
+    return RunOutcome(out_dir, summary, safety_stop, interrupted, report_error)

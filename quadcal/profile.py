@@ -1,0 +1,263 @@
+"""Robot profiles: what a technician may change, as frozen dataclasses validated once at load.
+
+A profile is YAML. `inherits: OTHER` (a profile name or a path relative to this file) starts from another
+profile and deep-merges this file's keys over it; calibrated profiles use it. Model paths resolve against the
+profile's folder first, then quadcal's data root.
+
+The `simulation` section is ground truth that only the MuJoCo backend applies (payloads, physics step);
+controllers and estimators never read it. `mass_properties` is the controller's belief about the robot
+(calibration writes it); the simulated robot is the MJCF plus `simulation`, not `mass_properties`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quadcal.errors import ProfileError
+from quadcal.resources import data_root, known_profiles
+from quadcal.schema import load_dataclass, rng
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ModelSection:
+    robot_mjcf: Path = Path("models/a1.xml")
+    wheel_module_mjcf: Path | None = None
+    scene_mjcf: Path = Path("models/scene_flat.xml")
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Controller-side corrections found by calibration.
+
+    com_offset_in_base_m shifts the whole-robot CoM (applied as a trunk CoM shift of offset·m_total/m_trunk);
+    inertia_kgm2, when set, replaces the model's composite inertia about the CoM (principal, base axes).
+    """
+
+    com_offset_in_base_m: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=rng(-0.2, 0.2))
+    inertia_kgm2: Vec3 | None = field(default=None, metadata=rng(1e-4, 10.0))
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    torque_nm: float = field(default=33.5, metadata=rng(0.0, 60.0))
+    velocity_rad_s: float = field(default=21.0, metadata=rng(0.0, 50.0))
+    hip_rad: tuple[float, float] = field(default=(-0.802851, 0.802851), metadata=rng(-3.2, 3.2))
+    thigh_rad: tuple[float, float] = field(default=(-1.047198, 4.188790), metadata=rng(-6.3, 6.3))
+    calf_rad: tuple[float, float] = field(default=(-2.696534, -0.916298), metadata=rng(-3.2, 3.2))
+    position_margin_rad: float = field(default=0.1, metadata=rng(0.0, 0.5))
+
+
+@dataclass(frozen=True)
+class Gains:
+    joint_kp_nm_per_rad: float = field(default=60.0, metadata=rng(0.0, 500.0))
+    joint_kd_nm_s_per_rad: float = field(default=2.0, metadata=rng(0.0, 20.0))
+    lock_kp_nm_per_rad: float = field(default=150.0, metadata=rng(0.0, 500.0))
+    lock_kd_nm_s_per_rad: float = field(default=4.0, metadata=rng(0.0, 20.0))
+    swing_kp_n_per_m: Vec3 = field(default=(700.0, 700.0, 700.0), metadata=rng(0.0, 5000.0))
+    swing_kd_n_s_per_m: Vec3 = field(default=(20.0, 20.0, 20.0), metadata=rng(0.0, 500.0))
+    stand_q_rad: Vec3 = field(default=(0.0, 0.9, -1.8), metadata=rng(-3.0, 3.0))
+
+
+@dataclass(frozen=True)
+class Wheel:
+    name: str = field(metadata={"choices": ("roll", "pitch")})
+    joint: str
+    axis_in_base: Vec3 = field(metadata=rng(-1.0, 1.0))
+    spin_inertia_kgm2: float = field(metadata=rng(1e-6, 0.1))
+    torque_max_nm: float = field(default=5.0, metadata=rng(0.0, 20.0))
+    speed_max_rpm: float = field(default=1900.0, metadata=rng(1.0, 6000.0))
+
+    @property
+    def speed_max_rad_s(self) -> float:
+        return self.speed_max_rpm * 2.0 * 3.141592653589793 / 60.0
+
+    @property
+    def momentum_max_nms(self) -> float:
+        """h = spin inertia × max speed."""
+        return self.spin_inertia_kgm2 * self.speed_max_rad_s
+
+
+@dataclass(frozen=True)
+class Hardware:
+    robot_host: str = "192.168.123.10"
+    robot_port: int = field(default=8007, metadata=rng(1, 65535))
+    local_port: int = field(default=8080, metadata=rng(0, 65535))
+    can_interface: str = "socketcan"
+    can_channel: str = "can0"
+    can_bitrate: int = field(default=1_000_000, metadata=rng(10_000, 8_000_000))
+    wheel_driver: str = field(default="odrive", metadata={"choices": ("odrive", "mit")})
+    wheel_node_ids: tuple[int, ...] = field(default=(0, 1), metadata=rng(0, 63))
+    watchdog_ms: float = field(default=20.0, metadata=rng(1.0, 1000.0))
+    mit_p_max_rad: float = field(default=12.5, metadata=rng(0.1, 1000.0))
+    mit_v_max_rad_s: float = field(default=450.0, metadata=rng(1.0, 2000.0))
+    mit_kp_max: float = field(default=500.0, metadata=rng(0.0, 5000.0))
+    mit_kd_max: float = field(default=5.0, metadata=rng(0.0, 100.0))
+    mit_t_max_nm: float = field(default=18.0, metadata=rng(0.1, 200.0))
+
+
+@dataclass(frozen=True)
+class Payload:
+    mass_kg: float = field(metadata=rng(0.0, 20.0))
+    pos_in_base_m: Vec3 = field(metadata=rng(-0.5, 0.5))
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Ground truth only MuJoCo applies; never read by controllers."""
+
+    physics_dt_s: float = field(default=0.0005, metadata=rng(1e-5, 0.001))
+    payloads: tuple[Payload, ...] = ()
+
+
+@dataclass(frozen=True)
+class Control:
+    control_dt_s: float = field(default=0.001, metadata=rng(1e-4, 0.02))
+    friction_mu: float = field(default=0.6, metadata=rng(0.05, 2.0))
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    description: str = ""
+    model: ModelSection = ModelSection()
+    mass_properties: MassProperties = MassProperties()
+    limits: JointLimits = JointLimits()
+    gains: Gains = Gains()
+    wheels: tuple[Wheel, ...] = ()
+    hardware: Hardware = Hardware()
+    control: Control = Control()
+    simulation: Simulation = Simulation()
+    provenance: dict[str, str] | None = None
+
+    @property
+    def has_wheels(self) -> bool:
+        return self.model.wheel_module_mjcf is not None
+
+
+@dataclass(frozen=True)
+class ProfileFile:
+    """A loaded profile with where it came from (for logs: path, text, and the resolved mapping)."""
+
+    path: Path
+    text: str
+    profile: Profile
+
+    def resolved_dict(self) -> dict[str, Any]:
+        return _plain(dataclasses.asdict(self.profile))
+
+
+def find_profile(ref: str | Path) -> Path:
+    """A profile name (`a1_rw`) or a path to a YAML file."""
+    path = Path(ref)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.is_file():
+            raise ProfileError(f"{path}: profile file not found")
+        return path
+    candidate = data_root() / "profiles" / f"{ref}.yaml"
+    if candidate.is_file():
+        return candidate
+    raise ProfileError(f"profile '{ref}' not found: no such file and no profiles/{ref}.yaml "
+                       f"(known: {', '.join(known_profiles())})")
+
+
+def load_profile(ref: str | Path) -> ProfileFile:
+    """Read, merge (`inherits`), validate and resolve a profile; raises ProfileError with the key path."""
+    path = find_profile(ref)
+    text = path.read_text()
+    data = _merged_mapping(path, seen=())
+    source = str(path)
+    data.pop("inherits", None)
+    profile = load_dataclass(Profile, data, source)
+    profile = _resolve_paths(profile, path, source)
+    _check_consistency(profile, source)
+    return ProfileFile(path=path, text=text, profile=profile)
+
+
+def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+    if path.resolve() in seen:
+        raise ProfileError(f"{path}: inherits: profile inherits from itself")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ProfileError(f"{path}: not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    except OSError as exc:
+        raise ProfileError(f"{path}: cannot read: {exc.strerror}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ProfileError(f"{path}: expected a mapping at the top, got {type(data).__name__}")
+    parent_ref = data.get("inherits")
+    if parent_ref is None:
+        return data
+    if not isinstance(parent_ref, str):
+        raise ProfileError(f"{path}: inherits: expected a profile name or path")
+    parent_path = path.parent / parent_ref
+    parent = parent_path if parent_path.is_file() else find_profile(parent_ref)
+    base = _merged_mapping(parent, seen + (path.resolve(),))
+    base.pop("inherits", None)
+    return _deep_merge(base, data)
+
+
+def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _resolve(p: Path, profile_path: Path, source: str, key: str) -> Path:
+    for candidate in (p,) if p.is_absolute() else (profile_path.parent / p, data_root() / p):
+        if candidate.is_file():
+            return candidate.resolve()
+    raise ProfileError(f"{source}: {key}: file not found: {p}")
+
+
+def _resolve_paths(profile: Profile, path: Path, source: str) -> Profile:
+    m = profile.model
+    model = ModelSection(
+        robot_mjcf=_resolve(m.robot_mjcf, path, source, "model.robot_mjcf"),
+        wheel_module_mjcf=(None if m.wheel_module_mjcf is None else
+                           _resolve(m.wheel_module_mjcf, path, source, "model.wheel_module_mjcf")),
+        scene_mjcf=_resolve(m.scene_mjcf, path, source, "model.scene_mjcf"),
+    )
+    return dataclasses.replace(profile, model=model)
+
+
+def _check_consistency(profile: Profile, source: str) -> None:
+    if profile.has_wheels != bool(profile.wheels):
+        raise ProfileError(f"{source}: wheels: a wheel module needs its wheels listed and wheels need "
+                           "model.wheel_module_mjcf")
+    names = [w.name for w in profile.wheels]
+    if len(set(names)) != len(names):
+        raise ProfileError(f"{source}: wheels: each wheel name may appear once, got {names}")
+    for i, w in enumerate(profile.wheels):
+        if abs(sum(a * a for a in w.axis_in_base) - 1.0) > 1e-6:
+            raise ProfileError(f"{source}: wheels[{i}].axis_in_base: expected a unit vector, got {w.axis_in_base}")
+    if len(profile.hardware.wheel_node_ids) < len(profile.wheels):
+        raise ProfileError(f"{source}: hardware.wheel_node_ids: need one id per wheel ({len(profile.wheels)})")
+    for key in ("hip_rad", "thigh_rad", "calf_rad"):
+        lo, hi = getattr(profile.limits, key)
+        if lo >= hi:
+            raise ProfileError(f"{source}: limits.{key}: expected [low, high] with low < high, got [{lo}, {hi}]")
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    return value

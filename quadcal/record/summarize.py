@@ -1,0 +1,114 @@
+"""A log's summary: duration, topics and rates, run metadata and metrics, and whether it was cut short."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quadcal.record.reader import ChannelInfo, read_log
+
+# Metadata sections a quadcal run writes; "metrics" holds JSON-encoded values.
+PARAMS, PROFILE, RUN, METRICS = "params", "profile", "run", "metrics"
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One topic; rate_hz is (count - 1) over its first-to-last span, 0 with fewer than two messages."""
+
+    name: str
+    schema: str
+    count: int
+    rate_hz: float
+
+
+@dataclass
+class LogSummary:
+    """What `quadcal log summarize` reports."""
+
+    path: Path
+    duration_s: float
+    topics: list[TopicSummary]
+    metadata: dict[str, dict[str, str]]
+    metrics: dict[str, Any]
+    attachments: list[str] = field(default_factory=list)
+    truncated: bool = False
+    lost: str | None = None
+
+
+def summarize(path: Path) -> LogSummary:
+    """Summarize a log (complete or truncated); raises LogError if it is not an MCAP file."""
+    contents = read_log(Path(path))
+    span_ns = 0
+    if contents.start_ns is not None and contents.end_ns is not None:
+        span_ns = contents.end_ns - contents.start_ns
+    return LogSummary(
+        path=contents.path,
+        duration_s=span_ns * 1e-9,
+        topics=[_topic_summary(info) for info in contents.channels.values()],
+        metadata=contents.metadata,
+        metrics=parse_metrics(contents.metadata.get(METRICS, {})),
+        attachments=sorted(contents.attachments),
+        truncated=contents.truncated,
+        lost=contents.lost,
+    )
+
+
+def parse_metrics(section: dict[str, str]) -> dict[str, Any]:
+    """Metric values decoded from JSON; a value that is not JSON is kept as its string."""
+    metrics: dict[str, Any] = {}
+    for key, text in section.items():
+        try:
+            metrics[key] = json.loads(text)
+        except json.JSONDecodeError:
+            metrics[key] = text
+    return metrics
+
+
+def _topic_summary(info: ChannelInfo) -> TopicSummary:
+    rate_hz = 0.0
+    if info.message_count > 1 and info.first_t_ns is not None and info.last_t_ns is not None:
+        span_ns = info.last_t_ns - info.first_t_ns
+        if span_ns > 0:
+            rate_hz = (info.message_count - 1) / (span_ns * 1e-9)
+    return TopicSummary(name=info.topic, schema=info.schema_name, count=info.message_count, rate_hz=rate_hz)
+
+
+def format_summary(summary: LogSummary) -> str:
+    """Human-readable text: duration, a topic table, run, params and metrics."""
+    lines = [f"log       {summary.path}", f"duration  {summary.duration_s:.3f} s"]
+    if summary.truncated:
+        lines.append(f"TRUNCATED {summary.lost}")
+    lines.append("")
+    lines.extend(_topic_table(summary.topics))
+    for title, section in ((RUN, summary.metadata.get(RUN, {})), (PARAMS, summary.metadata.get(PARAMS, {}))):
+        lines.extend(_key_values(title, section))
+    lines.extend(_key_values(METRICS, {key: json.dumps(value) for key, value in summary.metrics.items()}))
+    if summary.attachments:
+        lines.extend(["", f"attachments: {', '.join(summary.attachments)}"])
+    return "\n".join(lines)
+
+
+def _topic_table(topics: list[TopicSummary]) -> list[str]:
+    header = ("topic", "schema", "count", "rate_hz")
+    rows = [(t.name, t.schema, str(t.count), f"{t.rate_hz:.1f}") for t in topics]
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
+    return [
+        f"{row[0]:<{widths[0]}}  {row[1]:<{widths[1]}}  {row[2]:>{widths[2]}}  {row[3]:>{widths[3]}}"
+        for row in [header, *rows]
+    ]
+
+
+def _key_values(title: str, section: dict[str, str]) -> list[str]:
+    if not section:
+        return []
+    width = max(len(key) for key in section)
+    return ["", f"{title}:", *(f"  {key:<{width}}  {value}" for key, value in sorted(section.items()))]
+
+
+def summary_to_json(summary: LogSummary) -> dict[str, Any]:
+    """The summary as JSON-ready data (for `--json` and summary.json)."""
+    data = asdict(summary)
+    data["path"] = str(summary.path)
+    return data
