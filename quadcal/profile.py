@@ -152,6 +152,11 @@ class ProfileFile:
     def resolved_dict(self) -> dict[str, Any]:
         return _plain(dataclasses.asdict(self.profile))
 
+    def with_payloads(self, payloads: tuple[Payload, ...]) -> "ProfileFile":
+        """The same profile with `simulation.payloads` replaced (ground truth for MuJoCo only)."""
+        sim = dataclasses.replace(self.profile.simulation, payloads=payloads)
+        return dataclasses.replace(self, profile=dataclasses.replace(self.profile, simulation=sim))
+
 
 def find_profile(ref: str | Path) -> Path:
     """A profile name (`a1_rw`) or a path to a YAML file."""

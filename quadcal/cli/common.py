@@ -13,6 +13,7 @@ import click
 
 from quadcal.backends import BACKENDS
 from quadcal.errors import QuadcalError
+from quadcal.profile import ProfileFile
 
 
 def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -29,13 +30,16 @@ def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name: str, out: Path | None,
-                   as_json: bool) -> None:
-    """Load the profile, open the backend, run, print the summary; exit 1 on a safety stop."""
+                   as_json: bool, adjust_profile: Callable[[ProfileFile], ProfileFile] | None = None) -> Any:
+    """Load the profile (then `adjust_profile` it, e.g. a --sim-payload), open the backend, run, print the
+    summary; a safety stop exits 1. Returns the RunOutcome."""
     from quadcal.backends import open_backend
     from quadcal.experiments.runner import default_out_dir, run_experiment
     from quadcal.profile import load_profile
 
     profile_file = load_profile(profile_ref)
+    if adjust_profile is not None:
+        profile_file = adjust_profile(profile_file)
     if hasattr(params, "validate"):
         params.validate(profile_file.profile)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
@@ -53,6 +57,7 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         raise KeyboardInterrupt
     if outcome.safety_stop:
         raise QuadcalError(f"safety stop: {outcome.safety_stop} (log kept in {outcome.out_dir})")
+    return outcome
 
 
 def format_metrics(summary: dict[str, Any]) -> str:

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from quadcal.backends.hardware import can_mit as mit
 from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.mit_sim import MitMotorSim
+from quadcal.backends.hardware.wheel_driver import WheelDriver
 from quadcal.errors import InputError
 
 R = mit.MitRanges()
@@ -87,6 +88,7 @@ def test_torque_out_speed_back(buses):
     speeds = np.array([350.0, -120.0])
     sim = MitMotorSim(motors, NODES, lambda: speeds, ranges=WHEEL)
     wheels = mit.MitWheels(host, NODES, ranges=WHEEL)
+    assert isinstance(wheels, WheelDriver)
     wheels.enable()
     sim.step(0.0)
     assert sim.motor_mode.all()
@@ -121,3 +123,11 @@ def test_torque_constant_sends_current(buses):
     assert np.allclose(sim.step(0.001), [1.0, 2.0], atol=0.01)
     wheels.set_torque(np.array([3.0, 0.0]))  # 6 A: clamped to the 5 A range, 2.5 N·m
     assert sim.step(0.002)[0] == pytest.approx(2.5)
+
+
+def test_bad_motor_id_and_torque(buses):
+    host, _ = buses
+    with pytest.raises(InputError):
+        mit.MitWheels(host, (1, 256))
+    with pytest.raises(InputError):
+        mit.MitWheels(host, NODES).set_torque(np.array([math.inf, 0.0]))

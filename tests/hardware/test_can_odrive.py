@@ -11,6 +11,7 @@ import pytest
 from quadcal.backends.hardware import can_odrive as od
 from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.odrive_sim import OdriveSim
+from quadcal.backends.hardware.wheel_driver import WheelDriver
 from quadcal.errors import BackendError, InputError
 
 NODES = (3, 4)
@@ -67,6 +68,7 @@ def test_torque_out_speed_back_cyclic(buses):
     speeds = np.array([150.0, -42.5])
     sim = make_sim(motors, speeds)
     wheels = od.OdriveWheels(host, NODES, vel_limit_rad_s=400.0, current_limit_a=60.0)
+    assert isinstance(wheels, WheelDriver)
     assert wheels.poll().age_s == math.inf
     wheels.enable()
     sim.step(0.0)

@@ -124,6 +124,12 @@ def at_range_edge(x: float, x_min: float, x_max: float, bits: int) -> bool:
     return x <= x_min + half_step or x >= x_max - half_step
 
 
+def check_node_id(node_id: int) -> None:
+    """Raise InputError unless node_id fits the one-byte id a reply carries."""
+    if not 0 <= node_id <= 0xFF:
+        raise InputError(f"MIT motor id {node_id} out of range 0-255")
+
+
 def mit_frame(node_id: int, payload: bytes) -> can.Message:
     """A standard-id frame to one motor."""
     return can.Message(arbitration_id=node_id, data=payload, is_extended_id=False)
@@ -136,6 +142,8 @@ class MitWheels:
 
     def __init__(self, bus: can.BusABC, node_ids: Sequence[int], ranges: MitRanges = MitRanges(),
                  kt_nm_per_a: float | None = None) -> None:
+        for node in node_ids:
+            check_node_id(node)
         self._bus = bus
         self._nodes = tuple(node_ids)
         self._slot = {node: i for i, node in enumerate(self._nodes)}

@@ -20,6 +20,8 @@ class MitMotorSim:
     def __init__(self, bus: can.BusABC, node_ids: Sequence[int], wheel_speed_rad_s: Callable[[], np.ndarray],
                  ranges: mit.MitRanges = mit.MitRanges(), kt_nm_per_a: float | None = None,
                  reply_id: int = 0) -> None:
+        for node in node_ids:
+            mit.check_node_id(node)
         self._bus = bus
         self._nodes = tuple(node_ids)
         self._slot = {node: i for i, node in enumerate(self._nodes)}

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -18,6 +18,7 @@ class WheelFeedback:
     errors: tuple[str, ...]
 
 
+@runtime_checkable
 class WheelDriver(Protocol):
     """Torque-controlled wheel motors on one CAN bus, in wheel order (roll, pitch). The driver owns the bus."""
 
