@@ -36,6 +36,7 @@ _OSQP_SETTINGS = dict(
     max_iter=4000,
 )
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+_SHIFT_WARM_START = True
 _ROWS_PER_FOOT = 5  # f_z box, f_x ∓ μ f_z, f_y ∓ μ f_z
 
 
@@ -136,7 +137,7 @@ class _Plan:
         return _Plan(*(np.concatenate([a[1:], a[-1:]]) for a in (self.forces, self.wheel_torque, self.states)))
 
 
-def _sample_linearizations(cfg: MpcConfig) -> tuple[np.ndarray, np.ndarray]:
+def _sample_linearizations(model: srb.SrbModel, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """A_d, B_d (2, ·, ·) at two random linearization points (yaw, feet within ±0.4 m).
 
     Their union of non-zeros is the structural pattern (an entry zero at both generic points is zero at all),
@@ -144,9 +145,14 @@ def _sample_linearizations(cfg: MpcConfig) -> tuple[np.ndarray, np.ndarray]:
     """
     rng = np.random.default_rng(0)
     yaw, feet = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-0.4, 0.4, (2, srb.N_LEGS, 3))
-    a, b, c = srb.continuous_model(yaw, feet, cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
-    ad, bd, _ = srb.discretize_zoh_nilpotent(a, b, c, cfg.dt_s)
+    ad, bd, _ = model.discrete(yaw, feet, dt_s)
     return ad, bd
+
+
+def _shift_index(start: int, n_steps: int, width: int) -> np.ndarray:
+    """Indices that advance a block of n_steps × width entries by one step, repeating the last."""
+    idx = start + np.arange(n_steps * width).reshape(n_steps, width)
+    return np.concatenate([idx[1:], idx[-1:]]).ravel()
 
 
 class _QpLayout:
@@ -201,6 +207,10 @@ class _QpLayout:
         add(self.torque_row0 + k * n_w + wheel, u_col(k, srb.N_FORCES + wheel), np.ones(1))
         add(self.momentum_row0 + k * n_w + wheel, x_col(k, srb.N_BASE_STATES + wheel), np.ones(1))
 
+        self.shift_vars = np.concatenate([_shift_index(0, n, nx), _shift_index(n * nx, n, nu)])
+        self.shift_rows = np.concatenate([_shift_index(0, n, nx), _shift_index(self.force_row0, n, 4 * _ROWS_PER_FOOT),
+                                          _shift_index(self.torque_row0, n, n_w), _shift_index(self.momentum_row0, n, n_w)])
+
         rows_all, cols_all = np.concatenate(rows), np.concatenate(cols)
         entry_id = np.arange(1, len(rows_all) + 1, dtype=float)
         pattern = sp.csc_matrix((entry_id, (rows_all, cols_all)), shape=(self.n_rows, self.n_vars))
@@ -215,20 +225,23 @@ class _QpLayout:
 
 
 class ConvexMpc:
-    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick."""
+    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick.
+
+    The QP is posed in local coordinates: Θ and r relative to the measured yaw and horizontal CoM position
+    (the dynamics are invariant to both offsets since A_d acts as identity on them), which keeps the
+    numbers, and OSQP's relative tolerances, independent of where the robot has walked to.
+    """
 
     failures: int
 
     def __init__(self, cfg: MpcConfig) -> None:
         self.cfg = cfg
-        self._layout = _QpLayout(cfg, *_sample_linearizations(cfg))
-        lay = self._layout
-        n = cfg.horizon
-        p_diag = np.concatenate([
-            np.tile(np.asarray(cfg.q_weights, float), n),
-            np.tile(np.r_[np.full(srb.N_FORCES, cfg.r_force), np.full(cfg.n_wheels, cfg.r_wheel_torque)], n),
-        ])
+        self._model = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
+        self._layout = _QpLayout(cfg, *_sample_linearizations(self._model, cfg.dt_s))
+        lay, n = self._layout, cfg.horizon
         self._q_weights = np.asarray(cfg.q_weights, float)
+        r_diag = np.r_[np.full(srb.N_FORCES, cfg.r_force), np.full(cfg.n_wheels, cfg.r_wheel_torque)]
+        p_diag = np.concatenate([np.tile(self._q_weights, n), np.tile(r_diag, n)])
         self._ax = lay.matrix.data.copy()
         self._l = np.zeros(lay.n_rows)
         self._u = np.zeros(lay.n_rows)
@@ -246,6 +259,7 @@ class ConvexMpc:
         """Forget the previous plan, the warm start and the failure count."""
         self.failures = 0
         self._plan: _Plan | None = None
+        self._contact_prev: np.ndarray | None = None
         self._z_good = np.zeros(self._layout.n_vars)
         self._y_good = np.zeros(self._layout.n_rows)
         self._qp.warm_start(x=self._z_good, y=self._y_good)
@@ -262,27 +276,29 @@ class ConvexMpc:
         ref_rpy = np.array(inp.ref_rpy_rad, float)
         ref_rpy[:, 2] = x0[2] + (ref_rpy[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi  # unwrap near ψ_0
         if cfg.wheel is not None:
-            ref_rpy[:, 0] += cfg.k_phi_rad_per_nms * (cfg.wheel_axes.T @ x0[srb.N_BASE_STATES:])[0]
+            ref_rpy[:, 0] += cfg.k_phi_rad_per_nms * (cfg.wheel_axes.T @ x0[srb.N_BASE_STATES :])[0]
         x_ref = np.concatenate([ref_rpy, inp.ref_com_world_m, inp.ref_ang_vel_world, inp.ref_lin_vel_world,
                                 np.zeros((n, cfg.n_wheels))], axis=1)
         if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(feet)) and np.all(np.isfinite(x_ref))):
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
+        origin = np.zeros(nx)
+        origin[[2, 3, 4]] = x0[[2, 3, 4]]
 
-        yaw = np.r_[x0[2], ref_rpy[:-1, 2]]
-        a, b, c = srb.continuous_model(yaw, feet, cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
-        ad, bd, cd = srb.discretize_zoh_nilpotent(a, b, c, cfg.dt_s)
+        ad, bd, cd = self._model.discrete(np.r_[x0[2], ref_rpy[:-1, 2]], feet, cfg.dt_s)
         self._ax[lay.dynamic_pos] = -np.concatenate([ad[1:, lay.mask_a[0], lay.mask_a[1]].ravel(),
                                                      bd[:, lay.mask_b[0], lay.mask_b[1]].ravel()])
-        dyn_rhs = cd.copy()
-        dyn_rhs[0] += ad[0] @ x0
-        self._l[: n * nx] = self._u[: n * nx] = dyn_rhs.ravel()
+        cd[0] += ad[0] @ (x0 - origin)
+        self._l[: n * nx] = self._u[: n * nx] = cd.ravel()
         stance = contact[:, :, None]
         self._l[lay.force_row0 : lay.torque_row0] = np.where(stance, self._force_l, 0.0).ravel()
         self._u[lay.force_row0 : lay.torque_row0] = np.where(stance, self._force_u, 0.0).ravel()
         if cfg.wheel is not None:
-            self._set_momentum_bounds(x0[srb.N_BASE_STATES:])
-        self._q[: lay.n_state_vars] = -(x_ref * self._q_weights).ravel()
+            self._set_momentum_bounds(x0[srb.N_BASE_STATES :])
+        self._q[: lay.n_state_vars] = -((x_ref - origin) * self._q_weights).ravel()
         self._qp.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
+        if _SHIFT_WARM_START and self._schedule_advanced(contact):
+            self._qp.warm_start(x=self._z_good[lay.shift_vars], y=self._y_good[lay.shift_rows])
+        self._contact_prev = contact
         t1 = time.perf_counter()
         res = self._qp.solve(raise_error=False)
         t2 = time.perf_counter()
@@ -295,8 +311,14 @@ class ConvexMpc:
         self._z_good, self._y_good = z.copy(), res.y.copy()
         inputs = z[lay.n_state_vars :].reshape(n, nu)
         forces = inputs[:, : srb.N_FORCES].reshape(n, srb.N_LEGS, 3) * stance
-        self._plan = _Plan(forces, inputs[:, srb.N_FORCES :].copy(), z[: lay.n_state_vars].reshape(n, nx).copy())
+        states = z[: lay.n_state_vars].reshape(n, nx) + origin
+        self._plan = _Plan(forces, inputs[:, srb.N_FORCES :].copy(), states)
         return _result(self._plan, contact[0], res.info.status, False, build_ms, solve_ms)
+
+    def _schedule_advanced(self, contact: np.ndarray) -> bool:
+        """Whether the contact schedule is the previous one moved on by one step (a new MPC step began)."""
+        prev = self._contact_prev
+        return prev is not None and not np.array_equal(contact, prev) and np.array_equal(contact[:-1], prev[1:])
 
     def _set_momentum_bounds(self, rho0_nms: np.ndarray) -> None:
         """|ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max): an over-limit start is brought back as fast as allowed."""

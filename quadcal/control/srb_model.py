@@ -49,39 +49,47 @@ def skew(v: np.ndarray) -> np.ndarray:
     return out
 
 
-def continuous_model(
-    yaw_rad: np.ndarray,
-    feet_rel_com_world_m: np.ndarray,
-    mass_kg: float,
-    inertia_base_kgm2: np.ndarray,
-    wheel_axes_in_base: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Continuous ẋ = A x + B u + c for each of N linearization points.
+class SrbModel:
+    """The continuous and discrete SRB model of one robot; constant entries are precomputed."""
 
-    yaw_rad (N,), feet_rel_com_world_m (N, 4, 3), wheel_axes_in_base (n_w, 3) (n_w may be 0).
-    Returns A (N, nx, nx), B (N, nx, nu) and the gravity term c (nx,), with nx = nu = 12 + n_w.
-    """
-    n_steps, n_w = len(yaw_rad), len(wheel_axes_in_base)
-    nx, nu = N_BASE_STATES + n_w, N_FORCES + n_w
-    rz = rot_z(yaw_rad)
-    rz_t = np.swapaxes(rz, -1, -2)
-    inertia_inv_base = np.linalg.inv(inertia_base_kgm2)
-    inertia_inv_world = rz @ inertia_inv_base @ rz_t
+    def __init__(self, mass_kg: float, inertia_base_kgm2: np.ndarray, wheel_axes_in_base: np.ndarray) -> None:
+        """wheel_axes_in_base: (n_w, 3) unit spin axes, n_w = 0 without wheels."""
+        axes = np.asarray(wheel_axes_in_base, float).reshape(-1, 3)
+        self.n_wheels = len(axes)
+        self.nx = N_BASE_STATES + self.n_wheels
+        self.nu = N_FORCES + self.n_wheels
+        self._inertia_inv_base = np.linalg.inv(inertia_base_kgm2)
+        self._wheel_ang_acc_base = -self._inertia_inv_base @ axes.T  # (3, n_w) body ω̇ per N·m on each wheel
+        self._a_const = np.zeros((self.nx, self.nx))
+        self._a_const[POS, VEL] = np.eye(3)
+        self._b_const = np.zeros((self.nx, self.nu))
+        self._b_const[VEL, :N_FORCES] = np.tile(np.eye(3) / mass_kg, N_LEGS)
+        self._b_const[N_BASE_STATES:, N_FORCES:] = np.eye(self.n_wheels)
+        self.gravity_term = np.zeros(self.nx)
+        self.gravity_term[VEL] = GRAVITY_WORLD_M_S2
 
-    a = np.zeros((n_steps, nx, nx))
-    a[:, THETA, OMEGA] = rz_t
-    a[:, POS, VEL] = np.eye(3)
+    def continuous(self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ẋ = A x + B u + c at N linearization points: yaw_rad (N,), feet (N, 4, 3).
 
-    b = np.zeros((n_steps, nx, nu))
-    moment_arms = inertia_inv_world[:, None] @ skew(feet_rel_com_world_m)  # (N, 4, 3, 3)
-    b[:, OMEGA, :N_FORCES] = moment_arms.transpose(0, 2, 1, 3).reshape(n_steps, 3, N_FORCES)
-    b[:, VEL, :N_FORCES] = np.tile(np.eye(3) / mass_kg, N_LEGS)
-    b[:, OMEGA, N_FORCES:] = -rz @ (inertia_inv_base @ wheel_axes_in_base.T)
-    b[:, N_BASE_STATES:, N_FORCES:] = np.eye(n_w)
+        Returns A (N, nx, nx), B (N, nx, nu) and the gravity term c (nx,).
+        """
+        n_steps = len(yaw_rad)
+        rz = rot_z(yaw_rad)
+        rz_t = np.swapaxes(rz, -1, -2)
+        a = np.repeat(self._a_const[None], n_steps, axis=0)
+        a[:, THETA, OMEGA] = rz_t
+        b = np.repeat(self._b_const[None], n_steps, axis=0)
+        inertia_inv_world = rz @ self._inertia_inv_base @ rz_t
+        moment_arms = inertia_inv_world[:, None] @ skew(feet_rel_com_world_m)  # (N, 4, 3, 3)
+        b[:, OMEGA, :N_FORCES] = moment_arms.transpose(0, 2, 1, 3).reshape(n_steps, 3, N_FORCES)
+        b[:, OMEGA, N_FORCES:] = rz @ self._wheel_ang_acc_base
+        return a, b, self.gravity_term
 
-    c = np.zeros(nx)
-    c[VEL] = GRAVITY_WORLD_M_S2
-    return a, b, c
+    def discrete(
+        self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact zero-order-hold x_{k+1} = A_d x_k + B_d u_k + c_d at N linearization points."""
+        return discretize_zoh_nilpotent(*self.continuous(yaw_rad, feet_rel_com_world_m), dt_s)
 
 
 def discretize_zoh_nilpotent(

@@ -25,8 +25,9 @@ from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.safety import SafetyLayer
 
-STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC = "/state", "/command", "/truth"
+STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC, LINK_TOPIC = "/state", "/command", "/truth", "/link"
 TF_PERIOD_S = 0.02
+LINK_PERIOD_S = 0.01
 
 
 def _array_schema(title: str, fields: dict[str, str]) -> dict[str, Any]:
@@ -91,6 +92,13 @@ class _Recording:
         self._truth_added = False
         self._extra: set[str] = set()
         self._next_tf_s = 0.0
+        self._next_link_s = 0.0
+
+    def link(self, t_s: float, status: dict[str, Any], force: bool = False) -> None:
+        """Link health (packet counters, ages) from backends that talk to hardware, at 100 Hz."""
+        if t_s >= self._next_link_s or force:
+            self.extra(LINK_TOPIC, t_s, status)
+            self._next_link_s = t_s + LINK_PERIOD_S
 
     def tick(self, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
         t_ns = int(round(state.t_s * 1e9))
@@ -151,6 +159,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     ticks = 0
     wall0 = time.perf_counter()
     t_first = t_last = 0.0
+    link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
     with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
         rec = _Recording(recorder)
         ctx.recorder_hook = rec.extra
@@ -162,6 +171,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 cmd = safety.filter(experiment.step(ctx, state), state)
                 backend.write_command(cmd)
                 rec.tick(state, cmd, backend.truth())
+                if link_status is not None:
+                    rec.link(state.t_s, link_status())
                 rec.flush_events(ctx)
                 backend.advance()
                 ticks += 1
@@ -170,7 +181,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
         except SafetyStop as stop:
             safety_stop = str(stop)
             backend.write_command(safety.safe_command())
-            ctx.event(backend.read_state().t_s, f"safety stop: {stop}")
+            ctx.event(t_last, f"safety stop: {stop}")
             rec.flush_events(ctx, level=4)
         except KeyboardInterrupt:
             interrupted = True
@@ -184,6 +195,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
             raise
         finally:
             backend.close()
+            if link_status is not None:
+                rec.link(t_last, link_status(), force=True)
         wall_s = time.perf_counter() - wall0
         sim_s = t_last - t_first + (backend.control_dt_s if ticks else 0.0)
         metrics = experiment.metrics(ctx)

@@ -1,0 +1,185 @@
+"""Linearized contact-implicit dynamics about reference knots (thesis eq. 3.28–3.29), structured solve.
+
+At knot (w̄, θ̄) the linear rows (dynamics, distance, cone, MDP) are replaced by
+C (w − w̄) + D (θ − θ̄) + r̄ = 0, computed offline; online only the central rows x ∘ z = κ change.
+With w = (q₂, x, z) the linear rows have the fixed block structure
+
+    dynamics  A_q δq₂ + A_x δx + D_d δθ + r̄_d = 0
+    z rows    δz − G_q δq₂ − G_x δx + D_z δθ + r̄_z = 0
+
+so the Schur complement of the fixed block A_q (factorized once) eliminates q₂ and z offline:
+
+    q₂ = E_x x + E_θ θ + q_c,   E_x = −A_q⁻¹ A_x,  E_θ = −A_q⁻¹ D_d
+    z  = S x + K_θ θ + c,       S = G_q E_x + G_x,  K_θ = G_q E_θ − D_z
+
+leaving a 24-dimensional LCP per knot, z = S x + K_θ θ + c, x ∘ z = κ, x, z > 0. Its Newton step is
+(Z X⁻¹ + S) Δx = −r_c / x + r_z with r_z = z − S x − K_θ θ − c, r_c = x ∘ z − κ, and
+Δz = S Δx − r_z; the IFT sensitivity is ∂x/∂θ = −(Z X⁻¹ + S)⁻¹ K_θ (eq. 3.27). Knots are solved as a
+batch (one stacked inverse per iteration), with Mehrotra centring and per-knot fraction-to-boundary steps.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from quadcal.cimpc.dynamics import ContactDynamics
+from quadcal.cimpc.model import N_Q
+
+
+@dataclass(frozen=True)
+class LinearizedKnot:
+    """Offline linearization of one knot: C = ∂r_L/∂w, D = ∂r_L/∂θ, r̄_L and the reduced LCP data."""
+
+    w_ref: np.ndarray
+    theta_ref: np.ndarray
+    c_matrix: np.ndarray
+    d_matrix: np.ndarray
+    r_ref: np.ndarray
+    s_matrix: np.ndarray
+    k_theta: np.ndarray
+    c_offset: np.ndarray
+    e_x: np.ndarray
+    e_theta: np.ndarray
+    q_offset: np.ndarray
+
+
+def linearize_knot(dynamics: ContactDynamics, w_ref: np.ndarray, theta_ref: np.ndarray) -> LinearizedKnot:
+    """Linearize the linear rows of eq. 3.10–3.13 at (w̄, θ̄) and eliminate q₂ and z (Schur complement)."""
+    lay = dynamics.layout
+    res = dynamics.residual
+    rows = lay.linear_rows
+    c_mat = res.jacobian_w(w_ref, theta_ref)[rows]
+    d_mat = res.jacobian_theta(w_ref, theta_ref)[rows]
+    r_ref = res.residual(w_ref, theta_ref, 0.0)[rows]
+    dyn = lay.dynamics_rows
+    zr = slice(N_Q, rows.stop)
+    if np.any(c_mat[dyn, lay.z]) or not np.array_equal(c_mat[zr, lay.z], np.eye(lay.n_pairs)):
+        raise ValueError("linear rows do not have the expected block structure")
+    lu = sla.lu_factor(c_mat[dyn, lay.q2])
+    e_x = -sla.lu_solve(lu, c_mat[dyn, lay.x])
+    e_theta = -sla.lu_solve(lu, d_mat[dyn])
+    e_0 = -sla.lu_solve(lu, r_ref[dyn])
+    g_q, g_x = -c_mat[zr, lay.q2], -c_mat[zr, lay.x]
+    s_mat = g_q @ e_x + g_x
+    k_theta = g_q @ e_theta - d_mat[zr]
+    x_ref, z_ref = w_ref[lay.x], w_ref[lay.z]
+    # δz = S δx + K_θ δθ + G_q e₀ − r̄_z, written in absolute variables.
+    c_offset = z_ref - s_mat @ x_ref - k_theta @ theta_ref + g_q @ e_0 - r_ref[zr]
+    q_offset = w_ref[lay.q2] + e_0 - e_x @ x_ref - e_theta @ theta_ref
+    return LinearizedKnot(w_ref, theta_ref, c_mat, d_mat, r_ref, s_mat, k_theta, c_offset, e_x, e_theta,
+                          q_offset)
+
+
+def dense_residual(knot: LinearizedKnot, dynamics: ContactDynamics, w: np.ndarray, theta: np.ndarray,
+                   kappa: float) -> np.ndarray:
+    """Full eq. 3.28 residual: [C (w − w̄) + D (θ − θ̄) + r̄; x ∘ z − κ] (n_w)."""
+    lay = dynamics.layout
+    linear = knot.c_matrix @ (w - knot.w_ref) + knot.d_matrix @ (theta - knot.theta_ref) + knot.r_ref
+    return np.concatenate([linear, w[lay.x] * w[lay.z] - kappa])
+
+
+def dense_jacobian(knot: LinearizedKnot, dynamics: ContactDynamics, w: np.ndarray) -> np.ndarray:
+    """∂/∂w of `dense_residual` (n_w, n_w): C on top, [diag z, diag x] below."""
+    lay = dynamics.layout
+    n = lay.n_pairs
+    central = np.zeros((n, lay.n_w))
+    central[:, lay.x] = np.diag(w[lay.z])
+    central[:, lay.z] = np.diag(w[lay.x])
+    return np.vstack([knot.c_matrix, central])
+
+
+@dataclass(frozen=True)
+class LCPOptions:
+    """Batched linearized solve: central-path parameter and convergence tolerances."""
+
+    kappa: float = 1e-3
+    residual_tol: float = 1e-7
+    central_rel_tol: float = 1e-2
+    max_iterations: int = 30
+    boundary_fraction: float = 0.995
+
+
+@dataclass
+class BatchSolution:
+    """Solution of H linearized knots: x, z (H, 24), q₂ (H, 18), ∂q₂/∂θ (H, 18, 48), ∂x/∂θ (H, 24, 48)."""
+
+    x: np.ndarray
+    z: np.ndarray
+    q2: np.ndarray
+    dq2_dtheta: np.ndarray
+    dx_dtheta: np.ndarray
+    converged: np.ndarray
+    iterations: int
+
+
+def _boundary_step(v: np.ndarray, dv: np.ndarray, tau: float) -> np.ndarray:
+    """Per-row largest α ≤ 1 with v + α dv ≥ (1 − τ) v, for (H, n) arrays."""
+    ratio = np.where(dv < 0.0, -tau * v / np.where(dv < 0.0, dv, -1.0), np.inf)
+    return np.minimum(1.0, ratio.min(axis=1))
+
+
+class LinearizedTrajectory:
+    """Stacked linearized knots of a reference and the batched structured interior point."""
+
+    def __init__(self, knots: list[LinearizedKnot]) -> None:
+        self.s = np.stack([k.s_matrix for k in knots])
+        self.k_theta = np.stack([k.k_theta for k in knots])
+        self.c_offset = np.stack([k.c_offset for k in knots])
+        self.e_x = np.stack([k.e_x for k in knots])
+        self.e_theta = np.stack([k.e_theta for k in knots])
+        self.q_offset = np.stack([k.q_offset for k in knots])
+        self.x_ref = np.stack([k.w_ref[N_Q : N_Q + k.s_matrix.shape[0]] for k in knots])
+        self.z_ref = np.stack([k.w_ref[N_Q + k.s_matrix.shape[0] :] for k in knots])
+        self.n_knots = len(knots)
+        self.n_pairs = self.s.shape[1]
+
+    def solve(self, knots: np.ndarray, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray,
+              options: LCPOptions = LCPOptions()) -> BatchSolution:
+        """Solve the reduced LCPs of knots[k] at data theta[k] (H, 48) from x0, z0 > 0 (H, 24)."""
+        s = self.s[knots]
+        k_theta = self.k_theta[knots]
+        c = np.einsum("hij,hj->hi", k_theta, theta) + self.c_offset[knots]
+        x, z = x0.copy(), z0.copy()
+        kappa = options.kappa
+        tau = options.boundary_fraction
+        eye_idx = np.arange(self.n_pairs)
+        converged = np.zeros(len(knots), dtype=bool)
+        iterations = 0
+        newton = s.copy()
+        for iterations in range(options.max_iterations + 1):
+            r_z = z - np.einsum("hij,hj->hi", s, x) - c
+            xz = x * z
+            converged = (np.abs(r_z).max(axis=1) <= options.residual_tol) & (
+                np.abs(xz - kappa).max(axis=1) <= options.central_rel_tol * kappa)
+            if converged.all() or iterations == options.max_iterations:
+                break
+            newton[:] = s
+            newton[:, eye_idx, eye_idx] += z / x
+            inverse = np.linalg.inv(newton)
+            dx_a = np.einsum("hij,hj->hi", inverse, r_z - z)
+            dz_a = np.einsum("hij,hj->hi", s, dx_a) - r_z
+            alpha_a = np.minimum(_boundary_step(x, dx_a, 1.0), _boundary_step(z, dz_a, 1.0))[:, None]
+            mu = xz.mean(axis=1, keepdims=True)
+            mu_a = ((x + alpha_a * dx_a) * (z + alpha_a * dz_a)).mean(axis=1, keepdims=True)
+            target = np.maximum(mu * (mu_a / mu) ** 3, kappa)
+            second_order = np.where(target > kappa, dx_a * dz_a, 0.0)
+            r_c = xz - target + second_order
+            dx = np.einsum("hij,hj->hi", inverse, r_z - r_c / x)
+            dz = np.einsum("hij,hj->hi", s, dx) - r_z
+            alpha = np.minimum(_boundary_step(x, dx, tau), _boundary_step(z, dz, tau))[:, None]
+            x = x + alpha * dx
+            z = z + alpha * dz
+        newton[:] = s
+        newton[:, eye_idx, eye_idx] += z / x
+        dx_dtheta = -np.linalg.solve(newton, k_theta)
+        e_x = self.e_x[knots]
+        q2 = np.einsum("hij,hj->hi", e_x, x) + np.einsum("hij,hj->hi", self.e_theta[knots], theta) \
+            + self.q_offset[knots]
+        dq2_dtheta = e_x @ dx_dtheta + self.e_theta[knots]
+        return BatchSolution(x, z, q2, dq2_dtheta, dx_dtheta, converged, iterations)
+
+    def reference_start(self, knots: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
+        """A strictly positive start: the reference x, z of knots raised to at least `floor`."""
+        return np.maximum(self.x_ref[knots], floor), np.maximum(self.z_ref[knots], floor)
+
