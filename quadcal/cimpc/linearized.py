@@ -102,13 +102,12 @@ class LCPOptions:
 
 @dataclass
 class BatchSolution:
-    """Solution of H linearized knots: x, z (H, 24), q₂ (H, 18), ∂q₂/∂θ (H, 18, 48), ∂x/∂θ (H, 24, 48)."""
+    """Solution of H linearized knots: x, z (H, 24), q₂ (H, 18) and ∂q₂/∂θ (H, 18, 48)."""
 
     x: np.ndarray
     z: np.ndarray
     q2: np.ndarray
     dq2_dtheta: np.ndarray
-    dx_dtheta: np.ndarray
     converged: np.ndarray
     iterations: int
 
@@ -136,48 +135,54 @@ class LinearizedTrajectory:
 
     def solve(self, knots: np.ndarray, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray,
               options: LCPOptions = LCPOptions()) -> BatchSolution:
-        """Solve the reduced LCPs of knots[k] at data theta[k] (H, 48) from x0, z0 > 0 (H, 24)."""
+        """Solve the reduced LCPs of knots[k] at data theta[k] (H, 48) from x0, z0 > 0 (H, 24).
+
+        Mehrotra centring is used while some knot's mean complementarity μ exceeds 10 κ; near the
+        target the steps are plain Newton steps on x ∘ z = κ (one batched solve per iteration).
+        """
         s = self.s[knots]
         k_theta = self.k_theta[knots]
-        c = np.einsum("hij,hj->hi", k_theta, theta) + self.c_offset[knots]
+        c = (k_theta @ theta[:, :, None])[:, :, 0] + self.c_offset[knots]
         x, z = x0.copy(), z0.copy()
         kappa = options.kappa
         tau = options.boundary_fraction
-        eye_idx = np.arange(self.n_pairs)
+        diag = np.arange(self.n_pairs)
         converged = np.zeros(len(knots), dtype=bool)
         iterations = 0
         newton = s.copy()
         for iterations in range(options.max_iterations + 1):
-            r_z = z - np.einsum("hij,hj->hi", s, x) - c
+            r_z = z - (s @ x[:, :, None])[:, :, 0] - c
             xz = x * z
             converged = (np.abs(r_z).max(axis=1) <= options.residual_tol) & (
                 np.abs(xz - kappa).max(axis=1) <= options.central_rel_tol * kappa)
             if converged.all() or iterations == options.max_iterations:
                 break
             newton[:] = s
-            newton[:, eye_idx, eye_idx] += z / x
-            inverse = np.linalg.inv(newton)
-            dx_a = np.einsum("hij,hj->hi", inverse, r_z - z)
-            dz_a = np.einsum("hij,hj->hi", s, dx_a) - r_z
-            alpha_a = np.minimum(_boundary_step(x, dx_a, 1.0), _boundary_step(z, dz_a, 1.0))[:, None]
+            newton[:, diag, diag] += z / x
             mu = xz.mean(axis=1, keepdims=True)
-            mu_a = ((x + alpha_a * dx_a) * (z + alpha_a * dz_a)).mean(axis=1, keepdims=True)
-            target = np.maximum(mu * (mu_a / mu) ** 3, kappa)
-            second_order = np.where(target > kappa, dx_a * dz_a, 0.0)
-            r_c = xz - target + second_order
-            dx = np.einsum("hij,hj->hi", inverse, r_z - r_c / x)
-            dz = np.einsum("hij,hj->hi", s, dx) - r_z
+            if np.any(mu > 10.0 * kappa):
+                dx_a = np.linalg.solve(newton, (r_z - z)[:, :, None])[:, :, 0]
+                dz_a = (s @ dx_a[:, :, None])[:, :, 0] - r_z
+                alpha_a = np.minimum(_boundary_step(x, dx_a, 1.0), _boundary_step(z, dz_a, 1.0))[:, None]
+                mu_a = ((x + alpha_a * dx_a) * (z + alpha_a * dz_a)).mean(axis=1, keepdims=True)
+                target = np.maximum(mu * (mu_a / mu) ** 3, kappa)
+                r_c = xz - target + np.where(target > kappa, dx_a * dz_a, 0.0)
+            else:
+                r_c = xz - kappa
+            dx = np.linalg.solve(newton, (r_z - r_c / x)[:, :, None])[:, :, 0]
+            dz = (s @ dx[:, :, None])[:, :, 0] - r_z
             alpha = np.minimum(_boundary_step(x, dx, tau), _boundary_step(z, dz, tau))[:, None]
             x = x + alpha * dx
             z = z + alpha * dz
         newton[:] = s
-        newton[:, eye_idx, eye_idx] += z / x
-        dx_dtheta = -np.linalg.solve(newton, k_theta)
+        newton[:, diag, diag] += z / x
         e_x = self.e_x[knots]
-        q2 = np.einsum("hij,hj->hi", e_x, x) + np.einsum("hij,hj->hi", self.e_theta[knots], theta) \
-            + self.q_offset[knots]
-        dq2_dtheta = e_x @ dx_dtheta + self.e_theta[knots]
-        return BatchSolution(x, z, q2, dq2_dtheta, dx_dtheta, converged, iterations)
+        e_theta = self.e_theta[knots]
+        q2 = (e_x @ x[:, :, None] + e_theta @ theta[:, :, None])[:, :, 0] + self.q_offset[knots]
+        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ, via the transposed solve (18 right-hand sides, not 48).
+        y = np.linalg.solve(newton.transpose(0, 2, 1), e_x.transpose(0, 2, 1))
+        dq2_dtheta = e_theta - y.transpose(0, 2, 1) @ k_theta
+        return BatchSolution(x, z, q2, dq2_dtheta, converged, iterations)
 
     def reference_start(self, knots: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
         """A strictly positive start: the reference x, z of knots raised to at least `floor`."""

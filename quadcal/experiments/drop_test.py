@@ -45,7 +45,7 @@ class DropTestParams:
     settle_s: float = 0.2
     seed: int = 0
 
-    def validate(self, profile: Profile) -> None:
+    def __post_init__(self) -> None:
         if not 0.05 <= self.height_m <= 3.0:
             raise InputError(f"--height: expected 0.05 to 3 m, got {self.height_m:g}")
         for name, value in (("--roll", self.roll_rad), ("--pitch", self.pitch_rad)):
@@ -53,6 +53,11 @@ class DropTestParams:
                 raise InputError(f"{name}: expected |angle| ≤ 1.2 rad, got {value:g}")
         if not 2 <= self.horizon <= 100:
             raise InputError(f"--horizon: expected 2 to 100 steps, got {self.horizon}")
+        if not 0.0 <= self.settle_s <= 5.0:
+            raise InputError(f"settle_s: expected 0 to 5 s, got {self.settle_s:g}")
+
+    def validate(self, profile: Profile) -> None:
+        """Checks that need the profile."""
         if self.wheels and not profile.has_wheels:
             raise InputError(f"profile '{profile.name}' has no wheel module: use --no-wheels or a profile "
                              "with wheels (a1_rw)")

@@ -112,8 +112,10 @@ def _check_magic(path: Path) -> None:
     try:
         with open(path, "rb") as f:
             head = f.read(len(MAGIC))
+    except FileNotFoundError:
+        raise LogError(f"{path}: log file not found") from None
     except OSError as exc:
-        raise LogError(f"{path}: not an MCAP file ({exc.strerror})") from exc
+        raise LogError(f"{path}: cannot read log ({exc.strerror})") from None
     if head != MAGIC:
         raise LogError(f"{path}: not an MCAP file (bad magic {head[:8]!r})")
 

@@ -116,9 +116,11 @@ def test_any_cut_point_reads_without_exception(
 def test_not_an_mcap_file(tmp_path: Path) -> None:
     text = tmp_path / "notes.txt"
     text.write_text("hello, this is not a log\n")
-    for path in (tmp_path / "missing.mcap", text, _cut(tmp_path, b"", 0)):
+    for path in (text, _cut(tmp_path, b"", 0)):
         with pytest.raises(LogError, match=f"{path.name}: not an MCAP file"):
             read_log(path)
+    with pytest.raises(LogError, match="missing.mcap: log file not found"):
+        read_log(tmp_path / "missing.mcap")
 
 
 def _foreign_log(path: Path, **writer_options: bool) -> None:
