@@ -123,6 +123,45 @@ class Control:
 
 
 @dataclass(frozen=True)
+class Gait:
+    """A periodic gait: leg i is in stance while (t/period + offset_i) mod 1 < duty (legs FR, FL, RR, RL).
+
+    foot_lateral_m: where feet land across the body, from the base's centre line (None: under the hips;
+    0: on the centre line, the narrow gait of beam walking).
+    """
+
+    period_s: float = field(default=0.3, metadata=rng(0.05, 5.0))
+    duty: float = field(default=0.5, metadata=rng(0.05, 1.0))
+    offsets: tuple[float, float, float, float] = field(default=(0.0, 0.5, 0.5, 0.0), metadata=rng(0.0, 1.0))
+    swing_height_m: float = field(default=0.08, metadata=rng(0.0, 0.3))
+    foot_lateral_m: float | None = field(default=None, metadata=rng(0.0, 0.3))
+
+
+def _default_gaits() -> dict[str, Gait]:
+    return {"trot": Gait(), "stand": Gait(duty=1.0, offsets=(0.0, 0.0, 0.0, 0.0)),
+            "narrow-trot": Gait(foot_lateral_m=0.0)}
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Convex-MPC weights and horizon (thesis §2.5). Q on [Θ, r, ω, v] (+ ρ), R on forces and wheel torques."""
+
+    horizon: int = field(default=20, metadata=rng(2, 100))
+    dt_s: float = field(default=0.025, metadata=rng(0.002, 0.2))
+    q_rpy: Vec3 = field(default=(100.0, 100.0, 10.0), metadata=rng(0.0, 1e6))
+    q_com_m: Vec3 = field(default=(5.0, 5.0, 200.0), metadata=rng(0.0, 1e6))
+    q_ang_vel: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=rng(0.0, 1e6))
+    q_lin_vel: Vec3 = field(default=(5.0, 5.0, 5.0), metadata=rng(0.0, 1e6))
+    q_wheel_momentum: float = field(default=1.0, metadata=rng(0.0, 1e6))
+    r_force: float = field(default=1e-5, metadata=rng(0.0, 10.0))
+    r_wheel_torque: float = field(default=1e-3, metadata=rng(0.0, 10.0))
+    fz_min_n: float = field(default=5.0, metadata=rng(0.0, 500.0))
+    fz_max_n: float = field(default=250.0, metadata=rng(1.0, 1000.0))
+    k_phi_rad_per_nms: float = field(default=0.0, metadata=rng(-10.0, 10.0))
+    body_height_m: float = field(default=0.27, metadata=rng(0.1, 0.5))
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     description: str = ""
@@ -134,6 +173,8 @@ class Profile:
     hardware: Hardware = Hardware()
     control: Control = Control()
     simulation: Simulation = Simulation()
+    gaits: dict[str, Gait] = field(default_factory=_default_gaits)
+    mpc: MpcSettings = MpcSettings()
     provenance: dict[str, str] | None = None
 
     @property
@@ -181,6 +222,7 @@ def load_profile(ref: str | Path) -> ProfileFile:
     data.pop("inherits", None)
     profile = load_dataclass(Profile, data, source)
     profile = _resolve_paths(profile, path, source)
+    profile = dataclasses.replace(profile, gaits={**_default_gaits(), **profile.gaits})  # named gaits override
     _check_consistency(profile, source)
     return ProfileFile(path=path, text=text, profile=profile)
 

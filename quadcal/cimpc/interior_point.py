@@ -4,7 +4,9 @@ Solves r(w; κ) = 0 where the last rows are the central-path rows x ∘ z − κ
 z = w[z_index], both kept strictly positive) and the other rows are equalities. Mehrotra
 predictor-corrector: the affine step (κ = 0) gives μ_aff, the centring target is κ_c = max(σ μ, κ_target)
 with σ = (μ_aff / μ)³, and the corrector adds Δx_aff ∘ Δz_aff while κ_c > κ_target. Steps are cut by the
-fraction-to-boundary rule (x + α Δx ≥ (1 − τ) x) and a backtracking line search on ‖r(w; κ_c)‖₂.
+fraction-to-boundary rule (x + α Δx ≥ (1 − τ) x) and a backtracking (Armijo) line search on the
+equality rows ‖r_eq(w)‖₂, which do not depend on κ (a merit that includes the central rows moves with
+κ_c and was seen to stall the search on the contact problems).
 
 Converged when ‖equality rows‖∞ ≤ residual_tol and max |x ∘ z − κ_target| ≤ central_tol. A solve that
 does not converge returns status != "converged"; `IPResult.require` turns that into SolverFailed, and
@@ -31,6 +33,7 @@ class IPOptions:
     boundary_fraction: float = 0.995
     max_backtracks: int = 12
     armijo: float = 1e-4
+    merit_floor: float = 1e-9
 
 
 @dataclass
@@ -119,11 +122,10 @@ def solve(problem: ComplementarityProblem, w0: np.ndarray, options: IPOptions = 
             d = -sla.lu_solve(lu, r, check_finite=False)
         tau = options.boundary_fraction
         alpha = min(fraction_to_boundary(x, d[xs], tau), fraction_to_boundary(z, d[zs], tau))
-        merit = float(np.linalg.norm(r_target))
+        merit = float(np.linalg.norm(r[eq_mask]))
         for _ in range(options.max_backtracks):
-            trial = w + alpha * d
-            merit_trial = float(np.linalg.norm(problem.residual(trial, kappa_c)))
-            if merit_trial <= (1.0 - options.armijo * alpha) * merit:
+            merit_trial = float(np.linalg.norm(problem.residual(w + alpha * d, kappa_t)[eq_mask]))
+            if merit_trial <= max((1.0 - options.armijo * alpha) * merit, options.merit_floor):
                 break
             alpha *= 0.5
         w = w + alpha * d

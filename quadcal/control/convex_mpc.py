@@ -237,20 +237,25 @@ class ConvexMpc:
     def __init__(self, cfg: MpcConfig) -> None:
         self.cfg = cfg
         self._model = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
-        self._layout = _QpLayout(cfg, *_sample_linearizations(self._model, cfg.dt_s))
+        # Inputs enter the QP in units of body weight and of the wheel torque limit (û = u / u_unit).
+        weight_n = -cfg.mass_kg * srb.GRAVITY_WORLD_M_S2[2]
+        torque_unit = 1.0 if cfg.wheel is None else cfg.wheel.torque_max_nm
+        self._u_unit = np.r_[np.full(srb.N_FORCES, weight_n), np.full(cfg.n_wheels, torque_unit)]
+        ad_samples, bd_samples = _sample_linearizations(self._model, cfg.dt_s)
+        self._layout = _QpLayout(cfg, ad_samples, bd_samples * self._u_unit)
         lay, n = self._layout, cfg.horizon
         self._q_weights = np.asarray(cfg.q_weights, float)
         r_diag = np.r_[np.full(srb.N_FORCES, cfg.r_force), np.full(cfg.n_wheels, cfg.r_wheel_torque)]
-        p_diag = np.concatenate([np.tile(self._q_weights, n), np.tile(r_diag, n)])
+        p_diag = np.concatenate([np.tile(self._q_weights, n), np.tile(r_diag * self._u_unit**2, n)])
         self._ax = lay.matrix.data.copy()
         self._l = np.zeros(lay.n_rows)
         self._u = np.zeros(lay.n_rows)
         self._q = np.zeros(lay.n_vars)
-        self._force_l = np.array([cfg.fz_min_n, -np.inf, 0.0, -np.inf, 0.0])
-        self._force_u = np.array([cfg.fz_max_n, 0.0, np.inf, 0.0, np.inf])
+        self._force_l = np.array([cfg.fz_min_n / weight_n, -np.inf, 0.0, -np.inf, 0.0])
+        self._force_u = np.array([cfg.fz_max_n / weight_n, 0.0, np.inf, 0.0, np.inf])
         if cfg.wheel is not None:
-            self._l[lay.torque_row0 : lay.momentum_row0] = -cfg.wheel.torque_max_nm
-            self._u[lay.torque_row0 : lay.momentum_row0] = cfg.wheel.torque_max_nm
+            self._l[lay.torque_row0 : lay.momentum_row0] = -1.0
+            self._u[lay.torque_row0 : lay.momentum_row0] = 1.0
         self._qp = osqp.OSQP()
         self._qp.setup(sp.diags(p_diag, format="csc"), self._q, lay.matrix, self._l, self._u, **_OSQP_SETTINGS)
         self.reset()
@@ -285,6 +290,7 @@ class ConvexMpc:
         origin[[2, 3, 4]] = x0[[2, 3, 4]]
 
         ad, bd, cd = self._model.discrete(np.r_[x0[2], ref_rpy[:-1, 2]], feet, cfg.dt_s)
+        bd *= self._u_unit
         self._ax[lay.dynamic_pos] = -np.concatenate([ad[1:, lay.mask_a[0], lay.mask_a[1]].ravel(),
                                                      bd[:, lay.mask_b[0], lay.mask_b[1]].ravel()])
         cd[0] += ad[0] @ (x0 - origin)
@@ -309,7 +315,7 @@ class ConvexMpc:
             self._qp.warm_start(x=self._z_good, y=self._y_good)
             return self._fallback(contact, x0, res.info.status, build_ms, solve_ms)
         self._z_good, self._y_good = z.copy(), res.y.copy()
-        inputs = z[lay.n_state_vars :].reshape(n, nu)
+        inputs = z[lay.n_state_vars :].reshape(n, nu) * self._u_unit
         forces = inputs[:, : srb.N_FORCES].reshape(n, srb.N_LEGS, 3) * stance
         states = z[: lay.n_state_vars].reshape(n, nx) + origin
         self._plan = _Plan(forces, inputs[:, srb.N_FORCES :].copy(), states)

@@ -1,0 +1,227 @@
+"""Offline reference generation: trajectory optimization with the contact model (thesis §3.6.1).
+
+Given a hand design (configurations and which contacts are loaded at each step), solve
+
+    min  Σ_t ½‖W_q (q_t − q_t^design)‖² + ½ w_u ‖u_t − ū_static‖² + ½ w_f ‖f_t‖²
+    s.t. dynamics rows of eq. 3.10 at every step (contact force f = (β₁, β₂, γ) in the contact frame for
+         loaded contacts, zero otherwise),
+         loaded contacts: φ(q_{t+2}) = 0 and no tangential motion t_k · (p(q_{t+2}) − p(q_{t+1})) = 0,
+         periodic: q_T = q_0 + stride, q_{T+1} = q_1 + stride; otherwise a static start and end,
+
+by Gauss-Newton SQP (dense KKT). The contact schedule stands in for the complementarity constraints; the
+result is then written as full step solutions w̄_t and checked against eq. 3.10–3.18 at κ = 0
+(unilateral γ ≥ 0, the friction pyramid, φ ≥ 0 in flight) and against hard re-solves of each step.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from quadcal.cimpc import gaits
+from quadcal.cimpc.dynamics import ContactDynamics
+from quadcal.cimpc.model import N_Q, N_U, CentroidalModel, CentroidalParams, foot_slice
+from quadcal.cimpc.reference import Reference, check_feasibility
+from quadcal.cimpc.residual import THETA_Q0, THETA_Q1, THETA_U
+from quadcal.cimpc.surfaces import Environment, flat_ground
+from quadcal.errors import SolverFailed
+
+
+@dataclass(frozen=True)
+class TrajOptSettings:
+    """Weights (square roots) and iteration limits of the reference optimization."""
+
+    body_weight: float = 100.0
+    angle_weight: float = 50.0
+    foot_weight: float = 200.0
+    input_weight: float = 0.03
+    force_weight: float = 0.01
+    max_iterations: int = 30
+    constraint_tol: float = 1e-8
+
+
+class _Variables:
+    """Index map of y = [q_0..q_{T+1}, u_0..u_{T−1}, f of each loaded contact per step]."""
+
+    def __init__(self, n_knots: int, active: np.ndarray) -> None:
+        self.n_knots = n_knots
+        self.q_start = 0
+        self.u_start = (n_knots + 2) * N_Q
+        self.f_start = self.u_start + n_knots * N_U
+        self.force_slot = -np.ones(active.shape, dtype=int)
+        slots = np.flatnonzero(active.ravel())
+        self.force_slot.ravel()[slots] = self.f_start + 3 * np.arange(slots.size)
+        self.size = self.f_start + 3 * slots.size
+
+    def q(self, t: int) -> slice:
+        return slice(t * N_Q, (t + 1) * N_Q)
+
+    def u(self, t: int) -> slice:
+        return slice(self.u_start + t * N_U, self.u_start + (t + 1) * N_U)
+
+
+def _step_w(dyn: ContactDynamics, q2: np.ndarray, forces: np.ndarray) -> np.ndarray:
+    """w with q₂ and the given (β₁, β₂, γ) per contact (others zero) — enough for the dynamics rows."""
+    lay = dyn.layout
+    w = np.zeros(lay.n_w)
+    w[lay.q2] = q2
+    w[lay.gamma] = forces[:, 2]
+    beta = w[lay.beta].reshape(-1, 4)
+    beta[:, 0], beta[:, 1] = forces[:, 0], forces[:, 1]
+    w[lay.beta] = beta.ravel()
+    return w
+
+
+def optimize(dyn: ContactDynamics, design: gaits.Design, settings: TrajOptSettings = TrajOptSettings()
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Solve the schedule-constrained problem; returns q (T+2, 18), u (T, 12), forces (T, n_c, 3)."""
+    n_knots = design.active.shape[0]
+    n_c = dyn.layout.n_contacts
+    var = _Variables(n_knots, design.active)
+    params = dyn.residual.model.params
+    u_static = np.tile([0.0, 0.0, params.body_mass_kg * params.gravity_m_s2 / 4.0], 4)
+    frames = [c.surface.frame() for c in dyn.residual.env.contacts]
+    shift = np.zeros(N_Q)
+    shift[[0, 6, 9, 12, 15]] = design.stride_x_m
+
+    # Linear least-squares part F(y) = W (y − y_design).
+    q_w = np.concatenate([np.full(3, settings.body_weight), np.full(3, settings.angle_weight),
+                          np.full(12, settings.foot_weight)])
+    weights = np.concatenate([np.tile(q_w, n_knots + 2), np.full(n_knots * N_U, settings.input_weight),
+                              np.full(var.size - var.f_start, settings.force_weight)])
+    y_design = np.concatenate([design.q.ravel(), np.tile(u_static, n_knots), np.zeros(var.size - var.f_start)])
+    y = y_design.copy()
+
+    def unpack(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q = vec[: var.u_start].reshape(n_knots + 2, N_Q)
+        u = vec[var.u_start: var.f_start].reshape(n_knots, N_U)
+        f = np.zeros((n_knots, n_c, 3))
+        for t, c in zip(*np.nonzero(design.active)):
+            f[t, c] = vec[var.force_slot[t, c]: var.force_slot[t, c] + 3]
+        return q, u, f
+
+    def constraints(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q, u, f = unpack(vec)
+        rows, jac_rows = [], []
+        lay = dyn.layout
+        for t in range(n_knots):
+            theta = np.concatenate([q[t], q[t + 1], u[t]])
+            w = _step_w(dyn, q[t + 2], f[t])
+            r = dyn.residual.residual(w, theta, 0.0)[lay.dynamics_rows]
+            jw = dyn.residual.jacobian_w(w, theta)[lay.dynamics_rows]
+            jt = dyn.residual.jacobian_theta(w, theta)[lay.dynamics_rows]
+            block = np.zeros((N_Q, var.size))
+            block[:, var.q(t)] = jt[:, THETA_Q0]
+            block[:, var.q(t + 1)] = jt[:, THETA_Q1]
+            block[:, var.u(t)] = jt[:, THETA_U]
+            block[:, var.q(t + 2)] = jw[:, lay.q2]
+            for c in np.flatnonzero(design.active[t]):
+                col = var.force_slot[t, c]
+                block[:, col] = jw[:, lay.beta.start + 4 * c]
+                block[:, col + 1] = jw[:, lay.beta.start + 4 * c + 1]
+                block[:, col + 2] = jw[:, lay.gamma.start + c]
+            rows.append(r)
+            jac_rows.append(block)
+            for c in np.flatnonzero(design.active[t]):
+                contact = dyn.residual.env.contacts[c]
+                feet = foot_slice(contact.foot)
+                block = np.zeros((3, var.size))
+                block[0, var.q(t + 2).start + feet.start: var.q(t + 2).start + feet.stop] = \
+                    contact.surface.gradient(q[t + 2, feet])
+                slip = q[t + 2, feet] - q[t + 1, feet]
+                for k in range(2):
+                    tangent = frames[c][k]
+                    block[1 + k, var.q(t + 2).start + feet.start: var.q(t + 2).start + feet.stop] = tangent
+                    block[1 + k, var.q(t + 1).start + feet.start: var.q(t + 1).start + feet.stop] = -tangent
+                rows.append(np.array([contact.surface.distance(q[t + 2, feet]), frames[c][0] @ slip,
+                                      frames[c][1] @ slip]))
+                jac_rows.append(block)
+        if design.periodic:
+            ends = [(n_knots, 0), (n_knots + 1, 1)]
+            for late, early in ends:
+                block = np.zeros((N_Q, var.size))
+                block[:, var.q(late)] = np.eye(N_Q)
+                block[:, var.q(early)] = -np.eye(N_Q)
+                rows.append(q[late] - q[early] - shift)
+                jac_rows.append(block)
+        else:
+            for late, early in [(1, 0), (n_knots, n_knots - 1), (n_knots + 1, n_knots)]:
+                block = np.zeros((N_Q, var.size))
+                block[:, var.q(late)] = np.eye(N_Q)
+                block[:, var.q(early)] = -np.eye(N_Q)
+                rows.append(q[late] - q[early])
+                jac_rows.append(block)
+        return np.concatenate(rows), np.vstack(jac_rows)
+
+    w2 = weights**2
+    for _ in range(settings.max_iterations):
+        c_val, c_jac = constraints(y)
+        if np.abs(c_val).max() <= settings.constraint_tol:
+            break
+        n_con = c_val.size
+        kkt = np.zeros((var.size + n_con, var.size + n_con))
+        kkt[: var.size, : var.size] = np.diag(w2 + 1e-9)
+        kkt[: var.size, var.size:] = c_jac.T
+        kkt[var.size:, : var.size] = c_jac
+        kkt[var.size:, var.size:] = -1e-12 * np.eye(n_con)  # dual regularization: schedules may be redundant
+        rhs = np.concatenate([-w2 * (y - y_design), -c_val])
+        y = y + sla.solve(kkt, rhs, check_finite=False, assume_a="sym")[: var.size]
+    else:
+        raise SolverFailed(f"reference optimization: constraints not met after {settings.max_iterations} "
+                           f"iterations (max violation {np.abs(c_val).max():.2e})")
+    return unpack(y)
+
+
+def step_solutions(dyn: ContactDynamics, q: np.ndarray, forces: np.ndarray) -> np.ndarray:
+    """Full step solutions w̄_t (T, n_w) at κ = 0 from the optimized motion and contact forces.
+
+    Loaded contacts stick: β splits the tangential force into its positive parts, ψ = 0, η = D v₂,
+    s_ψ = μ γ − Σβ. Unloaded contacts: γ = β = 0, s_φ = φ, ψ = max(0, −D v₂) so that η ≥ 0, s_ψ = 0.
+    """
+    lay = dyn.layout
+    res = dyn.residual
+    mu = res.friction_coefficient
+    out = np.zeros((q.shape[0] - 2, lay.n_w))
+    for t in range(out.shape[0]):
+        w = out[t]
+        w[lay.q2] = q[t + 2]
+        f = forces[t]
+        beta = np.stack([np.maximum(f[:, 0], 0), np.maximum(f[:, 1], 0),
+                         np.maximum(-f[:, 0], 0), np.maximum(-f[:, 1], 0)], axis=1)
+        w[lay.gamma] = f[:, 2]
+        w[lay.beta] = beta.ravel()
+        slip = (res.direction_map @ (q[t + 2] - q[t + 1]) / dyn.dt_s).reshape(-1, 4)
+        loaded = np.abs(f).sum(axis=1) > 0.0
+        psi = np.where(loaded, 0.0, np.maximum(0.0, -slip.min(axis=1)))
+        w[lay.psi] = psi
+        w[lay.eta] = (slip + psi[:, None]).ravel()
+        w[lay.s_phi] = res.signed_distances(q[t + 2])
+        w[lay.s_psi] = mu * f[:, 2] - beta.sum(axis=1)
+    return out
+
+
+def generate(name: str, design: gaits.Design, env: Environment, dt_s: float,
+             params: CentroidalParams = CentroidalParams(), settings: TrajOptSettings = TrajOptSettings(),
+             ) -> Reference:
+    """Optimize a design into a Reference and verify it; raises SolverFailed when it is infeasible."""
+    dyn = ContactDynamics(CentroidalModel(params), env, dt_s)
+    q, u, forces = optimize(dyn, design, settings)
+    ref = Reference(name, dt_s, q, u, step_solutions(dyn, q, forces), env, params, design.periodic,
+                    design.stride_x_m)
+    report = check_feasibility(ref)
+    ref.settings = {"trajopt": settings.__dict__, "feasibility": report.to_dict()}
+    if not report.ok():
+        raise SolverFailed(f"reference {name!r} is not contact-feasible: {report.to_dict()}")
+    return ref
+
+
+def stand_reference(dt_s: float = 0.05, n_knots: int = 8, params: CentroidalParams = CentroidalParams()
+                    ) -> Reference:
+    """Standing still on flat ground."""
+    return generate("stand", gaits.stand(n_knots), flat_ground(), dt_s, params)
+
+
+def trot_reference(dt_s: float = 0.05, cycle_s: float = 0.8, speed_m_s: float = 0.0,
+                   params: CentroidalParams = CentroidalParams()) -> Reference:
+    """Trot in place (speed 0) or slowly forward on flat ground (thesis §3.6.4: dt 0.05, 0.8 s cycle)."""
+    return generate("trot", gaits.trot(dt_s, cycle_s, speed_m_s), flat_ground(), dt_s, params)

@@ -1,0 +1,63 @@
+"""`quadcal run FILE`: run (or only check) a saved run file through its command's own click parser."""
+
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+import click
+
+from quadcal.errors import InputError
+from quadcal.runfile import (LOG_EXTRAS_KEY, RunFile, check_args, command_args, did_you_mean, load_runfile,
+                             log_extras, with_overrides)
+
+NOT_EXPERIMENTS = ("log", "run", "sweep")
+
+
+def resolve(runfile: RunFile, ctx: click.Context) -> tuple[click.Command, list[str]]:
+    """The experiment command a run file names and its argument list (checked for unknown keys)."""
+    from quadcal.cli.main import COMMANDS, cli
+
+    names = [name for name in COMMANDS if name not in NOT_EXPERIMENTS]
+    if runfile.command not in names:
+        raise InputError(f"{runfile.path}: command: unknown command '{runfile.command}'"
+                         f"{did_you_mean(runfile.command, names)}")
+    command = cli.get_command(ctx, runfile.command)
+    assert command is not None  # listed in COMMANDS
+    return command, command_args(runfile, command)
+
+
+def profile_option_value(sub: click.Context, command: click.Command) -> str:
+    """The value the parsed command line gives its --profile option."""
+    option = next(p for p in command.params if isinstance(p, click.Option) and "--profile" in p.opts)
+    return str(sub.params[option.name])
+
+
+@click.command("run")
+@click.argument("file", type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--check", is_flag=True, help="Validate command, parameters, types and profile; do not run.")
+@click.option("--set", "assignments", multiple=True, metavar="KEY=VALUE",
+              help="Override a parameter (VALUE is YAML: 0.3, true, [0.3, 0, 0]); repeatable.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
+              help="Run folder (default logs/<utc>_<command>_<profile>/).")
+@click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout (progress to stderr).")
+@click.pass_context
+def run(ctx: click.Context, file: Path, check: bool, assignments: tuple[str, ...], out: Path | None,
+        as_json: bool) -> None:
+    """Run a saved run file from commands/ exactly as the equivalent command line would."""
+    runfile = with_overrides(load_runfile(file), assignments)
+    command, argv = resolve(runfile, ctx)
+    if out is not None:
+        argv += ["--out", str(out)]
+    if as_json:
+        argv.append("--json")
+    sub = check_args(runfile, command, argv, parent=ctx)
+    if check:
+        from quadcal.profile import load_profile
+
+        load_profile(profile_option_value(sub, command))
+        click.echo(f"{file}: ok: quadcal {shlex.join([runfile.command, *argv])}")
+        return
+    ctx.meta[LOG_EXTRAS_KEY] = log_extras(runfile, argv)
+    with sub:
+        command.invoke(sub)

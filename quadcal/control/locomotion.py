@@ -1,0 +1,195 @@
+"""Locomotion controller (thesis Fig. 2.1): gait scheduler, convex MPC for the stance feet (and wheels),
+Raibert footholds and task-space PD for the swing feet, from the state estimator's view of the robot.
+
+Stance legs: τ_i = −J_iᵀ Rᵀ f_i (eq. 2.18, with f_i the ground-reaction force ON the foot that the MPC plans;
+the leg pushes with −f_i). Swing legs: eq. 2.21 on the Bezier reference toward the eq. 2.20 foothold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadcal.backends.base import Command, SensorState
+from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, MpcResult, WheelModel
+from quadcal.control.estimator import BodyEstimate, LegImuEstimator
+from quadcal.control.gait import GaitScheduler
+from quadcal.control.srb_model import rot_z
+from quadcal.control.swing import foothold_world, swing_reference, task_space_pd_torque
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.profile import Gait, Profile
+
+HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip
+SWING_JOINT_KD_NM_S_PER_RAD = 0.5
+WHEEL_HOLD_GAIN_NM_S = 0.05
+
+
+def mpc_config(profile: Profile, kin: RobotKinematics, q_stand: np.ndarray, use_wheels: bool) -> MpcConfig:
+    """The convex MPC's model and weights from the profile (inertia about the CoM in the stand pose)."""
+    s = profile.mpc
+    wheel = None
+    q_w: list[float] = []
+    if use_wheels and profile.wheels:
+        wheel = WheelModel(axes_in_base=np.array([w.axis_in_base for w in profile.wheels]),
+                           torque_max_nm=min(w.torque_max_nm for w in profile.wheels),
+                           momentum_max_nms=np.array([w.momentum_max_nms for w in profile.wheels]))
+        q_w = [s.q_wheel_momentum] * len(profile.wheels)
+    return MpcConfig(horizon=s.horizon, dt_s=s.dt_s, mass_kg=kin.mass_kg,
+                     inertia_base_kgm2=kin.composite_inertia_base(q_stand), mu=profile.control.friction_mu,
+                     fz_min_n=s.fz_min_n, fz_max_n=s.fz_max_n,
+                     q_weights=np.r_[s.q_rpy, s.q_com_m, s.q_ang_vel, s.q_lin_vel, q_w],
+                     r_force=s.r_force, r_wheel_torque=s.r_wheel_torque, wheel=wheel,
+                     k_phi_rad_per_nms=s.k_phi_rad_per_nms if wheel is not None else 0.0)
+
+
+@dataclass(frozen=True)
+class VelocityCommand:
+    """Desired body velocity in the yaw frame: forward vx, lateral vy (m/s), yaw rate wz (rad/s)."""
+
+    vx_m_s: float = 0.0
+    vy_m_s: float = 0.0
+    wz_rad_s: float = 0.0
+
+
+@dataclass
+class LocomotionInfo:
+    estimate: BodyEstimate
+    mpc: MpcResult | None
+    stance: np.ndarray
+    foot_des_world_m: np.ndarray
+
+
+class LocomotionController:
+    """compute(state, t) → Command; the MPC runs every `mpc_every` ticks (1 = every tick)."""
+
+    def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int = 1,
+                 kin: RobotKinematics | None = None):
+        self.profile = profile
+        self.kin = kin or RobotKinematics(profile)
+        self.dt = control_dt_s
+        self.q_stand = np.tile(profile.gains.stand_q_rad, 4)
+        self.use_wheels = use_wheels and bool(profile.wheels)
+        self.n_wheels = len(profile.wheels)
+        self.mpc = ConvexMpc(mpc_config(profile, self.kin, self.q_stand, self.use_wheels))
+        self.mpc_every = max(1, int(mpc_every))
+        self.estimator = LegImuEstimator(self.kin, control_dt_s)
+        self.kp = np.asarray(profile.gains.swing_kp_n_per_m)
+        self.kd = np.asarray(profile.gains.swing_kd_n_s_per_m)
+        self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
+        hips = np.array([[0.1805, -1], [0.1805, 1], [-0.1805, -1], [-0.1805, 1]])
+        self._hip_x = hips[:, 0]
+        self._hip_side = hips[:, 1]
+        self.gait_name = "stand"
+        self.scheduler = GaitScheduler(profile.gaits["stand"])
+        self._gait_t0 = 0.0
+        self.lateral_offset_m = 0.0
+        self._tick = 0
+        self._last_mpc: MpcResult | None = None
+        self._yaw_des = 0.0
+        self._swing_start = np.zeros((4, 3))
+        self._foot_target = np.zeros((4, 3))
+
+    # --- set-up --------------------------------------------------------------------------------
+    def reset(self, state: SensorState, base_pos_world_m: np.ndarray) -> None:
+        self.estimator.reset(state, base_pos_world_m)
+        est = self.estimator.update(state, np.ones(4, dtype=bool))
+        self._yaw_des = float(est.rpy_rad[2])
+        self._swing_start = est.feet_world_m.copy()
+        self._foot_target = est.feet_world_m.copy()
+        self._ground_z = float(est.feet_world_m[:, 2].mean())
+        self.mpc.reset()
+
+    def set_gait(self, name: str, t_s: float) -> None:
+        """Switch gait; the new gait's counter starts now."""
+        self.gait_name = name
+        self.scheduler = GaitScheduler(self.profile.gaits[name])
+        self._gait_t0 = t_s
+
+    @property
+    def gait(self) -> Gait:
+        return self.scheduler.gait
+
+    # --- one tick -------------------------------------------------------------------------------
+    def compute(self, state: SensorState, t_s: float, cmd_vel: VelocityCommand) -> tuple[Command, LocomotionInfo]:
+        tg = t_s - self._gait_t0
+        phase = self.scheduler.at(tg)
+        est = self.estimator.update(state, phase.stance)
+        rot, yaw = est.rot_base_to_world, float(est.rpy_rad[2])
+        self._yaw_des += cmd_vel.wz_rad_s * self.dt
+        rz = rot_z(np.float64(yaw))
+        v_des_world = rz @ np.array([cmd_vel.vx_m_s, cmd_vel.vy_m_s, 0.0])
+        com_world = est.pos_world_m + rot @ est.com_base_m
+        com_vel_world = est.vel_world_m_s + np.cross(est.ang_vel_world_rad_s, rot @ est.com_base_m)
+        stance_feet = est.feet_world_m[phase.stance]
+        if stance_feet.size:
+            self._ground_z += 0.01 * (float(stance_feet[:, 2].mean()) - self._ground_z)
+
+        # Swing feet: footholds and references.
+        lift_off = ~phase.stance & (phase.swing_progress * phase.swing_duration_s < self.dt * 1.5)
+        self._swing_start[lift_off] = est.feet_world_m[lift_off]
+        hips_world = self._hip_positions_world(est, rz)
+        target = foothold_world(hips_world, com_vel_world, v_des_world, phase.stance_duration_s)
+        target[:, 2] = self._ground_z
+        swing = ~phase.stance
+        self._foot_target[swing] = target[swing]
+        rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
+        mpc_res = self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho)
+        tau = np.zeros(12)
+        foot_des = est.feet_world_m.copy()
+        if swing.any():
+            idx = np.flatnonzero(swing)
+            p_ref, v_ref = swing_reference(self._swing_start[idx], self._foot_target[idx], self.gait.swing_height_m,
+                                           phase.swing_progress[idx], phase.swing_duration_s)
+            foot_des[idx] = p_ref
+            for k, i in enumerate(idx):
+                p_des_b = rot.T @ (p_ref[k] - est.pos_world_m)
+                v_des_b = rot.T @ (v_ref[k] - est.vel_world_m_s) - np.cross(est.ang_vel_base_rad_s, p_des_b)
+                tau[3 * i:3 * i + 3] = task_space_pd_torque(est.leg_jacobians_base[i], p_des_b, est.feet_base_m[i],
+                                                           v_des_b, est.feet_vel_base_m_s[i], self.kp, self.kd)
+        for i in np.flatnonzero(phase.stance):
+            f_base = rot.T @ mpc_res.forces_world_n[i]
+            tau[3 * i:3 * i + 3] = -est.leg_jacobians_base[i].T @ f_base
+        cmd = Command.zero(self.n_wheels)
+        cmd.tau_joint_nm = tau
+        cmd.kd_nm_s_per_rad = np.repeat(np.where(swing, SWING_JOINT_KD_NM_S_PER_RAD, 0.0), 3)
+        cmd.q_des_rad = state.q_joint_rad.copy()
+        if self.n_wheels:
+            cmd.tau_wheel_nm = (mpc_res.wheel_torque_nm.copy() if self.use_wheels
+                                else -WHEEL_HOLD_GAIN_NM_S * state.wheel_speed_rad_s)
+        self._tick += 1
+        return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des)
+
+    def _hip_positions_world(self, est: BodyEstimate, rz: np.ndarray) -> np.ndarray:
+        """Where each foot would sit under its hip, in the yaw frame, on the ground (narrow gaits: on the line)."""
+        lateral = self.gait.foot_lateral_m
+        y = self._hip_side * (HIP_OFFSET_Y_M if lateral is None else lateral) + self.lateral_offset_m
+        local = np.stack([self._hip_x, y, np.zeros(4)], axis=1)
+        return est.pos_world_m + local @ rz.T
+
+    def _mpc_step(self, est: BodyEstimate, stance: np.ndarray, tg: float, com_world: np.ndarray,
+                  com_vel_world: np.ndarray, v_des_world: np.ndarray, cmd_vel: VelocityCommand,
+                  wheel_momentum_nms: np.ndarray) -> MpcResult:
+        if self._last_mpc is not None and self._tick % self.mpc_every:
+            return self._last_mpc
+        s = self.profile.mpc
+        n, dt = s.horizon, s.dt_s
+        steps = np.arange(1, n + 1)[:, None]
+        schedule = self.scheduler.contact_schedule(tg, n, dt)
+        schedule[0] = stance
+        ref_com = com_world + steps * dt * v_des_world
+        ref_com[:, 2] = self._ground_z + s.body_height_m + est.com_base_m[2]
+        ref_rpy = np.zeros((n, 3))
+        ref_rpy[:, 2] = self._yaw_des + steps[:, 0] * dt * cmd_vel.wz_rad_s
+        ref_w = np.tile([0.0, 0.0, cmd_vel.wz_rad_s], (n, 1))
+        ref_v = np.tile(v_des_world, (n, 1))
+        # Feet over the horizon: stance feet stay, swing feet land on their targets.
+        feet = np.where(stance[:, None], est.feet_world_m, self._foot_target)
+        feet_rel = feet[None, :, :] - (com_world + (steps - 1) * dt * v_des_world)[:, None, :]
+        inp = MpcInput(rpy_rad=est.rpy_rad, com_world_m=com_world, ang_vel_world_rad_s=est.ang_vel_world_rad_s,
+                       lin_vel_world_m_s=com_vel_world, wheel_momentum_nms=wheel_momentum_nms,
+                       feet_rel_com_world_m=feet_rel, contact_schedule=schedule, ref_rpy_rad=ref_rpy,
+                       ref_com_world_m=ref_com, ref_ang_vel_world=ref_w, ref_lin_vel_world=ref_v)
+        res = self.mpc.solve(inp)
+        self._last_mpc = res
+        return res

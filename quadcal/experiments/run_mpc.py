@@ -1,0 +1,258 @@
+"""Trot under the convex MPC, with or without the reaction wheels, and take an impulse (thesis §2.7.1).
+
+Timeline: 0.5 s standing (MPC on four feet), then the gait, the commanded speed ramped in over 1 s.
+The impulse F along a body axis for d seconds at t_imp is applied by the simulator at a point of the trunk;
+it is a disturbance, not a control input, so it uses the simulator's pose. Metrics come from ground truth
+when the backend has it (MuJoCo), else from the estimator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadcal.backends.base import Command, SensorState, StartPose
+from quadcal.control.locomotion import LocomotionController, VelocityCommand
+from quadcal.errors import InputError
+from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.stats import timing_stats
+from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy
+from quadcal.profile import Profile, ProfileFile
+
+STAND_S = 0.5
+RAMP_S = 1.0
+FOOT_RADIUS_M = 0.02
+FELL_HEIGHT_M = 0.12
+FELL_ATTITUDE_RAD = 1.0
+RECOVERED_RAD = 0.05
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class RunMpcParams:
+    gait: str = "trot"
+    speed: tuple[float, float, float] = (0.3, 0.0, 0.0)
+    duration_s: float = 10.0
+    wheels: bool = True
+    mpc_rate_hz: float | None = None
+    impulse_n: float = 0.0
+    impulse_axis: str = "y"
+    impulse_time_s: float = 3.6
+    impulse_duration_s: float = 0.05
+    impulse_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.5 < self.duration_s <= 600:
+            raise InputError(f"--duration: expected more than 0.5 s and at most 600 s, got {self.duration_s:g}")
+        if self.impulse_axis not in AXES:
+            raise InputError(f"--impulse-axis: expected x, y or z, got '{self.impulse_axis}'")
+        if not 0 < self.impulse_duration_s <= 1.0:
+            raise InputError(f"--impulse-duration: expected 0 to 1 s, got {self.impulse_duration_s:g}")
+        if abs(self.impulse_n) > 5000:
+            raise InputError(f"--impulse: expected at most 5000 N, got {self.impulse_n:g}")
+        if self.mpc_rate_hz is not None and self.mpc_rate_hz <= 0:
+            raise InputError(f"--mpc-rate: expected a positive rate in Hz, got {self.mpc_rate_hz:g}")
+        if max(abs(v) for v in self.speed) > 2.0:
+            raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {self.speed}")
+
+    def validate(self, profile: Profile) -> None:
+        if self.gait not in profile.gaits:
+            raise InputError(f"--gait: '{self.gait}' is not in profile '{profile.name}' "
+                             f"(known: {', '.join(sorted(profile.gaits))})")
+        if self.wheels and not profile.has_wheels:
+            raise InputError(f"profile '{profile.name}' has no wheel module: use --no-wheels or a1_rw")
+
+
+def stand_start(profile_file: ProfileFile) -> StartPose:
+    """Standing on flat ground in the profile's stand pose (feet just touching)."""
+    profile = profile_file.profile
+    q = np.tile(profile.gains.stand_q_rad, 4)
+    height = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
+    return StartPose(base_pos_world_m=(0.0, 0.0, height), q_joint_rad=tuple(q))
+
+
+class RunMpc(Experiment):
+    name = "run-mpc"
+
+    def __init__(self, params: RunMpcParams):
+        self.p = params
+        self.max_duration_s = params.duration_s
+        self.rows: dict[str, list[Any]] = {k: [] for k in (
+            "t", "roll", "pitch", "yaw", "vx", "vy", "height", "tau_w", "speed_w", "fz", "status")}
+        self.build_ms: list[float] = []
+        self.solve_ms: list[float] = []
+        self.fell_at: float | None = None
+        self.fell_reason = ""
+        self._impulse_on = False
+
+    def start_pose(self, profile_file: ProfileFile) -> StartPose:
+        return stand_start(profile_file)
+
+    def setup(self, ctx: RunContext) -> None:
+        profile = ctx.profile
+        dt = ctx.backend.control_dt_s
+        every = 1 if self.p.mpc_rate_hz is None else max(1, int(round(1.0 / (self.p.mpc_rate_hz * dt))))
+        self.ctrl = LocomotionController(profile, dt, use_wheels=self.p.wheels, mpc_every=every)
+        self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
+        self._started = False
+        self._gait_on = False
+        self._t0 = 0.0
+
+    def _velocity(self, t: float) -> VelocityCommand:
+        ramp = np.clip((t - STAND_S) / RAMP_S, 0.0, 1.0)
+        vx, vy, wz = (ramp * v for v in self.p.speed)
+        return VelocityCommand(vx, vy, wz)
+
+    def step(self, ctx: RunContext, state: SensorState) -> Command:
+        if not self._started:
+            start = self.start_pose(ctx.profile_file)
+            self.ctrl.reset(state, np.asarray(start.base_pos_world_m))
+            self._t0 = state.t_s
+            self._started = True
+        t = state.t_s - self._t0
+        if not self._gait_on and t >= STAND_S:
+            self.ctrl.set_gait(self.p.gait, state.t_s)
+            self._gait_on = True
+            ctx.event(state.t_s, f"gait {self.p.gait} started")
+        self._disturb(ctx, t)
+        cmd, info = self.ctrl.compute(state, state.t_s, self._velocity(t))
+        if info.mpc is not None:
+            self.build_ms.append(info.mpc.build_ms)
+            self.solve_ms.append(info.mpc.solve_ms)
+            ctx.record("/mpc", state.t_s, {"status": info.mpc.status, "build_ms": info.mpc.build_ms,
+                                           "solve_ms": info.mpc.solve_ms, "fallback": info.mpc.used_fallback,
+                                           "forces_world_n": info.mpc.forces_world_n.ravel(),
+                                           "wheel_torque_nm": info.mpc.wheel_torque_nm})
+        self._log(ctx, state, t, cmd, info)
+        return cmd
+
+    def _disturb(self, ctx: RunContext, t: float) -> None:
+        p = self.p
+        active = p.impulse_n != 0 and p.impulse_time_s <= t < p.impulse_time_s + p.impulse_duration_s
+        if active == self._impulse_on:
+            return
+        truth = ctx.backend.truth()
+        if truth is None:
+            raise InputError("--impulse needs a simulator backend (a real robot is pushed by hand)")
+        axis = np.zeros(3)
+        axis[AXES[p.impulse_axis]] = 1.0
+        force = quat_wxyz_to_matrix(truth.base_quat_wxyz) @ axis * p.impulse_n if active else np.zeros(3)
+        ctx.backend.apply_wrench("trunk", force, np.zeros(3), np.asarray(p.impulse_point_m))
+        self._impulse_on = active
+        if active:
+            ctx.event(ctx.backend.read_state().t_s,
+                      f"impulse {p.impulse_n:g} N along body {p.impulse_axis} for {p.impulse_duration_s:g} s")
+
+    def _log(self, ctx: RunContext, state: SensorState, t: float, cmd: Command, info: Any) -> None:
+        truth = ctx.backend.truth()
+        if truth is not None:
+            rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
+            vel, height = truth.base_lin_vel_world_m_s, float(truth.base_pos_world_m[2])
+            if self.fell_at is None:
+                if height < FELL_HEIGHT_M or max(abs(rpy[0]), abs(rpy[1])) > FELL_ATTITUDE_RAD:
+                    self.fell_at, self.fell_reason = t, f"height {height:.3f} m, roll {rpy[0]:.2f}, pitch {rpy[1]:.2f}"
+                elif truth.non_foot_contact:
+                    self.fell_at, self.fell_reason = t, "a body other than a foot touched the ground"
+                if self.fell_at is not None:
+                    ctx.event(state.t_s, f"fell: {self.fell_reason}")
+        else:
+            rpy, vel, height = info.estimate.rpy_rad, info.estimate.vel_world_m_s, float(info.estimate.pos_world_m[2])
+        c, s = np.cos(rpy[2]), np.sin(rpy[2])
+        r = self.rows
+        r["t"].append(t)
+        r["roll"].append(rpy[0])
+        r["pitch"].append(rpy[1])
+        r["yaw"].append(rpy[2])
+        r["vx"].append(c * vel[0] + s * vel[1])
+        r["vy"].append(-s * vel[0] + c * vel[1])
+        r["height"].append(height)
+        r["tau_w"].append(cmd.tau_wheel_nm.copy())
+        r["speed_w"].append(state.wheel_speed_rad_s.copy())
+        r["fz"].append(info.mpc.forces_world_n[:, 2].copy() if info.mpc is not None else np.zeros(4))
+        r["status"].append(info.mpc.used_fallback if info.mpc is not None else False)
+
+    def done(self, ctx: RunContext, state: SensorState) -> bool:
+        return self.fell_at is not None and (state.t_s - self._t0) > self.fell_at + 0.5
+
+    def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        r = {k: np.asarray(v) for k, v in self.rows.items()}
+        t = r["t"]
+        walking = t >= STAND_S
+        roll, pitch = r["roll"], r["pitch"]
+        att = np.hypot(roll, pitch)
+        recovery = None
+        if self.p.impulse_n and t.size:
+            end = self.p.impulse_time_s + self.p.impulse_duration_s
+            after = t >= end
+            if after.any() and self.fell_at is None:
+                outside = np.flatnonzero(after & (att > RECOVERED_RAD))
+                recovery = 0.0 if outside.size == 0 else (float(t[outside[-1]] - end) + ctx.backend.control_dt_s
+                                                          if outside[-1] < len(t) - 1 else None)
+        ramped = t >= STAND_S + RAMP_S
+        speed_err = np.hypot(r["vx"][ramped] - self.p.speed[0], r["vy"][ramped] - self.p.speed[1])
+        out: dict[str, Any] = {
+            "fell": self.fell_at is not None, "fell_at_s": self.fell_at, "fell_reason": self.fell_reason or None,
+            "wheels_used": self.p.wheels,
+            "peak_roll_error_rad": float(np.abs(roll[walking]).max()) if walking.any() else None,
+            "peak_pitch_error_rad": float(np.abs(pitch[walking]).max()) if walking.any() else None,
+            "rms_attitude_error_rad": float(np.sqrt(np.mean(att[walking] ** 2))) if walking.any() else None,
+            "recovery_time_s": recovery,
+            "mean_speed_error_mps": float(speed_err.mean()) if speed_err.size else None,
+            "distance_m": float(np.sum(r["vx"]) * ctx.backend.control_dt_s) if t.size else 0.0,
+            "mpc_build_ms": timing_stats(self.build_ms), "mpc_solve_ms": timing_stats(self.solve_ms),
+            "mpc_tick_ms": timing_stats(np.add(self.build_ms, self.solve_ms).tolist()),
+            "qp_failures": self.ctrl.mpc.failures,
+        }
+        if ctx.profile.wheels and t.size:
+            tau = np.abs(np.stack(r["tau_w"]))
+            out["wheel_torque_saturation_frac"] = float(np.mean(np.any(tau >= 0.99 * self.tau_max, axis=1)))
+            out["wheel_speed_max_rpm"] = float(np.abs(np.stack(r["speed_w"])).max() * 60 / (2 * np.pi))
+        else:
+            out["wheel_torque_saturation_frac"] = None
+            out["wheel_speed_max_rpm"] = None
+        return out
+
+    def targets(self, metrics: dict[str, Any]) -> list[Target]:
+        out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or "")]
+        if self.p.impulse_n:
+            rec = metrics.get("recovery_time_s")
+            out.append(Target("recovered to within 0.05 rad", rec is not None,
+                              "never" if rec is None else f"{rec:.2f} s after the impulse"))
+        return out
+
+    def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
+        from quadcal.record.plots import new_figure, save
+
+        r = self.rows
+        t = np.asarray(r["t"])
+        fig, axes = new_figure(4)
+        axes[0].plot(t, r["roll"], label="roll")
+        axes[0].plot(t, r["pitch"], label="pitch")
+        axes[0].set_ylabel("attitude error (rad)")
+        axes[0].legend()
+        if ctx.profile.wheels:
+            tau, spd = np.stack(r["tau_w"]), np.stack(r["speed_w"]) * 60 / (2 * np.pi)
+            for k, w in enumerate(ctx.profile.wheels):
+                axes[1].plot(t, tau[:, k], label=f"{w.name}")
+                axes[2].plot(t, spd[:, k], label=f"{w.name}")
+            axes[1].legend()
+        axes[1].set_ylabel("wheel torque (N·m)")
+        axes[2].set_ylabel("wheel speed (RPM)")
+        fz = np.stack(r["fz"])
+        for k, leg in enumerate(("FR", "FL", "RR", "RL")):
+            axes[3].plot(t, fz[:, k], label=leg, lw=0.8)
+        axes[3].set_ylabel("planned f_z (N)")
+        axes[3].set_xlabel("time (s)")
+        axes[3].legend(ncol=4, fontsize=8)
+        paths = [save(fig, out_dir / "run_mpc.png")]
+        if self.solve_ms:
+            fig2, (ax,) = new_figure(1)
+            ax.hist(np.add(self.build_ms, self.solve_ms), bins=60)
+            ax.set_xlabel("MPC tick: build + solve (ms)")
+            ax.set_ylabel("ticks")
+            paths.append(save(fig2, out_dir / "mpc_tick_hist.png"))
+        return paths
