@@ -101,6 +101,7 @@ class NaiveMpc:
 
     def __init__(self, cfg: MpcConfig) -> None:
         self.cfg = cfg
+        self.model = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
 
     def solve(self, inp: MpcInput) -> tuple[float, float]:
         """Build and solve one tick; returns (build_ms, solve_ms)."""
@@ -116,8 +117,7 @@ class NaiveMpc:
                                 np.zeros((n, cfg.n_wheels))], axis=1)
         feet = np.broadcast_to(inp.feet_rel_com_world_m, (n, 4, 3))
         yaw = np.r_[x0[2], ref_rpy[:-1, 2]]
-        a, b, c = srb.continuous_model(yaw, feet, cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
-        ad, bd, cd = srb.discretize_zoh_nilpotent(a, b, c, cfg.dt_s)
+        ad, bd, cd = self.model.discrete(yaw, feet, cfg.dt_s)
 
         shift = sp.eye(n, k=-1)
         dyn = sp.hstack([sp.eye(n * nx) - sp.block_diag([sp.csc_matrix(m) for m in ad]) @ sp.kron(shift, sp.eye(nx)),

@@ -4,21 +4,33 @@ Every command passes `SafetyLayer.filter` before it reaches a backend:
 - non-finite values in the state or the command stop the run (SafetyStop);
 - joint positions beyond the profile's ranges by more than the margin, or joint speeds beyond the
   velocity limit, stop the run;
-- feed-forward joint torque is clamped to ±torque limit, and so is the torque the servo law
-  tau_ff + kp (q_des − q) + kd (dq_des − dq) would produce now (by scaling the feed-forward part);
-- wheel torque is clamped to ±torque_max, and zeroed in the direction that would spin a wheel past its speed limit.
+- the torque the servo law tau_ff + kp (q_des − q) + kd (dq_des − dq) would produce now is clamped to
+  ±torque limit: by adjusting the feed-forward part, and where the feedback part alone is beyond the
+  limit, by scaling that joint's gains down first (so the feed-forward stays within ±limit too);
+- wheel torque is clamped to ±torque_max, and zeroed in the direction that would spin a wheel past its speed limit;
+- with a soft start (hardware), gains and torques are ramped from zero over `soft_start_s` from the first tick.
+`check_link` is the watchdog for backends that talk to hardware (see there).
 `safe_command()` is what every stop sends: leg motors in damping mode, wheels at zero torque.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from quadcal.backends.base import JOINT_NAMES, Command, SensorState
 from quadcal.errors import SafetyStop
 from quadcal.profile import Profile
+
+SOFT_START_S = 1.0  # the ramp a hardware run starts with
+CRC_ERROR_STREAK_MAX = 10  # state packets in a row failing their checksum: 10 ms of garbage at 1 kHz
+
+_STATE_FIELDS = ("q_joint_rad", "dq_joint_rad_s", "tau_joint_nm", "imu_quat_wxyz", "imu_gyro_rad_s",
+                 "imu_acc_m_s2", "wheel_speed_rad_s", "foot_force_n")
+_COMMAND_FIELDS = ("tau_joint_nm", "q_des_rad", "dq_des_rad_s", "kp_nm_per_rad", "kd_nm_s_per_rad", "tau_wheel_nm")
 
 
 @dataclass
@@ -31,6 +43,7 @@ class SafetyCounters:
 @dataclass
 class SafetyLayer:
     profile: Profile
+    soft_start_s: float = 0.0
     counters: SafetyCounters = field(default_factory=SafetyCounters)
 
     def __post_init__(self) -> None:
@@ -43,10 +56,12 @@ class SafetyLayer:
         self.tau_max_nm = lim.torque_nm
         self.wheel_tau_max_nm = np.array([w.torque_max_nm for w in self.profile.wheels])
         self.wheel_speed_max_rad_s = np.array([w.speed_max_rad_s for w in self.profile.wheels])
+        self.watchdog_ms = self.profile.hardware.watchdog_ms
+        self._t_first_s: float | None = None
 
     def check_state(self, state: SensorState) -> None:
         """Raise SafetyStop on non-finite sensors or joints beyond their position/velocity limits."""
-        for name in ("q_joint_rad", "dq_joint_rad_s", "imu_quat_wxyz", "imu_gyro_rad_s", "wheel_speed_rad_s"):
+        for name in _STATE_FIELDS:
             if not np.all(np.isfinite(getattr(state, name))):
                 raise SafetyStop(f"non-finite sensor value in {name} at t={state.t_s:.3f} s")
         q = state.q_joint_rad
@@ -61,34 +76,70 @@ class SafetyLayer:
             raise SafetyStop(f"joint {JOINT_NAMES[i]} speed {state.dq_joint_rad_s[i]:.1f} rad/s exceeds "
                              f"{self.dq_max_rad_s:g} rad/s at t={state.t_s:.3f} s")
 
+    def check_link(self, status: Mapping[str, Any]) -> None:
+        """The watchdog, on a hardware backend's `link_status()`: raise SafetyStop when the newest robot state
+        (`state_age_ms`) or the newest wheel feedback (`wheel_feedback_age_ms`, absent without wheels) is older
+        than hardware.watchdog_ms, when `crc_error_streak` reaches CRC_ERROR_STREAK_MAX, or when a wheel driver
+        reports a fault (`wheel_fault`, empty when all is well)."""
+        age_ms = float(status["state_age_ms"])
+        if age_ms > self.watchdog_ms:
+            raise SafetyStop(f"watchdog: newest robot state is {age_ms:.1f} ms old "
+                             f"(hardware.watchdog_ms {self.watchdog_ms:g})")
+        streak = int(status["crc_error_streak"])
+        if streak >= CRC_ERROR_STREAK_MAX:
+            raise SafetyStop(f"watchdog: {streak} state packets in a row failed their CRC")
+        wheel_age_ms = status.get("wheel_feedback_age_ms")
+        if wheel_age_ms is not None and float(wheel_age_ms) > self.watchdog_ms:
+            raise SafetyStop(f"watchdog: newest wheel feedback is {float(wheel_age_ms):.1f} ms old "
+                             f"(hardware.watchdog_ms {self.watchdog_ms:g})")
+        if status.get("wheel_fault"):
+            raise SafetyStop(f"wheel driver fault: {status['wheel_fault']}")
+
+    def soft_start_fraction(self, t_s: float) -> float:
+        """How much of the commanded gains and torques passes at t_s: 0 at the first tick, 1 after soft_start_s."""
+        if self._t_first_s is None:
+            self._t_first_s = t_s
+        if self.soft_start_s <= 0:
+            return 1.0
+        return float(np.clip((t_s - self._t_first_s) / self.soft_start_s, 0.0, 1.0))
+
     def filter(self, cmd: Command, state: SensorState) -> Command:
         """Check the state, then return a copy of the command within every limit."""
         self.check_state(state)
-        for name in ("tau_joint_nm", "q_des_rad", "dq_des_rad_s", "kp_nm_per_rad", "kd_nm_s_per_rad", "tau_wheel_nm"):
+        for name in _COMMAND_FIELDS:
             if not np.all(np.isfinite(getattr(cmd, name))):
                 raise SafetyStop(f"non-finite command value in {name} at t={state.t_s:.3f} s")
         if cmd.damping_only:
             return cmd
+        ramp = self.soft_start_fraction(state.t_s)
+        kp, kd, tau_ff = ramp * cmd.kp_nm_per_rad, ramp * cmd.kd_nm_s_per_rad, ramp * cmd.tau_joint_nm
         tau_max = self.tau_max_nm
-        tau_ff = np.clip(cmd.tau_joint_nm, -tau_max, tau_max)
-        feedback = cmd.kp_nm_per_rad * (cmd.q_des_rad - state.q_joint_rad) + \
-            cmd.kd_nm_s_per_rad * (cmd.dq_des_rad_s - state.dq_joint_rad_s)
-        total = np.clip(tau_ff + feedback, -tau_max, tau_max)
-        tau_ff = total - feedback  # the feed-forward that makes the total land within the limit now
-        if np.any(tau_ff != cmd.tau_joint_nm):
+        feedback = kp * (cmd.q_des_rad - state.q_joint_rad) + kd * (cmd.dq_des_rad_s - state.dq_joint_rad_s)
+        gain_scale = np.minimum(1.0, tau_max / np.maximum(np.abs(feedback), 1e-300))
+        kp, kd, feedback = gain_scale * kp, gain_scale * kd, gain_scale * feedback
+        tau_ff_clamped = np.clip(tau_ff, -tau_max, tau_max)
+        total = tau_ff_clamped + feedback
+        over = np.abs(total) > tau_max
+        # the feed-forward that makes the total land within the limit now
+        tau_ff_out = np.where(over, np.clip(total, -tau_max, tau_max) - feedback, tau_ff_clamped)
+        if np.any(over | (tau_ff_clamped != tau_ff) | (gain_scale < 1.0)):
             self.counters.torque_clamped_ticks += 1
-        tau_w = cmd.tau_wheel_nm
-        if tau_w.size:
-            clamped = np.clip(tau_w, -self.wheel_tau_max_nm, self.wheel_tau_max_nm)
-            if np.any(clamped != tau_w):
-                self.counters.wheel_torque_clamped_ticks += 1
-            speed = state.wheel_speed_rad_s
-            over = (np.abs(speed) >= self.wheel_speed_max_rad_s) & (np.sign(clamped) == np.sign(speed))
-            if np.any(over):
-                self.counters.wheel_speed_limited_ticks += 1
-                clamped = np.where(over, 0.0, clamped)
-            tau_w = clamped
-        return Command(tau_ff, cmd.q_des_rad, cmd.dq_des_rad_s, cmd.kp_nm_per_rad, cmd.kd_nm_s_per_rad, tau_w)
+        return Command(tau_ff_out, cmd.q_des_rad, cmd.dq_des_rad_s, kp, kd,
+                       self._wheel_torque(ramp * cmd.tau_wheel_nm, state))
+
+    def _wheel_torque(self, tau_nm: np.ndarray, state: SensorState) -> np.ndarray:
+        """Wheel torques clamped to their limit and zeroed where they would spin a wheel past its speed limit."""
+        if not tau_nm.size:
+            return tau_nm
+        clamped = np.clip(tau_nm, -self.wheel_tau_max_nm, self.wheel_tau_max_nm)
+        if np.any(clamped != tau_nm):
+            self.counters.wheel_torque_clamped_ticks += 1
+        speed = state.wheel_speed_rad_s
+        over = (np.abs(speed) >= self.wheel_speed_max_rad_s) & (np.sign(clamped) == np.sign(speed))
+        if np.any(over):
+            self.counters.wheel_speed_limited_ticks += 1
+            clamped = np.where(over, 0.0, clamped)
+        return clamped
 
     def safe_command(self) -> Command:
         """Legs in damping mode, wheels at zero torque."""

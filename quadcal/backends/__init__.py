@@ -3,17 +3,22 @@
 from __future__ import annotations
 
 from importlib import import_module
+from typing import Any
 
 from quadcal.backends.base import Backend, StartPose
 from quadcal.errors import InputError
 from quadcal.profile import ProfileFile
 
-BACKENDS = {"mujoco": "quadcal.backends.mujoco_sim:MujocoBackend"}
+BACKENDS = {
+    "mujoco": "quadcal.backends.mujoco_sim:MujocoBackend",
+    "hardware": "quadcal.backends.hardware.backend:HardwareBackend",
+}
 
 
-def open_backend(name: str, profile_file: ProfileFile, start: StartPose) -> Backend:
-    """Construct the named backend for a profile; a simulator starts at `start`."""
+def open_backend(name: str, profile_file: ProfileFile, start: StartPose, **options: Any) -> Backend:
+    """Construct the named backend for a profile; a simulator starts at `start` (a real robot ignores it).
+    `options` go to the backend's constructor (hardware: dry_run)."""
     if name not in BACKENDS:
         raise InputError(f"unknown backend '{name}' (known: {', '.join(BACKENDS)})")
     module, cls = BACKENDS[name].split(":")
-    return getattr(import_module(module), cls)(profile_file.profile, start=start)
+    return getattr(import_module(module), cls)(profile_file.profile, start=start, **options)

@@ -102,12 +102,15 @@ class LCPOptions:
 
 @dataclass
 class BatchSolution:
-    """Solution of H linearized knots: x, z (H, 24), q₂ (H, 18) and ∂q₂/∂θ (H, 18, 48)."""
+    """Solution of H linearized knots: x, z (H, 24), q₂ (H, 18) with ∂q₂/∂θ (H, 18, 48), and the
+    contact slacks σ = (γ, s_ψ) (H, 2 n_c) with ∂σ/∂θ (H, 2 n_c, 48)."""
 
     x: np.ndarray
     z: np.ndarray
     q2: np.ndarray
     dq2_dtheta: np.ndarray
+    slacks: np.ndarray
+    dslacks_dtheta: np.ndarray
     converged: np.ndarray
     iterations: int
 
@@ -132,6 +135,7 @@ class LinearizedTrajectory:
         self.z_ref = np.stack([k.w_ref[N_Q + k.s_matrix.shape[0] :] for k in knots])
         self.n_knots = len(knots)
         self.n_pairs = self.s.shape[1]
+        self.n_contacts = self.n_pairs // 6
 
     def solve(self, knots: np.ndarray, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray,
               options: LCPOptions = LCPOptions()) -> BatchSolution:
@@ -179,10 +183,20 @@ class LinearizedTrajectory:
         e_x = self.e_x[knots]
         e_theta = self.e_theta[knots]
         q2 = (e_x @ x[:, :, None] + e_theta @ theta[:, :, None])[:, :, 0] + self.q_offset[knots]
-        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ, via the transposed solve (18 right-hand sides, not 48).
-        y = np.linalg.solve(newton.transpose(0, 2, 1), e_x.transpose(0, 2, 1))
-        dq2_dtheta = e_theta - y.transpose(0, 2, 1) @ k_theta
-        return BatchSolution(x, z, q2, dq2_dtheta, converged, iterations)
+        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ and ∂σ/∂θ = L_θ − L_x (Z X⁻¹ + S)⁻¹ K_θ with σ = L_x x + …
+        # (γ = x[:n_c], s_ψ = z[n_c:2n_c] = S x + K_θ θ + c), via one transposed solve (18 + 2 n_c
+        # right-hand sides instead of 48).
+        nc = self.n_contacts
+        s_psi_rows = s[:, nc:2 * nc]
+        select = np.concatenate([e_x, np.broadcast_to(np.eye(nc, self.n_pairs), (len(knots), nc, self.n_pairs)),
+                                 s_psi_rows], axis=1)
+        y = np.linalg.solve(newton.transpose(0, 2, 1), select.transpose(0, 2, 1))
+        chained = y.transpose(0, 2, 1) @ k_theta
+        dq2_dtheta = e_theta - chained[:, :N_Q]
+        dslacks = -chained[:, N_Q:]
+        dslacks[:, nc:] += k_theta[:, nc:2 * nc]
+        slacks = np.concatenate([x[:, :nc], z[:, nc:2 * nc]], axis=1)
+        return BatchSolution(x, z, q2, dq2_dtheta, slacks, dslacks, converged, iterations)
 
     def reference_start(self, knots: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
         """A strictly positive start: the reference x, z of knots raised to at least `floor`."""

@@ -9,8 +9,8 @@ of eq. 3.28–3.29 about reference knot k+j (a circular buffer for periodic refe
 Each Gauss-Newton iteration solves all H knots' LCPs at the current (Q, U) in one batch, linearizes
 them with the IFT sensitivities δq_{j+2} = A0_j δq_j + A1_j δq_{j+1} + B_j δu_j, condenses the states
 (multiple shooting: δq_{j+2} = Γ_j δU + ξ_j, ξ carrying the defects s_j − q_{j+2}), and takes the
-Levenberg-Marquardt step of the normal equations. A step is kept only if the merit
-(cost + ρ Σ‖defect‖₁) decreases; otherwise it is halved.
+Levenberg-Marquardt step of the normal equations. Every iteration evaluates one trial; a trial is
+accepted only if the merit (cost + ρ Σ‖defect‖₁) does not increase, otherwise the step is halved.
 
 Time budget: the clock is checked after every iteration. If the budget runs out before the first
 iteration is accepted, or a knot's LCP does not converge, the policy falls back to the previous plan's
@@ -26,16 +26,17 @@ import numpy as np
 import scipy.linalg as sla
 
 from quadcal.cimpc.linearized import BatchSolution, LCPOptions, LinearizedTrajectory
-from quadcal.cimpc.model import FEET, N_Q, N_U
+from quadcal.cimpc.model import BODY_POS, FEET, N_Q, N_U
 from quadcal.cimpc.reference import Reference
 
 
 def _default_q_weights() -> np.ndarray:
-    return np.concatenate([[1.0, 1.0, 30.0], [10.0, 10.0, 10.0], np.tile([10.0, 10.0, 30.0], 4)])
+    # body position, body rpy, feet relative to the body (each ~1/(acceptable error))
+    return np.concatenate([[30.0, 30.0, 100.0], [30.0, 30.0, 30.0], np.tile([100.0, 100.0, 100.0], 4)])
 
 
 def _default_v_weights() -> np.ndarray:
-    return np.concatenate([[3.0, 3.0, 3.0], [1.0, 1.0, 1.0], np.tile([1.0, 1.0, 1.0], 4)])
+    return np.concatenate([[10.0, 10.0, 10.0], [2.0, 2.0, 2.0], np.tile([3.0, 3.0, 3.0], 4)])
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,7 @@ class PolicyOptions:
     kappa: float = 1e-3
     q_weights: np.ndarray = field(default_factory=_default_q_weights)
     v_weights: np.ndarray = field(default_factory=_default_v_weights)
-    u_weight: float = 0.03
+    u_weight: float = 0.01
     damping: float = 1e-6
     defect_penalty: float = 100.0
     time_budget_s: float = 0.010
@@ -90,14 +91,7 @@ class CIMPCPolicy:
         self._contact_map = np.vstack([dyn.residual.normal_map, dyn.residual.direction_map])[:, FEET]
         self._force_index = np.concatenate([np.arange(dyn.layout.n_contacts),
                                             np.arange(2 * dyn.layout.n_contacts, dyn.layout.n_pairs)])
-        h = options.horizon
         self._lcp = LCPOptions(kappa=options.kappa, max_iterations=options.lcp_max_iterations)
-        wq2 = np.tile(options.q_weights**2, h)
-        wv2 = np.tile(options.v_weights**2, h) / self.dt_s**2
-        # Hessian of the state cost in the stacked δ(q_2..q_{H+1}), including the velocity differences.
-        diff = np.eye(h * N_Q) - np.eye(h * N_Q, k=-N_Q)
-        self._state_hessian = np.diag(wq2) + diff.T @ np.diag(wv2) @ diff
-        self._wq2, self._wv2 = wq2, wv2
         self._u_weight2 = options.u_weight**2
         self.solves = 0
         self.overruns = 0
@@ -145,8 +139,8 @@ class CIMPCPolicy:
     def solve(self, q_prev: np.ndarray, q_now: np.ndarray, knot: int) -> PolicyOutput:
         """Plan from the measured pair (q_{k−1}, q_k) at reference knot k.
 
-        Returns the last Gauss-Newton iterate (the accepted point plus its step), whose first input is
-        exact for the linearized dynamics since q_0, q_1 are fixed.
+        Each iteration evaluates one trial (batched LCPs); the returned plan is the best evaluated trial,
+        with q_2 replaced by its LCP solution so that u_0 and the foot targets are consistent.
         """
         start = time.perf_counter()
         opt = self.options
@@ -154,7 +148,8 @@ class CIMPCPolicy:
         q_ref, v_ref, u_ref, offsets = self._targets(base, offsets)
         trial = self._warm_start(knot, q_prev, q_now, q_ref, u_ref, base)
         self.solves += 1
-        accepted: tuple[float, _Plan, np.ndarray, np.ndarray] | None = None
+        best: tuple[float, _Plan, np.ndarray] | None = None
+        step: tuple[np.ndarray, np.ndarray] = (np.zeros_like(trial.q), np.zeros_like(trial.u))
         scale = 1.0
         iterations = 0
         for iterations in range(1, opt.iterations + 1):
@@ -162,40 +157,58 @@ class CIMPCPolicy:
             sol = self.linear.solve(base, theta, trial.x, trial.z, self._lcp)
             if not sol.converged.all():
                 break
-            merit, errors = self._merit(trial, sol.q2 + offsets, q_ref[1:], v_ref, u_ref)
-            if accepted is not None and merit > accepted[0]:
-                scale *= 0.5
-            else:
-                delta_q, delta_u = self._gauss_newton_step(trial, sol, u_ref, errors)
-                accepted = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), delta_q, delta_u)
-                scale = 1.0
-            _, point, delta_q, delta_u = accepted
-            trial = _Plan(knot, point.q + scale * delta_q, point.u + scale * delta_u, point.x, point.z)
-            if time.perf_counter() - start > opt.time_budget_s:
+            q2 = sol.q2 + offsets
+            merit, defects = self._merit(trial, q2, q_ref[1:], v_ref, u_ref)
+            improved = best is None or merit <= best[0]
+            if improved:
+                best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), q2[0])
+            out_of_time = time.perf_counter() - start > opt.time_budget_s
+            if iterations == opt.iterations or out_of_time:
                 break
+            if improved:
+                step = self._gauss_newton_step(trial, sol, defects, q_ref[1:], v_ref, u_ref)
+                scale = 1.0
+            else:
+                scale *= 0.5
+            point = best[1]
+            trial = _Plan(knot, point.q + scale * step[0], point.u + scale * step[1], point.x, point.z)
         elapsed = time.perf_counter() - start
         overrun = elapsed > opt.time_budget_s
         self.overruns += int(overrun)
-        if accepted is None:
+        if best is None:
             return self._fallback(q_now, knot, elapsed)
-        self._plan = trial
-        return self._output(trial, "truncated" if overrun else "solved", iterations, elapsed)
+        plan = best[1]
+        plan.q = plan.q.copy()
+        plan.q[2] = best[2]
+        self._plan = plan
+        return self._output(plan, "truncated" if overrun else "solved", iterations, elapsed)
+
+    def _state_errors(self, q: np.ndarray, q_target: np.ndarray, v_target: np.ndarray) -> np.ndarray:
+        """e (2, H, 18): W_q T (q_{j+2} − q̄_{j+2}) and W_v ((q_{j+2} − q_{j+1})/h − v̄_{j+2})."""
+        opt = self.options
+        return np.stack([opt.q_weights * _relative_feet(q[2:] - q_target),
+                         opt.v_weights * ((q[2:] - q[1:-1]) / self.dt_s - v_target)])
+
+    def _state_error_jacobian(self, gamma: np.ndarray) -> np.ndarray:
+        """∂e/∂U (2, H, 18, 12H) for δq_{j+2} = Γ_j δU (δq_1 = 0)."""
+        opt = self.options
+        previous = np.concatenate([np.zeros_like(gamma[:1]), gamma[:-1]])
+        return np.stack([opt.q_weights[:, None] * _relative_feet_rows(gamma),
+                         opt.v_weights[:, None] * (gamma - previous) / self.dt_s])
 
     def _merit(self, plan: _Plan, q2: np.ndarray, q_target: np.ndarray, v_target: np.ndarray,
-               u_target: np.ndarray) -> tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """Cost + ρ Σ‖defect‖₁ and the errors (e_q, e_v in position units, defects)."""
-        e_q = (plan.q[2:] - q_target).ravel()
-        e_v = (plan.q[2:] - plan.q[1:-1] - v_target * self.dt_s).ravel()
+               u_target: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost + ρ Σ‖defect‖₁, and the defects s_j − q_{j+2} (H, 18)."""
+        errors = self._state_errors(plan.q, q_target, v_target)
+        cost = 0.5 * (np.sum(errors**2) + self._u_weight2 * np.sum((plan.u - u_target) ** 2))
         defects = q2 - plan.q[2:]
-        cost = 0.5 * (self._wq2 @ e_q**2 + self._wv2 @ e_v**2 + self._u_weight2 * np.sum((plan.u - u_target) ** 2))
-        return cost + self.options.defect_penalty * float(np.abs(defects).sum()), (e_q, e_v, defects)
+        return cost + self.options.defect_penalty * float(np.abs(defects).sum()), defects
 
-    def _gauss_newton_step(self, plan: _Plan, sol: BatchSolution, u_target: np.ndarray,
-                           errors: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    def _gauss_newton_step(self, plan: _Plan, sol: BatchSolution, defects: np.ndarray, q_target: np.ndarray,
+                           v_target: np.ndarray, u_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Condensed Gauss-Newton step (δQ, δU) with δq_{j+2} = Γ_j δU + ξ_j."""
         h = self.options.horizon
         nu_all = h * N_U
-        e_q, e_v, defects = errors
         a0 = sol.dq2_dtheta[:, :, :N_Q]
         a1 = sol.dq2_dtheta[:, :, N_Q:2 * N_Q]
         b = sol.dq2_dtheta[:, :, 2 * N_Q:]
@@ -205,17 +218,15 @@ class CIMPCPolicy:
             gamma[j + 2] = a0[j] @ gamma[j] + a1[j] @ gamma[j + 1]
             gamma[j + 2, :, j * N_U:(j + 1) * N_U] += b[j]
             xi[j + 2] = defects[j] + a0[j] @ xi[j] + a1[j] @ xi[j + 1]
-        g = gamma[2:].reshape(h * N_Q, nu_all)
-        wv_e = self._wv2 * e_v
-        grad_state = self._wq2 * e_q + wv_e - np.concatenate([wv_e[N_Q:], np.zeros(N_Q)])
-        grad_state += self._state_hessian @ xi[2:].ravel()
-        hg = self._state_hessian @ g
-        hess = g.T @ hg
+        closed = plan.q + xi
+        errors = self._state_errors(closed, q_target, v_target).ravel()
+        jac = self._state_error_jacobian(gamma[2:]).reshape(-1, nu_all)
+        hess = jac.T @ jac
         hess[np.diag_indices(nu_all)] += self._u_weight2 + self.options.damping
-        rhs = -(g.T @ grad_state + self._u_weight2 * (plan.u - u_target).ravel())
+        rhs = -(jac.T @ errors + self._u_weight2 * (plan.u - u_target).ravel())
         delta_u = sla.cho_solve(sla.cho_factor(hess, check_finite=False), rhs, check_finite=False)
-        delta_q = np.zeros_like(plan.q)
-        delta_q[2:] = (g @ delta_u).reshape(h, N_Q) + xi[2:]
+        delta_q = xi
+        delta_q[2:] += (gamma[2:].reshape(h * N_Q, nu_all) @ delta_u).reshape(h, N_Q)
         return delta_q, delta_u.reshape(h, N_U)
 
     def _output(self, plan: _Plan, status: str, iterations: int, elapsed: float) -> PolicyOutput:
@@ -252,6 +263,20 @@ class _Plan:
     u: np.ndarray
     x: np.ndarray
     z: np.ndarray
+
+
+def _relative_feet(q: np.ndarray) -> np.ndarray:
+    """T q for (..., 18) arrays: feet positions taken relative to the body position."""
+    out = q.copy()
+    out[..., FEET] -= np.tile(q[..., BODY_POS], 4)
+    return out
+
+
+def _relative_feet_rows(jac: np.ndarray) -> np.ndarray:
+    """T J for (H, 18, n) Jacobians (T applied to the configuration rows)."""
+    out = jac.copy()
+    out[:, FEET, :] -= np.tile(jac[:, BODY_POS, :], (1, 4, 1))
+    return out
 
 
 def _shift(a: np.ndarray) -> np.ndarray:

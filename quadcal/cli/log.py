@@ -12,7 +12,7 @@ from quadcal.errors import LossyLog
 
 @click.group("log")
 def log() -> None:
-    """Read the MCAP logs runs write."""
+    """Read the MCAP logs runs write: summarize, compare, report, video."""
 
 
 def _log_path(path: Path) -> Path:
@@ -34,3 +34,73 @@ def summarize_cmd(log_path: Path, as_json: bool) -> None:
         click.echo(format_summary(summary))
     if summary.truncated:
         raise LossyLog(f"{summary.path}: log is truncated: {summary.lost}")
+
+
+@log.command("compare")
+@click.argument("log_paths", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
+@click.option("--md", "as_md", is_flag=True, help="Print the comparison as a Markdown table.")
+@click.option("--plot", "plot_path", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="Overlay the main signals (attitude, wheel torque, MPC solve time) in this PNG.")
+@click.option("--all", "all_rows", is_flag=True, help="Every parameter and metric, not only those that differ.")
+def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_path: Path | None,
+                all_rows: bool) -> None:
+    """Runs side by side: parameters and metrics that differ, with changes against the first run.
+
+    LOG_PATHS are run.mcap files or run folders; --plot aligns time at the disturbance (an /events
+    message naming an impulse or a free fall) or at the start. Exit 3 if a log is truncated."""
+    from quadcal.record.compare import compare_logs, to_json, to_markdown, to_text
+
+    if len(log_paths) < 2:
+        raise click.UsageError("give at least two logs to compare")
+    if as_json and as_md:
+        raise click.UsageError("--json and --md are exclusive")
+    paths = [_log_path(p) for p in log_paths]
+    comparison = compare_logs(paths, all_rows=all_rows)
+    data = to_json(comparison)
+    if plot_path is not None:
+        from quadcal.record.signals import load_signals, plot_signals
+
+        made = plot_signals([load_signals(p, label) for p, label in zip(paths, comparison.labels)], plot_path)
+        data["plot"] = str(made) if made else None
+        if made is None:
+            click.echo("quadcal: warning: no signals to plot (/state, /command, /mpc)", err=True)
+    if as_json:
+        click.echo(json.dumps(data, indent=2))
+    else:
+        click.echo(to_markdown(comparison) if as_md else to_text(comparison))
+    lossy = [label for label, cut in zip(comparison.labels, comparison.truncated) if cut]
+    if lossy:
+        raise LossyLog(f"truncated log(s): {', '.join(lossy)}")
+
+
+@log.command("report")
+@click.argument("log_path", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
+              help="Folder for report.md and signals.png (default: the log's folder).")
+def report_cmd(log_path: Path, out: Path | None) -> None:
+    """Write report.md again from a log alone: parameters, metrics, targets (when the experiment offers
+    them) and plots of the log's signals. Exit 3 if the log is truncated."""
+    from quadcal.record.report import report_from_log
+
+    path = _log_path(log_path)
+    result = report_from_log(path, out or path.parent)
+    click.echo(f"{result.path}: {result.targets_note}")
+    if result.truncated:
+        raise LossyLog(f"{path}: log is truncated; the report covers what was read")
+
+
+@log.command("video")
+@click.argument("log_path", type=click.Path(path_type=Path))
+@click.option("--out", "out_path", type=click.Path(path_type=Path, dir_okay=False), required=True,
+              help="The MP4 to write.")
+@click.option("--fps", type=click.IntRange(1, 120), default=30, show_default=True, help="Frames per second.")
+def video_cmd(log_path: Path, out_path: Path, fps: int) -> None:
+    """Render an MP4 of a simulated run from its log (offscreen, camera following the trunk)."""
+    from quadcal.record.video import prepare_offscreen_gl
+
+    prepare_offscreen_gl()
+    from quadcal.record.video import render_log_video
+
+    info = render_log_video(_log_path(log_path), out_path, fps=fps)
+    click.echo(f"{info.path}: {info.frames} frames, {info.duration_s:.2f} s at {info.fps} fps")

@@ -11,7 +11,7 @@ Sparse QP over z = [x_1 … x_N, u_0 … u_{N-1}] (x, u laid out as in `srb_mode
 A_d,k, B_d,k are linearized at the reference yaw of x_k (the measured yaw for k = 0) and the feet of step k.
 Q = diag(q_weights) includes the wheel-momentum regularisation (ρ^ref = 0). Eq. 2.19: the roll reference is
 raised by K_φ ρ_x, ρ_x the wheel momentum about the base x axis. Wheel sign convention: see `srb_model`
-(τ_w acts on the wheels, the body gets −Aᵀ τ_w).
+(τ_w acts on the wheels, the body gets −Wᵀ τ_w, W the wheel axes).
 
 The OSQP problem is set up once; each tick writes new values into the fixed CSC pattern of the constraint
 matrix and new bounds, then warm-starts. A failed or non-finite solve falls back to the previous plan's next step.
@@ -31,8 +31,11 @@ _OSQP_SETTINGS = dict(
     verbose=False,
     warm_starting=True,
     polishing=False,
-    eps_abs=1e-3,
-    eps_rel=1e-3,
+    eps_abs=1e-2,
+    eps_rel=1e-2,
+    rho=0.04,
+    check_termination=1,
+    scaling=1,
     max_iter=4000,
 )
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
@@ -113,7 +116,7 @@ class MpcInput:
 
 @dataclass(frozen=True)
 class MpcResult:
-    """First-step command and the plan behind it. wheel_torque_nm acts on the wheels (body gets −Aᵀ τ)."""
+    """First-step command and the plan behind it. wheel_torque_nm acts on the wheels (body gets −Wᵀ τ)."""
 
     forces_world_n: np.ndarray  # (4, 3), zero on swing feet
     wheel_torque_nm: np.ndarray  # (n_w,)

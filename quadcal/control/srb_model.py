@@ -6,15 +6,15 @@ Input  u = [f_FR, f_FL, f_RR, f_RL (ground-reaction forces, world, N), τ_w (whe
 Continuous model, linearized about roll = pitch = 0 at yaw ψ, Coriolis terms dropped (eq. 2.14):
 
     Θ̇ = R_z(ψ)ᵀ ω                       ṙ = v
-    ω̇ = I_W⁻¹ (Σ_i [p_i]× f_i − R_z(ψ) Aᵀ τ_w)     v̇ = Σ_i f_i / m + g
+    ω̇ = I_W⁻¹ (Σ_i [p_i]× f_i − R_z(ψ) Wᵀ τ_w)     v̇ = Σ_i f_i / m + g
     ρ̇ = τ_w
 
-with I_W = R_z I_B R_zᵀ, p_i the foot position minus the CoM (world) and A the (n_w, 3) wheel spin axes in
+with I_W = R_z I_B R_zᵀ, p_i the foot position minus the CoM (world) and W the (n_w, 3) wheel spin axes in
 the base frame. Sign convention: τ_w is the torque the motor applies TO wheel j about its axis, so the wheel's
-axial momentum grows as ρ̇_j = τ_w,j and the body receives the reaction −Aᵀ τ_w (base frame).
+axial momentum grows as ρ̇_j = τ_w,j and the body receives the reaction −Wᵀ τ_w (base frame).
 
 A² = 0 (only the Θ and r rows are non-zero and they depend only on ω and v), which makes the
-zero-order-hold discretization a two-term series; see `discretize_zoh_nilpotent`.
+zero-order-hold discretization a two-term series; see `SrbModel.discrete`.
 """
 
 import numpy as np
@@ -40,13 +40,10 @@ def rot_z(yaw_rad: np.ndarray) -> np.ndarray:
     return out
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrices [v]× (..., 3, 3) with [v]× w = v × w."""
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
+# Levi-Civita ε_{akb}: ([p]×)_{ab} = Σ_k ε_{akb} p_k, so row a of [p]× is p @ _LEVI_CIVITA[a].
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[1, 0, 2] = _LEVI_CIVITA[2, 1, 0] = -1.0
 
 
 class SrbModel:
@@ -59,11 +56,11 @@ class SrbModel:
         self.nx = N_BASE_STATES + self.n_wheels
         self.nu = N_FORCES + self.n_wheels
         self._inertia_inv_base = np.linalg.inv(inertia_base_kgm2)
-        self._wheel_ang_acc_base = -self._inertia_inv_base @ axes.T  # (3, n_w) body ω̇ per N·m on each wheel
         self._a_const = np.zeros((self.nx, self.nx))
         self._a_const[POS, VEL] = np.eye(3)
         self._b_const = np.zeros((self.nx, self.nu))
         self._b_const[VEL, :N_FORCES] = np.tile(np.eye(3) / mass_kg, N_LEGS)
+        self._b_const[OMEGA, N_FORCES:] = -axes.T  # reaction torque on the base per N·m on each wheel
         self._b_const[N_BASE_STATES:, N_FORCES:] = np.eye(self.n_wheels)
         self.gravity_term = np.zeros(self.nx)
         self.gravity_term[VEL] = GRAVITY_WORLD_M_S2
@@ -71,7 +68,8 @@ class SrbModel:
     def continuous(self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ẋ = A x + B u + c at N linearization points: yaw_rad (N,), feet (N, 4, 3).
 
-        Returns A (N, nx, nx), B (N, nx, nu) and the gravity term c (nx,).
+        Returns A (N, nx, nx), B (N, nx, nu) and the gravity term c (nx,). The ω rows are computed as
+        R_z I_B⁻¹ T with T = [R_zᵀ [p_1]× … R_zᵀ [p_4]×, −Wᵀ], the torque map in the yaw frame.
         """
         n_steps = len(yaw_rad)
         rz = rot_z(yaw_rad)
@@ -79,30 +77,25 @@ class SrbModel:
         a = np.repeat(self._a_const[None], n_steps, axis=0)
         a[:, THETA, OMEGA] = rz_t
         b = np.repeat(self._b_const[None], n_steps, axis=0)
-        inertia_inv_world = rz @ self._inertia_inv_base @ rz_t
-        moment_arms = inertia_inv_world[:, None] @ skew(feet_rel_com_world_m)  # (N, 4, 3, 3)
-        b[:, OMEGA, :N_FORCES] = moment_arms.transpose(0, 2, 1, 3).reshape(n_steps, 3, N_FORCES)
-        b[:, OMEGA, N_FORCES:] = rz @ self._wheel_ang_acc_base
+        cross = (feet_rel_com_world_m[:, None] @ _LEVI_CIVITA).reshape(n_steps, 3, N_FORCES)  # [[p_1]× … [p_4]×]
+        b[:, OMEGA, :N_FORCES] = rz_t @ cross
+        b[:, OMEGA] = (rz @ self._inertia_inv_base) @ b[:, OMEGA]
         return a, b, self.gravity_term
 
     def discrete(
         self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact zero-order-hold x_{k+1} = A_d x_k + B_d u_k + c_d at N linearization points."""
-        return discretize_zoh_nilpotent(*self.continuous(yaw_rad, feet_rel_com_world_m), dt_s)
+        """Exact zero-order hold x_{k+1} = A_d x_k + B_d u_k + c_d at N linearization points.
 
-
-def discretize_zoh_nilpotent(
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, dt_s: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact zero-order hold of ẋ = A x + B u + c over dt, valid only when A² = 0 (true for the SRB model).
-
-    With M = [[A, B, c], [0, 0, 0]], M³ = 0, so exp(M dt) = I + M dt + M² dt²/2 and
-        A_d = I + A dt,   B_d = (I dt + A dt²/2) B,   c_d = (I dt + A dt²/2) c.
-    Batched over leading axes of a and b; returns A_d, B_d and c_d (..., nx).
-    """
-    half_dt2_a = 0.5 * dt_s * dt_s * a
-    ad = np.eye(a.shape[-1]) + dt_s * a
-    bd = dt_s * b + half_dt2_a @ b
-    cd = dt_s * c + half_dt2_a @ c
-    return ad, bd, cd
+        A² = 0, so with M = [[A, B, c], [0, 0, 0]], M³ = 0 and exp(M dt) = I + M dt + M² dt²/2:
+            A_d = I + A dt,   B_d = B dt + A B dt²/2,   c_d = c dt + A c dt²/2.
+        Only the Θ and r rows of A are non-zero, so A B is formed for those rows alone.
+        Returns A_d (N, nx, nx), B_d (N, nx, nu), c_d (N, nx).
+        """
+        a, b, c = self.continuous(yaw_rad, feet_rel_com_world_m)
+        half_dt2 = 0.5 * dt_s * dt_s
+        ad = dt_s * a + np.eye(self.nx)
+        bd = dt_s * b
+        bd[:, :6] += half_dt2 * (a[:, :6] @ b)
+        cd = dt_s * c + half_dt2 * (a @ c)
+        return ad, bd, cd

@@ -2,7 +2,10 @@
 
 The runner owns timing (the backend's `advance()` paces the loop at control_dt), the safety layer and the
 recorder. Whatever ends the loop — done(), the time limit, a safety stop, Ctrl-C or an exception — the
-same safe stop is sent, the log is finished and, unless an exception escaped, summary.json is written.
+same safe stop is sent and recorded on /command (after the newest state, if that was not recorded yet),
+the log is finished and, unless an exception escaped, summary.json is written.
+A backend that talks to hardware (it has `link_status()`) gets its link health recorded on /link and checked
+by the safety layer's watchdog every tick, and a soft start (gains and torques ramped over SOFT_START_S).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from quadcal.errors import SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
-from quadcal.safety import SafetyLayer
+from quadcal.safety import SOFT_START_S, SafetyLayer
 
 STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC, LINK_TOPIC = "/state", "/command", "/truth", "/link"
 TF_PERIOD_S = 0.02
@@ -100,17 +103,23 @@ class _Recording:
             self.extra(LINK_TOPIC, t_s, status)
             self._next_link_s = t_s + LINK_PERIOD_S
 
-    def tick(self, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
-        t_ns = int(round(state.t_s * 1e9))
-        self.recorder.write(STATE_TOPIC, t_ns, {
+    def state(self, state: SensorState) -> None:
+        self.recorder.write(STATE_TOPIC, int(round(state.t_s * 1e9)), {
             "t_s": state.t_s, "q_joint_rad": state.q_joint_rad, "dq_joint_rad_s": state.dq_joint_rad_s,
             "tau_joint_nm": state.tau_joint_nm, "imu_quat_wxyz": state.imu_quat_wxyz,
             "imu_gyro_rad_s": state.imu_gyro_rad_s, "imu_acc_m_s2": state.imu_acc_m_s2,
             "wheel_speed_rad_s": state.wheel_speed_rad_s, "foot_force_n": state.foot_force_n})
-        self.recorder.write(COMMAND_TOPIC, t_ns, {
+
+    def command(self, t_s: float, cmd: Command) -> None:
+        self.recorder.write(COMMAND_TOPIC, int(round(t_s * 1e9)), {
             "tau_joint_nm": cmd.tau_joint_nm, "q_des_rad": cmd.q_des_rad, "dq_des_rad_s": cmd.dq_des_rad_s,
             "kp_nm_per_rad": cmd.kp_nm_per_rad, "kd_nm_s_per_rad": cmd.kd_nm_s_per_rad,
             "tau_wheel_nm": cmd.tau_wheel_nm, "damping_only": int(cmd.damping_only)})
+
+    def tick(self, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
+        t_ns = int(round(state.t_s * 1e9))
+        self.state(state)
+        self.command(state.t_s, cmd)
         if truth is None:
             return
         if not self._truth_added:
@@ -138,6 +147,17 @@ class _Recording:
         ctx.events.clear()
 
 
+def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorded: SensorState | None,
+               t_s: float) -> None:
+    """Send the safe command and record it, after the newest state if that one was not recorded yet."""
+    cmd = safety.safe_command()
+    backend.write_command(cmd)
+    if unrecorded is not None:
+        rec.state(unrecorded)
+        t_s = unrecorded.t_s
+    rec.command(t_s, cmd)
+
+
 def run_experiment(experiment: Experiment, backend: Backend, profile_file: ProfileFile, params: Any,
                    out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = ()
                    ) -> RunOutcome:
@@ -152,51 +172,55 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     metadata = {"run": _json_section(run_meta), "params": _json_section(_plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
-    safety = SafetyLayer(profile)
+    link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
+    safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link_status is not None else 0.0)
     ctx = RunContext(profile_file=profile_file, backend=backend, params=params)
     safety_stop: str | None = None
     interrupted = False
     ticks = 0
     wall0 = time.perf_counter()
     t_first = t_last = 0.0
-    link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
+    unrecorded: SensorState | None = None  # the newest state read, until it is recorded
     with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
         rec = _Recording(recorder)
         ctx.recorder_hook = rec.extra
         try:
             experiment.setup(ctx)
-            state = backend.read_state()
+            state = unrecorded = backend.read_state()
             t_first = state.t_s
             while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
+                if link_status is not None:
+                    status = link_status()
+                    rec.link(state.t_s, status)
+                    safety.check_link(status)
                 cmd = safety.filter(experiment.step(ctx, state), state)
                 backend.write_command(cmd)
                 rec.tick(state, cmd, backend.truth())
-                if link_status is not None:
-                    rec.link(state.t_s, link_status())
+                unrecorded = None
                 rec.flush_events(ctx)
                 backend.advance()
                 ticks += 1
                 t_last = state.t_s
-                state = backend.read_state()
+                state = unrecorded = backend.read_state()
         except SafetyStop as stop:
             safety_stop = str(stop)
-            backend.write_command(safety.safe_command())
             ctx.event(t_last, f"safety stop: {stop}")
             rec.flush_events(ctx, level=4)
         except KeyboardInterrupt:
             interrupted = True
-            backend.write_command(safety.safe_command())
             ctx.event(t_last, "interrupted (Ctrl-C): safe stop sent")
             rec.flush_events(ctx, level=3)
         except BaseException as exc:
-            backend.write_command(safety.safe_command())
             ctx.event(t_last, f"run aborted by {type(exc).__name__}: {exc}; safe stop sent")
             rec.flush_events(ctx, level=5)
             raise
         finally:
-            backend.close()
-            if link_status is not None:
-                rec.link(t_last, link_status(), force=True)
+            try:
+                _safe_stop(backend, safety, rec, unrecorded, t_last)
+            finally:
+                backend.close()
+                if link_status is not None:
+                    rec.link(t_last, link_status(), force=True)
         wall_s = time.perf_counter() - wall0
         sim_s = t_last - t_first + (backend.control_dt_s if ticks else 0.0)
         metrics = experiment.metrics(ctx)

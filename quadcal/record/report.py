@@ -1,24 +1,33 @@
-"""A run's report.md: parameters, metrics, pass/fail against the experiment's targets, and its plots."""
+"""A run's report.md: parameters, metrics, pass/fail against the experiment's targets, and its plots.
+
+The runner writes it at the end of a run; `report_from_log` writes it again from a log alone, with
+generic plots of the log's signals and the targets recomputed when the log names an experiment
+(quadcal.experiments.<command>) whose class offers them.
+"""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
+from importlib import import_module
 from pathlib import Path
-from typing import Any
+from typing import Any, get_type_hints
 
-from quadcal.experiments.base import Target
+from quadcal.experiments.base import Experiment, Target
 
 
-def _flatten(prefix: str, value: Any) -> list[tuple[str, Any]]:
+def flatten(prefix: str, value: Any) -> list[tuple[str, Any]]:
+    """Nested mappings as (dotted key, leaf value) pairs, in order."""
     if isinstance(value, dict):
         out: list[tuple[str, Any]] = []
         for k, v in value.items():
-            out += _flatten(f"{prefix}.{k}" if prefix else str(k), v)
+            out += flatten(f"{prefix}.{k}" if prefix else str(k), v)
         return out
     return [(prefix, value)]
 
 
-def _fmt(value: Any) -> str:
+def format_value(value: Any) -> str:
+    """A value for a table cell: floats to 4 significant digits, JSON for lists, booleans and null."""
     if isinstance(value, float):
         return f"{value:.4g}"
     if value is None:
@@ -26,31 +35,98 @@ def _fmt(value: Any) -> str:
     return json.dumps(value) if isinstance(value, (list, bool)) else str(value)
 
 
-def render_report(summary: dict[str, Any], targets: list[Target], plots: list[Path]) -> str:
-    """Markdown text of a run's report."""
+_flatten, _fmt = flatten, format_value  # the names quadcal/cli/common.py imports
+
+
+def render_report(summary: dict[str, Any], targets: list[Target], plots: list[Path],
+                  targets_note: str | None = None) -> str:
+    """Markdown text of a run's report; `targets_note` says how (or why not) the targets were evaluated."""
     lines = [f"# {summary['command']} on {summary['profile']} ({summary['backend']})", ""]
+    if summary.get("truncated"):
+        lines += [f"**Truncated log:** {summary['truncated']}", ""]
     if summary.get("safety_stop"):
         lines += [f"**Safety stop:** {summary['safety_stop']}", ""]
     if summary.get("interrupted"):
         lines += ["**Interrupted** (Ctrl-C); the log holds everything up to the stop.", ""]
-    lines += [f"Simulated/robot time {summary['duration_s']:.3f} s in {summary['wall_time_s']:.2f} s wall "
-              f"({summary['ticks']} ticks).", ""]
+    lines += [_timing_line(summary), ""]
+    if targets or targets_note:
+        lines += ["## Targets", ""]
+        if targets_note:
+            lines += [f"_{targets_note}_", ""]
     if targets:
-        lines += ["## Targets", "", "| target | result | detail |", "|---|---|---|"]
+        lines += ["| target | result | detail |", "|---|---|---|"]
         for t in targets:
             verdict = "n/a" if t.passed is None else ("pass" if t.passed else "FAIL")
             lines.append(f"| {t.name} | {verdict} | {t.detail} |")
         lines.append("")
     lines += ["## Metrics", "", "| metric | value |", "|---|---|"]
-    lines += [f"| {k} | {_fmt(v)} |" for k, v in _flatten("", summary["metrics"])]
+    lines += [f"| {k} | {format_value(v)} |" for k, v in flatten("", summary["metrics"])]
     lines += ["", "## Parameters", "", "| parameter | value |", "|---|---|"]
-    lines += [f"| {k} | {_fmt(v)} |" for k, v in _flatten("", summary["params"])]
+    lines += [f"| {k} | {format_value(v)} |" for k, v in flatten("", summary["params"])]
     if plots:
         lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
     return "\n".join(lines) + "\n"
 
 
-def write_report(out_dir: Path, summary: dict[str, Any], targets: list[Target], plots: list[Path]) -> Path:
+def _timing_line(summary: dict[str, Any]) -> str:
+    duration, wall, ticks = summary.get("duration_s"), summary.get("wall_time_s"), summary.get("ticks")
+    text = f"Simulated/robot time {duration:.3f} s" if duration is not None else "Simulated/robot time unknown"
+    if wall is not None:
+        text += f" in {wall:.2f} s wall"
+    return text + (f" ({ticks} ticks)." if ticks is not None else ".")
+
+
+def write_report(out_dir: Path, summary: dict[str, Any], targets: list[Target], plots: list[Path],
+                 targets_note: str | None = None) -> Path:
     path = out_dir / "report.md"
-    path.write_text(render_report(summary, targets, plots))
+    path.write_text(render_report(summary, targets, plots, targets_note))
     return path
+
+
+@dataclass(frozen=True)
+class RegeneratedReport:
+    path: Path
+    plots: list[Path]
+    targets_note: str
+    truncated: bool
+
+
+def report_from_log(log_path: Path, out_dir: Path) -> RegeneratedReport:
+    """Write report.md (and signals.png) into out_dir from the log alone; PNGs already there are linked too."""
+    from quadcal.record.signals import load_signals, plot_signals
+    from quadcal.record.summarize import OUTCOME, PARAMS, RUN, parse_metrics, summarize
+
+    log = summarize(log_path)
+    run, outcome = parse_metrics(log.metadata.get(RUN, {})), parse_metrics(log.metadata.get(OUTCOME, {}))
+    params = parse_metrics(log.metadata.get(PARAMS, {}))
+    summary = {"command": run.get("command", "unknown command"), "profile": run.get("profile", "unknown profile"),
+               "backend": run.get("backend", "unknown backend"), "duration_s": log.duration_s,
+               **outcome, "params": params, "metrics": log.metrics, "truncated": log.lost if log.truncated else None}
+    if log.metrics:
+        targets, note = recompute_targets(str(summary["command"]), params, log.metrics)
+    else:
+        targets, note = [], "Targets not re-evaluated: the log has no metrics (the run did not finish)."
+    out_dir.mkdir(parents=True, exist_ok=True)
+    generated = plot_signals([load_signals(log_path)], out_dir / "signals.png")
+    plots = ([generated] if generated else []) + sorted(p for p in out_dir.glob("*.png") if p != generated)
+    path = write_report(out_dir, summary, targets, plots, note)
+    return RegeneratedReport(path=path, plots=plots, targets_note=note, truncated=log.truncated)
+
+
+def recompute_targets(command: str, params: dict[str, Any], metrics: dict[str, Any]) -> tuple[list[Target], str]:
+    """The experiment's targets for logged parameters and metrics, or none and the reason why not."""
+    module_name = "quadcal.experiments." + command.replace("-", "_")
+    try:
+        module = import_module(module_name)
+    except ImportError:
+        return [], f"Targets not re-evaluated: no experiment module {module_name}."
+    cls = next((c for c in vars(module).values() if isinstance(c, type) and issubclass(c, Experiment)
+                and c is not Experiment and c.name == command), None)
+    if cls is None or cls.targets is Experiment.targets:
+        return [], f"Targets not re-evaluated: {module_name} offers no targets for '{command}'."
+    try:
+        params_type = get_type_hints(cls.__init__)["params"]
+        targets = cls(params_type(**params)).targets(metrics)
+    except Exception as exc:  # any experiment's constructor or targets: say why, keep the report
+        return [], f"Targets not re-evaluated: {type(exc).__name__}: {exc}."
+    return targets, "Targets re-evaluated from the log's parameters and metrics."

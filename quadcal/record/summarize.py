@@ -1,4 +1,9 @@
-"""A log's summary: duration, topics and rates, run metadata and metrics, and whether it was cut short."""
+"""A log's summary: duration, topics and rates, run metadata and metrics, and whether it was cut short.
+
+Generic over experiments (the metrics come from the log's "metrics" metadata) and over writers: a log
+from another MCAP writer is summarized too, its channels listed with their schema and encoding even when
+quadcal cannot decode them, its metadata sections by name.
+"""
 
 from __future__ import annotations
 
@@ -9,8 +14,9 @@ from typing import Any
 
 from quadcal.record.reader import ChannelInfo, read_log
 
-# Metadata sections a quadcal run writes; "metrics" holds JSON-encoded values.
-PARAMS, PROFILE, RUN, METRICS = "params", "profile", "run", "metrics"
+# Metadata sections a quadcal run writes, each value JSON-encoded.
+PARAMS, PROFILE, RUN, METRICS, OUTCOME, RUNFILE = "params", "profile", "run", "metrics", "outcome", "runfile"
+DECODED_ENCODINGS = ("json",)  # message encodings quadcal reads; others are listed, not decoded
 
 
 @dataclass(frozen=True)
@@ -21,6 +27,11 @@ class TopicSummary:
     schema: str
     count: int
     rate_hz: float
+    encoding: str = "json"
+
+    @property
+    def decoded(self) -> bool:
+        return self.encoding in DECODED_ENCODINGS
 
 
 @dataclass
@@ -32,6 +43,9 @@ class LogSummary:
     topics: list[TopicSummary]
     metadata: dict[str, dict[str, str]]
     metrics: dict[str, Any]
+    run: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
+    outcome: dict[str, Any] = field(default_factory=dict)
     attachments: list[str] = field(default_factory=list)
     truncated: bool = False
     lost: str | None = None
@@ -49,6 +63,9 @@ def summarize(path: Path) -> LogSummary:
         topics=[_topic_summary(info) for info in contents.channels.values()],
         metadata=contents.metadata,
         metrics=parse_metrics(contents.metadata.get(METRICS, {})),
+        run=parse_metrics(contents.metadata.get(RUN, {})),
+        params=parse_metrics(contents.metadata.get(PARAMS, {})),
+        outcome=parse_metrics(contents.metadata.get(OUTCOME, {})),
         attachments=sorted(contents.attachments),
         truncated=contents.truncated,
         lost=contents.lost,
@@ -72,30 +89,40 @@ def _topic_summary(info: ChannelInfo) -> TopicSummary:
         span_ns = info.last_t_ns - info.first_t_ns
         if span_ns > 0:
             rate_hz = (info.message_count - 1) / (span_ns * 1e-9)
-    return TopicSummary(name=info.topic, schema=info.schema_name, count=info.message_count, rate_hz=rate_hz)
+    return TopicSummary(name=info.topic, schema=info.schema_name, count=info.message_count, rate_hz=rate_hz,
+                        encoding=info.message_encoding)
 
 
 def format_summary(summary: LogSummary) -> str:
-    """Human-readable text: duration, a topic table, run, params and metrics."""
+    """Human-readable text: duration, a topic table, run, params, outcome, metrics (flattened), other metadata."""
+    from quadcal.record.report import flatten, format_value
+
     lines = [f"log       {summary.path}", f"duration  {summary.duration_s:.3f} s"]
     if summary.truncated:
         lines.append(f"TRUNCATED {summary.lost}")
     lines.append("")
     lines.extend(_topic_table(summary.topics))
-    for title, section in ((RUN, summary.metadata.get(RUN, {})), (PARAMS, summary.metadata.get(PARAMS, {}))):
-        lines.extend(_key_values(title, section))
-    lines.extend(_key_values(METRICS, {key: json.dumps(value) for key, value in summary.metrics.items()}))
+    for title, values in ((RUN, summary.run), (PARAMS, summary.params), (OUTCOME, summary.outcome),
+                          (METRICS, summary.metrics)):
+        lines.extend(_key_values(title, {k: format_value(v) for k, v in flatten("", values)}))
+    runfile = parse_metrics(summary.metadata.get(RUNFILE, {}))
+    if runfile:
+        lines.extend(_key_values(RUNFILE, {k: str(runfile[k]) for k in ("path", "sha256") if k in runfile}))
+    known = (RUN, PARAMS, PROFILE, METRICS, OUTCOME, RUNFILE)
+    others = {name: f"{len(section)} keys" for name, section in summary.metadata.items() if name not in known}
+    lines.extend(_key_values("other metadata", others))
     if summary.attachments:
         lines.extend(["", f"attachments: {', '.join(summary.attachments)}"])
     return "\n".join(lines)
 
 
 def _topic_table(topics: list[TopicSummary]) -> list[str]:
-    header = ("topic", "schema", "count", "rate_hz")
-    rows = [(t.name, t.schema, str(t.count), f"{t.rate_hz:.1f}") for t in topics]
+    header = ("topic", "schema", "count", "rate_hz", "encoding")
+    rows = [(t.name, t.schema or "-", str(t.count), f"{t.rate_hz:.1f}",
+             t.encoding if t.decoded else f"{t.encoding} (not decoded)") for t in topics]
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
     return [
-        f"{row[0]:<{widths[0]}}  {row[1]:<{widths[1]}}  {row[2]:>{widths[2]}}  {row[3]:>{widths[3]}}"
+        f"{row[0]:<{widths[0]}}  {row[1]:<{widths[1]}}  {row[2]:>{widths[2]}}  {row[3]:>{widths[3]}}  {row[4]}"
         for row in [header, *rows]
     ]
 
@@ -111,4 +138,6 @@ def summary_to_json(summary: LogSummary) -> dict[str, Any]:
     """The summary as JSON-ready data (for `--json` and summary.json)."""
     data = asdict(summary)
     data["path"] = str(summary.path)
+    for topic, row in zip(summary.topics, data["topics"]):
+        row["decoded"] = topic.decoded
     return data

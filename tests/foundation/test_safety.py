@@ -78,15 +78,19 @@ def test_feed_forward_stays_within_limit_when_feedback_alone_exceeds_it(layer, r
 
 
 def test_command_within_limits_passes_unchanged(layer, rw):
-    s = _state(rw, dq_joint_rad_s=np.linspace(-1, 1, 12))
-    cmd = Command.joint_pd(s.q_joint_rad + 0.013, 47.0, 1.3, 2)
-    cmd.tau_joint_nm[:] = np.linspace(-7.1, 6.3, 12)
-    cmd.tau_wheel_nm[:] = [1.1, -2.2]
-    out = layer.filter(cmd, s)
-    np.testing.assert_array_equal(out.tau_joint_nm, cmd.tau_joint_nm)
-    np.testing.assert_array_equal(out.tau_wheel_nm, cmd.tau_wheel_nm)
-    assert layer.counters.torque_clamped_ticks == 0
+    """Nothing beyond a limit: the command comes back as it was and no clamp is counted."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        s = _state(rw, dq_joint_rad_s=rng.uniform(-1, 1, 12))
+        cmd = Command.joint_pd(s.q_joint_rad + rng.uniform(-0.1, 0.1, 12), 47.0, 1.3, 2)
+        cmd.tau_joint_nm[:] = rng.uniform(-7, 7, 12)
+        cmd.tau_wheel_nm[:] = rng.uniform(-4, 4, 2)
+        assert np.abs(_servo_total(cmd, s)).max() < TAU
+        out = layer.filter(cmd, s)
+        np.testing.assert_allclose(out.tau_joint_nm, cmd.tau_joint_nm, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(out.tau_wheel_nm, cmd.tau_wheel_nm)
     assert layer.counters.wheel_torque_clamped_ticks == 0
+    assert layer.counters.torque_clamped_ticks == 0, "clamps counted although no torque was beyond the limit"
 
 
 @settings(max_examples=100, deadline=None)

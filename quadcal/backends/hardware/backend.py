@@ -1,0 +1,308 @@
+"""The real robot behind the Backend protocol: legs over Unitree low-level UDP, reaction wheels over CAN.
+
+Time: `SensorState.t_s` is the robot's clock, the LowState tick counted in control periods since the first
+state (the emulator advances one control period per command and counts its ticks so).
+Opening sends damping commands (and zero wheel torque) once per control period until a state and, with
+wheels, wheel feedback arrive, then arms the wheel drivers at zero torque; nothing within OPEN_TIMEOUT_S is a
+BackendError naming the address. The first `read_state()` repeats that handshake, so the time an experiment
+spends in set-up does not age the first state it sees.
+Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
+late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
+Closing always sends the damping command SAFE_STOP_REPEATS times, one per period, and idles the wheel drivers.
+A dry run opens no socket and no bus and transmits nothing: it reads a null robot, at rest in the standing pose,
+that answers every command at once, so the loop, the safety layer and the log all run as on the robot.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import can
+import numpy as np
+
+from quadcal.backends.base import Command, GroundTruth, SensorState, StartPose
+from quadcal.backends.hardware.can_bus import open_bus
+from quadcal.backends.hardware.can_mit import MitRanges, MitWheels
+from quadcal.backends.hardware.can_odrive import OdriveWheels
+from quadcal.backends.hardware.udp_link import LinkStats, UdpLink
+from quadcal.backends.hardware.unitree_lowlevel import LowState, command_to_lowcmd, lowstate_to_sensors, \
+    sensors_to_lowstate
+from quadcal.backends.hardware.wheel_driver import WheelDriver, WheelFeedback
+from quadcal.errors import BackendError, InputError
+from quadcal.profile import Hardware, Profile
+from quadcal.safety import SOFT_START_S, SafetyLayer
+
+OPEN_TIMEOUT_S = 1.0
+SAFE_STOP_REPEATS = 5
+SPIN_S = 0.0003  # the last part of a tick is busy-waited: sleep overshoots by up to ~0.1 ms
+GRAVITY_M_S2 = 9.81
+_TICK_MODULUS = 1 << 32
+
+
+def can_address(hw: Hardware) -> str:
+    """INTERFACE[:CHANNEL] as a person writes it; no channel means the interface's default."""
+    return f"{hw.can_interface}:{hw.can_channel}" if hw.can_channel else hw.can_interface
+
+
+def mit_ranges(hw: Hardware) -> MitRanges:
+    """The MIT motors' value ranges from the profile (symmetric; gains from zero)."""
+    return MitRanges(p_min_rad=-hw.mit_p_max_rad, p_max_rad=hw.mit_p_max_rad, v_min_rad_s=-hw.mit_v_max_rad_s,
+                     v_max_rad_s=hw.mit_v_max_rad_s, kp_max=hw.mit_kp_max, kd_max=hw.mit_kd_max,
+                     t_min=-hw.mit_t_max_nm, t_max=hw.mit_t_max_nm)
+
+
+def open_wheel_bus(hw: Hardware) -> can.BusABC:
+    """The CAN bus of the wheel drivers, as the profile names it (an empty channel: the interface's default)."""
+    return open_bus(hw.can_interface, hw.can_channel or None, hw.can_bitrate)
+
+
+def wheel_driver(profile: Profile, bus: can.BusABC) -> WheelDriver:
+    """The profile's wheel driver (ODrive or MIT) on `bus`, one node id per wheel."""
+    hw = profile.hardware
+    nodes = hw.wheel_node_ids[:len(profile.wheels)]
+    if hw.wheel_driver == "mit":
+        return MitWheels(bus, nodes, mit_ranges(hw))
+    return OdriveWheels(bus, nodes)
+
+
+def null_sensor_state(profile: Profile) -> SensorState:
+    """A robot at rest, level, in the standing pose: what a dry run reads."""
+    return SensorState(t_s=0.0, q_joint_rad=np.tile(profile.gains.stand_q_rad, 4).astype(float),
+                       dq_joint_rad_s=np.zeros(12), tau_joint_nm=np.zeros(12),
+                       imu_quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), imu_gyro_rad_s=np.zeros(3),
+                       imu_acc_m_s2=np.array([0.0, 0.0, GRAVITY_M_S2]),
+                       wheel_speed_rad_s=np.zeros(len(profile.wheels)))
+
+
+class _NullLink:
+    """UdpLink's stand-in for a dry run: opens no socket, sends nothing; after each command it is given, the
+    null robot's next state is there to poll."""
+
+    def __init__(self, profile: Profile) -> None:
+        self.stats = LinkStats()
+        self._state = null_sensor_state(profile)
+        self._tick = 0
+        self._answer_due = False
+        self._newest_at_s = -math.inf
+
+    def send(self, lowcmd_bytes: bytes) -> None:
+        self._answer_due = True
+
+    def poll(self) -> LowState | None:
+        if not self._answer_due:
+            self.stats.stale_ticks += 1
+            return None
+        self._answer_due = False
+        self._tick += 1
+        self._newest_at_s = time.monotonic()
+        return sensors_to_lowstate(self._state, self._tick)
+
+    def age_s(self) -> float:
+        return time.monotonic() - self._newest_at_s
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+class _NullWheels:
+    """A WheelDriver for a dry run: sends nothing, reads wheels at rest."""
+
+    def __init__(self, n_wheels: int) -> None:
+        self._n = n_wheels
+
+    def enable(self) -> None:
+        """Nothing to send."""
+
+    def set_torque(self, tau_nm: np.ndarray) -> None:
+        """Nothing to send."""
+
+    def poll(self) -> WheelFeedback:
+        return WheelFeedback(np.zeros(self._n), 0.0, ())
+
+    def safe_stop(self) -> None:
+        """Nothing to send."""
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+class HardwareBackend:
+    """The robot named by the profile's `hardware` section (see the module notes)."""
+
+    def __init__(self, profile: Profile, *, start: StartPose = StartPose(), dry_run: bool = False) -> None:
+        del start  # a real robot is placed by hand
+        hw = profile.hardware
+        self.name = "hardware-dry-run" if dry_run else "hardware"
+        self.control_dt_s = profile.control.control_dt_s
+        self.n_wheels = len(profile.wheels)
+        self._profile = profile
+        self._robot = f"robot {hw.robot_host}:{hw.robot_port}"
+        self._can = f"CAN {can_address(hw)} ({hw.wheel_driver} nodes {list(hw.wheel_node_ids[:self.n_wheels])})"
+        self._safe_lowcmd = command_to_lowcmd(SafetyLayer(profile).safe_command()).pack()
+        self._zero_wheel_nm = np.zeros(self.n_wheels)
+        self._lock: Command | None = None
+        self._lock_safety = SafetyLayer(profile, soft_start_s=SOFT_START_S)
+        self._newest: LowState | None = None
+        self._tick0 = 0
+        self._wheel_feedback = WheelFeedback(np.zeros(self.n_wheels), math.inf, ())
+        self._crc_error_streak = 0
+        self._overruns = 0
+        self._deadline_s: float | None = None
+        self._handshake_due = True
+        self._closed = False
+        self._wheels: WheelDriver | None = None
+        if dry_run:
+            self._link: UdpLink | _NullLink = _NullLink(profile)
+            self._wheels = _NullWheels(self.n_wheels) if self.n_wheels else None
+        else:
+            self._link = UdpLink(hw.robot_host, hw.robot_port, hw.local_port)
+        try:
+            if self.n_wheels and not dry_run:
+                self._wheels = wheel_driver(profile, open_wheel_bus(hw))
+            self._handshake()
+            if self._wheels is not None:
+                self._wheels.enable()
+        except BaseException:
+            self.close()
+            raise
+
+    # --- link -----------------------------------------------------------------------------------------
+    def _send_safe(self) -> None:
+        """Wheels at zero torque, legs in damping mode."""
+        if self._wheels is not None:
+            self._wheels.set_torque(self._zero_wheel_nm)
+        self._link.send(self._safe_lowcmd)
+
+    def _poll(self) -> bool:
+        """Take every packet and frame waiting; True when a newer state arrived."""
+        stats = self._link.stats
+        received, bad_crc = stats.received, stats.bad_crc
+        fresh = self._link.poll()
+        if self._wheels is not None:
+            self._wheel_feedback = self._wheels.poll()
+        if stats.received > received:
+            self._crc_error_streak = 0
+        else:
+            self._crc_error_streak += stats.bad_crc - bad_crc
+        if fresh is None:
+            return False
+        if self._newest is None:
+            self._tick0 = fresh.tick
+        self._newest = fresh
+        return True
+
+    def _handshake(self) -> None:
+        """Send safe commands once per period until a fresh state (and wheel feedback) arrives."""
+        give_up_s = time.monotonic() + OPEN_TIMEOUT_S
+        fresh = False
+        while True:
+            self._send_safe()
+            time.sleep(self.control_dt_s)
+            fresh = self._poll() or fresh
+            wheels_ok = self._wheels is None or math.isfinite(self._wheel_feedback.age_s)
+            if fresh and wheels_ok:
+                return
+            if time.monotonic() > give_up_s:
+                break
+        stats = self._link.stats
+        if not fresh:
+            raise BackendError(f"no state from {self._robot} within {OPEN_TIMEOUT_S:g} s ({stats.sent} commands "
+                               f"sent, {stats.bad_crc + stats.bad_size} bad packets received)")
+        raise BackendError(f"no wheel feedback on {self._can} within {OPEN_TIMEOUT_S:g} s")
+
+    def _robot_time_s(self) -> float:
+        assert self._newest is not None  # the handshake got one
+        return ((self._newest.tick - self._tick0) % _TICK_MODULUS) * self.control_dt_s
+
+    # --- Backend protocol -----------------------------------------------------------------------------
+    def read_state(self) -> SensorState:
+        """The newest state (the previous one again when nothing newer came), with the newest wheel speeds."""
+        if self._handshake_due:
+            self._handshake()
+            self._handshake_due = False
+        else:
+            self._poll()
+        assert self._newest is not None
+        return lowstate_to_sensors(self._newest, self._robot_time_s(), self._wheel_feedback.speed_rad_s)
+
+    def write_command(self, cmd: Command) -> None:
+        """Send the command: wheel torques on CAN first, then the legs' LowCmd (so a robot stepping on the
+        LowCmd has the torques). While joints are locked, the legs get the lock hold instead."""
+        if self._lock is not None and not cmd.damping_only:
+            cmd = self._with_lock(cmd)
+        if self._wheels is not None:
+            self._wheels.set_torque(self._zero_wheel_nm if cmd.damping_only else cmd.tau_wheel_nm)
+        self._link.send(command_to_lowcmd(cmd).pack())
+
+    def _with_lock(self, cmd: Command) -> Command:
+        """The command with its legs replaced by the lock hold, passed through the same limits and soft start."""
+        assert self._lock is not None and self._newest is not None
+        state = lowstate_to_sensors(self._newest, self._robot_time_s(), self._wheel_feedback.speed_rad_s)
+        hold = self._lock_safety.filter(self._lock, state)
+        return Command(hold.tau_joint_nm, hold.q_des_rad, hold.dq_des_rad_s, hold.kp_nm_per_rad,
+                       hold.kd_nm_s_per_rad, cmd.tau_wheel_nm)
+
+    def advance(self) -> None:
+        """Return at the next tick deadline (control_dt after the previous one)."""
+        now_s = time.monotonic()
+        if self._deadline_s is None:
+            self._deadline_s = now_s
+        self._deadline_s += self.control_dt_s
+        if now_s >= self._deadline_s:
+            self._overruns += 1
+            if now_s - self._deadline_s > self.control_dt_s:
+                self._deadline_s = now_s
+            return
+        if self._deadline_s - now_s > SPIN_S:
+            time.sleep(self._deadline_s - now_s - SPIN_S)
+        while time.monotonic() < self._deadline_s:
+            pass
+
+    def close(self) -> None:
+        """Damping commands, wheel drivers idle, then the socket and the bus closed; a second call does nothing."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            try:
+                for _ in range(SAFE_STOP_REPEATS):
+                    self._send_safe()
+                    time.sleep(self.control_dt_s)
+            finally:
+                if self._wheels is not None:
+                    self._wheels.safe_stop()
+        finally:
+            try:
+                if self._wheels is not None:
+                    self._wheels.close()
+            finally:
+                self._link.close()
+
+    def truth(self) -> GroundTruth | None:
+        return None
+
+    def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
+        """Hold the joints at q with the profile's lock gains (servo mode); None releases them."""
+        gains = self._profile.gains
+        self._lock = None if q_joint_rad is None else Command.joint_pd(
+            q_joint_rad, gains.lock_kp_nm_per_rad, gains.lock_kd_nm_s_per_rad, self.n_wheels)
+
+    def apply_wrench(self, body: str, force_world_n: np.ndarray, torque_world_nm: np.ndarray,
+                     point_in_body_m: np.ndarray | None = None) -> None:
+        raise InputError(f"pushes need a simulator: the hardware backend cannot apply a wrench to '{body}'")
+
+    # --- link health ----------------------------------------------------------------------------------
+    def link_status(self) -> dict[str, float | int | str]:
+        """Packet counters and ages for /link and the safety layer's watchdog."""
+        stats = self._link.stats
+        status: dict[str, float | int | str] = {
+            "sent": stats.sent, "received": stats.received, "bad_crc": stats.bad_crc, "bad_size": stats.bad_size,
+            "lost": stats.lost, "late": stats.late, "stale_ticks": stats.stale_ticks,
+            "state_age_ms": 1e3 * self._link.age_s(), "crc_error_streak": self._crc_error_streak,
+            "overruns": self._overruns, "lock_active": int(self._lock is not None)}
+        if self._wheels is not None:
+            errors = self._wheel_feedback.errors
+            status.update(wheel_feedback_age_ms=1e3 * self._wheel_feedback.age_s, wheel_errors=len(errors),
+                          wheel_fault=errors[0] if errors else "")
+        return status

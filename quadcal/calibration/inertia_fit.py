@@ -1,0 +1,74 @@
+"""Moment of inertia and damping of one body axis from a sinusoidal excitation (thesis eq. 4.2–4.5).
+
+Per axis j, I_j ω̇_j + C_j ω_j = τ_j (eq. 4.2), where τ_j is the torque about the CoM minus the rate of change
+of the angular momentum that is not the body's rigid rotation (legs moving over planted feet, wheels
+spinning), which is passed in as `momentum_other`. ω_j is replaced by a sinusoid fitted to the gyro and ω̇_j
+by its analytic derivative (eq. 4.3–4.4); then [ω̇_j(t_k), ω_j(t_k), 1]·[I_j, C_j, b]ᵀ = τ_j(t_k) is solved by
+least squares over all samples (eq. 4.5, with a constant b for a static torque offset). Two ways to get the
+sinusoid, reported side by side:
+- "fft": frequency, amplitude and phase from the FFT of ω (eq. 4.3, the thesis' variant);
+- "time_domain": least squares at the commanded frequency.
+Several excitation segments (frequencies) of one axis are stacked into one regression.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadcal.calibration.sinusoid import Sinusoid, dominant_sinusoid, sinusoid_at
+
+METHODS = ("fft", "time_domain")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One excitation window of one axis: samples (N,) and the commanded frequency."""
+
+    t_s: np.ndarray
+    omega_rad_s: np.ndarray
+    torque_nm: np.ndarray
+    freq_hz: float
+    momentum_other_nms: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class AxisFit:
+    inertia_kgm2: float
+    damping_nms_per_rad: float
+    r2: float
+    freqs_hz: tuple[float, ...]
+
+
+def _omega_model(seg: Segment, method: str) -> Sinusoid:
+    if method == "fft":
+        return dominant_sinusoid(seg.t_s, seg.omega_rad_s)
+    if method == "time_domain":
+        return sinusoid_at(seg.t_s, seg.omega_rad_s, seg.freq_hz)
+    raise ValueError(f"unknown method {method!r}")
+
+
+def fit_axis(segments: Sequence[Segment], method: str) -> AxisFit:
+    """I_j, C_j of eq. 4.2 over one or more segments, by `method` ('fft' or 'time_domain')."""
+    rows, targets, freqs = [], [], []
+    for seg in segments:
+        omega = _omega_model(seg, method)
+        t = seg.t_s
+        target = np.asarray(seg.torque_nm, dtype=float)
+        if seg.momentum_other_nms is not None:
+            target = target - sinusoid_at(t, seg.momentum_other_nms, omega.freq_hz).derivative(t)
+        bias = np.zeros((t.size, len(segments)))
+        bias[:, len(freqs)] = 1.0
+        rows.append(np.column_stack([omega.derivative(t), omega.value(t) - omega.offset, bias]))
+        targets.append(target)
+        freqs.append(omega.freq_hz)
+    a = np.vstack(rows)
+    y = np.concatenate(targets)
+    sol, *_ = np.linalg.lstsq(a, y, rcond=None)
+    resid = y - a @ sol
+    centred = np.concatenate([tg - tg.mean() for tg in targets])
+    ss_tot = float(centred @ centred)
+    r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else 0.0
+    return AxisFit(float(sol[0]), float(sol[1]), r2, tuple(freqs))

@@ -1,0 +1,65 @@
+"""Ground reaction forces from joint torques, and the torque they exert about the CoM (thesis eq. 4.1).
+
+All four feet on the ground, base frame. Per leg i the joint rows of the floating-base dynamics read
+    τ_i + J_iᵀ f_i = [M(q) a + h(q, v)]_i    →    f_i = J_i⁻ᵀ ([M a + h]_i − τ_i),
+i.e. f = −J⁻ᵀ τ plus the leg's own weight and inertia. Those rows involve only the leg's links, so an unknown
+payload on the trunk does not enter them. Gravity is folded into the base acceleration: the base's linear
+acceleration is the accelerometer's specific force (gravity itself set to zero), so no orientation or
+differentiation is needed for it; ω̇ and q̈ come from sinusoids fitted to the gyro and encoders.
+The torque about the CoM c (the profile's belief, calibrated) is τ_c = Σ (p_i − c) × f_i with p_i the contact
+point (foot centre + foot radius toward the ground). The part of the angular momentum about c that is not a
+rigid rotation of the whole robot, L_legs = A_g,legs(q) q̇ (centroidal momentum matrix), is returned separately.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadcal.backends.base import N_JOINTS
+from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix
+
+FOOT_RADIUS_M = 0.02  # foot sphere radius in models/a1.xml
+
+
+class StanceWrench:
+    def __init__(self, kin: RobotKinematics):
+        import pinocchio as pin
+
+        self._pin = pin
+        self.kin = kin
+        self._model = pin.Model(kin.model)
+        self._model.gravity.linear = np.zeros(3)
+        self._data = self._model.createData()
+        self._nv = self._model.nv
+
+    def _q_identity(self, q_joint_rad: np.ndarray) -> np.ndarray:
+        q = self._pin.neutral(self._model)
+        q[7:7 + N_JOINTS] = q_joint_rad
+        return q
+
+    def foot_forces_base(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray, tau_joint_nm: np.ndarray,
+                         acc_specific_m_s2: np.ndarray, omega_rad_s: np.ndarray, omega_dot_rad_s2: np.ndarray,
+                         ddq_joint_rad_s2: np.ndarray) -> np.ndarray:
+        """(4, 3) forces of the ground on the feet, base frame."""
+        v = np.zeros(self._nv)
+        a = np.zeros(self._nv)
+        v[3:6], v[6:6 + N_JOINTS] = omega_rad_s, dq_joint_rad_s
+        a[0:3], a[3:6], a[6:6 + N_JOINTS] = acc_specific_m_s2, omega_dot_rad_s2, ddq_joint_rad_s2
+        tau_dyn = self._pin.rnea(self._model, self._data, self._q_identity(q_joint_rad), v, a)[6:6 + N_JOINTS]
+        jac = self.kin.leg_jacobians_base(q_joint_rad)
+        rhs = tau_dyn - tau_joint_nm
+        return np.array([np.linalg.solve(jac[i].T, rhs[3 * i:3 * i + 3]) for i in range(4)])
+
+    def torque_about_com(self, q_joint_rad: np.ndarray, forces_base_n: np.ndarray, quat_wxyz: np.ndarray,
+                         com_base_m: np.ndarray) -> np.ndarray:
+        """τ_c (3,) = Σ (p_i − c) × f_i, base frame."""
+        down_base = quat_wxyz_to_matrix(quat_wxyz).T @ np.array([0.0, 0.0, -1.0])
+        p = self.kin.foot_positions_base(q_joint_rad) + FOOT_RADIUS_M * down_base
+        return np.cross(p - com_base_m, forces_base_n).sum(axis=0)
+
+    def leg_momentum(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray) -> np.ndarray:
+        """Angular momentum (3,) about the CoM due to joint motion alone, A_g[ω, legs] q̇, base frame."""
+        v = np.zeros(self._nv)
+        v[6:6 + N_JOINTS] = dq_joint_rad_s
+        self._pin.ccrba(self._model, self._data, self._q_identity(q_joint_rad), v)
+        return np.array(self._data.hg.angular)

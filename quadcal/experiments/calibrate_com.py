@@ -1,0 +1,380 @@
+"""CoM calibration: the bisection search of thesis §4.2 (Algorithms 1 and 2), the CoM height by tilting
+(§4.5, future work) and, with --verify, a balance on two diagonal feet that relies on the estimate (§4.4.2).
+
+The procedure is one script of robot motions driven tick by tick (a generator: each `yield` is one control
+tick) that uses only SensorState: joint encoders for the stance, the IMU for tilt, foot forces for the centre
+of pressure. For each diagonal pair, for each probe x_m: shift the body over the planted feet so that the
+support line sits x_m further along body x, settle, lift the other pair, read the tilt toward the line's
+normal after t_thres (or as soon as it passes a clear threshold), set the feet down gently, re-settle, narrow
+[x_l, x_u]. A probe that tilts too far is caught by lowering the feet at once (it still tells the side); a
+robot that ends up toppled stops the search. The run always ends on four feet in the standing pose.
+
+Ground truth (MuJoCo only, in metrics): the CoM of the simulated robot (MJCF + simulation.payloads) with the
+base at identity and the joints at the standing pose, base frame (quadcal.calibration.truth).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadcal.backends.base import Command, SensorState, StartPose
+from quadcal.calibration.balance import BalanceResult, TwoLegBalance
+from quadcal.calibration.bisection import Bisection
+from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
+from quadcal.calibration.com_search import LineSearch, Probe, iteration_lines, line_estimate, planar_offset
+from quadcal.calibration.motion import JointMove
+from quadcal.calibration.probe import drop_toward_rad, support_line_base, tilt_rotation
+from quadcal.calibration.stance import DIAGONALS, StanceKinematics
+from quadcal.calibration.truth import mass_truth
+from quadcal.errors import InputError, SolverFailed
+from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_rpy
+from quadcal.profile import MassProperties, Profile, ProfileFile
+
+FOOT_RADIUS_M = 0.02
+STAND_S = 1.0
+SHIFT_S = 0.5
+SETTLE_S = 0.3
+LIFT_S = 0.15
+LIFT_HEIGHT_M = 0.04
+LOWER_S = 0.4
+RESETTLE_S = 0.3
+DECIDE_TILT_RAD = 0.02      # a tilt this large leaves no doubt about its direction: stop waiting
+CAUGHT_TILT_RAD = 0.10      # beyond this the probe counts as a (caught) fall
+TOPPLED_RAD = 0.5           # roll or pitch this large after restoring the stance: the robot fell over
+POSE_MOVE_S = 0.6
+POSE_HOLD_S = 0.5
+POSE_AVERAGE_S = 0.3
+WHEEL_HOLD_NM_S_PER_RAD = 0.05
+GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
+                "whole-robot CoM in the base frame")
+
+
+@dataclass(frozen=True)
+class CalibrateComParams:
+    bounds_mm: tuple[float, float] = (-40.0, 40.0)
+    t_thres_s: float = 0.4
+    tolerance_mm: float = 1.0
+    tilt_deg: float = 8.0
+    verify: bool = False
+    verify_com: str = "estimate"
+    verify_s: float = 10.0
+    sim_payload: tuple[float, float, float, float] | None = None
+    seed: int = 0
+
+    def validate(self, profile: Profile) -> None:
+        lo, hi = self.bounds_mm
+        if not -100.0 <= lo < hi <= 100.0:
+            raise InputError(f"--bounds-mm: expected LOW < HIGH within ±100 mm, got {lo:g} {hi:g}")
+        if not 0.05 <= self.tolerance_mm <= hi - lo:
+            raise InputError(f"--tolerance-mm: expected 0.05 mm to the bounds' width, got {self.tolerance_mm:g}")
+        if not 0.05 <= self.t_thres_s <= 3.0:
+            raise InputError(f"--t-thres: expected 0.05 to 3 s, got {self.t_thres_s:g}")
+        if not 0.0 <= self.tilt_deg <= 15.0:
+            raise InputError(f"--tilt-deg: expected 0 (no height) to 15 degrees, got {self.tilt_deg:g}")
+        if self.verify_com not in ("estimate", "nominal"):
+            raise InputError(f"--verify-com: expected estimate or nominal, got {self.verify_com}")
+        if not 1.0 <= self.verify_s <= 60.0:
+            raise InputError(f"--verify-s: expected 1 to 60 s, got {self.verify_s:g}")
+
+    @property
+    def probes_per_line(self) -> int:
+        lo, hi = self.bounds_mm
+        return int(np.ceil(np.log2((hi - lo) / self.tolerance_mm)))
+
+
+@dataclass(frozen=True)
+class PoseSample:
+    """Means over one tilted four-foot pose (heading frame): CoP, R_t·c_nom, R_t, and the lever [R_t e_z]_xy."""
+
+    rpy_rad: tuple[float, float]
+    cop_m: np.ndarray
+    com_nominal_m: np.ndarray
+    r_tilt: np.ndarray
+
+
+class CalibrateCom(Experiment):
+    name = "calibrate-com"
+
+    def __init__(self, params: CalibrateComParams):
+        self.p = params
+        n_probes = 2 * params.probes_per_line
+        probe_s = SHIFT_S + SETTLE_S + LIFT_S + params.t_thres_s + LOWER_S + RESETTLE_S
+        self.max_duration_s = (STAND_S + n_probes * probe_s + 6 * (POSE_MOVE_S + POSE_HOLD_S)
+                               + (params.verify_s + 3.0 if params.verify else 0.0) + 5.0)
+        self.searches: list[LineSearch] = []
+        self.poses: list[PoseSample] = []
+        self.traces: list[tuple[str, int, np.ndarray]] = []
+        self.falls = 0
+        self.failure: str | None = None
+        self.offset_m: np.ndarray | None = None
+        self.uncertainty_m: dict[str, float] = {}
+        self.balance: BalanceResult | None = None
+        self.finished = False
+        self._script: Iterator[Command] | None = None
+
+    # --- set-up ------------------------------------------------------------------------------------
+    def start_pose(self, profile_file: ProfileFile) -> StartPose:
+        profile = profile_file.profile
+        q = np.tile(profile.gains.stand_q_rad, 4)
+        height = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
+        return StartPose(base_pos_world_m=(0.0, 0.0, height + 0.002), q_joint_rad=tuple(q))
+
+    def setup(self, ctx: RunContext) -> None:
+        profile = ctx.profile
+        self.wall0 = time.perf_counter()
+        self.kin_nominal = RobotKinematics(dataclasses.replace(profile, mass_properties=MassProperties()))
+        self.stance = StanceKinematics(self.kin_nominal, profile)
+        self.q_des = self.stance.q_stand_rad.copy()
+        self.kp = profile.gains.lock_kp_nm_per_rad
+        self.kd = profile.gains.lock_kd_nm_s_per_rad
+        self.n_wheels = len(profile.wheels)
+        lo, hi = (b * 1e-3 for b in self.p.bounds_mm)
+        self.searches = [LineSearch(name, support, lifted, Bisection(lo, hi, self.p.tolerance_mm * 1e-3))
+                         for name, (support, lifted) in DIAGONALS.items()]
+        self.balance_ctrl = TwoLegBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
+
+    # --- the runner's hooks ------------------------------------------------------------------------
+    def step(self, ctx: RunContext, state: SensorState) -> Command:
+        self.state = state
+        if self._script is None:
+            self._script = self._procedure(ctx)
+        try:
+            return next(self._script)
+        except StopIteration:
+            self.finished = True
+            return self._cmd(self.q_des)
+
+    def done(self, ctx: RunContext, state: SensorState) -> bool:
+        return self.finished
+
+    # --- motion primitives -------------------------------------------------------------------------
+    def _cmd(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> Command:
+        cmd = Command.joint_pd(q_des, self.kp, self.kd, self.n_wheels)
+        if dq_des is not None:
+            cmd.dq_des_rad_s = dq_des
+        cmd.tau_wheel_nm = -WHEEL_HOLD_NM_S_PER_RAD * self.state.wheel_speed_rad_s
+        return cmd
+
+    def _go(self, q_to: np.ndarray, duration_s: float) -> Iterator[Command]:
+        move = JointMove(self.q_des.copy(), q_to, self.state.t_s, duration_s)
+        while self.state.t_s < move.t_end_s:
+            q, dq = move.at(self.state.t_s)
+            self.q_des = q
+            yield self._cmd(q, dq)
+        self.q_des = q_to.copy()
+
+    def _hold(self, duration_s: float) -> Iterator[Command]:
+        t_end = self.state.t_s + duration_s
+        while self.state.t_s < t_end:
+            yield self._cmd(self.q_des)
+
+    def _toppled(self) -> bool:
+        roll, pitch, _ = quat_wxyz_to_rpy(self.state.imu_quat_wxyz)
+        return max(abs(roll), abs(pitch)) > TOPPLED_RAD
+
+    # --- the procedure -----------------------------------------------------------------------------
+    def _procedure(self, ctx: RunContext) -> Iterator[Command]:
+        yield from self._hold(STAND_S)
+        for search in self.searches:
+            while not search.bisection.done:
+                yield from self._probe(ctx, search)
+                if self._toppled():
+                    self.failure = (f"the robot fell over during probe {len(search.probes)} of line {search.name} "
+                                    f"(x_m = {search.probes[-1].x_m * 1e3:+.1f} mm); search stopped")
+                    ctx.event(self.state.t_s, self.failure)
+                    return
+        yield from self._go(self.stance.q_stand_rad, SHIFT_S)
+        if self.p.tilt_deg > 0:
+            yield from self._height_poses()
+            yield from self._go(self.stance.q_stand_rad, POSE_MOVE_S)
+        try:
+            self._estimate()
+        except SolverFailed as exc:
+            self.failure = str(exc)
+            ctx.event(self.state.t_s, self.failure)
+            return
+        if self.balance_ctrl is not None:
+            yield from self._verify(ctx)
+        yield from self._hold(RESETTLE_S)
+
+    def _probe(self, ctx: RunContext, search: LineSearch) -> Iterator[Command]:
+        """One iteration of Algorithm 1 (lines 2–17)."""
+        x_m = search.bisection.midpoint_m
+        feet = self.stance.feet_for_body_pose(np.array([-x_m, 0.0, 0.0]))
+        q_probe = self.stance.solve(feet, self.q_des)
+        yield from self._go(q_probe, SHIFT_S)
+        yield from self._hold(SETTLE_S)
+        normal = support_line_base(feet, search.support).normal
+        drop0 = drop_toward_rad(self.state.imu_quat_wxyz, normal)
+        q_lift = self.stance.solve(self.stance.lifted(feet, search.lifted, LIFT_HEIGHT_M), q_probe)
+        t_lift = self.state.t_s
+        lift = JointMove(q_probe, q_lift, t_lift, LIFT_S)
+        liftoff: tuple[np.ndarray, np.ndarray] | None = None
+        trace: list[tuple[float, float]] = []
+        while True:
+            t = self.state.t_s
+            tilt = drop_toward_rad(self.state.imu_quat_wxyz, normal) - drop0
+            trace.append((t - t_lift, tilt))
+            if liftoff is None and t >= lift.t_end_s:
+                liftoff = (self.state.q_joint_rad.copy(), self.state.imu_quat_wxyz.copy())
+            if abs(tilt) >= DECIDE_TILT_RAD or t >= lift.t_end_s + self.p.t_thres_s:
+                break
+            self.q_des, dq = lift.at(t)
+            yield self._cmd(self.q_des, dq)
+        if liftoff is None:
+            liftoff = (self.state.q_joint_rad.copy(), self.state.imu_quat_wxyz.copy())
+        max_tilt = abs(tilt)
+        lower = JointMove(self.q_des.copy(), q_probe, self.state.t_s, LOWER_S)
+        while self.state.t_s < lower.t_end_s:
+            max_tilt = max(max_tilt, abs(drop_toward_rad(self.state.imu_quat_wxyz, normal) - drop0))
+            self.q_des, dq = lower.at(self.state.t_s)
+            yield self._cmd(self.q_des, dq)
+        self.q_des = q_probe
+        yield from self._hold(RESETTLE_S)
+        caught = max_tilt > CAUGHT_TILT_RAD
+        probe = Probe(x_m=x_m, tilt_rad=tilt, com_positive=tilt > 0, caught=caught, t_lift_s=t_lift,
+                      q_joint_rad=liftoff[0], quat_wxyz=liftoff[1])
+        search.record(probe)
+        self.traces.append((search.name, len(search.probes), np.array(trace)))
+        if caught:
+            self.falls += 1
+            ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}: tilted {max_tilt:.2f} rad "
+                                      "before the feet were down (caught); stance restored, search narrowed")
+        ctx.record("/calibration/probe", t_lift, {
+            "line": search.name, "iteration": len(search.probes), "x_m": x_m, "tilt_rad": tilt,
+            "com_positive": int(probe.com_positive), "caught": int(caught), "max_tilt_rad": max_tilt,
+            "x_low_m": search.bisection.lower_m, "x_high_m": search.bisection.upper_m})
+
+    def _height_poses(self) -> Iterator[Command]:
+        """Four-foot poses tilted by ±tilt in pitch and roll (and level), each averaged once static."""
+        th = np.radians(self.p.tilt_deg)
+        for roll, pitch in ((0.0, 0.0), (0.0, th), (0.0, -th), (th, 0.0), (-th, 0.0), (0.0, 0.0)):
+            q = self.stance.solve(self.stance.feet_for_body_pose(np.zeros(3), np.array([roll, pitch, 0.0])),
+                                  self.q_des)
+            yield from self._go(q, POSE_MOVE_S)
+            yield from self._hold(POSE_HOLD_S - POSE_AVERAGE_S)
+            cops, coms, rots = [], [], []
+            t_end = self.state.t_s + POSE_AVERAGE_S
+            while self.state.t_s < t_end:
+                s = self.state
+                r_t = tilt_rotation(s.imu_quat_wxyz)
+                cops.append(centre_of_pressure(self.kin_nominal.foot_positions_base(s.q_joint_rad) @ r_t.T,
+                                               s.foot_force_n))
+                coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
+                rots.append(r_t)
+                yield self._cmd(self.q_des)
+            self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
+                                         np.mean(rots, axis=0)))
+
+    def _estimate(self) -> None:
+        """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling."""
+        dz, dz_sigma = 0.0, None
+        for _ in range(2):
+            lines = [line_estimate(s, self.kin_nominal, dz) for s in self.searches]
+            dxy, planar_sigma = planar_offset(lines[0], lines[1])
+            if not self.poses:
+                break
+            shift = np.array([p.cop_m - p.com_nominal_m - p.r_tilt[0:2, 0:2] @ dxy for p in self.poses])
+            lever = np.array([p.r_tilt[0:2, 2] for p in self.poses])
+            fit = fit_com_height(shift, lever)
+            dz, dz_sigma = fit.com_offset_z_m, fit.std_error_m
+        self.offset_m = np.array([dxy[0], dxy[1], dz])
+        self.uncertainty_m = {"planar": planar_sigma, "z": dz_sigma}
+
+    def _verify(self, ctx: RunContext) -> Iterator[Command]:
+        """Balance on FR–RL for verify_s with the estimated (or nominal) CoM; always back on four feet."""
+        ctrl = self.balance_ctrl
+        offset = self.offset_m if self.p.verify_com == "estimate" else np.zeros(3)
+        support, lifted = DIAGONALS["FR-RL"]
+        q_stance, q_lift = ctrl.stance_for(offset, support, lifted, LIFT_HEIGHT_M, self.q_des)
+        yield from self._go(q_stance, SHIFT_S)
+        yield from self._hold(SETTLE_S)
+        ctx.event(self.state.t_s, f"verify: balancing on FR-RL with the {self.p.verify_com} CoM")
+        yield from self._go(q_lift, LIFT_S)
+        ctrl.start(self.state, offset, support)
+        while not ctrl.finished(self.state, self.p.verify_s):
+            yield ctrl.command(self.state, self._cmd(self.q_des))
+        self.balance = ctrl.result(self.state)
+        ctx.event(self.state.t_s, f"verify: balance held {self.balance.held_s:.2f} s"
+                                  + ("" if self.balance.held else " (fell: caught on the lifted feet)"))
+        yield from self._go(q_stance, LOWER_S)
+        yield from self._hold(RESETTLE_S)
+        yield from self._go(self.stance.q_stand_rad, SHIFT_S)
+
+    # --- results -----------------------------------------------------------------------------------
+    def com_estimate_base_m(self) -> np.ndarray | None:
+        """Estimated whole-robot CoM at the standing pose, base frame: c_nom(q_stand) + δ."""
+        if self.offset_m is None:
+            return None
+        return self.kin_nominal.com_base(self.stance.q_stand_rad) + self.offset_m
+
+    def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        com = self.com_estimate_base_m()
+        out: dict[str, Any] = {
+            "failure": self.failure,
+            "com_estimate_m": None if com is None else dict(zip("xyz", com.tolist())),
+            "com_offset_in_base_m": None if self.offset_m is None else dict(zip("xyz", self.offset_m.tolist())),
+            "com_uncertainty_mm": {k: None if v is None else v * 1e3 for k, v in self.uncertainty_m.items()},
+            "iterations": {s.name: len(s.probes) for s in self.searches},
+            "probes": sum(len(s.probes) for s in self.searches),
+            "falls": self.falls,
+            "wall_time_s": time.perf_counter() - self.wall0,
+            "balance_held_s": None if self.balance is None else self.balance.held_s,
+            "balance_com": self.p.verify_com if self.p.verify else None,
+        }
+        if self.balance is not None:
+            out["balance_tolerance_mm"] = self.balance.tolerance_m * 1e3
+            out["balance_wheel_speed_max_rpm"] = self.balance.wheel_speed_max_rpm
+        truth = self._truth(ctx)
+        if truth is not None:
+            out["ground_truth"] = GROUND_TRUTH
+            out["com_true_m"] = dict(zip("xyz", truth.tolist()))
+            if com is not None:
+                err = com - truth
+                out["com_error_mm"] = {"planar": float(np.hypot(err[0], err[1]) * 1e3),
+                                       "z": float(abs(err[2]) * 1e3) if self.poses else None}
+        return out
+
+    def _truth(self, ctx: RunContext) -> np.ndarray | None:
+        if ctx.backend.name != "mujoco":
+            return None
+        return mass_truth(ctx.profile, self.stance.q_stand_rad).com_base_m
+
+    def targets(self, metrics: dict[str, Any]) -> list[Target]:
+        out = [Target("search completed", metrics["failure"] is None, metrics["failure"] or "both lines found")]
+        err = metrics.get("com_error_mm")
+        if err:
+            out.append(Target("planar CoM error ≤ 1 mm", err["planar"] <= 1.0,
+                              f"{err['planar']:.2f} mm vs ground truth: {GROUND_TRUTH}"))
+            if err["z"] is not None:
+                out.append(Target("CoM height error ≤ 5 mm", err["z"] <= 5.0, f"{err['z']:.2f} mm"))
+        out.append(Target("wall time < 60 s", metrics["wall_time_s"] < 60.0, f"{metrics['wall_time_s']:.1f} s"))
+        if metrics["balance_held_s"] is not None:
+            held = metrics["balance_held_s"] >= self.p.verify_s - 1e-6
+            out.append(Target(f"two-leg balance holds {self.p.verify_s:g} s ({metrics['balance_com']} CoM)", held,
+                              f"held {metrics['balance_held_s']:.2f} s"))
+        return out
+
+    def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
+        from quadcal.experiments.calibrate_com_plots import convergence_plot, height_plot, tilt_plot
+
+        paths = [tilt_plot(self.traces, out_dir / "calibrate_com_tilt.png")]
+        truth = self._truth(ctx)
+        if self.offset_m is not None:
+            delta_true = None if truth is None else truth - self.kin_nominal.com_base(self.stance.q_stand_rad)
+            lines = [iteration_lines(s, self.kin_nominal, float(self.offset_m[2])) for s in self.searches]
+            paths.append(convergence_plot(self.searches, lines, delta_true, self.p.tolerance_mm,
+                                          out_dir / "calibrate_com_convergence.png"))
+            if self.poses:
+                paths.append(height_plot(self.poses, self.offset_m, out_dir / "calibrate_com_height.png"))
+        if self.balance is not None:
+            paths.append(self.balance.plot(out_dir / "calibrate_com_balance.png"))
+        return paths

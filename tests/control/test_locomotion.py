@@ -1,0 +1,84 @@
+"""Gait scheduler, swing references, foothold and the stance-force → joint-torque mapping."""
+
+import numpy as np
+import pytest
+
+from quadcal.control.gait import GaitScheduler
+from quadcal.control.swing import foothold_world, swing_reference, task_space_pd_torque
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.profile import Gait, load_profile
+
+
+@pytest.fixture(scope="module")
+def kin() -> RobotKinematics:
+    return RobotKinematics(load_profile("a1_rw").profile)
+
+
+def test_trot_pairs_diagonals_and_duty() -> None:
+    sched = GaitScheduler(Gait(period_s=0.3, duty=0.5, offsets=(0.0, 0.5, 0.5, 0.0)))
+    times = np.linspace(0, 0.9, 901, endpoint=False)
+    stance = sched.phases(times) < 0.5
+    assert np.array_equal(stance[:, 0], stance[:, 3]) and np.array_equal(stance[:, 1], stance[:, 2])
+    assert not np.any(stance[:, 0] & stance[:, 1])
+    assert abs(stance[:, 0].mean() - 0.5) < 0.01
+    schedule = sched.contact_schedule(0.1, 20, 0.025)
+    assert schedule.shape == (20, 4)
+    assert np.array_equal(schedule[0], sched.at(0.1).stance)
+
+
+def test_swing_reference_endpoints_apex_and_velocity() -> None:
+    start = np.array([[0.0, 0.0, 0.02]])
+    end = np.array([[0.1, 0.02, 0.05]])
+    p0, _ = swing_reference(start, end, 0.08, np.array([0.0]), 0.15)
+    p1, _ = swing_reference(start, end, 0.08, np.array([1.0]), 0.15)
+    pm, _ = swing_reference(start, end, 0.08, np.array([0.5]), 0.15)
+    np.testing.assert_allclose(p0, start, atol=1e-12)
+    np.testing.assert_allclose(p1, end, atol=1e-12)
+    assert pm[0, 2] == pytest.approx(0.05 + 0.08)
+    # velocity is the time derivative of position (finite differences along progress)
+    for u in (0.2, 0.4, 0.7, 0.9):
+        h = 1e-6
+        pa, _ = swing_reference(start, end, 0.08, np.array([u - h]), 0.15)
+        pb, _ = swing_reference(start, end, 0.08, np.array([u + h]), 0.15)
+        _, v = swing_reference(start, end, 0.08, np.array([u]), 0.15)
+        np.testing.assert_allclose(v, (pb - pa) / (2 * h) / 0.15, rtol=1e-5, atol=1e-7)
+
+
+def test_foothold_moves_with_velocity_eq_2_20() -> None:
+    hips = np.zeros((4, 3))
+    v = np.array([0.4, -0.2, 0.0])
+    out = foothold_world(hips, v, v, stance_duration_s=0.15, k_velocity_s=0.03)
+    np.testing.assert_allclose(out[:, 0:2], np.tile(v[0:2] * 0.075, (4, 1)))
+    faster = foothold_world(hips, v, np.zeros(3), 0.15, 0.03)
+    assert np.all(faster[:, 0] > out[:, 0])
+
+
+def test_stance_mapping_matches_finite_difference_jacobian(kin: RobotKinematics) -> None:
+    """τ = −Jᵀ f: the joint torques balancing a foot force f equal −∂(f·p)/∂q by virtual work."""
+    rng = np.random.default_rng(3)
+    q = np.tile([0.05, 0.85, -1.7], 4) + rng.normal(0, 0.05, 12)
+    jac = kin.leg_jacobians_base(q)
+    f = rng.normal(0, 40, (4, 3))
+    eps = 1e-6
+    for leg in range(4):
+        tau = -jac[leg].T @ f[leg]
+        fd = np.zeros(3)
+        for j in range(3):
+            dq = np.zeros(12)
+            dq[3 * leg + j] = eps
+            p_plus = kin.foot_positions_base(q + dq)[leg]
+            p_minus = kin.foot_positions_base(q - dq)[leg]
+            fd[j] = -f[leg] @ (p_plus - p_minus) / (2 * eps)
+        np.testing.assert_allclose(tau, fd, rtol=1e-6, atol=1e-6)
+
+
+def test_task_space_pd_pulls_foot_toward_target(kin: RobotKinematics) -> None:
+    q = np.tile([0.0, 0.9, -1.8], 4)
+    jac = kin.leg_jacobians_base(q)[0]
+    p = kin.foot_positions_base(q)[0]
+    target = p + np.array([0.0, 0.0, 0.02])
+    tau = task_space_pd_torque(jac, target, p, np.zeros(3), np.zeros(3), np.full(3, 500.0), np.zeros(3))
+    # A small joint step along tau moves the foot toward the target (gradient direction).
+    q2 = q.copy()
+    q2[0:3] += 1e-4 * tau
+    assert np.linalg.norm(kin.foot_positions_base(q2)[0] - target) < np.linalg.norm(p - target)
