@@ -20,7 +20,7 @@ import yaml
 
 from quadcal.errors import ProfileError
 from quadcal.resources import data_root, known_profiles
-from quadcal.schema import load_dataclass, rng
+from quadcal.schema import SchemaError, load_dataclass, rng
 
 Vec3 = tuple[float, float, float]
 
@@ -220,7 +220,10 @@ def load_profile(ref: str | Path) -> ProfileFile:
     data = _merged_mapping(path, seen=())
     source = str(path)
     data.pop("inherits", None)
-    profile = load_dataclass(Profile, data, source)
+    try:
+        profile = load_dataclass(Profile, data, source)
+    except SchemaError as exc:
+        raise ProfileError(str(exc)) from None
     profile = _resolve_paths(profile, path, source)
     profile = dataclasses.replace(profile, gaits={**_default_gaits(), **profile.gaits})  # named gaits override
     _check_consistency(profile, source)

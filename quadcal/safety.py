@@ -33,6 +33,13 @@ _STATE_FIELDS = ("q_joint_rad", "dq_joint_rad_s", "tau_joint_nm", "imu_quat_wxyz
 _COMMAND_FIELDS = ("tau_joint_nm", "q_des_rad", "dq_des_rad_s", "kp_nm_per_rad", "kd_nm_s_per_rad", "tau_wheel_nm")
 
 
+def _first_non_finite(obj: Any, names: tuple[str, ...]) -> str | None:
+    """The first of the named array fields holding a NaN or an infinity (one vectorised check when none does)."""
+    if np.isfinite(np.concatenate([np.ravel(getattr(obj, name)) for name in names])).all():
+        return None
+    return next(name for name in names if not np.isfinite(getattr(obj, name)).all())
+
+
 @dataclass
 class SafetyCounters:
     torque_clamped_ticks: int = 0
@@ -61,9 +68,9 @@ class SafetyLayer:
 
     def check_state(self, state: SensorState) -> None:
         """Raise SafetyStop on non-finite sensors or joints beyond their position/velocity limits."""
-        for name in _STATE_FIELDS:
-            if not np.all(np.isfinite(getattr(state, name))):
-                raise SafetyStop(f"non-finite sensor value in {name} at t={state.t_s:.3f} s")
+        name = _first_non_finite(state, _STATE_FIELDS)
+        if name is not None:
+            raise SafetyStop(f"non-finite sensor value in {name} at t={state.t_s:.3f} s")
         q = state.q_joint_rad
         bad = np.flatnonzero((q < self.q_min_rad) | (q > self.q_max_rad))
         if bad.size:
@@ -106,9 +113,9 @@ class SafetyLayer:
     def filter(self, cmd: Command, state: SensorState) -> Command:
         """Check the state, then return a copy of the command within every limit."""
         self.check_state(state)
-        for name in _COMMAND_FIELDS:
-            if not np.all(np.isfinite(getattr(cmd, name))):
-                raise SafetyStop(f"non-finite command value in {name} at t={state.t_s:.3f} s")
+        name = _first_non_finite(cmd, _COMMAND_FIELDS)
+        if name is not None:
+            raise SafetyStop(f"non-finite command value in {name} at t={state.t_s:.3f} s")
         if cmd.damping_only:
             return cmd
         ramp = self.soft_start_fraction(state.t_s)

@@ -103,7 +103,8 @@ def parse_sweep(runfile: RunFile) -> SweepSpec:
 def _check_range(spec: Any, where: str) -> None:
     if _is_range(spec):
         return
-    if isinstance(spec, list) and spec and all(_is_range(c) or _is_number(c) for c in spec):
+    per_component = isinstance(spec, list) and any(isinstance(c, list) for c in spec)
+    if per_component and all(_is_range(c) or _is_number(c) for c in spec):
         return
     raise InputError(f"{where}: expected [low, high] with low ≤ high, or a list of such ranges and fixed numbers")
 
@@ -201,7 +202,8 @@ def _result(name: str, out: Path, *, ran: bool, returncode: int, stderr: str) ->
         return RunResult(name, "failed", ran, f"safety stop: {summary['safety_stop']}", summary)
     if returncode == 0 and summary is not None:
         return RunResult(name, "ok", ran, None, summary)
-    return RunResult(name, "failed", ran, lines[-1] if lines else f"exit code {returncode}", summary)
+    error = lines[-1].removeprefix("quadcal: error: ") if lines else f"exit code {returncode}"
+    return RunResult(name, "failed", ran, error, summary)
 
 
 def execute(tasks: list[RunTask], workers: int, scheduler: str | None = None) -> Iterator[RunResult]:

@@ -21,7 +21,7 @@ class Bisection:
     def __post_init__(self) -> None:
         if not self.upper_m > self.lower_m:
             raise ValueError("bisection needs upper > lower")
-        self._initial = (self.lower_m, self.upper_m)
+        self.initial_m = (self.lower_m, self.upper_m)
 
     @property
     def done(self) -> bool:
@@ -43,6 +43,6 @@ class Bisection:
     def unprobed_end(self) -> float | None:
         """The initial bound the interval still touches, if any (CoM beyond the search range)."""
         for end in (self.lower_m, self.upper_m):
-            if end in self._initial and end not in self.probed_m:
+            if end in self.initial_m and end not in self.probed_m:
                 return end
         return None

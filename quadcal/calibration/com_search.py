@@ -15,13 +15,17 @@ import numpy as np
 from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.lines import Line2D, blend, intersect
 from quadcal.calibration.probe import offset_line, tilt_rotation
+from quadcal.calibration.stance import FOOT_RADIUS_M
 from quadcal.errors import SolverFailed
 from quadcal.model.kinematics import RobotKinematics
+
+GRAVITY_M_S2 = 9.81
 
 
 @dataclass(frozen=True)
 class Probe:
-    """One two-leg probe: where the line was, what the IMU said, and the stance at lift-off."""
+    """One two-leg probe: where the line was, which way it tipped, and the state at the end of the lift
+    (joints, orientation, rate of tipping) from which its capture point is judged."""
 
     x_m: float
     tilt_rad: float
@@ -30,6 +34,7 @@ class Probe:
     t_lift_s: float
     q_joint_rad: np.ndarray
     quat_wxyz: np.ndarray
+    drop_rate_rad_s: float
 
 
 @dataclass
@@ -52,8 +57,21 @@ def probe_line(probe: Probe, support: tuple[int, int], kin_nominal: RobotKinemat
                com_offset_z_m: float = 0.0) -> Line2D:
     """The offset-space line of one probe, from its measured stance and orientation."""
     q = probe.q_joint_rad
-    return offset_line(kin_nominal.foot_positions_base(q), support, kin_nominal.com_base(q),
-                       tilt_rotation(probe.quat_wxyz), com_offset_z_m)
+    feet = kin_nominal.foot_positions_base(q)
+    com = kin_nominal.com_base(q)
+    height, lam = pendulum(kin_nominal, q, feet, support, com)
+    return offset_line(feet, support, com, tilt_rotation(probe.quat_wxyz), height * probe.drop_rate_rad_s / lam,
+                       com_offset_z_m)
+
+
+def pendulum(kin: RobotKinematics, q_joint_rad: np.ndarray, feet_base_m: np.ndarray, support: tuple[int, int],
+             com_base_m: np.ndarray) -> tuple[float, float]:
+    """(h, λ): CoM height above the support contacts and λ = sqrt(m g h / I_line), I_line = e I_c e + m h²."""
+    a, b = feet_base_m[support[0]], feet_base_m[support[1]]
+    height = float(com_base_m[2] - 0.5 * (a[2] + b[2]) + FOOT_RADIUS_M)
+    e = (b - a) / np.linalg.norm(b - a)
+    i_line = float(e @ kin.composite_inertia_base(q_joint_rad) @ e) + kin.mass_kg * height ** 2
+    return height, float(np.sqrt(kin.mass_kg * GRAVITY_M_S2 * height / i_line))
 
 
 def line_estimate(search: LineSearch, kin_nominal: RobotKinematics,

@@ -17,6 +17,7 @@ from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, rpy_t
 from quadcal.profile import Profile
 
 IK_TOL_M = 1e-7
+FOOT_RADIUS_M = 0.02  # foot sphere radius in models/a1.xml
 
 # Diagonal support pairs (indices into LEG_NAMES) and the pair lifted while each one supports.
 DIAGONALS: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {

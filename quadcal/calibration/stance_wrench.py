@@ -16,9 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from quadcal.backends.base import N_JOINTS
+from quadcal.calibration.stance import FOOT_RADIUS_M
 from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix
-
-FOOT_RADIUS_M = 0.02  # foot sphere radius in models/a1.xml
 
 
 class StanceWrench:

@@ -103,7 +103,7 @@ class LCPOptions:
 @dataclass
 class BatchSolution:
     """Solution of H linearized knots: x, z (H, 24), q₂ (H, 18) with ∂q₂/∂θ (H, 18, 48), and the
-    contact slacks σ = (γ, s_ψ) (H, 2 n_c) with ∂σ/∂θ (H, 2 n_c, 48)."""
+    contact slacks σ = L x (H, 5 n_c) with ∂σ/∂θ (H, 5 n_c, 48), see `contact_slack_map`."""
 
     x: np.ndarray
     z: np.ndarray
@@ -111,7 +111,7 @@ class BatchSolution:
     dq2_dtheta: np.ndarray
     slacks: np.ndarray
     dslacks_dtheta: np.ndarray
-    converged: np.ndarray
+    converged: bool
     iterations: int
 
 
@@ -121,10 +121,28 @@ def _boundary_step(v: np.ndarray, dv: np.ndarray, tau: float) -> np.ndarray:
     return np.minimum(1.0, ratio.min(axis=1))
 
 
+def contact_slack_map(n_contacts: int, friction_coefficient: float) -> np.ndarray:
+    """L (5 n_c, 6 n_c) with L x = [γ; μ γ_c − s₁ f₁ − s₂ f₂ for each contact c and signs s ∈ {±1}²],
+    the normal forces and the faces of the friction pyramid for the net tangential force
+    f = (β₁ − β₃, β₂ − β₄); x = (γ, ψ, β) as in `residual.Layout`."""
+    nc = n_contacts
+    out = np.zeros((5 * nc, 6 * nc))
+    out[:nc, :nc] = np.eye(nc)
+    faces = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)]
+    for c in range(nc):
+        beta = 2 * nc + 4 * c
+        for k, (s1, s2) in enumerate(faces):
+            row = nc + 4 * c + k
+            out[row, c] = friction_coefficient
+            out[row, [beta, beta + 2]] = -s1, s1
+            out[row, [beta + 1, beta + 3]] = -s2, s2
+    return out
+
+
 class LinearizedTrajectory:
     """Stacked linearized knots of a reference and the batched structured interior point."""
 
-    def __init__(self, knots: list[LinearizedKnot]) -> None:
+    def __init__(self, knots: list[LinearizedKnot], friction_coefficient: float) -> None:
         self.s = np.stack([k.s_matrix for k in knots])
         self.k_theta = np.stack([k.k_theta for k in knots])
         self.c_offset = np.stack([k.c_offset for k in knots])
@@ -136,35 +154,67 @@ class LinearizedTrajectory:
         self.n_knots = len(knots)
         self.n_pairs = self.s.shape[1]
         self.n_contacts = self.n_pairs // 6
+        self.slack_map = contact_slack_map(self.n_contacts, friction_coefficient)
+
+    def window(self, knots: np.ndarray) -> "KnotWindow":
+        """The arrays of knots[k] gathered once, for repeated solves over the same horizon."""
+        select = np.concatenate([self.e_x[knots], np.broadcast_to(self.slack_map, (len(knots),)
+                                                                   + self.slack_map.shape)], axis=1)
+        return KnotWindow(self.s[knots], self.k_theta[knots], self.c_offset[knots], self.e_x[knots],
+                          self.e_theta[knots], self.q_offset[knots], np.ascontiguousarray(select.transpose(0, 2, 1)),
+                          self.slack_map)
 
     def solve(self, knots: np.ndarray, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray,
               options: LCPOptions = LCPOptions()) -> BatchSolution:
-        """Solve the reduced LCPs of knots[k] at data theta[k] (H, 48) from x0, z0 > 0 (H, 24).
+        """Solve the reduced LCPs of knots[k] at data theta[k] (H, 48) from x0, z0 > 0 (H, 24)."""
+        return self.window(knots).solve(theta, x0, z0, options)
+
+    def reference_start(self, knots: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
+        """A strictly positive start: the reference x, z of knots raised to at least `floor`."""
+        return np.maximum(self.x_ref[knots], floor), np.maximum(self.z_ref[knots], floor)
+
+
+
+@dataclass(frozen=True)
+class KnotWindow:
+    """Reduced-LCP data of H knots (see the module docstring) and the batched interior point."""
+
+    s: np.ndarray
+    k_theta: np.ndarray
+    c_offset: np.ndarray
+    e_x: np.ndarray
+    e_theta: np.ndarray
+    q_offset: np.ndarray
+    select_t: np.ndarray
+    slack_map: np.ndarray
+
+    def solve(self, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray,
+              options: LCPOptions = LCPOptions()) -> BatchSolution:
+        """Solve the H reduced LCPs at data theta (H, 48) from x0, z0 > 0 (H, 24).
 
         Mehrotra centring is used while some knot's mean complementarity μ exceeds 10 κ; near the
         target the steps are plain Newton steps on x ∘ z = κ (one batched solve per iteration).
+        Converged when max |r_z| ≤ residual_tol and max |x ∘ z − κ| ≤ central_rel_tol κ over all knots.
         """
-        s = self.s[knots]
-        k_theta = self.k_theta[knots]
-        c = (k_theta @ theta[:, :, None])[:, :, 0] + self.c_offset[knots]
+        s = self.s
+        c = (self.k_theta @ theta[:, :, None])[:, :, 0] + self.c_offset
         x, z = x0.copy(), z0.copy()
         kappa = options.kappa
         tau = options.boundary_fraction
-        diag = np.arange(self.n_pairs)
-        converged = np.zeros(len(knots), dtype=bool)
+        diag = np.arange(s.shape[1])
+        converged = False
         iterations = 0
         newton = s.copy()
         for iterations in range(options.max_iterations + 1):
             r_z = z - (s @ x[:, :, None])[:, :, 0] - c
             xz = x * z
-            converged = (np.abs(r_z).max(axis=1) <= options.residual_tol) & (
-                np.abs(xz - kappa).max(axis=1) <= options.central_rel_tol * kappa)
-            if converged.all() or iterations == options.max_iterations:
+            converged = bool(np.abs(r_z).max() <= options.residual_tol
+                             and np.abs(xz - kappa).max() <= options.central_rel_tol * kappa)
+            if converged or iterations == options.max_iterations:
                 break
-            newton[:] = s
-            newton[:, diag, diag] += z / x
+            newton[:, diag, diag] = s[:, diag, diag] + z / x
             mu = xz.mean(axis=1, keepdims=True)
-            if np.any(mu > 10.0 * kappa):
+            if mu.max() > 10.0 * kappa:
                 dx_a = np.linalg.solve(newton, (r_z - z)[:, :, None])[:, :, 0]
                 dz_a = (s @ dx_a[:, :, None])[:, :, 0] - r_z
                 alpha_a = np.minimum(_boundary_step(x, dx_a, 1.0), _boundary_step(z, dz_a, 1.0))[:, None]
@@ -178,27 +228,12 @@ class LinearizedTrajectory:
             alpha = np.minimum(_boundary_step(x, dx, tau), _boundary_step(z, dz, tau))[:, None]
             x = x + alpha * dx
             z = z + alpha * dz
-        newton[:] = s
-        newton[:, diag, diag] += z / x
-        e_x = self.e_x[knots]
-        e_theta = self.e_theta[knots]
-        q2 = (e_x @ x[:, :, None] + e_theta @ theta[:, :, None])[:, :, 0] + self.q_offset[knots]
-        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ and ∂σ/∂θ = L_θ − L_x (Z X⁻¹ + S)⁻¹ K_θ with σ = L_x x + …
-        # (γ = x[:n_c], s_ψ = z[n_c:2n_c] = S x + K_θ θ + c), via one transposed solve (18 + 2 n_c
-        # right-hand sides instead of 48).
-        nc = self.n_contacts
-        s_psi_rows = s[:, nc:2 * nc]
-        select = np.concatenate([e_x, np.broadcast_to(np.eye(nc, self.n_pairs), (len(knots), nc, self.n_pairs)),
-                                 s_psi_rows], axis=1)
-        y = np.linalg.solve(newton.transpose(0, 2, 1), select.transpose(0, 2, 1))
-        chained = y.transpose(0, 2, 1) @ k_theta
-        dq2_dtheta = e_theta - chained[:, :N_Q]
-        dslacks = -chained[:, N_Q:]
-        dslacks[:, nc:] += k_theta[:, nc:2 * nc]
-        slacks = np.concatenate([x[:, :nc], z[:, nc:2 * nc]], axis=1)
-        return BatchSolution(x, z, q2, dq2_dtheta, slacks, dslacks, converged, iterations)
-
-    def reference_start(self, knots: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
-        """A strictly positive start: the reference x, z of knots raised to at least `floor`."""
-        return np.maximum(self.x_ref[knots], floor), np.maximum(self.z_ref[knots], floor)
-
+        newton[:, diag, diag] = s[:, diag, diag] + z / x
+        q2 = (self.e_x @ x[:, :, None] + self.e_theta @ theta[:, :, None])[:, :, 0] + self.q_offset
+        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ and ∂σ/∂θ = −L (Z X⁻¹ + S)⁻¹ K_θ, by one transposed
+        # solve with 18 + 5 n_c right-hand sides (instead of 48).
+        y = np.linalg.solve(newton.transpose(0, 2, 1), self.select_t)
+        chained = y.transpose(0, 2, 1) @ self.k_theta
+        dq2_dtheta = self.e_theta - chained[:, :N_Q]
+        slacks = x @ self.slack_map.T
+        return BatchSolution(x, z, q2, dq2_dtheta, slacks, -chained[:, N_Q:], converged, iterations)

@@ -9,8 +9,13 @@ of eq. 3.28–3.29 about reference knot k+j (a circular buffer for periodic refe
 Each Gauss-Newton iteration solves all H knots' LCPs at the current (Q, U) in one batch, linearizes
 them with the IFT sensitivities δq_{j+2} = A0_j δq_j + A1_j δq_{j+1} + B_j δu_j, condenses the states
 (multiple shooting: δq_{j+2} = Γ_j δU + ξ_j, ξ carrying the defects s_j − q_{j+2}), and takes the
-Levenberg-Marquardt step of the normal equations. Every iteration evaluates one trial; a trial is
-accepted only if the merit (cost + ρ Σ‖defect‖₁) does not increase, otherwise the step is halved.
+damped Gauss-Newton step of the normal equations. The contacts that carry load in this solve keep their
+normal force γ and the faces μγ ± f₁ ± f₂ of the friction pyramid (f the net tangential force) positive:
+a log barrier −ρ_b Σ log σ on these slacks σ (linearized by the same sensitivities) enters the step,
+and the step is cut so that the predicted σ keep a fraction of their value (without this the linear
+model, which cannot see lift-off or slip, asks for forces outside the pyramid). Every iteration evaluates one trial; a trial is
+accepted only if the merit (cost + barrier + ρ Σ‖defect‖₁) does not increase, otherwise the step is
+halved.
 
 Time budget: the clock is checked after every iteration. If the budget runs out before the first
 iteration is accepted, or a knot's LCP does not converge, the policy falls back to the previous plan's
@@ -25,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from quadcal.cimpc.linearized import BatchSolution, LCPOptions, LinearizedTrajectory
+from quadcal.cimpc.linearized import BatchSolution, KnotWindow, LCPOptions, LinearizedTrajectory
 from quadcal.cimpc.model import BODY_POS, FEET, N_Q, N_U
 from quadcal.cimpc.reference import Reference
 
@@ -41,16 +46,20 @@ def _default_v_weights() -> np.ndarray:
 
 @dataclass(frozen=True)
 class PolicyOptions:
-    """Horizon, Gauss-Newton and interior-point settings (weights are square roots of the cost diagonals)."""
+    """Horizon, Gauss-Newton and interior-point settings; weights are square roots of cost diagonals,
+    q weights act on (body position, rpy, feet relative to the body)."""
 
     horizon: int = 2
     iterations: int = 2
-    kappa: float = 1e-3
+    kappa: float = 1e-2
     q_weights: np.ndarray = field(default_factory=_default_q_weights)
     v_weights: np.ndarray = field(default_factory=_default_v_weights)
     u_weight: float = 0.01
     damping: float = 1e-6
     defect_penalty: float = 100.0
+    slack_barrier: float = 0.05
+    loaded_force_n: float = 2.0
+    boundary_fraction: float = 0.9
     time_budget_s: float = 0.010
     lcp_max_iterations: int = 30
 
@@ -78,6 +87,32 @@ class PolicyOutput:
     solve_time_s: float
 
 
+@dataclass
+class _Plan:
+    """Plan of one solve: Q (H+2, 18), U (H, 12) and the knots' LCP variables x, z (H, 24)."""
+
+    knot: int
+    q: np.ndarray
+    u: np.ndarray
+    x: np.ndarray
+    z: np.ndarray
+
+
+@dataclass
+class _Window:
+    """Targets of one solve: q̄_{j+1} (H+1, 18; row 0 is the current knot), v̄_{j+2}, ū_j, the knots'
+    configuration offsets (H, 18), their LCP data and the mask of loaded-contact slacks (H, 5 n_c),
+    set at the first evaluation."""
+
+    base: np.ndarray
+    lcp: KnotWindow
+    q: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    offsets: np.ndarray
+    loaded: np.ndarray | None = None
+
+
 class CIMPCPolicy:
     """CI-MPC tracking a reference; call it with (q_prev, q_now, knot) each dt."""
 
@@ -88,15 +123,20 @@ class CIMPCPolicy:
         self.linear = linearized if linearized is not None else reference.linearize()
         self.dt_s = reference.dt_s
         dyn = reference.dynamics()
+        nc = dyn.layout.n_contacts
         self._contact_map = np.vstack([dyn.residual.normal_map, dyn.residual.direction_map])[:, FEET]
-        self._force_index = np.concatenate([np.arange(dyn.layout.n_contacts),
-                                            np.arange(2 * dyn.layout.n_contacts, dyn.layout.n_pairs)])
+        self._force_index = np.concatenate([np.arange(nc), np.arange(2 * nc, dyn.layout.n_pairs)])
         self._lcp = LCPOptions(kappa=options.kappa, max_iterations=options.lcp_max_iterations)
         self._u_weight2 = options.u_weight**2
+        h = options.horizon
+        self._u_select = np.zeros((h, N_U, h * N_U))
+        for j in range(h):
+            self._u_select[j, :, j * N_U:(j + 1) * N_U] = np.eye(N_U)
         self.solves = 0
         self.overruns = 0
         self.fallbacks = 0
         self._plan: _Plan | None = None
+        self._lcp_windows: dict[tuple[int, ...], KnotWindow] = {}
 
     def reset(self) -> None:
         """Forget the warm start (the next call starts from the reference)."""
@@ -110,15 +150,17 @@ class CIMPCPolicy:
             return absolute % ref.n_knots, np.outer(absolute // ref.n_knots, ref.shift())
         return np.minimum(absolute, ref.n_knots - 1), np.zeros((count, N_Q))
 
-    def _targets(self, base: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """q̄ of the current knot and of the window's q_{j+2} ((H+1, 18)), v̄_{j+2} (H, 18), ū_j (H, 12)."""
+    def _window(self, knot: int) -> _Window:
         ref = self.reference
+        base, offsets = self.knot_window(knot, self.options.horizon)
         q_ref = np.vstack([ref.q[base[0] + 1] + offsets[0], ref.q[base + 2] + offsets])
         v_ref = (ref.q[base + 2] - ref.q[base + 1]) / self.dt_s
-        return q_ref, v_ref, ref.u[base], offsets
+        key = tuple(base)
+        if key not in self._lcp_windows:
+            self._lcp_windows[key] = self.linear.window(base)
+        return _Window(base, self._lcp_windows[key], q_ref, v_ref, ref.u[base], offsets)
 
-    def _warm_start(self, knot: int, q_prev: np.ndarray, q_now: np.ndarray, q_ref: np.ndarray,
-                    u_ref: np.ndarray, base: np.ndarray) -> _Plan:
+    def _warm_start(self, knot: int, q_prev: np.ndarray, q_now: np.ndarray, win: _Window) -> _Plan:
         """Previous plan shifted by one knot, else the reference shifted to start at q_now."""
         h = self.options.horizon
         q = np.empty((h + 2, N_Q))
@@ -126,11 +168,11 @@ class CIMPCPolicy:
         plan = self._plan
         if plan is not None and plan.knot == knot - 1:
             q[2:h + 1] = plan.q[3:]
-            q[h + 1] = q[h] + (q_ref[h] - q_ref[h - 1])
-            return _Plan(knot, q, np.vstack([plan.u[1:], u_ref[-1:]]), _shift(plan.x), _shift(plan.z))
-        q[2:] = q_ref[1:] + (q_now - q_ref[0])
-        x, z = self.linear.reference_start(base, 1.0)
-        return _Plan(knot, q, u_ref.copy(), x, z)
+            q[h + 1] = q[h] + (win.q[h] - win.q[h - 1])
+            return _Plan(knot, q, np.vstack([plan.u[1:], win.u[-1:]]), _shift(plan.x), _shift(plan.z))
+        q[2:] = win.q[1:] + (q_now - win.q[0])
+        x, z = self.linear.reference_start(win.base, 1.0)
+        return _Plan(knot, q, win.u.copy(), x, z)
 
     def __call__(self, q_prev: np.ndarray, q_now: np.ndarray, knot: int) -> np.ndarray:
         """Policy signature used by `dynamics.simulate`: the input u for this step."""
@@ -144,29 +186,31 @@ class CIMPCPolicy:
         """
         start = time.perf_counter()
         opt = self.options
-        base, offsets = self.knot_window(knot, opt.horizon)
-        q_ref, v_ref, u_ref, offsets = self._targets(base, offsets)
-        trial = self._warm_start(knot, q_prev, q_now, q_ref, u_ref, base)
+        win = self._window(knot)
+        trial = self._warm_start(knot, q_prev, q_now, win)
         self.solves += 1
         best: tuple[float, _Plan, np.ndarray] | None = None
         step: tuple[np.ndarray, np.ndarray] = (np.zeros_like(trial.q), np.zeros_like(trial.u))
         scale = 1.0
         iterations = 0
         for iterations in range(1, opt.iterations + 1):
-            theta = np.concatenate([trial.q[:-2] - offsets, trial.q[1:-1] - offsets, trial.u], axis=1)
-            sol = self.linear.solve(base, theta, trial.x, trial.z, self._lcp)
-            if not sol.converged.all():
+            theta = np.concatenate([trial.q[:-2] - win.offsets, trial.q[1:-1] - win.offsets, trial.u], axis=1)
+            sol = win.lcp.solve(theta, trial.x, trial.z, self._lcp)
+            if not sol.converged:
                 break
-            q2 = sol.q2 + offsets
-            merit, defects = self._merit(trial, q2, q_ref[1:], v_ref, u_ref)
+            if win.loaded is None:
+                nc = self.linear.n_contacts
+                loaded = sol.slacks[:, :nc] > opt.loaded_force_n
+                win.loaded = np.concatenate([loaded, np.repeat(loaded, 4, axis=1)], axis=1)
+            q2 = sol.q2 + win.offsets
+            merit, defects = self._merit(trial, sol, q2, win)
             improved = best is None or merit <= best[0]
             if improved:
                 best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), q2[0])
-            out_of_time = time.perf_counter() - start > opt.time_budget_s
-            if iterations == opt.iterations or out_of_time:
+            if iterations == opt.iterations or time.perf_counter() - start > opt.time_budget_s:
                 break
             if improved:
-                step = self._gauss_newton_step(trial, sol, defects, q_ref[1:], v_ref, u_ref)
+                step = self._gauss_newton_step(trial, sol, defects, win)
                 scale = 1.0
             else:
                 scale *= 0.5
@@ -183,11 +227,11 @@ class CIMPCPolicy:
         self._plan = plan
         return self._output(plan, "truncated" if overrun else "solved", iterations, elapsed)
 
-    def _state_errors(self, q: np.ndarray, q_target: np.ndarray, v_target: np.ndarray) -> np.ndarray:
+    def _state_errors(self, q: np.ndarray, win: _Window) -> np.ndarray:
         """e (2, H, 18): W_q T (q_{j+2} − q̄_{j+2}) and W_v ((q_{j+2} − q_{j+1})/h − v̄_{j+2})."""
         opt = self.options
-        return np.stack([opt.q_weights * _relative_feet(q[2:] - q_target),
-                         opt.v_weights * ((q[2:] - q[1:-1]) / self.dt_s - v_target)])
+        return np.stack([opt.q_weights * _relative_feet(q[2:] - win.q[1:]),
+                         opt.v_weights * ((q[2:] - q[1:-1]) / self.dt_s - win.v)])
 
     def _state_error_jacobian(self, gamma: np.ndarray) -> np.ndarray:
         """∂e/∂U (2, H, 18, 12H) for δq_{j+2} = Γ_j δU (δq_1 = 0)."""
@@ -196,18 +240,20 @@ class CIMPCPolicy:
         return np.stack([opt.q_weights[:, None] * _relative_feet_rows(gamma),
                          opt.v_weights[:, None] * (gamma - previous) / self.dt_s])
 
-    def _merit(self, plan: _Plan, q2: np.ndarray, q_target: np.ndarray, v_target: np.ndarray,
-               u_target: np.ndarray) -> tuple[float, np.ndarray]:
-        """Cost + ρ Σ‖defect‖₁, and the defects s_j − q_{j+2} (H, 18)."""
-        errors = self._state_errors(plan.q, q_target, v_target)
-        cost = 0.5 * (np.sum(errors**2) + self._u_weight2 * np.sum((plan.u - u_target) ** 2))
+    def _merit(self, plan: _Plan, sol: BatchSolution, q2: np.ndarray, win: _Window) -> tuple[float, np.ndarray]:
+        """Cost − ρ_b Σ log σ_loaded + ρ Σ‖defect‖₁, and the defects s_j − q_{j+2} (H, 18)."""
+        opt = self.options
+        errors = self._state_errors(plan.q, win)
+        cost = 0.5 * (np.sum(errors**2) + self._u_weight2 * np.sum((plan.u - win.u) ** 2))
+        barrier = -opt.slack_barrier * float(np.sum(np.log(sol.slacks[win.loaded])))
         defects = q2 - plan.q[2:]
-        return cost + self.options.defect_penalty * float(np.abs(defects).sum()), defects
+        return cost + barrier + opt.defect_penalty * float(np.abs(defects).sum()), defects
 
-    def _gauss_newton_step(self, plan: _Plan, sol: BatchSolution, defects: np.ndarray, q_target: np.ndarray,
-                           v_target: np.ndarray, u_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Condensed Gauss-Newton step (δQ, δU) with δq_{j+2} = Γ_j δU + ξ_j."""
-        h = self.options.horizon
+    def _gauss_newton_step(self, plan: _Plan, sol: BatchSolution, defects: np.ndarray,
+                           win: _Window) -> tuple[np.ndarray, np.ndarray]:
+        """Condensed, barrier-augmented Gauss-Newton step (δQ, δU) with δq_{j+2} = Γ_j δU + ξ_j."""
+        opt = self.options
+        h = opt.horizon
         nu_all = h * N_U
         a0 = sol.dq2_dtheta[:, :, :N_Q]
         a1 = sol.dq2_dtheta[:, :, N_Q:2 * N_Q]
@@ -218,16 +264,30 @@ class CIMPCPolicy:
             gamma[j + 2] = a0[j] @ gamma[j] + a1[j] @ gamma[j + 1]
             gamma[j + 2, :, j * N_U:(j + 1) * N_U] += b[j]
             xi[j + 2] = defects[j] + a0[j] @ xi[j] + a1[j] @ xi[j + 1]
-        closed = plan.q + xi
-        errors = self._state_errors(closed, q_target, v_target).ravel()
+        errors = self._state_errors(plan.q + xi, win).ravel()
         jac = self._state_error_jacobian(gamma[2:]).reshape(-1, nu_all)
         hess = jac.T @ jac
-        hess[np.diag_indices(nu_all)] += self._u_weight2 + self.options.damping
-        rhs = -(jac.T @ errors + self._u_weight2 * (plan.u - u_target).ravel())
+        hess[np.diag_indices(nu_all)] += self._u_weight2 + opt.damping
+        rhs = -(jac.T @ errors + self._u_weight2 * (plan.u - win.u).ravel())
+        # Loaded slacks σ + Δσ, Δσ = Dσ (δθ_ξ + Θ δU) with θ_j = (q_j, q_{j+1}, u_j).
+        dtheta_du = np.concatenate([gamma[:-2], gamma[1:-1], self._u_select], axis=1)
+        dtheta_xi = np.concatenate([xi[:-2], xi[1:-1], np.zeros((h, N_U))], axis=1)
+        mask = win.loaded
+        slack = sol.slacks[mask]
+        j_slack = (sol.dslacks_dtheta @ dtheta_du)[mask]
+        shift_slack = (sol.dslacks_dtheta @ dtheta_xi[:, :, None])[:, :, 0][mask]
+        curvature = opt.slack_barrier / slack**2
+        hess += j_slack.T @ (curvature[:, None] * j_slack)
+        rhs -= j_slack.T @ (curvature * shift_slack - opt.slack_barrier / slack)
         delta_u = sla.cho_solve(sla.cho_factor(hess, check_finite=False), rhs, check_finite=False)
+        change = shift_slack + j_slack @ delta_u
+        shrinking = change < 0.0
+        alpha = 1.0
+        if np.any(shrinking):
+            alpha = min(1.0, float(np.min(-opt.boundary_fraction * slack[shrinking] / change[shrinking])))
         delta_q = xi
         delta_q[2:] += (gamma[2:].reshape(h * N_Q, nu_all) @ delta_u).reshape(h, N_Q)
-        return delta_q, delta_u.reshape(h, N_U)
+        return alpha * delta_q, alpha * delta_u.reshape(h, N_U)
 
     def _output(self, plan: _Plan, status: str, iterations: int, elapsed: float) -> PolicyOutput:
         u0 = plan.u[0]
@@ -246,23 +306,11 @@ class CIMPCPolicy:
         if plan is not None and plan.knot == knot - 1:
             plan = _Plan(knot, _shift(plan.q), _shift(plan.u), _shift(plan.x), _shift(plan.z))
         else:
-            base, offsets = self.knot_window(knot, self.options.horizon)
-            q_ref, _, u_ref, _ = self._targets(base, offsets)
-            x, z = self.linear.reference_start(base, 1.0)
-            plan = _Plan(knot, np.vstack([q_now, q_ref]), u_ref.copy(), x, z)
+            win = self._window(knot)
+            x, z = self.linear.reference_start(win.base, 1.0)
+            plan = _Plan(knot, np.vstack([q_now, win.q]), win.u.copy(), x, z)
         self._plan = plan
         return self._output(plan, "fallback", 0, elapsed)
-
-
-@dataclass
-class _Plan:
-    """Plan of one solve: Q (H+2, 18), U (H, 12) and the knots' LCP variables x, z (H, 24)."""
-
-    knot: int
-    q: np.ndarray
-    u: np.ndarray
-    x: np.ndarray
-    z: np.ndarray
 
 
 def _relative_feet(q: np.ndarray) -> np.ndarray:

@@ -57,7 +57,8 @@ class Reference:
     def linearize(self) -> LinearizedTrajectory:
         """Offline linearization of every knot (eq. 3.28)."""
         dyn = self.dynamics()
-        return LinearizedTrajectory([linearize_knot(dyn, self.w[t], self.theta(t)) for t in range(self.n_knots)])
+        knots = [linearize_knot(dyn, self.w[t], self.theta(t)) for t in range(self.n_knots)]
+        return LinearizedTrajectory(knots, self.params.friction_coefficient)
 
     def save(self, path: str | Path) -> None:
         """Write `path`.npz (arrays) and `path`.json (settings)."""

@@ -1,23 +1,87 @@
-"""Options and steps every experiment command shares: profile, backend, output folder, --json."""
+"""Options and steps every experiment command shares: profile, backend, output folder, --json, and the
+hardware options (--robot, --can, --dry-run, --yes), which the click context keeps for `run_and_report`
+so that commands need not pass them on."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shlex
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import click
 
 from quadcal.backends import BACKENDS
-from quadcal.errors import QuadcalError
+from quadcal.errors import InputError, QuadcalError
 from quadcal.profile import ProfileFile
+
+HARDWARE_OPTIONS_KEY = "quadcal.hardware_options"
+CAN_INTERFACE_HINT = "socketcan, udp_multicast, virtual, pcan, …"
+
+
+@dataclass(frozen=True)
+class HardwareOptions:
+    """--robot HOST:PORT and --can INTERFACE[:CHANNEL] (None: the profile's), --dry-run, --yes."""
+
+    robot: tuple[str, int] | None = None
+    can: tuple[str, str | None] | None = None
+    dry_run: bool = False
+    yes: bool = False
+
+
+def parse_host_port(text: str, option: str, min_port: int = 1) -> tuple[str, int]:
+    """'HOST:PORT' -> (host, port); anything else is an InputError naming the option."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or any(c.isspace() or c == ":" for c in host) or not port.isdigit() \
+            or not min_port <= int(port) <= 65535:
+        raise InputError(f"{option}: expected HOST:PORT with a port {min_port}-65535 "
+                         f"(e.g. 192.168.123.10:8007), got {text!r}")
+    return host, int(port)
+
+
+def parse_can(text: str, option: str = "--can") -> tuple[str, str | None]:
+    """'INTERFACE[:CHANNEL]' -> (interface, channel or None for the interface's default), checked against the
+    interfaces python-can knows."""
+    from can.interfaces import VALID_INTERFACES
+
+    interface, sep, channel = text.partition(":")
+    if interface not in VALID_INTERFACES or (sep and not channel):
+        raise InputError(f"{option}: expected INTERFACE[:CHANNEL] with a python-can interface "
+                         f"({CAN_INTERFACE_HINT}), got {text!r}")
+    return interface, channel or None
+
+
+def _keep(ctx: click.Context, param: click.Parameter, value: Any) -> None:
+    """Store a hardware option, parsed, in the context (shared with sub-contexts) instead of passing it on."""
+    if param.name == "robot" and value is not None:
+        value = parse_host_port(value, "--robot")
+    elif param.name == "can" and value is not None:
+        value = parse_can(value)
+    options = ctx.meta.get(HARDWARE_OPTIONS_KEY, HardwareOptions())
+    ctx.meta[HARDWARE_OPTIONS_KEY] = dataclasses.replace(options, **{param.name: value})
+
+
+def hardware_options() -> HardwareOptions:
+    """The hardware options of the command being run (defaults outside a click command)."""
+    ctx = click.get_current_context(silent=True)
+    return HardwareOptions() if ctx is None else ctx.meta.get(HARDWARE_OPTIONS_KEY, HardwareOptions())
 
 
 def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--profile, --backend, --out, --json, --seed."""
+    """--profile, --backend, --out, --json, --seed, and the hardware options (kept in the context)."""
+    f = click.option("--yes", is_flag=True, expose_value=False, callback=_keep,
+                     help="Drive the real robot without asking first.")(f)
+    f = click.option("--dry-run", is_flag=True, expose_value=False, callback=_keep,
+                     help="Hardware: run the loop on a null robot at rest and log the commands; no packet is sent.")(f)
+    f = click.option("--can", metavar="INTERFACE[:CHANNEL]", expose_value=False, callback=_keep,
+                     help="Hardware: the wheels' CAN bus instead of the profile's (no channel: the interface's "
+                          "default, e.g. udp_multicast's default group).")(f)
+    f = click.option("--robot", metavar="HOST:PORT", expose_value=False, callback=_keep,
+                     help="Hardware: the robot's UDP address instead of the profile's.")(f)
     f = click.option("--seed", type=int, default=0, show_default=True, help="Seed for every random choice.")(f)
     f = click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout (progress to stderr).")(f)
     f = click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
@@ -37,13 +101,21 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     from quadcal.experiments.runner import default_out_dir, run_experiment
     from quadcal.profile import load_profile
 
+    hardware = hardware_options()
+    if backend_name != "hardware" and (hardware.robot or hardware.can or hardware.dry_run):
+        raise InputError("--robot, --can and --dry-run need --backend hardware")
     profile_file = load_profile(profile_ref)
     if adjust_profile is not None:
         profile_file = adjust_profile(profile_file)
+    if backend_name == "hardware":
+        profile_file = with_hardware_addresses(profile_file, hardware)
     if hasattr(params, "validate"):
         params.validate(profile_file.profile)
+    if backend_name == "hardware" and not hardware.dry_run and not hardware.yes:
+        confirm_hardware_run(profile_file)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
-    backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file))
+    options = {"dry_run": True} if hardware.dry_run else {}
+    backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
     command_line = shlex.join(["quadcal"] + sys.argv[1:])
     outcome = run_experiment(experiment, backend, profile_file, params, out_dir, command_line=command_line)
     if outcome.report_error:
@@ -58,6 +130,29 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     if outcome.safety_stop:
         raise QuadcalError(f"safety stop: {outcome.safety_stop} (log kept in {outcome.out_dir})")
     return outcome
+
+
+def with_hardware_addresses(profile_file: ProfileFile, options: HardwareOptions) -> ProfileFile:
+    """The profile with --robot / --can in its hardware section (so the log shows what was driven)."""
+    hw = profile_file.profile.hardware
+    if options.robot is not None:
+        hw = dataclasses.replace(hw, robot_host=options.robot[0], robot_port=options.robot[1])
+    if options.can is not None:
+        hw = dataclasses.replace(hw, can_interface=options.can[0], can_channel=options.can[1] or "")
+    return dataclasses.replace(profile_file, profile=dataclasses.replace(profile_file.profile, hardware=hw))
+
+
+def confirm_hardware_run(profile_file: ProfileFile) -> None:
+    """Ask on the terminal before the robot moves; with no terminal to ask on, refuse (use --yes)."""
+    from quadcal.backends.hardware.backend import can_address
+
+    hw = profile_file.profile.hardware
+    where = f"the robot at {hw.robot_host}:{hw.robot_port}" + (
+        f" with wheels on CAN {can_address(hw)}" if profile_file.profile.wheels else "")
+    if not sys.stdin.isatty():
+        raise InputError(f"a hardware run moves {where}: confirm with --yes (no terminal to ask on)")
+    if not click.confirm(f"Drive {where}?", default=False, err=True):
+        raise QuadcalError("hardware run not confirmed")
 
 
 def format_metrics(summary: dict[str, Any]) -> str:

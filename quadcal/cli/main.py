@@ -17,7 +17,10 @@ from quadcal.errors import QuadcalError
 # name -> (module:attribute, one-line help). Listed here so `--help` needs no heavy import.
 COMMANDS: dict[str, tuple[str, str]] = {
     "drop-test": ("quadcal.cli.drop_test:drop_test", "Reorient in mid-air with the reaction wheels alone."),
+    "emulate": ("quadcal.cli.emulate:emulate", "Run the simulated robot behind the real robot's UDP and CAN protocols."),
     "run-mpc": ("quadcal.cli.run_mpc:run_mpc", "Trot under the convex MPC, with or without wheels; take impulses."),
+    "calibrate-com": ("quadcal.cli.calibrate_com:calibrate_com", "Find the CoM by bisection on two feet; write a calibrated profile."),
+    "excite-inertia": ("quadcal.cli.excite_inertia:excite_inertia", "Identify body inertia by sinusoidal excitation; write a calibrated profile."),
     "log": ("quadcal.cli.log:log", "Read the MCAP logs runs write (summarize, compare, report, video)."),
     "run": ("quadcal.cli.run:run", "Run a saved run file (commands/*.yaml); --check validates only."),
     "sweep": ("quadcal.cli.sweep:sweep", "Run a grid or Monte Carlo sweep of a run file, in parallel."),

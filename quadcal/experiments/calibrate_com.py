@@ -30,15 +30,14 @@ from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import LineSearch, Probe, iteration_lines, line_estimate, planar_offset
 from quadcal.calibration.motion import JointMove
-from quadcal.calibration.probe import drop_toward_rad, support_line_base, tilt_rotation
-from quadcal.calibration.stance import DIAGONALS, StanceKinematics
+from quadcal.calibration.probe import drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
+from quadcal.calibration.stance import DIAGONALS, FOOT_RADIUS_M, StanceKinematics
 from quadcal.calibration.truth import mass_truth
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
-FOOT_RADIUS_M = 0.02
 STAND_S = 1.0
 SHIFT_S = 0.5
 SETTLE_S = 0.3
@@ -217,20 +216,20 @@ class CalibrateCom(Experiment):
         q_lift = self.stance.solve(self.stance.lifted(feet, search.lifted, LIFT_HEIGHT_M), q_probe)
         t_lift = self.state.t_s
         lift = JointMove(q_probe, q_lift, t_lift, LIFT_S)
-        liftoff: tuple[np.ndarray, np.ndarray] | None = None
+        at_liftoff: tuple[np.ndarray, np.ndarray, float] | None = None
         trace: list[tuple[float, float]] = []
         while True:
-            t = self.state.t_s
-            tilt = drop_toward_rad(self.state.imu_quat_wxyz, normal) - drop0
-            trace.append((t - t_lift, tilt))
-            if liftoff is None and t >= lift.t_end_s:
-                liftoff = (self.state.q_joint_rad.copy(), self.state.imu_quat_wxyz.copy())
-            if abs(tilt) >= DECIDE_TILT_RAD or t >= lift.t_end_s + self.p.t_thres_s:
+            s = self.state
+            tilt = drop_toward_rad(s.imu_quat_wxyz, normal) - drop0
+            trace.append((s.t_s - t_lift, tilt))
+            decided = abs(tilt) >= DECIDE_TILT_RAD or s.t_s >= lift.t_end_s + self.p.t_thres_s
+            if at_liftoff is None and (s.t_s >= lift.t_end_s or decided):
+                at_liftoff = (s.q_joint_rad.copy(), s.imu_quat_wxyz.copy(),
+                              drop_rate_rad_s(s.imu_quat_wxyz, s.imu_gyro_rad_s, normal))
+            if decided:
                 break
-            self.q_des, dq = lift.at(t)
+            self.q_des, dq = lift.at(s.t_s)
             yield self._cmd(self.q_des, dq)
-        if liftoff is None:
-            liftoff = (self.state.q_joint_rad.copy(), self.state.imu_quat_wxyz.copy())
         max_tilt = abs(tilt)
         lower = JointMove(self.q_des.copy(), q_probe, self.state.t_s, LOWER_S)
         while self.state.t_s < lower.t_end_s:
@@ -241,7 +240,7 @@ class CalibrateCom(Experiment):
         yield from self._hold(RESETTLE_S)
         caught = max_tilt > CAUGHT_TILT_RAD
         probe = Probe(x_m=x_m, tilt_rad=tilt, com_positive=tilt > 0, caught=caught, t_lift_s=t_lift,
-                      q_joint_rad=liftoff[0], quat_wxyz=liftoff[1])
+                      q_joint_rad=at_liftoff[0], quat_wxyz=at_liftoff[1], drop_rate_rad_s=at_liftoff[2])
         search.record(probe)
         self.traces.append((search.name, len(search.probes), np.array(trace)))
         if caught:
@@ -364,7 +363,7 @@ class CalibrateCom(Experiment):
         return out
 
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
-        from quadcal.experiments.calibrate_com_plots import convergence_plot, height_plot, tilt_plot
+        from quadcal.calibration.plots import convergence_plot, height_plot, tilt_plot
 
         paths = [tilt_plot(self.traces, out_dir / "calibrate_com_tilt.png")]
         truth = self._truth(ctx)

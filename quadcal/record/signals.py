@@ -29,7 +29,7 @@ from quadcal.record.reader import iter_messages, read_log
 
 STATE, COMMAND, MPC, EVENTS = "/state", "/command", "/mpc", "/events"
 ALIGN_WORDS = ("impulse", "free fall")
-MAX_POINTS = 4000  # per topic: enough for a plot, few enough to decode fast
+MAX_POINTS = 2000  # per topic: more than a plot's pixels across, few enough to decode fast
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD_BYTES = 9 + 22  # record head + channel id, sequence, log time, publish time
 _BROKEN_SUMMARY = (EndOfFile, McapError, struct.error, ValueError, RuntimeError, OSError)

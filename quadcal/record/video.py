@@ -85,6 +85,7 @@ class TrunkVideo:
     def frame(self, data: Any) -> None:
         """Render the model in the pose `data` holds (kinematics are recomputed here) and append it."""
         self._mj.mj_kinematics(self._renderer.model, data)
+        self._mj.mj_comPos(self._renderer.model, data)  # the tracking camera aims at the trunk's subtree CoM
         self._renderer.update_scene(data, camera=self.camera)
         self._writer.send(np.ascontiguousarray(self._renderer.render()).tobytes())
         self.frames += 1

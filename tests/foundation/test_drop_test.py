@@ -169,8 +169,8 @@ def test_log_summarize_reports_state_rate_and_metrics(pitch_run):
     data = json.loads(result.stdout)
     topics = {t["name"]: t for t in data["topics"]}
     assert topics["/state"]["rate_hz"] == pytest.approx(1000.0, rel=0.01)
-    assert topics["/state"]["count"] == summary["ticks"]
-    assert topics["/command"]["count"] == summary["ticks"]
+    assert topics["/state"]["count"] in (summary["ticks"], summary["ticks"] + 1)  # + the state it stopped at
+    assert topics["/command"]["count"] in (summary["ticks"], summary["ticks"] + 1)  # + the safe stop
     assert "/events" in topics and "/tf" in topics
     assert data["truncated"] is False
     assert data["metrics"]["fraction_of_limit"] == pytest.approx(summary["metrics"]["fraction_of_limit"])

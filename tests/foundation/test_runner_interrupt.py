@@ -103,12 +103,14 @@ def _events(path):
 
 
 def _check_state_log(path, n):
+    """All n ticks of /state are there, 1 ms apart (plus, possibly, the state the run stopped at)."""
     contents = read_log(path)
     assert not contents.truncated
-    assert contents.channels["/state"].message_count == n
+    n_state = contents.channels["/state"].message_count
+    assert n_state in (n, n + 1)
     assert contents.channels["/command"].message_count in (n, n + 1)
     arrays = topic_arrays(path, "/state", ["t_s", "q_joint_rad"])
-    assert arrays["q_joint_rad"].shape == (n, 12)
+    assert arrays["q_joint_rad"].shape == (n_state, 12)
     np.testing.assert_allclose(np.diff(arrays["t_ns"]), 1_000_000, atol=1)
     return contents
 
@@ -119,11 +121,11 @@ def _assert_safe_stop_sent(backend):
     assert backend.closed
 
 
-def _assert_safe_stop_if_recorded(path, n):
-    """The runner may or may not put the safe stop on /command; if it does, it is the last one."""
+def _assert_safe_stop_recorded(path, n):
+    """The runner records the safe stop as the last /command (after the state it stopped at)."""
     commands = [msg for _, _, msg in iter_messages(path, {"/command"})]
-    if len(commands) == n + 1:
-        assert commands[-1]["damping_only"] == 1
+    assert len(commands) == n + 1
+    assert commands[-1]["damping_only"] == 1 and not any(commands[-1]["tau_wheel_nm"])
     assert all(c["damping_only"] == 0 for c in commands[:n])
 
 
@@ -136,7 +138,7 @@ def test_keyboard_interrupt_leaves_a_complete_log(a1_profile_file, tmp_path):
     _check_state_log(path, N_TICKS)
     summary = summarize(path)
     assert not summary.truncated
-    assert {t.name: t.count for t in summary.topics}["/state"] == N_TICKS
+    assert {t.name: t.count for t in summary.topics}["/state"] in (N_TICKS, N_TICKS + 1)
     assert summary.metrics["calls"] == N_TICKS + 1
     assert json.loads(summary.metadata["outcome"]["interrupted"]) is True
     events = _events(path)
@@ -145,7 +147,7 @@ def test_keyboard_interrupt_leaves_a_complete_log(a1_profile_file, tmp_path):
     assert on_disk["interrupted"] is True and on_disk["ticks"] == N_TICKS
     assert (tmp_path / "report.md").is_file()
     _assert_safe_stop_sent(backend)
-    _assert_safe_stop_if_recorded(path, N_TICKS)
+    _assert_safe_stop_recorded(path, N_TICKS)
 
 
 def test_exception_propagates_and_log_is_finished(a1_profile_file, tmp_path):
@@ -160,7 +162,7 @@ def test_exception_propagates_and_log_is_finished(a1_profile_file, tmp_path):
     assert any("RuntimeError" in e["message"] and "boom" in e["message"] for e in events), events
     assert max(e["level"] for e in events) == 5
     _assert_safe_stop_sent(backend)
-    _assert_safe_stop_if_recorded(path, N_TICKS)
+    _assert_safe_stop_recorded(path, N_TICKS)
 
 
 def test_safety_stop_on_nan_command(a1_profile_file, tmp_path):
@@ -179,7 +181,21 @@ def test_safety_stop_on_nan_command(a1_profile_file, tmp_path):
     # the NaN command never reached the backend; the safe stop did
     assert all(np.all(np.isfinite(c.tau_joint_nm)) for c in backend.commands)
     _assert_safe_stop_sent(backend)
-    _assert_safe_stop_if_recorded(path, N_TICKS)
+    _assert_safe_stop_recorded(path, N_TICKS)
+
+
+def test_time_limit_end_sends_and_records_safe_stop(a1_profile_file, tmp_path):
+    experiment = FailAfter(10**6, "never")
+    experiment.max_duration_s = 0.05
+    backend = _backend(a1_profile_file)
+    outcome = run_experiment(experiment, backend, a1_profile_file, Params(), tmp_path, command_line="test")
+    assert not outcome.interrupted and outcome.safety_stop is None
+    assert outcome.summary["ticks"] == 50
+    assert outcome.summary["duration_s"] == pytest.approx(0.05, abs=1e-9)
+    path = tmp_path / "run.mcap"
+    _check_state_log(path, 50)
+    _assert_safe_stop_sent(backend)
+    _assert_safe_stop_recorded(path, 50)
 
 
 LONG_RUN = textwrap.dedent("""

@@ -6,8 +6,11 @@ Opening sends damping commands (and zero wheel torque) once per control period u
 wheels, wheel feedback arrive, then arms the wheel drivers at zero torque; nothing within OPEN_TIMEOUT_S is a
 BackendError naming the address. The first `read_state()` repeats that handshake, so the time an experiment
 spends in set-up does not age the first state it sees.
+Reading: `read_state()` takes every packet waiting (newest wins) and, if the answer to the last command is not
+among them, waits up to half a control period for it: a state a little late beats a stale one.
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
+While it is open, the interpreter's GIL switch interval is GIL_SWITCH_INTERVAL_S (restored on close).
 Closing always sends the damping command SAFE_STOP_REPEATS times, one per period, and idles the wheel drivers.
 A dry run opens no socket and no bus and transmits nothing: it reads a null robot, at rest in the standing pose,
 that answers every command at once, so the loop, the safety layer and the log all run as on the robot.
@@ -16,6 +19,7 @@ that answers every command at once, so the loop, the safety layer and the log al
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 import can
@@ -36,6 +40,10 @@ from quadcal.safety import SOFT_START_S, SafetyLayer
 OPEN_TIMEOUT_S = 1.0
 SAFE_STOP_REPEATS = 5
 SPIN_S = 0.0003  # the last part of a tick is busy-waited: sleep overshoots by up to ~0.1 ms
+# While the loop runs, another thread (the recorder) holding the GIL gives it back within this time
+# (Python's default, 5 ms, would be five ticks late).
+GIL_SWITCH_INTERVAL_S = 0.0001
+REPLY_WAIT_PERIODS = 0.5  # how long read_state() waits past the deadline for the answer to the last command
 GRAVITY_M_S2 = 9.81
 _TICK_MODULUS = 1 << 32
 
@@ -91,7 +99,6 @@ class _NullLink:
 
     def poll(self) -> LowState | None:
         if not self._answer_due:
-            self.stats.stale_ticks += 1
             return None
         self._answer_due = False
         self._tick += 1
@@ -150,8 +157,12 @@ class HardwareBackend:
         self._overruns = 0
         self._deadline_s: float | None = None
         self._handshake_due = True
+        self._awaiting_reply = False
+        self._stale_ticks = 0
         self._closed = False
         self._wheels: WheelDriver | None = None
+        self._switch_interval_s = sys.getswitchinterval()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         if dry_run:
             self._link: UdpLink | _NullLink = _NullLink(profile)
             self._wheels = _NullWheels(self.n_wheels) if self.n_wheels else None
@@ -217,12 +228,18 @@ class HardwareBackend:
 
     # --- Backend protocol -----------------------------------------------------------------------------
     def read_state(self) -> SensorState:
-        """The newest state (the previous one again when nothing newer came), with the newest wheel speeds."""
+        """The newest state, with the newest wheel speeds. When the answer to the last command is not in yet,
+        wait for it up to REPLY_WAIT_PERIODS of a control period, then take the previous state again."""
         if self._handshake_due:
             self._handshake()
             self._handshake_due = False
         else:
-            self._poll()
+            give_up_s = time.monotonic() + REPLY_WAIT_PERIODS * self.control_dt_s
+            fresh = self._poll()
+            while not fresh and self._awaiting_reply and time.monotonic() < give_up_s:
+                fresh = self._poll()
+            self._stale_ticks += not fresh
+        self._awaiting_reply = False
         assert self._newest is not None
         return lowstate_to_sensors(self._newest, self._robot_time_s(), self._wheel_feedback.speed_rad_s)
 
@@ -234,6 +251,7 @@ class HardwareBackend:
         if self._wheels is not None:
             self._wheels.set_torque(self._zero_wheel_nm if cmd.damping_only else cmd.tau_wheel_nm)
         self._link.send(command_to_lowcmd(cmd).pack())
+        self._awaiting_reply = True
 
     def _with_lock(self, cmd: Command) -> Command:
         """The command with its legs replaced by the lock hold, passed through the same limits and soft start."""
@@ -278,6 +296,7 @@ class HardwareBackend:
                     self._wheels.close()
             finally:
                 self._link.close()
+                sys.setswitchinterval(self._switch_interval_s)
 
     def truth(self) -> GroundTruth | None:
         return None
@@ -298,7 +317,7 @@ class HardwareBackend:
         stats = self._link.stats
         status: dict[str, float | int | str] = {
             "sent": stats.sent, "received": stats.received, "bad_crc": stats.bad_crc, "bad_size": stats.bad_size,
-            "lost": stats.lost, "late": stats.late, "stale_ticks": stats.stale_ticks,
+            "lost": stats.lost, "late": stats.late, "stale_ticks": self._stale_ticks,
             "state_age_ms": 1e3 * self._link.age_s(), "crc_error_streak": self._crc_error_streak,
             "overruns": self._overruns, "lock_active": int(self._lock is not None)}
         if self._wheels is not None:

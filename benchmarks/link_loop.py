@@ -1,0 +1,108 @@
+"""Benchmark the hardware control loop over UDP + CAN on loopback against the emulator; prints JSON.
+
+Starts `quadcal emulate` (robot standing) as a separate process, then runs the real loop — runner, safety layer
+(soft start, watchdog), recorder — with a stand-still joint hold through `--backend hardware`'s HardwareBackend
+for --seconds, and times every tick: the period between consecutive tick starts (when `advance()` returns) and
+its jitter |period − control_dt|. Fault options pass to the emulator (e.g. --drop-rate 0.1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quadcal.backends.base import Command
+from quadcal.backends.hardware.backend import HardwareBackend
+from quadcal.experiments.base import Experiment
+from quadcal.experiments.runner import run_experiment
+from quadcal.profile import load_profile
+
+READY = re.compile(r"emulator ready: .* on udp (\S+):(\d+)")
+
+
+class StandStill(Experiment):
+    """Hold the standing joint pose with the profile's joint gains."""
+
+    name = "link-loop"
+
+    def __init__(self, duration_s: float):
+        self.max_duration_s = duration_s
+
+    def step(self, ctx, state):
+        q = np.tile(ctx.profile.gains.stand_q_rad, 4)
+        g = ctx.profile.gains
+        return Command.joint_pd(q, g.joint_kp_nm_per_rad, g.joint_kd_nm_s_per_rad, ctx.backend.n_wheels)
+
+
+def start_emulator(profile: str, faults: list[str]) -> tuple[subprocess.Popen, int]:
+    proc = subprocess.Popen([sys.executable, "-m", "quadcal", "emulate", "--profile", profile, "--bind",
+                             "127.0.0.1:0", "--start", "stand", *faults], stdout=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    match = READY.search(line)
+    if not match:
+        proc.kill()
+        raise SystemExit(f"emulator did not start: {line!r}")
+    return proc, int(match.group(2))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="a1_rw")
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--drop-rate", type=float, default=0.0)
+    ap.add_argument("--delay-ms", type=float, default=0.0)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    profile_file = load_profile(args.profile)
+    faults = ["--drop-rate", str(args.drop_rate), "--delay-ms", str(args.delay_ms), "--seed", str(args.seed)]
+    emulator, port = start_emulator(args.profile, faults)
+    try:
+        import dataclasses
+
+        hw = dataclasses.replace(profile_file.profile.hardware, robot_host="127.0.0.1", robot_port=port,
+                                 local_port=0, can_interface="udp_multicast", can_channel="")
+        profile_file = dataclasses.replace(profile_file, profile=dataclasses.replace(profile_file.profile, hardware=hw))
+        backend = HardwareBackend(profile_file.profile)
+        starts: list[float] = []
+        advance = backend.advance
+
+        def timed_advance() -> None:
+            advance()
+            starts.append(time.perf_counter())
+
+        backend.advance = timed_advance
+        with tempfile.TemporaryDirectory() as out:
+            outcome = run_experiment(StandStill(args.seconds), backend, profile_file, {"seed": args.seed},
+                                     Path(out), command_line="benchmarks/link_loop.py")
+            link = backend.link_status()
+    finally:
+        emulator.terminate()
+        emulator.wait(timeout=10)
+    dt_s = profile_file.profile.control.control_dt_s
+    period_ms = np.diff(starts) * 1e3
+    jitter_ms = np.abs(period_ms - dt_s * 1e3)
+    wall_s = starts[-1] - starts[0]
+    print(json.dumps({
+        "profile": args.profile, "control_dt_ms": dt_s * 1e3, "seconds": args.seconds,
+        "faults": {"drop_rate": args.drop_rate, "delay_ms": args.delay_ms},
+        "ticks": len(starts), "rate_hz": (len(starts) - 1) / wall_s,
+        "period_ms": {"median": float(np.median(period_ms)), "p99": float(np.percentile(period_ms, 99)),
+                      "max": float(period_ms.max())},
+        "jitter_ms": {"median": float(np.median(jitter_ms)), "p99": float(np.percentile(jitter_ms, 99)),
+                      "max": float(jitter_ms.max())},
+        "safety_stop": outcome.safety_stop,
+        "link": link,
+    }, indent=2))
+
+
+if __name__ == "__main__":
+    main()

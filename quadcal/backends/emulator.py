@@ -1,0 +1,262 @@
+"""The emulator: the MuJoCo robot behind the robot's own protocols (Unitree low-level UDP for the legs, the
+wheel drivers' CAN protocol for the wheels), so the hardware backend can run without a robot.
+
+Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together:
+n periods under the last of them) and is answered with one LowState whose tick counts those periods. A run is
+deterministic and goes at the client's pace. Wheel torques are the simulated drivers' (OdriveSim / MitMotorSim)
+after the CAN frames that came before the LowCmd; the ODrive's encoder estimates go out after the step. Legs in
+damping mode zero the wheel torque too (the MuJoCo backend's damping command).
+Set-up, as a technician does it by hand: `stand` (on the ground) or `drop` (held in the air at a height and
+attitude by a stiff hold on the trunk, let go after release_after_s of robot time).
+Faults, on the replies: each is dropped with probability drop_rate, else corrupted (one byte flipped, so its
+CRC fails) with probability corrupt_rate, and sent delay_ms late; after stop_after_s of robot time the emulator
+stops answering on UDP and CAN and the physics stops, but commands are still counted.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from quadcal.backends.base import LEG_NAMES, StartPose
+from quadcal.backends.hardware import can_odrive
+from quadcal.backends.hardware.backend import mit_ranges
+from quadcal.backends.hardware.can_bus import open_bus
+from quadcal.backends.hardware.mit_sim import MitMotorSim
+from quadcal.backends.hardware.odrive_sim import OdriveSim
+from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
+from quadcal.backends.hardware.unitree_lowlevel import LOWSTATE_SIZE, LowCmd, lowcmd_to_command, sensors_to_lowstate
+from quadcal.backends.mujoco_sim import MujocoBackend
+from quadcal.errors import InputError
+from quadcal.model.kinematics import RobotKinematics, rpy_to_quat_wxyz
+from quadcal.profile import Profile
+
+POLL_S = 0.0001  # sleep between socket polls
+HOLD_KP_N_PER_M = 4000.0  # the technician's hold on the trunk before a drop
+HOLD_KD_N_S_PER_M = 400.0
+HOLD_KP_NM_PER_RAD = 300.0
+HOLD_KD_NM_S_PER_RAD = 30.0
+TRUNK = "trunk"
+
+
+@dataclass(frozen=True)
+class WorldSetup:
+    """How the robot is placed: standing on the ground, or held in the air for a drop (height of the feet
+    above the ground, attitude roll/pitch) and let go after release_after_s."""
+
+    start: Literal["stand", "drop"] = "stand"
+    height_m: float = 0.5
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.6
+    release_after_s: float = 1.2
+    scene_mjcf: Path | None = None
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults injected on the replies (see the module notes)."""
+
+    drop_rate: float = 0.0
+    corrupt_rate: float = 0.0
+    delay_ms: float = 0.0
+    stop_after_s: float | None = None
+    seed: int = 0
+
+    def validate(self) -> None:
+        for name, rate in (("--drop-rate", self.drop_rate), ("--corrupt-rate", self.corrupt_rate)):
+            if not 0.0 <= rate <= 1.0:
+                raise InputError(f"{name}: expected a probability 0 to 1, got {rate:g}")
+        if not 0.0 <= self.delay_ms <= 1000.0:
+            raise InputError(f"--delay-ms: expected 0 to 1000 ms, got {self.delay_ms:g}")
+        if self.stop_after_s is not None and self.stop_after_s < 0:
+            raise InputError(f"--stop-after: expected seconds ≥ 0, got {self.stop_after_s:g}")
+
+
+@dataclass
+class EmulatorStats:
+    """What the emulator saw: commands (damping among them, and the mode of the last), replies sent or lost."""
+
+    commands: int = 0
+    damping_commands: int = 0
+    last_mode: str = "none"
+    bad_commands: int = 0
+    states_sent: int = 0
+    dropped: int = 0
+    corrupted: int = 0
+    sim_time_s: float = 0.0
+    stopped_answering: bool = False
+    wheels_active: bool = False
+    wheel_torque_nm: tuple[float, ...] = ()
+
+
+def start_pose(profile: Profile, world: WorldSetup, foot_radius_m: float) -> StartPose:
+    """The standing pose, on the ground or `height_m` above it with the drop's attitude."""
+    q = np.tile(profile.gains.stand_q_rad, 4)
+    stand_height_m = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + foot_radius_m
+    if world.start == "stand":
+        return StartPose(base_pos_world_m=(0.0, 0.0, stand_height_m), q_joint_rad=tuple(q))
+    return StartPose(base_pos_world_m=(0.0, 0.0, stand_height_m + world.height_m),
+                     base_rpy_rad=(world.roll_rad, world.pitch_rad, 0.0), q_joint_rad=tuple(q))
+
+
+def _foot_radius_m(sim: MujocoBackend) -> float:
+    """The foot sphere radius in the MJCF."""
+    geom = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_GEOM, f"{LEG_NAMES[0]}_foot_geom")
+    return float(sim.model.geom_size[geom, 0])
+
+
+class Emulator:
+    """MuJoCo behind a UdpRobotEndpoint and simulated wheel drivers on a CAN bus."""
+
+    def __init__(self, profile: Profile, *, bind: tuple[str, int] = ("127.0.0.1", 8007),
+                 can: tuple[str, str | None] = ("udp_multicast", None), world: WorldSetup = WorldSetup(),
+                 faults: Faults = Faults()) -> None:
+        faults.validate()
+        self._profile = profile
+        self._world = world
+        self._faults = faults
+        self._sim = MujocoBackend(profile, scene_mjcf=world.scene_mjcf)
+        self._start = start_pose(profile, world, _foot_radius_m(self._sim))
+        self._sim.reset(self._start)
+        self._quat0_wxyz = rpy_to_quat_wxyz(*self._start.base_rpy_rad)
+        model = self._sim.model
+        trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TRUNK)
+        self._weight_n = -float(model.body_subtreemass[trunk]) * model.opt.gravity
+        self._holding = world.start == "drop"
+        self._rng = np.random.default_rng(faults.seed)
+        self._delayed: deque[tuple[float, bytes]] = deque()
+        self._tick = 0
+        self._commands_seen = 0
+        self.stats = EmulatorStats()
+        self._endpoint = UdpRobotEndpoint(*bind)
+        self._wheels: OdriveSim | MitMotorSim | None = None
+        self._bus = None
+        if profile.wheels:
+            try:
+                self._bus = open_bus(can[0], can[1], profile.hardware.can_bitrate)
+            except BaseException:
+                self._endpoint.close()
+                raise
+            self._wheels = self._wheel_sim()
+
+    def _wheel_sim(self) -> OdriveSim | MitMotorSim:
+        hw = self._profile.hardware
+        nodes = hw.wheel_node_ids[:len(self._profile.wheels)]
+        if hw.wheel_driver == "mit":
+            return MitMotorSim(self._bus, nodes, self._wheel_speeds_rad_s, mit_ranges(hw))
+        # encoder estimates every half period: the call after each step is always due, the one before never
+        return OdriveSim(self._bus, nodes, self._wheel_speeds_rad_s,
+                         encoder_period_s=0.5 * self._profile.control.control_dt_s)
+
+    def _wheel_speeds_rad_s(self) -> np.ndarray:
+        return self._sim.read_state().wheel_speed_rad_s
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """The UDP (host, port) the robot answers on."""
+        return self._endpoint.local_address
+
+    def serve(self, should_stop: Callable[[], bool]) -> EmulatorStats:
+        """Answer commands until should_stop() is true (taking what arrived before it, to the last datagram);
+        then take the last CAN frames and return the counts."""
+        while True:
+            stopping = should_stop()
+            lowcmd = self._endpoint.poll()
+            if lowcmd is not None:
+                self._handle(lowcmd)
+            self._send_due()
+            if stopping:
+                break
+            time.sleep(POLL_S)
+        self.stats.bad_commands = self._endpoint.stats.bad_crc + self._endpoint.stats.bad_size
+        if self._wheels is not None:
+            self._wheels.step(float(self._sim.data.time))
+            torque = self._wheels.applied_torque_nm()
+            self.stats.wheel_torque_nm = tuple(float(t) for t in torque)
+            self.stats.wheels_active = bool(np.any(
+                self._wheels.motor_mode if isinstance(self._wheels, MitMotorSim)
+                else self._wheels.axis_state == can_odrive.AXIS_STATE_CLOSED_LOOP))
+        return self.stats
+
+    def _handle(self, lowcmd: LowCmd) -> None:
+        """Step the physics once per command received since the last call, under the newest; then reply."""
+        n = self._endpoint.stats.received - self._commands_seen
+        self._commands_seen += n
+        cmd = lowcmd_to_command(lowcmd, len(self._profile.wheels))
+        self.stats.commands += n
+        self.stats.damping_commands += n if cmd.damping_only else 0
+        self.stats.last_mode = "damping" if cmd.damping_only else "servo"
+        if self.stats.stopped_answering:
+            return
+        data = self._sim.data
+        if self._faults.stop_after_s is not None and data.time >= self._faults.stop_after_s:
+            self.stats.stopped_answering = True
+            return
+        if self._wheels is not None:
+            cmd.tau_wheel_nm = self._wheels.step(float(data.time))
+        for _ in range(n):
+            self._hold_or_release()
+            self._sim.write_command(cmd)
+            self._sim.advance()
+        self._tick += n
+        if self._wheels is not None:
+            self._wheels.step(float(data.time))
+        self.stats.sim_time_s = float(data.time)
+        self._reply(sensors_to_lowstate(self._sim.read_state(), self._tick).pack())
+
+    def _hold_or_release(self) -> None:
+        """While held, a stiff spring-damper wrench keeps the trunk at its start pose (carrying the weight, so
+        the accelerometer reads +g); at release_after_s it lets go."""
+        if not self._holding:
+            return
+        if self._sim.data.time >= self._world.release_after_s:
+            self._holding = False
+            self._sim.apply_wrench(TRUNK, np.zeros(3), np.zeros(3))
+            return
+        truth = self._sim.truth()
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, truth.base_quat_wxyz)
+        rot = rot.reshape(3, 3)
+        err_base = np.zeros(3)
+        mujoco.mju_subQuat(err_base, self._quat0_wxyz, truth.base_quat_wxyz)
+        pos0 = np.asarray(self._start.base_pos_world_m)
+        force = self._weight_n + HOLD_KP_N_PER_M * (pos0 - truth.base_pos_world_m) - \
+            HOLD_KD_N_S_PER_M * truth.base_lin_vel_world_m_s
+        torque = rot @ (HOLD_KP_NM_PER_RAD * err_base - HOLD_KD_NM_S_PER_RAD * truth.base_ang_vel_base_rad_s)
+        com_in_base = rot.T @ (truth.com_world_m - truth.base_pos_world_m)
+        self._sim.apply_wrench(TRUNK, force, torque, com_in_base)
+
+    def _reply(self, packet: bytes) -> None:
+        """Send a LowState through the fault injection."""
+        drop, corrupt = self._rng.random(2)
+        if drop < self._faults.drop_rate:
+            self.stats.dropped += 1
+            return
+        if corrupt < self._faults.corrupt_rate:
+            self.stats.corrupted += 1
+            damaged = bytearray(packet)
+            damaged[int(self._rng.integers(LOWSTATE_SIZE - 4))] ^= 0xFF
+            packet = bytes(damaged)
+        self._delayed.append((time.monotonic() + 1e-3 * self._faults.delay_ms, packet))
+        self._send_due()
+
+    def _send_due(self) -> None:
+        """Send the replies whose delay is over."""
+        now_s = time.monotonic()
+        while self._delayed and self._delayed[0][0] <= now_s:
+            if self._endpoint.reply(self._delayed.popleft()[1]):
+                self.stats.states_sent += 1
+
+    def close(self) -> None:
+        """Close the socket and the bus."""
+        self._endpoint.close()
+        if self._bus is not None:
+            self._bus.shutdown()
+

@@ -1,0 +1,149 @@
+"""Balance on two diagonal feet with a believed CoM (thesis §4.4.2): the check that a CoM estimate is right.
+
+The robot pivots about its support line. θ is how far the line's +n side has dropped (IMU), θ̇ = ω·e_θ with
+e_θ = ẑ × n (base frame). The believed CoM c = c_nom(q) + δ sits at d = n·(c − p_a) beside the line and h above
+the contact points, so it is over the line at θ_eq = −atan(d/h) (encoders, every tick). Linearised:
+    I_p θ̈ = m g h (θ − θ_eq) + u,      ḣ_w = −u,
+with u the torque the reaction wheels put on the body about e_θ, h_w = Σ J_i ω_i (a_i·e_θ) their momentum
+and I_p = e_θᵀ I_c e_θ + m h² the inertia about the line. An LQR on x = (θ − θ_eq, θ̇, h_w) gives
+u = −K x, spread over the wheels as τ_i = −u J_i (a_i·e_θ) / Σ_j J_j (a_j·e_θ)².
+
+Why it checks the CoM: if the true CoM is e beside the believed one, the robot can only rest at the true
+balance angle, where u = 0 needs a steady wheel momentum h_w = K_θ e / (K_h h). The wheels saturate — and the
+robot falls onto its lifted feet — once |e| exceeds h·h_max·K_h/K_θ (`tolerance_m`, ≈ 6 mm on the A1 with
+the module), so a balance that holds shows the estimate is within that of the truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from quadcal.backends.base import Command, SensorState
+from quadcal.calibration.probe import drop_toward_rad, support_line_base
+from quadcal.calibration.stance import FOOT_RADIUS_M, StanceKinematics
+from quadcal.errors import InputError, SolverFailed
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.profile import Profile
+
+GRAVITY_M_S2 = 9.81
+FALLEN_RAD = 0.08            # |θ − θ_eq| beyond this: the balance is lost (the lifted feet catch the robot)
+LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
+
+
+@dataclass
+class BalanceResult:
+    held_s: float
+    held: bool
+    tolerance_m: float
+    wheel_speed_max_rpm: float
+    log: dict[str, list[float]] = field(default_factory=dict)
+
+    def plot(self, path: Path) -> Path:
+        from quadcal.calibration.plots import balance_plot
+
+        return balance_plot(self.log, path)
+
+
+class TwoLegBalance:
+    """Reaction-wheel balance about a diagonal support line (profiles with a wheel module)."""
+
+    def __init__(self, profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics):
+        if not profile.wheels:
+            raise InputError(f"profile '{profile.name}' has no reaction wheels: --verify balances with the wheel "
+                             "module (use a profile with wheels, e.g. a1_rw)")
+        self.kin = kin_nominal
+        self.stance = stance
+        self.axes = np.array([w.axis_in_base for w in profile.wheels])
+        self.spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
+        self.tau_max_nm = np.array([w.torque_max_nm for w in profile.wheels])
+        self.speed_max_rad_s = np.array([w.speed_max_rad_s for w in profile.wheels])
+        self.log: dict[str, list[float]] = {k: [] for k in ("t", "theta_err", "momentum", "torque")}
+
+    def stance_for(self, offset_m: np.ndarray, support: tuple[int, int], lifted: tuple[int, int],
+                   lift_height_m: float, q0_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(four-foot, lifted) joint angles with the believed CoM over the support line, body level.
+
+        Secant iterations on the body-x shift x_m of the support line until d(x_m) = 0 in the lifted stance.
+        """
+        def distance(x_m: float) -> tuple[float, np.ndarray, np.ndarray]:
+            feet = self.stance.feet_for_body_pose(np.array([-x_m, 0.0, 0.0]))
+            q_four = self.stance.solve(feet, q0_rad)
+            q_lift = self.stance.solve(self.stance.lifted(feet, lifted, lift_height_m), q_four)
+            return self._com_beside_line(q_lift, offset_m, support)[0], q_four, q_lift
+
+        x0, x1 = 0.0, 0.01
+        d0 = distance(x0)[0]
+        for _ in range(8):
+            d1, q_four, q_lift = distance(x1)
+            if abs(d1) < 1e-6:
+                return q_four, q_lift
+            if d1 == d0:
+                break
+            x0, x1, d0 = x1, x1 - d1 * (x1 - x0) / (d1 - d0), d1
+        raise SolverFailed("no stance puts the believed CoM over the support line")
+
+    def _com_beside_line(self, q_rad: np.ndarray, offset_m: np.ndarray,
+                         support: tuple[int, int]) -> tuple[float, float, np.ndarray]:
+        """(d, h, n): the believed CoM's distance beside the support line and height above the contacts."""
+        feet = self.kin.foot_positions_base(q_rad)
+        a, b = feet[support[0]], feet[support[1]]
+        n = support_line_base(feet, support).normal
+        c = self.kin.com_base(q_rad) + offset_m
+        return float(n @ (c - a)[0:2]), float(c[2] - 0.5 * (a[2] + b[2]) + FOOT_RADIUS_M), n
+
+    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int]) -> None:
+        """Fix the line and the gains for the stance the robot is in."""
+        from scipy.linalg import solve_continuous_are
+
+        self.offset_m, self.support = offset_m, support
+        d, h, n = self._com_beside_line(state.q_joint_rad, offset_m, support)
+        self.normal = n
+        e = np.array([-n[1], n[0], 0.0])          # ẑ × n
+        self.e_theta = e
+        self.share = self.axes @ e
+        m = self.kin.mass_kg
+        inertia = self.kin.composite_inertia_base(state.q_joint_rad)
+        i_p = float(e @ inertia @ e) + m * h * h
+        a_mat = np.array([[0.0, 1.0, 0.0], [m * GRAVITY_M_S2 * h / i_p, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        b_mat = np.array([[0.0], [1.0 / i_p], [-1.0]])
+        s = LQR_SCALE
+        q_mat = np.diag([s["theta_rad"] ** -2, s["theta_rate_rad_s"] ** -2, s["momentum_nms"] ** -2])
+        r_mat = np.array([[s["torque_nm"] ** -2]])
+        p = solve_continuous_are(a_mat, b_mat, q_mat, r_mat)
+        self.gain = (b_mat.T @ p / r_mat[0, 0]).ravel()
+        self.weights = self.spin_kgm2 * self.share / float(self.spin_kgm2 @ self.share ** 2)
+        active = np.abs(self.share) > 1e-9
+        # ω_i ∝ (a_i·e_θ) under this split: the first wheel at its speed limit bounds h_w.
+        h_max = float(np.min(self.speed_max_rad_s[active] / np.abs(self.share[active]))
+                      * (self.spin_kgm2 @ self.share ** 2))
+        self.tolerance_m = h * h_max * self.gain[2] / self.gain[0]
+        self.t0_s = state.t_s
+        self.fallen_at_s: float | None = None
+        self.speed_max_seen = 0.0
+
+    def command(self, state: SensorState, hold: Command) -> Command:
+        """The hold command (legs at their stance) with the balancing wheel torques."""
+        d, h, _ = self._com_beside_line(state.q_joint_rad, self.offset_m, self.support)
+        theta_err = drop_toward_rad(state.imu_quat_wxyz, self.normal) + np.arctan2(d, h)
+        rate = float(state.imu_gyro_rad_s @ self.e_theta)
+        momentum = float(self.spin_kgm2 * state.wheel_speed_rad_s @ self.share)
+        u = -float(self.gain @ np.array([theta_err, rate, momentum]))
+        hold.tau_wheel_nm = np.clip(-u * self.weights, -self.tau_max_nm, self.tau_max_nm)
+        if abs(theta_err) > FALLEN_RAD and self.fallen_at_s is None:
+            self.fallen_at_s = state.t_s
+        self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
+        for key, value in (("t", state.t_s - self.t0_s), ("theta_err", theta_err), ("momentum", momentum),
+                           ("torque", u)):
+            self.log[key].append(value)
+        return hold
+
+    def finished(self, state: SensorState, duration_s: float) -> bool:
+        return self.fallen_at_s is not None or state.t_s - self.t0_s >= duration_s
+
+    def result(self, state: SensorState) -> BalanceResult:
+        end = self.fallen_at_s if self.fallen_at_s is not None else state.t_s
+        return BalanceResult(held_s=end - self.t0_s, held=self.fallen_at_s is None, tolerance_m=self.tolerance_m,
+                             wheel_speed_max_rpm=self.speed_max_seen * 60 / (2 * np.pi), log=self.log)

@@ -1,0 +1,63 @@
+"""Calibrated profiles: a new YAML file that `inherits:` the input profile and overrides what was identified.
+
+    inherits: /abs/path/input.yaml          # the input profile, never modified
+    name: <input>_calibrated
+    mass_properties: {com_offset_in_base_m: [...], inertia_kgm2: [...]}   # only the identified keys
+    provenance: {command, command_line, run_folder, date_utc, input_profile, identified, uncertainty}
+
+Profiles resolve relative model paths against the profile file that is loaded (the child), not the one that
+named them; where the input's model files would not resolve the same way from the new file's folder, the new
+file pins them by absolute path. The file is read back with `load_profile` before it is returned.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quadcal.errors import InputError
+from quadcal.profile import ProfileFile, load_profile
+
+def provenance(command: str, run_folder: Path, source: ProfileFile, identified: str,
+               uncertainty: str) -> dict[str, str]:
+    """The provenance strings of a calibrated profile (the same keys for every command, so a child overrides all)."""
+    return {"command": command, "command_line": shlex.join(["quadcal"] + sys.argv[1:]),
+            "run_folder": str(run_folder.resolve()), "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "input_profile": str(source.path.resolve()), "identified": identified, "uncertainty": uncertainty}
+
+
+def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: dict[str, list[float]],
+                             provenance_strings: dict[str, str]) -> ProfileFile:
+    """Write the calibrated profile to `path` (refusing to overwrite the input) and load it back."""
+    path = Path(path)
+    if path.exists() and path.resolve() == source.path.resolve():
+        raise InputError(f"--write-profile {path}: refusing to overwrite the input profile")
+    doc: dict[str, Any] = {
+        "inherits": str(source.path.resolve()),
+        "name": f"{source.profile.name}_calibrated",
+        "description": f"{source.profile.name} with mass properties from quadcal {provenance_strings['command']}",
+        "mass_properties": {k: [float(f"{x:.9g}") for x in v] for k, v in mass_properties.items()},
+        "provenance": dict(provenance_strings),
+    }
+    _dump(path, doc, provenance_strings)
+    written = load_profile(path)
+    if written.profile.model != source.profile.model:
+        m = source.profile.model
+        doc["model"] = {"robot_mjcf": str(m.robot_mjcf), "scene_mjcf": str(m.scene_mjcf)}
+        if m.wheel_module_mjcf is not None:
+            doc["model"]["wheel_module_mjcf"] = str(m.wheel_module_mjcf)
+        _dump(path, doc, provenance_strings)
+        written = load_profile(path)
+    return written
+
+
+def _dump(path: Path, doc: dict[str, Any], prov: dict[str, str]) -> None:
+    header = (f"# Calibrated profile written by `{prov['command_line']}` on {prov['date_utc']}.\n"
+              f"# It inherits the input profile, which is unchanged; only the keys below override it.\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(header + yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))

@@ -1,0 +1,89 @@
+"""Report figures of the calibration experiments (PNG through quadcal.record.plots)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from quadcal.calibration.lines import Line2D, intersect
+from quadcal.record.plots import new_figure, save
+
+if TYPE_CHECKING:
+    from quadcal.calibration.com_search import LineSearch
+    from quadcal.experiments.calibrate_com import PoseSample
+
+
+def convergence_plot(searches: Sequence["LineSearch"], lines: Sequence[Sequence[Line2D]],
+                     delta_true_m: np.ndarray | None, tolerance_mm: float, path: Path) -> Path:
+    """Like thesis Fig. 4.3: error against iteration (with ground truth), and the search interval's width."""
+    rows = 2 if delta_true_m is not None else 1
+    fig, axes = new_figure(rows)
+    ax_width = axes[-1]
+    for search in searches:
+        lo, hi = search.bisection.initial_m
+        widths = [(hi - lo) / 2 ** k * 1e3 for k in range(1, len(search.probes) + 1)]
+        ax_width.semilogy(range(1, len(widths) + 1), widths, "o-", label=f"{search.name} interval")
+    ax_width.axhline(tolerance_mm, color="k", ls="--", lw=0.8, label="tolerance")
+    ax_width.set_ylabel("x_u − x_l (mm)")
+    ax_width.set_xlabel("iteration")
+    ax_width.legend()
+    if delta_true_m is not None:
+        ax = axes[0]
+        target = np.asarray(delta_true_m)[0:2]
+        for search, its in zip(searches, lines):
+            err = [abs(line.signed_distance_m(target)) * 1e3 for line in its]
+            ax.semilogy(range(1, len(err) + 1), np.maximum(err, 1e-3), "o-", label=f"{search.name} line")
+        n = max(len(its) for its in lines)
+        planar = [float(np.linalg.norm(intersect(lines[0][min(k, len(lines[0]) - 1)],
+                                                 lines[1][min(k, len(lines[1]) - 1)]) - target)) * 1e3
+                  for k in range(n)]
+        ax.semilogy(range(1, n + 1), np.maximum(planar, 1e-3), "s-k", label="planar CoM error")
+        ax.set_ylabel("error vs ground truth (mm)")
+        ax.legend()
+    return save(fig, path)
+
+
+def tilt_plot(traces: Sequence[tuple[str, int, np.ndarray]], path: Path) -> Path:
+    """Tilt toward each probe's line normal against the time since lift-off began."""
+    fig, (ax,) = new_figure(1, row_height_in=3.5)
+    colours: dict[str, str] = {}
+    for name, _, trace in traces:
+        first = name not in colours
+        colour = colours.setdefault(name, f"C{len(colours)}")
+        ax.plot(trace[:, 0], np.degrees(trace[:, 1]), color=colour, lw=0.9, label=name if first else None)
+    ax.set_xlabel("time since lift-off began (s)")
+    ax.set_ylabel("tilt toward +n (deg)")
+    ax.legend()
+    return save(fig, path)
+
+
+def height_plot(poses: Sequence["PoseSample"], offset_m: np.ndarray, path: Path) -> Path:
+    """CoP shift against the lever [R_t e_z]_xy, with the fitted slope δ_z."""
+    fig, (ax,) = new_figure(1, row_height_in=3.5)
+    for axis, label in ((0, "x (pitch)"), (1, "y (roll)")):
+        lever = np.array([p.r_tilt[axis, 2] for p in poses])
+        shift = np.array([p.cop_m[axis] - p.com_nominal_m[axis] - p.r_tilt[axis, 0:2] @ offset_m[0:2]
+                          for p in poses])
+        ax.plot(lever, (shift - shift.mean()) * 1e3, "o", label=f"CoP shift {label}")
+    span = np.linspace(-0.3, 0.3, 3)
+    ax.plot(span, offset_m[2] * span * 1e3, "k--", lw=0.8, label=f"δ_z = {offset_m[2] * 1e3:.1f} mm")
+    ax.set_xlabel("[R_t e_z]_xy  (≈ sin of the tilt)")
+    ax.set_ylabel("CoP shift, centred (mm)")
+    ax.legend()
+    return save(fig, path)
+
+
+def balance_plot(log: dict[str, list[float]], path: Path) -> Path:
+    """Two-leg balance: angle from the believed balance point, wheel momentum and torque."""
+    fig, (ax1, ax2) = new_figure(2)
+    t = np.asarray(log["t"])
+    ax1.plot(t, np.degrees(log["theta_err"]))
+    ax1.set_ylabel("θ − θ_eq (deg)")
+    ax2.plot(t, log["momentum"], label="wheel momentum (N·m·s)")
+    ax2.plot(t, log["torque"], label="torque on body (N·m)")
+    ax2.set_xlabel("time since lift-off (s)")
+    ax2.legend()
+    return save(fig, path)

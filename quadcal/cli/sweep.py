@@ -1,0 +1,66 @@
+"""`quadcal sweep FILE`: a grid or Monte Carlo over a run file, each point a `quadcal run` in its own process."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from quadcal.cli.run import resolve
+from quadcal.errors import QuadcalError
+from quadcal.runfile import check_args, command_args, load_runfile, with_overrides
+
+
+@click.command("sweep")
+@click.argument("file", type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Runs at a time on this machine.")
+@click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
+              help="Run on this Dask cluster instead (pip install 'quadcal[cluster]'); workers share the files.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
+              help="Sweep folder (default logs/sweep_<file>/); runs already complete there are kept, not rerun.")
+@click.option("--json", "as_json", is_flag=True, help="Print sweep.json to stdout (progress to stderr).")
+@click.pass_context
+def sweep(ctx: click.Context, file: Path, workers: int, scheduler: str | None, out: Path | None,
+          as_json: bool) -> None:
+    """Run every point of the file's sweep section; write sweep.csv, sweep.md and sweep.png. Exit 1 if a run failed."""
+    from quadcal.record.sweep_table import build_table, plot_table, to_markdown, write_csv
+    from quadcal.sweep import execute, parse_sweep, plan
+
+    runfile = load_runfile(file)
+    spec = parse_sweep(runfile)
+    command, _ = resolve(runfile, ctx)
+    out_dir = out or Path("logs") / f"sweep_{file.stem}"
+    tasks = plan(runfile, spec, out_dir)
+    for task in tasks:  # a bad value type in the sweep is the file's fault: stop before running anything
+        point = with_overrides(runfile, task.assignments)
+        check_args(point, command, command_args(point, command))
+    results = {}
+    for done, result in enumerate(execute(tasks, workers, scheduler), start=1):
+        results[result.name] = result
+        if sys.stderr.isatty():
+            note = "kept" if not result.ran else result.status
+            click.echo(f"[{done}/{len(tasks)}] {result.name}: {note}" + (f" ({result.error})" if result.error else ""),
+                       err=True)
+    table = build_table([(t.name, t.values) for t in tasks], results, spec.metrics)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = write_csv(table, out_dir / "sweep.csv")
+    md_path = out_dir / "sweep.md"
+    md_path.write_text(f"# Sweep of {file}\n\n" + to_markdown(table))
+    png_path = plot_table(table, out_dir / "sweep.png")
+    failed = [r for r in results.values() if r.status != "ok"]
+    report = {"runfile": str(file), "out_dir": str(out_dir), "runs": len(tasks),
+              "ran": sum(r.ran for r in results.values()), "kept": sum(not r.ran for r in results.values()),
+              "failed": len(failed), "csv": str(csv_path), "md": str(md_path),
+              "png": str(png_path) if png_path else None, "rows": table.rows}
+    (out_dir / "sweep.json").write_text(json.dumps(report, indent=2) + "\n")
+    if as_json:
+        click.echo(json.dumps(report, indent=2))
+    else:
+        click.echo(to_markdown(table), nl=False)
+        click.echo(f"{len(tasks)} runs ({report['ran']} ran, {report['kept']} kept from an earlier sweep), "
+                   f"{len(failed)} failed; table: {md_path}")
+    if failed:
+        raise QuadcalError(f"{len(failed)} of {len(tasks)} runs failed (see {md_path})")

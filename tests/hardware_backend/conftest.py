@@ -1,0 +1,114 @@
+"""Fixtures for the hardware backend tests: throw-away profiles with test-only addresses (local port 0, wheel
+node ids of their own, so a concurrent emulator on the shared CAN multicast group cannot answer for ours), the
+emulator as a separate process on 127.0.0.1 and an ephemeral port (always killed), and the CLI in-process."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from quadcal.cli.main import main
+from quadcal.record.reader import iter_messages
+
+READY = re.compile(r"emulator ready: .* on udp (\S+):(\d+)")
+STOPPED = "emulator stopped: "
+START_TIMEOUT_S = 30.0
+
+
+@dataclass
+class RunningEmulator:
+    proc: subprocess.Popen
+    port: int
+
+    @property
+    def robot(self) -> str:
+        return f"127.0.0.1:{self.port}"
+
+    def stop(self) -> dict[str, Any]:
+        """SIGTERM, then the counts it printed on the way out."""
+        self.proc.send_signal(signal.SIGTERM)
+        out, err = self.proc.communicate(timeout=20)
+        assert self.proc.returncode == 0, err
+        line = next(line for line in out.splitlines() if line.startswith(STOPPED))
+        return json.loads(line[len(STOPPED):])
+
+
+@pytest.fixture
+def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
+    """hw_profile(watchdog_ms=..., base=...) -> a profile YAML for tests (node ids drawn from the pid and a counter)."""
+    made = iter(range(1000))
+
+    def make(watchdog_ms: float = 500.0, base: str = "a1_rw") -> Path:
+        node = 2 + (os.getpid() * 7 + 2 * next(made)) % 60
+        return write_yaml(f"{base}_test_{node}.yaml", f"""
+            inherits: {base}
+            name: {base}_test
+            hardware:
+              local_port: 0
+              watchdog_ms: {watchdog_ms}
+              wheel_node_ids: [{node}, {node + 1}]
+            """)
+
+    return make
+
+
+@pytest.fixture
+def emulator() -> Iterator[Callable[..., RunningEmulator]]:
+    """emulator(profile, *options) starts `quadcal emulate` and waits for its ready line."""
+    procs: list[subprocess.Popen] = []
+
+    def start(profile: Path, *options: str) -> RunningEmulator:
+        proc = subprocess.Popen([sys.executable, "-m", "quadcal", "emulate", "--profile", str(profile),
+                                 "--bind", "127.0.0.1:0", *options],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(proc)
+        ready, _, _ = select.select([proc.stdout], [], [], START_TIMEOUT_S)
+        line = proc.stdout.readline() if ready else ""
+        match = READY.search(line)
+        assert match, f"emulator not ready: {line!r}"
+        return RunningEmulator(proc, int(match.group(2)))
+
+    yield start
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+@pytest.fixture
+def cli(capsys: pytest.CaptureFixture[str]) -> Callable[[list[str]], tuple[int, str, str]]:
+    """cli(argv) -> (exit code, stdout, stderr) of `quadcal ARGV`, run in this process."""
+
+    def run(argv: list[str]) -> tuple[int, str, str]:
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        out, err = capsys.readouterr()
+        return int(exc.value.code or 0), out, err
+
+    return run
+
+
+def hardware_args(profile: Path, em: RunningEmulator, out: Path) -> list[str]:
+    """Options for an experiment command driving the emulator."""
+    return ["--profile", str(profile), "--backend", "hardware", "--robot", em.robot, "--can", "udp_multicast",
+            "--yes", "--out", str(out)]
+
+
+def commands_in_log(run_dir: Path) -> list[dict[str, Any]]:
+    return [msg for _, _, msg in iter_messages(run_dir / "run.mcap", {"/command"})]
+
+
+def last_link(run_dir: Path) -> dict[str, Any]:
+    return [msg for _, _, msg in iter_messages(run_dir / "run.mcap", {"/link"})][-1]
