@@ -2,11 +2,14 @@
 
 The logs are synthetic but laid out as the runner writes them: /state, /command and /truth at 1 kHz,
 /tf at 50 Hz, a "free fall detected" event, and the run/params/profile/metrics/outcome metadata.
-Targets: summarize < 1 s, compare of two logs < 2 s.
+Targets: summarize < 1 s, compare of two logs < 2 s, timed in-process (best of N) and as whole
+`quadcal` processes (import time included).
 """
 
 import argparse
 import json
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -82,10 +85,17 @@ def main() -> None:
 
         summarize_s = min(timed(lambda: summarize(a)) for _ in range(args.repeat))
         compare_s = min(timed(compare) for _ in range(args.repeat))
+        cli = [sys.executable, "-m", "quadcal", "log"]
+        summarize_cli_s = min(timed(lambda: subprocess.run([*cli, "summarize", str(a)], check=True,
+                                                           capture_output=True)) for _ in range(args.repeat))
+        compare_cli_s = min(timed(lambda: subprocess.run(
+            [*cli, "compare", str(a), str(b), "--md", "--plot", str(Path(tmp) / "cli.png")], check=True,
+            capture_output=True)) for _ in range(args.repeat))
         print(json.dumps({
             "log_duration_s": args.duration, "rate_hz": RATE_HZ, "log_size_mb": round(a.stat().st_size / 1e6, 1),
             "summarize_s": round(summarize_s, 3), "summarize_target_s": 1.0,
             "compare_two_s": round(compare_s, 3), "compare_target_s": 2.0,
+            "summarize_cli_process_s": round(summarize_cli_s, 3), "compare_cli_process_s": round(compare_cli_s, 3),
         }, indent=2))
 
 

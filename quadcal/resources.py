@@ -20,3 +20,13 @@ def data_root() -> Path:
 def known_profiles() -> list[str]:
     """Names of the profiles shipped in `profiles/`."""
     return sorted(p.stem for p in (data_root() / "profiles").glob("*.yaml"))
+
+
+def resolve_model_file(ref: str) -> Path:
+    """A scene/model file: a path as given if it exists, else relative to the data root (models/...)."""
+    from quadcal.errors import InputError
+
+    for candidate in (Path(ref), data_root() / ref, data_root() / "models" / ref):
+        if candidate.is_file():
+            return candidate
+    raise InputError(f"model file not found: {ref} (looked in the working folder and {data_root() / 'models'})")

@@ -28,7 +28,7 @@ from quadcal.errors import InputError
 TOP_KEYS = ("command", "description", "profile", "backend", "params", "sweep")
 # Options a run file may not set in `params`: where they belong instead.
 RESERVED = {"profile": "the top-level 'profile' key", "backend": "the top-level 'backend' key",
-            "out": "quadcal run --out", "json": "quadcal run --json", "help": "nothing"}
+            "out": "quadcal run --out", "json": "quadcal run --json"}
 REQUIRED_OPTIONS = ("--profile", "--backend", "--out")
 # click Context.meta key under which `quadcal run` leaves the LogExtras for the runner.
 LOG_EXTRAS_KEY = "quadcal.log_extras"
@@ -121,7 +121,7 @@ def with_overrides(runfile: RunFile, assignments: tuple[str, ...]) -> RunFile:
 def command_args(runfile: RunFile, command: click.Command) -> list[str]:
     """The argument list for `command` (without its name); unknown keys get a "did you mean"."""
     options = _options_by_key(command)
-    missing = [opt for opt in REQUIRED_OPTIONS if not any(opt in o.opts for o in options.values())]
+    missing = [opt for opt in REQUIRED_OPTIONS if not any(opt in o.opts for o, _ in options.values())]
     if missing:
         raise InputError(f"{runfile.path}: command: '{runfile.command}' is not an experiment command "
                          f"(it has no {missing[0]} option)")
@@ -134,14 +134,14 @@ def command_args(runfile: RunFile, command: click.Command) -> list[str]:
         where = f"{runfile.path}: params.{key}"
         if key in RESERVED:
             raise InputError(f"{where}: not a parameter; set it with {RESERVED[key]}")
-        option = options.get(key)
+        option, negated = options.get(key, (None, False))
         if option is None:
             known = [k for k in options if k not in RESERVED]
-            dests = {o.name: k for k, o in options.items() if o.name and k not in RESERVED}
+            dests = {o.name: k for k, (o, _) in options.items() if o.name and k not in RESERVED}
             guess = difflib.get_close_matches(key, known + list(dests), n=1)
             hint = f" (did you mean '{dests.get(guess[0], guess[0])}'?)" if guess else f" (known: {', '.join(known)})"
             raise InputError(f"{where}: unknown parameter of '{runfile.command}'{hint}")
-        argv += _option_args(option, value, where)
+        argv += _option_args(option, value, where, negated)
     return argv
 
 
@@ -162,19 +162,19 @@ def log_extras(runfile: RunFile, argv: list[str]) -> LogExtras:
                      attachments=((runfile.path.name, runfile.text.encode(), "application/yaml"),))
 
 
-def _options_by_key(command: click.Command) -> dict[str, click.Option]:
-    """Run-file keys (long option names with underscores) -> option; secondary names (--no-x) too."""
-    out: dict[str, click.Option] = {}
+def _options_by_key(command: click.Command) -> dict[str, tuple[click.Option, bool]]:
+    """Run-file keys (long option names with underscores) -> (option, whether the key is its --no-x name)."""
+    out: dict[str, tuple[click.Option, bool]] = {}
     for param in command.params:
         if isinstance(param, click.Option):
-            for opt in (*param.opts, *param.secondary_opts):
+            for opt, negated in [(o, False) for o in param.opts] + [(o, True) for o in param.secondary_opts]:
                 if opt.startswith("--"):
-                    out.setdefault(opt[2:].replace("-", "_"), param)
+                    out.setdefault(opt[2:].replace("-", "_"), (param, negated))
     return out
 
 
-def _option_args(option: click.Option, value: Any, where: str) -> list[str]:
-    """One key's value as command-line words."""
+def _option_args(option: click.Option, value: Any, where: str, negated: bool) -> list[str]:
+    """One key's value as command-line words; `negated` when the key names the option's --no-x form."""
     name = option.opts[0]
     if isinstance(value, dict):
         raise InputError(f"{where}: expected a value or a list, got a mapping")
@@ -183,7 +183,7 @@ def _option_args(option: click.Option, value: Any, where: str) -> list[str]:
     if option.is_flag:
         if not isinstance(value, bool):
             raise InputError(f"{where}: {name} is a flag: expected true or false, got {value!r}")
-        if value:
+        if value != negated:
             return [name]
         if option.secondary_opts:
             return [option.secondary_opts[0]]

@@ -40,6 +40,11 @@ def _first_non_finite(obj: Any, names: tuple[str, ...]) -> str | None:
     return next(name for name in names if not np.isfinite(getattr(obj, name)).all())
 
 
+def _clip(x: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
+    """x clamped to ±limit (np.clip, without its overhead at 12 elements)."""
+    return np.minimum(np.maximum(x, -limit), limit)
+
+
 @dataclass
 class SafetyCounters:
     torque_clamped_ticks: int = 0
@@ -108,7 +113,7 @@ class SafetyLayer:
             self._t_first_s = t_s
         if self.soft_start_s <= 0:
             return 1.0
-        return float(np.clip((t_s - self._t_first_s) / self.soft_start_s, 0.0, 1.0))
+        return min(max((t_s - self._t_first_s) / self.soft_start_s, 0.0), 1.0)
 
     def filter(self, cmd: Command, state: SensorState) -> Command:
         """Check the state, then return a copy of the command within every limit."""
@@ -124,12 +129,12 @@ class SafetyLayer:
         feedback = kp * (cmd.q_des_rad - state.q_joint_rad) + kd * (cmd.dq_des_rad_s - state.dq_joint_rad_s)
         gain_scale = np.minimum(1.0, tau_max / np.maximum(np.abs(feedback), 1e-300))
         kp, kd, feedback = gain_scale * kp, gain_scale * kd, gain_scale * feedback
-        tau_ff_clamped = np.clip(tau_ff, -tau_max, tau_max)
+        tau_ff_clamped = _clip(tau_ff, tau_max)
         total = tau_ff_clamped + feedback
         over = np.abs(total) > tau_max
         # the feed-forward that makes the total land within the limit now
-        tau_ff_out = np.where(over, np.clip(total, -tau_max, tau_max) - feedback, tau_ff_clamped)
-        if np.any(over | (tau_ff_clamped != tau_ff) | (gain_scale < 1.0)):
+        tau_ff_out = np.where(over, _clip(total, tau_max) - feedback, tau_ff_clamped)
+        if (over | (tau_ff_clamped != tau_ff) | (gain_scale < 1.0)).any():
             self.counters.torque_clamped_ticks += 1
         return Command(tau_ff_out, cmd.q_des_rad, cmd.dq_des_rad_s, kp, kd,
                        self._wheel_torque(ramp * cmd.tau_wheel_nm, state))
@@ -138,12 +143,12 @@ class SafetyLayer:
         """Wheel torques clamped to their limit and zeroed where they would spin a wheel past its speed limit."""
         if not tau_nm.size:
             return tau_nm
-        clamped = np.clip(tau_nm, -self.wheel_tau_max_nm, self.wheel_tau_max_nm)
-        if np.any(clamped != tau_nm):
+        clamped = _clip(tau_nm, self.wheel_tau_max_nm)
+        if (clamped != tau_nm).any():
             self.counters.wheel_torque_clamped_ticks += 1
         speed = state.wheel_speed_rad_s
         over = (np.abs(speed) >= self.wheel_speed_max_rad_s) & (np.sign(clamped) == np.sign(speed))
-        if np.any(over):
+        if over.any():
             self.counters.wheel_speed_limited_ticks += 1
             clamped = np.where(over, 0.0, clamped)
         return clamped

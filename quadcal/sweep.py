@@ -131,7 +131,7 @@ def draw(random: dict[str, Any], seed: int) -> dict[str, Any]:
 
 
 def plan(runfile: RunFile, spec: SweepSpec, out_root: Path) -> list[RunTask]:
-    """Every point in a fixed order (grid in file order, then seeds), each with its own run folder."""
+    """Every distinct point in a fixed order (grid in file order, then seeds), each with its own run folder."""
     seeds = list(range(spec.seeds)) if spec.seeds else [None]
     tasks = []
     for combo in itertools.product(*spec.grid.values()):
@@ -144,6 +144,8 @@ def plan(runfile: RunFile, spec: SweepSpec, out_root: Path) -> list[RunTask]:
             invocation = {"command": runfile.command, "profile": runfile.profile, "backend": runfile.backend,
                           "params": {**runfile.params, **values}}
             name = run_name(values, invocation)
+            if any(task.name == name for task in tasks):  # a value listed twice in the grid: one run
+                continue
             tasks.append(RunTask(name=name, values=values, runfile=str(runfile.path.resolve()),
                                  out_dir=str((out_root / "runs" / name).resolve()), invocation=invocation))
     return tasks
@@ -153,7 +155,7 @@ def run_name(values: dict[str, Any], invocation: dict[str, Any]) -> str:
     """A folder name from the point's values plus a short hash of the whole invocation."""
     digest = hashlib.sha256(json.dumps(invocation, sort_keys=True).encode()).hexdigest()[:8]
     parts = [f"{key.replace('_', '-')}-{_short(value)}" for key, value in values.items()]
-    return re.sub(r"[^A-Za-z0-9._-]", "", "_".join(parts + [digest]))
+    return re.sub(r"[^A-Za-z0-9.,_-]", "", "_".join(parts + [digest]))
 
 
 def _short(value: Any) -> str:

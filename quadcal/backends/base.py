@@ -82,6 +82,7 @@ class GroundTruth:
     com_world_m: np.ndarray
     foot_contact: np.ndarray
     non_foot_contact: bool
+    foot_pos_world_m: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,15 @@ class StartPose:
     base_pos_world_m: tuple[float, float, float] = (0.0, 0.0, 0.30)
     base_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
     q_joint_rad: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """A simulated world: a scene MJCF from models/ and attribute overrides of its named geoms
+    (e.g. {"beam": {"size": "1.5 0.03 0.15"}}). A real robot's world is arranged by hand."""
+
+    mjcf: str
+    geom_overrides: tuple[tuple[str, str, str], ...] = ()  # (geom name, attribute, value)
 
 
 @runtime_checkable

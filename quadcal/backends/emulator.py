@@ -19,13 +19,12 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal
 
 import mujoco
 import numpy as np
 
-from quadcal.backends.base import LEG_NAMES, StartPose
+from quadcal.backends.base import LEG_NAMES, SceneSpec, StartPose
 from quadcal.backends.hardware import can_odrive
 from quadcal.backends.hardware.backend import mit_ranges
 from quadcal.backends.hardware.can_bus import open_bus
@@ -56,7 +55,7 @@ class WorldSetup:
     roll_rad: float = 0.0
     pitch_rad: float = 0.6
     release_after_s: float = 1.2
-    scene_mjcf: Path | None = None
+    scene: SceneSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -122,7 +121,7 @@ class Emulator:
         self._profile = profile
         self._world = world
         self._faults = faults
-        self._sim = MujocoBackend(profile, scene_mjcf=world.scene_mjcf)
+        self._sim = MujocoBackend(profile, scene=world.scene)
         self._start = start_pose(profile, world, _foot_radius_m(self._sim))
         self._sim.reset(self._start)
         self._quat0_wxyz = rpy_to_quat_wxyz(*self._start.base_rpy_rad)

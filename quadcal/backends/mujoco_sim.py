@@ -9,15 +9,14 @@ drivers do, then clamped to the actuator range. Sensors are what the robot has: 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from quadcal.backends.base import LEG_NAMES, Command, GroundTruth, SensorState, StartPose
+from quadcal.backends.base import LEG_NAMES, Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.errors import BackendError, InputError
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco
 from quadcal.model.kinematics import rpy_to_quat_wxyz
 from quadcal.profile import Profile
+from quadcal.resources import resolve_model_file
 
 DAMPING_MODE_KD_NM_S_PER_RAD = 3.0  # passive damping of the motors in Unitree's damping mode
 
@@ -27,11 +26,14 @@ class MujocoBackend:
 
     name = "mujoco"
 
-    def __init__(self, profile: Profile, *, start: StartPose = StartPose(), scene_mjcf: Path | None = None):
+    def __init__(self, profile: Profile, *, start: StartPose = StartPose(), scene: SceneSpec | None = None):
         import mujoco
 
         self._mj = mujoco
-        self.model = load_mujoco(profile, scene_mjcf)
+        if scene is None:
+            self.model = load_mujoco(profile)
+        else:
+            self.model = load_mujoco(profile, resolve_model_file(scene.mjcf), scene.geom_overrides)
         self.data = mujoco.MjData(self.model)
         self.physics_dt_s = float(self.model.opt.timestep)
         self.control_dt_s = profile.control.control_dt_s
@@ -62,6 +64,8 @@ class MujocoBackend:
         self._sensor = {name: self._sensor_slice(name) for name in
                         ["imu_quat", "imu_gyro", "imu_acc"] + [f"{leg}_foot_touch" for leg in LEG_NAMES]}
         self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        self._foot_bodies = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_foot")
+                                      for leg in LEG_NAMES])
         self._lock_eq = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"lock_{n}")
                                   for n in MJCF_JOINT_NAMES])
         foot_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot_geom") for leg in LEG_NAMES}
@@ -171,6 +175,7 @@ class MujocoBackend:
             com_world_m=d.subtree_com[self._trunk].copy(),
             foot_contact=contact,
             non_foot_contact=non_foot,
+            foot_pos_world_m=d.xpos[self._foot_bodies].copy(),
         )
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:

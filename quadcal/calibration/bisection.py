@@ -2,13 +2,12 @@
 
 The support line is offset by x_m = (x_l + x_u)/2 along the body x axis (lines 2–4); a tilt toward +n (the CoM
 lies on the +n side of the line) raises x_l to x_m, otherwise x_u drops to x_m (lines 13–17); the search ends
-when x_u − x_l ≤ tolerance (line 1). A bound that was never probed is not evidence: if the final interval
-still touches one, the CoM lies outside the search range.
+when x_u − x_l ≤ tolerance (line 1).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 @dataclass
@@ -16,7 +15,6 @@ class Bisection:
     lower_m: float
     upper_m: float
     tolerance_m: float
-    probed_m: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not self.upper_m > self.lower_m:
@@ -34,15 +32,7 @@ class Bisection:
     def update(self, com_on_positive_side: bool) -> None:
         """Narrow the interval after probing at the midpoint."""
         x_m = self.midpoint_m
-        self.probed_m.append(x_m)
         if com_on_positive_side:
             self.lower_m = x_m
         else:
             self.upper_m = x_m
-
-    def unprobed_end(self) -> float | None:
-        """The initial bound the interval still touches, if any (CoM beyond the search range)."""
-        for end in (self.lower_m, self.upper_m):
-            if end in self.initial_m and end not in self.probed_m:
-                return end
-        return None

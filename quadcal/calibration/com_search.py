@@ -1,9 +1,11 @@
 """The planar CoM from the probes of two bisection searches (thesis Algorithms 1 and 2).
 
-Each search ends with an interval [x_l, x_u] whose two ends were probed with opposite tilts, so the CoM offset
-δ_xy lies between their offset-space lines (quadcal.calibration.probe). The line estimate is the midway blend of
-the two, uncertain by half the distance between them; δ_xy is the intersection of the two lines' estimates,
-and its uncertainty the largest displacement that perpendicular errors within those half-widths can cause.
+Every probe tipped one way, which puts the CoM offset δ_xy on one side of its capture line in offset space
+(quadcal.calibration.probe). The bisection drives the probes toward the line where the tipping changes sign;
+each search's line estimate is the midway line between the tightest probe lines either side, uncertain by half
+the distance between them. Judging by the measured lines rather than by the commanded offsets x_l, x_u keeps
+the estimate honest when the stance lands a little differently from probe to probe. δ_xy is the intersection
+of the two lines (FindIntersection), its uncertainty the largest displacement the half-widths allow.
 """
 
 from __future__ import annotations
@@ -14,27 +16,22 @@ import numpy as np
 
 from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.lines import Line2D, blend, intersect
-from quadcal.calibration.probe import offset_line, tilt_rotation
-from quadcal.calibration.stance import FOOT_RADIUS_M
+from quadcal.calibration.probe import ProbeState, capture_line
 from quadcal.errors import SolverFailed
 from quadcal.model.kinematics import RobotKinematics
-
-GRAVITY_M_S2 = 9.81
 
 
 @dataclass(frozen=True)
 class Probe:
-    """One two-leg probe: where the line was, which way it tipped, and the state at the end of the lift
-    (joints, orientation, rate of tipping) from which its capture point is judged."""
+    """One two-leg probe: where the line was, which way the robot tipped, and the sensors at the end of the
+    lift, from which its capture point is judged."""
 
     x_m: float
     tilt_rad: float
     com_positive: bool
     caught: bool
     t_lift_s: float
-    q_joint_rad: np.ndarray
-    quat_wxyz: np.ndarray
-    drop_rate_rad_s: float
+    at_liftoff: ProbeState
 
 
 @dataclass
@@ -49,59 +46,88 @@ class LineSearch:
         self.probes.append(probe)
         self.bisection.update(probe.com_positive)
 
-    def probe_at(self, x_m: float) -> Probe | None:
-        return next((p for p in self.probes if p.x_m == x_m), None)
-
 
 def probe_line(probe: Probe, support: tuple[int, int], kin_nominal: RobotKinematics,
                com_offset_z_m: float = 0.0) -> Line2D:
-    """The offset-space line of one probe, from its measured stance and orientation."""
-    q = probe.q_joint_rad
-    feet = kin_nominal.foot_positions_base(q)
-    com = kin_nominal.com_base(q)
-    height, lam = pendulum(kin_nominal, q, feet, support, com)
-    return offset_line(feet, support, com, tilt_rotation(probe.quat_wxyz), height * probe.drop_rate_rad_s / lam,
-                       com_offset_z_m)
+    """The offset-space line of one probe (its capture point on the support line)."""
+    return capture_line(kin_nominal, probe.at_liftoff, support, com_offset_z_m)
 
 
-def pendulum(kin: RobotKinematics, q_joint_rad: np.ndarray, feet_base_m: np.ndarray, support: tuple[int, int],
-             com_base_m: np.ndarray) -> tuple[float, float]:
-    """(h, λ): CoM height above the support contacts and λ = sqrt(m g h / I_line), I_line = e I_c e + m h²."""
-    a, b = feet_base_m[support[0]], feet_base_m[support[1]]
-    height = float(com_base_m[2] - 0.5 * (a[2] + b[2]) + FOOT_RADIUS_M)
-    e = (b - a) / np.linalg.norm(b - a)
-    i_line = float(e @ kin.composite_inertia_base(q_joint_rad) @ e) + kin.mass_kg * height ** 2
-    return height, float(np.sqrt(kin.mass_kg * GRAVITY_M_S2 * height / i_line))
+@dataclass(frozen=True)
+class LineEstimate:
+    """A support line in offset space: the midway line between the tightest probes either side, its
+    half-width (how far apart they are) and whether they agree (the + probe on the + side of the − one)."""
+
+    line: Line2D
+    half_width_m: float
+    consistent: bool
 
 
-def line_estimate(search: LineSearch, kin_nominal: RobotKinematics,
-                  com_offset_z_m: float = 0.0) -> tuple[Line2D, float]:
-    """(line, half-width m) at the middle of the final interval; SolverFailed if the CoM is outside the bounds."""
-    bis = search.bisection
-    end = bis.unprobed_end()
-    if end is not None:
-        raise SolverFailed(f"line {search.name}: the CoM lies beyond the search bound {end * 1e3:+.0f} mm; "
-                           "widen --bounds-mm")
-    low = probe_line(search.probe_at(bis.lower_m), search.support, kin_nominal, com_offset_z_m)
-    high = probe_line(search.probe_at(bis.upper_m), search.support, kin_nominal, com_offset_z_m)
-    mid = blend(low, high)
-    half_width = 0.5 * abs(mid.signed_distance_m(high.point_m) - mid.signed_distance_m(low.point_m))
-    return mid, half_width
+def line_estimate(search: LineSearch, kin_nominal: RobotKinematics, reference_m: np.ndarray,
+                  com_offset_z_m: float = 0.0, n_probes: int | None = None) -> LineEstimate:
+    """The line from the first n_probes probes (all by default), judged near the point `reference_m` (2,).
+
+    Near r, a probe whose line lies at signed distance s_k from r and that tipped toward +n says
+    ρ = n·(δ − r) > −s_k; one that tipped toward −n says ρ < −s_k. The tightest bound on each side gives the
+    line; SolverFailed when every probe tipped the same way (the CoM is outside the search bounds).
+    """
+    probes = search.probes[:n_probes]
+    pos = [(p, probe_line(p, search.support, kin_nominal, com_offset_z_m)) for p in probes if p.com_positive]
+    neg = [(p, probe_line(p, search.support, kin_nominal, com_offset_z_m)) for p in probes if not p.com_positive]
+    if not pos or not neg:
+        side = "+" if pos else "-"
+        end = search.bisection.initial_m[1 if pos else 0]
+        raise SolverFailed(f"line {search.name}: every probe tipped toward {side}n: the CoM lies beyond the "
+                           f"search bound {end * 1e3:+.0f} mm; widen --bounds-mm")
+    low_line = max((line for _, line in pos), key=lambda line: -line.signed_distance_m(reference_m))
+    high_line = min((line for _, line in neg), key=lambda line: -line.signed_distance_m(reference_m))
+    low, high = -low_line.signed_distance_m(reference_m), -high_line.signed_distance_m(reference_m)
+    return LineEstimate(blend(low_line, high_line), 0.5 * abs(high - low), high >= low)
 
 
-def planar_offset(a: tuple[Line2D, float], b: tuple[Line2D, float]) -> tuple[np.ndarray, float]:
+def planar_offset(a: LineEstimate, b: LineEstimate) -> tuple[np.ndarray, float]:
     """(δ_xy (2,), worst-case planar uncertainty m) from two line estimates."""
-    (line_a, wa), (line_b, wb) = a, b
-    centre = intersect(line_a, line_b)
+    centre = intersect(a.line, b.line)
     worst = 0.0
     for sa in (-1.0, 1.0):
         for sb in (-1.0, 1.0):
-            moved = intersect(line_a.shifted(sa * wa * line_a.normal), line_b.shifted(sb * wb * line_b.normal))
+            moved = intersect(a.line.shifted(sa * a.half_width_m * a.line.normal),
+                              b.line.shifted(sb * b.half_width_m * b.line.normal))
             worst = max(worst, float(np.linalg.norm(moved - centre)))
     return centre, worst
 
 
-def iteration_lines(search: LineSearch, kin_nominal: RobotKinematics, com_offset_z_m: float = 0.0) -> list[Line2D]:
-    """Line estimates after probes 1..n: the next probe's line (the next midpoint), then the final one."""
-    lines = [probe_line(p, search.support, kin_nominal, com_offset_z_m) for p in search.probes[1:]]
-    return lines + [line_estimate(search, kin_nominal, com_offset_z_m)[0]]
+def solve_planar(searches: list[LineSearch], kin_nominal: RobotKinematics, com_offset_z_m: float = 0.0,
+                 n_probes: int | None = None) -> tuple[np.ndarray, float, list[LineEstimate]]:
+    """δ_xy, its uncertainty and the two lines; the lines are judged at the intersection (two passes)."""
+    reference = np.zeros(2)
+    for _ in range(2):
+        lines = [line_estimate(s, kin_nominal, reference, com_offset_z_m, n_probes) for s in searches]
+        reference, sigma = planar_offset(lines[0], lines[1])
+    return reference, sigma, lines
+
+
+def convergence_errors(searches: list[LineSearch], kin_nominal: RobotKinematics, delta_true_m: np.ndarray,
+                       com_offset_z_m: float = 0.0) -> dict[str, list[float]]:
+    """Errors against a known δ after each iteration (thesis Fig. 4.3): per line (perpendicular) and planar.
+
+    After k probes of each line the estimate uses only those probes; NaN while a line has not yet been
+    seen tipping both ways.
+    """
+    target = np.asarray(delta_true_m)[0:2]
+    n = max(len(s.probes) for s in searches)
+    out: dict[str, list[float]] = {s.name: [] for s in searches}
+    out["planar"] = []
+    for k in range(1, n + 1):
+        for s in searches:
+            try:
+                est = line_estimate(s, kin_nominal, target, com_offset_z_m, k)
+                out[s.name].append(abs(est.line.signed_distance_m(target)))
+            except SolverFailed:
+                out[s.name].append(float("nan"))
+        try:
+            dxy, _, _ = solve_planar(searches, kin_nominal, com_offset_z_m, k)
+            out["planar"].append(float(np.linalg.norm(dxy - target)))
+        except SolverFailed:
+            out["planar"].append(float("nan"))
+    return out

@@ -8,7 +8,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from quadcal.calibration.lines import Line2D, intersect
 from quadcal.record.plots import new_figure, save
 
 if TYPE_CHECKING:
@@ -16,10 +15,10 @@ if TYPE_CHECKING:
     from quadcal.experiments.calibrate_com import PoseSample
 
 
-def convergence_plot(searches: Sequence["LineSearch"], lines: Sequence[Sequence[Line2D]],
-                     delta_true_m: np.ndarray | None, tolerance_mm: float, path: Path) -> Path:
+def convergence_plot(searches: Sequence["LineSearch"], errors_m: dict[str, list[float]] | None,
+                     tolerance_mm: float, path: Path) -> Path:
     """Like thesis Fig. 4.3: error against iteration (with ground truth), and the search interval's width."""
-    rows = 2 if delta_true_m is not None else 1
+    rows = 2 if errors_m is not None else 1
     fig, axes = new_figure(rows)
     ax_width = axes[-1]
     for search in searches:
@@ -30,17 +29,13 @@ def convergence_plot(searches: Sequence["LineSearch"], lines: Sequence[Sequence[
     ax_width.set_ylabel("x_u − x_l (mm)")
     ax_width.set_xlabel("iteration")
     ax_width.legend()
-    if delta_true_m is not None:
+    if errors_m is not None:
         ax = axes[0]
-        target = np.asarray(delta_true_m)[0:2]
-        for search, its in zip(searches, lines):
-            err = [abs(line.signed_distance_m(target)) * 1e3 for line in its]
-            ax.semilogy(range(1, len(err) + 1), np.maximum(err, 1e-3), "o-", label=f"{search.name} line")
-        n = max(len(its) for its in lines)
-        planar = [float(np.linalg.norm(intersect(lines[0][min(k, len(lines[0]) - 1)],
-                                                 lines[1][min(k, len(lines[1]) - 1)]) - target)) * 1e3
-                  for k in range(n)]
-        ax.semilogy(range(1, n + 1), np.maximum(planar, 1e-3), "s-k", label="planar CoM error")
+        for name, err in errors_m.items():
+            style = "s-k" if name == "planar" else "o-"
+            label = "planar CoM error" if name == "planar" else f"{name} line"
+            ax.semilogy(range(1, len(err) + 1), np.maximum(np.asarray(err) * 1e3, 1e-3), style, label=label)
+        ax.axhline(1.0, color="r", ls=":", lw=0.8, label="1 mm")
         ax.set_ylabel("error vs ground truth (mm)")
         ax.legend()
     return save(fig, path)

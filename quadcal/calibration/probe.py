@@ -4,26 +4,49 @@ The unknown is the trunk-fixed CoM offset δ (base frame): the true CoM is c(q) 
 model's CoM (no mass_properties correction). Frames: the heading frame has the base's origin and yaw and a
 vertical z; R_t = Ry(pitch)·Rx(roll) turns base coordinates into it (IMU roll and pitch).
 
-Tilt (IMU only): with n_b the support line's horizontal normal in the base frame, the +n side drops by
-tilt = −[R n_b]_z − (−[R₀ n_b]_z) relative to the orientation R₀ just before lift-off; tilt > 0 means the CoM
-lies on the +n side (thesis Fig. 4.2, "pitch error > 0").
+Tilt (IMU only): with n_b the support line's horizontal normal in the base frame, the +n side has dropped by
+−[R n_b]_z; the probe's tilt is its change since the four-foot stance, > 0 when the robot tips toward +n
+(thesis Fig. 4.2, "pitch error > 0").
 
-Which way the robot falls is the side of its divergent component of motion (capture point), not of the CoM
-alone: on two feet it is an inverted pendulum about the line, d̈ = λ² d with λ² = m g h / I_line, so it falls
-toward sign(ξ), ξ = d + ḋ/λ, where d = n·[R_t (c_nom(q) + δ − p_foot)]_xy and ḋ ≈ h θ̇ (h: CoM height above
-the contacts, θ̇: rate of the drop). Lifting the feet jolts the body a little, so the state at the end of the
-lift (q, R_t, θ̇) is used. ξ = 0 is a line for δ_xy: to first order in the tilt, the line through
-[R_t (p_a − c_nom)]_xy and [R_t (p_b − c_nom)]_xy, moved by −δ_z [R_t e_z]_xy − (h θ̇/λ) n. Intersecting two
-such lines gives δ_xy (Algorithm 2), corrected for the legs' own motion between probes, the stance not being
-exactly level and the jolt of the lift.
+Which way the robot tips is the side of its divergent component of motion (capture point), not of the CoM
+alone: on two feet it is an inverted pendulum about the line, d̈ = λ² d with λ² = m g h / I_line, and it tips
+toward sign(ξ), ξ = d + ḋ/λ, where d = n·[R_t (c_nom(q) + δ − p_a)]_xy is the CoM's distance beside the line
+(p_a a support foot, fixed on the ground) and
+    ḋ = n·[R_t (ω × (c − p_a) + J_c q̇ − J_a q̇_a)]_xy
+its rate from the gyro and the joint velocities (J_c: CoM Jacobian, J_a: the support foot's Jacobian).
+Lifting the feet jolts the body a little, so ξ is taken at the end of the lift. ξ = 0 is a line for δ_xy: to
+first order in the tilt, the line through [R_t (p_a − c_nom)]_xy and [R_t (p_b − c_nom)]_xy, moved by
+−δ_z [R_t e_z]_xy − (ḋ/λ) n. Intersecting two such lines gives δ_xy (Algorithm 2), corrected for the legs' own
+motion, the stance not being exactly level and the jolt of the lift.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from quadcal.backends.base import N_JOINTS, SensorState
 from quadcal.calibration.lines import Line2D
-from quadcal.model.kinematics import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
+from quadcal.calibration.stance import FOOT_RADIUS_M
+from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
+
+GRAVITY_M_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class ProbeState:
+    """The sensors at the moment the capture point is judged."""
+
+    q_joint_rad: np.ndarray
+    dq_joint_rad_s: np.ndarray
+    quat_wxyz: np.ndarray
+    gyro_rad_s: np.ndarray
+
+    @staticmethod
+    def of(state: SensorState) -> "ProbeState":
+        return ProbeState(state.q_joint_rad.copy(), state.dq_joint_rad_s.copy(), state.imu_quat_wxyz.copy(),
+                          state.imu_gyro_rad_s.copy())
 
 
 def tilt_rotation(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -49,10 +72,38 @@ def support_line_base(p_feet_base_m: np.ndarray, support: tuple[int, int]) -> Li
     return Line2D.through(p_feet_base_m[support[0]], p_feet_base_m[support[1]])
 
 
-def offset_line(p_feet_base_m: np.ndarray, support: tuple[int, int], com_nominal_base_m: np.ndarray,
-                r_tilt: np.ndarray, capture_shift_m: float = 0.0, com_offset_z_m: float = 0.0) -> Line2D:
-    """The line of CoM offsets δ_xy with ξ = 0 for this probe (see module doc); capture_shift = h θ̇/λ."""
-    a = r_tilt @ (p_feet_base_m[support[0]] - com_nominal_base_m)
-    b = r_tilt @ (p_feet_base_m[support[1]] - com_nominal_base_m)
-    line = Line2D.through(a, b)
-    return line.shifted(-com_offset_z_m * r_tilt[0:2, 2] - capture_shift_m * line.normal)
+def pendulum_rate(kin: RobotKinematics, q_joint_rad: np.ndarray, feet_base_m: np.ndarray,
+                  support: tuple[int, int], com_base_m: np.ndarray) -> float:
+    """λ = sqrt(m g h / I_line), I_line = e I_c e + m h², h the CoM height above the support contacts."""
+    a, b = feet_base_m[support[0]], feet_base_m[support[1]]
+    height = float(com_base_m[2] - 0.5 * (a[2] + b[2]) + FOOT_RADIUS_M)
+    e = (b - a) / np.linalg.norm(b - a)
+    i_line = float(e @ kin.composite_inertia_base(q_joint_rad) @ e) + kin.mass_kg * height ** 2
+    return float(np.sqrt(kin.mass_kg * GRAVITY_M_S2 * height / i_line))
+
+
+def com_velocity_from_foot(kin: RobotKinematics, state: ProbeState, foot: int) -> np.ndarray:
+    """CoM velocity relative to a planted foot, base frame: ω × (c − p_a) + J_c q̇ − J_a q̇_a."""
+    import pinocchio as pin
+
+    q = pin.neutral(kin.model)
+    q[7:7 + N_JOINTS] = state.q_joint_rad
+    j_com = pin.jacobianCenterOfMass(kin.model, kin.data, q)[:, 6:6 + N_JOINTS]
+    j_foot = kin.leg_jacobians_base(state.q_joint_rad)[foot]
+    legs = slice(3 * foot, 3 * foot + 3)
+    c = kin.com_base(state.q_joint_rad)
+    p_a = kin.foot_positions_base(state.q_joint_rad)[foot]
+    return (np.cross(state.gyro_rad_s, c - p_a) + j_com @ state.dq_joint_rad_s
+            - j_foot @ state.dq_joint_rad_s[legs])
+
+
+def capture_line(kin: RobotKinematics, state: ProbeState, support: tuple[int, int],
+                 com_offset_z_m: float = 0.0) -> Line2D:
+    """The line of CoM offsets δ_xy with ξ = 0 for this probe state (see module doc)."""
+    feet = kin.foot_positions_base(state.q_joint_rad)
+    com = kin.com_base(state.q_joint_rad)
+    r_t = tilt_rotation(state.quat_wxyz)
+    line = Line2D.through(r_t @ (feet[support[0]] - com), r_t @ (feet[support[1]] - com))
+    rate = float(line.normal @ (r_t @ com_velocity_from_foot(kin, state, support[0]))[0:2])
+    lam = pendulum_rate(kin, state.q_joint_rad, feet, support, com)
+    return line.shifted(-com_offset_z_m * r_t[0:2, 2] - (rate / lam) * line.normal)

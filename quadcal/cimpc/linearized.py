@@ -108,9 +108,9 @@ class BatchSolution:
     x: np.ndarray
     z: np.ndarray
     q2: np.ndarray
-    dq2_dtheta: np.ndarray
+    dq2_dtheta: np.ndarray | None
     slacks: np.ndarray
-    dslacks_dtheta: np.ndarray
+    dslacks_dtheta: np.ndarray | None
     converged: bool
     iterations: int
 
@@ -188,9 +188,10 @@ class KnotWindow:
     select_t: np.ndarray
     slack_map: np.ndarray
 
-    def solve(self, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray,
-              options: LCPOptions = LCPOptions()) -> BatchSolution:
-        """Solve the H reduced LCPs at data theta (H, 48) from x0, z0 > 0 (H, 24).
+    def solve(self, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray, options: LCPOptions = LCPOptions(),
+              sensitivities: bool = True) -> BatchSolution:
+        """Solve the H reduced LCPs at data theta (H, 48) from x0, z0 > 0 (H, 24); without
+        `sensitivities` the derivative fields of the result are None.
 
         Mehrotra centring is used while some knot's mean complementarity μ exceeds 10 κ; near the
         target the steps are plain Newton steps on x ∘ z = κ (one batched solve per iteration).
@@ -228,12 +229,14 @@ class KnotWindow:
             alpha = np.minimum(_boundary_step(x, dx, tau), _boundary_step(z, dz, tau))[:, None]
             x = x + alpha * dx
             z = z + alpha * dz
-        newton[:, diag, diag] = s[:, diag, diag] + z / x
         q2 = (self.e_x @ x[:, :, None] + self.e_theta @ theta[:, :, None])[:, :, 0] + self.q_offset
+        slacks = x @ self.slack_map.T
+        if not sensitivities:
+            return BatchSolution(x, z, q2, None, slacks, None, converged, iterations)
+        newton[:, diag, diag] = s[:, diag, diag] + z / x
         # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ and ∂σ/∂θ = −L (Z X⁻¹ + S)⁻¹ K_θ, by one transposed
         # solve with 18 + 5 n_c right-hand sides (instead of 48).
         y = np.linalg.solve(newton.transpose(0, 2, 1), self.select_t)
         chained = y.transpose(0, 2, 1) @ self.k_theta
         dq2_dtheta = self.e_theta - chained[:, :N_Q]
-        slacks = x @ self.slack_map.T
         return BatchSolution(x, z, q2, dq2_dtheta, slacks, -chained[:, N_Q:], converged, iterations)

@@ -17,9 +17,11 @@ model, which cannot see lift-off or slip, asks for forces outside the pyramid). 
 accepted only if the merit (cost + barrier + ρ Σ‖defect‖₁) does not increase, otherwise the step is
 halved.
 
-Time budget: the clock is checked after every iteration. If the budget runs out before the first
-iteration is accepted, or a knot's LCP does not converge, the policy falls back to the previous plan's
-next step. Overruns and fallbacks are counted.
+Time budget: the clock is checked after every evaluation. If it runs out after the first evaluation
+(the warm start, i.e. the previous plan shifted by one knot), that plan's next step is returned with
+status "fallback"; if it runs out later, the best evaluated plan is returned as "truncated". A first
+evaluation whose LCPs do not converge also falls back (to the shifted previous plan, or the reference).
+Solves over budget (`overruns`) and fallbacks are counted.
 """
 
 from __future__ import annotations
@@ -50,13 +52,13 @@ class PolicyOptions:
     q weights act on (body position, rpy, feet relative to the body)."""
 
     horizon: int = 2
-    iterations: int = 2
+    iterations: int = 3
     kappa: float = 1e-2
     q_weights: np.ndarray = field(default_factory=_default_q_weights)
     v_weights: np.ndarray = field(default_factory=_default_v_weights)
     u_weight: float = 0.01
     damping: float = 1e-6
-    defect_penalty: float = 100.0
+    defect_penalty: float = 1e4
     slack_barrier: float = 0.05
     loaded_force_n: float = 2.0
     boundary_fraction: float = 0.9
@@ -72,7 +74,8 @@ class PolicyOutput:
     foot_force_world_n: F_i = −u_i, the force on each virtual foot mass for eq. 3.32 (4, 3).
     foot_position_target_m / foot_velocity_target_m_s: p^d, ṗ^d from the plan's next configuration (4, 3).
     contact_force_world_n: predicted contact force on each foot during this step (4, 3).
-    status: "solved", "truncated" (budget hit after ≥ 1 accepted iteration) or "fallback".
+    status: "solved", "truncated" (budget hit after ≥ 1 Gauss-Newton step) or "fallback" (the previous
+    plan's next step, or the reference when there is none).
     """
 
     u: np.ndarray
@@ -193,9 +196,10 @@ class CIMPCPolicy:
         step: tuple[np.ndarray, np.ndarray] = (np.zeros_like(trial.q), np.zeros_like(trial.u))
         scale = 1.0
         iterations = 0
+        out_of_time = False
         for iterations in range(1, opt.iterations + 1):
             theta = np.concatenate([trial.q[:-2] - win.offsets, trial.q[1:-1] - win.offsets, trial.u], axis=1)
-            sol = win.lcp.solve(theta, trial.x, trial.z, self._lcp)
+            sol = win.lcp.solve(theta, trial.x, trial.z, self._lcp, sensitivities=iterations < opt.iterations)
             if not sol.converged:
                 break
             if win.loaded is None:
@@ -207,7 +211,8 @@ class CIMPCPolicy:
             improved = best is None or merit <= best[0]
             if improved:
                 best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), q2[0])
-            if iterations == opt.iterations or time.perf_counter() - start > opt.time_budget_s:
+            out_of_time = time.perf_counter() - start > opt.time_budget_s
+            if iterations == opt.iterations or out_of_time:
                 break
             if improved:
                 step = self._gauss_newton_step(trial, sol, defects, win)
@@ -217,15 +222,18 @@ class CIMPCPolicy:
             point = best[1]
             trial = _Plan(knot, point.q + scale * step[0], point.u + scale * step[1], point.x, point.z)
         elapsed = time.perf_counter() - start
-        overrun = elapsed > opt.time_budget_s
-        self.overruns += int(overrun)
+        self.overruns += int(elapsed > opt.time_budget_s)
         if best is None:
             return self._fallback(q_now, knot, elapsed)
         plan = best[1]
         plan.q = plan.q.copy()
         plan.q[2] = best[2]
         self._plan = plan
-        return self._output(plan, "truncated" if overrun else "solved", iterations, elapsed)
+        if out_of_time and iterations == 1:
+            # Only the warm start (the previous plan's next step) was evaluated.
+            self.fallbacks += 1
+            return self._output(plan, "fallback", iterations, elapsed)
+        return self._output(plan, "truncated" if out_of_time else "solved", iterations, elapsed)
 
     def _state_errors(self, q: np.ndarray, win: _Window) -> np.ndarray:
         """e (2, H, 18): W_q T (q_{j+2} − q̄_{j+2}) and W_v ((q_{j+2} − q_{j+1})/h − v̄_{j+2})."""
@@ -280,14 +288,17 @@ class CIMPCPolicy:
         hess += j_slack.T @ (curvature[:, None] * j_slack)
         rhs -= j_slack.T @ (curvature * shift_slack - opt.slack_barrier / slack)
         delta_u = sla.cho_solve(sla.cho_factor(hess, check_finite=False), rhs, check_finite=False)
-        change = shift_slack + j_slack @ delta_u
+        # The defect-closing part ξ is kept whole; the input step is cut so that the predicted loaded
+        # slacks keep a fraction (1 − τ) of their values after ξ.
+        base = np.maximum(slack + shift_slack, 0.0)
+        change = j_slack @ delta_u
         shrinking = change < 0.0
         alpha = 1.0
         if np.any(shrinking):
-            alpha = min(1.0, float(np.min(-opt.boundary_fraction * slack[shrinking] / change[shrinking])))
+            alpha = min(1.0, float(np.min(opt.boundary_fraction * base[shrinking] / -change[shrinking])))
         delta_q = xi
-        delta_q[2:] += (gamma[2:].reshape(h * N_Q, nu_all) @ delta_u).reshape(h, N_Q)
-        return alpha * delta_q, alpha * delta_u.reshape(h, N_U)
+        delta_q[2:] += alpha * (gamma[2:].reshape(h * N_Q, nu_all) @ delta_u).reshape(h, N_Q)
+        return delta_q, alpha * delta_u.reshape(h, N_U)
 
     def _output(self, plan: _Plan, status: str, iterations: int, elapsed: float) -> PolicyOutput:
         u0 = plan.u[0]

@@ -2,13 +2,16 @@
 
 Given a hand design (configurations and which contacts are loaded at each step), solve
 
-    min  Σ_t ½‖W_q (q_t − q_t^design)‖² + ½ w_u ‖u_t − ū_static‖² + ½ w_f ‖f_t‖²
+    min  Σ_t ½‖W_q (q_t − q_t^design)‖² + ½ w_u² ‖u_t − ū_static‖² + ½ ‖W_f (f_t − f̄_t)‖²
     s.t. dynamics rows of eq. 3.10 at every step (contact force f = (β₁, β₂, γ) in the contact frame for
          loaded contacts, zero otherwise),
          loaded contacts: φ(q_{t+2}) = 0 and no tangential motion t_k · (p(q_{t+2}) − p(q_{t+1})) = 0,
-         periodic: q_T = q_0 + stride, q_{T+1} = q_1 + stride; otherwise a static start and end,
+         periodic: q_T = q_0 + stride, q_{T+1} = q_1 + stride; otherwise a static start (on its loaded
+         surfaces) and a static end,
 
-by Gauss-Newton SQP (dense KKT). The contact schedule stands in for the complementarity constraints; the
+by Gauss-Newton SQP (sparse KKT). f̄ has no tangential part and shares the weight evenly over the
+loaded contacts; W_f weighs tangential forces more, which keeps them inside the friction pyramid
+(checked afterwards, not imposed). The contact schedule stands in for the complementarity constraints; the
 result is then written as full step solutions w̄_t and checked against eq. 3.10–3.18 at κ = 0
 (unilateral γ ≥ 0, the friction pyramid, φ ≥ 0 in flight) and against hard re-solves of each step.
 """
@@ -16,14 +19,15 @@ result is then written as full step solutions w̄_t and checked against eq. 3.10
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.sparse as sparse
+import scipy.sparse.linalg as spla
 
 from quadcal.cimpc import gaits
 from quadcal.cimpc.dynamics import ContactDynamics
 from quadcal.cimpc.model import N_Q, N_U, CentroidalModel, CentroidalParams, foot_slice
 from quadcal.cimpc.reference import Reference, check_feasibility
 from quadcal.cimpc.residual import THETA_Q0, THETA_Q1, THETA_U
-from quadcal.cimpc.surfaces import Environment, flat_ground
+from quadcal.cimpc.surfaces import Environment, box_step, flat_ground, wall
 from quadcal.errors import SolverFailed
 
 
@@ -36,6 +40,7 @@ class TrajOptSettings:
     foot_weight: float = 200.0
     input_weight: float = 0.03
     force_weight: float = 0.01
+    tangential_force_weight: float = 0.3
     max_iterations: int = 30
     constraint_tol: float = 1e-8
 
@@ -87,9 +92,20 @@ def optimize(dyn: ContactDynamics, design: gaits.Design, settings: TrajOptSettin
     # Linear least-squares part F(y) = W (y − y_design).
     q_w = np.concatenate([np.full(3, settings.body_weight), np.full(3, settings.angle_weight),
                           np.full(12, settings.foot_weight)])
-    weights = np.concatenate([np.tile(q_w, n_knots + 2), np.full(n_knots * N_U, settings.input_weight),
-                              np.full(var.size - var.f_start, settings.force_weight)])
-    y_design = np.concatenate([design.q.ravel(), np.tile(u_static, n_knots), np.zeros(var.size - var.f_start)])
+    n_forces = (var.size - var.f_start) // 3
+    f_w = np.tile([settings.tangential_force_weight, settings.tangential_force_weight, settings.force_weight],
+                  n_forces)
+    weights = np.concatenate([np.tile(q_w, n_knots + 2), np.full(n_knots * N_U, settings.input_weight), f_w])
+    # Normal forces are pulled toward the design's targets, else an even share of the weight over the
+    # loaded contacts of each step.
+    if design.normal_targets_n is not None:
+        targets = design.normal_targets_n
+    else:
+        weight_n = (params.body_mass_kg + 4 * params.foot_mass_kg) * params.gravity_m_s2
+        targets = weight_n / np.maximum(design.active.sum(axis=1, keepdims=True), 1) * np.ones(design.active.shape)
+    f_design = np.zeros((n_forces, 3))
+    f_design[:, 2] = targets[design.active]
+    y_design = np.concatenate([design.q.ravel(), np.tile(u_static, n_knots), f_design.ravel()])
     y = y_design.copy()
 
     def unpack(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -151,6 +167,14 @@ def optimize(dyn: ContactDynamics, design: gaits.Design, settings: TrajOptSettin
                 block[:, var.q(early)] = -np.eye(N_Q)
                 rows.append(q[late] - q[early])
                 jac_rows.append(block)
+            for c in np.flatnonzero(design.active[0]):  # the static start touches its loaded surfaces
+                contact = dyn.residual.env.contacts[c]
+                feet = foot_slice(contact.foot)
+                block = np.zeros((1, var.size))
+                block[0, var.q(1).start + feet.start: var.q(1).start + feet.stop] = \
+                    contact.surface.gradient(q[1, feet])
+                rows.append(np.array([contact.surface.distance(q[1, feet])]))
+                jac_rows.append(block)
         return np.concatenate(rows), np.vstack(jac_rows)
 
     w2 = weights**2
@@ -159,13 +183,11 @@ def optimize(dyn: ContactDynamics, design: gaits.Design, settings: TrajOptSettin
         if np.abs(c_val).max() <= settings.constraint_tol:
             break
         n_con = c_val.size
-        kkt = np.zeros((var.size + n_con, var.size + n_con))
-        kkt[: var.size, : var.size] = np.diag(w2 + 1e-9)
-        kkt[: var.size, var.size:] = c_jac.T
-        kkt[var.size:, : var.size] = c_jac
-        kkt[var.size:, var.size:] = -1e-12 * np.eye(n_con)  # dual regularization: schedules may be redundant
+        jac = sparse.csr_matrix(c_jac)
+        # Dual regularization: no-slip rows chained over a stance and the periodicity rows are redundant.
+        kkt = sparse.bmat([[sparse.diags(w2 + 1e-9), jac.T], [jac, -1e-12 * sparse.eye(n_con)]], format="csc")
         rhs = np.concatenate([-w2 * (y - y_design), -c_val])
-        y = y + sla.solve(kkt, rhs, check_finite=False, assume_a="sym")[: var.size]
+        y = y + spla.spsolve(kkt, rhs)[: var.size]
     else:
         raise SolverFailed(f"reference optimization: constraints not met after {settings.max_iterations} "
                            f"iterations (max violation {np.abs(c_val).max():.2e})")
@@ -225,3 +247,19 @@ def trot_reference(dt_s: float = 0.05, cycle_s: float = 0.8, speed_m_s: float = 
                    params: CentroidalParams = CentroidalParams()) -> Reference:
     """Trot in place (speed 0) or slowly forward on flat ground (thesis §3.6.4: dt 0.05, 0.8 s cycle)."""
     return generate("trot", gaits.trot(dt_s, cycle_s, speed_m_s), flat_ground(), dt_s, params)
+
+
+def box_climb_reference(dt_s: float = 0.05, step_height_m: float = 0.2, step_edge_x_m: float = 0.25,
+                        params: CentroidalParams = CentroidalParams()) -> Reference:
+    """Front feet onto the smooth box step, then lean onto it (thesis §3.6.5); non-periodic."""
+    env = box_step(step_height_m, step_edge_x_m)
+    return generate("box-climb", gaits.box_climb(step_height_m, step_edge_x_m), env, dt_s, params)
+
+
+def wall_lean_reference(dt_s: float = 0.05, wall_x_m: float = 0.25,
+                        params: CentroidalParams = CentroidalParams()) -> Reference:
+    """Front-right foot pressed against a wall, the CoM shifted back (thesis §3.6.6); non-periodic.
+    The normal-force targets are tracked harder here so that the foot presses the wall instead of
+    hanging on it."""
+    settings = TrajOptSettings(force_weight=0.3, tangential_force_weight=1.0)
+    return generate("wall-lean", gaits.wall_lean(wall_x_m), wall(wall_x_m), dt_s, params, settings)

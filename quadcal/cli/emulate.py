@@ -6,7 +6,6 @@ import dataclasses
 import json
 import signal
 import threading
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
@@ -40,8 +39,7 @@ def _can(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, s
 @click.option("--pitch", "pitch_rad", type=float, default=0.6, show_default=True, help="Drop: pitch (rad).")
 @click.option("--release-after", "release_after_s", type=float, default=1.2, show_default=True,
               help="Drop: robot time (s) held still before it is let go.")
-@click.option("--scene", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
-              help="Scene MJCF instead of the profile's.")
+@click.option("--scene", default=None, help="Scene MJCF instead of the profile's: a path, or a file in models/.")
 @click.option("--drop-rate", type=float, default=0.0, show_default=True, help="Fraction of replies lost.")
 @click.option("--delay-ms", type=float, default=0.0, show_default=True, help="Reply delay (ms).")
 @click.option("--corrupt-rate", type=float, default=0.0, show_default=True,
@@ -50,16 +48,18 @@ def _can(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, s
               help="Stop answering after this much robot time (s).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault injection.")
 def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str | None], start: str,
-            height_m: float, roll_rad: float, pitch_rad: float, release_after_s: float, scene: Path | None,
+            height_m: float, roll_rad: float, pitch_rad: float, release_after_s: float, scene: str | None,
             drop_rate: float, delay_ms: float, corrupt_rate: float, stop_after_s: float | None, seed: int) -> None:
     """Run the simulated robot behind the robot's protocols until SIGINT or SIGTERM; prints one line when ready
     and one with what it saw when it stops."""
+    from quadcal.backends.base import SceneSpec
     from quadcal.backends.emulator import Emulator, Faults, WorldSetup
     from quadcal.profile import load_profile
 
     profile = load_profile(profile_ref).profile
     world = WorldSetup(start=start, height_m=height_m, roll_rad=roll_rad, pitch_rad=pitch_rad,
-                       release_after_s=release_after_s, scene_mjcf=scene)
+                       release_after_s=release_after_s,
+                       scene=None if scene is None else SceneSpec(scene))
     faults = Faults(drop_rate=drop_rate, corrupt_rate=corrupt_rate, delay_ms=delay_ms, stop_after_s=stop_after_s,
                     seed=seed)
     stop = threading.Event()

@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import shlex
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from quadcal.errors import InputError
 from quadcal.runfile import (LOG_EXTRAS_KEY, RunFile, check_args, command_args, did_you_mean, load_runfile,
                              log_extras, with_overrides)
+
+if TYPE_CHECKING:
+    from quadcal.sweep import RunTask, SweepSpec
 
 NOT_EXPERIMENTS = ("log", "run", "sweep")
 
@@ -25,6 +29,19 @@ def resolve(runfile: RunFile, ctx: click.Context) -> tuple[click.Command, list[s
     command = cli.get_command(ctx, runfile.command)
     assert command is not None  # listed in COMMANDS
     return command, command_args(runfile, command)
+
+
+def checked_sweep(runfile: RunFile, ctx: click.Context, out_root: Path) -> tuple[SweepSpec, list[RunTask]]:
+    """The sweep's points, every one parsed by the command (a bad value is the file's fault: nothing runs)."""
+    from quadcal.sweep import parse_sweep, plan
+
+    spec = parse_sweep(runfile)
+    command, _ = resolve(runfile, ctx)
+    tasks = plan(runfile, spec, out_root)
+    for task in tasks:
+        point = with_overrides(runfile, task.assignments)
+        check_args(point, command, command_args(point, command))
+    return spec, tasks
 
 
 def profile_option_value(sub: click.Context, command: click.Command) -> str:
@@ -56,7 +73,8 @@ def run(ctx: click.Context, file: Path, check: bool, assignments: tuple[str, ...
         from quadcal.profile import load_profile
 
         load_profile(profile_option_value(sub, command))
-        click.echo(f"{file}: ok: quadcal {shlex.join([runfile.command, *argv])}")
+        points = f"; sweep of {len(checked_sweep(runfile, ctx, Path('.'))[1])} runs" if runfile.sweep else ""
+        click.echo(f"{file}: ok: quadcal {shlex.join([runfile.command, *argv])}{points}")
         return
     ctx.meta[LOG_EXTRAS_KEY] = log_extras(runfile, argv)
     with sub:

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import click
 
-from quadcal.cli.run import resolve
+from quadcal.cli.run import checked_sweep
 from quadcal.errors import QuadcalError
-from quadcal.runfile import check_args, command_args, load_runfile, with_overrides
+from quadcal.runfile import load_runfile
 
 
 @click.command("sweep")
@@ -27,16 +27,11 @@ def sweep(ctx: click.Context, file: Path, workers: int, scheduler: str | None, o
           as_json: bool) -> None:
     """Run every point of the file's sweep section; write sweep.csv, sweep.md and sweep.png. Exit 1 if a run failed."""
     from quadcal.record.sweep_table import build_table, plot_table, to_markdown, write_csv
-    from quadcal.sweep import execute, parse_sweep, plan
+    from quadcal.sweep import execute
 
     runfile = load_runfile(file)
-    spec = parse_sweep(runfile)
-    command, _ = resolve(runfile, ctx)
     out_dir = out or Path("logs") / f"sweep_{file.stem}"
-    tasks = plan(runfile, spec, out_dir)
-    for task in tasks:  # a bad value type in the sweep is the file's fault: stop before running anything
-        point = with_overrides(runfile, task.assignments)
-        check_args(point, command, command_args(point, command))
+    spec, tasks = checked_sweep(runfile, ctx, out_dir)
     results = {}
     for done, result in enumerate(execute(tasks, workers, scheduler), start=1):
         results[result.name] = result

@@ -1,20 +1,25 @@
 """Convex MPC of thesis §2.5 (after Di Carlo et al. 2018), with the reaction-wheel (gyrostat) extension.
 
-Sparse QP over z = [x_1 … x_N, u_0 … u_{N-1}] (x, u laid out as in `srb_model`):
+Sparse QP over z = [x_1 … x_N, û_0 … û_{N-1}] (x, u laid out as in `srb_model`, û = u / u_unit with forces in
+body weights and wheel torques in units of their limit, which keeps OSQP's tolerances physically even):
 
     min  Σ_k ½ (x_{k+1} − x^ref_{k+1})ᵀ Q (x_{k+1} − x^ref_{k+1}) + ½ u_kᵀ R u_k              (2.17a)
-    s.t. x_{k+1} = A_d,k x_k + B_d,k u_k + c_d,k                                             (2.17b)
+    s.t. E_k x_{k+1} − F_k x_k − G_k u_k = h  (exact zero-order hold, `SrbModel.trapezoidal`)  (2.17b)
          f_z ∈ [f_min, f_max],  |f_x|, |f_y| ≤ μ f_z     on stance feet                     (2.8, 2.17c)
-         f = 0                                             on swing feet (bounds only)        (2.17d)
+         f = 0                                             on swing feet, by bounds only      (2.17d)
          |τ_w| ≤ τ_max,  |ρ_{k+1}| ≤ ρ_max                 with wheels
 
-A_d,k, B_d,k are linearized at the reference yaw of x_k (the measured yaw for k = 0) and the feet of step k.
+Step k is linearized at the reference yaw of x_k (the measured yaw for k = 0) and the feet of step k.
 Q = diag(q_weights) includes the wheel-momentum regularisation (ρ^ref = 0). Eq. 2.19: the roll reference is
 raised by K_φ ρ_x, ρ_x the wheel momentum about the base x axis. Wheel sign convention: see `srb_model`
 (τ_w acts on the wheels, the body gets −Wᵀ τ_w, W the wheel axes).
 
+The QP is posed in local coordinates: Θ and r relative to the measured yaw and horizontal CoM position (the
+dynamics are invariant to both offsets), so its numbers do not grow as the robot walks away from the origin.
 The OSQP problem is set up once; each tick writes new values into the fixed CSC pattern of the constraint
-matrix and new bounds, then warm-starts. A failed or non-finite solve falls back to the previous plan's next step.
+matrix and new bounds, then warm-starts. The solution is projected onto the friction pyramid and the torque
+limit (removing violations within the solver tolerance). A failed or non-finite solve falls back to the previous
+plan's next step.
 """
 
 import time
@@ -31,15 +36,15 @@ _OSQP_SETTINGS = dict(
     verbose=False,
     warm_starting=True,
     polishing=False,
-    eps_abs=1e-2,
-    eps_rel=1e-2,
-    rho=0.04,
+    eps_abs=5e-3,
+    eps_rel=5e-3,
+    rho=0.1,
     check_termination=1,
     scaling=1,
     max_iter=4000,
 )
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-_SHIFT_WARM_START = True
+_INF = osqp.constant("OSQP_INFTY")  # OSQP's stand-in for an absent bound
 _ROWS_PER_FOOT = 5  # f_z box, f_x ∓ μ f_z, f_y ∓ μ f_z
 
 
@@ -140,28 +145,22 @@ class _Plan:
         return _Plan(*(np.concatenate([a[1:], a[-1:]]) for a in (self.forces, self.wheel_torque, self.states)))
 
 
-def _sample_linearizations(model: srb.SrbModel, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """A_d, B_d (2, ·, ·) at two random linearization points (yaw, feet within ±0.4 m).
+def _sample_rows(model: srb.SrbModel, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """E, F, G (2, ·, ·) of `SrbModel.trapezoidal` at two random linearization points (feet within ±0.4 m).
 
     Their union of non-zeros is the structural pattern (an entry zero at both generic points is zero at all),
     and the first point supplies representative magnitudes for OSQP's setup-time scaling.
     """
     rng = np.random.default_rng(0)
     yaw, feet = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-0.4, 0.4, (2, srb.N_LEGS, 3))
-    ad, bd, _ = model.discrete(yaw, feet, dt_s)
-    return ad, bd
-
-
-def _shift_index(start: int, n_steps: int, width: int) -> np.ndarray:
-    """Indices that advance a block of n_steps × width entries by one step, repeating the last."""
-    idx = start + np.arange(n_steps * width).reshape(n_steps, width)
-    return np.concatenate([idx[1:], idx[-1:]]).ravel()
+    e, f, g, _ = model.trapezoidal(yaw, feet, dt_s)
+    return e, f, g
 
 
 class _QpLayout:
     """Index bookkeeping of the sparse QP: variable columns, constraint rows and the CSC pattern of its matrix."""
 
-    def __init__(self, cfg: MpcConfig, ad_samples: np.ndarray, bd_samples: np.ndarray) -> None:
+    def __init__(self, cfg: MpcConfig, e_samples: np.ndarray, f_samples: np.ndarray, g_samples: np.ndarray) -> None:
         n, nx, nu, n_w = cfg.horizon, cfg.nx, cfg.nu, cfg.n_wheels
         self.n_state_vars = n * nx
         self.n_vars = n * (nx + nu)
@@ -172,13 +171,10 @@ class _QpLayout:
             return step * nx + j
 
         def u_col(step: np.ndarray, j: np.ndarray) -> np.ndarray:
-            """Column of u_step[j]."""
+            """Column of û_step[j]."""
             return self.n_state_vars + step * nu + j
 
-        self.mask_a = np.nonzero(np.any(ad_samples != 0.0, axis=0))
-        self.mask_b = np.nonzero(np.any(bd_samples != 0.0, axis=0))
-        ai, aj = self.mask_a
-        bi, bj = self.mask_b
+        self.mask_e, self.mask_f, self.mask_g = (np.nonzero(np.any(m != 0.0, axis=0)) for m in (e_samples, f_samples, g_samples))
         rows, cols, vals = [], [], []
 
         def add(r: np.ndarray, c: np.ndarray, v: np.ndarray) -> None:
@@ -187,22 +183,23 @@ class _QpLayout:
             cols.append(c.ravel())
             vals.append(np.broadcast_to(v, r.shape).ravel())
 
-        # Dynamics rows (one block of nx per step): x_{k+1} − A_d,k x_k − B_d,k u_k = c_d,k.
-        add(np.arange(n * nx), np.arange(n * nx), np.ones(1))
-        add(k[1:] * nx + ai, x_col(k[1:] - 1, aj), -ad_samples[0][ai, aj])
-        add(k * nx + bi, u_col(k, bj), -bd_samples[0][bi, bj])
-        self.dynamic_entries = slice(n * nx, n * nx + (n - 1) * len(ai) + n * len(bi))
+        # Dynamics rows, nx per step: E_k x_{k+1} − F_k x_k − G_k û_k = h (x_0 terms go to the bounds).
+        (ei, ej), (fi, fj), (gi, gj) = self.mask_e, self.mask_f, self.mask_g
+        add(k * nx + ei, x_col(k, ej), e_samples[0][ei, ej])
+        add(k[1:] * nx + fi, x_col(k[1:] - 1, fj), -f_samples[0][fi, fj])
+        add(k * nx + gi, u_col(k, gj), -g_samples[0][gi, gj])
+        n_dynamic = n * len(ei) + (n - 1) * len(fi) + n * len(gi)
 
-        # Friction pyramid and normal-force rows, 5 per foot and step.
+        # Normal-force box and friction pyramid, 5 rows per foot and step: f_z, f_x ∓ μ f_z, f_y ∓ μ f_z.
         self.force_row0 = n * nx
-        foot_row0 = self.force_row0 + _ROWS_PER_FOOT * (k[:, :, None] * srb.N_LEGS + np.arange(srb.N_LEGS)[None, :, None])
+        foot = np.arange(srb.N_LEGS)[None, :, None]
         local_row = np.array([0, 1, 1, 2, 2, 3, 3, 4, 4])
         local_axis = np.array([2, 0, 2, 0, 2, 1, 2, 1, 2])
         coef = np.array([1.0, 1.0, -cfg.mu, 1.0, cfg.mu, 1.0, -cfg.mu, 1.0, cfg.mu])
-        leg_col = u_col(k[:, :, None], 3 * np.arange(srb.N_LEGS)[None, :, None] + local_axis)
-        add(foot_row0 + local_row, leg_col, coef)
+        foot_row0 = self.force_row0 + _ROWS_PER_FOOT * (k[:, :, None] * srb.N_LEGS + foot)
+        add(foot_row0 + local_row, u_col(k[:, :, None], 3 * foot + local_axis), coef)
 
-        # Wheel torque rows, then wheel momentum rows on x_{k+1}.
+        # Wheel torque rows on û_k, then wheel momentum rows on x_{k+1}.
         self.torque_row0 = self.force_row0 + n * srb.N_LEGS * _ROWS_PER_FOOT
         self.momentum_row0 = self.torque_row0 + n * n_w
         self.n_rows = self.momentum_row0 + n * n_w
@@ -210,55 +207,51 @@ class _QpLayout:
         add(self.torque_row0 + k * n_w + wheel, u_col(k, srb.N_FORCES + wheel), np.ones(1))
         add(self.momentum_row0 + k * n_w + wheel, x_col(k, srb.N_BASE_STATES + wheel), np.ones(1))
 
-        self.shift_vars = np.concatenate([_shift_index(0, n, nx), _shift_index(n * nx, n, nu)])
-        self.shift_rows = np.concatenate([_shift_index(0, n, nx), _shift_index(self.force_row0, n, 4 * _ROWS_PER_FOOT),
-                                          _shift_index(self.torque_row0, n, n_w), _shift_index(self.momentum_row0, n, n_w)])
-
+        # CSC pattern; entry ids as data tell where each entry landed.
         rows_all, cols_all = np.concatenate(rows), np.concatenate(cols)
-        entry_id = np.arange(1, len(rows_all) + 1, dtype=float)
-        pattern = sp.csc_matrix((entry_id, (rows_all, cols_all)), shape=(self.n_rows, self.n_vars))
+        ids = np.arange(len(rows_all))
+        pattern = sp.csc_matrix((ids + 1.0, (rows_all, cols_all)), shape=(self.n_rows, self.n_vars))
         pattern.sort_indices()
         if pattern.nnz != len(rows_all):
             raise AssertionError("QP pattern has duplicate entries")
-        csc_pos_of_entry = np.empty(len(rows_all), dtype=np.intp)
-        csc_pos_of_entry[pattern.data.astype(np.intp) - 1] = np.arange(pattern.nnz)
-        self.dynamic_pos = csc_pos_of_entry[self.dynamic_entries]
-        pattern.data = np.concatenate(vals)[pattern.data.astype(np.intp) - 1]
+        entry_at = pattern.data.astype(np.intp) - 1
+        csc_pos = np.empty_like(ids)
+        csc_pos[entry_at] = np.arange(pattern.nnz)
+        self.dynamic_pos = csc_pos[:n_dynamic]  # CSC positions of the E, −F, −G values, in that order
+        pattern.data = np.concatenate(vals)[entry_at]
         self.matrix = pattern
 
 
 class ConvexMpc:
-    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick.
-
-    The QP is posed in local coordinates: Θ and r relative to the measured yaw and horizontal CoM position
-    (the dynamics are invariant to both offsets since A_d acts as identity on them), which keeps the
-    numbers, and OSQP's relative tolerances, independent of where the robot has walked to.
-    """
+    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick."""
 
     failures: int
 
     def __init__(self, cfg: MpcConfig) -> None:
         self.cfg = cfg
+        n, nx = cfg.horizon, cfg.nx
         self._model = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
-        # Inputs enter the QP in units of body weight and of the wheel torque limit (û = u / u_unit).
         weight_n = -cfg.mass_kg * srb.GRAVITY_WORLD_M_S2[2]
         torque_unit = 1.0 if cfg.wheel is None else cfg.wheel.torque_max_nm
         self._u_unit = np.r_[np.full(srb.N_FORCES, weight_n), np.full(cfg.n_wheels, torque_unit)]
-        ad_samples, bd_samples = _sample_linearizations(self._model, cfg.dt_s)
-        self._layout = _QpLayout(cfg, ad_samples, bd_samples * self._u_unit)
-        lay, n = self._layout, cfg.horizon
+        e, f, g = _sample_rows(self._model, cfg.dt_s)
+        self._layout = lay = _QpLayout(cfg, e, f, g * self._u_unit)
         self._q_weights = np.asarray(cfg.q_weights, float)
         r_diag = np.r_[np.full(srb.N_FORCES, cfg.r_force), np.full(cfg.n_wheels, cfg.r_wheel_torque)]
         p_diag = np.concatenate([np.tile(self._q_weights, n), np.tile(r_diag * self._u_unit**2, n)])
+
         self._ax = lay.matrix.data.copy()
-        self._l = np.zeros(lay.n_rows)
-        self._u = np.zeros(lay.n_rows)
         self._q = np.zeros(lay.n_vars)
-        self._force_l = np.array([cfg.fz_min_n / weight_n, -np.inf, 0.0, -np.inf, 0.0])
-        self._force_u = np.array([cfg.fz_max_n / weight_n, 0.0, np.inf, 0.0, np.inf])
+        self._zero_momenta = np.zeros((n, cfg.n_wheels))
+        self._l, self._u = np.zeros(lay.n_rows), np.zeros(lay.n_rows)
+        self._l[:n * nx] = self._u[:n * nx] = np.tile(self._model.gravity_term * cfg.dt_s, n)
+        self._force_l = np.array([cfg.fz_min_n / weight_n, -_INF, 0.0, -_INF, 0.0])
+        self._force_u = np.array([cfg.fz_max_n / weight_n, 0.0, _INF, 0.0, _INF])
         if cfg.wheel is not None:
             self._l[lay.torque_row0 : lay.momentum_row0] = -1.0
             self._u[lay.torque_row0 : lay.momentum_row0] = 1.0
+            self._momentum_max = np.asarray(cfg.wheel.momentum_max_nms, float)
+            self._momentum_drain = np.arange(1, n + 1)[:, None] * cfg.dt_s * cfg.wheel.torque_max_nm
         self._qp = osqp.OSQP()
         self._qp.setup(sp.diags(p_diag, format="csc"), self._q, lay.matrix, self._l, self._u, **_OSQP_SETTINGS)
         self.reset()
@@ -267,7 +260,6 @@ class ConvexMpc:
         """Forget the previous plan, the warm start and the failure count."""
         self.failures = 0
         self._plan: _Plan | None = None
-        self._contact_prev: np.ndarray | None = None
         self._z_good = np.zeros(self._layout.n_vars)
         self._y_good = np.zeros(self._layout.n_rows)
         self._qp.warm_start(x=self._z_good, y=self._y_good)
@@ -278,65 +270,60 @@ class ConvexMpc:
         n, nx, nu = cfg.horizon, cfg.nx, cfg.nu
         t0 = time.perf_counter()
         x0 = np.concatenate([inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s,
-                             np.asarray(inp.wheel_momentum_nms, float).reshape(cfg.n_wheels)])
-        contact = np.asarray(inp.contact_schedule, bool).reshape(n, srb.N_LEGS)
-        feet = np.broadcast_to(inp.feet_rel_com_world_m, (n, srb.N_LEGS, 3))
-        ref_rpy = np.array(inp.ref_rpy_rad, float)
-        ref_rpy[:, 2] = x0[2] + (ref_rpy[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi  # unwrap near ψ_0
-        if cfg.wheel is not None:
-            ref_rpy[:, 0] += cfg.k_phi_rad_per_nms * (cfg.wheel_axes.T @ x0[srb.N_BASE_STATES :])[0]
-        x_ref = np.concatenate([ref_rpy, inp.ref_com_world_m, inp.ref_ang_vel_world, inp.ref_lin_vel_world,
-                                np.zeros((n, cfg.n_wheels))], axis=1)
-        if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(feet)) and np.all(np.isfinite(x_ref))):
+                             np.reshape(inp.wheel_momentum_nms, cfg.n_wheels)])
+        contact = np.asarray(inp.contact_schedule, bool)
+        feet = np.asarray(inp.feet_rel_com_world_m, float)
+        x_ref = self._reference(inp, x0)
+        if not np.isfinite(x0.sum() + feet.sum() + x_ref.sum()):  # a NaN or ±inf anywhere makes the sum non-finite
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
-        origin = np.zeros(nx)
-        origin[[2, 3, 4]] = x0[[2, 3, 4]]
+        origin = np.zeros(nx)  # of the local frame: measured yaw and horizontal CoM position
+        origin[2:5] = x0[2:5]
+        yaw = np.empty(n)  # linearization yaw of step k: that of x_k
+        yaw[0], yaw[1:] = x0[2], x_ref[:-1, 2]
 
-        ad, bd, cd = self._model.discrete(np.r_[x0[2], ref_rpy[:-1, 2]], feet, cfg.dt_s)
-        bd *= self._u_unit
-        self._ax[lay.dynamic_pos] = -np.concatenate([ad[1:, lay.mask_a[0], lay.mask_a[1]].ravel(),
-                                                     bd[:, lay.mask_b[0], lay.mask_b[1]].ravel()])
-        cd[0] += ad[0] @ (x0 - origin)
-        self._l[: n * nx] = self._u[: n * nx] = cd.ravel()
+        e, f, g, _ = self._model.trapezoidal(yaw, feet, cfg.dt_s)
+        g *= self._u_unit
+        (ei, ej), (fi, fj), (gi, gj) = lay.mask_e, lay.mask_f, lay.mask_g
+        self._ax[lay.dynamic_pos] = np.concatenate([e[:, ei, ej].ravel(), -f[1:, fi, fj].ravel(), -g[:, gi, gj].ravel()])
+        self._l[:nx] = self._u[:nx] = self._model.gravity_term * cfg.dt_s + f[0] @ (x0 - origin)
         stance = contact[:, :, None]
         self._l[lay.force_row0 : lay.torque_row0] = np.where(stance, self._force_l, 0.0).ravel()
         self._u[lay.force_row0 : lay.torque_row0] = np.where(stance, self._force_u, 0.0).ravel()
         if cfg.wheel is not None:
-            self._set_momentum_bounds(x0[srb.N_BASE_STATES :])
-        self._q[: lay.n_state_vars] = -((x_ref - origin) * self._q_weights).ravel()
+            bound = np.maximum(self._momentum_max, np.abs(x0[srb.N_BASE_STATES :]) - self._momentum_drain).ravel()
+            self._l[lay.momentum_row0 :], self._u[lay.momentum_row0 :] = -bound, bound
+        self._q[: lay.n_state_vars] = ((origin - x_ref) * self._q_weights).ravel()
         self._qp.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
-        if _SHIFT_WARM_START and self._schedule_advanced(contact):
-            self._qp.warm_start(x=self._z_good[lay.shift_vars], y=self._y_good[lay.shift_rows])
-        self._contact_prev = contact
         t1 = time.perf_counter()
         res = self._qp.solve(raise_error=False)
         t2 = time.perf_counter()
         build_ms, solve_ms = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
 
         z = res.x
-        if res.info.status_val not in _ACCEPTED or not np.all(np.isfinite(z)):
+        if res.info.status_val not in _ACCEPTED or not np.isfinite(z).all():
             self._qp.warm_start(x=self._z_good, y=self._y_good)
             return self._fallback(contact, x0, res.info.status, build_ms, solve_ms)
         self._z_good, self._y_good = z.copy(), res.y.copy()
-        inputs = z[lay.n_state_vars :].reshape(n, nu) * self._u_unit
-        forces = inputs[:, : srb.N_FORCES].reshape(n, srb.N_LEGS, 3) * stance
-        states = z[: lay.n_state_vars].reshape(n, nx) + origin
-        self._plan = _Plan(forces, inputs[:, srb.N_FORCES :].copy(), states)
+        inputs = z[lay.n_state_vars :].reshape(n, nu)
+        forces = self._clip_to_cone(inputs[:, : srb.N_FORCES].reshape(n, srb.N_LEGS, 3) * self._u_unit[0], contact)
+        wheel_torque = np.minimum(np.maximum(inputs[:, srb.N_FORCES :], -1.0), 1.0) * self._u_unit[srb.N_FORCES :]
+        self._plan = _Plan(forces, wheel_torque, z[: lay.n_state_vars].reshape(n, nx) + origin)
         return _result(self._plan, contact[0], res.info.status, False, build_ms, solve_ms)
 
-    def _schedule_advanced(self, contact: np.ndarray) -> bool:
-        """Whether the contact schedule is the previous one moved on by one step (a new MPC step began)."""
-        prev = self._contact_prev
-        return prev is not None and not np.array_equal(contact, prev) and np.array_equal(contact[:-1], prev[1:])
+    def _reference(self, inp: MpcInput, x0: np.ndarray) -> np.ndarray:
+        """(N, nx) reference for x_1 … x_N: yaw unwrapped next to ψ_0, roll raised by K_φ ρ_x (eq. 2.19), ρ^ref = 0."""
+        x_ref = np.concatenate([inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world, inp.ref_lin_vel_world,
+                                self._zero_momenta], axis=1)
+        x_ref[:, 2] = x0[2] + (x_ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi
+        if self.cfg.wheel is not None:
+            x_ref[:, 0] += self.cfg.k_phi_rad_per_nms * (self.cfg.wheel_axes[:, 0] @ x0[srb.N_BASE_STATES :])
+        return x_ref
 
-    def _set_momentum_bounds(self, rho0_nms: np.ndarray) -> None:
-        """|ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max): an over-limit start is brought back as fast as allowed."""
-        cfg, lay = self.cfg, self._layout
-        steps = np.arange(1, cfg.horizon + 1)[:, None]
-        reachable = np.abs(rho0_nms) - steps * cfg.dt_s * cfg.wheel.torque_max_nm
-        bound = np.maximum(cfg.wheel.momentum_max_nms, reachable).ravel()
-        self._l[lay.momentum_row0 :] = -bound
-        self._u[lay.momentum_row0 :] = bound
+    def _clip_to_cone(self, forces_n: np.ndarray, contact: np.ndarray) -> np.ndarray:
+        """Remove the solver-tolerance violations: f_z into [f_min, f_max] (0 in swing), |f_x|, |f_y| ≤ μ f_z."""
+        fz = np.minimum(np.maximum(forces_n[..., 2:], self.cfg.fz_min_n), self.cfg.fz_max_n) * contact[..., None]
+        limit = self.cfg.mu * fz
+        return np.concatenate([np.minimum(np.maximum(forces_n[..., :2], -limit), limit), fz], axis=-1)
 
     def _fallback(self, contact: np.ndarray, x0: np.ndarray, status: str, build_ms: float, solve_ms: float) -> MpcResult:
         """Previous plan's next step; without one, the body weight shared by the stance feet of each step."""
@@ -347,7 +334,8 @@ class ConvexMpc:
             forces = np.zeros((cfg.horizon, srb.N_LEGS, 3))
             forces[:, :, 2] = contact * (-cfg.mass_kg * srb.GRAVITY_WORLD_M_S2[2] / n_stance)
             x_hold = np.where(np.isfinite(x0), x0, 0.0)
-            self._plan = _Plan(forces, np.zeros((cfg.horizon, cfg.n_wheels)), np.tile(x_hold, (cfg.horizon, 1)))
+            self._plan = _Plan(self._clip_to_cone(forces, contact), np.zeros((cfg.horizon, cfg.n_wheels)),
+                               np.tile(x_hold, (cfg.horizon, 1)))
         else:
             self._plan = self._plan.shifted()
         return _result(self._plan, contact[0], f"fallback: {status}", True, build_ms, solve_ms)

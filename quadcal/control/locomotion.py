@@ -83,7 +83,7 @@ class LocomotionController:
         self.gait_name = "stand"
         self.scheduler = GaitScheduler(profile.gaits["stand"])
         self._gait_t0 = 0.0
-        self.lateral_offset_m = 0.0
+        self.line_y_world_m: float | None = None  # narrow gaits on a beam: footholds and CoM on y = line
         self._tick = 0
         self._last_mpc: MpcResult | None = None
         self._yaw_des = 0.0
@@ -131,6 +131,8 @@ class LocomotionController:
         hips_world = self._hip_positions_world(est, rz)
         target = foothold_world(hips_world, com_vel_world, v_des_world, phase.stance_duration_s)
         target[:, 2] = self._ground_z
+        if self.line_y_world_m is not None:
+            target[:, 1] = self.line_y_world_m
         swing = ~phase.stance
         self._foot_target[swing] = target[swing]
         rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
@@ -163,7 +165,7 @@ class LocomotionController:
     def _hip_positions_world(self, est: BodyEstimate, rz: np.ndarray) -> np.ndarray:
         """Where each foot would sit under its hip, in the yaw frame, on the ground (narrow gaits: on the line)."""
         lateral = self.gait.foot_lateral_m
-        y = self._hip_side * (HIP_OFFSET_Y_M if lateral is None else lateral) + self.lateral_offset_m
+        y = self._hip_side * (HIP_OFFSET_Y_M if lateral is None else lateral)
         local = np.stack([self._hip_x, y, np.zeros(4)], axis=1)
         return est.pos_world_m + local @ rz.T
 
@@ -179,6 +181,8 @@ class LocomotionController:
         schedule[0] = stance
         ref_com = com_world + steps * dt * v_des_world
         ref_com[:, 2] = self._ground_z + s.body_height_m + est.com_base_m[2]
+        if self.line_y_world_m is not None:
+            ref_com[:, 1] = self.line_y_world_m
         ref_rpy = np.zeros((n, 3))
         ref_rpy[:, 2] = self._yaw_des + steps[:, 0] * dt * cmd_vel.wz_rad_s
         ref_w = np.tile([0.0, 0.0, cmd_vel.wz_rad_s], (n, 1))

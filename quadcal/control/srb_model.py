@@ -14,7 +14,8 @@ the base frame. Sign convention: τ_w is the torque the motor applies TO wheel j
 axial momentum grows as ρ̇_j = τ_w,j and the body receives the reaction −Wᵀ τ_w (base frame).
 
 A² = 0 (only the Θ and r rows are non-zero and they depend only on ω and v), which makes the
-zero-order-hold discretization a two-term series; see `SrbModel.discrete`.
+zero-order-hold discretization a two-term series (`SrbModel.discrete`) and the trapezoidal rule exact
+(`SrbModel.trapezoidal`).
 """
 
 import numpy as np
@@ -66,7 +67,7 @@ class SrbModel:
         self.gravity_term[VEL] = GRAVITY_WORLD_M_S2
 
     def continuous(self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """ẋ = A x + B u + c at N linearization points: yaw_rad (N,), feet (N, 4, 3).
+        """ẋ = A x + B u + c at N linearization points: yaw_rad (N,), feet (N, 4, 3) or (4, 3) for all N.
 
         Returns A (N, nx, nx), B (N, nx, nu) and the gravity term c (nx,). The ω rows are computed as
         R_z I_B⁻¹ T with T = [R_zᵀ [p_1]× … R_zᵀ [p_4]×, −Wᵀ], the torque map in the yaw frame.
@@ -77,7 +78,8 @@ class SrbModel:
         a = np.repeat(self._a_const[None], n_steps, axis=0)
         a[:, THETA, OMEGA] = rz_t
         b = np.repeat(self._b_const[None], n_steps, axis=0)
-        cross = (feet_rel_com_world_m[:, None] @ _LEVI_CIVITA).reshape(n_steps, 3, N_FORCES)  # [[p_1]× … [p_4]×]
+        feet = np.asarray(feet_rel_com_world_m)
+        cross = (feet[..., None, :, :] @ _LEVI_CIVITA).reshape(feet.shape[:-2] + (3, N_FORCES))  # [[p_1]× … [p_4]×]
         b[:, OMEGA, :N_FORCES] = rz_t @ cross
         b[:, OMEGA] = (rz @ self._inertia_inv_base) @ b[:, OMEGA]
         return a, b, self.gravity_term
@@ -99,3 +101,17 @@ class SrbModel:
         bd[:, :6] += half_dt2 * (a[:, :6] @ b)
         cd = dt_s * c + half_dt2 * (a @ c)
         return ad, bd, cd
+
+    def trapezoidal(
+        self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The zero-order-hold step in implicit form E x_{k+1} = F x_k + G u_k + h.
+
+        E = I − A dt/2, F = I + A dt/2, G = B dt, h = c dt. Since A² = 0, E⁻¹ = I + A dt/2 and E⁻¹F, E⁻¹G,
+        E⁻¹h are exactly A_d, B_d, c_d of `discrete`; E, F, G are sparser (no A B products), which is
+        what a sparse QP wants. Returns E, F (N, nx, nx), G (N, nx, nu) and h (nx,).
+        """
+        a, b, c = self.continuous(yaw_rad, feet_rel_com_world_m)
+        half_dt_a = 0.5 * dt_s * a
+        eye = np.eye(self.nx)
+        return eye - half_dt_a, eye + half_dt_a, dt_s * b, dt_s * c

@@ -28,10 +28,12 @@ from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.calibration.balance import BalanceResult, TwoLegBalance
 from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
-from quadcal.calibration.com_search import LineSearch, Probe, iteration_lines, line_estimate, planar_offset
+from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
 from quadcal.calibration.motion import JointMove
-from quadcal.calibration.probe import drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
+from quadcal.calibration.probe import ProbeState, drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
 from quadcal.calibration.stance import DIAGONALS, FOOT_RADIUS_M, StanceKinematics
+from quadcal.calibration.stance_wrench import StanceWrench
+from quadcal.calibration.weight_support import WeightSupport
 from quadcal.calibration.truth import mass_truth
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, Target
@@ -39,19 +41,23 @@ from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
 STAND_S = 1.0
+WEIGH_S = 0.3
 SHIFT_S = 0.5
 SETTLE_S = 0.3
 LIFT_S = 0.15
 LIFT_HEIGHT_M = 0.04
 LOWER_S = 0.4
 RESETTLE_S = 0.3
-DECIDE_TILT_RAD = 0.02      # a tilt this large leaves no doubt about its direction: stop waiting
+DECIDE_TILT_RAD = 0.02      # tipped this far since the lift: its direction is beyond doubt, stop waiting
+RATE_RESOLUTION_RAD_S = 1e-3  # below this the tipping rate is no evidence: the tilt change decides
 CAUGHT_TILT_RAD = 0.10      # beyond this the probe counts as a (caught) fall
 TOPPLED_RAD = 0.5           # roll or pitch this large after restoring the stance: the robot fell over
 POSE_MOVE_S = 0.6
 POSE_HOLD_S = 0.5
 POSE_AVERAGE_S = 0.3
 WHEEL_HOLD_NM_S_PER_RAD = 0.05
+ALL_FEET = (0, 1, 2, 3)
+GRAVITY_M_S2 = 9.81
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
                 "whole-robot CoM in the base frame")
 
@@ -87,6 +93,19 @@ class CalibrateComParams:
     def probes_per_line(self) -> int:
         lo, hi = self.bounds_mm
         return int(np.ceil(np.log2((hi - lo) / self.tolerance_mm)))
+
+
+@dataclass(frozen=True)
+class LoadShift:
+    """The fed-forward weight moving from one set of feet to another over [t_start, t_start + duration]."""
+
+    feet_from: tuple[int, ...]
+    feet_to: tuple[int, ...]
+    t_start_s: float
+    duration_s: float
+
+    def fraction(self, t_s: float) -> float:
+        return float(JointMove(np.zeros(1), np.ones(1), self.t_start_s, self.duration_s).at(t_s)[0][0])
 
 
 @dataclass(frozen=True)
@@ -139,6 +158,9 @@ class CalibrateCom(Experiment):
         self.searches = [LineSearch(name, support, lifted, Bisection(lo, hi, self.p.tolerance_mm * 1e-3))
                          for name, (support, lifted) in DIAGONALS.items()]
         self.balance_ctrl = TwoLegBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
+        self.wrench = StanceWrench(self.kin_nominal)
+        self.support = WeightSupport(self.kin_nominal, self.kin_nominal.mass_kg * GRAVITY_M_S2)
+        self._loads = LoadShift(ALL_FEET, ALL_FEET, 0.0, 1.0)
 
     # --- the runner's hooks ------------------------------------------------------------------------
     def step(self, ctx: RunContext, state: SensorState) -> Command:
@@ -156,11 +178,33 @@ class CalibrateCom(Experiment):
 
     # --- motion primitives -------------------------------------------------------------------------
     def _cmd(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> Command:
+        """Joint position control around q_des with the weight fed forward on the feet that carry it."""
+        s = self.state
         cmd = Command.joint_pd(q_des, self.kp, self.kd, self.n_wheels)
         if dq_des is not None:
             cmd.dq_des_rad_s = dq_des
-        cmd.tau_wheel_nm = -WHEEL_HOLD_NM_S_PER_RAD * self.state.wheel_speed_rad_s
+        blend = self._loads.fraction(s.t_s)
+        loads = ((1 - blend) * self.support.loads(s.q_joint_rad, s.imu_quat_wxyz, self._loads.feet_from)
+                 + blend * self.support.loads(s.q_joint_rad, s.imu_quat_wxyz, self._loads.feet_to))
+        cmd.tau_joint_nm = self.support.torques(s.q_joint_rad, s.imu_quat_wxyz, loads)
+        cmd.tau_wheel_nm = -WHEEL_HOLD_NM_S_PER_RAD * s.wheel_speed_rad_s
         return cmd
+
+    def _shift_load(self, feet: tuple[int, ...], duration_s: float, delay_s: float = 0.0) -> None:
+        """Move the fed-forward weight onto `feet` over duration_s, starting delay_s from now."""
+        self._loads = LoadShift(self._loads.feet_to, feet, self.state.t_s + delay_s, duration_s)
+
+    def _weigh(self, duration_s: float) -> Iterator[Command]:
+        """Hold still and measure the weight from the joint torques (Σ f_z, quasi-static)."""
+        weights = []
+        t_end = self.state.t_s + duration_s
+        while self.state.t_s < t_end:
+            s = self.state
+            f = self.wrench.foot_forces_base(s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_acc_m_s2,
+                                             s.imu_gyro_rad_s, np.zeros(3), np.zeros(12))
+            weights.append(float((f @ tilt_rotation(s.imu_quat_wxyz).T)[:, 2].sum()))
+            yield self._cmd(self.q_des)
+        self.support.weight_n = float(np.mean(weights))
 
     def _go(self, q_to: np.ndarray, duration_s: float) -> Iterator[Command]:
         move = JointMove(self.q_des.copy(), q_to, self.state.t_s, duration_s)
@@ -181,7 +225,10 @@ class CalibrateCom(Experiment):
 
     # --- the procedure -----------------------------------------------------------------------------
     def _procedure(self, ctx: RunContext) -> Iterator[Command]:
-        yield from self._hold(STAND_S)
+        yield from self._hold(STAND_S - WEIGH_S)
+        yield from self._weigh(WEIGH_S)
+        ctx.event(self.state.t_s, f"weight from the joint torques: {self.support.weight_n:.1f} N "
+                                  f"({self.support.weight_n / GRAVITY_M_S2:.2f} kg; model {self.kin_nominal.mass_kg:.2f} kg)")
         for search in self.searches:
             while not search.bisection.done:
                 yield from self._probe(ctx, search)
@@ -216,22 +263,26 @@ class CalibrateCom(Experiment):
         q_lift = self.stance.solve(self.stance.lifted(feet, search.lifted, LIFT_HEIGHT_M), q_probe)
         t_lift = self.state.t_s
         lift = JointMove(q_probe, q_lift, t_lift, LIFT_S)
-        at_liftoff: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._shift_load(search.support, 0.5 * LIFT_S)
+        at_liftoff: ProbeState | None = None
         trace: list[tuple[float, float]] = []
         while True:
             s = self.state
             tilt = drop_toward_rad(s.imu_quat_wxyz, normal) - drop0
             trace.append((s.t_s - t_lift, tilt))
-            decided = abs(tilt) >= DECIDE_TILT_RAD or s.t_s >= lift.t_end_s + self.p.t_thres_s
-            if at_liftoff is None and (s.t_s >= lift.t_end_s or decided):
-                at_liftoff = (s.q_joint_rad.copy(), s.imu_quat_wxyz.copy(),
-                              drop_rate_rad_s(s.imu_quat_wxyz, s.imu_gyro_rad_s, normal))
-            if decided:
+            if at_liftoff is None and (s.t_s >= lift.t_end_s or abs(tilt) >= CAUGHT_TILT_RAD):
+                at_liftoff, tilt_liftoff = ProbeState.of(s), tilt
+            if at_liftoff is not None and (abs(tilt - tilt_liftoff) >= DECIDE_TILT_RAD
+                                           or abs(tilt) >= CAUGHT_TILT_RAD
+                                           or s.t_s >= lift.t_end_s + self.p.t_thres_s):
                 break
             self.q_des, dq = lift.at(s.t_s)
             yield self._cmd(self.q_des, dq)
+        rate = drop_rate_rad_s(self.state.imu_quat_wxyz, self.state.imu_gyro_rad_s, normal)
+        tipping_positive = rate > 0 if abs(rate) > RATE_RESOLUTION_RAD_S else tilt > tilt_liftoff
         max_tilt = abs(tilt)
         lower = JointMove(self.q_des.copy(), q_probe, self.state.t_s, LOWER_S)
+        self._shift_load(ALL_FEET, 0.5 * LOWER_S, delay_s=0.5 * LOWER_S)
         while self.state.t_s < lower.t_end_s:
             max_tilt = max(max_tilt, abs(drop_toward_rad(self.state.imu_quat_wxyz, normal) - drop0))
             self.q_des, dq = lower.at(self.state.t_s)
@@ -239,8 +290,8 @@ class CalibrateCom(Experiment):
         self.q_des = q_probe
         yield from self._hold(RESETTLE_S)
         caught = max_tilt > CAUGHT_TILT_RAD
-        probe = Probe(x_m=x_m, tilt_rad=tilt, com_positive=tilt > 0, caught=caught, t_lift_s=t_lift,
-                      q_joint_rad=at_liftoff[0], quat_wxyz=at_liftoff[1], drop_rate_rad_s=at_liftoff[2])
+        probe = Probe(x_m=x_m, tilt_rad=tilt, com_positive=tipping_positive, caught=caught, t_lift_s=t_lift,
+                      at_liftoff=at_liftoff)
         search.record(probe)
         self.traces.append((search.name, len(search.probes), np.array(trace)))
         if caught:
@@ -277,8 +328,7 @@ class CalibrateCom(Experiment):
         """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling."""
         dz, dz_sigma = 0.0, None
         for _ in range(2):
-            lines = [line_estimate(s, self.kin_nominal, dz) for s in self.searches]
-            dxy, planar_sigma = planar_offset(lines[0], lines[1])
+            dxy, planar_sigma, self.lines = solve_planar(self.searches, self.kin_nominal, dz)
             if not self.poses:
                 break
             shift = np.array([p.cop_m - p.com_nominal_m - p.r_tilt[0:2, 0:2] @ dxy for p in self.poses])
@@ -369,8 +419,9 @@ class CalibrateCom(Experiment):
         truth = self._truth(ctx)
         if self.offset_m is not None:
             delta_true = None if truth is None else truth - self.kin_nominal.com_base(self.stance.q_stand_rad)
-            lines = [iteration_lines(s, self.kin_nominal, float(self.offset_m[2])) for s in self.searches]
-            paths.append(convergence_plot(self.searches, lines, delta_true, self.p.tolerance_mm,
+            errors = None if delta_true is None else convergence_errors(self.searches, self.kin_nominal, delta_true,
+                                                                         float(self.offset_m[2]))
+            paths.append(convergence_plot(self.searches, errors, self.p.tolerance_mm,
                                           out_dir / "calibrate_com_convergence.png"))
             if self.poses:
                 paths.append(height_plot(self.poses, self.offset_m, out_dir / "calibrate_com_height.png"))

@@ -96,6 +96,7 @@ class _Recording:
         self._extra: set[str] = set()
         self._next_tf_s = 0.0
         self._next_link_s = 0.0
+        self.last_state: SensorState | None = None
 
     def link(self, t_s: float, status: dict[str, Any], force: bool = False) -> None:
         """Link health (packet counters, ages) from backends that talk to hardware, at 100 Hz."""
@@ -104,6 +105,7 @@ class _Recording:
             self._next_link_s = t_s + LINK_PERIOD_S
 
     def state(self, state: SensorState) -> None:
+        self.last_state = state
         self.recorder.write(STATE_TOPIC, int(round(state.t_s * 1e9)), {
             "t_s": state.t_s, "q_joint_rad": state.q_joint_rad, "dq_joint_rad_s": state.dq_joint_rad_s,
             "tau_joint_nm": state.tau_joint_nm, "imu_quat_wxyz": state.imu_quat_wxyz,
@@ -153,7 +155,8 @@ def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorde
     cmd = safety.safe_command()
     backend.write_command(cmd)
     if unrecorded is not None:
-        rec.state(unrecorded)
+        if unrecorded is not rec.last_state:  # (a Ctrl-C may land between a tick's state and its command)
+            rec.state(unrecorded)
         t_s = unrecorded.t_s
     rec.command(t_s, cmd)
 

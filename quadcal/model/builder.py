@@ -88,11 +88,18 @@ def _shift_trunk_com(root: ET.Element, trunk: ET.Element, offset_m: np.ndarray) 
     inertial.set("pos", _fmt(pos + offset_m * sum(masses) / m_trunk))
 
 
-def scene_xml(profile: Profile, scene_mjcf: Path | None = None) -> str:
-    """The MuJoCo world: the truth robot merged with a scene file (its worldbody, assets, visual)."""
+def scene_xml(profile: Profile, scene_mjcf: Path | None = None,
+              geom_overrides: tuple[tuple[str, str, str], ...] = ()) -> str:
+    """The MuJoCo world: the truth robot merged with a scene file (its worldbody, assets, visual), with
+    named scene geoms' attributes overridden by (geom, attribute, value) triples."""
     root = ET.fromstring(robot_xml(profile, truth=True))
     scene_path = scene_mjcf or profile.model.scene_mjcf
     scene = _parse(scene_path, "scene MJCF")
+    for name, attr, value in geom_overrides:
+        geom = scene.find(f".//geom[@name='{name}']")
+        if geom is None:
+            raise ProfileError(f"{scene_path}: scene has no geom '{name}' to set {attr} on")
+        geom.set(attr, value)
     for tag in ("asset", "worldbody", "default", "visual", "equality", "contact"):
         part = scene.find(tag)
         if part is not None:
@@ -103,10 +110,11 @@ def scene_xml(profile: Profile, scene_mjcf: Path | None = None) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def load_mujoco(profile: Profile, scene_mjcf: Path | None = None) -> "mujoco.MjModel":
+def load_mujoco(profile: Profile, scene_mjcf: Path | None = None,
+                geom_overrides: tuple[tuple[str, str, str], ...] = ()) -> "mujoco.MjModel":
     import mujoco
 
-    xml = scene_xml(profile, scene_mjcf)
+    xml = scene_xml(profile, scene_mjcf, geom_overrides)
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:

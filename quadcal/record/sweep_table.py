@@ -10,6 +10,9 @@ from typing import Any
 from quadcal.record.report import flatten, format_value
 
 
+MAX_GROUPS = 5
+
+
 @dataclass(frozen=True)
 class SweepTable:
     """Columns: "run", the swept keys, the metric names, "status", "error"."""
@@ -64,14 +67,16 @@ def to_markdown(table: SweepTable) -> str:
 
 
 def plot_table(table: SweepTable, path: Path, max_metrics: int = 4) -> Path | None:
-    """Each numeric metric against the first numeric swept key, one series per value of the next swept key."""
+    """Each numeric metric against the first numeric swept key, one series per value of the next swept key
+    that takes few values (e.g. a grid flag)."""
     x_key = next((k for k in table.keys if all(_is_number(r[k]) for r in table.rows)), None)
     metrics = [m for m in table.metrics if any(_is_number(r[m]) for r in table.rows)][:max_metrics]
     if x_key is None or not metrics:
         return None
     from quadcal.record.plots import new_figure, save
 
-    group_key = next((k for k in table.keys if k not in (x_key, "seed")), None)
+    group_key = next((k for k in table.keys if k not in (x_key, "seed")
+                      and len({format_value(r[k]) for r in table.rows}) <= MAX_GROUPS), None)
     groups = list(dict.fromkeys(format_value(r[group_key]) if group_key else "" for r in table.rows))
     fig, axes = new_figure(len(metrics), row_height_in=2.2)
     for ax, metric in zip(axes, metrics):

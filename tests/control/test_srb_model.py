@@ -74,3 +74,12 @@ def test_without_wheels_sizes():
     bare = srb.SrbModel(12.0, np.diag([0.1, 0.3, 0.3]), np.zeros((0, 3)))
     ad, bd, cd = bare.discrete(np.zeros(3), np.zeros((3, 4, 3)), DT_S)
     assert ad.shape == (3, 12, 12) and bd.shape == (3, 12, 12) and cd.shape == (3, 12)
+
+
+def test_trapezoidal_form_is_the_zoh_step(model, linearization_points):
+    ad, bd, cd = model.discrete(*linearization_points, DT_S)
+    e, f, g, h = model.trapezoidal(*linearization_points, DT_S)
+    e_inv = np.linalg.inv(e)
+    np.testing.assert_allclose(e_inv @ f, ad, atol=1e-14)
+    np.testing.assert_allclose(e_inv @ g, bd, atol=1e-14)
+    np.testing.assert_allclose(e_inv @ h, cd, atol=1e-14)

@@ -24,6 +24,7 @@ from quadcal.record.reader import iter_messages
 READY = re.compile(r"emulator ready: .* on udp (\S+):(\d+)")
 STOPPED = "emulator stopped: "
 START_TIMEOUT_S = 30.0
+EMULATOR_NICE = -10
 
 
 @dataclass
@@ -63,6 +64,16 @@ def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
     return make
 
 
+def _before_the_robot() -> None:
+    """Run the emulator ahead of other work where allowed: a real robot is never late, and an emulator a busy
+    test machine holds back makes the client act on stale states (its physics waits for commands, the client's
+    clock does not)."""
+    try:
+        os.nice(EMULATOR_NICE)
+    except PermissionError:
+        pass
+
+
 @pytest.fixture
 def emulator() -> Iterator[Callable[..., RunningEmulator]]:
     """emulator(profile, *options) starts `quadcal emulate` and waits for its ready line."""
@@ -70,7 +81,7 @@ def emulator() -> Iterator[Callable[..., RunningEmulator]]:
 
     def start(profile: Path, *options: str) -> RunningEmulator:
         proc = subprocess.Popen([sys.executable, "-m", "quadcal", "emulate", "--profile", str(profile),
-                                 "--bind", "127.0.0.1:0", *options],
+                                 "--bind", "127.0.0.1:0", *options], preexec_fn=_before_the_robot,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs.append(proc)
         ready, _, _ = select.select([proc.stdout], [], [], START_TIMEOUT_S)
@@ -100,15 +111,19 @@ def cli(capsys: pytest.CaptureFixture[str]) -> Callable[[list[str]], tuple[int, 
     return run
 
 
-def hardware_args(profile: Path, em: RunningEmulator, out: Path) -> list[str]:
-    """Options for an experiment command driving the emulator."""
-    return ["--profile", str(profile), "--backend", "hardware", "--robot", em.robot, "--can", "udp_multicast",
-            "--yes", "--out", str(out)]
+class Helpers:
+    """What several tests need: the options that drive an emulator, and messages out of a run's log."""
+
+    @staticmethod
+    def hardware_args(profile: Path, em: RunningEmulator, out: Path) -> list[str]:
+        return ["--profile", str(profile), "--backend", "hardware", "--robot", em.robot, "--can", "udp_multicast",
+                "--yes", "--out", str(out)]
+
+    @staticmethod
+    def messages(run_dir: Path, topic: str) -> list[dict[str, Any]]:
+        return [msg for _, _, msg in iter_messages(run_dir / "run.mcap", {topic})]
 
 
-def commands_in_log(run_dir: Path) -> list[dict[str, Any]]:
-    return [msg for _, _, msg in iter_messages(run_dir / "run.mcap", {"/command"})]
-
-
-def last_link(run_dir: Path) -> dict[str, Any]:
-    return [msg for _, _, msg in iter_messages(run_dir / "run.mcap", {"/link"})][-1]
+@pytest.fixture
+def hw() -> type[Helpers]:
+    return Helpers

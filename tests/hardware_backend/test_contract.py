@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from quadcal.backends.base import N_JOINTS, Command, GroundTruth, SensorState, StartPose
-from quadcal.backends.hardware.backend import OPEN_TIMEOUT_S, HardwareBackend
+from quadcal.backends.hardware.backend import OPEN_TIMEOUT_S, HardwareBackend, null_sensor_state
 from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
-from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState
+from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState, \
+    sensors_to_lowstate
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.cli.common import HardwareOptions, with_hardware_addresses
 from quadcal.errors import BackendError, InputError
@@ -158,17 +159,57 @@ def test_no_wheel_feedback_names_the_can_bus(hw_profile):
         robot.close()
 
 
-def test_pushes_need_a_simulator_and_lock_is_a_stiff_hold(hw_profile, emulator):
+def test_pushes_need_a_simulator(hw_profile, emulator):
     path = hw_profile()
     em = emulator(path, "--start", "stand")
     b = _hardware(path, ("127.0.0.1", em.port))
     try:
         with pytest.raises(InputError, match="pushes need a simulator"):
             b.apply_wrench("trunk", np.zeros(3), np.zeros(3))
-        q = np.tile(load_profile(path).profile.gains.stand_q_rad, 4)
-        b.lock_joints(q)
-        assert b.link_status()["lock_active"] == 1
-        b.lock_joints(None)
-        assert b.link_status()["lock_active"] == 0
     finally:
         b.close()
+
+
+def test_lock_sends_the_lock_gains_after_the_soft_start(hw_profile):
+    """lock_joints(q) makes the legs a servo hold at q with the profile's lock gains (ramped in like any command)."""
+    robot = UdpRobotEndpoint("127.0.0.1", 0)
+    seen: list[LowCmd] = []
+    done = threading.Event()
+
+    def serve() -> None:  # a standing robot whose clock jumps by 1 s a command: the soft start is soon over
+        while not done.is_set():
+            if (lc := robot.poll()) is not None:
+                seen.append(lc)
+                robot.reply(sensors_to_lowstate(standing, 1000 * len(seen)).pack())
+            time.sleep(0.0002)
+
+    path = hw_profile(base="a1")
+    standing = null_sensor_state(load_profile(path).profile)
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    gains = load_profile(path).profile.gains
+    q = np.tile(gains.stand_q_rad, 4)
+    try:
+        b = _hardware(path, robot.local_address)
+        b.lock_joints(q)
+        for _ in range(3):
+            b.read_state()
+            b.write_command(Command.zero(0))
+            b.advance()
+        time.sleep(0.01)
+        held = seen[-1]
+        b.lock_joints(None)
+        b.write_command(Command.zero(0))
+        time.sleep(0.01)
+        released = seen[-1]
+        b.close()
+    finally:
+        done.set()
+        thread.join()
+        robot.close()
+    m = held.motor
+    assert (m.mode[:N_JOINTS] == MODE_SERVO).all()
+    np.testing.assert_allclose(m.kp_nm_per_rad[:N_JOINTS], gains.lock_kp_nm_per_rad, rtol=1e-6)
+    np.testing.assert_allclose(m.kd_nm_s_per_rad[:N_JOINTS], gains.lock_kd_nm_s_per_rad, rtol=1e-6)
+    np.testing.assert_allclose(m.q_rad[:N_JOINTS], q, atol=1e-6)
+    np.testing.assert_array_equal(released.motor.kp_nm_per_rad[:N_JOINTS], 0.0)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import inspect
 import json
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -101,6 +102,8 @@ def test_values_become_the_equivalent_words(tmp_path: Path) -> None:
     assert parsed["speed"] == (0.3, 0.0, 0.0) and parsed["wheels"] is False and parsed["tag"] == ("a", "b")
     assert command_args(with_overrides(runfile, ("quiet=false", "speed=[1, 2, 3]", "profile=a1")), command) == \
         ["--profile", "a1", "--speed", "1", "2", "3", "--no-wheels", "--tag", "a", "--tag", "b"]
+    for value, words in ((True, ["--no-wheels"]), (False, ["--wheels"])):  # the --no-x name as a key
+        assert command_args(replace(runfile, profile=None, params={"no_wheels": value}), command) == words
     with pytest.raises(InputError, match="--set speed: expected KEY=VALUE"):
         with_overrides(runfile, ("speed",))
 

@@ -6,8 +6,9 @@ Opening sends damping commands (and zero wheel torque) once per control period u
 wheels, wheel feedback arrive, then arms the wheel drivers at zero torque; nothing within OPEN_TIMEOUT_S is a
 BackendError naming the address. The first `read_state()` repeats that handshake, so the time an experiment
 spends in set-up does not age the first state it sees.
-Reading: `read_state()` takes every packet waiting (newest wins) and, if the answer to the last command is not
-among them, waits up to half a control period for it: a state a little late beats a stale one.
+Reading: `read_state()` takes every packet and frame waiting (newest wins); if the answer to the last command is
+not among them (it is late, or lost), it waits up to half a control period for it: after a tick that overran
+(a slow MPC solve), a state a fraction of a millisecond late beats one from before the last command.
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
 While it is open, the interpreter's GIL switch interval is GIL_SWITCH_INTERVAL_S (restored on close).
@@ -43,7 +44,7 @@ SPIN_S = 0.0003  # the last part of a tick is busy-waited: sleep overshoots by u
 # While the loop runs, another thread (the recorder) holding the GIL gives it back within this time
 # (Python's default, 5 ms, would be five ticks late).
 GIL_SWITCH_INTERVAL_S = 0.0001
-REPLY_WAIT_PERIODS = 0.5  # how long read_state() waits past the deadline for the answer to the last command
+REPLY_WAIT_PERIODS = 0.5  # how long read_state() waits for the answer to the last command
 GRAVITY_M_S2 = 9.81
 _TICK_MODULUS = 1 << 32
 
@@ -187,11 +188,19 @@ class HardwareBackend:
 
     def _poll(self) -> bool:
         """Take every packet and frame waiting; True when a newer state arrived."""
+        fresh = self._poll_link()
+        self._poll_wheels()
+        return fresh
+
+    def _poll_wheels(self) -> None:
+        if self._wheels is not None:
+            self._wheel_feedback = self._wheels.poll()
+
+    def _poll_link(self) -> bool:
+        """Take every packet waiting; True when a newer state arrived."""
         stats = self._link.stats
         received, bad_crc = stats.received, stats.bad_crc
         fresh = self._link.poll()
-        if self._wheels is not None:
-            self._wheel_feedback = self._wheels.poll()
         if stats.received > received:
             self._crc_error_streak = 0
         else:
@@ -235,9 +244,10 @@ class HardwareBackend:
             self._handshake_due = False
         else:
             give_up_s = time.monotonic() + REPLY_WAIT_PERIODS * self.control_dt_s
-            fresh = self._poll()
+            fresh = self._poll_link()
             while not fresh and self._awaiting_reply and time.monotonic() < give_up_s:
-                fresh = self._poll()
+                fresh = self._poll_link()
+            self._poll_wheels()
             self._stale_ticks += not fresh
         self._awaiting_reply = False
         assert self._newest is not None
@@ -287,6 +297,7 @@ class HardwareBackend:
                 for _ in range(SAFE_STOP_REPEATS):
                     self._send_safe()
                     time.sleep(self.control_dt_s)
+                    self._poll()  # count the answers, for the last /link record
             finally:
                 if self._wheels is not None:
                     self._wheels.safe_stop()

@@ -1,0 +1,85 @@
+"""Every way a hardware run ends badly — the robot going silent (watchdog), garbage on the link (CRC), Ctrl-C —
+ends in the same safe stop: the emulator sees damping commands last and idle wheels, and the log holds the
+safe command after every command and state of the run. With 10 % of the replies lost, a run goes on."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+
+from quadcal.backends.hardware.backend import SAFE_STOP_REPEATS
+
+WATCHDOG_MS = 20.0
+ONE_TICK_MS = 1.0
+SCHEDULING_SLACK_MS = 5.0  # a loaded test machine may be a few ms late to notice
+HELD = ("--start", "drop", "--release-after", "30")  # held in the air for the whole test
+
+
+def _check_safe_stop(hw, run_dir, stats) -> None:
+    """The emulator ended on damping with idle wheels; the log ends with the safe command and accounts for
+    every packet the emulator saw."""
+    assert stats["last_mode"] == "damping" and stats["damping_commands"] >= SAFE_STOP_REPEATS + 1
+    assert not stats["wheels_active"] and stats["wheel_torque_nm"] == [0.0, 0.0]
+    commands = hw.messages(run_dir, "/command")
+    assert commands[-1]["damping_only"] == 1 and not any(c["damping_only"] for c in commands[:-1])
+    assert len(hw.messages(run_dir, "/state")) == len(commands)
+    link = hw.messages(run_dir, "/link")[-1]
+    assert link["sent"] == stats["commands"]  # every command sent, safe stop included, counted on both ends
+    # every reply counted, but for those still in flight when the socket closed after the last damping commands
+    assert 0 <= stats["states_sent"] - (link["received"] + link["bad_crc"]) <= SAFE_STOP_REPEATS
+
+
+def test_watchdog_stops_within_its_threshold_when_the_robot_goes_silent(cli, hw, hw_profile, emulator, tmp_path):
+    path = hw_profile(watchdog_ms=WATCHDOG_MS)
+    em = emulator(path, *HELD, "--stop-after", "0.3")
+    code, _, err = cli(["drop-test", *hw.hardware_args(path, em, tmp_path)])
+    stats = em.stop()
+    assert code == 1 and stats["stopped_answering"], err
+    age_ms = float(re.search(r"safety stop: watchdog: newest robot state is ([\d.]+) ms old", err).group(1))
+    assert WATCHDOG_MS < age_ms <= WATCHDOG_MS + ONE_TICK_MS + SCHEDULING_SLACK_MS
+    _check_safe_stop(hw, tmp_path, stats)
+
+
+def test_crc_errors_in_a_row_stop_the_run(cli, hw, hw_profile, emulator, tmp_path):
+    path = hw_profile(watchdog_ms=200.0)
+    em = emulator(path, *HELD, "--corrupt-rate", "0.9", "--seed", "3")
+    code, _, err = cli(["drop-test", *hw.hardware_args(path, em, tmp_path)])
+    stats = em.stop()
+    assert code == 1 and "state packets in a row failed their CRC" in err, err
+    assert stats["corrupted"] > 0
+    _check_safe_stop(hw, tmp_path, stats)
+
+
+def test_ctrl_c_ends_in_the_safe_stop(hw, hw_profile, emulator, tmp_path):
+    path = hw_profile(watchdog_ms=200.0)
+    em = emulator(path, *HELD)
+    client = subprocess.Popen([sys.executable, "-m", "quadcal", "drop-test", *hw.hardware_args(path, em, tmp_path)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not (tmp_path / "run.mcap").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)  # into the loop
+        client.send_signal(signal.SIGINT)
+        _, err = client.communicate(timeout=30)
+    finally:
+        if client.poll() is None:
+            client.kill()
+    stats = em.stop()
+    assert client.returncode == 130 and "interrupted" in err, err
+    _check_safe_stop(hw, tmp_path, stats)
+
+
+def test_a_run_goes_on_with_ten_percent_of_the_replies_lost(cli, hw, hw_profile, emulator, tmp_path):
+    """Loss alone does not stop a run (the watchdog is set wide here so that a busy test machine cannot trip it;
+    benchmarks/link_loop.py --drop-rate 0.1 runs the same with the profile's 20 ms)."""
+    path = hw_profile(watchdog_ms=200.0)
+    em = emulator(path, "--start", "drop", "--drop-rate", "0.1", "--seed", "1")
+    code, _, err = cli(["drop-test", *hw.hardware_args(path, em, tmp_path)])
+    stats = em.stop()
+    assert code == 0, err
+    link = hw.messages(tmp_path, "/link")[-1]
+    assert stats["dropped"] > 0.05 * stats["commands"] and link["lost"] > 0
