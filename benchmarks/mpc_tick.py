@@ -9,6 +9,7 @@ The sequence is synthetic by default (trot with a 0.3 s period, small attitude o
 
 import argparse
 import json
+import os
 import time
 from dataclasses import fields
 
@@ -97,14 +98,15 @@ def inputs_at(seq: dict[str, np.ndarray], i: int, n_wheels: int) -> MpcInput:
 
 
 class NaiveMpc:
-    """Reference: the same QP rebuilt with scipy.sparse and set up in a fresh OSQP every tick (cold start)."""
+    """Reference: the same QP (explicit A_d, B_d form, world frame, newtons) rebuilt with scipy.sparse and set up
+    in a fresh OSQP with default settings every tick (cold start)."""
 
     def __init__(self, cfg: MpcConfig) -> None:
         self.cfg = cfg
         self.model = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
 
-    def solve(self, inp: MpcInput) -> tuple[float, float]:
-        """Build and solve one tick; returns (build_ms, solve_ms)."""
+    def solve(self, inp: MpcInput) -> tuple[float, float, np.ndarray]:
+        """Build and solve one tick; returns (build_ms, solve_ms, first-step forces (4, 3))."""
         cfg = self.cfg
         n, nx, nu, mu = cfg.horizon, cfg.nx, cfg.nu, cfg.mu
         t0 = time.perf_counter()
@@ -141,8 +143,9 @@ class NaiveMpc:
         solver = osqp.OSQP()
         solver.setup(sp.csc_matrix(p), q, sp.vstack([dyn, ineq, mom], format="csc"), lo, hi, verbose=False)
         t1 = time.perf_counter()
-        solver.solve(raise_error=False)
-        return 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1)
+        res = solver.solve(raise_error=False)
+        t2 = time.perf_counter()
+        return 1e3 * (t1 - t0), 1e3 * (t2 - t1), res.x[n * nx :].reshape(n, nu)[0, :12].reshape(4, 3)
 
 
 def _stats(ms: np.ndarray) -> dict[str, float]:
@@ -151,23 +154,34 @@ def _stats(ms: np.ndarray) -> dict[str, float]:
 
 
 def run(seq: dict[str, np.ndarray], with_wheels: bool, naive_every: int) -> dict:
-    """Time ConvexMpc over every tick of seq and NaiveMpc over every naive_every-th tick."""
+    """Time ConvexMpc over every tick of seq and NaiveMpc over every naive_every-th tick (tick = the whole call)."""
     cfg = a1_config(with_wheels, horizon=seq["contact_schedule"].shape[1])
     mpc, naive = ConvexMpc(cfg), NaiveMpc(cfg)
-    n_ticks = len(seq["rpy_rad"])
-    fast = np.array([(r.build_ms, r.solve_ms) for r in (mpc.solve(inputs_at(seq, i, cfg.n_wheels))
-                                                        for i in range(n_ticks))])
-    slow = np.array([naive.solve(inputs_at(seq, i, cfg.n_wheels)) for i in range(0, n_ticks, naive_every)])
-    tick, tick_naive = fast.sum(axis=1), slow.sum(axis=1)
+    inputs = [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
+    fast, forces = [], []
+    for inp in inputs:
+        t0 = time.perf_counter()
+        res = mpc.solve(inp)
+        fast.append((res.build_ms, res.solve_ms, 1e3 * (time.perf_counter() - t0)))
+        forces.append(res.forces_world_n)
+    slow, disagreement_n = [], []
+    for i in range(0, len(inputs), naive_every):
+        t0 = time.perf_counter()
+        build_ms, solve_ms, naive_forces = naive.solve(inputs[i])
+        slow.append((build_ms, solve_ms, 1e3 * (time.perf_counter() - t0)))
+        disagreement_n.append(np.abs(naive_forces * inputs[i].contact_schedule[0][:, None] - forces[i]).max())
+    fast_ms, slow_ms = np.array(fast), np.array(slow)
     return {
-        "ticks": n_ticks,
+        "ticks": len(inputs),
         "fallbacks": mpc.failures,
-        "build_ms": _stats(fast[:, 0]),
-        "solve_ms": _stats(fast[:, 1]),
-        "tick_ms": _stats(tick),
-        "naive": {"ticks": len(slow), "build_ms": _stats(slow[:, 0]), "solve_ms": _stats(slow[:, 1]),
-                  "tick_ms": _stats(tick_naive)},
-        "speedup_median": round(float(np.median(tick_naive) / np.median(tick)), 1),
+        "build_ms": _stats(fast_ms[:, 0]),
+        "solve_ms": _stats(fast_ms[:, 1]),
+        "tick_ms": _stats(fast_ms[:, 2]),
+        "naive": {"ticks": len(slow), "build_ms": _stats(slow_ms[:, 0]), "solve_ms": _stats(slow_ms[:, 1]),
+                  "tick_ms": _stats(slow_ms[:, 2])},
+        "speedup_median": round(float(np.median(slow_ms[:, 2]) / np.median(fast_ms[:, 2])), 1),
+        "force_disagreement_vs_naive_n": {"median": round(float(np.median(disagreement_n)), 3),
+                                          "max": round(float(np.max(disagreement_n)), 3)},
     }
 
 
@@ -183,7 +197,11 @@ def main() -> None:
             seq = {k: data[k] for k in data.files}
     else:
         seq = synthetic_trot(args.ticks, args.tick_s, 20, 0.025, n_wheels=2)
-    report = {"wheels": run(seq, True, args.naive_every), "base": run(seq, False, args.naive_every)}
+    report = {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)},
+        "wheels": run(seq, True, args.naive_every),
+        "base": run(seq, False, args.naive_every),
+    }
     print(json.dumps(report, indent=2))
 
 

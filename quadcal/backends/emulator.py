@@ -15,12 +15,14 @@ stops answering on UDP and CAN and the physics stops, but commands are still cou
 
 from __future__ import annotations
 
+import gc
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
+import can
 import mujoco
 import numpy as np
 
@@ -136,7 +138,7 @@ class Emulator:
         self.stats = EmulatorStats()
         self._endpoint = UdpRobotEndpoint(*bind)
         self._wheels: OdriveSim | MitMotorSim | None = None
-        self._bus = None
+        self._bus: can.BusABC | None = None
         if profile.wheels:
             try:
                 self._bus = open_bus(can[0], can[1], profile.hardware.can_bitrate)
@@ -146,6 +148,7 @@ class Emulator:
             self._wheels = self._wheel_sim()
 
     def _wheel_sim(self) -> OdriveSim | MitMotorSim:
+        """The profile's wheel drivers, simulated on the bus, reading the simulated wheel speeds."""
         hw = self._profile.hardware
         nodes = hw.wheel_node_ids[:len(self._profile.wheels)]
         if hw.wheel_driver == "mit":
@@ -155,6 +158,7 @@ class Emulator:
                          encoder_period_s=0.5 * self._profile.control.control_dt_s)
 
     def _wheel_speeds_rad_s(self) -> np.ndarray:
+        """The simulated wheel speeds (n,), for the wheel driver simulators."""
         return self._sim.read_state().wheel_speed_rad_s
 
     @property
@@ -165,6 +169,7 @@ class Emulator:
     def serve(self, should_stop: Callable[[], bool]) -> EmulatorStats:
         """Answer commands until should_stop() is true (taking what arrived before it, to the last datagram);
         then take the last CAN frames and return the counts."""
+        gc.freeze()  # keep the model and the libraries out of the collector's full passes: they stall a reply
         while True:
             stopping = should_stop()
             lowcmd = self._endpoint.poll()

@@ -12,10 +12,13 @@ so the Schur complement of the fixed block A_q (factorized once) eliminates q₂
     q₂ = E_x x + E_θ θ + q_c,   E_x = −A_q⁻¹ A_x,  E_θ = −A_q⁻¹ D_d
     z  = S x + K_θ θ + c,       S = G_q E_x + G_x,  K_θ = G_q E_θ − D_z
 
-leaving a 24-dimensional LCP per knot, z = S x + K_θ θ + c, x ∘ z = κ, x, z > 0. Its Newton step is
+leaving a 6 n_c = 24-dimensional LCP per knot, z = S x + K_θ θ + c, x ∘ z = κ, x, z > 0. Its Newton
+step is
 (Z X⁻¹ + S) Δx = −r_c / x + r_z with r_z = z − S x − K_θ θ − c, r_c = x ∘ z − κ, and
-Δz = S Δx − r_z; the IFT sensitivity is ∂x/∂θ = −(Z X⁻¹ + S)⁻¹ K_θ (eq. 3.27). Knots are solved as a
-batch (one stacked inverse per iteration), with Mehrotra centring and per-knot fraction-to-boundary steps.
+Δz = S Δx − r_z; the IFT sensitivity is ∂x/∂θ = −(Z X⁻¹ + S)⁻¹ K_θ (eq. 3.27). The H knots of a
+horizon are solved as one batch (one stacked 24 × 24 solve per iteration), with Mehrotra centring and
+per-knot fraction-to-boundary steps; `dense_residual` / `dense_jacobian` give the same problem as the
+full 66 × 66 system, for checking.
 """
 
 from dataclasses import dataclass
@@ -116,9 +119,10 @@ class BatchSolution:
 
 
 def _boundary_step(v: np.ndarray, dv: np.ndarray, tau: float) -> np.ndarray:
-    """Per-row largest α ≤ 1 with v + α dv ≥ (1 − τ) v, for (H, n) arrays."""
-    ratio = np.where(dv < 0.0, -tau * v / np.where(dv < 0.0, dv, -1.0), np.inf)
-    return np.minimum(1.0, ratio.min(axis=1))
+    """Per-row largest α ≤ 1 with v + α dv ≥ (1 − τ) v, for (H, n) arrays with v > 0."""
+    ratio = np.full(v.shape, 1.0)
+    np.divide(-tau * v, dv, out=ratio, where=dv < -tau * v)
+    return ratio.min(axis=1)
 
 
 def contact_slack_map(n_contacts: int, friction_coefficient: float) -> np.ndarray:

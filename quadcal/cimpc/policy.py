@@ -12,10 +12,13 @@ them with the IFT sensitivities δq_{j+2} = A0_j δq_j + A1_j δq_{j+1} + B_j δ
 damped Gauss-Newton step of the normal equations. The contacts that carry load in this solve keep their
 normal force γ and the faces μγ ± f₁ ± f₂ of the friction pyramid (f the net tangential force) positive:
 a log barrier −ρ_b Σ log σ on these slacks σ (linearized by the same sensitivities) enters the step,
-and the step is cut so that the predicted σ keep a fraction of their value (without this the linear
-model, which cannot see lift-off or slip, asks for forces outside the pyramid). Every iteration evaluates one trial; a trial is
-accepted only if the merit (cost + barrier + ρ Σ‖defect‖₁) does not increase, otherwise the step is
-halved.
+and the input step is cut so that the predicted σ keep a fraction of their value (without this the
+linear model, which cannot see lift-off or slip, asks for forces outside the pyramid). Every iteration
+evaluates one trial; a trial is accepted only if the merit (cost + barrier + ρ Σ‖defect‖₁) does not
+increase, otherwise the step is halved.
+
+Time indexing: at knot k the measured pair (q_prev, q_now) stands for (q̄_k, q̄_{k+1}); advance k by one
+every h = reference.dt_s (past the end, periodic references wrap with their stride, others hold).
 
 Time budget: the clock is checked after every evaluation. If it runs out after the first evaluation
 (the warm start, i.e. the previous plan shifted by one knot), that plan's next step is returned with
@@ -30,11 +33,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from quadcal.cimpc.linearized import BatchSolution, KnotWindow, LCPOptions, LinearizedTrajectory
 from quadcal.cimpc.model import BODY_POS, FEET, N_Q, N_U
 from quadcal.cimpc.reference import Reference
+from quadcal.errors import SolverFailed
 
 
 def _default_q_weights() -> np.ndarray:
@@ -48,8 +52,10 @@ def _default_v_weights() -> np.ndarray:
 
 @dataclass(frozen=True)
 class PolicyOptions:
-    """Horizon, Gauss-Newton and interior-point settings; weights are square roots of cost diagonals,
-    q weights act on (body position, rpy, feet relative to the body)."""
+    """Horizon, Gauss-Newton and interior-point settings. Weights are square roots of cost diagonals;
+    q weights act on (body position, rpy, feet relative to the body), u_weight on N. kappa is the
+    central-path parameter (N·m, as γ ∘ s_φ) at which the linearized LCPs are solved and differentiated.
+    iterations counts evaluations (batched LCP solves), so iterations − 1 Gauss-Newton steps."""
 
     horizon: int = 2
     iterations: int = 3
@@ -182,7 +188,7 @@ class CIMPCPolicy:
         return self.solve(q_prev, q_now, knot).u
 
     def solve(self, q_prev: np.ndarray, q_now: np.ndarray, knot: int) -> PolicyOutput:
-        """Plan from the measured pair (q_{k−1}, q_k) at reference knot k.
+        """Plan from the measured pair (q_prev, q_now), standing for (q̄_k, q̄_{k+1}) of reference knot k.
 
         Each iteration evaluates one trial (batched LCPs); the returned plan is the best evaluated trial,
         with q_2 replaced by its LCP solution so that u_0 and the foot targets are consistent.
@@ -263,14 +269,15 @@ class CIMPCPolicy:
         opt = self.options
         h = opt.horizon
         nu_all = h * N_U
-        a0 = sol.dq2_dtheta[:, :, :N_Q]
-        a1 = sol.dq2_dtheta[:, :, N_Q:2 * N_Q]
-        b = sol.dq2_dtheta[:, :, 2 * N_Q:]
+        a0 = np.ascontiguousarray(sol.dq2_dtheta[:, :, :N_Q])
+        a1 = np.ascontiguousarray(sol.dq2_dtheta[:, :, N_Q:2 * N_Q])
         gamma = np.zeros((h + 2, N_Q, nu_all))
         xi = np.zeros((h + 2, N_Q))
         for j in range(h):
-            gamma[j + 2] = a0[j] @ gamma[j] + a1[j] @ gamma[j + 1]
-            gamma[j + 2, :, j * N_U:(j + 1) * N_U] += b[j]
+            c = N_U * j  # q_{j+1} depends on u_0..u_{j−1} only (Γ is block lower triangular)
+            if j > 0:
+                gamma[j + 2, :, :c] = a0[j] @ gamma[j, :, :c] + a1[j] @ gamma[j + 1, :, :c]
+            gamma[j + 2, :, c:c + N_U] = sol.dq2_dtheta[j, :, 2 * N_Q:]
             xi[j + 2] = defects[j] + a0[j] @ xi[j] + a1[j] @ xi[j + 1]
         errors = self._state_errors(plan.q + xi, win).ravel()
         jac = self._state_error_jacobian(gamma[2:]).reshape(-1, nu_all)
@@ -287,7 +294,9 @@ class CIMPCPolicy:
         curvature = opt.slack_barrier / slack**2
         hess += j_slack.T @ (curvature[:, None] * j_slack)
         rhs -= j_slack.T @ (curvature * shift_slack - opt.slack_barrier / slack)
-        delta_u = sla.cho_solve(sla.cho_factor(hess, check_finite=False), rhs, check_finite=False)
+        _, delta_u, info = lapack.dposv(hess, rhs)
+        if info != 0:  # JᵀJ + (w_u² + damping) I is positive definite unless the data are not finite
+            raise SolverFailed(f"CI-MPC Gauss-Newton normal matrix not positive definite (LAPACK info {info})")
         # The defect-closing part ξ is kept whole; the input step is cut so that the predicted loaded
         # slacks keep a fraction (1 − τ) of their values after ξ.
         base = np.maximum(slack + shift_slack, 0.0)
@@ -327,7 +336,9 @@ class CIMPCPolicy:
 def _relative_feet(q: np.ndarray) -> np.ndarray:
     """T q for (..., 18) arrays: feet positions taken relative to the body position."""
     out = q.copy()
-    out[..., FEET] -= np.tile(q[..., BODY_POS], 4)
+    feet = out[..., FEET].reshape(q.shape[:-1] + (4, 3))
+    feet -= q[..., None, BODY_POS]
+    out[..., FEET] = feet.reshape(q.shape[:-1] + (12,))
     return out
 
 

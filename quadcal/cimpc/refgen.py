@@ -224,14 +224,17 @@ def step_solutions(dyn: ContactDynamics, q: np.ndarray, forces: np.ndarray) -> n
 
 def generate(name: str, design: gaits.Design, env: Environment, dt_s: float,
              params: CentroidalParams = CentroidalParams(), settings: TrajOptSettings = TrajOptSettings(),
-             ) -> Reference:
-    """Optimize a design into a Reference and verify it; raises SolverFailed when it is infeasible."""
+             design_settings: dict | None = None) -> Reference:
+    """Optimize a design into a Reference and verify it; raises SolverFailed when it is infeasible.
+    The trajectory-optimization settings, `design_settings` and the feasibility report are stored in
+    the reference's JSON settings."""
     dyn = ContactDynamics(CentroidalModel(params), env, dt_s)
     q, u, forces = optimize(dyn, design, settings)
     ref = Reference(name, dt_s, q, u, step_solutions(dyn, q, forces), env, params, design.periodic,
                     design.stride_x_m)
     report = check_feasibility(ref)
-    ref.settings = {"trajopt": settings.__dict__, "feasibility": report.to_dict()}
+    ref.settings = {"design": design_settings or {}, "trajopt": dict(settings.__dict__),
+                    "feasibility": report.to_dict()}
     if not report.ok():
         raise SolverFailed(f"reference {name!r} is not contact-feasible: {report.to_dict()}")
     return ref
@@ -240,20 +243,23 @@ def generate(name: str, design: gaits.Design, env: Environment, dt_s: float,
 def stand_reference(dt_s: float = 0.05, n_knots: int = 8, params: CentroidalParams = CentroidalParams()
                     ) -> Reference:
     """Standing still on flat ground."""
-    return generate("stand", gaits.stand(n_knots), flat_ground(), dt_s, params)
+    return generate("stand", gaits.stand(n_knots), flat_ground(), dt_s, params,
+                    design_settings={"n_knots": n_knots})
 
 
 def trot_reference(dt_s: float = 0.05, cycle_s: float = 0.8, speed_m_s: float = 0.0,
                    params: CentroidalParams = CentroidalParams()) -> Reference:
     """Trot in place (speed 0) or slowly forward on flat ground (thesis §3.6.4: dt 0.05, 0.8 s cycle)."""
-    return generate("trot", gaits.trot(dt_s, cycle_s, speed_m_s), flat_ground(), dt_s, params)
+    return generate("trot", gaits.trot(dt_s, cycle_s, speed_m_s), flat_ground(), dt_s, params,
+                    design_settings={"cycle_s": cycle_s, "speed_m_s": speed_m_s})
 
 
 def box_climb_reference(dt_s: float = 0.05, step_height_m: float = 0.2, step_edge_x_m: float = 0.25,
                         params: CentroidalParams = CentroidalParams()) -> Reference:
     """Front feet onto the smooth box step, then lean onto it (thesis §3.6.5); non-periodic."""
     env = box_step(step_height_m, step_edge_x_m)
-    return generate("box-climb", gaits.box_climb(step_height_m, step_edge_x_m), env, dt_s, params)
+    return generate("box-climb", gaits.box_climb(step_height_m, step_edge_x_m), env, dt_s, params,
+                    design_settings={"step_height_m": step_height_m, "step_edge_x_m": step_edge_x_m})
 
 
 def wall_lean_reference(dt_s: float = 0.05, wall_x_m: float = 0.25,
@@ -262,4 +268,10 @@ def wall_lean_reference(dt_s: float = 0.05, wall_x_m: float = 0.25,
     The normal-force targets are tracked harder here so that the foot presses the wall instead of
     hanging on it."""
     settings = TrajOptSettings(force_weight=0.3, tangential_force_weight=1.0)
-    return generate("wall-lean", gaits.wall_lean(wall_x_m), wall(wall_x_m), dt_s, params, settings)
+    return generate("wall-lean", gaits.wall_lean(wall_x_m), wall(wall_x_m), dt_s, params, settings,
+                    design_settings={"wall_x_m": wall_x_m})
+
+
+REFERENCES = {"stand": stand_reference, "trot": trot_reference, "box-climb": box_climb_reference,
+              "wall-lean": wall_lean_reference}
+"""Reference generators by name, each called as f(dt_s=..., params=...) with defaults for the rest."""

@@ -53,7 +53,7 @@ def echo_result(line: str, as_json: bool) -> None:
 @click.option("--t-thres", "t_thres_s", type=float, default=0.4, show_default=True,
               help="Longest wait on two feet before reading the tilt (s).")
 @click.option("--tolerance-mm", type=float, default=1.0, show_default=True, help="Stop when x_u − x_l ≤ this (mm).")
-@click.option("--tilt-deg", type=float, default=8.0, show_default=True,
+@click.option("--tilt-deg", type=float, default=10.0, show_default=True,
               help="Body tilt for the CoM height (deg); 0 skips the height.")
 @sim_payload_option
 @click.option("--verify", is_flag=True, help="Afterwards, balance on two diagonal feet using the CoM found.")

@@ -18,8 +18,10 @@ import click
 from quadcal.backends import BACKENDS
 from quadcal.errors import InputError, QuadcalError
 from quadcal.profile import ProfileFile
+from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras
 
 HARDWARE_OPTIONS_KEY = "quadcal.hardware_options"
+VIDEO_KEY = "quadcal.video"
 CAN_INTERFACE_HINT = "socketcan, udp_multicast, virtual, pcan, …"
 
 
@@ -71,8 +73,19 @@ def hardware_options() -> HardwareOptions:
     return HardwareOptions() if ctx is None else ctx.meta.get(HARDWARE_OPTIONS_KEY, HardwareOptions())
 
 
+def _keep_video(ctx: click.Context, param: click.Parameter, value: Path | None) -> None:
+    """Remember --video PATH and pick offscreen GL now, before the backend imports mujoco."""
+    if value is not None:
+        from quadcal.record.video import prepare_offscreen_gl
+
+        prepare_offscreen_gl()
+        ctx.meta[VIDEO_KEY] = value
+
+
 def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--profile, --backend, --out, --json, --seed, and the hardware options (kept in the context)."""
+    """--profile, --backend, --out, --json, --seed, --video, and the hardware options (kept in the context)."""
+    f = click.option("--video", type=click.Path(path_type=Path, dir_okay=False), expose_value=False,
+                     callback=_keep_video, help="Also render the run as an MP4 (MuJoCo; quadcal[video]).")(f)
     f = click.option("--yes", is_flag=True, expose_value=False, callback=_keep,
                      help="Drive the real robot without asking first.")(f)
     f = click.option("--dry-run", is_flag=True, expose_value=False, callback=_keep,
@@ -114,12 +127,25 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     if backend_name == "hardware" and not hardware.dry_run and not hardware.yes:
         confirm_hardware_run(profile_file)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
-    options = {"dry_run": True} if hardware.dry_run else {}
+    options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
+    if backend_name == "mujoco" and experiment.scene() is not None:
+        options["scene"] = experiment.scene()  # a real robot's world (a beam, a box) is set up by hand
     backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
     command_line = shlex.join(["quadcal"] + sys.argv[1:])
-    outcome = run_experiment(experiment, backend, profile_file, params, out_dir, command_line=command_line)
+    meta = click.get_current_context().meta
+    extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
+    outcome = run_experiment(experiment, backend, profile_file, params, out_dir, command_line=command_line,
+                             extra_metadata=extras.metadata, extra_attachments=extras.attachments)
     if outcome.report_error:
         click.echo(f"quadcal: warning: report.md not written: {outcome.report_error}", err=True)
+    if meta.get(VIDEO_KEY) is not None:
+        from quadcal.record.video import render_log_video
+
+        try:
+            video = render_log_video(outcome.out_dir / "run.mcap", meta[VIDEO_KEY])
+            click.echo(f"video: {video.path} ({video.frames} frames)", err=True)
+        except QuadcalError as exc:  # the run and its log are kept; only the video is missing
+            click.echo(f"quadcal: warning: video not written: {exc}", err=True)
     if as_json:
         click.echo(json.dumps(outcome.summary, indent=2))
     else:
@@ -157,10 +183,10 @@ def confirm_hardware_run(profile_file: ProfileFile) -> None:
 
 def format_metrics(summary: dict[str, Any]) -> str:
     """Human text: one line per metric, nested keys joined with dots."""
-    from quadcal.record.report import _flatten, _fmt
+    from quadcal.record.report import flatten, format_value
 
     lines = [f"{summary['command']} on {summary['profile']} ({summary['backend']}): "
              f"{summary['duration_s']:.3f} s in {summary['wall_time_s']:.2f} s wall"]
-    width = max((len(k) for k, _ in _flatten("", summary["metrics"])), default=0)
-    lines += [f"  {k:<{width}}  {_fmt(v)}" for k, v in _flatten("", summary["metrics"])]
+    width = max((len(k) for k, _ in flatten("", summary["metrics"])), default=0)
+    lines += [f"  {k:<{width}}  {format_value(v)}" for k, v in flatten("", summary["metrics"])]
     return "\n".join(lines)

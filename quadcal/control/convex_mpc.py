@@ -1,7 +1,6 @@
 """Convex MPC of thesis §2.5 (after Di Carlo et al. 2018), with the reaction-wheel (gyrostat) extension.
 
-Sparse QP over z = [x_1 … x_N, û_0 … û_{N-1}] (x, u laid out as in `srb_model`, û = u / u_unit with forces in
-body weights and wheel torques in units of their limit, which keeps OSQP's tolerances physically even):
+Sparse QP over z = [x_1 … x_N, u_0 … u_{N-1}] (x, u laid out as in `srb_model`):
 
     min  Σ_k ½ (x_{k+1} − x^ref_{k+1})ᵀ Q (x_{k+1} − x^ref_{k+1}) + ½ u_kᵀ R u_k              (2.17a)
     s.t. E_k x_{k+1} − F_k x_k − G_k u_k = h  (exact zero-order hold, `SrbModel.trapezoidal`)  (2.17b)
@@ -17,7 +16,7 @@ raised by K_φ ρ_x, ρ_x the wheel momentum about the base x axis. Wheel sign c
 The QP is posed in local coordinates: Θ and r relative to the measured yaw and horizontal CoM position (the
 dynamics are invariant to both offsets), so its numbers do not grow as the robot walks away from the origin.
 The OSQP problem is set up once; each tick writes new values into the fixed CSC pattern of the constraint
-matrix and new bounds, then warm-starts. The solution is projected onto the friction pyramid and the torque
+matrix and new bounds, then warm-starts from the previous solution. The solution is projected onto the friction pyramid and the torque
 limit (removing violations within the solver tolerance). A failed or non-finite solve falls back to the previous
 plan's next step.
 """
@@ -36,12 +35,12 @@ _OSQP_SETTINGS = dict(
     verbose=False,
     warm_starting=True,
     polishing=False,
-    eps_abs=5e-3,
-    eps_rel=5e-3,
+    eps_abs=1e-2,
+    eps_rel=1e-2,
     rho=0.1,
     check_termination=1,
-    scaling=1,
-    max_iter=4000,
+    scaling=0,  # equilibrated once by _ScaledQp instead
+    max_iter=250,  # about 5 ms; beyond that the tick falls back
 )
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INF = osqp.constant("OSQP_INFTY")  # OSQP's stand-in for an absent bound
@@ -149,7 +148,7 @@ def _sample_rows(model: srb.SrbModel, dt_s: float) -> tuple[np.ndarray, np.ndarr
     """E, F, G (2, ·, ·) of `SrbModel.trapezoidal` at two random linearization points (feet within ±0.4 m).
 
     Their union of non-zeros is the structural pattern (an entry zero at both generic points is zero at all),
-    and the first point supplies representative magnitudes for OSQP's setup-time scaling.
+    and the first point supplies representative magnitudes for the equilibration.
     """
     rng = np.random.default_rng(0)
     yaw, feet = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-0.4, 0.4, (2, srb.N_LEGS, 3))
@@ -171,7 +170,7 @@ class _QpLayout:
             return step * nx + j
 
         def u_col(step: np.ndarray, j: np.ndarray) -> np.ndarray:
-            """Column of û_step[j]."""
+            """Column of u_step[j]."""
             return self.n_state_vars + step * nu + j
 
         self.mask_e, self.mask_f, self.mask_g = (np.nonzero(np.any(m != 0.0, axis=0)) for m in (e_samples, f_samples, g_samples))
@@ -183,7 +182,7 @@ class _QpLayout:
             cols.append(c.ravel())
             vals.append(np.broadcast_to(v, r.shape).ravel())
 
-        # Dynamics rows, nx per step: E_k x_{k+1} − F_k x_k − G_k û_k = h (x_0 terms go to the bounds).
+        # Dynamics rows, nx per step: E_k x_{k+1} − F_k x_k − G_k u_k = h (x_0 terms go to the bounds).
         (ei, ej), (fi, fj), (gi, gj) = self.mask_e, self.mask_f, self.mask_g
         add(k * nx + ei, x_col(k, ej), e_samples[0][ei, ej])
         add(k[1:] * nx + fi, x_col(k[1:] - 1, fj), -f_samples[0][fi, fj])
@@ -199,7 +198,7 @@ class _QpLayout:
         foot_row0 = self.force_row0 + _ROWS_PER_FOOT * (k[:, :, None] * srb.N_LEGS + foot)
         add(foot_row0 + local_row, u_col(k[:, :, None], 3 * foot + local_axis), coef)
 
-        # Wheel torque rows on û_k, then wheel momentum rows on x_{k+1}.
+        # Wheel torque rows on u_k, then wheel momentum rows on x_{k+1}.
         self.torque_row0 = self.force_row0 + n * srb.N_LEGS * _ROWS_PER_FOOT
         self.momentum_row0 = self.torque_row0 + n * n_w
         self.n_rows = self.momentum_row0 + n * n_w
@@ -222,6 +221,76 @@ class _QpLayout:
         self.matrix = pattern
 
 
+def _equilibrate(p_diag: np.ndarray, a: sp.csc_matrix, var_unit: np.ndarray, row_unit: np.ndarray,
+                 iterations: int = 10) -> tuple[np.ndarray, np.ndarray, float]:
+    """Ruiz equilibration of the KKT matrix [[P, Aᵀ], [A, 0]] in the ∞-norm (P diagonal), starting from D = var_unit.
+
+    Rows with a finite row_unit keep E = 1/row_unit, so a residual tolerance on them reads in that unit; the
+    other rows (NaN) are equilibrated. Returns D (per variable), E (per row) and the cost scale c: the scaled QP
+    has P̃ = c D P D, q̃ = c D q, Ã = E A D, l̃ = E l, ũ = E u, and its solution maps back as z = D z̃.
+    """
+    abs_a = abs(a)
+    fixed = np.isfinite(row_unit)
+    d, e = np.array(var_unit, float), np.where(fixed, 1.0 / row_unit, 1.0)
+    for _ in range(iterations):
+        scaled = sp.diags(e) @ abs_a @ sp.diags(d)
+        col_norm = np.maximum(d * d * np.abs(p_diag), scaled.max(axis=0).toarray().ravel())
+        row_norm = np.where(fixed, 1.0, scaled.max(axis=1).toarray().ravel())
+        d /= np.sqrt(np.clip(col_norm, 1e-4, 1e4))
+        e /= np.sqrt(np.clip(row_norm, 1e-4, 1e4))
+    cost_scale = 1.0 / float(np.clip(np.mean(d * d * np.abs(p_diag)), 1e-4, 1e4))
+    return d, e, cost_scale
+
+
+class _ScaledQp:
+    """The QP inside OSQP, equilibrated once here and driven through OSQP's compiled solver object.
+
+    OSQP's own scaling is recomputed at every matrix update, which costs time and leaves the warm start in a
+    stale scaling; its Python wrapper's per-call bookkeeping costs about as much as a tick's arithmetic.
+    Everything passed in and out is unscaled.
+    """
+
+    def __init__(self, p_diag: np.ndarray, a: sp.csc_matrix, dynamic_pos: np.ndarray, l: np.ndarray,
+                 u: np.ndarray, var_unit: np.ndarray, row_unit: np.ndarray) -> None:
+        """var_unit: a typical magnitude per variable; row_unit: the unit of each row's tolerance (NaN: free)."""
+        d, e, cost_scale = _equilibrate(p_diag, a, var_unit, row_unit)
+        self._col, self._row, self._cost_col = d, e, cost_scale * d
+        csc_cols = np.repeat(np.arange(a.shape[1]), np.diff(a.indptr))
+        self._dynamic_scale = (e[a.indices] * d[csc_cols])[dynamic_pos]
+        self._dynamic_idx = dynamic_pos.astype(np.int32)
+        self._osqp = osqp.OSQP()
+        self._osqp.setup(sp.diags(cost_scale * d * d * p_diag, format="csc"), np.zeros(a.shape[1]),
+                         sp.csc_matrix(sp.diags(e) @ a @ sp.diags(d)), l * e, u * e, **_OSQP_SETTINGS)
+        self._solver = self._osqp._solver
+        self.reset()
+
+    def reset(self) -> None:
+        """Warm-start the next solve from zero."""
+        self._x_good, self._y_good = np.zeros(len(self._col)), np.zeros(len(self._row))
+        self._solver.warm_start(self._x_good, self._y_good)
+
+    def update(self, q: np.ndarray, l: np.ndarray, u: np.ndarray, dynamic_values: np.ndarray) -> bool:
+        """New cost vector, bounds and matrix values at the dynamic positions; False if OSQP rejects them."""
+        return (self._solver.update_data_vec(q * self._cost_col, l * self._row, u * self._row) == 0
+                and self._solver.update_data_mat(None, None, dynamic_values * self._dynamic_scale, self._dynamic_idx) == 0)
+
+    def solve(self) -> tuple[str, np.ndarray | None]:
+        """Solve from the warm start: (status, z). z is None if the status is not a solve or z is not finite;
+        the warm start then goes back to the last accepted solution."""
+        status_val, status, x, y = self._run()
+        if status_val not in _ACCEPTED or not np.isfinite(x).all():
+            self._solver.warm_start(self._x_good, self._y_good)
+            return status, None
+        self._x_good, self._y_good = x, y
+        return status, x * self._col
+
+    def _run(self) -> tuple[int, str, np.ndarray, np.ndarray]:
+        """One OSQP solve: status value and text, scaled primal and dual solution."""
+        self._solver.solve()
+        info, solution = self._solver.info, self._solver.solution
+        return info.status_val, info.status, solution.x, solution.y
+
+
 class ConvexMpc:
     """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick."""
 
@@ -230,39 +299,49 @@ class ConvexMpc:
     def __init__(self, cfg: MpcConfig) -> None:
         self.cfg = cfg
         n, nx = cfg.horizon, cfg.nx
+        self._roll_axis_components = cfg.wheel_axes[:, 0]  # ρ_x = Σ_j W_jx ρ_j
         self._model = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
-        weight_n = -cfg.mass_kg * srb.GRAVITY_WORLD_M_S2[2]
-        torque_unit = 1.0 if cfg.wheel is None else cfg.wheel.torque_max_nm
-        self._u_unit = np.r_[np.full(srb.N_FORCES, weight_n), np.full(cfg.n_wheels, torque_unit)]
-        e, f, g = _sample_rows(self._model, cfg.dt_s)
-        self._layout = lay = _QpLayout(cfg, e, f, g * self._u_unit)
+        self._layout = lay = _QpLayout(cfg, *_sample_rows(self._model, cfg.dt_s))
         self._q_weights = np.asarray(cfg.q_weights, float)
+        self._weight_n = -cfg.mass_kg * srb.GRAVITY_WORLD_M_S2[2]
         r_diag = np.r_[np.full(srb.N_FORCES, cfg.r_force), np.full(cfg.n_wheels, cfg.r_wheel_torque)]
-        p_diag = np.concatenate([np.tile(self._q_weights, n), np.tile(r_diag * self._u_unit**2, n)])
+        p_diag = np.concatenate([np.tile(self._q_weights, n), np.tile(r_diag, n)])
 
-        self._ax = lay.matrix.data.copy()
+        self._ax = lay.matrix.data.copy()  # current constraint values, CSC order (unscaled)
         self._q = np.zeros(lay.n_vars)
         self._zero_momenta = np.zeros((n, cfg.n_wheels))
+        self._gravity_step = self._model.gravity_term * cfg.dt_s  # h of the dynamics rows
         self._l, self._u = np.zeros(lay.n_rows), np.zeros(lay.n_rows)
-        self._l[:n * nx] = self._u[:n * nx] = np.tile(self._model.gravity_term * cfg.dt_s, n)
-        self._force_l = np.array([cfg.fz_min_n / weight_n, -_INF, 0.0, -_INF, 0.0])
-        self._force_u = np.array([cfg.fz_max_n / weight_n, 0.0, _INF, 0.0, _INF])
+        self._l[: n * nx] = self._u[: n * nx] = np.tile(self._gravity_step, n)
+        self._force_l = np.array([cfg.fz_min_n, -_INF, 0.0, -_INF, 0.0])
+        self._force_u = np.array([cfg.fz_max_n, 0.0, _INF, 0.0, _INF])
+        self._torque_max = 0.0 if cfg.wheel is None else float(cfg.wheel.torque_max_nm)
         if cfg.wheel is not None:
-            self._l[lay.torque_row0 : lay.momentum_row0] = -1.0
-            self._u[lay.torque_row0 : lay.momentum_row0] = 1.0
+            self._l[lay.torque_row0 : lay.momentum_row0] = -self._torque_max
+            self._u[lay.torque_row0 : lay.momentum_row0] = self._torque_max
             self._momentum_max = np.asarray(cfg.wheel.momentum_max_nms, float)
-            self._momentum_drain = np.arange(1, n + 1)[:, None] * cfg.dt_s * cfg.wheel.torque_max_nm
-        self._qp = osqp.OSQP()
-        self._qp.setup(sp.diags(p_diag, format="csc"), self._q, lay.matrix, self._l, self._u, **_OSQP_SETTINGS)
+            self._momentum_drain = np.arange(1, n + 1)[:, None] * cfg.dt_s * self._torque_max
+            self._set_momentum_bounds(np.zeros(cfg.n_wheels))
+        # Scaling: forces start out in body weights and wheel torques in their limit (from newtons alone the
+        # equilibration leaves the forces poorly resolved). The inequality rows keep physical units, so OSQP's
+        # tolerance eps means eps × (a foot's share of the weight, the torque limit, the momentum limit) there.
+        weight_n = self._weight_n
+        torque_unit = self._torque_max or 1.0
+        input_unit = np.r_[np.full(srb.N_FORCES, weight_n), np.full(cfg.n_wheels, torque_unit)]
+        var_unit = np.concatenate([np.ones(lay.n_state_vars), np.tile(input_unit, n)])
+        row_unit = np.full(lay.n_rows, np.nan)
+        row_unit[lay.force_row0 : lay.torque_row0] = weight_n / srb.N_LEGS
+        row_unit[lay.torque_row0 : lay.momentum_row0] = torque_unit
+        if cfg.wheel is not None:
+            row_unit[lay.momentum_row0 :] = np.tile(self._momentum_max, n)
+        self._qp = _ScaledQp(p_diag, lay.matrix, lay.dynamic_pos, self._l, self._u, var_unit, row_unit)
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan, the warm start and the failure count."""
         self.failures = 0
         self._plan: _Plan | None = None
-        self._z_good = np.zeros(self._layout.n_vars)
-        self._y_good = np.zeros(self._layout.n_rows)
-        self._qp.warm_start(x=self._z_good, y=self._y_good)
+        self._qp.reset()
 
     def solve(self, inp: MpcInput) -> MpcResult:
         """One MPC tick: update the QP values, warm-start, solve; fall back on failure."""
@@ -278,37 +357,33 @@ class ConvexMpc:
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
         origin = np.zeros(nx)  # of the local frame: measured yaw and horizontal CoM position
         origin[2:5] = x0[2:5]
-        yaw = np.empty(n)  # linearization yaw of step k: that of x_k
+        yaw = np.empty(n)  # step k is linearized at the yaw of x_k
         yaw[0], yaw[1:] = x0[2], x_ref[:-1, 2]
 
         e, f, g, _ = self._model.trapezoidal(yaw, feet, cfg.dt_s)
-        g *= self._u_unit
         (ei, ej), (fi, fj), (gi, gj) = lay.mask_e, lay.mask_f, lay.mask_g
-        self._ax[lay.dynamic_pos] = np.concatenate([e[:, ei, ej].ravel(), -f[1:, fi, fj].ravel(), -g[:, gi, gj].ravel()])
-        self._l[:nx] = self._u[:nx] = self._model.gravity_term * cfg.dt_s + f[0] @ (x0 - origin)
-        stance = contact[:, :, None]
-        self._l[lay.force_row0 : lay.torque_row0] = np.where(stance, self._force_l, 0.0).ravel()
-        self._u[lay.force_row0 : lay.torque_row0] = np.where(stance, self._force_u, 0.0).ravel()
+        dynamic = np.concatenate([e[:, ei, ej].ravel(), -f[1:, fi, fj].ravel(), -g[:, gi, gj].ravel()])
+        self._ax[lay.dynamic_pos] = dynamic
+        self._l[:nx] = self._u[:nx] = self._gravity_step + f[0] @ (x0 - origin)
+        self._l[lay.force_row0 : lay.torque_row0] = np.where(contact[:, :, None], self._force_l, 0.0).ravel()
+        self._u[lay.force_row0 : lay.torque_row0] = np.where(contact[:, :, None], self._force_u, 0.0).ravel()
         if cfg.wheel is not None:
-            bound = np.maximum(self._momentum_max, np.abs(x0[srb.N_BASE_STATES :]) - self._momentum_drain).ravel()
-            self._l[lay.momentum_row0 :], self._u[lay.momentum_row0 :] = -bound, bound
+            self._set_momentum_bounds(x0[srb.N_BASE_STATES :])
         self._q[: lay.n_state_vars] = ((origin - x_ref) * self._q_weights).ravel()
-        self._qp.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
+        accepted = self._qp.update(self._q, self._l, self._u, dynamic)
         t1 = time.perf_counter()
-        res = self._qp.solve(raise_error=False)
+        status, z = self._qp.solve() if accepted else ("update rejected", None)
         t2 = time.perf_counter()
         build_ms, solve_ms = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
+        if z is None:
+            return self._fallback(contact, x0, status, build_ms, solve_ms)
 
-        z = res.x
-        if res.info.status_val not in _ACCEPTED or not np.isfinite(z).all():
-            self._qp.warm_start(x=self._z_good, y=self._y_good)
-            return self._fallback(contact, x0, res.info.status, build_ms, solve_ms)
-        self._z_good, self._y_good = z.copy(), res.y.copy()
+        self._solution = z  # [x_1 … x_N (local frame), u_0 … u_{N-1}] before the projection below
         inputs = z[lay.n_state_vars :].reshape(n, nu)
-        forces = self._clip_to_cone(inputs[:, : srb.N_FORCES].reshape(n, srb.N_LEGS, 3) * self._u_unit[0], contact)
-        wheel_torque = np.minimum(np.maximum(inputs[:, srb.N_FORCES :], -1.0), 1.0) * self._u_unit[srb.N_FORCES :]
+        forces = self._clip_to_cone(inputs[:, : srb.N_FORCES].reshape(n, srb.N_LEGS, 3), contact)
+        wheel_torque = np.minimum(np.maximum(inputs[:, srb.N_FORCES :], -self._torque_max), self._torque_max)
         self._plan = _Plan(forces, wheel_torque, z[: lay.n_state_vars].reshape(n, nx) + origin)
-        return _result(self._plan, contact[0], res.info.status, False, build_ms, solve_ms)
+        return _result(self._plan, contact[0], status, False, build_ms, solve_ms)
 
     def _reference(self, inp: MpcInput, x0: np.ndarray) -> np.ndarray:
         """(N, nx) reference for x_1 … x_N: yaw unwrapped next to ψ_0, roll raised by K_φ ρ_x (eq. 2.19), ρ^ref = 0."""
@@ -316,8 +391,14 @@ class ConvexMpc:
                                 self._zero_momenta], axis=1)
         x_ref[:, 2] = x0[2] + (x_ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi
         if self.cfg.wheel is not None:
-            x_ref[:, 0] += self.cfg.k_phi_rad_per_nms * (self.cfg.wheel_axes[:, 0] @ x0[srb.N_BASE_STATES :])
+            x_ref[:, 0] += self.cfg.k_phi_rad_per_nms * (self._roll_axis_components @ x0[srb.N_BASE_STATES :])
         return x_ref
+
+    def _set_momentum_bounds(self, rho0_nms: np.ndarray) -> None:
+        """|ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max): an over-limit start is brought back as fast as allowed."""
+        bound = np.maximum(self._momentum_max, np.abs(rho0_nms) - self._momentum_drain).ravel()
+        row0 = self._layout.momentum_row0
+        self._l[row0:], self._u[row0:] = -bound, bound
 
     def _clip_to_cone(self, forces_n: np.ndarray, contact: np.ndarray) -> np.ndarray:
         """Remove the solver-tolerance violations: f_z into [f_min, f_max] (0 in swing), |f_x|, |f_y| ≤ μ f_z."""
@@ -332,7 +413,7 @@ class ConvexMpc:
             cfg = self.cfg
             n_stance = np.maximum(contact.sum(axis=1, keepdims=True), 1)
             forces = np.zeros((cfg.horizon, srb.N_LEGS, 3))
-            forces[:, :, 2] = contact * (-cfg.mass_kg * srb.GRAVITY_WORLD_M_S2[2] / n_stance)
+            forces[:, :, 2] = contact * (self._weight_n / n_stance)
             x_hold = np.where(np.isfinite(x0), x0, 0.0)
             self._plan = _Plan(self._clip_to_cone(forces, contact), np.zeros((cfg.horizon, cfg.n_wheels)),
                                np.tile(x_hold, (cfg.horizon, 1)))

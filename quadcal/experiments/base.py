@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from quadcal.backends.base import Backend, Command, SensorState, StartPose
+from quadcal.backends.base import Backend, Command, SceneSpec, SensorState, StartPose
 from quadcal.profile import ProfileFile
 
 
@@ -58,6 +58,10 @@ class Experiment:
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         """Where a simulated run starts (the real robot is placed by hand)."""
         return StartPose()
+
+    def scene(self) -> SceneSpec | None:
+        """The simulated world, when it is not the profile's default scene."""
+        return None
 
     def setup(self, ctx: RunContext) -> None:
         pass

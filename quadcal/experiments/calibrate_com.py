@@ -30,11 +30,10 @@ from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
 from quadcal.calibration.motion import JointMove
-from quadcal.calibration.probe import ProbeState, drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
+from quadcal.calibration.probe import ProbeState, capture_line, drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
 from quadcal.calibration.stance import DIAGONALS, FOOT_RADIUS_M, StanceKinematics
-from quadcal.calibration.stance_wrench import StanceWrench
-from quadcal.calibration.weight_support import WeightSupport
-from quadcal.calibration.truth import mass_truth
+from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
+from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_rpy
@@ -42,22 +41,23 @@ from quadcal.profile import MassProperties, Profile, ProfileFile
 
 STAND_S = 1.0
 WEIGH_S = 0.3
-SHIFT_S = 0.5
-SETTLE_S = 0.3
-LIFT_S = 0.15
+SHIFT_S = 0.35
+SETTLE_S = 0.25
+LIFT_S = 0.25
 LIFT_HEIGHT_M = 0.04
-LOWER_S = 0.4
+LOWER_S = 0.3
 RESETTLE_S = 0.3
-DECIDE_TILT_RAD = 0.02      # tipped this far since the lift: its direction is beyond doubt, stop waiting
+CORRECT_S = 0.15
+POSITION_TRIES = 3
+POSITION_TOL_FRACTION = 0.2   # place the support line to within this fraction of the tolerance
+SLOPE_STEP_M = 0.002
+DECIDE_TILT_RAD = 0.01      # tipped this far since the lift: its direction is beyond doubt, stop waiting
 RATE_RESOLUTION_RAD_S = 1e-3  # below this the tipping rate is no evidence: the tilt change decides
 CAUGHT_TILT_RAD = 0.10      # beyond this the probe counts as a (caught) fall
 TOPPLED_RAD = 0.5           # roll or pitch this large after restoring the stance: the robot fell over
-POSE_MOVE_S = 0.6
-POSE_HOLD_S = 0.5
-POSE_AVERAGE_S = 0.3
-WHEEL_HOLD_NM_S_PER_RAD = 0.05
-ALL_FEET = (0, 1, 2, 3)
-GRAVITY_M_S2 = 9.81
+POSE_MOVE_S = 0.5
+POSE_HOLD_S = 0.5           # the CoP settles onto the CoM within ~0.3 s of a move
+POSE_AVERAGE_S = 0.15
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
                 "whole-robot CoM in the base frame")
 
@@ -67,7 +67,7 @@ class CalibrateComParams:
     bounds_mm: tuple[float, float] = (-40.0, 40.0)
     t_thres_s: float = 0.4
     tolerance_mm: float = 1.0
-    tilt_deg: float = 8.0
+    tilt_deg: float = 10.0
     verify: bool = False
     verify_com: str = "estimate"
     verify_s: float = 10.0
@@ -96,19 +96,6 @@ class CalibrateComParams:
 
 
 @dataclass(frozen=True)
-class LoadShift:
-    """The fed-forward weight moving from one set of feet to another over [t_start, t_start + duration]."""
-
-    feet_from: tuple[int, ...]
-    feet_to: tuple[int, ...]
-    t_start_s: float
-    duration_s: float
-
-    def fraction(self, t_s: float) -> float:
-        return float(JointMove(np.zeros(1), np.ones(1), self.t_start_s, self.duration_s).at(t_s)[0][0])
-
-
-@dataclass(frozen=True)
 class PoseSample:
     """Means over one tilted four-foot pose (heading frame): CoP, R_t·c_nom, R_t, and the lever [R_t e_z]_xy."""
 
@@ -124,9 +111,12 @@ class CalibrateCom(Experiment):
     def __init__(self, params: CalibrateComParams):
         self.p = params
         n_probes = 2 * params.probes_per_line
-        probe_s = SHIFT_S + SETTLE_S + LIFT_S + params.t_thres_s + LOWER_S + RESETTLE_S
-        self.max_duration_s = (STAND_S + n_probes * probe_s + 6 * (POSE_MOVE_S + POSE_HOLD_S)
-                               + (params.verify_s + 3.0 if params.verify else 0.0) + 5.0)
+        probe_s = (SHIFT_S + SETTLE_S + (POSITION_TRIES - 1) * (CORRECT_S + SETTLE_S) + LIFT_S + params.t_thres_s
+                   + LOWER_S)
+        verify_s = params.verify_s + 2 * SHIFT_S + SETTLE_S + LIFT_S + LOWER_S + RESETTLE_S if params.verify else 0.0
+        # The procedure ends itself (done()); this limit only guards against a bug, with a wide margin.
+        self.max_duration_s = 1.5 * (STAND_S + n_probes * probe_s + 6 * (POSE_MOVE_S + POSE_HOLD_S)
+                                     + POSE_MOVE_S + verify_s) + 10.0
         self.searches: list[LineSearch] = []
         self.poses: list[PoseSample] = []
         self.traces: list[tuple[str, int, np.ndarray]] = []
@@ -151,16 +141,11 @@ class CalibrateCom(Experiment):
         self.kin_nominal = RobotKinematics(dataclasses.replace(profile, mass_properties=MassProperties()))
         self.stance = StanceKinematics(self.kin_nominal, profile)
         self.q_des = self.stance.q_stand_rad.copy()
-        self.kp = profile.gains.lock_kp_nm_per_rad
-        self.kd = profile.gains.lock_kd_nm_s_per_rad
-        self.n_wheels = len(profile.wheels)
         lo, hi = (b * 1e-3 for b in self.p.bounds_mm)
         self.searches = [LineSearch(name, support, lifted, Bisection(lo, hi, self.p.tolerance_mm * 1e-3))
                          for name, (support, lifted) in DIAGONALS.items()]
         self.balance_ctrl = TwoLegBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
-        self.wrench = StanceWrench(self.kin_nominal)
-        self.support = WeightSupport(self.kin_nominal, self.kin_nominal.mass_kg * GRAVITY_M_S2)
-        self._loads = LoadShift(ALL_FEET, ALL_FEET, 0.0, 1.0)
+        self.control = StanceController(profile, self.kin_nominal)
 
     # --- the runner's hooks ------------------------------------------------------------------------
     def step(self, ctx: RunContext, state: SensorState) -> Command:
@@ -178,33 +163,19 @@ class CalibrateCom(Experiment):
 
     # --- motion primitives -------------------------------------------------------------------------
     def _cmd(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> Command:
-        """Joint position control around q_des with the weight fed forward on the feet that carry it."""
-        s = self.state
-        cmd = Command.joint_pd(q_des, self.kp, self.kd, self.n_wheels)
-        if dq_des is not None:
-            cmd.dq_des_rad_s = dq_des
-        blend = self._loads.fraction(s.t_s)
-        loads = ((1 - blend) * self.support.loads(s.q_joint_rad, s.imu_quat_wxyz, self._loads.feet_from)
-                 + blend * self.support.loads(s.q_joint_rad, s.imu_quat_wxyz, self._loads.feet_to))
-        cmd.tau_joint_nm = self.support.torques(s.q_joint_rad, s.imu_quat_wxyz, loads)
-        cmd.tau_wheel_nm = -WHEEL_HOLD_NM_S_PER_RAD * s.wheel_speed_rad_s
-        return cmd
+        return self.control.command(self.state, q_des, dq_des)
 
     def _shift_load(self, feet: tuple[int, ...], duration_s: float, delay_s: float = 0.0) -> None:
-        """Move the fed-forward weight onto `feet` over duration_s, starting delay_s from now."""
-        self._loads = LoadShift(self._loads.feet_to, feet, self.state.t_s + delay_s, duration_s)
+        self.control.shift_load(self.state, feet, duration_s, delay_s)
 
     def _weigh(self, duration_s: float) -> Iterator[Command]:
-        """Hold still and measure the weight from the joint torques (Σ f_z, quasi-static)."""
+        """Hold still and measure the weight from the joint torques; carry that weight from then on."""
         weights = []
         t_end = self.state.t_s + duration_s
         while self.state.t_s < t_end:
-            s = self.state
-            f = self.wrench.foot_forces_base(s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_acc_m_s2,
-                                             s.imu_gyro_rad_s, np.zeros(3), np.zeros(12))
-            weights.append(float((f @ tilt_rotation(s.imu_quat_wxyz).T)[:, 2].sum()))
+            weights.append(self.control.weight_sample_n(self.state))
             yield self._cmd(self.q_des)
-        self.support.weight_n = float(np.mean(weights))
+        self.control.set_weight(self.state, float(np.mean(weights)))
 
     def _go(self, q_to: np.ndarray, duration_s: float) -> Iterator[Command]:
         move = JointMove(self.q_des.copy(), q_to, self.state.t_s, duration_s)
@@ -227,8 +198,9 @@ class CalibrateCom(Experiment):
     def _procedure(self, ctx: RunContext) -> Iterator[Command]:
         yield from self._hold(STAND_S - WEIGH_S)
         yield from self._weigh(WEIGH_S)
-        ctx.event(self.state.t_s, f"weight from the joint torques: {self.support.weight_n:.1f} N "
-                                  f"({self.support.weight_n / GRAVITY_M_S2:.2f} kg; model {self.kin_nominal.mass_kg:.2f} kg)")
+        weight = self.control.support.weight_n
+        ctx.event(self.state.t_s, f"weight from the joint torques: {weight:.1f} N ({weight / GRAVITY_M_S2:.2f} kg; "
+                                  f"model {self.kin_nominal.mass_kg:.2f} kg)")
         for search in self.searches:
             while not search.bisection.done:
                 yield from self._probe(ctx, search)
@@ -254,10 +226,7 @@ class CalibrateCom(Experiment):
     def _probe(self, ctx: RunContext, search: LineSearch) -> Iterator[Command]:
         """One iteration of Algorithm 1 (lines 2–17)."""
         x_m = search.bisection.midpoint_m
-        feet = self.stance.feet_for_body_pose(np.array([-x_m, 0.0, 0.0]))
-        q_probe = self.stance.solve(feet, self.q_des)
-        yield from self._go(q_probe, SHIFT_S)
-        yield from self._hold(SETTLE_S)
+        feet, q_probe = yield from self._position(search, x_m)
         normal = support_line_base(feet, search.support).normal
         drop0 = drop_toward_rad(self.state.imu_quat_wxyz, normal)
         q_lift = self.stance.solve(self.stance.lifted(feet, search.lifted, LIFT_HEIGHT_M), q_probe)
@@ -288,7 +257,6 @@ class CalibrateCom(Experiment):
             self.q_des, dq = lower.at(self.state.t_s)
             yield self._cmd(self.q_des, dq)
         self.q_des = q_probe
-        yield from self._hold(RESETTLE_S)
         caught = max_tilt > CAUGHT_TILT_RAD
         probe = Probe(x_m=x_m, tilt_rad=tilt, com_positive=tipping_positive, caught=caught, t_lift_s=t_lift,
                       at_liftoff=at_liftoff)
@@ -303,6 +271,37 @@ class CalibrateCom(Experiment):
             "com_positive": int(probe.com_positive), "caught": int(caught), "max_tilt_rad": max_tilt,
             "x_low_m": search.bisection.lower_m, "x_high_m": search.bisection.upper_m})
 
+    def _position(self, search: LineSearch, x_m: float) -> Iterator[Command]:
+        """Shift the body over the planted feet until the measured support line sits where the model puts it
+        for the offset x_m (feet that slipped in earlier probes would otherwise shift it by millimetres);
+        returns (feet targets, joint targets)."""
+        target = self._line_offset(self.stance.solve(self._feet_at(x_m)), search)
+        slope = (self._line_offset(self.stance.solve(self._feet_at(x_m + SLOPE_STEP_M)), search) - target) \
+            / SLOPE_STEP_M
+        x_cmd, duration = x_m, SHIFT_S
+        for _ in range(POSITION_TRIES):
+            feet = self._feet_at(x_cmd)
+            q_probe = self.stance.solve(feet, self.q_des)
+            yield from self._go(q_probe, duration)
+            self._shift_load(ALL_FEET, 0.5 * SETTLE_S)
+            yield from self._hold(SETTLE_S)
+            error = self._line_offset(self.state.q_joint_rad, search, self.state.imu_quat_wxyz) - target
+            if abs(error) <= POSITION_TOL_FRACTION * self.p.tolerance_mm * 1e-3:
+                break
+            x_cmd -= error / slope
+            duration = CORRECT_S
+        return feet, q_probe
+
+    def _feet_at(self, x_m: float) -> np.ndarray:
+        return self.stance.feet_for_body_pose(np.array([-x_m, 0.0, 0.0]))
+
+    def _line_offset(self, q_joint_rad: np.ndarray, search: LineSearch,
+                     quat_wxyz: np.ndarray = np.array([1.0, 0.0, 0.0, 0.0])) -> float:
+        """Where the static support line lies along its normal in offset space (m)."""
+        zero = np.zeros(12)
+        state = ProbeState(q_joint_rad, zero, quat_wxyz, np.zeros(3))
+        return -capture_line(self.kin_nominal, state, search.support).signed_distance_m(np.zeros(2))
+
     def _height_poses(self) -> Iterator[Command]:
         """Four-foot poses tilted by ±tilt in pitch and roll (and level), each averaged once static."""
         th = np.radians(self.p.tilt_deg)
@@ -310,6 +309,7 @@ class CalibrateCom(Experiment):
             q = self.stance.solve(self.stance.feet_for_body_pose(np.zeros(3), np.array([roll, pitch, 0.0])),
                                   self.q_des)
             yield from self._go(q, POSE_MOVE_S)
+            self._shift_load(ALL_FEET, 0.5 * (POSE_HOLD_S - POSE_AVERAGE_S))
             yield from self._hold(POSE_HOLD_S - POSE_AVERAGE_S)
             cops, coms, rots = [], [], []
             t_end = self.state.t_s + POSE_AVERAGE_S
@@ -367,11 +367,13 @@ class CalibrateCom(Experiment):
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
         com = self.com_estimate_base_m()
+        failure = self.failure or (None if self.finished else "the procedure did not finish (run cut short)")
         out: dict[str, Any] = {
-            "failure": self.failure,
+            "failure": failure,
             "com_estimate_m": None if com is None else dict(zip("xyz", com.tolist())),
             "com_offset_in_base_m": None if self.offset_m is None else dict(zip("xyz", self.offset_m.tolist())),
             "com_uncertainty_mm": {k: None if v is None else v * 1e3 for k, v in self.uncertainty_m.items()},
+            "mass_estimate_kg": self.control.support.weight_n / GRAVITY_M_S2,
             "iterations": {s.name: len(s.probes) for s in self.searches},
             "probes": sum(len(s.probes) for s in self.searches),
             "falls": self.falls,
@@ -385,17 +387,18 @@ class CalibrateCom(Experiment):
         truth = self._truth(ctx)
         if truth is not None:
             out["ground_truth"] = GROUND_TRUTH
-            out["com_true_m"] = dict(zip("xyz", truth.tolist()))
+            out["com_true_m"] = dict(zip("xyz", truth.com_base_m.tolist()))
+            out["mass_true_kg"] = truth.mass_kg
             if com is not None:
-                err = com - truth
+                err = com - truth.com_base_m
                 out["com_error_mm"] = {"planar": float(np.hypot(err[0], err[1]) * 1e3),
                                        "z": float(abs(err[2]) * 1e3) if self.poses else None}
         return out
 
-    def _truth(self, ctx: RunContext) -> np.ndarray | None:
+    def _truth(self, ctx: RunContext) -> MassTruth | None:
         if ctx.backend.name != "mujoco":
             return None
-        return mass_truth(ctx.profile, self.stance.q_stand_rad).com_base_m
+        return mass_truth(ctx.profile, self.stance.q_stand_rad)
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         out = [Target("search completed", metrics["failure"] is None, metrics["failure"] or "both lines found")]
@@ -418,7 +421,7 @@ class CalibrateCom(Experiment):
         paths = [tilt_plot(self.traces, out_dir / "calibrate_com_tilt.png")]
         truth = self._truth(ctx)
         if self.offset_m is not None:
-            delta_true = None if truth is None else truth - self.kin_nominal.com_base(self.stance.q_stand_rad)
+            delta_true = None if truth is None else truth.com_base_m - self.kin_nominal.com_base(self.stance.q_stand_rad)
             errors = None if delta_true is None else convergence_errors(self.searches, self.kin_nominal, delta_true,
                                                                          float(self.offset_m[2]))
             paths.append(convergence_plot(self.searches, errors, self.p.tolerance_mm,

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -162,9 +162,10 @@ def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorde
 
 
 def run_experiment(experiment: Experiment, backend: Backend, profile_file: ProfileFile, params: Any,
-                   out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = ()
-                   ) -> RunOutcome:
-    """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir."""
+                   out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = (),
+                   extra_metadata: Mapping[str, Mapping[str, str]] | None = None) -> RunOutcome:
+    """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir.
+    `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own."""
     from quadcal.record.report import write_report
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -173,7 +174,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 "backend": backend.name, "profile": profile.name, "profile_path": str(profile_file.path),
                 "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None)}
     metadata = {"run": _json_section(run_meta), "params": _json_section(_plain(params)),
-                "profile": {"resolved": json.dumps(profile_file.resolved_dict())}}
+                "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
     link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
     safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link_status is not None else 0.0)

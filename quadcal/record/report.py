@@ -35,9 +35,6 @@ def format_value(value: Any) -> str:
     return json.dumps(value) if isinstance(value, (list, bool)) else str(value)
 
 
-_flatten, _fmt = flatten, format_value  # the names quadcal/cli/common.py imports
-
-
 def render_report(summary: dict[str, Any], targets: list[Target], plots: list[Path],
                   targets_note: str | None = None) -> str:
     """Markdown text of a run's report; `targets_note` says how (or why not) the targets were evaluated."""

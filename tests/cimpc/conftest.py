@@ -14,3 +14,8 @@ def trot() -> Reference:
 @pytest.fixture(scope="session")
 def stand() -> Reference:
     return refgen.stand_reference()
+
+
+@pytest.fixture(scope="session")
+def box_climb() -> Reference:
+    return refgen.box_climb_reference()

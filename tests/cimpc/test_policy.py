@@ -69,3 +69,16 @@ def test_periodic_window_wraps_with_stride(trot: Reference) -> None:
     np.testing.assert_array_equal(base, [15, 0, 1])
     np.testing.assert_allclose(offsets[1], trot.shift())
     np.testing.assert_allclose(offsets[0], 0.0)
+
+
+def test_closed_loop_box_climb_keeps_feet_out_of_the_box(box_climb: Reference) -> None:
+    ref = box_climb
+    dyn = ref.dynamics()
+    q0, q1 = _perturbed_start(ref, 0.003, 0.0)
+    policy = CIMPCPolicy(ref, PolicyOptions(horizon=2, time_budget_s=GENEROUS_BUDGET_S))
+    rollout = simulate(dyn, policy, q0, q1, ref.n_knots + 4)
+    phi = np.array([dyn.residual.signed_distances(q) for q in rollout.q])
+    assert phi.min() >= -1e-4
+    final_err = rollout.q[-1] - ref.q[-1]
+    assert np.abs(final_err[:3]).max() < 0.01
+    assert rollout.q[-1, 8] > 0.19 and rollout.q[-1, 11] > 0.19

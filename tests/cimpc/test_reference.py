@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadcal.cimpc import refgen
 from quadcal.cimpc.reference import Reference, check_feasibility
 
 
@@ -35,3 +36,16 @@ def test_save_and_load_round_trip(trot: Reference, tmp_path: Path) -> None:
     np.testing.assert_array_equal(loaded.w, trot.w)
     assert loaded.env == trot.env
     assert loaded.settings["feasibility"]["max_complementarity"] <= 1e-6
+
+
+def test_box_climb_and_wall_lean_references_are_feasible(box_climb: Reference) -> None:
+    box = box_climb
+    assert check_feasibility(box).ok()
+    assert not box.periodic
+    np.testing.assert_allclose(box.q[-1], box.q[-2], atol=1e-9)  # held static end
+    assert box.q[-1, 8] > 0.19 and box.q[-1, 11] > 0.19  # both front feet on the box top
+    lean = refgen.wall_lean_reference()
+    assert check_feasibility(lean).ok()
+    lay = lean.dynamics().layout
+    assert lean.w[-1][lay.gamma][4] > 0.0  # the front-right foot presses the wall at the end
+    assert abs(lean.q[-1, 6] - 0.25) < 1e-6

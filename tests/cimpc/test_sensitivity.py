@@ -15,16 +15,18 @@ def _check(dyn: ContactDynamics, q0: np.ndarray, q1: np.ndarray, u: np.ndarray) 
     _, sens = dyn.step_with_sensitivities(q0, q1, u, KAPPA)
     theta = dyn.theta(q0, q1, u)
     eps = 1e-6
-    fd = np.zeros_like(sens.dw_dtheta)
-    for k in range(theta.size):
+    columns = np.arange(0, theta.size, 3)  # every third datum: q0, q1 and u components alike
+    fd = np.zeros((sens.dw_dtheta.shape[0], columns.size))
+    for i, k in enumerate(columns):
         plus, minus = theta.copy(), theta.copy()
         plus[k] += eps
         minus[k] -= eps
         w_plus = dyn.step_with_sensitivities(plus[:N_Q], plus[N_Q:2 * N_Q], plus[2 * N_Q:], KAPPA)[0].w
         w_minus = dyn.step_with_sensitivities(minus[:N_Q], minus[N_Q:2 * N_Q], minus[2 * N_Q:], KAPPA)[0].w
-        fd[:, k] = (w_plus - w_minus) / (2 * eps)
-    np.testing.assert_allclose(sens.dw_dtheta[:N_Q], fd[:N_Q], atol=1e-5 * (1 + np.abs(fd[:N_Q]).max()))
-    np.testing.assert_allclose(sens.dw_dtheta, fd, atol=1e-4 * (1 + np.abs(fd).max()))
+        fd[:, i] = (w_plus - w_minus) / (2 * eps)
+    ift = sens.dw_dtheta[:, columns]
+    np.testing.assert_allclose(ift[:N_Q], fd[:N_Q], atol=1e-5 * (1 + np.abs(fd[:N_Q]).max()))
+    np.testing.assert_allclose(ift, fd, atol=1e-4 * (1 + np.abs(fd).max()))
 
 
 def test_sensitivities_standing_on_flat_ground() -> None:

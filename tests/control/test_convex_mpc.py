@@ -1,9 +1,8 @@
 """Convex MPC: QP rows against the linear model, contact and friction constraints, fallback on failure."""
 
 from dataclasses import replace
-from types import SimpleNamespace
-
 import numpy as np
+import osqp
 import pytest
 
 from quadcal.control import srb_model as srb
@@ -43,22 +42,25 @@ def make_input(n_wheels: int = 2, contact: np.ndarray = TROT, **overrides) -> Mp
     return replace(inp, **overrides)
 
 
-def test_dynamics_rows_reproduce_a_rollout_of_the_linear_model():
-    cfg, inp = make_config(), make_input()
+@pytest.mark.parametrize("wheels", [True, False])
+def test_dynamics_rows_reproduce_a_rollout_of_the_linear_model(wheels):
+    """Any input sequence rolled out with the ZOH model A_d, B_d, c_d satisfies the QP's dynamics rows."""
+    cfg = make_config(wheels)
+    rng = np.random.default_rng(3)
+    feet = FEET_REL_COM_M + rng.uniform(-0.05, 0.05, (N, 4, 3))  # feet moving over the horizon
+    inp = make_input(cfg.n_wheels, feet_rel_com_world_m=feet)
     mpc = ConvexMpc(cfg)
     mpc.solve(inp)  # writes this tick's values into the QP
-    rng = np.random.default_rng(3)
     u = rng.normal(0.0, 30.0, (N, cfg.nu))
     x0 = np.r_[inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s, inp.wheel_momentum_nms]
     yaw = np.r_[inp.rpy_rad[2], inp.ref_rpy_rad[:-1, 2]]
-    ad, bd, cd = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes).discrete(
-        yaw, np.broadcast_to(FEET_REL_COM_M, (N, 4, 3)), cfg.dt_s)
+    ad, bd, cd = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes).discrete(yaw, feet, cfg.dt_s)
     xs = [x0]
     for k in range(N):
         xs.append(ad[k] @ xs[-1] + bd[k] @ u[k] + cd[k])
     origin = np.zeros(cfg.nx)
     origin[2:5] = x0[2:5]
-    z = np.concatenate([(np.array(xs[1:]) - origin).ravel(), (u / mpc._u_unit).ravel()])
+    z = np.concatenate([(np.array(xs[1:]) - origin).ravel(), u.ravel()])
 
     lay = mpc._layout
     a_qp = lay.matrix.copy()
@@ -90,7 +92,7 @@ def test_swing_feet_get_no_force():
     swing = ~TROT
     assert np.all(res.plan_forces[swing] == 0.0)
     assert np.all(res.forces_world_n[swing[0]] == 0.0)
-    raw = mpc._z_good[N * mpc.cfg.nx :].reshape(N, -1)[:, :12].reshape(N, 4, 3) * MASS_KG * 9.81
+    raw = mpc._solution[N * mpc.cfg.nx :].reshape(N, -1)[:, :12].reshape(N, 4, 3)
     assert np.abs(raw[swing]).max() < 1.0  # the bounds, not only the output masking, hold the swing feet
 
 
@@ -105,18 +107,20 @@ def test_friction_cone_holds_on_the_solution():
     assert np.all(np.abs(f[..., 1]) <= cfg.mu * f[..., 2] + 1e-12)
     assert np.all(f[stance][:, 2] >= cfg.fz_min_n) and np.all(f[..., 2] <= cfg.fz_max_n)
     assert np.max(np.abs(f[stance][:, 1]) / f[stance][:, 2]) > 0.99 * cfg.mu  # the cone is active
-    raw = mpc._z_good[N * cfg.nx :].reshape(N, -1)[:, :12].reshape(N, 4, 3) * MASS_KG * 9.81
+    raw = mpc._solution[N * cfg.nx :].reshape(N, -1)[:, :12].reshape(N, 4, 3)
     excess = np.abs(raw[..., :2]) - cfg.mu * raw[..., 2:3]
-    assert excess.max() < 2.0  # newtons: the solver tolerance
+    assert excess.max() < 0.02 * MASS_KG * 9.81  # the solver tolerance
 
 
-def test_wheel_limits_hold():
-    cfg = make_config(wheel=WheelModel(np.eye(3)[:2], torque_max_nm=1.0, momentum_max_nms=np.array([0.05, 0.05])))
-    res = ConvexMpc(cfg).solve(make_input(ang_vel_world_rad_s=np.array([2.0, 1.0, 0.0]),
-                                          wheel_momentum_nms=np.zeros(2)))
+def test_wheels_alone_fight_a_roll_rate_in_flight_within_their_limits():
+    """No foot on the ground: only the wheels act on the attitude, and they saturate at their limits."""
+    cfg = make_config(wheel=WheelModel(np.eye(3)[:2], torque_max_nm=1.0, momentum_max_nms=np.array([0.1, 0.1])))
+    res = ConvexMpc(cfg).solve(make_input(contact=np.zeros((N, 4), bool), wheel_momentum_nms=np.zeros(2),
+                                          ang_vel_world_rad_s=np.array([1.0, -0.5, 0.0])))
+    assert not res.used_fallback and np.all(res.plan_forces == 0.0)
     assert np.all(np.abs(res.plan_wheel_torque) <= 1.0)
-    assert np.all(np.abs(res.plan_states[:, 12:]) <= 0.05 + 1e-2)
-    assert np.max(np.abs(res.plan_wheel_torque)) > 0.5  # the wheels do help against the roll rate
+    np.testing.assert_allclose(res.wheel_torque_nm, [1.0, -1.0], atol=1e-3)  # reaction −τ opposes the rates
+    assert np.all(np.abs(res.plan_states[:, 12:]) <= 0.1 + 0.01)
 
 
 def test_over_limit_wheel_momentum_stays_feasible():
@@ -135,25 +139,32 @@ def test_roll_wheel_momentum_feedback_raises_the_roll_reference():
 
 
 def test_injected_solver_failure_falls_back_to_the_previous_plans_next_step(monkeypatch):
+    """OSQP reporting success with a NaN solution, then a non-converged status: both never reach the motors."""
     mpc = ConvexMpc(make_config())
     inp = make_input()
     good = mpc.solve(inp)
-    real_solve = mpc._qp.solve
+    real_run = mpc._qp._run
 
-    def broken_solve(**_):
-        res = real_solve(raise_error=False)
-        return SimpleNamespace(x=np.full_like(res.x, np.nan), y=res.y, info=res.info)
+    def nan_run():
+        status_val, status, x, y = real_run()
+        return status_val, status, np.full_like(x, np.nan), y
 
-    monkeypatch.setattr(mpc._qp, "solve", broken_solve)
+    def stuck_run():
+        _, _, x, y = real_run()
+        return osqp.SolverStatus.OSQP_MAX_ITER_REACHED, "maximum iterations reached", x, y
+
+    monkeypatch.setattr(mpc._qp, "_run", nan_run)
     first = mpc.solve(inp)
+    monkeypatch.setattr(mpc._qp, "_run", stuck_run)
     second = mpc.solve(inp)
     assert first.used_fallback and second.used_fallback and mpc.failures == 2
     np.testing.assert_array_equal(first.forces_world_n, good.plan_forces[1] * TROT[0][:, None])
     np.testing.assert_array_equal(second.forces_world_n, good.plan_forces[2] * TROT[0][:, None])
     np.testing.assert_array_equal(first.wheel_torque_nm, good.plan_wheel_torque[1])
-    assert np.isfinite(first.forces_world_n).all() and first.status.startswith("fallback")
+    assert np.isfinite(first.forces_world_n).all()
+    assert first.status.startswith("fallback") and "maximum iterations" in second.status
 
-    monkeypatch.setattr(mpc._qp, "solve", real_solve)
+    monkeypatch.setattr(mpc._qp, "_run", real_run)
     again = mpc.solve(inp)
     assert not again.used_fallback and mpc.failures == 2
     np.testing.assert_allclose(again.forces_world_n, good.forces_world_n, atol=2.0)

@@ -11,7 +11,9 @@ not among them (it is late, or lost), it waits up to half a control period for i
 (a slow MPC solve), a state a fraction of a millisecond late beats one from before the last command.
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
-While it is open, the interpreter's GIL switch interval is GIL_SWITCH_INTERVAL_S (restored on close).
+While it is open, the interpreter's GIL switch interval is GIL_SWITCH_INTERVAL_S, and from the first read on,
+the objects that existed then are frozen out of garbage collection (both undone on close): a full collection
+over the whole heap stalled the loop for ~40 ms.
 Closing always sends the damping command SAFE_STOP_REPEATS times, one per period, and idles the wheel drivers.
 A dry run opens no socket and no bus and transmits nothing: it reads a null robot, at rest in the standing pose,
 that answers every command at once, so the loop, the safety layer and the log all run as on the robot.
@@ -19,6 +21,7 @@ that answers every command at once, so the loop, the safety layer and the log al
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
@@ -82,6 +85,11 @@ def null_sensor_state(profile: Profile) -> SensorState:
                        imu_quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), imu_gyro_rad_s=np.zeros(3),
                        imu_acc_m_s2=np.array([0.0, 0.0, GRAVITY_M_S2]),
                        wheel_speed_rad_s=np.zeros(len(profile.wheels)))
+
+
+def _leaves_legs_free(cmd: Command) -> bool:
+    """No gain and no torque on any leg joint."""
+    return not (cmd.kp_nm_per_rad.any() or cmd.kd_nm_s_per_rad.any() or cmd.tau_joint_nm.any())
 
 
 class _NullLink:
@@ -162,13 +170,13 @@ class HardwareBackend:
         self._stale_ticks = 0
         self._closed = False
         self._wheels: WheelDriver | None = None
-        self._switch_interval_s = sys.getswitchinterval()
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         if dry_run:
             self._link: UdpLink | _NullLink = _NullLink(profile)
             self._wheels = _NullWheels(self.n_wheels) if self.n_wheels else None
         else:
             self._link = UdpLink(hw.robot_host, hw.robot_port, hw.local_port)
+        self._switch_interval_s = sys.getswitchinterval()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         try:
             if self.n_wheels and not dry_run:
                 self._wheels = wheel_driver(profile, open_wheel_bus(hw))
@@ -242,6 +250,7 @@ class HardwareBackend:
         if self._handshake_due:
             self._handshake()
             self._handshake_due = False
+            gc.freeze()  # what set-up allocated stays out of the collector's full passes (one took ~40 ms here)
         else:
             give_up_s = time.monotonic() + REPLY_WAIT_PERIODS * self.control_dt_s
             fresh = self._poll_link()
@@ -255,8 +264,9 @@ class HardwareBackend:
 
     def write_command(self, cmd: Command) -> None:
         """Send the command: wheel torques on CAN first, then the legs' LowCmd (so a robot stepping on the
-        LowCmd has the torques). While joints are locked, the legs get the lock hold instead."""
-        if self._lock is not None and not cmd.damping_only:
+        LowCmd has the torques). While joints are locked, a command that leaves the legs free (no gain, no torque)
+        gets the lock hold for them; one that drives the legs itself (the drop test sends the hold) goes as it is."""
+        if self._lock is not None and not cmd.damping_only and _leaves_legs_free(cmd):
             cmd = self._with_lock(cmd)
         if self._wheels is not None:
             self._wheels.set_torque(self._zero_wheel_nm if cmd.damping_only else cmd.tau_wheel_nm)
@@ -308,12 +318,13 @@ class HardwareBackend:
             finally:
                 self._link.close()
                 sys.setswitchinterval(self._switch_interval_s)
+                gc.unfreeze()
 
     def truth(self) -> GroundTruth | None:
         return None
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
-        """Hold the joints at q with the profile's lock gains (servo mode); None releases them."""
+        """Hold the joints at q with the profile's lock gains (servo mode, see write_command); None releases them."""
         gains = self._profile.gains
         self._lock = None if q_joint_rad is None else Command.joint_pd(
             q_joint_rad, gains.lock_kp_nm_per_rad, gains.lock_kd_nm_s_per_rad, self.n_wheels)

@@ -1,0 +1,82 @@
+"""The joint position controller the calibration procedures stand with (thesis Algorithm 1,
+jointPositionControl): PD on the joints, tau = tau_ff + kp (q_des − q) + kd (dq_des − dq), with the weight
+fed forward on the feet that carry it (quadcal.calibration.weight_support), and the wheels held still
+relative to the body (tau_wheel = −k ω_wheel) unless a caller sets their torque.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadcal.backends.base import Command, SensorState
+from quadcal.calibration.motion import JointMove
+from quadcal.calibration.probe import tilt_rotation
+from quadcal.calibration.stance_wrench import StanceWrench
+from quadcal.calibration.weight_support import WeightSupport
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.profile import Profile
+
+ALL_FEET = (0, 1, 2, 3)
+GRAVITY_M_S2 = 9.81
+WHEEL_HOLD_NM_S_PER_RAD = 0.05
+FEEDFORWARD_PERIOD_S = 0.005  # the weight feed-forward changes slowly: refresh it at 200 Hz
+
+
+@dataclass(frozen=True)
+class LoadShift:
+    """The fed-forward foot loads (4,) moving from one distribution to another over [t_start, t_start + T]."""
+
+    loads_from_n: np.ndarray
+    loads_to_n: np.ndarray
+    t_start_s: float
+    duration_s: float
+
+    def at(self, t_s: float) -> np.ndarray:
+        return JointMove(self.loads_from_n, self.loads_to_n, self.t_start_s, self.duration_s).at(t_s)[0]
+
+
+class StanceController:
+    def __init__(self, profile: Profile, kin: RobotKinematics):
+        self.kp = profile.gains.lock_kp_nm_per_rad
+        self.kd = profile.gains.lock_kd_nm_s_per_rad
+        self.n_wheels = len(profile.wheels)
+        self.wrench = StanceWrench(kin)
+        self.support = WeightSupport(kin, kin.mass_kg * GRAVITY_M_S2)
+        self._loads: LoadShift | None = None
+        self._tau_ff, self._t_ff_s = np.zeros(12), -np.inf
+
+    def command(self, state: SensorState, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> Command:
+        """PD around q_des (dq_des) with the weight fed forward, wheels held."""
+        if self._loads is None:
+            self.shift_load(state, ALL_FEET, 0.0)
+        cmd = Command.joint_pd(q_des, self.kp, self.kd, self.n_wheels)
+        if dq_des is not None:
+            cmd.dq_des_rad_s = dq_des
+        if state.t_s >= self._t_ff_s + FEEDFORWARD_PERIOD_S:
+            self._tau_ff = self.support.torques(state.q_joint_rad, state.imu_quat_wxyz, self._loads.at(state.t_s))
+            self._t_ff_s = state.t_s
+        cmd.tau_joint_nm = self._tau_ff.copy()
+        cmd.tau_wheel_nm = -WHEEL_HOLD_NM_S_PER_RAD * state.wheel_speed_rad_s
+        return cmd
+
+    def shift_load(self, state: SensorState, feet: tuple[int, ...], duration_s: float,
+                   delay_s: float = 0.0) -> None:
+        """Move the fed-forward weight onto `feet` over duration_s, starting delay_s from now (the share is
+        computed for the present stance)."""
+        q, quat = state.q_joint_rad, state.imu_quat_wxyz
+        now = self.support.loads(q, quat, ALL_FEET) if self._loads is None else self._loads.at(state.t_s)
+        self._loads = LoadShift(now, self.support.loads(q, quat, feet), state.t_s + delay_s, max(duration_s, 1e-3))
+
+    def weight_sample_n(self, state: SensorState) -> float:
+        """The weight on the feet from the joint torques, quasi-static: Σ f_z (heading frame)."""
+        s = state
+        f = self.wrench.foot_forces_base(s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_acc_m_s2,
+                                         s.imu_gyro_rad_s, np.zeros(3), np.zeros(12))
+        return float((f @ tilt_rotation(s.imu_quat_wxyz).T)[:, 2].sum())
+
+    def set_weight(self, state: SensorState, weight_n: float) -> None:
+        """Carry this weight on all four feet from now on (e.g. the measured one, payload included)."""
+        self.support.weight_n = weight_n
+        self.shift_load(state, ALL_FEET, 0.2)
