@@ -22,9 +22,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
-import can
 import mujoco
 import numpy as np
+from can import BusABC
 
 from quadcal.backends.base import LEG_NAMES, SceneSpec, StartPose
 from quadcal.backends.hardware import can_odrive
@@ -117,7 +117,7 @@ class Emulator:
     """MuJoCo behind a UdpRobotEndpoint and simulated wheel drivers on a CAN bus."""
 
     def __init__(self, profile: Profile, *, bind: tuple[str, int] = ("127.0.0.1", 8007),
-                 can: tuple[str, str | None] = ("udp_multicast", None), world: WorldSetup = WorldSetup(),
+                 can_address: tuple[str, str | None] = ("udp_multicast", None), world: WorldSetup = WorldSetup(),
                  faults: Faults = Faults()) -> None:
         faults.validate()
         self._profile = profile
@@ -138,10 +138,10 @@ class Emulator:
         self.stats = EmulatorStats()
         self._endpoint = UdpRobotEndpoint(*bind)
         self._wheels: OdriveSim | MitMotorSim | None = None
-        self._bus: can.BusABC | None = None
+        self._bus: BusABC | None = None
         if profile.wheels:
             try:
-                self._bus = open_bus(can[0], can[1], profile.hardware.can_bitrate)
+                self._bus = open_bus(*can_address, profile.hardware.can_bitrate)
             except BaseException:
                 self._endpoint.close()
                 raise

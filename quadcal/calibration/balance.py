@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from quadcal.backends.base import Command, SensorState
-from quadcal.calibration.probe import drop_toward_rad, support_line_base
-from quadcal.calibration.stance import FOOT_RADIUS_M, StanceKinematics
-from quadcal.errors import InputError, SolverFailed
+from quadcal.calibration.probe import balance_offset, com_beside_line, drop_toward_rad
+from quadcal.calibration.stance import StanceKinematics
+from quadcal.errors import InputError
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile
 
@@ -63,43 +63,17 @@ class TwoLegBalance:
         self.log: dict[str, list[float]] = {k: [] for k in ("t", "theta_err", "momentum", "torque")}
 
     def stance_for(self, offset_m: np.ndarray, support: tuple[int, int], lifted: tuple[int, int],
-                   lift_height_m: float, q0_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(four-foot, lifted) joint angles with the believed CoM over the support line, body level.
-
-        Secant iterations on the body-x shift x_m of the support line until d(x_m) = 0 in the lifted stance.
-        """
-        def distance(x_m: float) -> tuple[float, np.ndarray, np.ndarray]:
-            feet = self.stance.feet_for_body_pose(np.array([-x_m, 0.0, 0.0]))
-            q_four = self.stance.solve(feet, q0_rad)
-            q_lift = self.stance.solve(self.stance.lifted(feet, lifted, lift_height_m), q_four)
-            return self._com_beside_line(q_lift, offset_m, support)[0], q_four, q_lift
-
-        x0, x1 = 0.0, 0.01
-        d0 = distance(x0)[0]
-        for _ in range(8):
-            d1, q_four, q_lift = distance(x1)
-            if abs(d1) < 1e-6:
-                return q_four, q_lift
-            if d1 == d0:
-                break
-            x0, x1, d0 = x1, x1 - d1 * (x1 - x0) / (d1 - d0), d1
-        raise SolverFailed("no stance puts the believed CoM over the support line")
-
-    def _com_beside_line(self, q_rad: np.ndarray, offset_m: np.ndarray,
-                         support: tuple[int, int]) -> tuple[float, float, np.ndarray]:
-        """(d, h, n): the believed CoM's distance beside the support line and height above the contacts."""
-        feet = self.kin.foot_positions_base(q_rad)
-        a, b = feet[support[0]], feet[support[1]]
-        n = support_line_base(feet, support).normal
-        c = self.kin.com_base(q_rad) + offset_m
-        return float(n @ (c - a)[0:2]), float(c[2] - 0.5 * (a[2] + b[2]) + FOOT_RADIUS_M), n
+                   lift_height_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(four-foot, lifted) joint angles with the believed CoM over the support line, body level."""
+        _, q_four, q_lift = balance_offset(self.stance, offset_m, support, lifted, lift_height_m)
+        return q_four, q_lift
 
     def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int]) -> None:
         """Fix the line and the gains for the stance the robot is in."""
         from scipy.linalg import solve_continuous_are
 
         self.offset_m, self.support = offset_m, support
-        d, h, n = self._com_beside_line(state.q_joint_rad, offset_m, support)
+        d, h, n = com_beside_line(self.kin, state.q_joint_rad, offset_m, support)
         self.normal = n
         e = np.array([-n[1], n[0], 0.0])          # ẑ × n
         self.e_theta = e
@@ -120,13 +94,17 @@ class TwoLegBalance:
         h_max = float(np.min(self.speed_max_rad_s[active] / np.abs(self.share[active]))
                       * (self.spin_kgm2 @ self.share ** 2))
         self.tolerance_m = h * h_max * self.gain[2] / self.gain[0]
-        self.t0_s = state.t_s
+        self.t0_s = self.t_log0_s = state.t_s
         self.fallen_at_s: float | None = None
         self.speed_max_seen = 0.0
 
+    def begin_hold(self, state: SensorState) -> None:
+        """Start the clock of the balance proper (the lift is over)."""
+        self.t0_s = state.t_s
+
     def command(self, state: SensorState, hold: Command) -> Command:
         """The hold command (legs at their stance) with the balancing wheel torques."""
-        d, h, _ = self._com_beside_line(state.q_joint_rad, self.offset_m, self.support)
+        d, h, _ = com_beside_line(self.kin, state.q_joint_rad, self.offset_m, self.support)
         theta_err = drop_toward_rad(state.imu_quat_wxyz, self.normal) + np.arctan2(d, h)
         rate = float(state.imu_gyro_rad_s @ self.e_theta)
         momentum = float(self.spin_kgm2 * state.wheel_speed_rad_s @ self.share)
@@ -135,7 +113,7 @@ class TwoLegBalance:
         if abs(theta_err) > FALLEN_RAD and self.fallen_at_s is None:
             self.fallen_at_s = state.t_s
         self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
-        for key, value in (("t", state.t_s - self.t0_s), ("theta_err", theta_err), ("momentum", momentum),
+        for key, value in (("t", state.t_s - self.t_log0_s), ("theta_err", theta_err), ("momentum", momentum),
                            ("torque", u)):
             self.log[key].append(value)
         return hold

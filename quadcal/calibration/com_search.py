@@ -23,12 +23,14 @@ from quadcal.model.kinematics import RobotKinematics
 
 @dataclass(frozen=True)
 class Probe:
-    """One two-leg probe: where the line was, which way the robot tipped, and the sensors at the end of the
-    lift, from which its capture point is judged."""
+    """One two-leg probe: where the line was, which way the robot tipped (and how fast, `rate_rad_s`, after
+    `waited_s` from the end of the lift), and the sensors at the end of the lift, from which its capture point
+    is judged."""
 
     x_m: float
-    tilt_rad: float
     com_positive: bool
+    rate_rad_s: float
+    waited_s: float
     caught: bool
     t_lift_s: float
     at_liftoff: ProbeState
@@ -69,7 +71,8 @@ def line_estimate(search: LineSearch, kin_nominal: RobotKinematics, reference_m:
 
     Near r, a probe whose line lies at signed distance s_k from r and that tipped toward +n says
     ρ = n·(δ − r) > −s_k; one that tipped toward −n says ρ < −s_k. The tightest bound on each side gives the
-    line; SolverFailed when every probe tipped the same way (the CoM is outside the search bounds).
+    lines, and their tipping places the estimate between them; SolverFailed when every probe tipped the same way
+    (the CoM is outside the search bounds).
     """
     probes = search.probes[:n_probes]
     pos = [(p, probe_line(p, search.support, kin_nominal, com_offset_z_m)) for p in probes if p.com_positive]
@@ -79,10 +82,23 @@ def line_estimate(search: LineSearch, kin_nominal: RobotKinematics, reference_m:
         end = search.bisection.initial_m[1 if pos else 0]
         raise SolverFailed(f"line {search.name}: every probe tipped toward {side}n: the CoM lies beyond the "
                            f"search bound {end * 1e3:+.0f} mm; widen --bounds-mm")
-    low_line = max((line for _, line in pos), key=lambda line: -line.signed_distance_m(reference_m))
-    high_line = min((line for _, line in neg), key=lambda line: -line.signed_distance_m(reference_m))
+    low_probe, low_line = max(pos, key=lambda pl: -pl[1].signed_distance_m(reference_m))
+    high_probe, high_line = min(neg, key=lambda pl: -pl[1].signed_distance_m(reference_m))
     low, high = -low_line.signed_distance_m(reference_m), -high_line.signed_distance_m(reference_m)
-    return LineEstimate(blend(low_line, high_line), 0.5 * abs(high - low), high >= low)
+    return LineEstimate(blend(low_line, high_line, _crossing_weight(low_probe, high_probe)), 0.5 * abs(high - low),
+                        high >= low)
+
+
+def _crossing_weight(positive: Probe, negative: Probe) -> float:
+    """Where ξ = 0 between the two tightest probes, 0 at the + one and 1 at the − one.
+
+    When both waited the full t_thres, the tipping rate then is ≈ λ ξ₀ e^{λt} (the growing mode of the
+    pendulum), so ξ is interpolated linearly by it (regula falsi); otherwise halfway.
+    """
+    same_wait = abs(positive.waited_s - negative.waited_s) < 1e-3
+    if same_wait and positive.rate_rad_s > 0 > negative.rate_rad_s:
+        return positive.rate_rad_s / (positive.rate_rad_s - negative.rate_rad_s)
+    return 0.5
 
 
 def planar_offset(a: LineEstimate, b: LineEstimate) -> tuple[np.ndarray, float]:

@@ -50,25 +50,41 @@ def _omega_model(seg: Segment, method: str) -> Sinusoid:
     raise ValueError(f"unknown method {method!r}")
 
 
-def fit_axis(segments: Sequence[Segment], method: str) -> AxisFit:
-    """I_j, C_j of eq. 4.2 over one or more segments, by `method` ('fft' or 'time_domain')."""
+def _regression(segments: Sequence[Segment], method: str) -> tuple[np.ndarray, np.ndarray, list[float]]:
+    """Stacked regressor [ω̇, ω, one bias column per segment], target τ − dL_other/dt, and the frequencies."""
     rows, targets, freqs = [], [], []
-    for seg in segments:
+    for k, seg in enumerate(segments):
         omega = _omega_model(seg, method)
         t = seg.t_s
         target = np.asarray(seg.torque_nm, dtype=float)
         if seg.momentum_other_nms is not None:
             target = target - sinusoid_at(t, seg.momentum_other_nms, omega.freq_hz).derivative(t)
         bias = np.zeros((t.size, len(segments)))
-        bias[:, len(freqs)] = 1.0
+        bias[:, k] = 1.0
         rows.append(np.column_stack([omega.derivative(t), omega.value(t) - omega.offset, bias]))
         targets.append(target)
         freqs.append(omega.freq_hz)
-    a = np.vstack(rows)
-    y = np.concatenate(targets)
+    return np.vstack(rows), np.concatenate(targets), freqs
+
+
+def fit_axis(segments: Sequence[Segment], method: str) -> AxisFit:
+    """I_j, C_j of eq. 4.2 over one or more segments, by `method` ('fft' or 'time_domain')."""
+    a, y, freqs = _regression(segments, method)
     sol, *_ = np.linalg.lstsq(a, y, rcond=None)
     resid = y - a @ sol
-    centred = np.concatenate([tg - tg.mean() for tg in targets])
+    centred = np.concatenate(_split(y - a[:, 2:] @ sol[2:], segments))
     ss_tot = float(centred @ centred)
     r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else 0.0
     return AxisFit(float(sol[0]), float(sol[1]), r2, tuple(freqs))
+
+
+def fitted_curves(segments: Sequence[Segment], method: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per segment (t, target torque, fitted I ω̇ + C ω + b), for plots."""
+    a, y, _ = _regression(segments, method)
+    sol, *_ = np.linalg.lstsq(a, y, rcond=None)
+    return list(zip((seg.t_s for seg in segments), _split(y, segments), _split(a @ sol, segments)))
+
+
+def _split(values: np.ndarray, segments: Sequence[Segment]) -> list[np.ndarray]:
+    edges = np.cumsum([seg.t_s.size for seg in segments])[:-1]
+    return np.split(values, edges)

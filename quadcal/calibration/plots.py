@@ -79,6 +79,26 @@ def balance_plot(log: dict[str, list[float]], path: Path) -> Path:
     ax1.set_ylabel("θ − θ_eq (deg)")
     ax2.plot(t, log["momentum"], label="wheel momentum (N·m·s)")
     ax2.plot(t, log["torque"], label="torque on body (N·m)")
-    ax2.set_xlabel("time since lift-off (s)")
+    ax2.set_xlabel("time since the lift began (s)")
     ax2.legend()
+    return save(fig, path)
+
+
+def excitation_plot(fits: dict[str, dict], path: Path) -> Path:
+    """Per axis: the torque about the CoM (legs' momentum rate removed) and the eq. 4.2 fits of both methods."""
+    from quadcal.calibration.inertia_fit import METHODS, fitted_curves
+
+    fig, axes = new_figure(len(fits), row_height_in=2.4)
+    for ax, (axis, fit) in zip(axes, fits.items()):
+        segments = fit["segments"]
+        for k, method in enumerate(METHODS):
+            for n, (t, target, model) in enumerate(fitted_curves(segments, method)):
+                t_rel = t - segments[0].t_s[0]
+                if k == 0:
+                    ax.plot(t_rel, target, ".", ms=2, color="0.5", label="measured" if n == 0 else None)
+                ax.plot(t_rel, model, lw=1.0, color=f"C{k}",
+                        label=f"{method}: I={fit[method].inertia_kgm2:.4f} kg·m²" if n == 0 else None)
+        ax.set_ylabel(f"τ_{axis} (N·m)")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time from the first fitted sample (s)")
     return save(fig, path)

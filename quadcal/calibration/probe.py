@@ -28,7 +28,8 @@ import numpy as np
 
 from quadcal.backends.base import N_JOINTS, SensorState
 from quadcal.calibration.lines import Line2D
-from quadcal.calibration.stance import FOOT_RADIUS_M
+from quadcal.calibration.stance import FOOT_RADIUS_M, StanceKinematics
+from quadcal.errors import SolverFailed
 from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
 
 GRAVITY_M_S2 = 9.81
@@ -107,3 +108,36 @@ def capture_line(kin: RobotKinematics, state: ProbeState, support: tuple[int, in
     rate = float(line.normal @ (r_t @ com_velocity_from_foot(kin, state, support[0]))[0:2])
     lam = pendulum_rate(kin, state.q_joint_rad, feet, support, com)
     return line.shifted(-com_offset_z_m * r_t[0:2, 2] - (rate / lam) * line.normal)
+
+
+def com_beside_line(kin: RobotKinematics, q_joint_rad: np.ndarray, com_offset_m: np.ndarray,
+                    support: tuple[int, int]) -> tuple[float, float, np.ndarray]:
+    """(d, h, n) with the body level: the believed CoM c_nom(q) + δ at d = n·(c − p_a) beside the support line
+    and h above its contacts, n the line's normal (base x-y)."""
+    feet = kin.foot_positions_base(q_joint_rad)
+    a, b = feet[support[0]], feet[support[1]]
+    n = support_line_base(feet, support).normal
+    c = kin.com_base(q_joint_rad) + com_offset_m
+    return float(n @ (c - a)[0:2]), float(c[2] - 0.5 * (a[2] + b[2]) + FOOT_RADIUS_M), n
+
+
+def balance_offset(stance: StanceKinematics, com_offset_m: np.ndarray, support: tuple[int, int],
+                   lifted: tuple[int, int], lift_height_m: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """(x_m, four-foot q, lifted q): the support-line offset that puts the believed CoM over the line with the
+    other pair lifted and the body level, by secant iterations on d(x_m) = 0 (the model's balance point)."""
+    def distance(x_m: float) -> tuple[float, np.ndarray, np.ndarray]:
+        feet = stance.feet_for_body_pose(np.array([-x_m, 0.0, 0.0]))
+        q_four = stance.solve(feet)
+        q_lift = stance.solve(stance.lifted(feet, lifted, lift_height_m), q_four)
+        return com_beside_line(stance.kin, q_lift, com_offset_m, support)[0], q_four, q_lift
+
+    x0, x1 = 0.0, 0.01
+    d0 = distance(x0)[0]
+    for _ in range(10):
+        d1, q_four, q_lift = distance(x1)
+        if abs(d1) < 1e-7:
+            return x1, q_four, q_lift
+        if d1 == d0:
+            break
+        x0, x1, d0 = x1, x1 - d1 * (x1 - x0) / (d1 - d0), d1
+    raise SolverFailed("no stance puts the believed CoM over the support line")

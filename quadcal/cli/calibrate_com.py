@@ -48,8 +48,8 @@ def echo_result(line: str, as_json: bool) -> None:
 
 @click.command("calibrate-com")
 @experiment_options
-@click.option("--bounds-mm", type=float, nargs=2, default=(-40.0, 40.0), show_default=True, metavar="LOW HIGH",
-              help="Search range of the support-line offset x_m along body x (mm).")
+@click.option("--bounds-mm", type=float, nargs=2, default=(-25.0, 25.0), show_default=True, metavar="LOW HIGH",
+              help="Search range of the support-line offset x_m along body x (mm), around the model's balance point.")
 @click.option("--t-thres", "t_thres_s", type=float, default=0.4, show_default=True,
               help="Longest wait on two feet before reading the tilt (s).")
 @click.option("--tolerance-mm", type=float, default=1.0, show_default=True, help="Stop when x_u − x_l ≤ this (mm).")

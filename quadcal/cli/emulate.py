@@ -65,7 +65,7 @@ def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
-    emulator = Emulator(profile, bind=bind, can=can_address, world=world, faults=faults)
+    emulator = Emulator(profile, bind=bind, can_address=can_address, world=world, faults=faults)
     try:
         host, port = emulator.local_address
         click.echo(f"emulator ready: {profile.name} on udp {host}:{port}, {_describe(profile, can_address, world)}")

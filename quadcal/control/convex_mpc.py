@@ -16,9 +16,9 @@ raised by K_φ ρ_x, ρ_x the wheel momentum about the base x axis. Wheel sign c
 The QP is posed in local coordinates: Θ and r relative to the measured yaw and horizontal CoM position (the
 dynamics are invariant to both offsets), so its numbers do not grow as the robot walks away from the origin.
 The OSQP problem is set up once; each tick writes new values into the fixed CSC pattern of the constraint
-matrix and new bounds, then warm-starts from the previous solution. The solution is projected onto the friction pyramid and the torque
-limit (removing violations within the solver tolerance). A failed or non-finite solve falls back to the previous
-plan's next step.
+matrix and new bounds, then warm-starts from the previous solution. The solution is projected onto the friction
+pyramid and the torque limit (removing violations within the solver tolerance). A failed or non-finite solve
+falls back to the previous plan's next step.
 """
 
 import time
@@ -35,9 +35,9 @@ _OSQP_SETTINGS = dict(
     verbose=False,
     warm_starting=True,
     polishing=False,
-    eps_abs=1e-2,
+    eps_abs=2e-2,
     eps_rel=1e-2,
-    rho=0.1,
+    rho=0.07,
     check_termination=1,
     scaling=0,  # equilibrated once by _ScaledQp instead
     max_iter=250,  # about 5 ms; beyond that the tick falls back
@@ -141,7 +141,8 @@ class _Plan:
 
     def shifted(self) -> "_Plan":
         """The plan one step later, holding its last step."""
-        return _Plan(*(np.concatenate([a[1:], a[-1:]]) for a in (self.forces, self.wheel_torque, self.states)))
+        parts = (self.forces, self.wheel_torque, self.states)
+        return _Plan(*(np.concatenate([a[1:], a[-1:]]) for a in parts))
 
 
 def _sample_rows(model: srb.SrbModel, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -157,9 +158,10 @@ def _sample_rows(model: srb.SrbModel, dt_s: float) -> tuple[np.ndarray, np.ndarr
 
 
 class _QpLayout:
-    """Index bookkeeping of the sparse QP: variable columns, constraint rows and the CSC pattern of its matrix."""
+    """Index bookkeeping of the sparse QP: variable columns, constraint rows, the CSC pattern of its matrix."""
 
-    def __init__(self, cfg: MpcConfig, e_samples: np.ndarray, f_samples: np.ndarray, g_samples: np.ndarray) -> None:
+    def __init__(self, cfg: MpcConfig, e_samples: np.ndarray, f_samples: np.ndarray,
+                 g_samples: np.ndarray) -> None:
         n, nx, nu, n_w = cfg.horizon, cfg.nx, cfg.nu, cfg.n_wheels
         self.n_state_vars = n * nx
         self.n_vars = n * (nx + nu)
@@ -173,7 +175,8 @@ class _QpLayout:
             """Column of u_step[j]."""
             return self.n_state_vars + step * nu + j
 
-        self.mask_e, self.mask_f, self.mask_g = (np.nonzero(np.any(m != 0.0, axis=0)) for m in (e_samples, f_samples, g_samples))
+        self.mask_e, self.mask_f, self.mask_g = (np.nonzero(np.any(samples != 0.0, axis=0))
+                                                 for samples in (e_samples, f_samples, g_samples))
         rows, cols, vals = [], [], []
 
         def add(r: np.ndarray, c: np.ndarray, v: np.ndarray) -> None:
@@ -223,11 +226,11 @@ class _QpLayout:
 
 def _equilibrate(p_diag: np.ndarray, a: sp.csc_matrix, var_unit: np.ndarray, row_unit: np.ndarray,
                  iterations: int = 10) -> tuple[np.ndarray, np.ndarray, float]:
-    """Ruiz equilibration of the KKT matrix [[P, Aᵀ], [A, 0]] in the ∞-norm (P diagonal), starting from D = var_unit.
+    """Ruiz equilibration of the KKT matrix [[P, Aᵀ], [A, 0]] in the ∞-norm (P diagonal), from D = var_unit.
 
     Rows with a finite row_unit keep E = 1/row_unit, so a residual tolerance on them reads in that unit; the
-    other rows (NaN) are equilibrated. Returns D (per variable), E (per row) and the cost scale c: the scaled QP
-    has P̃ = c D P D, q̃ = c D q, Ã = E A D, l̃ = E l, ũ = E u, and its solution maps back as z = D z̃.
+    other rows (NaN) are equilibrated. Returns D (per variable), E (per row) and the cost scale c: the scaled
+    QP has P̃ = c D P D, q̃ = c D q, Ã = E A D, l̃ = E l, ũ = E u, and its solution maps back as z = D z̃.
     """
     abs_a = abs(a)
     fixed = np.isfinite(row_unit)
@@ -252,7 +255,7 @@ class _ScaledQp:
 
     def __init__(self, p_diag: np.ndarray, a: sp.csc_matrix, dynamic_pos: np.ndarray, l: np.ndarray,
                  u: np.ndarray, var_unit: np.ndarray, row_unit: np.ndarray) -> None:
-        """var_unit: a typical magnitude per variable; row_unit: the unit of each row's tolerance (NaN: free)."""
+        """var_unit: typical magnitude of each variable; row_unit: unit of each row's tolerance (NaN: free)."""
         d, e, cost_scale = _equilibrate(p_diag, a, var_unit, row_unit)
         self._col, self._row, self._cost_col = d, e, cost_scale * d
         csc_cols = np.repeat(np.arange(a.shape[1]), np.diff(a.indptr))
@@ -271,8 +274,9 @@ class _ScaledQp:
 
     def update(self, q: np.ndarray, l: np.ndarray, u: np.ndarray, dynamic_values: np.ndarray) -> bool:
         """New cost vector, bounds and matrix values at the dynamic positions; False if OSQP rejects them."""
+        scaled_values = dynamic_values * self._dynamic_scale
         return (self._solver.update_data_vec(q * self._cost_col, l * self._row, u * self._row) == 0
-                and self._solver.update_data_mat(None, None, dynamic_values * self._dynamic_scale, self._dynamic_idx) == 0)
+                and self._solver.update_data_mat(None, None, scaled_values, self._dynamic_idx) == 0)
 
     def solve(self) -> tuple[str, np.ndarray | None]:
         """Solve from the warm start: (status, z). z is None if the status is not a solve or z is not finite;
@@ -324,7 +328,7 @@ class ConvexMpc:
             self._set_momentum_bounds(np.zeros(cfg.n_wheels))
         # Scaling: forces start out in body weights and wheel torques in their limit (from newtons alone the
         # equilibration leaves the forces poorly resolved). The inequality rows keep physical units, so OSQP's
-        # tolerance eps means eps × (a foot's share of the weight, the torque limit, the momentum limit) there.
+        # tolerance eps means eps × (a foot's share of the weight, the torque limit, the momentum limit).
         weight_n = self._weight_n
         torque_unit = self._torque_max or 1.0
         input_unit = np.r_[np.full(srb.N_FORCES, weight_n), np.full(cfg.n_wheels, torque_unit)]
@@ -353,7 +357,7 @@ class ConvexMpc:
         contact = np.asarray(inp.contact_schedule, bool)
         feet = np.asarray(inp.feet_rel_com_world_m, float)
         x_ref = self._reference(inp, x0)
-        if not np.isfinite(x0.sum() + feet.sum() + x_ref.sum()):  # a NaN or ±inf anywhere makes the sum non-finite
+        if not np.isfinite(x0.sum() + feet.sum() + x_ref.sum()):  # any NaN or ±inf makes the sum non-finite
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
         origin = np.zeros(nx)  # of the local frame: measured yaw and horizontal CoM position
         origin[2:5] = x0[2:5]
@@ -386,27 +390,29 @@ class ConvexMpc:
         return _result(self._plan, contact[0], status, False, build_ms, solve_ms)
 
     def _reference(self, inp: MpcInput, x0: np.ndarray) -> np.ndarray:
-        """(N, nx) reference for x_1 … x_N: yaw unwrapped next to ψ_0, roll raised by K_φ ρ_x (eq. 2.19), ρ^ref = 0."""
-        x_ref = np.concatenate([inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world, inp.ref_lin_vel_world,
-                                self._zero_momenta], axis=1)
+        """(N, nx) reference for x_1 … x_N: yaw unwrapped next to ψ_0, roll + K_φ ρ_x (eq. 2.19), ρ^ref = 0."""
+        x_ref = np.concatenate([inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world,
+                                inp.ref_lin_vel_world, self._zero_momenta], axis=1)
         x_ref[:, 2] = x0[2] + (x_ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi
         if self.cfg.wheel is not None:
             x_ref[:, 0] += self.cfg.k_phi_rad_per_nms * (self._roll_axis_components @ x0[srb.N_BASE_STATES :])
         return x_ref
 
     def _set_momentum_bounds(self, rho0_nms: np.ndarray) -> None:
-        """|ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max): an over-limit start is brought back as fast as allowed."""
+        """|ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max): an over-limit start comes back as fast as allowed."""
         bound = np.maximum(self._momentum_max, np.abs(rho0_nms) - self._momentum_drain).ravel()
         row0 = self._layout.momentum_row0
         self._l[row0:], self._u[row0:] = -bound, bound
 
     def _clip_to_cone(self, forces_n: np.ndarray, contact: np.ndarray) -> np.ndarray:
         """Remove the solver-tolerance violations: f_z into [f_min, f_max] (0 in swing), |f_x|, |f_y| ≤ μ f_z."""
-        fz = np.minimum(np.maximum(forces_n[..., 2:], self.cfg.fz_min_n), self.cfg.fz_max_n) * contact[..., None]
+        fz = np.minimum(np.maximum(forces_n[..., 2:], self.cfg.fz_min_n), self.cfg.fz_max_n)
+        fz *= contact[..., None]
         limit = self.cfg.mu * fz
         return np.concatenate([np.minimum(np.maximum(forces_n[..., :2], -limit), limit), fz], axis=-1)
 
-    def _fallback(self, contact: np.ndarray, x0: np.ndarray, status: str, build_ms: float, solve_ms: float) -> MpcResult:
+    def _fallback(self, contact: np.ndarray, x0: np.ndarray, status: str, build_ms: float,
+                  solve_ms: float) -> MpcResult:
         """Previous plan's next step; without one, the body weight shared by the stance feet of each step."""
         self.failures += 1
         if self._plan is None:

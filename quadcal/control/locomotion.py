@@ -162,6 +162,13 @@ class LocomotionController:
         self._tick += 1
         return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des)
 
+    def _roll_momentum(self, wheel_momentum_nms: np.ndarray) -> float:
+        """ρ_x: wheel momentum about the base x axis (0 without wheels)."""
+        if not self.use_wheels:
+            return 0.0
+        axes = np.array([w.axis_in_base for w in self.profile.wheels])
+        return float(axes[:, 0] @ wheel_momentum_nms)
+
     def _hip_positions_world(self, est: BodyEstimate, rz: np.ndarray) -> np.ndarray:
         """Where each foot would sit under its hip, in the yaw frame, on the ground (narrow gaits: on the line)."""
         lateral = self.gait.foot_lateral_m
@@ -182,7 +189,11 @@ class LocomotionController:
         ref_com = com_world + steps * dt * v_des_world
         ref_com[:, 2] = self._ground_z + s.body_height_m + est.com_base_m[2]
         if self.line_y_world_m is not None:
-            ref_com[:, 1] = self.line_y_world_m
+            # On a line support, the eq. 2.19 roll offset K_φ ρ_x moves the CoM sideways by −h K_φ ρ_x
+            # (h: CoM height above the feet); the CoM reference moves with it so the two agree.
+            roll_offset = s.k_phi_rad_per_nms * float(self._roll_momentum(wheel_momentum_nms))
+            height = float(com_world[2] - np.mean(est.feet_world_m[:, 2]))
+            ref_com[:, 1] = self.line_y_world_m - height * np.sin(roll_offset)
         ref_rpy = np.zeros((n, 3))
         ref_rpy[:, 2] = self._yaw_des + steps[:, 0] * dt * cmd_vel.wz_rad_s
         ref_w = np.tile([0.0, 0.0, cmd_vel.wz_rad_s], (n, 1))

@@ -1,6 +1,7 @@
 """Linearized single-rigid-body (SRB) quadruped model with optional reaction wheels (thesis eq. 2.15).
 
-State  x = [Θ (rpy, rad), r (CoM, world, m), ω (world, rad/s), v (CoM, world, m/s), ρ (wheel momenta, N·m·s)]
+State  x = [Θ (rpy, rad), r (CoM, world, m), ω (world, rad/s), v (CoM, world, m/s),
+          ρ (wheel momenta along their axes, N·m·s)]
 Input  u = [f_FR, f_FL, f_RR, f_RL (ground-reaction forces, world, N), τ_w (wheel torques, N·m)]
 
 Continuous model, linearized about roll = pitch = 0 at yaw ψ, Coriolis terms dropped (eq. 2.14):
@@ -66,7 +67,9 @@ class SrbModel:
         self.gravity_term = np.zeros(self.nx)
         self.gravity_term[VEL] = GRAVITY_WORLD_M_S2
 
-    def continuous(self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def continuous(
+        self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ẋ = A x + B u + c at N linearization points: yaw_rad (N,), feet (N, 4, 3) or (4, 3) for all N.
 
         Returns A (N, nx, nx), B (N, nx, nu) and the gravity term c (nx,). The ω rows are computed as
@@ -79,7 +82,8 @@ class SrbModel:
         a[:, THETA, OMEGA] = rz_t
         b = np.repeat(self._b_const[None], n_steps, axis=0)
         feet = np.asarray(feet_rel_com_world_m)
-        cross = (feet[..., None, :, :] @ _LEVI_CIVITA).reshape(feet.shape[:-2] + (3, N_FORCES))  # [[p_1]× … [p_4]×]
+        # [[p_1]× … [p_4]×], (N, 3, 12) or (3, 12)
+        cross = (feet[..., None, :, :] @ _LEVI_CIVITA).reshape(feet.shape[:-2] + (3, N_FORCES))
         b[:, OMEGA, :N_FORCES] = rz_t @ cross
         b[:, OMEGA] = (rz @ self._inertia_inv_base) @ b[:, OMEGA]
         return a, b, self.gravity_term

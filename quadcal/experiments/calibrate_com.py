@@ -30,7 +30,7 @@ from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
 from quadcal.calibration.motion import JointMove
-from quadcal.calibration.probe import ProbeState, capture_line, drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
+from quadcal.calibration.probe import ProbeState, balance_offset, capture_line, drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
 from quadcal.calibration.stance import DIAGONALS, FOOT_RADIUS_M, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
@@ -49,10 +49,11 @@ LOWER_S = 0.3
 RESETTLE_S = 0.3
 CORRECT_S = 0.15
 POSITION_TRIES = 3
-POSITION_TOL_FRACTION = 0.2   # place the support line to within this fraction of the tolerance
+POSITION_TOL_FRACTION = 0.3   # place the support line to within this fraction of the tolerance
 SLOPE_STEP_M = 0.002
 DECIDE_TILT_RAD = 0.01      # tipped this far since the lift: its direction is beyond doubt, stop waiting
 RATE_RESOLUTION_RAD_S = 1e-3  # below this the tipping rate is no evidence: the tilt change decides
+RATE_WINDOW_TICKS = 40        # the tipping rate is the gyro's mean over the last ticks before the read
 CAUGHT_TILT_RAD = 0.10      # beyond this the probe counts as a (caught) fall
 TOPPLED_RAD = 0.5           # roll or pitch this large after restoring the stance: the robot fell over
 POSE_MOVE_S = 0.5
@@ -64,7 +65,7 @@ GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, jo
 
 @dataclass(frozen=True)
 class CalibrateComParams:
-    bounds_mm: tuple[float, float] = (-40.0, 40.0)
+    bounds_mm: tuple[float, float] = (-25.0, 25.0)
     t_thres_s: float = 0.4
     tolerance_mm: float = 1.0
     tilt_deg: float = 10.0
@@ -115,7 +116,7 @@ class CalibrateCom(Experiment):
                    + LOWER_S)
         verify_s = params.verify_s + 2 * SHIFT_S + SETTLE_S + LIFT_S + LOWER_S + RESETTLE_S if params.verify else 0.0
         # The procedure ends itself (done()); this limit only guards against a bug, with a wide margin.
-        self.max_duration_s = 1.5 * (STAND_S + n_probes * probe_s + 6 * (POSE_MOVE_S + POSE_HOLD_S)
+        self.max_duration_s = 1.5 * (STAND_S + n_probes * probe_s + 5 * (POSE_MOVE_S + POSE_HOLD_S)
                                      + POSE_MOVE_S + verify_s) + 10.0
         self.searches: list[LineSearch] = []
         self.poses: list[PoseSample] = []
@@ -142,8 +143,11 @@ class CalibrateCom(Experiment):
         self.stance = StanceKinematics(self.kin_nominal, profile)
         self.q_des = self.stance.q_stand_rad.copy()
         lo, hi = (b * 1e-3 for b in self.p.bounds_mm)
-        self.searches = [LineSearch(name, support, lifted, Bisection(lo, hi, self.p.tolerance_mm * 1e-3))
-                         for name, (support, lifted) in DIAGONALS.items()]
+        self.searches = []
+        for name, (support, lifted) in DIAGONALS.items():
+            centre = balance_offset(self.stance, np.zeros(3), support, lifted, LIFT_HEIGHT_M)[0]
+            self.searches.append(LineSearch(name, support, lifted,
+                                            Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3)))
         self.balance_ctrl = TwoLegBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
         self.control = StanceController(profile, self.kin_nominal)
 
@@ -235,20 +239,23 @@ class CalibrateCom(Experiment):
         self._shift_load(search.support, 0.5 * LIFT_S)
         at_liftoff: ProbeState | None = None
         trace: list[tuple[float, float]] = []
+        rates: list[float] = []
         while True:
             s = self.state
             tilt = drop_toward_rad(s.imu_quat_wxyz, normal) - drop0
             trace.append((s.t_s - t_lift, tilt))
+            rates.append(drop_rate_rad_s(s.imu_quat_wxyz, s.imu_gyro_rad_s, normal))
             if at_liftoff is None and (s.t_s >= lift.t_end_s or abs(tilt) >= CAUGHT_TILT_RAD):
-                at_liftoff, tilt_liftoff = ProbeState.of(s), tilt
+                at_liftoff, tilt_liftoff, t_liftoff = ProbeState.of(s), tilt, s.t_s
             if at_liftoff is not None and (abs(tilt - tilt_liftoff) >= DECIDE_TILT_RAD
                                            or abs(tilt) >= CAUGHT_TILT_RAD
                                            or s.t_s >= lift.t_end_s + self.p.t_thres_s):
                 break
             self.q_des, dq = lift.at(s.t_s)
             yield self._cmd(self.q_des, dq)
-        rate = drop_rate_rad_s(self.state.imu_quat_wxyz, self.state.imu_gyro_rad_s, normal)
-        tipping_positive = rate > 0 if abs(rate) > RATE_RESOLUTION_RAD_S else tilt > tilt_liftoff
+        rate = float(np.mean(rates[-RATE_WINDOW_TICKS:]))
+        tipped, waited = tilt - tilt_liftoff, self.state.t_s - t_liftoff
+        tipping_positive = rate > 0 if abs(rate) > RATE_RESOLUTION_RAD_S else tipped > 0
         max_tilt = abs(tilt)
         lower = JointMove(self.q_des.copy(), q_probe, self.state.t_s, LOWER_S)
         self._shift_load(ALL_FEET, 0.5 * LOWER_S, delay_s=0.5 * LOWER_S)
@@ -258,7 +265,8 @@ class CalibrateCom(Experiment):
             yield self._cmd(self.q_des, dq)
         self.q_des = q_probe
         caught = max_tilt > CAUGHT_TILT_RAD
-        probe = Probe(x_m=x_m, tilt_rad=tilt, com_positive=tipping_positive, caught=caught, t_lift_s=t_lift,
+        probe = Probe(x_m=x_m, com_positive=tipping_positive, rate_rad_s=rate, waited_s=round(waited, 6),
+                      caught=caught, t_lift_s=t_lift,
                       at_liftoff=at_liftoff)
         search.record(probe)
         self.traces.append((search.name, len(search.probes), np.array(trace)))
@@ -267,7 +275,7 @@ class CalibrateCom(Experiment):
             ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}: tilted {max_tilt:.2f} rad "
                                       "before the feet were down (caught); stance restored, search narrowed")
         ctx.record("/calibration/probe", t_lift, {
-            "line": search.name, "iteration": len(search.probes), "x_m": x_m, "tilt_rad": tilt,
+            "line": search.name, "iteration": len(search.probes), "x_m": x_m, "tipped_rad": tipped, "waited_s": waited,
             "com_positive": int(probe.com_positive), "caught": int(caught), "max_tilt_rad": max_tilt,
             "x_low_m": search.bisection.lower_m, "x_high_m": search.bisection.upper_m})
 
@@ -305,7 +313,7 @@ class CalibrateCom(Experiment):
     def _height_poses(self) -> Iterator[Command]:
         """Four-foot poses tilted by ±tilt in pitch and roll (and level), each averaged once static."""
         th = np.radians(self.p.tilt_deg)
-        for roll, pitch in ((0.0, 0.0), (0.0, th), (0.0, -th), (th, 0.0), (-th, 0.0), (0.0, 0.0)):
+        for roll, pitch in ((0.0, 0.0), (0.0, th), (0.0, -th), (th, 0.0), (-th, 0.0)):
             q = self.stance.solve(self.stance.feet_for_body_pose(np.zeros(3), np.array([roll, pitch, 0.0])),
                                   self.q_des)
             yield from self._go(q, POSE_MOVE_S)
@@ -343,17 +351,23 @@ class CalibrateCom(Experiment):
         ctrl = self.balance_ctrl
         offset = self.offset_m if self.p.verify_com == "estimate" else np.zeros(3)
         support, lifted = DIAGONALS["FR-RL"]
-        q_stance, q_lift = ctrl.stance_for(offset, support, lifted, LIFT_HEIGHT_M, self.q_des)
+        q_stance, q_lift = ctrl.stance_for(offset, support, lifted, LIFT_HEIGHT_M)
         yield from self._go(q_stance, SHIFT_S)
         yield from self._hold(SETTLE_S)
         ctx.event(self.state.t_s, f"verify: balancing on FR-RL with the {self.p.verify_com} CoM")
-        yield from self._go(q_lift, LIFT_S)
-        ctrl.start(self.state, offset, support)
+        ctrl.start(self.state, offset, support)  # the wheels balance from the start of the lift
+        self._shift_load(support, 0.5 * LIFT_S)
+        lift = JointMove(q_stance, q_lift, self.state.t_s, LIFT_S)
+        while self.state.t_s < lift.t_end_s:
+            self.q_des, dq = lift.at(self.state.t_s)
+            yield ctrl.command(self.state, self._cmd(self.q_des, dq))
+        ctrl.begin_hold(self.state)
         while not ctrl.finished(self.state, self.p.verify_s):
             yield ctrl.command(self.state, self._cmd(self.q_des))
         self.balance = ctrl.result(self.state)
         ctx.event(self.state.t_s, f"verify: balance held {self.balance.held_s:.2f} s"
                                   + ("" if self.balance.held else " (fell: caught on the lifted feet)"))
+        self._shift_load(ALL_FEET, 0.5 * LOWER_S, delay_s=0.5 * LOWER_S)
         yield from self._go(q_stance, LOWER_S)
         yield from self._hold(RESETTLE_S)
         yield from self._go(self.stance.q_stand_rad, SHIFT_S)

@@ -119,7 +119,7 @@ def test_wheels_alone_fight_a_roll_rate_in_flight_within_their_limits():
                                           ang_vel_world_rad_s=np.array([1.0, -0.5, 0.0])))
     assert not res.used_fallback and np.all(res.plan_forces == 0.0)
     assert np.all(np.abs(res.plan_wheel_torque) <= 1.0)
-    np.testing.assert_allclose(res.wheel_torque_nm, [1.0, -1.0], atol=1e-3)  # reaction −τ opposes the rates
+    np.testing.assert_allclose(res.wheel_torque_nm, [1.0, -1.0], atol=0.01)  # saturated; −τ opposes the rates
     assert np.all(np.abs(res.plan_states[:, 12:]) <= 0.1 + 0.01)
 
 

@@ -47,10 +47,11 @@ class RunningEmulator:
 
 @pytest.fixture
 def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
-    """hw_profile(watchdog_ms=..., base=...) -> a profile YAML for tests (node ids drawn from the pid and a counter)."""
+    """hw_profile(watchdog_ms=..., base=..., wheel_driver=...) -> a profile YAML for tests (wheel node ids
+    drawn from the pid and a counter)."""
     made = iter(range(1000))
 
-    def make(watchdog_ms: float = 500.0, base: str = "a1_rw") -> Path:
+    def make(watchdog_ms: float = 500.0, base: str = "a1_rw", wheel_driver: str = "odrive") -> Path:
         node = 2 + (os.getpid() * 7 + 2 * next(made)) % 60
         return write_yaml(f"{base}_test_{node}.yaml", f"""
             inherits: {base}
@@ -58,6 +59,7 @@ def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
             hardware:
               local_port: 0
               watchdog_ms: {watchdog_ms}
+              wheel_driver: {wheel_driver}
               wheel_node_ids: [{node}, {node + 1}]
             """)
 

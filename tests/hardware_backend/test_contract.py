@@ -33,7 +33,8 @@ def backend(request, hw_profile, emulator):
     path = hw_profile()
     if request.param == "mujoco":
         profile = load_profile(path).profile
-        b = MujocoBackend(profile, start=StartPose((0, 0, 0.5), q_joint_rad=tuple(np.tile(profile.gains.stand_q_rad, 4))))
+        stand = tuple(np.tile(profile.gains.stand_q_rad, 4))
+        b = MujocoBackend(profile, start=StartPose((0, 0, 0.5), q_joint_rad=stand))
     else:
         em = emulator(path, "--start", "stand")
         b = _hardware(path, ("127.0.0.1", em.port))
@@ -59,6 +60,26 @@ def test_read_write_advance_close(backend):
     assert isinstance(truth, GroundTruth) if backend.name == "mujoco" else truth is None
     backend.close()
     backend.close()  # a second close does nothing
+
+
+@pytest.mark.parametrize("wheel_driver", ["odrive", "mit"])
+def test_wheel_torque_over_can_spins_the_wheels(hw_profile, emulator, wheel_driver):
+    path = hw_profile(wheel_driver=wheel_driver)
+    em = emulator(path, "--start", "drop", "--release-after", "30")
+    b = _hardware(path, ("127.0.0.1", em.port))
+    try:
+        s = b.read_state()
+        cmd = Command.joint_pd(s.q_joint_rad, 60.0, 2.0, 2)
+        cmd.tau_wheel_nm[:] = [0.5, -0.5]
+        for _ in range(100):
+            b.write_command(cmd)
+            b.advance()
+            s = b.read_state()
+    finally:
+        b.close()
+    assert s.wheel_speed_rad_s[0] > 1.0 and s.wheel_speed_rad_s[1] < -1.0  # about 0.5 N m × 0.1 s / inertia
+    stats = em.stop()
+    assert not stats["wheels_active"] and stats["wheel_torque_nm"] == [0.0, 0.0]
 
 
 def test_hardware_advance_paces_at_control_dt(hw_profile, emulator):

@@ -86,4 +86,4 @@ def test_a_run_goes_on_with_ten_percent_of_the_replies_lost(cli, hw, hw_profile,
     stats = em.stop()
     assert code == 0, err
     link = hw.messages(tmp_path, "/link")[-1]
-    assert stats["dropped"] > 0.05 * stats["commands"] and link["lost"] > 0
+    assert stats["dropped"] > 0.05 * (stats["dropped"] + stats["states_sent"]) and link["lost"] > 0

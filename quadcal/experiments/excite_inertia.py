@@ -1,0 +1,287 @@
+"""Inertia identification by sinusoidal excitation (thesis §4.3, eq. 4.2–4.5), one body axis at a time.
+
+On four feet, the body is rotated about base axis j by θ_j(t) = A·r(t)·sin(2πF t) (legs: the feet stay planted
+and the joints follow by IK; r ramps the amplitude in over the first period), or the reaction wheels are
+driven with known torques τ_w(t) = A_τ·r(t)·cos(2πF t) while the legs hold the stance (`--actuator wheels`,
+axes with a wheel; z always uses the legs). Only SensorState is recorded: encoders, joint torques, IMU,
+wheel speeds, with the commanded wheel torques.
+
+Afterwards (quadcal.calibration.stance_wrench), the ground forces come from the joint torques, f = J⁻ᵀ([M a + h]
+− τ), their torque about the profile's CoM is τ_c = Σ (p_i − c) × f_i, the wheels' reaction −Σ τ_w,i a_i is
+added, and the legs' own angular momentum A_g,legs q̇ is separated. Then eq. 4.5 gives, per axis and method
+("fft" and "time_domain", quadcal.calibration.inertia_fit), I_j and C_j of the body with the wheels free about
+their spin axes; the wheels' spin inertias (profile) are added back, so I_j is the composite inertia of the whole
+robot about its CoM with the joints locked, which is what the ground truth is.
+
+Ground truth (MuJoCo only, in metrics): composite inertia about the CoM of the simulated robot (MJCF +
+simulation.payloads), joints locked at the mean joint angles of the excitation, base axes (diagonal).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadcal.backends.base import Command, SensorState, StartPose
+from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis
+from quadcal.calibration.motion import JointMove
+from quadcal.calibration.sinusoid import sinusoid_at
+from quadcal.calibration.stance import FOOT_RADIUS_M, StanceKinematics
+from quadcal.calibration.stance_control import StanceController
+from quadcal.calibration.stance_wrench import StanceWrench
+from quadcal.calibration.truth import MassTruth, mass_truth
+from quadcal.errors import InputError
+from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.profile import Profile, ProfileFile
+
+AXES = ("x", "y", "z")
+STAND_S = 1.0
+WEIGH_S = 0.3
+RETURN_S = 0.4
+SETTLE_CYCLES = 1.0        # after the ramp-in, periods left out of the fit
+RAMP_CYCLES = 1.0
+DECIMATE = 5               # fit at 200 Hz: plenty for a few Hz, five times less work
+WHEEL_SPEED_MARGIN = 0.8   # wheel torque amplitude keeps the wheel below this fraction of its speed limit
+GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads): composite inertia of the whole robot about its CoM, "
+                "joints locked at the mean excitation stance, base axes")
+
+
+@dataclass(frozen=True)
+class ExciteInertiaParams:
+    axes: tuple[str, ...] = AXES
+    amplitude_deg: float = 4.0
+    frequencies_hz: tuple[float, ...] = (1.5,)
+    cycles: int = 6
+    actuator: str = "legs"
+    wheel_torque_nm: float = 2.0
+    sim_payload: tuple[float, float, float, float] | None = None
+    seed: int = 0
+
+    def validate(self, profile: Profile) -> None:
+        if not self.axes or any(a not in AXES for a in self.axes):
+            raise InputError(f"--axis: expected x, y or z, got {', '.join(self.axes) or 'none'}")
+        if not 0.5 <= self.amplitude_deg <= 8.0:
+            raise InputError(f"--amplitude-deg: expected 0.5 to 8 degrees, got {self.amplitude_deg:g}")
+        for f in self.frequencies_hz:
+            if not 0.2 <= f <= 5.0:
+                raise InputError(f"--frequency-hz: expected 0.2 to 5 Hz, got {f:g}")
+        if not 3 <= self.cycles <= 50:
+            raise InputError(f"--cycles: expected 3 to 50 periods per segment, got {self.cycles}")
+        if self.actuator not in ("legs", "wheels"):
+            raise InputError(f"--actuator: expected legs or wheels, got {self.actuator}")
+        if self.actuator == "wheels":
+            if not profile.wheels:
+                raise InputError(f"--actuator wheels: profile '{profile.name}' has no wheel module")
+            for axis in self.axes:
+                wheel = _wheel_for(profile, axis)
+                if wheel is None:
+                    continue
+                w = profile.wheels[wheel]
+                for f in self.frequencies_hz:
+                    limit = WHEEL_SPEED_MARGIN * w.speed_max_rad_s * w.spin_inertia_kgm2 * 2 * np.pi * f
+                    top = min(limit, w.torque_max_nm)
+                    if self.wheel_torque_nm > top:
+                        raise InputError(f"--wheel-torque-nm: {self.wheel_torque_nm:g} N·m at {f:g} Hz would spin the "
+                                         f"{w.name} wheel past {WHEEL_SPEED_MARGIN:.0%} of its speed limit; "
+                                         f"use at most {top:.2f} N·m or a higher frequency")
+
+
+def _wheel_for(profile: Profile, axis: str) -> int | None:
+    j = AXES.index(axis)
+    return next((i for i, w in enumerate(profile.wheels) if abs(w.axis_in_base[j]) > 0.99), None)
+
+
+@dataclass
+class Recording:
+    """Samples of one excitation window (axis, frequency, actuator), rows per decimated tick."""
+
+    axis: str
+    freq_hz: float
+    actuator: str
+    rows: list[tuple[np.ndarray, ...]] = dataclasses.field(default_factory=list)
+
+    def array(self, k: int) -> np.ndarray:
+        return np.array([r[k] for r in self.rows])
+
+
+class ExciteInertia(Experiment):
+    name = "excite-inertia"
+
+    def __init__(self, params: ExciteInertiaParams):
+        self.p = params
+        segments = len(params.axes) * sum(params.cycles / f + RETURN_S for f in params.frequencies_hz)
+        self.max_duration_s = 1.5 * (STAND_S + segments) + 10.0
+        self.recordings: list[Recording] = []
+        self.fits: dict[str, dict[str, Any]] = {}
+        self.finished = False
+        self._script: Iterator[Command] | None = None
+
+    def start_pose(self, profile_file: ProfileFile) -> StartPose:
+        profile = profile_file.profile
+        q = np.tile(profile.gains.stand_q_rad, 4)
+        height = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
+        return StartPose(base_pos_world_m=(0.0, 0.0, height + 0.002), q_joint_rad=tuple(q))
+
+    def setup(self, ctx: RunContext) -> None:
+        profile = ctx.profile
+        self.wall0 = time.perf_counter()
+        self.kin = RobotKinematics(profile)  # the belief, with the profile's (calibrated) CoM
+        self.stance = StanceKinematics(self.kin, profile)
+        self.control = StanceController(profile, self.kin)
+        self.q_des = self.stance.q_stand_rad.copy()
+        self.wheel_axes = np.array([w.axis_in_base for w in profile.wheels]).reshape(-1, 3)
+        self.wheel_spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
+
+    def step(self, ctx: RunContext, state: SensorState) -> Command:
+        self.state = state
+        if self._script is None:
+            self._script = self._procedure(ctx)
+        try:
+            return next(self._script)
+        except StopIteration:
+            self.finished = True
+            return self.control.command(state, self.q_des)
+
+    def done(self, ctx: RunContext, state: SensorState) -> bool:
+        return self.finished
+
+    # --- the procedure -----------------------------------------------------------------------------
+    def _procedure(self, ctx: RunContext) -> Iterator[Command]:
+        t_end = self.state.t_s + STAND_S
+        weights = []
+        while self.state.t_s < t_end:
+            if self.state.t_s > t_end - WEIGH_S:
+                weights.append(self.control.weight_sample_n(self.state))
+            yield self.control.command(self.state, self.q_des)
+        self.control.set_weight(self.state, float(np.mean(weights)))
+        for axis in self.p.axes:
+            wheel = _wheel_for(ctx.profile, axis) if self.p.actuator == "wheels" else None
+            for freq in self.p.frequencies_hz:
+                rec = Recording(axis, freq, "wheels" if wheel is not None else "legs")
+                self.recordings.append(rec)
+                ctx.event(self.state.t_s, f"excite {axis} at {freq:g} Hz with the {rec.actuator}")
+                yield from self._excite(rec, wheel)
+                move = JointMove(self.q_des.copy(), self.stance.q_stand_rad, self.state.t_s, RETURN_S)
+                while self.state.t_s < move.t_end_s:
+                    self.q_des, dq = move.at(self.state.t_s)
+                    yield self.control.command(self.state, self.q_des, dq)
+
+    def _excite(self, rec: Recording, wheel: int | None) -> Iterator[Command]:
+        j = AXES.index(rec.axis)
+        w = 2 * np.pi * rec.freq_hz
+        period = 1.0 / rec.freq_hz
+        t0 = self.state.t_s
+        t_fit = t0 + (RAMP_CYCLES + SETTLE_CYCLES) * period
+        t_end = t0 + self.p.cycles * period
+        amp = np.radians(self.p.amplitude_deg)
+        tick = 0
+        while self.state.t_s < t_end:
+            s = self.state
+            tau = s.t_s - t0
+            ramp = min(tau / (RAMP_CYCLES * period), 1.0)
+            ramp = 3 * ramp ** 2 - 2 * ramp ** 3
+            tau_wheel = np.zeros(len(self.wheel_spin_kgm2))
+            if wheel is None:
+                theta, theta_dot = amp * ramp * np.sin(w * tau), amp * ramp * w * np.cos(w * tau)
+                rpy = np.zeros(3)
+                rpy[j] = theta
+                feet = self.stance.feet_for_body_pose(np.zeros(3), rpy)
+                self.q_des = self.stance.solve(feet, self.q_des)
+                # ṗ' = −θ̇ e_j × p' for a rotation about the fixed body axis e_j
+                e = np.eye(3)[j]
+                jac = self.kin.leg_jacobians_base(self.q_des)
+                dq = np.concatenate([np.linalg.solve(jac[i], -theta_dot * np.cross(e, feet[i])) for i in range(4)])
+                cmd = self.control.command(s, self.q_des, dq)
+            else:
+                cmd = self.control.command(s, self.q_des)
+                tau_wheel = cmd.tau_wheel_nm.copy()
+                tau_wheel[wheel] = self.p.wheel_torque_nm * ramp * np.cos(w * tau)
+                cmd.tau_wheel_nm = tau_wheel
+            tau_wheel = cmd.tau_wheel_nm.copy()
+            if s.t_s >= t_fit and tick % DECIMATE == 0:
+                rec.rows.append((s.t_s, s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_quat_wxyz,
+                                 s.imu_gyro_rad_s, s.imu_acc_m_s2, tau_wheel, s.wheel_speed_rad_s))
+            tick += 1
+            yield cmd
+
+    # --- identification ----------------------------------------------------------------------------
+    def _body_signals(self, rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(t, ω (N,3), body torque about the CoM (N,3), other angular momentum (N,3)) of one recording."""
+        t = rec.array(0)
+        q, dq, tau, quat, gyro, acc, tau_w = (rec.array(k) for k in range(1, 8))
+        omega_dot = np.column_stack([sinusoid_at(t, gyro[:, k], rec.freq_hz).derivative(t) for k in range(3)])
+        ddq = np.column_stack([sinusoid_at(t, dq[:, k], rec.freq_hz).derivative(t) for k in range(12)])
+        wrench = self.wrench
+        torque, momentum = np.zeros((t.size, 3)), np.zeros((t.size, 3))
+        for n in range(t.size):
+            forces = wrench.foot_forces_base(q[n], dq[n], tau[n], acc[n], gyro[n], omega_dot[n], ddq[n])
+            torque[n] = (wrench.torque_about_com(q[n], forces, quat[n], self.kin.com_base(q[n]))
+                         - tau_w[n] @ self.wheel_axes)
+            momentum[n] = wrench.leg_momentum(q[n], dq[n])
+        return t, gyro, torque, momentum
+
+    def _identify(self) -> None:
+        self.wrench = StanceWrench(self.kin)
+        signals = {id(r): self._body_signals(r) for r in self.recordings}
+        spin = self.wheel_spin_kgm2 @ self.wheel_axes ** 2 if self.wheel_spin_kgm2.size else np.zeros(3)
+        for axis in self.p.axes:
+            j = AXES.index(axis)
+            recs = [r for r in self.recordings if r.axis == axis]
+            segments = [Segment(signals[id(r)][0], signals[id(r)][1][:, j], signals[id(r)][2][:, j], r.freq_hz,
+                                signals[id(r)][3][:, j]) for r in recs]
+            self.fits[axis] = {"segments": segments, "actuator": recs[0].actuator}
+            for method in METHODS:
+                fit = fit_axis(segments, method)
+                self.fits[axis][method] = dataclasses.replace(fit, inertia_kgm2=fit.inertia_kgm2 + float(spin[j]))
+
+    # --- results -----------------------------------------------------------------------------------
+    def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        failure = None if self.finished else "the procedure did not finish (run cut short)"
+        out: dict[str, Any] = {"failure": failure, "wall_time_s": time.perf_counter() - self.wall0,
+                               "ground_truth": None}
+        if failure is None:
+            self._identify()
+        axes = [a for a in self.p.axes if a in self.fits]
+        out["actuator_by_axis"] = {a: self.fits[a]["actuator"] for a in axes}
+        out["inertia_estimate_kgm2"] = {m: {a: self.fits[a][m].inertia_kgm2 for a in axes} for m in METHODS}
+        out["damping"] = {m: {a: self.fits[a][m].damping_nms_per_rad for a in axes} for m in METHODS}
+        out["fit_r2"] = {m: {a: self.fits[a][m].r2 for a in axes} for m in METHODS}
+        out["frequency_hz"] = {m: {a: list(self.fits[a][m].freqs_hz) for a in axes} for m in METHODS}
+        truth = self._truth(ctx)
+        if truth is not None:
+            true_diag = np.diag(truth.inertia_about_com_kgm2)
+            out["ground_truth"] = GROUND_TRUTH
+            out["inertia_true_kgm2"] = {a: float(true_diag[AXES.index(a)]) for a in axes}
+            out["inertia_error_pct"] = {m: {a: 100.0 * (self.fits[a][m].inertia_kgm2 / true_diag[AXES.index(a)] - 1.0)
+                                            for a in axes} for m in METHODS}
+        return out
+
+    def _truth(self, ctx: RunContext) -> MassTruth | None:
+        if ctx.backend.name != "mujoco" or not self.recordings or not self.recordings[0].rows:
+            return None
+        q_mean = np.mean(np.vstack([r.array(1) for r in self.recordings]), axis=0)
+        return mass_truth(ctx.profile, q_mean)
+
+    def targets(self, metrics: dict[str, Any]) -> list[Target]:
+        out = [Target("excitation completed", metrics["failure"] is None, metrics["failure"] or "all axes")]
+        errors = metrics.get("inertia_error_pct")
+        if errors:
+            for method in METHODS:
+                for axis, err in errors[method].items():
+                    out.append(Target(f"I_{axis} error ≤ 5 % ({method})", abs(err) <= 5.0,
+                                      f"{err:+.1f} % vs ground truth: {GROUND_TRUTH}"))
+        return out
+
+    def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
+        from quadcal.calibration.plots import excitation_plot
+
+        if not self.fits:
+            return []
+        return [excitation_plot(self.fits, out_dir / "excite_inertia_fit.png")]
