@@ -175,6 +175,8 @@ class Profile:
     simulation: Simulation = Simulation()
     gaits: dict[str, Gait] = field(default_factory=_default_gaits)
     mpc: MpcSettings = MpcSettings()
+    mpc_narrow: MpcSettings = MpcSettings(q_com_m=(5.0, 500.0, 200.0), q_lin_vel=(5.0, 50.0, 5.0),
+                                          k_phi_rad_per_nms=-0.1)  # line supports (beam walking)
     provenance: dict[str, str] | None = None
 
     @property

@@ -124,7 +124,8 @@ class BeamWalk(Experiment):
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile
-        self.ctrl = LocomotionController(profile, ctx.backend.control_dt_s, use_wheels=self.p.wheels)
+        narrow = dataclasses.replace(profile, mpc=profile.mpc_narrow)  # weights for a line support
+        self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels)
         self.ctrl.line_y_world_m = 0.0
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
         self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
