@@ -1,9 +1,9 @@
 """Ground reaction forces from joint torques, and the torque they exert about the CoM (thesis eq. 4.1).
 
 All four feet on the ground, base frame. Per leg i the joint rows of the floating-base dynamics read
-    τ_i + J_iᵀ f_i = [M(q) a + h(q, v)]_i    →    f_i = J_i⁻ᵀ ([M a + h]_i − τ_i),
-i.e. f = −J⁻ᵀ τ plus the leg's own weight and inertia. Those rows involve only the leg's links, so an unknown
-payload on the trunk does not enter them. Gravity is folded into the base acceleration: the base's linear
+    τ_i − b q̇_i + J_iᵀ f_i = [M(q) a + h(q, v)]_i    →    f_i = J_i⁻ᵀ ([M a + h]_i + b q̇_i − τ_i),
+i.e. f = −J⁻ᵀ τ plus the leg's own weight and inertia and the joints' viscous damping b (the model's, from the
+MJCF). Those rows involve only the leg's links, so an unknown payload on the trunk does not enter them. Gravity is folded into the base acceleration: the base's linear
 acceleration is the accelerometer's specific force (gravity itself set to zero), so no orientation or
 differentiation is needed for it; ω̇ and q̈ come from sinusoids fitted to the gyro and encoders.
 The torque about the CoM c (the profile's belief, calibrated) is τ_c = Σ (p_i − c) × f_i with p_i the contact
@@ -30,6 +30,7 @@ class StanceWrench:
         self._model.gravity.linear = np.zeros(3)
         self._data = self._model.createData()
         self._nv = self._model.nv
+        self._damping = np.array(self._model.damping[6:6 + N_JOINTS])
 
     def _q_identity(self, q_joint_rad: np.ndarray) -> np.ndarray:
         q = self._pin.neutral(self._model)
@@ -46,7 +47,7 @@ class StanceWrench:
         a[0:3], a[3:6], a[6:6 + N_JOINTS] = acc_specific_m_s2, omega_dot_rad_s2, ddq_joint_rad_s2
         tau_dyn = self._pin.rnea(self._model, self._data, self._q_identity(q_joint_rad), v, a)[6:6 + N_JOINTS]
         jac = self.kin.leg_jacobians_base(q_joint_rad)
-        rhs = tau_dyn - tau_joint_nm
+        rhs = tau_dyn + self._damping * dq_joint_rad_s - tau_joint_nm
         return np.array([np.linalg.solve(jac[i].T, rhs[3 * i:3 * i + 3]) for i in range(4)])
 
     def torque_about_com(self, q_joint_rad: np.ndarray, forces_base_n: np.ndarray, quat_wxyz: np.ndarray,

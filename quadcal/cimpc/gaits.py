@@ -139,13 +139,15 @@ def box_climb(step_height_m: float = 0.2, step_edge_x_m: float = 0.25, height_m:
 
 
 def wall_lean(wall_x_m: float = 0.25, foot_height_m: float = 0.2, press_n: float = 20.0,
-              height_m: float = 0.28) -> Design:
+              height_m: float = 0.28, weight_n: float = 13.5 * 9.81 + 4 * 0.2 * 9.81) -> Design:
     """The front-right foot onto a wall at x = wall_x (the CoM shifting over the other three feet first),
     then the CoM shifts back and the body pitches nose-up while the foot presses the wall; ends in a
     held static pose. This is the part of the thesis' wall-lean (§3.6.6) that ran on hardware.
 
     Contacts are the four ground contacts followed by the four wall contacts (`surfaces.wall`); the
-    wall contact of the front-right foot is loaded (target press_n) once the foot is there."""
+    wall contact of the front-right foot is loaded (target press_n) once the foot is there. The ground
+    contacts' normal-force targets share weight_n, the model's total weight (m_b + 4 m_f) g (default:
+    the default centroidal parameters); they only regularize the optimization."""
     on_wall = np.array([wall_x_m, FOOT_Y_M[0], foot_height_m])
     start = np.array([0.0, 0.0, height_m, 0.0, 0.0, 0.0])
     back_left = np.array([-0.05, 0.04, height_m, 0.0, 0.0, 0.0])
@@ -157,7 +159,6 @@ def wall_lean(wall_x_m: float = 0.25, foot_height_m: float = 0.2, press_n: float
     active[:, :N_FEET] = phase[2:] == 0
     active[:, 1:N_FEET] = True
     active[:, N_FEET] = phase[2:, 0] == 2
-    weight_n = 13.5 * 9.81 + 4 * 0.2 * 9.81  # default centroidal parameters; only a regularization target
     ground_loaded = active[:, :N_FEET].sum(axis=1, keepdims=True)
     normal = np.zeros(active.shape)
     normal[:, :N_FEET] = np.where(active[:, :N_FEET], weight_n / ground_loaded, 0.0)

@@ -24,7 +24,8 @@ Time budget: the clock is checked after every evaluation. If it runs out after t
 (the warm start, i.e. the previous plan shifted by one knot), that plan's next step is returned with
 status "fallback"; if it runs out later, the best evaluated plan is returned as "truncated". A first
 evaluation whose LCPs do not converge also falls back (to the shifted previous plan, or the reference).
-Solves over budget (`overruns`) and fallbacks are counted.
+Solves over budget (`overruns`), fallbacks and evaluations whose batched LCPs did not converge
+(`lcp_failures`, interior-point failures) are counted.
 """
 
 from __future__ import annotations
@@ -144,6 +145,7 @@ class CIMPCPolicy:
         self.solves = 0
         self.overruns = 0
         self.fallbacks = 0
+        self.lcp_failures = 0
         self._plan: _Plan | None = None
         self._lcp_windows: dict[tuple[int, ...], KnotWindow] = {}
 
@@ -207,6 +209,7 @@ class CIMPCPolicy:
             theta = np.concatenate([trial.q[:-2] - win.offsets, trial.q[1:-1] - win.offsets, trial.u], axis=1)
             sol = win.lcp.solve(theta, trial.x, trial.z, self._lcp, sensitivities=iterations < opt.iterations)
             if not sol.converged:
+                self.lcp_failures += 1
                 break
             if win.loaded is None:
                 nc = self.linear.n_contacts

@@ -268,7 +268,8 @@ def wall_lean_reference(dt_s: float = 0.05, wall_x_m: float = 0.25,
     The normal-force targets are tracked harder here so that the foot presses the wall instead of
     hanging on it."""
     settings = TrajOptSettings(force_weight=0.3, tangential_force_weight=1.0)
-    return generate("wall-lean", gaits.wall_lean(wall_x_m), wall(wall_x_m), dt_s, params, settings,
+    weight_n = (params.body_mass_kg + 4 * params.foot_mass_kg) * params.gravity_m_s2
+    return generate("wall-lean", gaits.wall_lean(wall_x_m, weight_n=weight_n), wall(wall_x_m), dt_s, params, settings,
                     design_settings={"wall_x_m": wall_x_m})
 
 

@@ -82,6 +82,9 @@ class MpcConfig:
             raise InputError(f"MPC q_weights needs {self.nx} entries, got {np.size(self.q_weights)}")
         if not 0.0 <= self.fz_min_n <= self.fz_max_n:
             raise InputError("MPC needs 0 <= fz_min_n <= fz_max_n")
+        if self.wheel is not None and (np.shape(self.wheel.momentum_max_nms) != (self.n_wheels,)
+                                       or self.wheel.torque_max_nm <= 0.0):
+            raise InputError("MPC wheels need a positive torque limit and one momentum limit per axis")
 
     @property
     def wheel_axes(self) -> np.ndarray:

@@ -78,12 +78,12 @@ class BeamWalkParams:
             raise InputError(f"profile '{profile.name}' has no 'narrow-trot' gait")
 
 
-def with_com_error(profile_file: ProfileFile, error_mm: float) -> ProfileFile:
-    """The controller's belief with its CoM shifted sideways by error_mm (the simulated robot is unchanged)."""
-    mp = profile_file.profile.mass_properties
+def with_com_error(profile: Profile, error_mm: float) -> Profile:
+    """The controller's belief with its CoM shifted by error_mm along base +y (the simulated robot is unchanged)."""
+    mp = profile.mass_properties
     x, y, z = mp.com_offset_in_base_m
     shifted = MassProperties(com_offset_in_base_m=(x, y + error_mm * 1e-3, z), inertia_kgm2=mp.inertia_kgm2)
-    return dataclasses.replace(profile_file, profile=dataclasses.replace(profile_file.profile, mass_properties=shifted))
+    return dataclasses.replace(profile, mass_properties=shifted)
 
 
 def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float) -> np.ndarray:
@@ -124,7 +124,8 @@ class BeamWalk(Experiment):
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile
-        narrow = dataclasses.replace(profile, mpc=profile.mpc_narrow)  # weights for a line support
+        belief = with_com_error(profile, self.p.com_error_mm) if self.p.com_error_mm else profile
+        narrow = dataclasses.replace(belief, mpc=profile.mpc_narrow)  # weights for a line support
         self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels)
         self.ctrl.line_y_world_m = 0.0
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])

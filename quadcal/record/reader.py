@@ -7,7 +7,6 @@ everything before the break is kept.
 
 from __future__ import annotations
 
-import json
 import operator
 import struct
 from collections.abc import Iterator
@@ -17,6 +16,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+import orjson
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, ChunkIndex, McapRecord, Message, MessageIndex, Metadata, Schema
@@ -77,7 +77,7 @@ def iter_messages(path: Path, topics: set[str] | None = None) -> Iterator[tuple[
                 continue
             if topics is None or channel.topic in topics:
                 try:
-                    msg = json.loads(record.data)
+                    msg = orjson.loads(record.data)
                 except ValueError as exc:
                     raise LogError(f"{path}: {channel.topic} message at t_ns={record.log_time} is not JSON") from exc
                 yield channel.topic, record.log_time, msg

@@ -9,7 +9,6 @@ a truncated one is read message by message up to the break.
 
 from __future__ import annotations
 
-import json
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
@@ -138,7 +138,7 @@ def _sample_indexed(f: Any, summary: Any, topics: set[str], max_points: int
             for t_ns, offset in entries[(-first) % stride[cid]::stride[cid]]:
                 _, length = _RECORD_HEAD.unpack_from(data, int(offset))
                 start = int(offset) + _MESSAGE_HEAD_BYTES
-                yield wanted[cid], int(t_ns), json.loads(data[start:int(offset) + _RECORD_HEAD.size + length])
+                yield wanted[cid], int(t_ns), orjson.loads(data[start:int(offset) + _RECORD_HEAD.size + length])
 
 
 def _message_index(raw: bytes, at: int) -> np.ndarray:

@@ -19,6 +19,7 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
+import orjson
 from mcap.writer import CompressionType, Writer
 
 from quadcal import __version__
@@ -105,8 +106,8 @@ def _to_builtin(value: Any) -> Any:
 
 
 def _encode(msg: Mapping[str, Any]) -> bytes:
-    """One message as compact JSON bytes."""
-    return json.dumps(msg, separators=(",", ":"), default=_to_builtin).encode()
+    """One message as compact JSON bytes (orjson: numpy arrays natively, NaN and ±inf as null)."""
+    return orjson.dumps(msg, default=_to_builtin, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 def _snapshot(value: Any) -> Any:

@@ -185,3 +185,5 @@ def test_config_is_validated():
         make_config(q_weights=np.ones(12))  # wheels need 14 weights
     with pytest.raises(InputError):
         make_config(fz_min_n=300.0)
+    with pytest.raises(InputError):
+        make_config(wheel=WheelModel(np.eye(3)[:2], torque_max_nm=5.0, momentum_max_nms=np.array([1.0])))
