@@ -8,7 +8,10 @@ least squares over all samples (eq. 4.5, with a constant b for a static torque o
 sinusoid, reported side by side:
 - "fft": frequency, amplitude and phase from the FFT of ω (eq. 4.3, the thesis' variant);
 - "time_domain": least squares at the commanded frequency.
-Several excitation segments (frequencies) of one axis are stacked into one regression.
+Several excitation segments of one axis are stacked into one regression. With two or more distinct
+frequencies a stiffness K_j is fitted too, I_j ω̇ + C_j ω + K_j θ = τ_j with θ = −ω̇/Ω² (the angle's sinusoid):
+a torque in phase with the angle (feet twisting against the ground, which the joint torques cannot tell from
+foot forces) is indistinguishable from inertia at one frequency, and separates from it across frequencies.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ class Segment:
 class AxisFit:
     inertia_kgm2: float
     damping_nms_per_rad: float
+    stiffness_nm_per_rad: float | None
     r2: float
     freqs_hz: tuple[float, ...]
 
@@ -51,8 +55,9 @@ def _omega_model(seg: Segment, method: str) -> Sinusoid:
 
 
 def _regression(segments: Sequence[Segment], method: str) -> tuple[np.ndarray, np.ndarray, list[float]]:
-    """Stacked regressor [ω̇, ω, one bias column per segment], target τ − dL_other/dt, and the frequencies."""
+    """Stacked regressor [ω̇, ω, (θ,) one bias column per segment], target τ − dL_other/dt, the frequencies."""
     rows, targets, freqs = [], [], []
+    stiffness = _with_stiffness(segments)
     for k, seg in enumerate(segments):
         omega = _omega_model(seg, method)
         t = seg.t_s
@@ -61,7 +66,11 @@ def _regression(segments: Sequence[Segment], method: str) -> tuple[np.ndarray, n
             target = target - sinusoid_at(t, seg.momentum_other_nms, omega.freq_hz).derivative(t)
         bias = np.zeros((t.size, len(segments)))
         bias[:, k] = 1.0
-        rows.append(np.column_stack([omega.derivative(t), omega.value(t) - omega.offset, bias]))
+        omega_dot = omega.derivative(t)
+        columns = [omega_dot, omega.value(t) - omega.offset]
+        if stiffness:
+            columns.append(-omega_dot / (2 * np.pi * omega.freq_hz) ** 2)
+        rows.append(np.column_stack(columns + [bias]))
         targets.append(target)
         freqs.append(omega.freq_hz)
     return np.vstack(rows), np.concatenate(targets), freqs
@@ -72,10 +81,15 @@ def fit_axis(segments: Sequence[Segment], method: str) -> AxisFit:
     a, y, freqs = _regression(segments, method)
     sol, *_ = np.linalg.lstsq(a, y, rcond=None)
     resid = y - a @ sol
-    centred = np.concatenate(_split(y - a[:, 2:] @ sol[2:], segments))
+    n_model = 3 if _with_stiffness(segments) else 2
+    centred = np.concatenate(_split(y - a[:, n_model:] @ sol[n_model:], segments))
     ss_tot = float(centred @ centred)
     r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else 0.0
-    return AxisFit(float(sol[0]), float(sol[1]), r2, tuple(freqs))
+    return AxisFit(float(sol[0]), float(sol[1]), float(sol[2]) if n_model == 3 else None, r2, tuple(freqs))
+
+
+def _with_stiffness(segments: Sequence[Segment]) -> bool:
+    return len({round(seg.freq_hz, 6) for seg in segments}) >= 2
 
 
 def fitted_curves(segments: Sequence[Segment], method: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:

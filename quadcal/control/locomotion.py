@@ -64,7 +64,9 @@ class LocomotionController:
     """compute(state, t) → Command; the MPC runs every `mpc_every` ticks (1 = every tick)."""
 
     def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int = 1,
-                 kin: RobotKinematics | None = None):
+                 kin: RobotKinematics | None = None, contact_threshold_n: float | None = None):
+        """contact_threshold_n: when set, the estimator counts a scheduled stance foot as standing only while
+        its foot force sensor reads more than this (a late touchdown then does not corrupt leg odometry)."""
         self.profile = profile
         self.kin = kin or RobotKinematics(profile)
         self.dt = control_dt_s
@@ -74,6 +76,7 @@ class LocomotionController:
         self.mpc = ConvexMpc(mpc_config(profile, self.kin, self.q_stand, self.use_wheels))
         self.mpc_every = max(1, int(mpc_every))
         self.estimator = LegImuEstimator(self.kin, control_dt_s)
+        self.contact_threshold_n = contact_threshold_n
         self.kp = np.asarray(profile.gains.swing_kp_n_per_m)
         self.kd = np.asarray(profile.gains.swing_kd_n_s_per_m)
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
@@ -114,7 +117,9 @@ class LocomotionController:
     def compute(self, state: SensorState, t_s: float, cmd_vel: VelocityCommand) -> tuple[Command, LocomotionInfo]:
         tg = t_s - self._gait_t0
         phase = self.scheduler.at(tg)
-        est = self.estimator.update(state, phase.stance)
+        on_ground = phase.stance if self.contact_threshold_n is None else \
+            phase.stance & (state.foot_force_n > self.contact_threshold_n)
+        est = self.estimator.update(state, on_ground)
         rot, yaw = est.rot_base_to_world, float(est.rpy_rad[2])
         self._yaw_des += cmd_vel.wz_rad_s * self.dt
         rz = rot_z(np.float64(yaw))

@@ -1,0 +1,306 @@
+"""Contact-implicit MPC on the full robot (thesis chapter 3): trot, box climb, wall lean or stand.
+
+Every h = 0.05 s (the reference's step) the policy plans from the measured centroidal pair (q_prev, q_now),
+which stands for reference knots (q̄_k, q̄_{k+1}); the knot advances by one per tick. Every control period
+the force-tracking controller (eq. 3.32) turns the held plan into joint torques. Both act on sensors only
+(CentroidalObserver); ground truth is read for metrics and for the push, a disturbance applied by the
+simulator (a lateral force on the trunk for PUSH_DURATION_S from push_time_s).
+
+The policy's time budget is enforced on a real robot only: in simulation the world waits for the solve,
+so every solve runs to its iteration count and a run does not depend on the machine's load; solves
+longer than the budget are still counted (budget_overruns). With `--backend centroidal` the same policy
+drives the centroidal model itself (centroidal_runner).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
+from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains, tracking_torques
+from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
+from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
+from quadcal.cimpc.reference import Reference
+from quadcal.cimpc.rotations import euler_matrix_and_derivatives
+from quadcal.cimpc.state import configuration
+from quadcal.errors import InputError
+from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
+from quadcal.experiments.cimpc_observer import FOOT_RADIUS_M, CentroidalObserver
+from quadcal.experiments.cimpc_references import POLICIES, check_params, load_reference, reference_name
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.profile import Profile, ProfileFile
+
+PUSH_DURATION_S = 0.1
+HOLD_AFTER_REFERENCE_S = 2.0
+DEFAULT_DURATION_S = {"trot": 10.0, "stand": 5.0}
+FELL_HEIGHT_M = 0.12
+FELL_ATTITUDE_RAD = 1.0
+WHEEL_HOLD_GAIN_NM_S = 0.05
+BOX_LENGTH_M, BOX_WIDTH_M = 1.0, 1.2
+WALL_THICKNESS_M, WALL_HEIGHT_M, WALL_WIDTH_M = 0.1, 1.0, 2.0
+START_IK_ROUNDS = 5
+
+
+@dataclass(frozen=True)
+class RunCimpcParams:
+    policy: str = "trot"
+    speed_m_s: float = 0.0
+    horizon: int = 2
+    duration_s: float | None = None
+    push_newtons: float = 0.0
+    push_time_s: float = 2.0
+    reference: str | None = None
+    time_budget_ms: float = 10.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.policy not in POLICIES:
+            raise InputError(f"--policy: expected one of {', '.join(POLICIES)}, got {self.policy!r}")
+        if self.speed_m_s != 0.0 and self.policy != "trot":
+            raise InputError(f"--speed: only the trot has a speed, got {self.speed_m_s:g} m/s for {self.policy}")
+        if abs(self.speed_m_s) > 0.5:
+            raise InputError(f"--speed: expected |v| ≤ 0.5 m/s, got {self.speed_m_s:g}")
+        if not 1 <= self.horizon <= 20:
+            raise InputError(f"--horizon: expected 1 to 20 knots, got {self.horizon}")
+        if self.duration_s is not None and not 0.1 <= self.duration_s <= 600.0:
+            raise InputError(f"--duration: expected 0.1 to 600 s, got {self.duration_s:g}")
+        if not 0.0 <= self.push_newtons <= 500.0:
+            raise InputError(f"--push-newtons: expected 0 to 500 N, got {self.push_newtons:g}")
+        if self.push_time_s < 0.0:
+            raise InputError(f"--push-time: expected a time ≥ 0 s, got {self.push_time_s:g}")
+        if not 0.0 < self.time_budget_ms <= 1000.0:
+            raise InputError(f"--time-budget-ms: expected 0 to 1000 ms, got {self.time_budget_ms:g}")
+
+    @property
+    def reference_ref(self) -> str:
+        """The reference to load: --reference, else the policy's (and speed's) stored reference."""
+        return self.reference or reference_name(self.policy, self.speed_m_s)
+
+    def validate(self, profile: Profile) -> None:
+        """The reference exists and was made for the profile's robot."""
+        check_params(load_reference(self.reference_ref), profile)
+
+
+def scene_for(ref: Reference) -> SceneSpec | None:
+    """The MuJoCo world matching the reference's surfaces: the box occupies x ≥ edge up to its height; the
+    wall's face is one foot radius beyond the reference's wall, where a foot centre at the wall touches it."""
+    box, wall_x = box_of(ref.env), wall_x_of(ref.env)
+    if box is not None:
+        half_h = box.height_m / 2
+        return SceneSpec("scene_box.xml", (
+            ("box", "size", f"{BOX_LENGTH_M / 2} {BOX_WIDTH_M / 2} {half_h}"),
+            ("box", "pos", f"{box.edge_x_m + BOX_LENGTH_M / 2} 0 {half_h}")))
+    if wall_x is not None:
+        face_x = wall_x + FOOT_RADIUS_M
+        return SceneSpec("scene_wall.xml", (
+            ("wall", "size", f"{WALL_THICKNESS_M / 2} {WALL_WIDTH_M / 2} {WALL_HEIGHT_M / 2}"),
+            ("wall", "pos", f"{face_x + WALL_THICKNESS_M / 2} 0 {WALL_HEIGHT_M / 2}")))
+    return None
+
+
+def actual_configuration(ctx: RunContext, fallback_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The centroidal configuration and foot contacts from ground truth (CoM, base orientation, foot
+    centres lowered by the foot radius); without ground truth, `fallback_q` (the estimate) and no contacts."""
+    truth = ctx.backend.truth()
+    if truth is None:
+        return fallback_q, np.zeros(N_FEET, dtype=bool)
+    radius = np.array([0.0, 0.0, FOOT_RADIUS_M])
+    q = configuration(truth.com_world_m - radius, truth.base_quat_wxyz, truth.foot_pos_world_m - radius)
+    return q, truth.foot_contact
+
+
+class RunCimpc(Experiment):
+    name = "run-cimpc"
+
+    def __init__(self, params: RunCimpcParams):
+        self.p = params
+        self.max_duration_s = params.duration_s or DEFAULT_DURATION_S.get(params.policy, 10.0)
+        self.log = CimpcLog()
+        self.knot = 0
+        self.fell_at: float | None = None
+        self.fell_reason = ""
+        self.non_foot_contact_at: float | None = None
+        self._push_on = False
+        self._t0: float | None = None
+        self._tick = 0
+        self._targets: FootTargets | None = None
+        self._q_reference = np.zeros(0)
+
+    @cached_property
+    def reference(self) -> Reference:
+        return load_reference(self.p.reference_ref)
+
+    # --- world and start ------------------------------------------------------------------------
+    def scene(self) -> SceneSpec | None:
+        return scene_for(self.reference)
+
+    def start_pose(self, profile_file: ProfileFile) -> StartPose:
+        """At rest in the reference's first configuration: joints by leg IK so that the whole-robot CoM
+        and the foot centres sit where q̄_0 puts them (raised by the foot radius)."""
+        q0 = self.reference.q[0]
+        kin = RobotKinematics(profile_file.profile)
+        radius = np.array([0.0, 0.0, FOOT_RADIUS_M])
+        rot, _ = euler_matrix_and_derivatives(q0[BODY_RPY])
+        com, feet = q0[BODY_POS] + radius, q0[FEET].reshape(N_FEET, 3) + radius
+        q_joint = np.tile(profile_file.profile.gains.stand_q_rad, 4).astype(float)
+        try:
+            for _ in range(START_IK_ROUNDS):
+                base = com - rot @ kin.com_base(q_joint)
+                q_joint = kin.leg_ik((feet - base) @ rot, q_joint)
+        except ValueError as exc:
+            raise InputError(f"reference {self.reference.name!r}: the robot cannot stand in its first pose ({exc})")
+        return StartPose(tuple(com - rot @ kin.com_base(q_joint)), tuple(q0[BODY_RPY]), tuple(q_joint))
+
+    # --- set-up -----------------------------------------------------------------------------------
+    def setup(self, ctx: RunContext) -> None:
+        """The policy, and the observer and gains of the force-tracking controller."""
+        self.setup_policy(ctx)
+        profile = ctx.profile
+        ratio = self.reference.dt_s / ctx.backend.control_dt_s
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise InputError(f"the reference's step {self.reference.dt_s:g} s is not a whole number of control "
+                             f"periods ({ctx.backend.control_dt_s:g} s)")
+        self._ticks_per_step = int(round(ratio))
+        self.observer = CentroidalObserver(RobotKinematics(profile), ctx.backend.control_dt_s, self.reference.env,
+                                           self.reference.dt_s)
+        self.gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
+                                        np.asarray(profile.gains.swing_kd_n_s_per_m))
+        self._start = self.start_pose(ctx.profile_file)
+
+    def setup_policy(self, ctx: RunContext) -> None:
+        """The policy (budget enforced only without ground truth, i.e. on a robot) and the run length."""
+        if self.p.push_newtons > 0 and ctx.backend.truth() is None:
+            raise InputError("--push-newtons needs a simulator backend (a real robot is pushed by hand)")
+        real_time = ctx.backend.truth() is None
+        budget_s = self.p.time_budget_ms * 1e-3 if real_time else np.inf
+        self.policy = CIMPCPolicy(self.reference, PolicyOptions(horizon=self.p.horizon, time_budget_s=budget_s))
+        self._reference_forces = self.reference.dynamics().residual.contact_forces_world
+        if self.p.duration_s is None and not self.reference.periodic:
+            self.max_duration_s = self.reference.n_knots * self.reference.dt_s + HOLD_AFTER_REFERENCE_S
+        ctx.event(0.0, f"CI-MPC on reference {self.reference.name!r}: {self.reference.n_knots} knots of "
+                       f"{self.reference.dt_s:g} s, horizon {self.p.horizon}")
+
+    # --- one control period -------------------------------------------------------------------
+    def step(self, ctx: RunContext, state: SensorState) -> Command:
+        if self._t0 is None:
+            self.observer.reset(state, np.asarray(self._start.base_pos_world_m))
+            self._t0 = state.t_s
+        t = state.t_s - self._t0
+        view = self.observer.update(state)
+        est = view.estimate
+        self._push(ctx, t)
+        if self._tick % self._ticks_per_step == 0:
+            out = self.plan(ctx, t, view.q_prev, view.q_now)
+            self._targets = FootTargets(state.t_s, self.reference.dt_s,
+                                        out.foot_position_target_m + view.offset_world_m,
+                                        out.foot_velocity_target_m_s, out.foot_force_world_n)
+        self._tick += 1
+        q_actual, contact = actual_configuration(ctx, view.q_now)
+        self._observe(ctx, t, q_actual, contact, state.foot_force_n)
+        cmd = Command.zero(ctx.backend.n_wheels)
+        cmd.tau_joint_nm = tracking_torques(self._targets, self.gains, state.t_s, est.leg_jacobians_base,
+                                            est.rot_base_to_world, est.feet_world_m, view.feet_vel_world_m_s)
+        cmd.tau_wheel_nm = -WHEEL_HOLD_GAIN_NM_S * state.wheel_speed_rad_s
+        return cmd
+
+    def plan(self, ctx: RunContext, t_s: float, q_prev: np.ndarray, q_now: np.ndarray) -> PolicyOutput:
+        """One policy tick at the current knot; recorded on /cimpc, the knot then advances."""
+        out = self.policy.solve(q_prev, q_now, self.knot)
+        base, offsets = self.policy.knot_window(self.knot, 1)
+        self._q_reference = self.reference.q[base[0] + 1] + offsets[0]
+        q_actual, _ = actual_configuration(ctx, q_now)
+        self.log.add_tick(t_s, out, q_actual, self._q_reference, self._reference_forces(self.reference.w[base[0]]))
+        ctx.record("/cimpc", t_s, {
+            "knot": self.knot, "status": out.status, "iterations": out.iterations,
+            "solve_ms": 1e3 * out.solve_time_s, "q_prev": q_prev, "q_now": q_now, "q_reference": self._q_reference,
+            "u_n": out.u, "contact_force_world_n": out.contact_force_world_n.ravel(),
+            "foot_position_target_m": out.foot_position_target_m.ravel(),
+            "foot_velocity_target_m_s": out.foot_velocity_target_m_s.ravel()})
+        if out.status != "solved":
+            ctx.event(t_s, f"policy {out.status} at knot {self.knot} ({1e3 * out.solve_time_s:.1f} ms)")
+        self.knot += 1
+        return out
+
+    def centroidal_step(self, ctx: RunContext, t_s: float, q_prev: np.ndarray, q_now: np.ndarray) -> np.ndarray:
+        """One step of `--backend centroidal`: push, plan and observe; the policy's u drives the model."""
+        self._push(ctx, t_s)
+        out = self.plan(ctx, t_s, q_prev, q_now)
+        q_actual, contact = actual_configuration(ctx, q_now)
+        self._observe(ctx, t_s, q_actual, contact, None)
+        return out.u
+
+    def _push(self, ctx: RunContext, t: float) -> None:
+        p = self.p
+        active = p.push_newtons > 0 and p.push_time_s <= t < p.push_time_s + PUSH_DURATION_S
+        if active == self._push_on:
+            return
+        force = np.array([0.0, p.push_newtons if active else 0.0, 0.0])
+        ctx.backend.apply_wrench("trunk", force, np.zeros(3))
+        self._push_on = active
+        if active:
+            ctx.event(t, f"push {p.push_newtons:g} N along world y for {PUSH_DURATION_S:g} s")
+
+    def _observe(self, ctx: RunContext, t: float, q: np.ndarray, contact: np.ndarray,
+                 foot_force_n: np.ndarray | None) -> None:
+        self.log.add_sample(t, q, self._q_reference, contact, foot_force_n)
+        truth = ctx.backend.truth()
+        if truth is not None and truth.non_foot_contact and self.non_foot_contact_at is None:
+            self.non_foot_contact_at = t
+            ctx.event(t, "a body other than a foot touched the world")
+        if self.fell_at is None:
+            height, tilt = float(q[2]), float(np.abs(q[3:5]).max())
+            if height < FELL_HEIGHT_M or tilt > FELL_ATTITUDE_RAD:
+                self.fell_at, self.fell_reason = t, f"CoM height {height:.3f} m, roll/pitch up to {tilt:.2f} rad"
+                ctx.event(t, f"fell: {self.fell_reason}")
+
+    def finished(self, t_s: float) -> bool:
+        """Half a second after a fall."""
+        return self.fell_at is not None and t_s > self.fell_at + 0.5
+
+    def done(self, ctx: RunContext, state: SensorState) -> bool:
+        return self._t0 is not None and self.finished(state.t_s - self._t0)
+
+    # --- results ------------------------------------------------------------------------------
+    def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        log = self.log
+        q = np.asarray(log.q_actual)
+        policy = getattr(self, "policy", None)
+        out: dict[str, Any] = {
+            "reference": self.reference.name, "fell": self.fell_at is not None, "fell_at_s": self.fell_at,
+            "fell_reason": self.fell_reason or None, "non_foot_contact_at_s": self.non_foot_contact_at,
+            "distance_m": float(q[-1, 0] - q[0, 0]) if q.size else 0.0,
+            "tracking_error": log.tracking_errors(),
+            **log.solver(self.p.time_budget_ms),
+            "ip_failures": policy.lcp_failures if policy is not None else None,
+            "policy_ticks": len(log.solve_ms),
+        }
+        out.update(log.task(self.reference.env))
+        return out
+
+    def targets(self, metrics: dict[str, Any]) -> list[Target]:
+        out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or ""),
+               Target("only feet touched the world", metrics.get("non_foot_contact_at_s") is None,
+                      "" if metrics.get("non_foot_contact_at_s") is None
+                      else f"first at {metrics['non_foot_contact_at_s']:.2f} s"),
+               Target("no interior-point failures", metrics.get("ip_failures") == 0, f"{metrics.get('ip_failures')}")]
+        solve = metrics.get("solve_ms")
+        if solve is not None and self.p.horizon == 2:
+            out.append(Target(f"median solve ≤ {SOLVE_TARGET_MEDIAN_MS:g} ms (horizon 2)",
+                              solve["median"] <= SOLVE_TARGET_MEDIAN_MS, f"{solve['median']:.2f} ms"))
+        if "front_feet_on_box" in metrics:
+            feet = metrics["front_feet_on_box"]
+            out.append(Target("both front feet on the box", len(feet) == 2, ", ".join(feet) or "none"))
+        if "feet_on_wall" in metrics:
+            feet = metrics["feet_on_wall"]
+            out.append(Target("a foot on the wall", len(feet) >= 1, ", ".join(feet) or "none"))
+            out.append(Target("CoM shifted ≥ 5 cm", metrics["com_shift_m"] >= 0.05, f"{metrics['com_shift_m']:.3f} m"))
+        return out
+
+    def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
+        return self.log.plots(out_dir, self.p.time_budget_ms)
