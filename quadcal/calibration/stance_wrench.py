@@ -6,9 +6,9 @@ i.e. f = −J⁻ᵀ τ plus the leg's own weight and inertia and the joints' vis
 MJCF). Those rows involve only the leg's links, so an unknown payload on the trunk does not enter them. Gravity is folded into the base acceleration: the base's linear
 acceleration is the accelerometer's specific force (gravity itself set to zero), so no orientation or
 differentiation is needed for it; ω̇ and q̈ come from sinusoids fitted to the gyro and encoders.
-The torque about the CoM c (the profile's belief, calibrated) is τ_c = Σ (p_i − c) × f_i with p_i the contact
-point (foot centre + foot radius toward the ground). The part of the angular momentum about c that is not a
-rigid rotation of the whole robot, L_legs = A_g,legs(q) q̇ (centroidal momentum matrix), is returned separately.
+The ground pushes at the contact point p_i (foot centre + foot radius toward the ground), so J_i is that
+point's Jacobian. The torque about the CoM c (the profile's belief, calibrated) is τ_c = Σ (p_i − c) × f_i.
+The part of the angular momentum about c that is not a rigid rotation of the whole robot, L_legs = A_g,legs(q) q̇ (centroidal momentum matrix), is returned separately.
 """
 
 from __future__ import annotations
@@ -37,24 +37,42 @@ class StanceWrench:
         q[7:7 + N_JOINTS] = q_joint_rad
         return q
 
+    def contact_jacobians(self, q_joint_rad: np.ndarray, quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((4, 3, 3) Jacobians of the contact points w.r.t. each leg's joints, (4, 3) contact points), base frame.
+
+        The ground pushes at the bottom of the foot sphere, o = r·down below its centre, on the calf:
+        J_c = J_v − [o]× J_ω. At the centre instead, a sideways force would be read ~5 % too large.
+        """
+        pin = self._pin
+        q = self._q_identity(q_joint_rad)
+        pin.computeJointJacobians(self._model, self._data, q)
+        pin.updateFramePlacements(self._model, self._data)
+        offset = FOOT_RADIUS_M * (quat_wxyz_to_matrix(quat_wxyz).T @ np.array([0.0, 0.0, -1.0]))
+        skew = np.array([[0, -offset[2], offset[1]], [offset[2], 0, -offset[0]], [-offset[1], offset[0], 0]])
+        jacs, points = np.empty((4, 3, 3)), np.empty((4, 3))
+        for i, frame in enumerate(self.kin.foot_frame_ids):
+            j6 = pin.getFrameJacobian(self._model, self._data, frame, pin.LOCAL_WORLD_ALIGNED)[:, 6 + 3 * i:9 + 3 * i]
+            jacs[i] = j6[0:3] - skew @ j6[3:6]
+            points[i] = self._data.oMf[frame].translation + offset
+        return jacs, points
+
     def foot_forces_base(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray, tau_joint_nm: np.ndarray,
-                         acc_specific_m_s2: np.ndarray, omega_rad_s: np.ndarray, omega_dot_rad_s2: np.ndarray,
-                         ddq_joint_rad_s2: np.ndarray) -> np.ndarray:
-        """(4, 3) forces of the ground on the feet, base frame."""
+                         quat_wxyz: np.ndarray, acc_specific_m_s2: np.ndarray, omega_rad_s: np.ndarray,
+                         omega_dot_rad_s2: np.ndarray, ddq_joint_rad_s2: np.ndarray) -> np.ndarray:
+        """(4, 3) forces of the ground on the feet (at their contact points), base frame."""
         v = np.zeros(self._nv)
         a = np.zeros(self._nv)
         v[3:6], v[6:6 + N_JOINTS] = omega_rad_s, dq_joint_rad_s
         a[0:3], a[3:6], a[6:6 + N_JOINTS] = acc_specific_m_s2, omega_dot_rad_s2, ddq_joint_rad_s2
         tau_dyn = self._pin.rnea(self._model, self._data, self._q_identity(q_joint_rad), v, a)[6:6 + N_JOINTS]
-        jac = self.kin.leg_jacobians_base(q_joint_rad)
+        jac, _ = self.contact_jacobians(q_joint_rad, quat_wxyz)
         rhs = tau_dyn + self._damping * dq_joint_rad_s - tau_joint_nm
         return np.array([np.linalg.solve(jac[i].T, rhs[3 * i:3 * i + 3]) for i in range(4)])
 
     def torque_about_com(self, q_joint_rad: np.ndarray, forces_base_n: np.ndarray, quat_wxyz: np.ndarray,
                          com_base_m: np.ndarray) -> np.ndarray:
-        """τ_c (3,) = Σ (p_i − c) × f_i, base frame."""
-        down_base = quat_wxyz_to_matrix(quat_wxyz).T @ np.array([0.0, 0.0, -1.0])
-        p = self.kin.foot_positions_base(q_joint_rad) + FOOT_RADIUS_M * down_base
+        """τ_c (3,) = Σ (p_i − c) × f_i over the contact points p_i, base frame."""
+        _, p = self.contact_jacobians(q_joint_rad, quat_wxyz)
         return np.cross(p - com_base_m, forces_base_n).sum(axis=0)
 
     def leg_momentum(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray) -> np.ndarray:

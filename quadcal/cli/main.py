@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "drop-test": ("quadcal.cli.drop_test:drop_test", "Reorient in mid-air with the reaction wheels alone."),
     "emulate": ("quadcal.cli.emulate:emulate", "Run the simulated robot behind the real robot's UDP and CAN protocols."),
     "run-mpc": ("quadcal.cli.run_mpc:run_mpc", "Trot under the convex MPC, with or without wheels; take impulses."),
+    "run-cimpc": ("quadcal.cli.run_cimpc:run_cimpc", "Contact-implicit MPC: trot, box climb, wall lean (eq. 3.32 force tracking)."),
     "beam-walk": ("quadcal.cli.beam_walk:beam_walk", "Walk a narrow beam, feet on its centre line, with wheel assistance."),
     "calibrate-com": ("quadcal.cli.calibrate_com:calibrate_com", "Find the CoM by bisection on two feet; write a calibrated profile."),
     "excite-inertia": ("quadcal.cli.excite_inertia:excite_inertia", "Identify body inertia by sinusoidal excitation; write a calibrated profile."),

@@ -43,6 +43,15 @@ def mpc_config(profile: Profile, kin: RobotKinematics, q_stand: np.ndarray, use_
                      k_phi_rad_per_nms=s.k_phi_rad_per_nms if wheel is not None else 0.0)
 
 
+def line_com_reference_y(line_y_m: float, com_height_m: float, k_phi_rad_per_nms: float, rho_x_nms: float) -> float:
+    """CoM reference across a line support: y = y_line − h sin(K_φ ρ_x).
+
+    The eq. 2.19 roll offset K_φ ρ_x tilts the body about the line, which moves the CoM sideways by
+    −h sin(K_φ ρ_x) (h: CoM height above the feet); the CoM reference moves with it so the two agree.
+    """
+    return line_y_m - com_height_m * float(np.sin(k_phi_rad_per_nms * rho_x_nms))
+
+
 @dataclass(frozen=True)
 class VelocityCommand:
     """Desired body velocity in the yaw frame: forward vx, lateral vy (m/s), yaw rate wz (rad/s)."""
@@ -64,9 +73,11 @@ class LocomotionController:
     """compute(state, t) → Command; the MPC runs every `mpc_every` ticks (1 = every tick)."""
 
     def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int = 1,
-                 kin: RobotKinematics | None = None, contact_threshold_n: float | None = None):
-        """contact_threshold_n: when set, the estimator counts a scheduled stance foot as standing only while
-        its foot force sensor reads more than this (a late touchdown then does not corrupt leg odometry)."""
+                 kin: RobotKinematics | None = None, contact_threshold_n: float | None = None,
+                 contact_settle_s: float = 0.0):
+        """contact_threshold_n: when set, the estimator counts a scheduled stance foot as standing only once its
+        foot force sensor has read more than this for contact_settle_s (so a late touchdown and the slide of its
+        impact are not taken as leg odometry)."""
         self.profile = profile
         self.kin = kin or RobotKinematics(profile)
         self.dt = control_dt_s
@@ -77,6 +88,8 @@ class LocomotionController:
         self.mpc_every = max(1, int(mpc_every))
         self.estimator = LegImuEstimator(self.kin, control_dt_s)
         self.contact_threshold_n = contact_threshold_n
+        self.contact_settle_s = contact_settle_s
+        self._loaded_s = np.zeros(4)
         self.kp = np.asarray(profile.gains.swing_kp_n_per_m)
         self.kd = np.asarray(profile.gains.swing_kd_n_s_per_m)
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
@@ -117,9 +130,7 @@ class LocomotionController:
     def compute(self, state: SensorState, t_s: float, cmd_vel: VelocityCommand) -> tuple[Command, LocomotionInfo]:
         tg = t_s - self._gait_t0
         phase = self.scheduler.at(tg)
-        on_ground = phase.stance if self.contact_threshold_n is None else \
-            phase.stance & (state.foot_force_n > self.contact_threshold_n)
-        est = self.estimator.update(state, on_ground)
+        est = self.estimator.update(state, self._odometry_feet(state, phase.stance))
         rot, yaw = est.rot_base_to_world, float(est.rpy_rad[2])
         self._yaw_des += cmd_vel.wz_rad_s * self.dt
         rz = rot_z(np.float64(yaw))
@@ -167,6 +178,15 @@ class LocomotionController:
         self._tick += 1
         return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des)
 
+    def _odometry_feet(self, state: SensorState, stance: np.ndarray) -> np.ndarray:
+        """The feet the estimator treats as fixed on the ground: scheduled stance, and (with a contact threshold)
+        loaded above it for at least contact_settle_s."""
+        if self.contact_threshold_n is None:
+            return stance
+        loaded = stance & (state.foot_force_n > self.contact_threshold_n)
+        self._loaded_s = np.where(loaded, self._loaded_s + self.dt, 0.0)
+        return loaded & (self._loaded_s >= self.contact_settle_s)
+
     def _roll_momentum(self, wheel_momentum_nms: np.ndarray) -> float:
         """ρ_x: wheel momentum about the base x axis (0 without wheels)."""
         if not self.use_wheels:
@@ -194,11 +214,9 @@ class LocomotionController:
         ref_com = com_world + steps * dt * v_des_world
         ref_com[:, 2] = self._ground_z + s.body_height_m + est.com_base_m[2]
         if self.line_y_world_m is not None:
-            # On a line support, the eq. 2.19 roll offset K_φ ρ_x moves the CoM sideways by −h K_φ ρ_x
-            # (h: CoM height above the feet); the CoM reference moves with it so the two agree.
-            roll_offset = s.k_phi_rad_per_nms * float(self._roll_momentum(wheel_momentum_nms))
             height = float(com_world[2] - np.mean(est.feet_world_m[:, 2]))
-            ref_com[:, 1] = self.line_y_world_m - height * np.sin(roll_offset)
+            ref_com[:, 1] = line_com_reference_y(self.line_y_world_m, height, s.k_phi_rad_per_nms,
+                                                 self._roll_momentum(wheel_momentum_nms))
         ref_rpy = np.zeros((n, 3))
         ref_rpy[:, 2] = self._yaw_des + steps[:, 0] * dt * cmd_vel.wz_rad_s
         ref_w = np.tile([0.0, 0.0, cmd_vel.wz_rad_s], (n, 1))

@@ -4,7 +4,7 @@ All four footholds lie on the beam's centre line, so the support polygon is a li
 underactuated by the legs: the roll wheel, through the wheel-assisted convex MPC and the eq. 2.19 momentum
 feedback, keeps the robot upright. `--no-wheels` runs the base MPC with the same gait as the baseline.
 
-The run fails when a foot leaves the beam top (it falls below the top by more than 5 cm), the trunk
+The run fails when a foot leaves the beam top (its centre drops below the top surface), the trunk
 touches anything, or the robot tips over; it completes when the base passes the beam's far end − 0.25 m.
 """
 
@@ -30,10 +30,12 @@ RAMP_S = 1.0
 FOOT_RADIUS_M = 0.02
 START_X_M = 0.3
 END_MARGIN_M = 0.25
-OFF_BEAM_DROP_M = 0.05
+OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
 TIPPED_RAD = 0.8
 PUSH_DURATION_S = 0.1
 PUSH_INTERVAL_S = (1.0, 2.0)
+CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
+CONTACT_SETTLE_S = 0.03     # … for this long (the touchdown slide is not odometry)
 
 
 @dataclass(frozen=True)
@@ -126,7 +128,8 @@ class BeamWalk(Experiment):
         profile = ctx.profile
         belief = with_com_error(profile, self.p.com_error_mm) if self.p.com_error_mm else profile
         narrow = dataclasses.replace(belief, mpc=profile.mpc_narrow)  # weights for a line support
-        self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels)
+        self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels,
+                                         contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S)
         self.ctrl.line_y_world_m = 0.0
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
         self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
@@ -211,7 +214,7 @@ class BeamWalk(Experiment):
 
     def done(self, ctx: RunContext, state: SensorState) -> bool:
         t = state.t_s - self._t0
-        return (self.failed_at is not None and t > self.failed_at + 0.3) or \
+        return (self.failed_at is not None and t > self.failed_at + 0.1) or \
             (self.completed_at is not None and t > self.completed_at + 0.5)
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:

@@ -7,7 +7,8 @@ robot about its CoM in the stand pose, in base axes (RobotKinematics). It is sto
 models/references/<name>.npz + .json, shipped with the repository so that a run never depends on files
 made elsewhere, and loaded by name or path. A run refuses a reference made for another mass or inertia.
 
-Names: stand, trot (in place), trot-<speed> (e.g. trot-0.2 for 0.2 m/s), box-climb, wall-lean.
+Names: stand, trot (in place), trot-<speed>mmps (e.g. trot-200mmps for 0.2 m/s; no dots, which would
+read as file suffixes), box-climb, wall-lean.
 The A1's box is 0.1 m high, not the 0.2 m of ContactImplicitMPC.jl: with 0.2 + 0.2 m legs whose knees
 point backward and hips 0.32 m up, a foot on a 0.2 m box puts the knee below the box top and the calf
 on the box edge.
@@ -38,10 +39,10 @@ INERTIA_TOLERANCE_KGM2 = 1e-4
 
 
 def reference_name(policy: str, speed_m_s: float = 0.0) -> str:
-    """The stored name of a policy's reference: the trot's includes a non-zero speed (trot-0.2)."""
+    """The stored name of a policy's reference: the trot's includes a non-zero speed in mm/s (trot-200mmps)."""
     if policy not in POLICIES:
         raise InputError(f"--policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
-    return f"trot-{speed_m_s:g}" if policy == "trot" and speed_m_s != 0.0 else policy
+    return f"trot-{round(speed_m_s * 1e3):d}mmps" if policy == "trot" and speed_m_s != 0.0 else policy
 
 
 def references_dir() -> Path:

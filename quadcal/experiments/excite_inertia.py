@@ -221,7 +221,7 @@ class ExciteInertia(Experiment):
         wrench = self.wrench
         torque, momentum = np.zeros((t.size, 3)), np.zeros((t.size, 3))
         for n in range(t.size):
-            forces = wrench.foot_forces_base(q[n], dq[n], tau[n], acc[n], gyro[n], omega_dot[n], ddq[n])
+            forces = wrench.foot_forces_base(q[n], dq[n], tau[n], quat[n], acc[n], gyro[n], omega_dot[n], ddq[n])
             torque[n] = (wrench.torque_about_com(q[n], forces, quat[n], self.kin.com_base(q[n]))
                          - tau_w[n] @ self.wheel_axes)
             momentum[n] = wrench.leg_momentum(q[n], dq[n])

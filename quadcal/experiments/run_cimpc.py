@@ -14,6 +14,7 @@ drives the centroidal model itself (centroidal_runner).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -130,7 +131,8 @@ class RunCimpc(Experiment):
         self._t0: float | None = None
         self._tick = 0
         self._targets: FootTargets | None = None
-        self._q_reference = np.zeros(0)
+        self._q_reference = np.zeros((2, 0))
+        self._tick_t_s = 0.0
 
     @cached_property
     def reference(self) -> Reference:
@@ -212,13 +214,14 @@ class RunCimpc(Experiment):
     def plan(self, ctx: RunContext, t_s: float, q_prev: np.ndarray, q_now: np.ndarray) -> PolicyOutput:
         """One policy tick at the current knot; recorded on /cimpc, the knot then advances."""
         out = self.policy.solve(q_prev, q_now, self.knot)
-        base, offsets = self.policy.knot_window(self.knot, 1)
-        self._q_reference = self.reference.q[base[0] + 1] + offsets[0]
+        base, offsets = self.policy.knot_window(self.knot, 2)
+        self._q_reference = self.reference.q[base + 1] + offsets  # q̄_{k+1}, q̄_{k+2}
+        self._tick_t_s = t_s
         q_actual, _ = actual_configuration(ctx, q_now)
-        self.log.add_tick(t_s, out, q_actual, self._q_reference, self._reference_forces(self.reference.w[base[0]]))
+        self.log.add_tick(t_s, out, q_actual, self._q_reference[0], self._reference_forces(self.reference.w[base[0]]))
         ctx.record("/cimpc", t_s, {
             "knot": self.knot, "status": out.status, "iterations": out.iterations,
-            "solve_ms": 1e3 * out.solve_time_s, "q_prev": q_prev, "q_now": q_now, "q_reference": self._q_reference,
+            "solve_ms": 1e3 * out.solve_time_s, "q_prev": q_prev, "q_now": q_now, "q_reference": self._q_reference[0],
             "u_n": out.u, "contact_force_world_n": out.contact_force_world_n.ravel(),
             "foot_position_target_m": out.foot_position_target_m.ravel(),
             "foot_velocity_target_m_s": out.foot_velocity_target_m_s.ravel()})
@@ -248,7 +251,8 @@ class RunCimpc(Experiment):
 
     def _observe(self, ctx: RunContext, t: float, q: np.ndarray, contact: np.ndarray,
                  foot_force_n: np.ndarray | None) -> None:
-        self.log.add_sample(t, q, self._q_reference, contact, foot_force_n)
+        s = min((t - self._tick_t_s) / self.reference.dt_s, 1.0)  # the reference between its knots
+        self.log.add_sample(t, q, (1.0 - s) * self._q_reference[0] + s * self._q_reference[1], contact, foot_force_n)
         truth = ctx.backend.truth()
         if truth is not None and truth.non_foot_contact and self.non_foot_contact_at is None:
             self.non_foot_contact_at = t
@@ -278,7 +282,8 @@ class RunCimpc(Experiment):
             "tracking_error": log.tracking_errors(),
             **log.solver(self.p.time_budget_ms),
             "ip_failures": policy.lcp_failures if policy is not None else None,
-            "policy_ticks": len(log.solve_ms),
+            "policy_ticks": len(log.solve_ms), "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "machine_load_1min": os.getloadavg()[0],
         }
         out.update(log.task(self.reference.env))
         return out

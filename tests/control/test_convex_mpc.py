@@ -1,6 +1,7 @@
 """Convex MPC: QP rows against the linear model, contact and friction constraints, fallback on failure."""
 
 from dataclasses import replace
+
 import numpy as np
 import osqp
 import pytest
@@ -68,6 +69,24 @@ def test_dynamics_rows_reproduce_a_rollout_of_the_linear_model(wheels):
     dyn_rows = slice(0, N * cfg.nx)
     np.testing.assert_allclose((a_qp @ z)[dyn_rows], mpc._l[dyn_rows], atol=1e-9)
     np.testing.assert_array_equal(mpc._l[dyn_rows], mpc._u[dyn_rows])
+
+
+def test_planned_states_follow_the_model_under_the_planned_inputs():
+    """End to end through OSQP and its scaling: the plan is a rollout of its own inputs, within tolerance
+    (after a few ticks, as in a running controller; a cold first solve is looser)."""
+    cfg, inp = make_config(), make_input()
+    mpc = ConvexMpc(cfg)
+    for _ in range(3):
+        res = mpc.solve(inp)
+    x0 = np.r_[inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s, inp.wheel_momentum_nms]
+    yaw = np.r_[inp.rpy_rad[2], inp.ref_rpy_rad[:-1, 2]]
+    model = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
+    ad, bd, cd = model.discrete(yaw, FEET_REL_COM_M, cfg.dt_s)
+    u = mpc._solution[N * cfg.nx :].reshape(N, cfg.nu)
+    x = x0
+    for k in range(N):
+        x = ad[k] @ x + bd[k] @ u[k] + cd[k]
+        np.testing.assert_allclose(res.plan_states[k], x, atol=5e-3)
 
 
 @pytest.mark.parametrize("wheels", [True, False])
