@@ -165,12 +165,8 @@ def _time_fast(cfg: MpcConfig, inputs: list[MpcInput]) -> tuple[np.ndarray, int]
     return np.array(times), mpc.failures
 
 
-def run(seq: dict[str, np.ndarray], with_wheels: bool, naive_every: int, passes: int) -> dict:
-    """Time ConvexMpc over every tick of seq (best of `passes`, by median tick) and NaiveMpc over every
-    naive_every-th tick; a tick is the whole solve() call."""
-    cfg = a1_config(with_wheels, horizon=seq["contact_schedule"].shape[1])
-    inputs = [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
-    runs = [_time_fast(cfg, inputs) for _ in range(passes)]
+def _report(cfg: MpcConfig, inputs: list[MpcInput], runs: list[tuple[np.ndarray, int]], naive_every: int) -> dict:
+    """Statistics of the best fast pass (by median tick) next to NaiveMpc over every naive_every-th tick."""
     fast_ms, fallbacks = min(runs, key=lambda r: np.median(r[0][:, 2]))
     naive = NaiveMpc(cfg)
     slow = []
@@ -205,11 +201,17 @@ def main() -> None:
             seq = {k: data[k] for k in data.files}
     else:
         seq = synthetic_trot(args.ticks, args.tick_s, 20, 0.025, n_wheels=2)
-    report = {
-        "machine": {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)},
-        "wheels": run(seq, True, args.naive_every, args.passes),
-        "base": run(seq, False, args.naive_every, args.passes),
-    }
+    horizon = seq["contact_schedule"].shape[1]
+    configs = {"wheels": a1_config(True, horizon), "base": a1_config(False, horizon)}
+    inputs = {name: [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
+              for name, cfg in configs.items()}
+    runs: dict[str, list] = {name: [] for name in configs}
+    for _ in range(args.passes):  # interleaved, so that both see the same share of other processes' load
+        for name, cfg in configs.items():
+            runs[name].append(_time_fast(cfg, inputs[name]))
+    report = {"machine": {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)}}
+    for name, cfg in configs.items():
+        report[name] = _report(cfg, inputs[name], runs[name], args.naive_every)
     print(json.dumps(report, indent=2))
 
 

@@ -148,13 +148,13 @@ class MpcSettings:
 
     horizon: int = field(default=20, metadata=rng(2, 100))
     dt_s: float = field(default=0.025, metadata=rng(0.002, 0.2))
-    q_rpy: Vec3 = field(default=(100.0, 100.0, 10.0), metadata=rng(0.0, 1e6))
+    q_rpy: Vec3 = field(default=(300.0, 300.0, 10.0), metadata=rng(0.0, 1e6))
     q_com_m: Vec3 = field(default=(5.0, 5.0, 200.0), metadata=rng(0.0, 1e6))
     q_ang_vel: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=rng(0.0, 1e6))
     q_lin_vel: Vec3 = field(default=(5.0, 5.0, 5.0), metadata=rng(0.0, 1e6))
-    q_wheel_momentum: float = field(default=1.0, metadata=rng(0.0, 1e6))
+    q_wheel_momentum: float = field(default=0.1, metadata=rng(0.0, 1e6))
     r_force: float = field(default=1e-5, metadata=rng(0.0, 10.0))
-    r_wheel_torque: float = field(default=1e-3, metadata=rng(0.0, 10.0))
+    r_wheel_torque: float = field(default=1e-5, metadata=rng(0.0, 10.0))
     fz_min_n: float = field(default=5.0, metadata=rng(0.0, 500.0))
     fz_max_n: float = field(default=250.0, metadata=rng(1.0, 1000.0))
     k_phi_rad_per_nms: float = field(default=0.0, metadata=rng(-10.0, 10.0))
@@ -175,8 +175,9 @@ class Profile:
     simulation: Simulation = Simulation()
     gaits: dict[str, Gait] = field(default_factory=_default_gaits)
     mpc: MpcSettings = MpcSettings()
-    mpc_narrow: MpcSettings = MpcSettings(q_com_m=(5.0, 500.0, 200.0), q_lin_vel=(5.0, 50.0, 5.0),
-                                          k_phi_rad_per_nms=-0.1)  # line supports (beam walking)
+    mpc_narrow: MpcSettings = MpcSettings(  # line supports (beam walking)
+        q_rpy=(100.0, 100.0, 10.0), q_com_m=(5.0, 500.0, 200.0), q_lin_vel=(5.0, 50.0, 5.0),
+        q_wheel_momentum=1.0, r_wheel_torque=1e-3, k_phi_rad_per_nms=-0.1)
     provenance: dict[str, str] | None = None
 
     @property

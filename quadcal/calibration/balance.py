@@ -2,20 +2,24 @@
 
 The robot pivots about its support line. θ is how far the line's +n side has dropped (IMU), θ̇ = ω·e_θ with
 e_θ = ẑ × n (base frame). The believed CoM c = c_nom(q) + δ sits at d = n·(c − p_a) beside the line and h above
-the contact points, so it is over the line at θ_eq = −atan(d/h) (encoders, every tick). Linearised:
-    I_p θ̈ = m g h (θ − θ_eq) + u,      ḣ_w = −u,
-with u the torque the reaction wheels put on the body about e_θ, h_w = Σ J_i ω_i (a_i·e_θ) their momentum
-and I_p = e_θᵀ I_c e_θ + m h² the inertia about the line. An LQR on x = (θ − θ_eq, θ̇, h_w) gives
-u = −K x, spread over the wheels as τ_i = −u J_i (a_i·e_θ) / Σ_j J_j (a_j·e_θ)².
+the contacts, so it is over the line at θ_eq = −atan(d/h) (quadcal.calibration.probe.com_beside_line). With
+I_p = e_θᵀ I_c e_θ + m h² the inertia about the line, the angular momentum about it obeys L̇ = m g d.
 
-Why it checks the CoM: if the true CoM is e beside the believed one, the robot can only rest at the true
-balance angle, where u = 0 needs a steady wheel momentum h_w = K_θ e / (K_h h). The wheels saturate — and the
-robot falls onto its lifted feet — once |e| exceeds h·h_max·K_h/K_θ (`tolerance_m`, ≈ 6 mm on the A1 with
-the module), so a balance that holds shows the estimate is within that of the truth.
+With reaction wheels (`WheelBalance`): I_p θ̈ = m g h (θ − θ_eq) + u, ḣ_w = −u, u the wheels' torque on the body
+about e_θ, h_w = Σ J_i ω_i (a_i·e_θ) their momentum; an LQR on x = (θ − θ_eq, θ̇, h_w), spread over the wheels
+as τ_i = −u J_i (a_i·e_θ) / Σ_j J_j (a_j·e_θ)². If the true CoM is e beside the believed one, the robot can
+only rest where u = 0 needs a steady wheel momentum h_w = K_θ e / (K_h h): the wheels saturate — and the robot
+falls onto its lifted feet — once |e| exceeds h·h_max·K_h/K_θ (`tolerance_m`, ≈ 6 mm on the A1 with the module).
+
+Legs only (`ShiftBalance`, bare A1): the body is shifted by s along n over the planted feet, moving the CoM by
+β s (β from the model), and accelerating it pushes back: I_p θ̈ + m β h s̈ = m g (h (θ − θ_eq) + β s). An LQR on
+x = (θ − θ_eq, θ̇, s, ṡ) with input s̈ (integrated into the IK targets). A CoM error e is absorbed by a steady
+shift s = −e / (β − h K_s/K_θ), so this balance fails only when that exceeds the reach (`tolerance_m`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,13 +28,18 @@ import numpy as np
 from quadcal.backends.base import Command, SensorState
 from quadcal.calibration.probe import balance_offset, com_beside_line, drop_toward_rad
 from quadcal.calibration.stance import StanceKinematics
-from quadcal.errors import InputError
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile
 
 GRAVITY_M_S2 = 9.81
 FALLEN_RAD = 0.08            # |θ − θ_eq| beyond this: the balance is lost (the lifted feet catch the robot)
-LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
+WHEEL_LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
+SHIFT_LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "shift_m": 0.02, "shift_rate_m_s": 0.1,
+                   "shift_acc_m_s2": 3.0}
+SHIFT_MAX_M = 0.03           # how far the body may move over the two feet
+BETA_STEP_M = 0.001
+
+HoldCommand = Callable[[np.ndarray, np.ndarray | None], Command]
 
 
 @dataclass
@@ -38,7 +47,7 @@ class BalanceResult:
     held_s: float
     held: bool
     tolerance_m: float
-    wheel_speed_max_rpm: float
+    wheel_speed_max_rpm: float | None
     log: dict[str, list[float]] = field(default_factory=dict)
 
     def plot(self, path: Path) -> Path:
@@ -47,19 +56,21 @@ class BalanceResult:
         return balance_plot(self.log, path)
 
 
-class TwoLegBalance:
-    """Reaction-wheel balance about a diagonal support line (profiles with a wheel module)."""
+def _lqr(a: np.ndarray, b: np.ndarray, state_scale: list[float], input_scale: float) -> np.ndarray:
+    from scipy.linalg import solve_continuous_are
 
-    def __init__(self, profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics):
-        if not profile.wheels:
-            raise InputError(f"profile '{profile.name}' has no reaction wheels: --verify balances with the wheel "
-                             "module (use a profile with wheels, e.g. a1_rw)")
+    q = np.diag(np.asarray(state_scale) ** -2.0)
+    r = np.array([[input_scale ** -2.0]])
+    p = solve_continuous_are(a, b, q, r)
+    return (b.T @ p / r[0, 0]).ravel()
+
+
+class TwoLegBalance:
+    """What both balances share: the stance, the line, the clock, the fall check and the result."""
+
+    def __init__(self, kin_nominal: RobotKinematics, stance: StanceKinematics):
         self.kin = kin_nominal
         self.stance = stance
-        self.axes = np.array([w.axis_in_base for w in profile.wheels])
-        self.spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
-        self.tau_max_nm = np.array([w.torque_max_nm for w in profile.wheels])
-        self.speed_max_rad_s = np.array([w.speed_max_rad_s for w in profile.wheels])
         self.log: dict[str, list[float]] = {k: [] for k in ("t", "theta_err", "momentum", "torque")}
 
     def stance_for(self, offset_m: np.ndarray, support: tuple[int, int], lifted: tuple[int, int],
@@ -68,60 +79,137 @@ class TwoLegBalance:
         _, q_four, q_lift = balance_offset(self.stance, offset_m, support, lifted, lift_height_m)
         return q_four, q_lift
 
-    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int]) -> None:
-        """Fix the line and the gains for the stance the robot is in."""
-        from scipy.linalg import solve_continuous_are
-
-        self.offset_m, self.support = offset_m, support
-        d, h, n = com_beside_line(self.kin, state.q_joint_rad, offset_m, support)
-        self.normal = n
-        e = np.array([-n[1], n[0], 0.0])          # ẑ × n
-        self.e_theta = e
-        self.share = self.axes @ e
-        m = self.kin.mass_kg
-        inertia = self.kin.composite_inertia_base(state.q_joint_rad)
-        i_p = float(e @ inertia @ e) + m * h * h
-        a_mat = np.array([[0.0, 1.0, 0.0], [m * GRAVITY_M_S2 * h / i_p, 0.0, 0.0], [0.0, 0.0, 0.0]])
-        b_mat = np.array([[0.0], [1.0 / i_p], [-1.0]])
-        s = LQR_SCALE
-        q_mat = np.diag([s["theta_rad"] ** -2, s["theta_rate_rad_s"] ** -2, s["momentum_nms"] ** -2])
-        r_mat = np.array([[s["torque_nm"] ** -2]])
-        p = solve_continuous_are(a_mat, b_mat, q_mat, r_mat)
-        self.gain = (b_mat.T @ p / r_mat[0, 0]).ravel()
-        self.weights = self.spin_kgm2 * self.share / float(self.spin_kgm2 @ self.share ** 2)
-        active = np.abs(self.share) > 1e-9
-        # ω_i ∝ (a_i·e_θ) under this split: the first wheel at its speed limit bounds h_w.
-        h_max = float(np.min(self.speed_max_rad_s[active] / np.abs(self.share[active]))
-                      * (self.spin_kgm2 @ self.share ** 2))
-        self.tolerance_m = h * h_max * self.gain[2] / self.gain[0]
-        self.t0_s = self.t_log0_s = state.t_s
+    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
+        """Fix the line and the gains for the stance the robot is in (the lift is about to begin)."""
+        self.offset_m, self.support, self.q_lift = offset_m, support, q_lift
+        _, self.height_m, self.normal = com_beside_line(self.kin, q_lift, offset_m, support)
+        self.e_theta = np.array([-self.normal[1], self.normal[0], 0.0])  # ẑ × n
+        e = self.e_theta
+        self.inertia_line = float(e @ self.kin.composite_inertia_base(q_lift) @ e) + self.kin.mass_kg * self.height_m ** 2
+        self.t0_s = self.t_log0_s = self.t_prev_s = state.t_s
+        self.holding = False
         self.fallen_at_s: float | None = None
-        self.speed_max_seen = 0.0
 
     def begin_hold(self, state: SensorState) -> None:
         """Start the clock of the balance proper (the lift is over)."""
         self.t0_s = state.t_s
+        self.holding = True
 
-    def command(self, state: SensorState, hold: Command) -> Command:
-        """The hold command (legs at their stance) with the balancing wheel torques."""
+    def _theta_err(self, state: SensorState) -> float:
         d, h, _ = com_beside_line(self.kin, state.q_joint_rad, self.offset_m, self.support)
-        theta_err = drop_toward_rad(state.imu_quat_wxyz, self.normal) + np.arctan2(d, h)
-        rate = float(state.imu_gyro_rad_s @ self.e_theta)
-        momentum = float(self.spin_kgm2 * state.wheel_speed_rad_s @ self.share)
-        u = -float(self.gain @ np.array([theta_err, rate, momentum]))
-        hold.tau_wheel_nm = np.clip(-u * self.weights, -self.tau_max_nm, self.tau_max_nm)
+        return drop_toward_rad(state.imu_quat_wxyz, self.normal) + float(np.arctan2(d, h))
+
+    def _note(self, state: SensorState, theta_err: float, momentum: float, effort: float) -> None:
         if abs(theta_err) > FALLEN_RAD and self.fallen_at_s is None:
             self.fallen_at_s = state.t_s
-        self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
         for key, value in (("t", state.t_s - self.t_log0_s), ("theta_err", theta_err), ("momentum", momentum),
-                           ("torque", u)):
+                           ("torque", effort)):
             self.log[key].append(value)
-        return hold
 
     def finished(self, state: SensorState, duration_s: float) -> bool:
         return self.fallen_at_s is not None or state.t_s - self.t0_s >= duration_s
 
     def result(self, state: SensorState) -> BalanceResult:
         end = self.fallen_at_s if self.fallen_at_s is not None else state.t_s
-        return BalanceResult(held_s=end - self.t0_s, held=self.fallen_at_s is None, tolerance_m=self.tolerance_m,
-                             wheel_speed_max_rpm=self.speed_max_seen * 60 / (2 * np.pi), log=self.log)
+        return BalanceResult(held_s=max(end - self.t0_s, 0.0), held=self.fallen_at_s is None,
+                             tolerance_m=self.tolerance_m, wheel_speed_max_rpm=self._wheel_speed_max_rpm(),
+                             log=self.log)
+
+    def _wheel_speed_max_rpm(self) -> float | None:
+        return None
+
+
+class WheelBalance(TwoLegBalance):
+    """Reaction-wheel balance about a diagonal support line (profiles with a wheel module)."""
+
+    def __init__(self, profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics):
+        super().__init__(kin_nominal, stance)
+        self.axes = np.array([w.axis_in_base for w in profile.wheels])
+        self.spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
+        self.tau_max_nm = np.array([w.torque_max_nm for w in profile.wheels])
+        self.speed_max_rad_s = np.array([w.speed_max_rad_s for w in profile.wheels])
+        self.speed_max_seen = 0.0
+
+    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
+        super().start(state, offset_m, support, q_lift)
+        m, h, i_p = self.kin.mass_kg, self.height_m, self.inertia_line
+        a = np.array([[0.0, 1.0, 0.0], [m * GRAVITY_M_S2 * h / i_p, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        b = np.array([[0.0], [1.0 / i_p], [-1.0]])
+        s = WHEEL_LQR_SCALE
+        self.gain = _lqr(a, b, [s["theta_rad"], s["theta_rate_rad_s"], s["momentum_nms"]], s["torque_nm"])
+        self.share = self.axes @ self.e_theta
+        self.weights = self.spin_kgm2 * self.share / float(self.spin_kgm2 @ self.share ** 2)
+        active = np.abs(self.share) > 1e-9
+        # ω_i ∝ (a_i·e_θ) under this split: the first wheel at its speed limit bounds h_w.
+        h_max = float(np.min(self.speed_max_rad_s[active] / np.abs(self.share[active]))
+                      * (self.spin_kgm2 @ self.share ** 2))
+        self.tolerance_m = h * h_max * self.gain[2] / self.gain[0]
+
+    def command(self, state: SensorState, hold: HoldCommand, q_des: np.ndarray,
+                dq_des: np.ndarray | None = None) -> Command:
+        """The legs follow q_des; the wheels balance."""
+        theta_err = self._theta_err(state)
+        rate = float(state.imu_gyro_rad_s @ self.e_theta)
+        momentum = float(self.spin_kgm2 * state.wheel_speed_rad_s @ self.share)
+        u = -float(self.gain @ np.array([theta_err, rate, momentum]))
+        cmd = hold(q_des, dq_des)
+        cmd.tau_wheel_nm = np.clip(-u * self.weights, -self.tau_max_nm, self.tau_max_nm)
+        self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
+        self._note(state, theta_err, momentum, u)
+        return cmd
+
+    def _wheel_speed_max_rpm(self) -> float | None:
+        return self.speed_max_seen * 60 / (2 * np.pi)
+
+
+class ShiftBalance(TwoLegBalance):
+    """Legs-only balance: shift the body over the two feet to keep the CoM over the line (bare A1)."""
+
+    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
+        super().start(state, offset_m, support, q_lift)
+        self.feet_lift = self.kin.foot_positions_base(q_lift)
+        self.n3 = np.array([self.normal[0], self.normal[1], 0.0])
+        beside = [com_beside_line(self.kin, self.stance.solve(self.feet_lift - s * self.n3, q_lift), offset_m,
+                                  support)[0] for s in (-BETA_STEP_M, BETA_STEP_M)]
+        beta = (beside[1] - beside[0]) / (2 * BETA_STEP_M)
+        m, h, i_p = self.kin.mass_kg, self.height_m, self.inertia_line
+        a = np.array([[0.0, 1.0, 0.0, 0.0], [m * GRAVITY_M_S2 * h / i_p, 0.0, m * GRAVITY_M_S2 * beta / i_p, 0.0],
+                      [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]])
+        b = np.array([[0.0], [-m * beta * h / i_p], [0.0], [1.0]])
+        s = SHIFT_LQR_SCALE
+        self.gain = _lqr(a, b, [s["theta_rad"], s["theta_rate_rad_s"], s["shift_m"], s["shift_rate_m_s"]],
+                         s["shift_acc_m_s2"])
+        self.tolerance_m = SHIFT_MAX_M * abs(beta - h * self.gain[2] / self.gain[0])
+        self.theta_eq0 = -self._theta_err_at_start(state)
+        self.shift_m, self.shift_rate_m_s, self.q_shift = 0.0, 0.0, q_lift.copy()
+
+    def _theta_err_at_start(self, state: SensorState) -> float:
+        d, h, _ = com_beside_line(self.kin, self.q_lift, self.offset_m, self.support)
+        return float(np.arctan2(d, h))
+
+    def command(self, state: SensorState, hold: HoldCommand, q_des: np.ndarray,
+                dq_des: np.ndarray | None = None) -> Command:
+        """During the lift the legs follow q_des; once holding, the body shift balances."""
+        theta_err = drop_toward_rad(state.imu_quat_wxyz, self.normal) - self.theta_eq0
+        dt = state.t_s - self.t_prev_s
+        self.t_prev_s = state.t_s
+        if not self.holding:
+            self._note(state, theta_err, 0.0, 0.0)
+            return hold(q_des, dq_des)
+        rate = float(state.imu_gyro_rad_s @ self.e_theta)
+        u = -float(self.gain @ np.array([theta_err, rate, self.shift_m, self.shift_rate_m_s]))
+        self.shift_rate_m_s += u * dt
+        self.shift_m += self.shift_rate_m_s * dt
+        if abs(self.shift_m) > SHIFT_MAX_M:
+            self.shift_m, self.shift_rate_m_s = float(np.clip(self.shift_m, -SHIFT_MAX_M, SHIFT_MAX_M)), 0.0
+        feet = self.feet_lift - self.shift_m * self.n3
+        self.q_shift = self.stance.solve(feet, self.q_shift)
+        jac = self.kin.leg_jacobians_base(self.q_shift)
+        dq = np.concatenate([np.linalg.solve(jac[i], -self.shift_rate_m_s * self.n3) for i in range(4)])
+        self._note(state, theta_err, self.shift_m, u)
+        return hold(self.q_shift, dq)
+
+
+def make_balance(profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics) -> TwoLegBalance:
+    """The wheels where the profile has them, else the legs."""
+    return WheelBalance(profile, kin_nominal, stance) if profile.wheels else ShiftBalance(kin_nominal, stance)

@@ -20,14 +20,15 @@ from typing import Any
 
 import yaml
 
-from quadcal.errors import InputError
+from quadcal.errors import InputError, ProfileError
 from quadcal.profile import ProfileFile, load_profile
 
 def provenance(command: str, run_folder: Path, source: ProfileFile, identified: str,
                uncertainty: str) -> dict[str, str]:
     """The provenance strings of a calibrated profile (the same keys for every command, so a child overrides all)."""
     return {"command": command, "command_line": shlex.join(["quadcal"] + sys.argv[1:]),
-            "run_folder": str(run_folder.resolve()), "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "run_folder": str(run_folder.resolve()),
+            "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "input_profile": str(source.path.resolve()), "identified": identified, "uncertainty": uncertainty}
 
 
@@ -45,8 +46,11 @@ def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: d
         "provenance": dict(provenance_strings),
     }
     _dump(path, doc, provenance_strings)
-    written = load_profile(path)
-    if written.profile.model != source.profile.model:
+    try:
+        written: ProfileFile | None = load_profile(path)
+    except ProfileError:  # the input's relative model paths do not resolve from here
+        written = None
+    if written is None or written.profile.model != source.profile.model:
         m = source.profile.model
         doc["model"] = {"robot_mjcf": str(m.robot_mjcf), "scene_mjcf": str(m.scene_mjcf)}
         if m.wheel_module_mjcf is not None:

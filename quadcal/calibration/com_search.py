@@ -42,6 +42,7 @@ class LineSearch:
     support: tuple[int, int]
     lifted: tuple[int, int]
     bisection: Bisection
+    centre_m: float = 0.0  # the model's balance point, which the bounds are relative to
     probes: list[Probe] = field(default_factory=list)
 
     def record(self, probe: Probe) -> None:
@@ -79,7 +80,7 @@ def line_estimate(search: LineSearch, kin_nominal: RobotKinematics, reference_m:
     neg = [(p, probe_line(p, search.support, kin_nominal, com_offset_z_m)) for p in probes if not p.com_positive]
     if not pos or not neg:
         side = "+" if pos else "-"
-        end = search.bisection.initial_m[1 if pos else 0]
+        end = search.bisection.initial_m[1 if pos else 0] - search.centre_m
         raise SolverFailed(f"line {search.name}: every probe tipped toward {side}n: the CoM lies beyond the "
                            f"search bound {end * 1e3:+.0f} mm; widen --bounds-mm")
     low_probe, low_line = max(pos, key=lambda pl: -pl[1].signed_distance_m(reference_m))

@@ -72,8 +72,8 @@ class StanceController:
     def weight_sample_n(self, state: SensorState) -> float:
         """The weight on the feet from the joint torques, quasi-static: Σ f_z (heading frame)."""
         s = state
-        f = self.wrench.foot_forces_base(s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_quat_wxyz, s.imu_acc_m_s2,
-                                         s.imu_gyro_rad_s, np.zeros(3), np.zeros(12))
+        f = self.wrench.foot_forces_base(s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_quat_wxyz,
+                                         s.imu_acc_m_s2, s.imu_gyro_rad_s, np.zeros(3), np.zeros(12))
         return float((f @ tilt_rotation(s.imu_quat_wxyz).T)[:, 2].sum())
 
     def set_weight(self, state: SensorState, weight_n: float) -> None:

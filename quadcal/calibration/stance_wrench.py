@@ -3,12 +3,16 @@
 All four feet on the ground, base frame. Per leg i the joint rows of the floating-base dynamics read
     τ_i − b q̇_i + J_iᵀ f_i = [M(q) a + h(q, v)]_i    →    f_i = J_i⁻ᵀ ([M a + h]_i + b q̇_i − τ_i),
 i.e. f = −J⁻ᵀ τ plus the leg's own weight and inertia and the joints' viscous damping b (the model's, from the
-MJCF). Those rows involve only the leg's links, so an unknown payload on the trunk does not enter them. Gravity is folded into the base acceleration: the base's linear
-acceleration is the accelerometer's specific force (gravity itself set to zero), so no orientation or
-differentiation is needed for it; ω̇ and q̈ come from sinusoids fitted to the gyro and encoders.
-The ground pushes at the contact point p_i (foot centre + foot radius toward the ground), so J_i is that
-point's Jacobian. The torque about the CoM c (the profile's belief, calibrated) is τ_c = Σ (p_i − c) × f_i.
-The part of the angular momentum about c that is not a rigid rotation of the whole robot, L_legs = A_g,legs(q) q̇ (centroidal momentum matrix), is returned separately.
+MJCF). Those rows involve only the leg's links, so an unknown payload on the trunk does not enter them.
+Gravity is folded into the base acceleration: the base's linear acceleration is the accelerometer's specific
+force (gravity itself set to zero), so no orientation or differentiation is needed for it; ω̇ and q̈ come from
+sinusoids fitted to the gyro and encoders. The ground pushes at the contact point p_i (foot centre + foot
+radius toward the ground), so J_i is that point's Jacobian. The torque about the CoM c (the profile's belief,
+calibrated) is τ_c = Σ (p_i − c) × f_i. The part of the angular momentum about c that is not a rigid rotation
+of the whole robot, L_legs = A_g,legs(q) q̇ (centroidal momentum matrix), is returned separately.
+
+Not seen: moments the ground applies at the feet (a foot twisting or rolling against the ground) — a 3-joint
+leg cannot tell them from a force, and a twist about the vertical causes no joint torque at all.
 """
 
 from __future__ import annotations

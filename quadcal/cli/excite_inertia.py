@@ -18,11 +18,12 @@ PROFILE_METHOD = "time_domain"  # which fit goes into the calibrated profile
 @experiment_options
 @click.option("--axis", "axes", type=click.Choice(["x", "y", "z"]), multiple=True,
               help="Body axis to excite; repeatable (default: x, y and z).")
-@click.option("--amplitude-deg", type=float, default=4.0, show_default=True,
+@click.option("--amplitude-deg", type=float, default=5.0, show_default=True,
               help="Body rotation amplitude on the legs (deg).")
 @click.option("--frequency-hz", "frequencies_hz", type=float, multiple=True,
-              help="Excitation frequency; repeatable, each one a segment per axis (default 1.5 Hz).")
-@click.option("--cycles", type=int, default=6, show_default=True, help="Periods per segment (the first two settle).")
+              help="Excitation frequency; repeatable, each one a segment per axis (default 4 Hz: the feet's "
+                   "twisting friction, which joint torques cannot see, matters less against a larger inertial torque).")
+@click.option("--cycles", type=int, default=8, show_default=True, help="Periods per segment (the first two settle).")
 @click.option("--actuator", type=click.Choice(["legs", "wheels"]), default="legs", show_default=True,
               help="Rotate the body with the legs, or drive the reaction wheels with known torques (x, y).")
 @click.option("--wheel-torque-nm", type=float, default=2.0, show_default=True,
@@ -39,7 +40,7 @@ def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bo
     from quadcal.profile import load_profile
 
     params = ExciteInertiaParams(axes=axes or ("x", "y", "z"), amplitude_deg=amplitude_deg,
-                                 frequencies_hz=frequencies_hz or (1.5,), cycles=cycles, actuator=actuator,
+                                 frequencies_hz=frequencies_hz or (4.0,), cycles=cycles, actuator=actuator,
                                  wheel_torque_nm=wheel_torque_nm, sim_payload=sim_payload, seed=seed)
     outcome = run_and_report(ExciteInertia(params), params, profile_ref, backend, out, as_json,
                              adjust_profile=payload_adjuster(sim_payload, backend))

@@ -38,6 +38,7 @@ _OSQP_SETTINGS = dict(
     eps_abs=2e-2,
     eps_rel=1e-2,
     rho=0.07,
+    alpha=1.5,  # relaxation; 1.6 (default) needs ~1 iteration more here
     check_termination=1,
     scaling=0,  # equilibrated once by _ScaledQp instead
     max_iter=250,  # about 5 ms; beyond that the tick falls back

@@ -2,12 +2,15 @@
 (§4.5, future work) and, with --verify, a balance on two diagonal feet that relies on the estimate (§4.4.2).
 
 The procedure is one script of robot motions driven tick by tick (a generator: each `yield` is one control
-tick) that uses only SensorState: joint encoders for the stance, the IMU for tilt, foot forces for the centre
-of pressure. For each diagonal pair, for each probe x_m: shift the body over the planted feet so that the
-support line sits x_m further along body x, settle, lift the other pair, read the tilt toward the line's
-normal after t_thres (or as soon as it passes a clear threshold), set the feet down gently, re-settle, narrow
-[x_l, x_u]. A probe that tilts too far is caught by lowering the feet at once (it still tells the side); a
-robot that ends up toppled stops the search. The run always ends on four feet in the standing pose.
+tick) that uses only SensorState: joint encoders for the stance, joint torques for the weight, the IMU for
+tilt, foot forces for the centre of pressure. The joint position controller feeds the measured weight forward
+(quadcal.calibration.stance_control). For each diagonal pair, for each probe x_m (the bounds are centred on
+the model's balance point): shift the body over the planted feet until the measured support line sits where
+the model puts it for x_m, lift the other pair, note the capture state at the end of the lift, read which way
+the robot tips (the IMU's tipping rate) after t_thres or as soon as it has tipped clearly, set the feet down
+gently, narrow [x_l, x_u] (quadcal.calibration.com_search turns the probes into the line). A probe that tips
+past a threshold is caught by its own lowered feet and still tells the side; a robot that ends up toppled
+stops the search. The run always ends on four feet in the standing pose.
 
 Ground truth (MuJoCo only, in metrics): the CoM of the simulated robot (MJCF + simulation.payloads) with the
 base at identity and the joints at the standing pose, base frame (quadcal.calibration.truth).
@@ -30,7 +33,8 @@ from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
 from quadcal.calibration.motion import JointMove
-from quadcal.calibration.probe import ProbeState, balance_offset, capture_line, drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation
+from quadcal.calibration.probe import (ProbeState, balance_offset, capture_line, drop_rate_rad_s, drop_toward_rad,
+                                      support_line_base, tilt_rotation)
 from quadcal.calibration.stance import DIAGONALS, FOOT_RADIUS_M, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
@@ -79,7 +83,7 @@ class CalibrateComParams:
         lo, hi = self.bounds_mm
         if not -100.0 <= lo < hi <= 100.0:
             raise InputError(f"--bounds-mm: expected LOW < HIGH within ±100 mm, got {lo:g} {hi:g}")
-        if not 0.05 <= self.tolerance_mm <= hi - lo:
+        if not 0.05 <= self.tolerance_mm < hi - lo:
             raise InputError(f"--tolerance-mm: expected 0.05 mm to the bounds' width, got {self.tolerance_mm:g}")
         if not 0.05 <= self.t_thres_s <= 3.0:
             raise InputError(f"--t-thres: expected 0.05 to 3 s, got {self.t_thres_s:g}")
@@ -146,8 +150,10 @@ class CalibrateCom(Experiment):
         self.searches = []
         for name, (support, lifted) in DIAGONALS.items():
             centre = balance_offset(self.stance, np.zeros(3), support, lifted, LIFT_HEIGHT_M)[0]
+            for x_m in (centre + lo, centre + hi):  # reachable at both ends, or a clear error before moving
+                self.stance.solve(self.stance.lifted(self._feet_at(x_m), lifted, LIFT_HEIGHT_M))
             self.searches.append(LineSearch(name, support, lifted,
-                                            Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3)))
+                                            Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3), centre))
         self.balance_ctrl = TwoLegBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
         self.control = StanceController(profile, self.kin_nominal)
 
@@ -435,7 +441,8 @@ class CalibrateCom(Experiment):
         paths = [tilt_plot(self.traces, out_dir / "calibrate_com_tilt.png")]
         truth = self._truth(ctx)
         if self.offset_m is not None:
-            delta_true = None if truth is None else truth.com_base_m - self.kin_nominal.com_base(self.stance.q_stand_rad)
+            nominal = self.kin_nominal.com_base(self.stance.q_stand_rad)
+            delta_true = None if truth is None else truth.com_base_m - nominal
             errors = None if delta_true is None else convergence_errors(self.searches, self.kin_nominal, delta_true,
                                                                          float(self.offset_m[2]))
             paths.append(convergence_plot(self.searches, errors, self.p.tolerance_mm,

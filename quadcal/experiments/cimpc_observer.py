@@ -16,6 +16,10 @@ d = mean_i φ_floor(p_i − r e_z); the estimate is shifted by −d (d held whil
 planar position is left to the estimator.
 
 The measured pair for the policy is (q_prev, q_now) = (q − h q̇, q) (`quadcal.cimpc.state`).
+
+The legs' own torques for eq. 3.32 come from the belief model (Pinocchio) at the measured joints and
+orientation: g(q), the joint rows of the generalized gravity (base held), plus b q̇ with the model's joint
+damping b.
 """
 
 from __future__ import annotations
@@ -41,7 +45,8 @@ FLOOR_DISTANCE_MAX_M = 0.03
 @dataclass(frozen=True)
 class CentroidalView:
     """One tick's view: the estimate, feet velocities (4, 3, world), loaded feet (4), the offset
-    o (3) with p_world = p_centroidal + o, and the policy's pair (q_prev, q_now) (18 each)."""
+    o (3) with p_world = p_centroidal + o, the policy's pair (q_prev, q_now) (18 each) and the legs'
+    own torques g(q) + b q̇ (12)."""
 
     estimate: BodyEstimate
     feet_vel_world_m_s: np.ndarray
@@ -49,6 +54,7 @@ class CentroidalView:
     offset_world_m: np.ndarray
     q_prev: np.ndarray
     q_now: np.ndarray
+    leg_bias_nm: np.ndarray
 
 
 class CentroidalObserver:
@@ -56,7 +62,12 @@ class CentroidalObserver:
 
     def __init__(self, kin: RobotKinematics, control_dt_s: float, env: Environment, step_s: float,
                  foot_radius_m: float = FOOT_RADIUS_M, loaded_force_n: float = LOADED_FOOT_FORCE_N) -> None:
+        import pinocchio
+
+        self._pin = pinocchio
+        self.kin = kin
         self.estimator = LegImuEstimator(kin, control_dt_s)
+        self._joint_damping = np.asarray(kin.model.damping)[6:6 + 3 * N_FEET]
         self.step_s = step_s
         self.foot_radius_m = foot_radius_m
         self.loaded_force_n = loaded_force_n
@@ -91,4 +102,11 @@ class CentroidalObserver:
         q_now = configuration(est.pos_world_m + com_arm_world_m - offset, state.imu_quat_wxyz,
                               est.feet_world_m - offset)
         q_prev = previous_configuration(q_now, com_vel, est.ang_vel_base_rad_s, feet_vel, self.step_s)
-        return CentroidalView(est, feet_vel, loaded, offset, q_prev, q_now)
+        return CentroidalView(est, feet_vel, loaded, offset, q_prev, q_now, self._leg_bias(state))
+
+    def _leg_bias(self, state: SensorState) -> np.ndarray:
+        """g(q) + b q̇ (12): the generalized gravity's leg rows at the measured orientation, plus damping."""
+        kin = self.kin
+        q = kin.q_pin(np.zeros(3), state.imu_quat_wxyz, state.q_joint_rad)
+        gravity = self._pin.computeGeneralizedGravity(kin.model, kin.data, q)[6:6 + 3 * N_FEET]
+        return gravity + self._joint_damping * state.dq_joint_rad_s

@@ -17,16 +17,18 @@ on the box edge.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from quadcal.cimpc import refgen
 from quadcal.cimpc.model import CentroidalParams
-from quadcal.cimpc.reference import Reference
 from quadcal.errors import InputError
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile
 from quadcal.resources import data_root
+
+if TYPE_CHECKING:  # the CLI imports this module for POLICIES: keep scipy out until a reference is needed
+    from quadcal.cimpc.reference import Reference
 
 POLICIES = ("trot", "box-climb", "wall-lean", "stand")
 DT_S = 0.05
@@ -60,6 +62,8 @@ def centroidal_params(profile: Profile, foot_mass_kg: float = FOOT_MASS_KG) -> C
 
 def make_reference(policy: str, speed_m_s: float, profile: Profile) -> Reference:
     """Optimize the policy's reference for the profile's robot (raises SolverFailed when infeasible)."""
+    from quadcal.cimpc import refgen
+
     name = reference_name(policy, speed_m_s)
     params = centroidal_params(profile)
     if policy == "trot":
@@ -89,6 +93,8 @@ def resolve(name_or_path: str) -> Path:
 
 def load_reference(name_or_path: str) -> Reference:
     """Read a stored reference by name or path."""
+    from quadcal.cimpc.reference import Reference
+
     return Reference.load(resolve(name_or_path))
 
 

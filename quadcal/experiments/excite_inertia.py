@@ -56,9 +56,9 @@ GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads): composite inertia of
 @dataclass(frozen=True)
 class ExciteInertiaParams:
     axes: tuple[str, ...] = AXES
-    amplitude_deg: float = 4.0
-    frequencies_hz: tuple[float, ...] = (1.5,)
-    cycles: int = 6
+    amplitude_deg: float = 5.0
+    frequencies_hz: tuple[float, ...] = (4.0,)
+    cycles: int = 8
     actuator: str = "legs"
     wheel_torque_nm: float = 2.0
     sim_payload: tuple[float, float, float, float] | None = None

@@ -207,7 +207,8 @@ class RunCimpc(Experiment):
         self._observe(ctx, t, q_actual, contact, state.foot_force_n)
         cmd = Command.zero(ctx.backend.n_wheels)
         cmd.tau_joint_nm = tracking_torques(self._targets, self.gains, state.t_s, est.leg_jacobians_base,
-                                            est.rot_base_to_world, est.feet_world_m, view.feet_vel_world_m_s)
+                                            est.rot_base_to_world, est.feet_world_m, view.feet_vel_world_m_s,
+                                            view.leg_bias_nm)
         cmd.tau_wheel_nm = -WHEEL_HOLD_GAIN_NM_S * state.wheel_speed_rad_s
         return cmd
 

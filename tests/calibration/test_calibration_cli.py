@@ -1,0 +1,70 @@
+"""`quadcal calibrate-com` and `quadcal excite-inertia` end to end on MuJoCo, short: a known payload is found
+within the (coarse) tolerance, a short balance check runs, the calibrated profiles load; a CoM beyond the
+search bounds ends in one clear line and exit 1."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from quadcal.cli.main import main
+from quadcal.profile import load_profile
+
+RUN_FILES = ("run.mcap", "summary.json", "report.md", "calibrated_profile.yaml")
+
+
+def _run(capsys, *args: str) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    captured = capsys.readouterr()
+    return info.value.code, captured.out, captured.err
+
+
+def test_calibrate_com_finds_a_known_payload(capsys, tmp_path):
+    out = tmp_path / "run"
+    code, stdout, stderr = _run(capsys, "calibrate-com", "--sim-payload", "2", "0.04", "-0.03", "0.03",
+                                "--tolerance-mm", "6", "--bounds-mm", "-24", "24", "--t-thres", "0.3",
+                                "--tilt-deg", "8", "--verify", "--verify-s", "1.5", "--out", str(out), "--json")
+    assert code == 0, stderr
+    metrics = json.loads(stdout)["metrics"]
+    for name in RUN_FILES:
+        assert (out / name).is_file(), name
+    assert metrics["failure"] is None
+    assert metrics["iterations"] == {"FR-RL": 3, "FL-RR": 3} and metrics["probes"] == 6
+    assert metrics["com_error_mm"]["planar"] <= 6.0
+    assert metrics["com_error_mm"]["z"] <= 5.0
+    assert metrics["balance_held_s"] == pytest.approx(1.5, abs=0.01)
+    assert set(metrics["com_true_m"]) == set(metrics["com_estimate_m"]) == {"x", "y", "z"}
+    assert "calibrated profile:" in stderr
+    calibrated = load_profile(out / "calibrated_profile.yaml").profile
+    offset = metrics["com_offset_in_base_m"]
+    assert calibrated.mass_properties.com_offset_in_base_m == pytest.approx([offset[k] for k in "xyz"])
+    assert calibrated.provenance["run_folder"] == str(out.resolve())
+
+
+def test_calibrate_com_outside_the_bounds_fails_clearly(capsys, tmp_path):
+    code, _, stderr = _run(capsys, "calibrate-com", "--sim-payload", "4", "0.12", "0.1", "0",
+                           "--tolerance-mm", "2", "--bounds-mm", "-2", "2", "--t-thres", "0.2", "--tilt-deg", "0",
+                           "--out", str(tmp_path / "run"))
+    assert code == 1
+    assert "beyond the search bound" in stderr and "widen --bounds-mm" in stderr
+    assert not (tmp_path / "run" / "calibrated_profile.yaml").exists()
+
+
+def test_excite_inertia_one_axis(capsys, tmp_path):
+    out = tmp_path / "run"
+    profile_path = tmp_path / "mine.yaml"
+    code, stdout, stderr = _run(capsys, "excite-inertia", "--axis", "x", "--cycles", "4", "--out", str(out),
+                                "--write-profile", str(profile_path), "--json")
+    assert code == 0, stderr
+    metrics = json.loads(stdout)["metrics"]
+    for method in ("fft", "time_domain"):
+        assert abs(metrics["inertia_error_pct"][method]["x"]) < 8.0
+        assert metrics["fit_r2"][method]["x"] > 0.99
+    assert metrics["actuator_by_axis"] == {"x": "legs"}
+    assert (out / "excite_inertia_fit.png").is_file()
+    inertia = load_profile(profile_path).profile.mass_properties.inertia_kgm2
+    assert inertia[0] == pytest.approx(metrics["inertia_estimate_kgm2"]["time_domain"]["x"])
+    assert not Path(out / "calibrated_profile.yaml").exists()

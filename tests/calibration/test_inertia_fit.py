@@ -1,0 +1,67 @@
+"""Eq. 4.2–4.5 on synthetic signals: both the FFT variant and the known-frequency fit recover I and C from a
+noisy sinusoidal excitation; the legs' momentum term and a stiffness across two frequencies are handled."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis
+from quadcal.calibration.sinusoid import dominant_sinusoid, sinusoid_at
+
+I_TRUE, C_TRUE = 0.43, 0.8
+
+
+def _segment(rng, freq_hz, cycles=6.0, rate_hz=200.0, noise=0.02, other=None, stiffness=0.0):
+    t = np.arange(0.0, cycles / freq_hz, 1.0 / rate_hz) + 3.0
+    w = 2 * np.pi * freq_hz
+    omega = 0.5 * np.sin(w * t + 0.4)
+    omega_dot = 0.5 * w * np.cos(w * t + 0.4)
+    theta = -0.5 / w * np.cos(w * t + 0.4)
+    torque = I_TRUE * omega_dot + C_TRUE * omega + stiffness * theta + 0.3
+    momentum = None
+    if other is not None:  # L_other = other·sin(…): its rate adds to the torque the body feels
+        momentum = other * np.sin(w * t - 1.0)
+        torque = torque + other * w * np.cos(w * t - 1.0)
+    scale = np.abs(torque - torque.mean()).max()
+    return Segment(t, omega + noise * 0.5 * rng.standard_normal(t.size),
+                   torque + noise * scale * rng.standard_normal(t.size), freq_hz, momentum)
+
+
+def test_sinusoid_extraction_fft_and_least_squares():
+    t = np.arange(0, 3.0, 0.005)
+    x = 0.7 * np.sin(2 * np.pi * 2.0 * t - 0.9) + 0.1
+    for s in (dominant_sinusoid(t, x), sinusoid_at(t, x, 2.0)):
+        assert s.freq_hz == pytest.approx(2.0, rel=1e-3)
+        assert s.amplitude == pytest.approx(0.7, rel=1e-3)
+        assert s.phase_rad == pytest.approx(-0.9, abs=2e-3)
+        assert s.offset == pytest.approx(0.1, abs=1e-3)
+        assert np.allclose(s.derivative(t[:5]), 0.7 * 4 * np.pi * np.cos(4 * np.pi * t[:5] - 0.9), rtol=1e-2)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("freq_hz", [1.0, 4.0])
+def test_recovers_inertia_and_damping_with_noise(method, freq_hz):
+    rng = np.random.default_rng(1)
+    fit = fit_axis([_segment(rng, freq_hz)], method)
+    assert fit.inertia_kgm2 == pytest.approx(I_TRUE, rel=0.02)
+    assert fit.damping_nms_per_rad == pytest.approx(C_TRUE, rel=0.05)
+    assert fit.stiffness_nm_per_rad is None
+    assert fit.r2 > 0.99
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_other_momentum_rate_is_removed(method):
+    rng = np.random.default_rng(2)
+    fit = fit_axis([_segment(rng, 2.0, other=0.05)], method)
+    assert fit.inertia_kgm2 == pytest.approx(I_TRUE, rel=0.02)
+    assert fit.damping_nms_per_rad == pytest.approx(C_TRUE, rel=0.05)
+
+
+def test_two_frequencies_separate_stiffness_from_inertia():
+    rng = np.random.default_rng(3)
+    segments = [_segment(rng, 1.5, stiffness=5.0), _segment(rng, 3.0, stiffness=5.0)]
+    fit = fit_axis(segments, "time_domain")
+    assert fit.inertia_kgm2 == pytest.approx(I_TRUE, rel=0.03)
+    assert fit.stiffness_nm_per_rad == pytest.approx(5.0, rel=0.05)
+    assert fit.freqs_hz == (1.5, 3.0)

@@ -1,0 +1,82 @@
+"""`quadcal run-cimpc` end to end: a short run of each policy on MuJoCo, the centroidal model as a backend,
+making a reference and running it, and the refusal of a reference made for another robot."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from quadcal.cli.main import main
+from quadcal.record.summarize import summarize
+
+RUN_FILES = ("run.mcap", "summary.json", "report.md", "foot_heights.png", "normal_forces.png", "solve_times.png")
+COMMON_METRICS = ("fell", "distance_m", "tracking_error", "solve_ms", "newton_iters_mean", "ip_failures",
+                  "budget_overruns")
+
+
+def _run(capsys, *args: str) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as info:
+        main(["run-cimpc", *args])
+    captured = capsys.readouterr()
+    return info.value.code, captured.out, captured.err
+
+
+def _summary(capsys, out_dir: Path, *args: str) -> dict:
+    code, out, err = _run(capsys, *args, "--out", str(out_dir), "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    for name in RUN_FILES:
+        assert (out_dir / name).is_file(), name
+    assert json.loads((out_dir / "summary.json").read_text()) == summary
+    metrics = summary["metrics"]
+    for key in COMMON_METRICS:
+        assert key in metrics, key
+    assert set(metrics["tracking_error"]) == {"body_position_m", "orientation_rad", "feet_m"}
+    assert set(metrics["solve_ms"]) == {"median", "p99", "max"}
+    assert summary["realtime_factor"] > 0
+    assert not metrics["fell"] and metrics["ip_failures"] == 0
+    return summary
+
+
+@pytest.mark.parametrize("policy, extra", [
+    ("trot", ()), ("stand", ()), ("box-climb", ("front_feet_on_box", "com_forward_m")),
+    ("wall-lean", ("feet_on_wall", "com_shift_m"))])
+def test_each_policy_runs_briefly_on_mujoco(capsys, tmp_path, policy, extra) -> None:
+    summary = _summary(capsys, tmp_path, "--policy", policy, "--duration", "1")
+    assert summary["backend"] == "mujoco" and summary["profile"] == "a1"
+    assert summary["ticks"] in (1000, 1001) and summary["metrics"]["policy_ticks"] in (20, 21)  # 1 s at 1 kHz, 20 Hz
+    for key in extra:
+        assert key in summary["metrics"]
+    assert summary["metrics"]["tracking_error"]["body_position_m"] < 0.05
+
+
+def test_centroidal_backend_writes_the_same_run_folder_and_absorbs_a_push(capsys, tmp_path) -> None:
+    summary = _summary(capsys, tmp_path, "--backend", "centroidal", "--policy", "trot", "--duration", "2",
+                       "--push-newtons", "40", "--push-time", "0.5")
+    assert summary["backend"] == "centroidal" and summary["ticks"] == 40
+    assert summary["metrics"]["tracking_error"]["body_position_m"] < 0.05
+    log = summarize(tmp_path / "run.mcap")
+    topics = {t.name: t.count for t in log.topics}
+    assert topics["/cimpc"] == 40 and topics["/centroidal"] == 40
+    assert log.metrics["fell"] is False and log.run["backend"] == "centroidal"
+
+
+def test_a_made_reference_is_stored_and_runs_by_path(capsys, tmp_path) -> None:
+    base = tmp_path / "refs" / "my_stand"
+    code, out, err = _run(capsys, "--make-reference", "stand", "--out-reference", str(base), "--json")
+    assert code == 0, err
+    made = json.loads(out)
+    assert made["reference"] == "stand" and made["feasibility"]["max_complementarity"] < 1e-6
+    assert base.with_suffix(".npz").is_file() and base.with_suffix(".json").is_file()
+    summary = _summary(capsys, tmp_path / "run", "--policy", "stand", "--reference", str(base),
+                       "--backend", "centroidal", "--duration", "0.5")
+    assert summary["metrics"]["reference"] == "stand"
+
+
+def test_a_reference_for_another_robot_is_refused(capsys, tmp_path) -> None:
+    code, _, err = _run(capsys, "--profile", "a1_rw", "--policy", "stand", "--backend", "centroidal",
+                        "--out", str(tmp_path))
+    assert code == 2
+    assert "made for a body of" in err and "--make-reference" in err and "Traceback" not in err
