@@ -11,10 +11,9 @@ as τ_i = −u J_i (a_i·e_θ) / Σ_j J_j (a_j·e_θ)². If the true CoM is e be
 only rest where u = 0 needs a steady wheel momentum h_w = K_θ e / (K_h h): the wheels saturate — and the robot
 falls onto its lifted feet — once |e| exceeds h·h_max·K_h/K_θ (`tolerance_m`, ≈ 6 mm on the A1 with the module).
 
-Legs only (`ShiftBalance`, bare A1): the body is shifted by s along n over the planted feet, moving the CoM by
-β s (β from the model), and accelerating it pushes back: I_p θ̈ + m β h s̈ = m g (h (θ − θ_eq) + β s). An LQR on
-x = (θ − θ_eq, θ̇, s, ṡ) with input s̈ (integrated into the IK targets). A CoM error e is absorbed by a steady
-shift s = −e / (β − h K_s/K_θ), so this balance fails only when that exceeds the reach (`tolerance_m`).
+Legs only (bare A1) is not offered: on two point feet, shifting the body by s moves the CoM x_c with
+ẍ_c = (m g h / I_p) x_c + (β I_c / I_p) s̈ (β: CoM shift per body shift), and β I_c / I_p ≈ 0.03 on the A1, so
+the legs' whole reach buys about a millimetre of correction.
 """
 
 from __future__ import annotations
@@ -34,10 +33,6 @@ from quadcal.profile import Profile
 GRAVITY_M_S2 = 9.81
 FALLEN_RAD = 0.08            # |θ − θ_eq| beyond this: the balance is lost (the lifted feet catch the robot)
 WHEEL_LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
-SHIFT_LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "shift_m": 0.02, "shift_rate_m_s": 0.1,
-                   "shift_acc_m_s2": 3.0}
-SHIFT_MAX_M = 0.03           # how far the body may move over the two feet
-BETA_STEP_M = 0.001
 
 HoldCommand = Callable[[np.ndarray, np.ndarray | None], Command]
 
@@ -71,7 +66,7 @@ class TwoLegBalance:
     def __init__(self, kin_nominal: RobotKinematics, stance: StanceKinematics):
         self.kin = kin_nominal
         self.stance = stance
-        self.log: dict[str, list[float]] = {k: [] for k in ("t", "theta_err", "momentum", "torque")}
+        self.log: dict[str, list[float]] = {"t": [], "theta_err": []}
 
     def stance_for(self, offset_m: np.ndarray, support: tuple[int, int], lifted: tuple[int, int],
                    lift_height_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -99,12 +94,12 @@ class TwoLegBalance:
         d, h, _ = com_beside_line(self.kin, state.q_joint_rad, self.offset_m, self.support)
         return drop_toward_rad(state.imu_quat_wxyz, self.normal) + float(np.arctan2(d, h))
 
-    def _note(self, state: SensorState, theta_err: float, momentum: float, effort: float) -> None:
+    def _note(self, state: SensorState, theta_err: float, channels: dict[str, float]) -> None:
+        """Check for a fall and log θ − θ_eq with the controller's own channels (named with their units)."""
         if abs(theta_err) > FALLEN_RAD and self.fallen_at_s is None:
             self.fallen_at_s = state.t_s
-        for key, value in (("t", state.t_s - self.t_log0_s), ("theta_err", theta_err), ("momentum", momentum),
-                           ("torque", effort)):
-            self.log[key].append(value)
+        for key, value in {"t": state.t_s - self.t_log0_s, "theta_err": theta_err, **channels}.items():
+            self.log.setdefault(key, []).append(value)
 
     def finished(self, state: SensorState, duration_s: float) -> bool:
         return self.fallen_at_s is not None or state.t_s - self.t0_s >= duration_s
@@ -155,61 +150,8 @@ class WheelBalance(TwoLegBalance):
         cmd = hold(q_des, dq_des)
         cmd.tau_wheel_nm = np.clip(-u * self.weights, -self.tau_max_nm, self.tau_max_nm)
         self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
-        self._note(state, theta_err, momentum, u)
+        self._note(state, theta_err, {"wheel momentum (N·m·s)": momentum, "torque on the body (N·m)": u})
         return cmd
 
     def _wheel_speed_max_rpm(self) -> float | None:
         return self.speed_max_seen * 60 / (2 * np.pi)
-
-
-class ShiftBalance(TwoLegBalance):
-    """Legs-only balance: shift the body over the two feet to keep the CoM over the line (bare A1)."""
-
-    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
-        super().start(state, offset_m, support, q_lift)
-        self.feet_lift = self.kin.foot_positions_base(q_lift)
-        self.n3 = np.array([self.normal[0], self.normal[1], 0.0])
-        beside = [com_beside_line(self.kin, self.stance.solve(self.feet_lift - s * self.n3, q_lift), offset_m,
-                                  support)[0] for s in (-BETA_STEP_M, BETA_STEP_M)]
-        beta = (beside[1] - beside[0]) / (2 * BETA_STEP_M)
-        m, h, i_p = self.kin.mass_kg, self.height_m, self.inertia_line
-        a = np.array([[0.0, 1.0, 0.0, 0.0], [m * GRAVITY_M_S2 * h / i_p, 0.0, m * GRAVITY_M_S2 * beta / i_p, 0.0],
-                      [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]])
-        b = np.array([[0.0], [-m * beta * h / i_p], [0.0], [1.0]])
-        s = SHIFT_LQR_SCALE
-        self.gain = _lqr(a, b, [s["theta_rad"], s["theta_rate_rad_s"], s["shift_m"], s["shift_rate_m_s"]],
-                         s["shift_acc_m_s2"])
-        self.tolerance_m = SHIFT_MAX_M * abs(beta - h * self.gain[2] / self.gain[0])
-        self.theta_eq0 = -self._theta_err_at_start(state)
-        self.shift_m, self.shift_rate_m_s, self.q_shift = 0.0, 0.0, q_lift.copy()
-
-    def _theta_err_at_start(self, state: SensorState) -> float:
-        d, h, _ = com_beside_line(self.kin, self.q_lift, self.offset_m, self.support)
-        return float(np.arctan2(d, h))
-
-    def command(self, state: SensorState, hold: HoldCommand, q_des: np.ndarray,
-                dq_des: np.ndarray | None = None) -> Command:
-        """During the lift the legs follow q_des; once holding, the body shift balances."""
-        theta_err = drop_toward_rad(state.imu_quat_wxyz, self.normal) - self.theta_eq0
-        dt = state.t_s - self.t_prev_s
-        self.t_prev_s = state.t_s
-        if not self.holding:
-            self._note(state, theta_err, 0.0, 0.0)
-            return hold(q_des, dq_des)
-        rate = float(state.imu_gyro_rad_s @ self.e_theta)
-        u = -float(self.gain @ np.array([theta_err, rate, self.shift_m, self.shift_rate_m_s]))
-        self.shift_rate_m_s += u * dt
-        self.shift_m += self.shift_rate_m_s * dt
-        if abs(self.shift_m) > SHIFT_MAX_M:
-            self.shift_m, self.shift_rate_m_s = float(np.clip(self.shift_m, -SHIFT_MAX_M, SHIFT_MAX_M)), 0.0
-        feet = self.feet_lift - self.shift_m * self.n3
-        self.q_shift = self.stance.solve(feet, self.q_shift)
-        jac = self.kin.leg_jacobians_base(self.q_shift)
-        dq = np.concatenate([np.linalg.solve(jac[i], -self.shift_rate_m_s * self.n3) for i in range(4)])
-        self._note(state, theta_err, self.shift_m, u)
-        return hold(self.q_shift, dq)
-
-
-def make_balance(profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics) -> TwoLegBalance:
-    """The wheels where the profile has them, else the legs."""
-    return WheelBalance(profile, kin_nominal, stance) if profile.wheels else ShiftBalance(kin_nominal, stance)

@@ -13,4 +13,5 @@ Modules, each with one job:
     refgen          offline reference trajectory optimization (thesis §3.6.1)
     policy          Gauss-Newton CI-MPC policy (eq. 3.30) with time budget and fallback
     state           robot state → centroidal (q_prev, q_now)
+    force_tracking  eq. 3.32: the plan's feet and foot forces → joint torques of the full robot
 """

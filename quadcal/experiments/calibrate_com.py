@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from quadcal.backends.base import Command, SensorState, StartPose
-from quadcal.calibration.balance import BalanceResult, TwoLegBalance
+from quadcal.calibration.balance import BalanceResult, WheelBalance
 from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
@@ -93,6 +93,9 @@ class CalibrateComParams:
             raise InputError(f"--verify-com: expected estimate or nominal, got {self.verify_com}")
         if not 1.0 <= self.verify_s <= 60.0:
             raise InputError(f"--verify-s: expected 1 to 60 s, got {self.verify_s:g}")
+        if self.verify and not profile.wheels:
+            raise InputError(f"--verify: profile '{profile.name}' has no reaction wheels; the two-leg balance check "
+                             "needs them (on two point feet the legs alone move the CoM too little), e.g. a1_rw")
 
     @property
     def probes_per_line(self) -> int:
@@ -154,7 +157,7 @@ class CalibrateCom(Experiment):
                 self.stance.solve(self.stance.lifted(self._feet_at(x_m), lifted, LIFT_HEIGHT_M))
             self.searches.append(LineSearch(name, support, lifted,
                                             Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3), centre))
-        self.balance_ctrl = TwoLegBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
+        self.balance_ctrl = WheelBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
         self.control = StanceController(profile, self.kin_nominal)
 
     # --- the runner's hooks ------------------------------------------------------------------------
@@ -272,8 +275,7 @@ class CalibrateCom(Experiment):
         self.q_des = q_probe
         caught = max_tilt > CAUGHT_TILT_RAD
         probe = Probe(x_m=x_m, com_positive=tipping_positive, rate_rad_s=rate, waited_s=round(waited, 6),
-                      caught=caught, t_lift_s=t_lift,
-                      at_liftoff=at_liftoff)
+                      caught=caught, t_lift_s=t_lift, at_liftoff=at_liftoff)
         search.record(probe)
         self.traces.append((search.name, len(search.probes), np.array(trace)))
         if caught:
@@ -281,8 +283,9 @@ class CalibrateCom(Experiment):
             ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}: tilted {max_tilt:.2f} rad "
                                       "before the feet were down (caught); stance restored, search narrowed")
         ctx.record("/calibration/probe", t_lift, {
-            "line": search.name, "iteration": len(search.probes), "x_m": x_m, "tipped_rad": tipped, "waited_s": waited,
-            "com_positive": int(probe.com_positive), "caught": int(caught), "max_tilt_rad": max_tilt,
+            "line": search.name, "iteration": len(search.probes), "x_m": x_m, "tipped_rad": tipped,
+            "rate_rad_s": rate, "waited_s": waited, "com_positive": int(probe.com_positive), "caught": int(caught),
+            "max_tilt_rad": max_tilt,
             "x_low_m": search.bisection.lower_m, "x_high_m": search.bisection.upper_m})
 
     def _position(self, search: LineSearch, x_m: float) -> Iterator[Command]:
@@ -361,15 +364,16 @@ class CalibrateCom(Experiment):
         yield from self._go(q_stance, SHIFT_S)
         yield from self._hold(SETTLE_S)
         ctx.event(self.state.t_s, f"verify: balancing on FR-RL with the {self.p.verify_com} CoM")
-        ctrl.start(self.state, offset, support)  # the wheels balance from the start of the lift
+        ctrl.start(self.state, offset, support, q_lift)  # the balance acts from the start of the lift
         self._shift_load(support, 0.5 * LIFT_S)
         lift = JointMove(q_stance, q_lift, self.state.t_s, LIFT_S)
         while self.state.t_s < lift.t_end_s:
             self.q_des, dq = lift.at(self.state.t_s)
-            yield ctrl.command(self.state, self._cmd(self.q_des, dq))
+            yield ctrl.command(self.state, self._cmd, self.q_des, dq)
+        self.q_des = q_lift
         ctrl.begin_hold(self.state)
         while not ctrl.finished(self.state, self.p.verify_s):
-            yield ctrl.command(self.state, self._cmd(self.q_des))
+            yield ctrl.command(self.state, self._cmd, self.q_des)
         self.balance = ctrl.result(self.state)
         ctx.event(self.state.t_s, f"verify: balance held {self.balance.held_s:.2f} s"
                                   + ("" if self.balance.held else " (fell: caught on the lifted feet)"))

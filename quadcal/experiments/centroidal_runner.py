@@ -92,7 +92,8 @@ class CentroidalPlant:
         if self._wrench.any():
             rot, _ = euler_matrix_and_derivatives(self.q_now[BODY_RPY])
             q0[BODY_POS] -= h**2 * self._wrench[:3] / self.params.body_mass_kg
-            q0[BODY_RPY] -= h**2 * np.linalg.solve(np.asarray(self.params.body_inertia_kgm2), rot.T @ self._wrench[3:])
+            inertia = np.asarray(self.params.body_inertia_kgm2)
+            q0[BODY_RPY] -= h**2 * np.linalg.solve(inertia, rot.T @ self._wrench[3:])
         solution = self.dynamics.step(q0, self.q_now, u)
         self.q_prev, self.q_now = self.q_now, solution.q2
         self.contact_forces_world_n = solution.foot_contact_forces_world_n
@@ -179,7 +180,8 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
         summary = {
             "command": experiment.name, "profile": profile.name, "backend": plant.name, "params": _plain(params),
             "metrics": _plain(metrics), "safety_stop": None, "interrupted": interrupted, "ticks": steps,
-            "duration_s": plant.t_s, "wall_time_s": wall_s, "realtime_factor": plant.t_s / wall_s if wall_s > 0 else None,
+            "duration_s": plant.t_s, "wall_time_s": wall_s,
+            "realtime_factor": plant.t_s / wall_s if wall_s > 0 else None,
             "safety_counters": None, "version": __version__, "log": "run.mcap",
         }
         recorder.add_metadata("metrics", _json_section(summary["metrics"]))

@@ -53,6 +53,7 @@ class CimpcLog:
     status: list[str] = field(default_factory=list)
     iterations: list[int] = field(default_factory=list)
     solve_ms: list[float] = field(default_factory=list)
+    solve_cpu_ms: list[float] = field(default_factory=list)
     planned_fz_n: list[np.ndarray] = field(default_factory=list)
     reference_fz_n: list[np.ndarray] = field(default_factory=list)
     sample_t_s: list[float] = field(default_factory=list)
@@ -61,15 +62,17 @@ class CimpcLog:
     contact: list[np.ndarray] = field(default_factory=list)
     measured_force_n: list[np.ndarray] = field(default_factory=list)
 
-    def add_tick(self, t_s: float, out: PolicyOutput, q_actual: np.ndarray, q_reference: np.ndarray,
+    def add_tick(self, t_s: float, out: PolicyOutput, cpu_ms: float, q_actual: np.ndarray, q_reference: np.ndarray,
                  reference_forces_n: np.ndarray) -> None:
-        """One policy tick: its solve and the actual vs reference configuration."""
+        """One policy tick: its solve (wall and the solving thread's CPU time) and the actual vs reference
+        configuration."""
         self.tick_t_s.append(t_s)
         self.q_actual.append(q_actual.copy())
         self.q_reference.append(q_reference.copy())
         self.status.append(out.status)
         self.iterations.append(out.iterations)
         self.solve_ms.append(1e3 * out.solve_time_s)
+        self.solve_cpu_ms.append(cpu_ms)
         self.planned_fz_n.append(out.contact_force_world_n[:, 2].copy())
         self.reference_fz_n.append(reference_forces_n[:, 2].copy())
 
@@ -97,8 +100,9 @@ class CimpcLog:
                 "feet_m": rms(feet)}
 
     def solver(self, budget_ms: float) -> dict[str, Any]:
-        """Solve times (ms), policy evaluations per solve, statuses and solves over the budget."""
-        return {"solve_ms": timing_stats(self.solve_ms),
+        """Solve times (ms: wall clock, and the solving thread's CPU time, which a busy machine does not
+        inflate), policy evaluations per solve, statuses and solves over the budget (wall clock)."""
+        return {"solve_ms": timing_stats(self.solve_ms), "solve_cpu_ms": timing_stats(self.solve_cpu_ms),
                 "newton_iters_mean": float(np.mean(self.iterations)) if self.iterations else None,
                 "statuses": {s: self.status.count(s) for s in sorted(set(self.status))},
                 "budget_overruns": int(np.sum(np.asarray(self.solve_ms) > budget_ms))}
@@ -113,12 +117,14 @@ class CimpcLog:
         out: dict[str, Any] = {}
         box = box_of(env)
         if box is not None:
-            on = touching & (np.abs(feet[:, 2] - box.height_m) <= ON_SURFACE_TOLERANCE_M) & (feet[:, 0] > box.edge_x_m)
+            on_top = np.abs(feet[:, 2] - box.height_m) <= ON_SURFACE_TOLERANCE_M
+            on = touching & on_top & (feet[:, 0] > box.edge_x_m)
             out["front_feet_on_box"] = [FOOT_NAMES[i] for i in (0, 1) if on[i]]
             out["com_forward_m"] = float(end[0] - start[0])
         wall_x = wall_x_of(env)
         if wall_x is not None:
-            on = touching & (np.abs(feet[:, 0] - wall_x) <= ON_SURFACE_TOLERANCE_M) & (feet[:, 2] >= WALL_FOOT_MIN_HEIGHT_M)
+            at_wall = np.abs(feet[:, 0] - wall_x) <= ON_SURFACE_TOLERANCE_M
+            on = touching & at_wall & (feet[:, 2] >= WALL_FOOT_MIN_HEIGHT_M)
             out["feet_on_wall"] = [FOOT_NAMES[i] for i in range(N_FEET) if on[i]]
             out["com_shift_m"] = float(np.linalg.norm(end[:2] - start[:2]))
             out["com_shift_xy_m"] = (end[:2] - start[:2]).tolist()
@@ -155,7 +161,8 @@ class CimpcLog:
             axes[-1].set_xlabel("time (s)")
             paths.append(save(fig, out_dir / "normal_forces.png"))
             fig, (ax,) = new_figure(1)
-            ax.plot(t, self.solve_ms, ".", ms=3)
+            ax.plot(t, self.solve_ms, ".", ms=3, label="wall clock")
+            ax.plot(t, self.solve_cpu_ms, ".", ms=2, label="thread CPU")
             ax.axhline(budget_ms, color="r", lw=0.8, ls="--", label=f"budget {budget_ms:g} ms")
             ax.axhline(SOLVE_TARGET_MEDIAN_MS, color="k", lw=0.8, ls=":", label="2 ms (median target)")
             ax.set_yscale("log")

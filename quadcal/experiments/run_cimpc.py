@@ -15,6 +15,7 @@ drives the centroidal model itself (centroidal_runner).
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -156,7 +157,8 @@ class RunCimpc(Experiment):
                 base = com - rot @ kin.com_base(q_joint)
                 q_joint = kin.leg_ik((feet - base) @ rot, q_joint)
         except ValueError as exc:
-            raise InputError(f"reference {self.reference.name!r}: the robot cannot stand in its first pose ({exc})")
+            raise InputError(f"reference {self.reference.name!r}: the robot cannot stand in its first pose "
+                             f"({exc})") from None
         return StartPose(tuple(com - rot @ kin.com_base(q_joint)), tuple(q0[BODY_RPY]), tuple(q_joint))
 
     # --- set-up -----------------------------------------------------------------------------------
@@ -214,15 +216,19 @@ class RunCimpc(Experiment):
 
     def plan(self, ctx: RunContext, t_s: float, q_prev: np.ndarray, q_now: np.ndarray) -> PolicyOutput:
         """One policy tick at the current knot; recorded on /cimpc, the knot then advances."""
+        cpu0_s = time.thread_time()
         out = self.policy.solve(q_prev, q_now, self.knot)
+        cpu_ms = 1e3 * (time.thread_time() - cpu0_s)
         base, offsets = self.policy.knot_window(self.knot, 2)
         self._q_reference = self.reference.q[base + 1] + offsets  # q̄_{k+1}, q̄_{k+2}
         self._tick_t_s = t_s
         q_actual, _ = actual_configuration(ctx, q_now)
-        self.log.add_tick(t_s, out, q_actual, self._q_reference[0], self._reference_forces(self.reference.w[base[0]]))
+        reference_forces_n = self._reference_forces(self.reference.w[base[0]])
+        self.log.add_tick(t_s, out, cpu_ms, q_actual, self._q_reference[0], reference_forces_n)
         ctx.record("/cimpc", t_s, {
             "knot": self.knot, "status": out.status, "iterations": out.iterations,
-            "solve_ms": 1e3 * out.solve_time_s, "q_prev": q_prev, "q_now": q_now, "q_reference": self._q_reference[0],
+            "solve_ms": 1e3 * out.solve_time_s, "q_prev": q_prev, "q_now": q_now,
+            "q_reference": self._q_reference[0],
             "u_n": out.u, "contact_force_world_n": out.contact_force_world_n.ravel(),
             "foot_position_target_m": out.foot_position_target_m.ravel(),
             "foot_velocity_target_m_s": out.foot_velocity_target_m_s.ravel()})
