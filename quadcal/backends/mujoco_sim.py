@@ -115,6 +115,7 @@ class MujocoBackend:
             d.qpos[self._qadr] = start.q_joint_rad
         d.eq_active[self._lock_eq] = 0
         self._cmd = Command.zero(self.n_wheels)
+        self._truth: GroundTruth | None = None
         mj.mj_forward(self.model, d)
 
     # --- Backend protocol ---------------------------------------------------------------------
@@ -148,6 +149,7 @@ class MujocoBackend:
                 wheel_tau = np.zeros(self.n_wheels) if c.damping_only else c.tau_wheel_nm
                 d.ctrl[self._wheel_act] = np.clip(wheel_tau, -self._wheel_ctrl_max, self._wheel_ctrl_max)
             mj.mj_step(m, d)
+        self._truth = None
         if not np.all(np.isfinite(d.qpos)):
             raise BackendError("MuJoCo simulation diverged (non-finite state)")
 
@@ -155,6 +157,12 @@ class MujocoBackend:
         """Nothing to release for a simulation."""
 
     def truth(self) -> GroundTruth:
+        """Ground truth now (computed once per physics state; advance() and reset() invalidate it)."""
+        if self._truth is None:
+            self._truth = self._compute_truth()
+        return self._truth
+
+    def _compute_truth(self) -> GroundTruth:
         d = self.data
         contact = np.zeros(4, dtype=bool)
         non_foot = False

@@ -5,7 +5,7 @@ e_θ = ẑ × n (base frame). The believed CoM c = c_nom(q) + δ sits at d = n·
 the contacts, so it is over the line at θ_eq = −atan(d/h) (quadcal.calibration.probe.com_beside_line). With
 I_p = e_θᵀ I_c e_θ + m h² the inertia about the line, the angular momentum about it obeys L̇ = m g d.
 
-With reaction wheels (`WheelBalance`): I_p θ̈ = m g h (θ − θ_eq) + u, ḣ_w = −u, u the wheels' torque on the body
+With the reaction wheels: I_p θ̈ = m g h (θ − θ_eq) + u, ḣ_w = −u, u the wheels' torque on the body
 about e_θ, h_w = Σ J_i ω_i (a_i·e_θ) their momentum; an LQR on x = (θ − θ_eq, θ̇, h_w), spread over the wheels
 as τ_i = −u J_i (a_i·e_θ) / Σ_j J_j (a_j·e_θ)². If the true CoM is e beside the believed one, the robot can
 only rest where u = 0 needs a steady wheel momentum h_w = K_θ e / (K_h h): the wheels saturate — and the robot
@@ -32,7 +32,7 @@ from quadcal.profile import Profile
 
 GRAVITY_M_S2 = 9.81
 FALLEN_RAD = 0.08            # |θ − θ_eq| beyond this: the balance is lost (the lifted feet catch the robot)
-WHEEL_LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
+LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
 
 HoldCommand = Callable[[np.ndarray, np.ndarray | None], Command]
 
@@ -42,7 +42,7 @@ class BalanceResult:
     held_s: float
     held: bool
     tolerance_m: float
-    wheel_speed_max_rpm: float | None
+    wheel_speed_max_rpm: float
     log: dict[str, list[float]] = field(default_factory=dict)
 
     def plot(self, path: Path) -> Path:
@@ -60,13 +60,17 @@ def _lqr(a: np.ndarray, b: np.ndarray, state_scale: list[float], input_scale: fl
     return (b.T @ p / r[0, 0]).ravel()
 
 
-class TwoLegBalance:
-    """What both balances share: the stance, the line, the clock, the fall check and the result."""
+class WheelBalance:
+    """Reaction-wheel balance about a diagonal support line (profiles with a wheel module)."""
 
-    def __init__(self, kin_nominal: RobotKinematics, stance: StanceKinematics):
+    def __init__(self, profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics):
         self.kin = kin_nominal
         self.stance = stance
-        self.log: dict[str, list[float]] = {"t": [], "theta_err": []}
+        self.axes = np.array([w.axis_in_base for w in profile.wheels])
+        self.spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
+        self.tau_max_nm = np.array([w.torque_max_nm for w in profile.wheels])
+        self.speed_max_rad_s = np.array([w.speed_max_rad_s for w in profile.wheels])
+        self.log: dict[str, list[float]] = {k: [] for k in ("t", "theta_err", "momentum", "torque")}
 
     def stance_for(self, offset_m: np.ndarray, support: tuple[int, int], lifted: tuple[int, int],
                    lift_height_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -76,30 +80,47 @@ class TwoLegBalance:
 
     def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
         """Fix the line and the gains for the stance the robot is in (the lift is about to begin)."""
-        self.offset_m, self.support, self.q_lift = offset_m, support, q_lift
-        _, self.height_m, self.normal = com_beside_line(self.kin, q_lift, offset_m, support)
+        self.offset_m, self.support = offset_m, support
+        _, h, self.normal = com_beside_line(self.kin, q_lift, offset_m, support)
         self.e_theta = np.array([-self.normal[1], self.normal[0], 0.0])  # ẑ × n
-        e = self.e_theta
-        self.inertia_line = float(e @ self.kin.composite_inertia_base(q_lift) @ e) + self.kin.mass_kg * self.height_m ** 2
-        self.t0_s = self.t_log0_s = self.t_prev_s = state.t_s
-        self.holding = False
+        e, m = self.e_theta, self.kin.mass_kg
+        i_p = float(e @ self.kin.composite_inertia_base(q_lift) @ e) + m * h * h
+        a = np.array([[0.0, 1.0, 0.0], [m * GRAVITY_M_S2 * h / i_p, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        b = np.array([[0.0], [1.0 / i_p], [-1.0]])
+        s = LQR_SCALE
+        self.gain = _lqr(a, b, [s["theta_rad"], s["theta_rate_rad_s"], s["momentum_nms"]], s["torque_nm"])
+        self.share = self.axes @ e
+        self.weights = self.spin_kgm2 * self.share / float(self.spin_kgm2 @ self.share ** 2)
+        active = np.abs(self.share) > 1e-9
+        # ω_i ∝ (a_i·e_θ) under this split: the first wheel at its speed limit bounds h_w.
+        h_max = float(np.min(self.speed_max_rad_s[active] / np.abs(self.share[active]))
+                      * (self.spin_kgm2 @ self.share ** 2))
+        self.tolerance_m = h * h_max * self.gain[2] / self.gain[0]
+        self.t0_s = self.t_log0_s = state.t_s
         self.fallen_at_s: float | None = None
+        self.speed_max_seen = 0.0
 
     def begin_hold(self, state: SensorState) -> None:
         """Start the clock of the balance proper (the lift is over)."""
         self.t0_s = state.t_s
-        self.holding = True
 
-    def _theta_err(self, state: SensorState) -> float:
+    def command(self, state: SensorState, hold: HoldCommand, q_des: np.ndarray,
+                dq_des: np.ndarray | None = None) -> Command:
+        """The legs follow q_des; the wheels balance."""
         d, h, _ = com_beside_line(self.kin, state.q_joint_rad, self.offset_m, self.support)
-        return drop_toward_rad(state.imu_quat_wxyz, self.normal) + float(np.arctan2(d, h))
-
-    def _note(self, state: SensorState, theta_err: float, channels: dict[str, float]) -> None:
-        """Check for a fall and log θ − θ_eq with the controller's own channels (named with their units)."""
+        theta_err = drop_toward_rad(state.imu_quat_wxyz, self.normal) + float(np.arctan2(d, h))
+        rate = float(state.imu_gyro_rad_s @ self.e_theta)
+        momentum = float(self.spin_kgm2 * state.wheel_speed_rad_s @ self.share)
+        u = -float(self.gain @ np.array([theta_err, rate, momentum]))
+        cmd = hold(q_des, dq_des)
+        cmd.tau_wheel_nm = np.clip(-u * self.weights, -self.tau_max_nm, self.tau_max_nm)
         if abs(theta_err) > FALLEN_RAD and self.fallen_at_s is None:
             self.fallen_at_s = state.t_s
-        for key, value in {"t": state.t_s - self.t_log0_s, "theta_err": theta_err, **channels}.items():
-            self.log.setdefault(key, []).append(value)
+        self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
+        for key, value in (("t", state.t_s - self.t_log0_s), ("theta_err", theta_err), ("momentum", momentum),
+                           ("torque", u)):
+            self.log[key].append(value)
+        return cmd
 
     def finished(self, state: SensorState, duration_s: float) -> bool:
         return self.fallen_at_s is not None or state.t_s - self.t0_s >= duration_s
@@ -107,51 +128,5 @@ class TwoLegBalance:
     def result(self, state: SensorState) -> BalanceResult:
         end = self.fallen_at_s if self.fallen_at_s is not None else state.t_s
         return BalanceResult(held_s=max(end - self.t0_s, 0.0), held=self.fallen_at_s is None,
-                             tolerance_m=self.tolerance_m, wheel_speed_max_rpm=self._wheel_speed_max_rpm(),
+                             tolerance_m=self.tolerance_m, wheel_speed_max_rpm=self.speed_max_seen * 60 / (2 * np.pi),
                              log=self.log)
-
-    def _wheel_speed_max_rpm(self) -> float | None:
-        return None
-
-
-class WheelBalance(TwoLegBalance):
-    """Reaction-wheel balance about a diagonal support line (profiles with a wheel module)."""
-
-    def __init__(self, profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics):
-        super().__init__(kin_nominal, stance)
-        self.axes = np.array([w.axis_in_base for w in profile.wheels])
-        self.spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
-        self.tau_max_nm = np.array([w.torque_max_nm for w in profile.wheels])
-        self.speed_max_rad_s = np.array([w.speed_max_rad_s for w in profile.wheels])
-        self.speed_max_seen = 0.0
-
-    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
-        super().start(state, offset_m, support, q_lift)
-        m, h, i_p = self.kin.mass_kg, self.height_m, self.inertia_line
-        a = np.array([[0.0, 1.0, 0.0], [m * GRAVITY_M_S2 * h / i_p, 0.0, 0.0], [0.0, 0.0, 0.0]])
-        b = np.array([[0.0], [1.0 / i_p], [-1.0]])
-        s = WHEEL_LQR_SCALE
-        self.gain = _lqr(a, b, [s["theta_rad"], s["theta_rate_rad_s"], s["momentum_nms"]], s["torque_nm"])
-        self.share = self.axes @ self.e_theta
-        self.weights = self.spin_kgm2 * self.share / float(self.spin_kgm2 @ self.share ** 2)
-        active = np.abs(self.share) > 1e-9
-        # ω_i ∝ (a_i·e_θ) under this split: the first wheel at its speed limit bounds h_w.
-        h_max = float(np.min(self.speed_max_rad_s[active] / np.abs(self.share[active]))
-                      * (self.spin_kgm2 @ self.share ** 2))
-        self.tolerance_m = h * h_max * self.gain[2] / self.gain[0]
-
-    def command(self, state: SensorState, hold: HoldCommand, q_des: np.ndarray,
-                dq_des: np.ndarray | None = None) -> Command:
-        """The legs follow q_des; the wheels balance."""
-        theta_err = self._theta_err(state)
-        rate = float(state.imu_gyro_rad_s @ self.e_theta)
-        momentum = float(self.spin_kgm2 * state.wheel_speed_rad_s @ self.share)
-        u = -float(self.gain @ np.array([theta_err, rate, momentum]))
-        cmd = hold(q_des, dq_des)
-        cmd.tau_wheel_nm = np.clip(-u * self.weights, -self.tau_max_nm, self.tau_max_nm)
-        self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
-        self._note(state, theta_err, {"wheel momentum (N·m·s)": momentum, "torque on the body (N·m)": u})
-        return cmd
-
-    def _wheel_speed_max_rpm(self) -> float | None:
-        return self.speed_max_seen * 60 / (2 * np.pi)

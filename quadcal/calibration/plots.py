@@ -72,14 +72,13 @@ def height_plot(poses: Sequence["PoseSample"], offset_m: np.ndarray, path: Path)
 
 
 def balance_plot(log: dict[str, list[float]], path: Path) -> Path:
-    """Two-leg balance: angle from the believed balance point, and the controller's own channels."""
+    """Two-leg balance: angle from the believed balance point, wheel momentum and torque."""
     fig, (ax1, ax2) = new_figure(2)
     t = np.asarray(log["t"])
     ax1.plot(t, np.degrees(log["theta_err"]))
     ax1.set_ylabel("θ − θ_eq (deg)")
-    for key, values in log.items():
-        if key not in ("t", "theta_err"):
-            ax2.plot(t, values, label=key)
+    ax2.plot(t, log["momentum"], label="wheel momentum (N·m·s)")
+    ax2.plot(t, log["torque"], label="torque on the body (N·m)")
     ax2.set_xlabel("time since the lift began (s)")
     ax2.legend()
     return save(fig, path)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadcal.backends.base import SensorState
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy
+from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy, skew
 
 GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])
 
@@ -66,8 +66,7 @@ class LegImuEstimator:
         rot = quat_wxyz_to_matrix(state.imu_quat_wxyz)
         omega_b = state.imu_gyro_rad_s
         q, dq = state.q_joint_rad, state.dq_joint_rad_s
-        feet_b = kin.foot_positions_base(q)
-        jac = kin.leg_jacobians_base(q)
+        feet_b, jac, com_b = kin.leg_state_base(q)
         feet_vel_b = np.einsum("lij,lj->li", jac, dq.reshape(4, 3))
         # Predict.
         acc = rot @ state.imu_acc_m_s2 + GRAVITY_WORLD_M_S2
@@ -84,7 +83,7 @@ class LegImuEstimator:
         # Correct with every stance foot.
         legs = np.flatnonzero(stance)
         if legs.size:
-            vel_meas = -(feet_vel_b[legs] + np.cross(omega_b, feet_b[legs])) @ rot.T
+            vel_meas = -(feet_vel_b[legs] + feet_b[legs] @ skew(omega_b).T) @ rot.T
             pos_meas = self.foot_anchor_world[legs] - feet_b[legs] @ rot.T
             z = np.r_[pos_meas.mean(axis=0), vel_meas.mean(axis=0)]
             h = np.eye(6)
@@ -99,4 +98,4 @@ class LegImuEstimator:
             ang_vel_world_rad_s=rot @ omega_b, ang_vel_base_rad_s=omega_b.copy(),
             pos_world_m=pos, vel_world_m_s=self.x[3:6].copy(), feet_base_m=feet_b,
             feet_world_m=pos + feet_b @ rot.T, feet_vel_base_m_s=feet_vel_b, leg_jacobians_base=jac,
-            com_base_m=kin.com_base(q))
+            com_base_m=com_b)

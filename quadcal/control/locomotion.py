@@ -17,7 +17,7 @@ from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
 from quadcal.control.srb_model import rot_z
 from quadcal.control.swing import foothold_world, swing_reference, task_space_pd_torque
-from quadcal.model.kinematics import RobotKinematics
+from quadcal.model.kinematics import RobotKinematics, skew
 from quadcal.profile import Gait, Profile
 
 HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip
@@ -136,7 +136,7 @@ class LocomotionController:
         rz = rot_z(np.float64(yaw))
         v_des_world = rz @ np.array([cmd_vel.vx_m_s, cmd_vel.vy_m_s, 0.0])
         com_world = est.pos_world_m + rot @ est.com_base_m
-        com_vel_world = est.vel_world_m_s + np.cross(est.ang_vel_world_rad_s, rot @ est.com_base_m)
+        com_vel_world = est.vel_world_m_s + skew(est.ang_vel_world_rad_s) @ (rot @ est.com_base_m)
         stance_feet = est.feet_world_m[phase.stance]
         if stance_feet.size:
             self._ground_z += 0.01 * (float(stance_feet[:, 2].mean()) - self._ground_z)
@@ -160,9 +160,10 @@ class LocomotionController:
             p_ref, v_ref = swing_reference(self._swing_start[idx], self._foot_target[idx], self.gait.swing_height_m,
                                            phase.swing_progress[idx], phase.swing_duration_s)
             foot_des[idx] = p_ref
+            omega_skew_b = skew(est.ang_vel_base_rad_s)
             for k, i in enumerate(idx):
                 p_des_b = rot.T @ (p_ref[k] - est.pos_world_m)
-                v_des_b = rot.T @ (v_ref[k] - est.vel_world_m_s) - np.cross(est.ang_vel_base_rad_s, p_des_b)
+                v_des_b = rot.T @ (v_ref[k] - est.vel_world_m_s) - omega_skew_b @ p_des_b
                 tau[3 * i:3 * i + 3] = task_space_pd_torque(est.leg_jacobians_base[i], p_des_b, est.feet_base_m[i],
                                                            v_des_b, est.feet_vel_base_m_s[i], self.kp, self.kd)
         for i in np.flatnonzero(phase.stance):

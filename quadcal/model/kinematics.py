@@ -15,6 +15,11 @@ from quadcal.model.builder import load_pinocchio
 from quadcal.profile import Profile
 
 
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]× with [v]× w = v × w (3, 3)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def quat_wxyz_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix R (base → world) of a unit quaternion (w, x, y, z)."""
     w, x, y, z = q
@@ -93,6 +98,20 @@ class RobotKinematics:
             j = pin.getFrameJacobian(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED)
             out[i] = j[0:3, 6 + 3 * i:9 + 3 * i]
         return out
+
+    def leg_state_base(self, q_joint_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One kinematics pass: foot positions (4, 3), leg Jacobians (4, 3, 3) and whole-robot CoM (3,), base frame."""
+        pin = self._pin
+        q = self._at_identity(q_joint_rad)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        feet = np.empty((4, 3))
+        jac = np.empty((4, 3, 3))
+        for i, f in enumerate(self.foot_frame_ids):
+            feet[i] = self.data.oMf[f].translation
+            jac[i] = pin.getFrameJacobian(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED)[0:3, 6 + 3 * i:9 + 3 * i]
+        com = np.array(pin.centerOfMass(self.model, self.data, False))  # from the placements just computed
+        return feet, jac, com
 
     def foot_jacobians_world(self, q_pin: np.ndarray) -> np.ndarray:
         """(4, 3, nv) world-frame translational foot Jacobians w.r.t. Pinocchio's velocity."""
