@@ -49,14 +49,7 @@ def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bo
         raise QuadcalError(f"inertia identification failed: {metrics['failure']} (log kept in {outcome.out_dir})")
     source = load_profile(profile_ref)
     estimate = metrics["inertia_estimate_kgm2"][PROFILE_METHOD]
-    believed = source.profile.mass_properties.inertia_kgm2
-    if believed is None:
-        from quadcal.model.kinematics import RobotKinematics
-        import numpy as np
-
-        believed = tuple(np.diag(RobotKinematics(source.profile).composite_inertia_base(
-            np.tile(source.profile.gains.stand_q_rad, 4))))
-    inertia = [estimate.get(a, believed[i]) for i, a in enumerate("xyz")]
+    inertia = [estimate.get(a, metrics["inertia_believed_kgm2"][a]) for a in "xyz"]  # axes not excited: kept
     r2 = metrics["fit_r2"][PROFILE_METHOD]
     path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
     written = write_calibrated_profile(

@@ -100,7 +100,8 @@ def _wheel_for(profile: Profile, axis: str) -> int | None:
 
 @dataclass
 class Recording:
-    """Samples of one excitation window (axis, frequency, actuator), rows per decimated tick."""
+    """Samples of one excitation window (axis, frequency, actuator), one row per decimated tick:
+    (t, q, q̇, τ_joint, IMU quaternion, gyro, accelerometer, commanded wheel torques)."""
 
     axis: str
     freq_hz: float
@@ -187,7 +188,6 @@ class ExciteInertia(Experiment):
             tau = s.t_s - t0
             ramp = min(tau / (RAMP_CYCLES * period), 1.0)
             ramp = 3 * ramp ** 2 - 2 * ramp ** 3
-            tau_wheel = np.zeros(len(self.wheel_spin_kgm2))
             if wheel is None:
                 theta, theta_dot = amp * ramp * np.sin(w * tau), amp * ramp * w * np.cos(w * tau)
                 rpy = np.zeros(3)
@@ -201,13 +201,10 @@ class ExciteInertia(Experiment):
                 cmd = self.control.command(s, self.q_des, dq)
             else:
                 cmd = self.control.command(s, self.q_des)
-                tau_wheel = cmd.tau_wheel_nm.copy()
-                tau_wheel[wheel] = self.p.wheel_torque_nm * ramp * np.cos(w * tau)
-                cmd.tau_wheel_nm = tau_wheel
-            tau_wheel = cmd.tau_wheel_nm.copy()
+                cmd.tau_wheel_nm[wheel] = self.p.wheel_torque_nm * ramp * np.cos(w * tau)
             if s.t_s >= t_fit and tick % DECIMATE == 0:
                 rec.rows.append((s.t_s, s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_quat_wxyz,
-                                 s.imu_gyro_rad_s, s.imu_acc_m_s2, tau_wheel, s.wheel_speed_rad_s))
+                                 s.imu_gyro_rad_s, s.imu_acc_m_s2, cmd.tau_wheel_nm.copy()))
             tick += 1
             yield cmd
 
@@ -249,6 +246,8 @@ class ExciteInertia(Experiment):
         if failure is None:
             self._identify()
         axes = [a for a in self.p.axes if a in self.fits]
+        believed = np.diag(self.kin.composite_inertia_base(self.stance.q_stand_rad))
+        out["inertia_believed_kgm2"] = dict(zip(AXES, believed.tolist()))
         out["actuator_by_axis"] = {a: self.fits[a]["actuator"] for a in axes}
         out["inertia_estimate_kgm2"] = {m: {a: self.fits[a][m].inertia_kgm2 for a in axes} for m in METHODS}
         out["damping"] = {m: {a: self.fits[a][m].damping_nms_per_rad for a in axes} for m in METHODS}
