@@ -248,6 +248,7 @@ def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
         data = {}
     if not isinstance(data, dict):
         raise ProfileError(f"{path}: expected a mapping at the top, got {type(data).__name__}")
+    _anchor_model_paths(data, path)
     parent_ref = data.get("inherits")
     if parent_ref is None:
         return data
@@ -257,7 +258,19 @@ def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
     parent = parent_path if parent_path.is_file() else find_profile(parent_ref)
     base = _merged_mapping(parent, seen + (path.resolve(),))
     base.pop("inherits", None)
+    base.pop("provenance", None)  # provenance describes one file, not its descendants
     return _deep_merge(base, data)
+
+
+def _anchor_model_paths(data: dict[str, Any], path: Path) -> None:
+    """Model paths that exist relative to the file that names them become absolute, so a profile that
+    inherits this one (from another folder) still finds them; others resolve later against the data root."""
+    model = data.get("model")
+    if not isinstance(model, dict):
+        return
+    for key, value in model.items():
+        if isinstance(value, str) and not Path(value).is_absolute() and (path.parent / value).is_file():
+            model[key] = str((path.parent / value).resolve())
 
 
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
