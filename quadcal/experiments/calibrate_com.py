@@ -35,11 +35,11 @@ from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.probe import (ProbeState, balance_offset, capture_line, drop_rate_rad_s, drop_toward_rad,
                                       support_line_base, tilt_rotation)
-from quadcal.calibration.stance import DIAGONALS, FOOT_RADIUS_M, StanceKinematics
+from quadcal.calibration.stance import DIAGONALS, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError, SolverFailed
-from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
 from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
@@ -138,10 +138,7 @@ class CalibrateCom(Experiment):
 
     # --- set-up ------------------------------------------------------------------------------------
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
-        profile = profile_file.profile
-        q = np.tile(profile.gains.stand_q_rad, 4)
-        height = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
-        return StartPose(base_pos_world_m=(0.0, 0.0, height + 0.002), q_joint_rad=tuple(q))
+        return standing_start(profile_file, clearance_m=0.002)
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile

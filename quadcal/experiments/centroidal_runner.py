@@ -35,7 +35,7 @@ from quadcal.cimpc.rotations import euler_matrix_and_derivatives
 from quadcal.errors import InputError
 from quadcal.experiments.base import RunContext, Target
 from quadcal.experiments.cimpc_observer import FOOT_RADIUS_M
-from quadcal.experiments.runner import RunOutcome, _json_section, _plain
+from quadcal.experiments.runner import RunOutcome, json_section, plain, record_outcome, write_summary_and_report
 from quadcal.model.kinematics import rpy_to_quat_wxyz
 from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
@@ -127,8 +127,6 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
                    command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = (),
                    extra_metadata: Mapping[str, Mapping[str, str]] | None = None) -> RunOutcome:
     """Run the experiment's policy on the centroidal model from the reference's first pair (q̄_0, q̄_1)."""
-    from quadcal.record.report import write_report
-
     out_dir.mkdir(parents=True, exist_ok=True)
     profile = profile_file.profile
     ref = experiment.reference
@@ -136,7 +134,7 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
                 "backend": plant.name, "profile": profile.name, "profile_path": str(profile_file.path),
                 "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None)}
-    metadata = {"run": _json_section(run_meta), "params": _json_section(_plain(params)),
+    metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
     ctx = RunContext(profile_file=profile_file, backend=plant, params=params)  # type: ignore[arg-type]
@@ -178,19 +176,12 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
         wall_s = time.perf_counter() - wall0
         metrics = experiment.metrics(ctx)
         summary = {
-            "command": experiment.name, "profile": profile.name, "backend": plant.name, "params": _plain(params),
-            "metrics": _plain(metrics), "safety_stop": None, "interrupted": interrupted, "ticks": steps,
+            "command": experiment.name, "profile": profile.name, "backend": plant.name, "params": plain(params),
+            "metrics": plain(metrics), "safety_stop": None, "interrupted": interrupted, "ticks": steps,
             "duration_s": plant.t_s, "wall_time_s": wall_s,
             "realtime_factor": plant.t_s / wall_s if wall_s > 0 else None,
             "safety_counters": None, "version": __version__, "log": "run.mcap",
         }
-        recorder.add_metadata("metrics", _json_section(summary["metrics"]))
-        recorder.add_metadata("outcome", _json_section({k: summary[k] for k in (
-            "safety_stop", "interrupted", "ticks", "duration_s", "wall_time_s", "realtime_factor")}))
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    report_error = None
-    try:
-        write_report(out_dir, summary, experiment.targets(summary["metrics"]), experiment.plot(ctx, out_dir))
-    except Exception as exc:  # a report problem must not lose the run: the log and summary are already written
-        report_error = f"{type(exc).__name__}: {exc}"
+        record_outcome(recorder, summary)
+    report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
     return RunOutcome(out_dir, summary, None, interrupted, report_error)

@@ -32,12 +32,12 @@ from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.sinusoid import sinusoid_at
-from quadcal.calibration.stance import FOOT_RADIUS_M, StanceKinematics
+from quadcal.calibration.stance import StanceKinematics
 from quadcal.calibration.stance_control import StanceController
 from quadcal.calibration.stance_wrench import StanceWrench
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile, ProfileFile
 
@@ -125,10 +125,7 @@ class ExciteInertia(Experiment):
         self._script: Iterator[Command] | None = None
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
-        profile = profile_file.profile
-        q = np.tile(profile.gains.stand_q_rad, 4)
-        height = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
-        return StartPose(base_pos_world_m=(0.0, 0.0, height + 0.002), q_joint_rad=tuple(q))
+        return standing_start(profile_file, clearance_m=0.002)
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile

@@ -17,14 +17,13 @@ import numpy as np
 from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
 from quadcal.experiments.stats import timing_stats
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy
+from quadcal.model.kinematics import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
 
 STAND_S = 0.5
 RAMP_S = 1.0
-FOOT_RADIUS_M = 0.02
 FELL_HEIGHT_M = 0.12
 FELL_ATTITUDE_RAD = 1.0
 RECOVERED_RAD = 0.05
@@ -67,14 +66,6 @@ class RunMpcParams:
             raise InputError(f"profile '{profile.name}' has no wheel module: use --no-wheels or a1_rw")
 
 
-def stand_start(profile_file: ProfileFile) -> StartPose:
-    """Standing on flat ground in the profile's stand pose (feet just touching)."""
-    profile = profile_file.profile
-    q = np.tile(profile.gains.stand_q_rad, 4)
-    height = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
-    return StartPose(base_pos_world_m=(0.0, 0.0, height), q_joint_rad=tuple(q))
-
-
 class RunMpc(Experiment):
     name = "run-mpc"
 
@@ -90,7 +81,7 @@ class RunMpc(Experiment):
         self._impulse_on = False
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
-        return stand_start(profile_file)
+        return standing_start(profile_file)
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile

@@ -65,13 +65,13 @@ def default_out_dir(command: str, profile_name: str, root: Path = Path("logs")) 
     return root / f"{stamp}_{command}_{profile_name}"
 
 
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
     if dataclasses.is_dataclass(value):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [plain(v) for v in value]
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
@@ -81,8 +81,8 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _json_section(mapping: dict[str, Any]) -> dict[str, str]:
-    return {k: json.dumps(_plain(v)) for k, v in mapping.items()}
+def json_section(mapping: dict[str, Any]) -> dict[str, str]:
+    return {k: json.dumps(plain(v)) for k, v in mapping.items()}
 
 
 class _Recording:
@@ -166,14 +166,12 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                    extra_metadata: Mapping[str, Mapping[str, str]] | None = None) -> RunOutcome:
     """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir.
     `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own."""
-    from quadcal.record.report import write_report
-
     out_dir.mkdir(parents=True, exist_ok=True)
     profile = profile_file.profile
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
                 "backend": backend.name, "profile": profile.name, "profile_path": str(profile_file.path),
                 "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None)}
-    metadata = {"run": _json_section(run_meta), "params": _json_section(_plain(params)),
+    metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
     link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
@@ -230,18 +228,33 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
         metrics = experiment.metrics(ctx)
         summary = {
             "command": experiment.name, "profile": profile.name, "backend": backend.name,
-            "params": _plain(params), "metrics": _plain(metrics), "safety_stop": safety_stop,
+            "params": plain(params), "metrics": plain(metrics), "safety_stop": safety_stop,
             "interrupted": interrupted, "ticks": ticks, "duration_s": sim_s, "wall_time_s": wall_s,
             "realtime_factor": (sim_s / wall_s) if wall_s > 0 else None,
-            "safety_counters": _plain(safety.counters), "version": __version__, "log": "run.mcap",
+            "safety_counters": plain(safety.counters), "version": __version__, "log": "run.mcap",
         }
-        recorder.add_metadata("metrics", _json_section(summary["metrics"]))
-        recorder.add_metadata("outcome", _json_section({k: summary[k] for k in (
-            "safety_stop", "interrupted", "ticks", "duration_s", "wall_time_s", "realtime_factor")}))
+        record_outcome(recorder, summary)
+    report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
+    return RunOutcome(out_dir, summary, safety_stop, interrupted, report_error)
+
+
+def record_outcome(recorder: Recorder, summary: dict[str, Any]) -> None:
+    """The run's metrics and outcome as the log's closing metadata."""
+    recorder.add_metadata("metrics", json_section(summary["metrics"]))
+    recorder.add_metadata("outcome", json_section({k: summary[k] for k in (
+        "safety_stop", "interrupted", "ticks", "duration_s", "wall_time_s", "realtime_factor")}))
+
+
+def write_summary_and_report(out_dir: Path, summary: dict[str, Any], experiment: Experiment,
+                             ctx: Any) -> str | None:
+    """summary.json, then report.md with the experiment's targets and plots; returns a report error, if any.
+
+    A report problem must not lose the run: the log and summary are already written."""
+    from quadcal.record.report import write_report
+
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    report_error = None
     try:
         write_report(out_dir, summary, experiment.targets(summary["metrics"]), experiment.plot(ctx, out_dir))
-    except Exception as exc:  # a report problem must not lose the run: the log and summary are already written
-        report_error = f"{type(exc).__name__}: {exc}"
-    return RunOutcome(out_dir, summary, safety_stop, interrupted, report_error)
+    except Exception as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return None
