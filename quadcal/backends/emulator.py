@@ -36,7 +36,8 @@ from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import LOWSTATE_SIZE, LowCmd, lowcmd_to_command, sensors_to_lowstate
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.errors import InputError
-from quadcal.model.kinematics import RobotKinematics, rpy_to_quat_wxyz
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
 
 POLL_S = 0.0001  # sleep between socket polls

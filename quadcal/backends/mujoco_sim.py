@@ -14,7 +14,7 @@ import numpy as np
 from quadcal.backends.base import LEG_NAMES, Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.errors import BackendError, InputError
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco
-from quadcal.model.kinematics import rpy_to_quat_wxyz
+from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
 from quadcal.resources import resolve_model_file
 

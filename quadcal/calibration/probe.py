@@ -30,7 +30,8 @@ from quadcal.backends.base import N_JOINTS, SensorState
 from quadcal.calibration.lines import Line2D
 from quadcal.calibration.stance import FOOT_RADIUS_M, StanceKinematics
 from quadcal.errors import SolverFailed
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
 
 GRAVITY_M_S2 = 9.81
 

@@ -13,7 +13,8 @@ import numpy as np
 
 from quadcal.backends.base import JOINT_NAMES, LEG_NAMES
 from quadcal.errors import InputError, SolverFailed
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, rpy_to_quat_wxyz
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix, rpy_to_quat_wxyz
 from quadcal.profile import Profile
 
 IK_TOL_M = 1e-7

@@ -21,7 +21,8 @@ import numpy as np
 
 from quadcal.backends.base import N_JOINTS
 from quadcal.calibration.stance import FOOT_RADIUS_M
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix
 
 
 class StanceWrench:

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadcal.backends.base import SensorState
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy, skew
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, skew
 
 GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])
 

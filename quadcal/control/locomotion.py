@@ -17,7 +17,8 @@ from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
 from quadcal.control.srb_model import rot_z
 from quadcal.control.swing import foothold_world, swing_reference, task_space_pd_torque
-from quadcal.model.kinematics import RobotKinematics, skew
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import skew
 from quadcal.profile import Gait, Profile
 
 HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip

@@ -22,7 +22,8 @@ from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.experiments.stats import timing_stats
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
 STAND_S = 0.5

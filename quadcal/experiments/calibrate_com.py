@@ -40,7 +40,8 @@ from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceCon
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_rpy
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
 STAND_S = 1.0

@@ -36,7 +36,7 @@ from quadcal.errors import InputError
 from quadcal.experiments.base import RunContext, Target
 from quadcal.experiments.cimpc_observer import FOOT_RADIUS_M
 from quadcal.experiments.runner import RunOutcome, json_section, plain, record_outcome, write_summary_and_report
-from quadcal.model.kinematics import rpy_to_quat_wxyz
+from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 

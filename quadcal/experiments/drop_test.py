@@ -24,7 +24,8 @@ from quadcal.control.attitude_mpc import AttitudeMpc, AttitudeMpcConfig
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.experiments.stats import timing_stats
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_rpy
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
 
 GRAVITY_M_S2 = 9.81

@@ -19,7 +19,7 @@ from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
 from quadcal.experiments.stats import timing_stats
-from quadcal.model.kinematics import quat_wxyz_to_matrix, quat_wxyz_to_rpy
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
 
 STAND_S = 0.5

@@ -24,7 +24,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Chunk
 from mcap.stream_reader import get_chunk_data_stream
 
-from quadcal.model.kinematics import quat_wxyz_to_rpy
+from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.record.reader import iter_messages, read_log
 
 STATE, COMMAND, MPC, EVENTS = "/state", "/command", "/mpc", "/events"

@@ -33,7 +33,7 @@ def test_ik_reaches_the_commanded_feet(stance, shift_m, rpy_rad):
 def test_body_pose_keeps_the_feet_on_the_ground(stance):
     """p' = Rᵀ (p − s): moving the body back by s and rotating it puts every foot where it was in the world."""
     shift, rpy = np.array([0.02, -0.01, 0.005]), np.array([0.05, -0.1, 0.2])
-    from quadcal.model.kinematics import quat_wxyz_to_matrix, rpy_to_quat_wxyz
+    from quadcal.rotations import quat_wxyz_to_matrix, rpy_to_quat_wxyz
 
     feet = stance.feet_for_body_pose(shift, rpy)
     rot = quat_wxyz_to_matrix(rpy_to_quat_wxyz(*rpy))

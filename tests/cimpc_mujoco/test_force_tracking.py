@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains, joint_torques, tracking_torques
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix
 
 STEP_RAD = 1e-6
 Q_JOINT = np.array([0.1, 0.8, -1.6, -0.05, 0.85, -1.7, 0.12, 0.9, -1.5, 0.02, 0.7, -1.4])

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
 
 
 @pytest.fixture(scope="module", params=["a1", "a1_rw"])

@@ -13,7 +13,8 @@ import pytest
 
 from quadcal.backends.base import LEG_NAMES
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco, load_pinocchio
-from quadcal.model.kinematics import RobotKinematics, quat_wxyz_to_matrix
+from quadcal.model.kinematics import RobotKinematics
+from quadcal.rotations import quat_wxyz_to_matrix
 from quadcal.profile import MassProperties, Payload
 
 N_CONFIGS = 20
