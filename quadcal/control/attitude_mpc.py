@@ -123,7 +123,7 @@ class AttitudeMpc:
         self._solver.update(Px=hess[self._p_idx], q=gamma.T @ (w * free), Ax=a_dense[self._a_idx],
                             l=np.concatenate([-tau, -h - free[rho_rows]]),
                             u=np.concatenate([tau, h - free[rho_rows]]))
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         status = str(res.info.status)
         u = res.x
         elapsed_ms = (time.perf_counter() - t0) * 1e3
