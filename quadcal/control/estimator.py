@@ -50,6 +50,11 @@ class LegImuEstimator:
         self.r_pos = leg_pos_noise_m ** 2
         self.x = np.zeros(6)
         self.p_cov = np.eye(6) * 1e-4
+        self._f = np.eye(6)
+        self._f[0:3, 3:6] = dt_s * np.eye(3)
+        g = np.repeat([0.5 * dt_s * dt_s, dt_s], 3)
+        self._q_process = np.diag(g * g * self.q_acc)
+        self._r_meas = np.repeat([self.r_pos, self.r_vel], 3)
         self.foot_anchor_world = np.zeros((4, 3))
         self.was_stance = np.zeros(4, dtype=bool)
 
@@ -57,7 +62,7 @@ class LegImuEstimator:
         """Start at a known base position, at rest, with all four feet latched where they are."""
         rot = quat_wxyz_to_matrix(state.imu_quat_wxyz)
         feet_b = self.kin.foot_positions_base(state.q_joint_rad)
-        self.x[:] = np.r_[base_pos_world_m, np.zeros(3)]
+        self.x[0:3], self.x[3:6] = base_pos_world_m, 0.0
         self.p_cov = np.eye(6) * 1e-6
         self.foot_anchor_world = base_pos_world_m + feet_b @ rot.T
         self.was_stance[:] = True
@@ -71,11 +76,9 @@ class LegImuEstimator:
         feet_vel_b = np.einsum("lij,lj->li", jac, dq.reshape(4, 3))
         # Predict.
         acc = rot @ state.imu_acc_m_s2 + GRAVITY_WORLD_M_S2
-        f = np.eye(6)
-        f[0:3, 3:6] = dt * np.eye(3)
-        self.x = f @ self.x + np.r_[0.5 * dt * dt * acc, dt * acc]
-        g = np.r_[np.full(3, 0.5 * dt * dt), np.full(3, dt)]
-        self.p_cov = f @ self.p_cov @ f.T + np.diag(g * g * self.q_acc)
+        self.x[0:3] += dt * self.x[3:6] + 0.5 * dt * dt * acc
+        self.x[3:6] += dt * acc
+        self.p_cov = self._f @ self.p_cov @ self._f.T + self._q_process
         # Latch feet that just touched down, at their current estimated world position.
         feet_w_now = self.x[0:3] + feet_b @ rot.T
         touchdown = stance & ~self.was_stance
@@ -86,13 +89,12 @@ class LegImuEstimator:
         if legs.size:
             vel_meas = -(feet_vel_b[legs] + feet_b[legs] @ skew(omega_b).T) @ rot.T
             pos_meas = self.foot_anchor_world[legs] - feet_b[legs] @ rot.T
-            z = np.r_[pos_meas.mean(axis=0), vel_meas.mean(axis=0)]
-            h = np.eye(6)
-            r = np.diag(np.r_[np.full(3, self.r_pos), np.full(3, self.r_vel)] / legs.size)
-            s = h @ self.p_cov @ h.T + r
-            k = np.linalg.solve(s, h @ self.p_cov).T
-            self.x = self.x + k @ (z - h @ self.x)
-            self.p_cov = (np.eye(6) - k @ h) @ self.p_cov
+            z = np.concatenate([pos_meas.mean(axis=0), vel_meas.mean(axis=0)])
+            # The measurement is the state itself (H = I): S = P + R/n, K = P S⁻¹.
+            s_cov = self.p_cov + np.diag(self._r_meas / legs.size)
+            k = np.linalg.solve(s_cov, self.p_cov).T
+            self.x = self.x + k @ (z - self.x)
+            self.p_cov = self.p_cov - k @ self.p_cov
         pos = self.x[0:3].copy()
         return BodyEstimate(
             rot_base_to_world=rot, rpy_rad=quat_wxyz_to_rpy(state.imu_quat_wxyz),
