@@ -80,7 +80,7 @@ class CalibrateComParams:
     sim_payload: tuple[float, float, float, float] | None = None
     seed: int = 0
 
-    def validate(self, profile: Profile) -> None:
+    def __post_init__(self) -> None:
         lo, hi = self.bounds_mm
         if not -100.0 <= lo < hi <= 100.0:
             raise InputError(f"--bounds-mm: expected LOW < HIGH within ±100 mm, got {lo:g} {hi:g}")
@@ -94,6 +94,9 @@ class CalibrateComParams:
             raise InputError(f"--verify-com: expected estimate or nominal, got {self.verify_com}")
         if not 1.0 <= self.verify_s <= 60.0:
             raise InputError(f"--verify-s: expected 1 to 60 s, got {self.verify_s:g}")
+
+    def validate(self, profile: Profile) -> None:
+        """Checks that need the profile."""
         if self.verify and not profile.wheels:
             raise InputError(f"--verify: profile '{profile.name}' has no reaction wheels; the two-leg balance check "
                              "needs them (on two point feet the legs alone move the CoM too little), e.g. a1_rw")

@@ -64,7 +64,7 @@ class ExciteInertiaParams:
     sim_payload: tuple[float, float, float, float] | None = None
     seed: int = 0
 
-    def validate(self, profile: Profile) -> None:
+    def __post_init__(self) -> None:
         if not self.axes or any(a not in AXES for a in self.axes):
             raise InputError(f"--axis: expected x, y or z, got {', '.join(self.axes) or 'none'}")
         if not 0.5 <= self.amplitude_deg <= 8.0:
@@ -76,6 +76,9 @@ class ExciteInertiaParams:
             raise InputError(f"--cycles: expected 3 to 50 periods per segment, got {self.cycles}")
         if self.actuator not in ("legs", "wheels"):
             raise InputError(f"--actuator: expected legs or wheels, got {self.actuator}")
+
+    def validate(self, profile: Profile) -> None:
+        """Checks that need the profile."""
         if self.actuator == "wheels":
             if not profile.wheels:
                 raise InputError(f"--actuator wheels: profile '{profile.name}' has no wheel module")
