@@ -1,5 +1,5 @@
 # The wheel module at its motors' rated 3800 RPM (FACTS §2) instead of the 1900 RPM hardware run limit of a1_rw:
-# for simulated comparisons with the thesis, whose Gazebo runs are not limited to the hardware speed.
+# for simulated comparisons (the thesis ran its hardware at 1900 RPM and gives 3800 RPM as the motors' maximum).
 inherits: a1_rw.yaml
 name: a1_rw_3800
 description: a1_rw with the wheel motors' rated 3800 RPM instead of the 1900 RPM hardware run limit
