@@ -16,6 +16,7 @@ from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, MpcResult
 from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
 from quadcal.control.srb_model import rot_z
+from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.control.swing import foothold_world, swing_reference, task_space_pd_torque
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import skew
@@ -23,7 +24,6 @@ from quadcal.profile import Gait, Profile
 
 HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip
 SWING_JOINT_KD_NM_S_PER_RAD = 0.5
-WHEEL_HOLD_GAIN_NM_S = 0.05
 
 
 def mpc_config(profile: Profile, kin: RobotKinematics, q_stand: np.ndarray, use_wheels: bool) -> MpcConfig:
@@ -176,7 +176,7 @@ class LocomotionController:
         cmd.q_des_rad = state.q_joint_rad.copy()
         if self.n_wheels:
             cmd.tau_wheel_nm = (mpc_res.wheel_torque_nm.copy() if self.use_wheels
-                                else -WHEEL_HOLD_GAIN_NM_S * state.wheel_speed_rad_s)
+                                else wheel_hold_torque_nm(state.wheel_speed_rad_s))
         self._tick += 1
         return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des)
 

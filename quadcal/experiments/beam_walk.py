@@ -20,15 +20,14 @@ import numpy as np
 from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target
-from quadcal.experiments.stats import timing_stats
+from quadcal.experiments.base import FOOT_RADIUS_M, Experiment, RunContext, Target
+from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
 STAND_S = 0.5
 RAMP_S = 1.0
-FOOT_RADIUS_M = 0.02
 START_X_M = 0.3
 END_MARGIN_M = 0.25
 OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
@@ -237,9 +236,8 @@ class BeamWalk(Experiment):
             "qp_failures": self.ctrl.mpc.failures,
         }
         if ctx.profile.wheels and t.size:
-            tau = np.abs(np.stack(r["tau_w"]))
-            out["wheel_speed_max_rpm"] = float(np.abs(np.stack(r["speed_w"])).max() * 60 / (2 * np.pi))
-            out["wheel_torque_saturation_frac"] = float(np.mean(np.any(tau >= 0.99 * self.tau_max, axis=1)))
+            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(r["speed_w"])
+            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(r["tau_w"], self.tau_max)
         else:
             out["wheel_speed_max_rpm"] = out["wheel_torque_saturation_frac"] = None
         return out

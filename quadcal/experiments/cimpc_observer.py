@@ -34,9 +34,9 @@ from quadcal.cimpc.model import N_FEET
 from quadcal.cimpc.state import configuration, previous_configuration
 from quadcal.cimpc.surfaces import Environment
 from quadcal.control.estimator import BodyEstimate, LegImuEstimator
+from quadcal.experiments.base import FOOT_RADIUS_M
 from quadcal.model.kinematics import RobotKinematics
 
-FOOT_RADIUS_M = 0.02
 LOADED_FOOT_FORCE_N = 5.0
 FLOOR_NORMAL_MIN_Z = 0.9
 FLOOR_DISTANCE_MAX_M = 0.03

@@ -13,6 +13,7 @@ inertia I, starting and ending at rest within T: τT²/(4I) when h ≥ τT/2 (ba
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,9 +22,10 @@ import numpy as np
 
 from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.control.attitude_mpc import AttitudeMpc, AttitudeMpcConfig
+from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target
-from quadcal.experiments.stats import timing_stats
+from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
+from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
@@ -32,8 +34,6 @@ GRAVITY_M_S2 = 9.81
 FREE_FALL_ACC_M_S2 = 2.0
 TOUCHDOWN_FOOT_FORCE_N = 10.0
 TOUCHDOWN_ACC_M_S2 = 3.0 * GRAVITY_M_S2
-FOOT_RADIUS_M = 0.02
-WHEEL_HOLD_GAIN_NM_S = 0.05  # --no-wheels: tau = −k ω keeps the wheels still
 
 
 @dataclass(frozen=True)
@@ -98,12 +98,9 @@ class DropTest(Experiment):
         self.max_duration_s = 3.0 * self.fall_time_pred_s + params.settle_s + 1.0
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
-        profile = profile_file.profile
-        q = np.tile(profile.gains.stand_q_rad, 4)
-        kin = RobotKinematics(profile)
-        stand_height = -kin.foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
-        return StartPose(base_pos_world_m=(0.0, 0.0, stand_height + self.p.height_m),
-                         base_rpy_rad=(self.p.roll_rad, self.p.pitch_rad, 0.0), q_joint_rad=tuple(q))
+        """The stand pose, `height` above standing on the ground, with the initial attitude offset."""
+        start = standing_start(profile_file, clearance_m=self.p.height_m)
+        return dataclasses.replace(start, base_rpy_rad=(self.p.roll_rad, self.p.pitch_rad, 0.0))
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile
@@ -145,9 +142,9 @@ class DropTest(Experiment):
                 self.solve_ms.append(res.solve_ms)
                 cmd.tau_wheel_nm = res.wheel_torque_nm
             else:
-                cmd.tau_wheel_nm = -WHEEL_HOLD_GAIN_NM_S * state.wheel_speed_rad_s
+                cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
         elif self.spin.size:
-            cmd.tau_wheel_nm = -WHEEL_HOLD_GAIN_NM_S * state.wheel_speed_rad_s * (self.phase == "landed")
+            cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s) * (self.phase == "landed")
         self.log["t"].append(t)
         self.log["roll"].append(rpy[0])
         self.log["pitch"].append(rpy[1])
@@ -184,11 +181,9 @@ class DropTest(Experiment):
             out["fraction_of_limit"] = fractions
         control = [i for i, ph in enumerate(self.log["phase"]) if ph == "fall"]
         if self.spin.size:
-            speeds = np.abs(np.array(self.log["speed"]))
-            out["wheel_speed_max_rpm"] = float(speeds.max() * 60 / (2 * np.pi)) if speeds.size else 0.0
-            taus = np.abs(np.array([self.log["tau"][i] for i in control])) if control else np.zeros((0, 1))
-            out["wheel_torque_saturation_frac"] = (
-                float(np.mean(np.any(taus >= 0.99 * self.tau_max, axis=1))) if len(control) else 0.0)
+            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(self.log["speed"])
+            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(
+                [self.log["tau"][i] for i in control], self.tau_max)
         else:
             out["wheel_speed_max_rpm"] = None
             out["wheel_torque_saturation_frac"] = None

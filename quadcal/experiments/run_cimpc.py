@@ -30,6 +30,7 @@ from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
 from quadcal.cimpc.reference import Reference
 from quadcal.cimpc.rotations import euler_matrix_and_derivatives
 from quadcal.cimpc.state import configuration
+from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
@@ -43,7 +44,6 @@ HOLD_AFTER_REFERENCE_S = 2.0
 DEFAULT_DURATION_S = {"trot": 10.0, "stand": 5.0}
 FELL_HEIGHT_M = 0.12
 FELL_ATTITUDE_RAD = 1.0
-WHEEL_HOLD_GAIN_NM_S = 0.05
 BOX_LENGTH_M, BOX_WIDTH_M = 1.0, 1.2
 WALL_THICKNESS_M, WALL_HEIGHT_M, WALL_WIDTH_M = 0.1, 1.0, 2.0
 START_IK_ROUNDS = 5
@@ -211,7 +211,7 @@ class RunCimpc(Experiment):
         cmd.tau_joint_nm = tracking_torques(self._targets, self.gains, state.t_s, est.leg_jacobians_base,
                                             est.rot_base_to_world, est.feet_world_m, view.feet_vel_world_m_s,
                                             view.leg_bias_nm)
-        cmd.tau_wheel_nm = -WHEEL_HOLD_GAIN_NM_S * state.wheel_speed_rad_s
+        cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
         return cmd
 
     def plan(self, ctx: RunContext, t_s: float, q_prev: np.ndarray, q_now: np.ndarray) -> PolicyOutput:

@@ -18,7 +18,7 @@ from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
-from quadcal.experiments.stats import timing_stats
+from quadcal.experiments.stats import RAD_S_TO_RPM, timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
 
@@ -199,9 +199,8 @@ class RunMpc(Experiment):
             "qp_failures": self.ctrl.mpc.failures,
         }
         if ctx.profile.wheels and t.size:
-            tau = np.abs(np.stack(r["tau_w"]))
-            out["wheel_torque_saturation_frac"] = float(np.mean(np.any(tau >= 0.99 * self.tau_max, axis=1)))
-            out["wheel_speed_max_rpm"] = float(np.abs(np.stack(r["speed_w"])).max() * 60 / (2 * np.pi))
+            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(r["tau_w"], self.tau_max)
+            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(r["speed_w"])
         else:
             out["wheel_torque_saturation_frac"] = None
             out["wheel_speed_max_rpm"] = None
@@ -226,7 +225,7 @@ class RunMpc(Experiment):
         axes[0].set_ylabel("attitude error (rad)")
         axes[0].legend()
         if ctx.profile.wheels:
-            tau, spd = np.stack(r["tau_w"]), np.stack(r["speed_w"]) * 60 / (2 * np.pi)
+            tau, spd = np.stack(r["tau_w"]), np.stack(r["speed_w"]) * RAD_S_TO_RPM
             for k, w in enumerate(ctx.profile.wheels):
                 axes[1].plot(t, tau[:, k], label=f"{w.name}")
                 axes[2].plot(t, spd[:, k], label=f"{w.name}")
