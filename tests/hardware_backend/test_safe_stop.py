@@ -42,8 +42,8 @@ def test_watchdog_stops_within_its_threshold_when_the_robot_goes_silent(cli, hw,
     assert code == 1 and stats["stopped_answering"], err
     # the emulator goes silent on UDP and CAN at once: whichever age passes the threshold first stops the run
     stop = re.search(r"safety stop: watchdog: newest (robot state|wheel feedback) is ([\d.]+) ms old", err)
-    age_ms = float(stop.group(2))
-    assert WATCHDOG_MS < age_ms <= WATCHDOG_MS + ONE_TICK_MS + SCHEDULING_SLACK_MS
+    age_ms = float(stop.group(2))  # printed to 0.1 ms: an age just past 20 ms reads "20.0"
+    assert WATCHDOG_MS <= age_ms <= WATCHDOG_MS + ONE_TICK_MS + SCHEDULING_SLACK_MS
     _check_safe_stop(hw, tmp_path, stats)
 
 
