@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from quadcal import yaml_text
 from quadcal.errors import ProfileError
 from quadcal.resources import data_root, known_profiles
 from quadcal.schema import SchemaError, load_dataclass, rng
@@ -237,13 +236,10 @@ def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
     if path.resolve() in seen:
         raise ProfileError(f"{path}: inherits: profile inherits from itself")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ProfileError(f"{path}: not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        text = path.read_text()
     except OSError as exc:
         raise ProfileError(f"{path}: cannot read: {exc.strerror}") from None
+    data = yaml_text.load(text, str(path), ProfileError)
     if data is None:
         data = {}
     if not isinstance(data, dict):

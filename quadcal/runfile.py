@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import click
-import yaml
 
+from quadcal import yaml_text
 from quadcal.errors import InputError
 
 TOP_KEYS = ("command", "description", "profile", "backend", "params", "sweep")
@@ -69,12 +69,7 @@ def load_runfile(path: Path) -> RunFile:
         raise InputError(f"{path}: run file not found") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read run file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise InputError(f"{path}: not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    data = yaml_text.load(text, str(path))
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a mapping with a 'command' key, got {type(data).__name__}")
     for key in data:
@@ -107,10 +102,7 @@ def with_overrides(runfile: RunFile, assignments: tuple[str, ...]) -> RunFile:
         key = key.strip().removeprefix("params.")
         if not sep or not key:
             raise InputError(f"--set {assignment}: expected KEY=VALUE")
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise InputError(f"--set {assignment}: value is not valid YAML") from None
+        value = yaml_text.load(text, f"--set {assignment}")
         if key in ("profile", "backend"):
             top[key] = None if value is None else str(value)
         else:

@@ -69,6 +69,19 @@ def test_inherits_deep_merges_over_parent(write_yaml):
     assert p.model.wheel_module_mjcf == (data_root() / "models/wheel_module.xml").resolve()
 
 
+def test_exponent_without_a_dot_is_a_number(write_yaml):
+    """PyYAML (YAML 1.1) reads 1e-5 as a string; a profile reads it as the number a technician means."""
+    path = write_yaml("exp.yaml", """
+        inherits: a1_rw
+        name: exp
+        mpc:
+          r_wheel_torque: 1e-5
+          q_wheel_momentum: 2E-1
+        """)
+    mpc = load_profile(path).profile.mpc
+    assert mpc.r_wheel_torque == 1e-5 and mpc.q_wheel_momentum == 0.2
+
+
 def test_inherits_relative_path(write_yaml):
     write_yaml("base.yaml", """
         name: base

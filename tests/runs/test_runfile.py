@@ -106,6 +106,9 @@ def test_values_become_the_equivalent_words(tmp_path: Path) -> None:
         assert command_args(replace(runfile, profile=None, params={"no_wheels": value}), command) == words
     with pytest.raises(InputError, match="--set speed: expected KEY=VALUE"):
         with_overrides(runfile, ("speed",))
+    assert with_overrides(runfile, ("tol=1e-5",)).params["tol"] == 1e-5  # YAML 1.2 float, not the string
+    with pytest.raises(InputError, match=r"--set speed=\[1: not valid YAML"):
+        with_overrides(runfile, ("speed=[1",))
 
 
 @pytest.fixture(scope="module")
