@@ -1,95 +1,78 @@
-"""Benchmark the convex MPC tick (build + solve) on a trotting state sequence; prints JSON.
+"""Benchmark the convex MPC tick (build + solve) on a recorded trotting state sequence; prints JSON.
 
-Runs the in-place, warm-started `ConvexMpc` with and without reaction wheels, and side by side a naive
-version that rebuilds the sparse QP with scipy and sets OSQP up from scratch every tick. A tick is one
-whole `solve()` call; build and solve are its two timed parts. The fast version runs `--passes` times and
-the pass with the lowest median is reported (other processes share this machine), with every pass's median.
-
-The sequence is synthetic by default (trot with a 0.3 s period, small attitude oscillations, feet moving);
-`--states FILE.npz` replays a recorded one: one array per `MpcInput` field with a leading tick axis.
+The sequence is recorded first: `quadcal run-mpc`'s experiment trots at 0.3 m/s on MuJoCo with the profile
+(default a1_rw), and every MPC input of its steady trot (after the standing start and the speed ramp) is
+kept. `--save-states FILE.npz` writes it, `--states FILE.npz` replays one (one array per `MpcInput` field,
+leading tick axis). The profile's own MPC, with and without the wheels (the base MPC gets the same states,
+its wheel momenta dropped), is timed as `run-mpc` runs it, and side by side a naive version that rebuilds
+the sparse QP with scipy and sets OSQP up from scratch every tick. A tick is one whole `solve()` call;
+build and solve are its two timed parts. The fast version runs `--passes` times and the pass with the
+lowest median is reported (other processes share this machine), with every pass's median.
 """
 
 import argparse
 import json
 import os
+import tempfile
 import time
 from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
 from quadcal.control import srb_model as srb
-from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, WheelModel
+from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput
+from quadcal.control.locomotion import mpc_config
+from quadcal.profile import load_profile
 
-GAIT_PERIOD_S = 0.3
-HIPS_REL_COM_BASE_M = np.array([[0.18, -0.13], [0.18, 0.13], [-0.18, -0.13], [-0.18, 0.13]])  # FR FL RR RL
-STANCE_GROUP = np.array([0, 1, 1, 0])  # trot: FR+RL, then FL+RR
-
-
-def a1_config(with_wheels: bool, horizon: int = 20, dt_s: float = 0.025) -> MpcConfig:
-    """A1 with the reaction-wheel backpack (FACTS §1–2; thesis Table 4.1 inertia); wheels optional."""
-    q_base = [10.0, 10.0, 2.0, 1.0, 1.0, 50.0, 0.2, 0.2, 0.5, 2.0, 2.0, 1.0]
-    wheel = WheelModel(
-        axes_in_base=np.eye(3)[:2],
-        torque_max_nm=5.0,
-        momentum_max_nms=np.array([1.89e-3, 5.28e-3]) * 398.0,
-    )
-    return MpcConfig(
-        horizon=horizon,
-        dt_s=dt_s,
-        mass_kg=18.3,
-        inertia_base_kgm2=np.diag([0.116, 0.349, 0.399]),
-        q_weights=np.array(q_base + ([0.5, 0.5] if with_wheels else [])),
-        r_force=1e-5,
-        r_wheel_torque=1e-3,
-        wheel=wheel if with_wheels else None,
-        k_phi_rad_per_nms=0.05 if with_wheels else 0.0,
-    )
+STEADY_FROM_S = 2.0  # after run-mpc's 0.5 s stand and 1 s speed ramp
 
 
-def _stance(t_s: np.ndarray) -> np.ndarray:
-    """(…, 4) bool trot contact at times t."""
-    group = (np.asarray(t_s)[..., None] % GAIT_PERIOD_S) >= GAIT_PERIOD_S / 2
-    return group == STANCE_GROUP.astype(bool)
+class _InputTap:
+    """A ConvexMpc that keeps a copy of every input it is asked to solve."""
+
+    def __init__(self, mpc: ConvexMpc, sink: list[tuple[float, MpcInput]], clock: list[float]) -> None:
+        self._mpc, self._sink, self._clock = mpc, sink, clock
+
+    def solve(self, inp: MpcInput):
+        self._sink.append((self._clock[0], inp))
+        return self._mpc.solve(inp)
+
+    def __getattr__(self, name: str):
+        return getattr(self._mpc, name)
 
 
-def synthetic_trot(n_ticks: int, tick_s: float, horizon: int, dt_s: float, n_wheels: int) -> dict[str, np.ndarray]:
-    """A trotting-like sequence of MPC inputs (one array per MpcInput field, leading tick axis)."""
-    t = np.arange(n_ticks) * tick_s
-    w = 2 * np.pi / GAIT_PERIOD_S
-    speed, yaw_rate, height = 0.3, 0.2, 0.28
-    rpy = np.stack([0.03 * np.sin(w * t), 0.02 * np.sin(w * t + 1.0), yaw_rate * t], axis=1)
-    ang_vel = np.stack([0.03 * w * np.cos(w * t), 0.02 * w * np.cos(w * t + 1.0), np.full_like(t, yaw_rate)], axis=1)
-    heading = np.stack([np.cos(yaw_rate * t), np.sin(yaw_rate * t)], axis=1)
-    com_xy = np.cumsum(speed * heading * tick_s, axis=0)
-    com = np.column_stack([com_xy, height + 0.005 * np.sin(2 * w * t)])
-    lin_vel = np.column_stack([speed * heading, 0.01 * w * np.cos(2 * w * t)])
+def record_trot(profile_ref: str, ticks: int) -> dict[str, np.ndarray]:
+    """Run run-mpc's trot (0.3 m/s, wheels) through the experiment runner and keep `ticks` MPC inputs of the
+    steady trot, as one array per MpcInput field with a leading tick axis."""
+    from quadcal.backends import open_backend
+    from quadcal.experiments.run_mpc import RunMpc, RunMpcParams
+    from quadcal.experiments.runner import run_experiment
 
-    # Feet: hips placed by yaw; stance feet held where they landed, swing feet sweep forward and lift.
-    hips = com_xy[:, None, :] + np.einsum("tij,lj->tli", srb.rot_z(rpy[:, 2])[:, :2, :2], HIPS_REL_COM_BASE_M)
-    phase = ((t[:, None] + STANCE_GROUP * GAIT_PERIOD_S / 2) % GAIT_PERIOD_S) / (GAIT_PERIOD_S / 2)  # 0..2
-    in_swing = phase >= 1.0
-    step_xy = speed * heading[:, None, :] * GAIT_PERIOD_S / 4
-    sweep = np.where(in_swing, phase - 1.5, 0.5 - phase)[..., None] * 2  # −1 … 1 over each phase
-    feet_xy = hips + sweep * step_xy
-    feet_z = np.where(in_swing, 0.06 * np.sin(np.pi * (phase - 1.0)), 0.0)
-    feet = np.concatenate([feet_xy, feet_z[..., None]], axis=2) - com[:, None, :]
+    taken: list[tuple[float, MpcInput]] = []
+    clock = [0.0]
 
-    k = np.arange(1, horizon + 1) * dt_s
-    return {
-        "rpy_rad": rpy,
-        "com_world_m": com,
-        "ang_vel_world_rad_s": ang_vel,
-        "lin_vel_world_m_s": lin_vel,
-        "wheel_momentum_nms": 0.05 * np.sin(np.outer(w * t, np.ones(n_wheels)) + np.arange(n_wheels)),
-        "feet_rel_com_world_m": feet,
-        "contact_schedule": _stance(t[:, None] + k[None, :] - dt_s),
-        "ref_rpy_rad": np.stack(np.broadcast_arrays(0.0 * k, 0.0 * k, rpy[:, 2:3] + yaw_rate * k), axis=2),
-        "ref_com_world_m": com[:, None, :] * [1, 1, 0] + [0, 0, height] + lin_vel[:, None, :] * [1, 1, 0] * k[:, None],
-        "ref_ang_vel_world": np.broadcast_to([0.0, 0.0, yaw_rate], (n_ticks, horizon, 3)),
-        "ref_lin_vel_world": np.broadcast_to(lin_vel[:, None, :] * [1, 1, 0], (n_ticks, horizon, 3)),
-    }
+    class Tapped(RunMpc):
+        def setup(self, ctx):
+            super().setup(ctx)
+            self.ctrl.mpc = _InputTap(self.ctrl.mpc, taken, clock)
+
+        def step(self, ctx, state):
+            clock[0] = state.t_s
+            return super().step(ctx, state)
+
+    profile_file = load_profile(profile_ref)
+    params = RunMpcParams(duration_s=STEADY_FROM_S + ticks * 1e-3 + 0.01)
+    experiment = Tapped(params)
+    backend = open_backend("mujoco", profile_file, experiment.start_pose(profile_file))
+    with tempfile.TemporaryDirectory() as out:
+        outcome = run_experiment(experiment, backend, profile_file, params, Path(out), command_line="mpc_tick")
+    if outcome.summary["metrics"]["fell"]:
+        raise SystemExit("the recording trot fell; no sequence to time")
+    steady = [inp for t, inp in taken if t >= STEADY_FROM_S][:ticks]
+    return {f.name: np.stack([np.asarray(getattr(inp, f.name)) for inp in steady]) for f in fields(MpcInput)}
 
 
 def inputs_at(seq: dict[str, np.ndarray], i: int, n_wheels: int) -> MpcInput:
@@ -188,11 +171,22 @@ def _report(cfg: MpcConfig, inputs: list[MpcInput], runs: list[tuple[np.ndarray,
     }
 
 
+def profile_configs(profile_ref: str) -> dict[str, MpcConfig]:
+    """The profile's MPC as run-mpc builds it, with the wheels and without (the base MPC)."""
+    from quadcal.model.kinematics import RobotKinematics
+
+    profile = load_profile(profile_ref).profile
+    kin, q_stand = RobotKinematics(profile), np.tile(profile.gains.stand_q_rad, 4)
+    return {"wheels": mpc_config(profile, kin, q_stand, use_wheels=True),
+            "base": mpc_config(profile, kin, q_stand, use_wheels=False)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--states", help="recorded sequence (.npz, one array per MpcInput field)")
-    parser.add_argument("--ticks", type=int, default=2000, help="synthetic sequence length")
-    parser.add_argument("--tick-s", type=float, default=0.001, help="synthetic tick period (s)")
+    parser.add_argument("--profile", default="a1_rw", help="robot profile with the wheel module (name or path)")
+    parser.add_argument("--ticks", type=int, default=2000, help="steady-trot ticks to record (1 ms each)")
+    parser.add_argument("--states", help="replay this recorded sequence (.npz) instead of recording one")
+    parser.add_argument("--save-states", help="write the recorded sequence to this .npz")
     parser.add_argument("--naive-every", type=int, default=10, help="time the naive version on every n-th tick")
     parser.add_argument("--passes", type=int, default=3, help="passes of the fast MPC; the best median is reported")
     args = parser.parse_args()
@@ -200,16 +194,22 @@ def main() -> None:
         with np.load(args.states) as data:
             seq = {k: data[k] for k in data.files}
     else:
-        seq = synthetic_trot(args.ticks, args.tick_s, 20, 0.025, n_wheels=2)
-    horizon = seq["contact_schedule"].shape[1]
-    configs = {"wheels": a1_config(True, horizon), "base": a1_config(False, horizon)}
+        seq = record_trot(args.profile, args.ticks)
+        if args.save_states:
+            np.savez_compressed(args.save_states, **seq)
+    configs = profile_configs(args.profile)
+    if seq["contact_schedule"].shape[1] != configs["wheels"].horizon:
+        raise SystemExit(f"the sequence has horizon {seq['contact_schedule'].shape[1]}, "
+                         f"the profile's MPC {configs['wheels'].horizon}")
     inputs = {name: [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
               for name, cfg in configs.items()}
     runs: dict[str, list] = {name: [] for name in configs}
     for _ in range(args.passes):  # interleaved, so that both see the same share of other processes' load
         for name, cfg in configs.items():
             runs[name].append(_time_fast(cfg, inputs[name]))
-    report = {"machine": {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)}}
+    report = {"machine": {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)},
+              "sequence": {"source": args.states or f"run-mpc trot 0.3 m/s on MuJoCo, {args.profile}",
+                           "ticks": len(seq["rpy_rad"]), "horizon": configs["wheels"].horizon}}
     for name, cfg in configs.items():
         report[name] = _report(cfg, inputs[name], runs[name], args.naive_every)
     print(json.dumps(report, indent=2))
