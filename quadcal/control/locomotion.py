@@ -68,6 +68,7 @@ class LocomotionInfo:
     mpc: MpcResult | None
     stance: np.ndarray
     foot_des_world_m: np.ndarray
+    mpc_solved: bool  # the MPC ran this tick (else `mpc` is the newest earlier result)
 
 
 class LocomotionController:
@@ -153,7 +154,9 @@ class LocomotionController:
         swing = ~phase.stance
         self._foot_target[swing] = target[swing]
         rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
-        mpc_res = self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho)
+        solve_now = self._last_mpc is None or self._tick % self.mpc_every == 0
+        mpc_res = (self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho)
+                   if solve_now else self._last_mpc)
         tau = np.zeros(12)
         foot_des = est.feet_world_m.copy()
         if swing.any():
@@ -178,7 +181,7 @@ class LocomotionController:
             cmd.tau_wheel_nm = (mpc_res.wheel_torque_nm.copy() if self.use_wheels
                                 else wheel_hold_torque_nm(state.wheel_speed_rad_s))
         self._tick += 1
-        return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des)
+        return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des, solve_now)
 
     def _odometry_feet(self, state: SensorState, stance: np.ndarray) -> np.ndarray:
         """The feet the estimator treats as fixed on the ground: scheduled stance, and (with a contact threshold)
@@ -206,8 +209,6 @@ class LocomotionController:
     def _mpc_step(self, est: BodyEstimate, stance: np.ndarray, tg: float, com_world: np.ndarray,
                   com_vel_world: np.ndarray, v_des_world: np.ndarray, cmd_vel: VelocityCommand,
                   wheel_momentum_nms: np.ndarray) -> MpcResult:
-        if self._last_mpc is not None and self._tick % self.mpc_every:
-            return self._last_mpc
         s = self.profile.mpc
         n, dt = s.horizon, s.dt_s
         steps = np.arange(1, n + 1)[:, None]

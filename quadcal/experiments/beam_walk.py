@@ -154,7 +154,7 @@ class BeamWalk(Experiment):
         ramp = float(np.clip((t - STAND_S) / RAMP_S, 0.0, 1.0))
         vx = 0.0 if self.completed_at is not None else ramp * self.p.speed_m_s
         cmd, info = self.ctrl.compute(state, state.t_s, VelocityCommand(vx, 0.0, 0.0))
-        if info.mpc is not None:
+        if info.mpc_solved:
             self.tick_ms.append(info.mpc.build_ms + info.mpc.solve_ms)
         self._observe(ctx, state, t, cmd)
         return cmd

@@ -111,7 +111,7 @@ class RunMpc(Experiment):
             ctx.event(state.t_s, f"gait {self.p.gait} started")
         self._disturb(ctx, t)
         cmd, info = self.ctrl.compute(state, state.t_s, self._velocity(t))
-        if info.mpc is not None:
+        if info.mpc_solved:
             self.build_ms.append(info.mpc.build_ms)
             self.solve_ms.append(info.mpc.solve_ms)
             ctx.record("/mpc", state.t_s, {"status": info.mpc.status, "build_ms": info.mpc.build_ms,
