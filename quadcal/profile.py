@@ -20,6 +20,7 @@ from quadcal import yaml_text
 from quadcal.errors import ProfileError
 from quadcal.resources import data_root, known_profiles
 from quadcal.schema import SchemaError, load_dataclass, rng
+from quadcal.units import RPM_TO_RAD_S
 
 Vec3 = tuple[float, float, float]
 
@@ -75,7 +76,7 @@ class Wheel:
 
     @property
     def speed_max_rad_s(self) -> float:
-        return self.speed_max_rpm * 2.0 * 3.141592653589793 / 60.0
+        return self.speed_max_rpm * RPM_TO_RAD_S
 
     @property
     def momentum_max_nms(self) -> float:

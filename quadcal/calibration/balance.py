@@ -29,6 +29,7 @@ from quadcal.calibration.probe import balance_offset, com_beside_line, drop_towa
 from quadcal.calibration.stance import StanceKinematics
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile
+from quadcal.units import RAD_S_TO_RPM
 
 GRAVITY_M_S2 = 9.81
 FALLEN_RAD = 0.08            # |θ − θ_eq| beyond this: the balance is lost (the lifted feet catch the robot)
@@ -128,5 +129,5 @@ class WheelBalance:
     def result(self, state: SensorState) -> BalanceResult:
         end = self.fallen_at_s if self.fallen_at_s is not None else state.t_s
         return BalanceResult(held_s=max(end - self.t0_s, 0.0), held=self.fallen_at_s is None,
-                             tolerance_m=self.tolerance_m, wheel_speed_max_rpm=self.speed_max_seen * 60 / (2 * np.pi),
+                             tolerance_m=self.tolerance_m, wheel_speed_max_rpm=self.speed_max_seen * RAD_S_TO_RPM,
                              log=self.log)

@@ -18,9 +18,10 @@ from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
-from quadcal.experiments.stats import RAD_S_TO_RPM, timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
+from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
+from quadcal.units import RAD_S_TO_RPM
 
 STAND_S = 0.5
 RAMP_S = 1.0

@@ -6,6 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from quadcal.units import RAD_S_TO_RPM
+
 
 def timing_stats(samples_ms: Sequence[float]) -> dict[str, float] | None:
     """{median, p99, max} of a list of durations in ms; None when empty."""
@@ -15,7 +17,6 @@ def timing_stats(samples_ms: Sequence[float]) -> dict[str, float] | None:
     return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
-RAD_S_TO_RPM = 60.0 / (2.0 * np.pi)
 SATURATED_FRACTION = 0.99  # a wheel torque at 99 % of its limit counts as saturated
 
 
