@@ -8,7 +8,10 @@ Every command passes `SafetyLayer.filter` before it reaches a backend:
   ±torque limit: by adjusting the feed-forward part, and where the feedback part alone is beyond the
   limit, by scaling that joint's gains down first (so the feed-forward stays within ±limit too);
 - wheel torque is clamped to ±torque_max, and zeroed in the direction that would spin a wheel past its speed limit;
-- with a soft start (hardware), gains and torques are ramped from zero over `soft_start_s` from the first tick.
+- with a soft start (hardware), the joint gains kp, kd are ramped from zero over `soft_start_s` from the
+  first tick; feed-forward torques (legs and wheels) pass within their limits from the start. The ramp is
+  for a gain switched onto a position error; a stance leg's −Jᵀf is all feed-forward, and ramping it would
+  let a standing robot sag for the first second (the wheels then spin up to catch the body).
 `check_link` is the watchdog for backends that talk to hardware (see there).
 `safe_command()` is what every stop sends: leg motors in damping mode, wheels at zero torque.
 """
@@ -108,7 +111,7 @@ class SafetyLayer:
             raise SafetyStop(f"wheel driver fault: {status['wheel_fault']}")
 
     def soft_start_fraction(self, t_s: float) -> float:
-        """How much of the commanded gains and torques passes at t_s: 0 at the first tick, 1 after soft_start_s."""
+        """How much of the commanded joint gains passes at t_s: 0 at the first tick, 1 after soft_start_s."""
         if self._t_first_s is None:
             self._t_first_s = t_s
         if self.soft_start_s <= 0:
@@ -124,7 +127,7 @@ class SafetyLayer:
         if cmd.damping_only:
             return cmd
         ramp = self.soft_start_fraction(state.t_s)
-        kp, kd, tau_ff = ramp * cmd.kp_nm_per_rad, ramp * cmd.kd_nm_s_per_rad, ramp * cmd.tau_joint_nm
+        kp, kd, tau_ff = ramp * cmd.kp_nm_per_rad, ramp * cmd.kd_nm_s_per_rad, cmd.tau_joint_nm
         tau_max = self.tau_max_nm
         feedback = kp * (cmd.q_des_rad - state.q_joint_rad) + kd * (cmd.dq_des_rad_s - state.dq_joint_rad_s)
         gain_scale = np.minimum(1.0, tau_max / np.maximum(np.abs(feedback), 1e-300))
@@ -137,7 +140,7 @@ class SafetyLayer:
         if (over | (tau_ff_clamped != tau_ff) | (gain_scale < 1.0)).any():
             self.counters.torque_clamped_ticks += 1
         return Command(tau_ff_out, cmd.q_des_rad, cmd.dq_des_rad_s, kp, kd,
-                       self._wheel_torque(ramp * cmd.tau_wheel_nm, state))
+                       self._wheel_torque(cmd.tau_wheel_nm, state))
 
     def _wheel_torque(self, tau_nm: np.ndarray, state: SensorState) -> np.ndarray:
         """Wheel torques clamped to their limit and zeroed where they would spin a wheel past its speed limit."""
