@@ -19,14 +19,14 @@ import gc
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import mujoco
 import numpy as np
 from can import BusABC
 
-from quadcal.backends.base import LEG_NAMES, SceneSpec, StartPose
+from quadcal.backends.base import SceneSpec, StartPose
 from quadcal.backends.hardware import can_odrive
 from quadcal.backends.hardware.backend import mit_ranges
 from quadcal.backends.hardware.can_bus import open_bus
@@ -36,11 +36,11 @@ from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import LOWSTATE_SIZE, LowCmd, lowcmd_to_command, sensors_to_lowstate
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.errors import InputError
-from quadcal.model.kinematics import RobotKinematics
+from quadcal.model.standing import standing_start
 from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
 
-POLL_S = 0.0001  # sleep between socket polls
+STOP_CHECK_S = 0.01  # the longest wait for a command between two looks at should_stop()
 HOLD_KP_N_PER_M = 4000.0  # the technician's hold on the trunk before a drop
 HOLD_KD_N_S_PER_M = 400.0
 HOLD_KP_NM_PER_RAD = 300.0
@@ -98,20 +98,12 @@ class EmulatorStats:
     wheel_torque_nm: tuple[float, ...] = ()
 
 
-def start_pose(profile: Profile, world: WorldSetup, foot_radius_m: float) -> StartPose:
-    """The standing pose, on the ground or `height_m` above it with the drop's attitude."""
-    q = np.tile(profile.gains.stand_q_rad, 4)
-    stand_height_m = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + foot_radius_m
+def start_pose(profile: Profile, world: WorldSetup) -> StartPose:
+    """The standing start (the experiments' own), on the ground or `height_m` above it with the drop's attitude."""
     if world.start == "stand":
-        return StartPose(base_pos_world_m=(0.0, 0.0, stand_height_m), q_joint_rad=tuple(q))
-    return StartPose(base_pos_world_m=(0.0, 0.0, stand_height_m + world.height_m),
-                     base_rpy_rad=(world.roll_rad, world.pitch_rad, 0.0), q_joint_rad=tuple(q))
-
-
-def _foot_radius_m(sim: MujocoBackend) -> float:
-    """The foot sphere radius in the MJCF."""
-    geom = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_GEOM, f"{LEG_NAMES[0]}_foot_geom")
-    return float(sim.model.geom_size[geom, 0])
+        return standing_start(profile)
+    return replace(standing_start(profile, clearance_m=world.height_m),
+                   base_rpy_rad=(world.roll_rad, world.pitch_rad, 0.0))
 
 
 class Emulator:
@@ -125,12 +117,14 @@ class Emulator:
         self._world = world
         self._faults = faults
         self._sim = MujocoBackend(profile, scene=world.scene)
-        self._start = start_pose(profile, world, _foot_radius_m(self._sim))
+        self._start = start_pose(profile, world)
         self._sim.reset(self._start)
         self._quat0_wxyz = rpy_to_quat_wxyz(*self._start.base_rpy_rad)
         model = self._sim.model
         trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TRUNK)
         self._weight_n = -float(model.body_subtreemass[trunk]) * model.opt.gravity
+        self._wheel_dof = np.array([model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, w.joint)]
+                                    for w in profile.wheels], dtype=int)
         self._holding = world.start == "drop"
         self._rng = np.random.default_rng(faults.seed)
         self._delayed: deque[tuple[float, bytes]] = deque()
@@ -159,8 +153,9 @@ class Emulator:
                          encoder_period_s=0.5 * self._profile.control.control_dt_s)
 
     def _wheel_speeds_rad_s(self) -> np.ndarray:
-        """The simulated wheel speeds (n,), for the wheel driver simulators."""
-        return self._sim.read_state().wheel_speed_rad_s
+        """The simulated wheel speeds (n,), for the wheel driver simulators (read twice a command: the joint
+        velocities alone, not the whole sensor state)."""
+        return self._sim.data.qvel[self._wheel_dof].copy()
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -179,7 +174,7 @@ class Emulator:
             self._send_due()
             if stopping:
                 break
-            time.sleep(POLL_S)
+            self._endpoint.wait_readable(self._idle_wait_s())
         self.stats.bad_commands = self._endpoint.stats.bad_crc + self._endpoint.stats.bad_size
         if self._wheels is not None:
             self._wheels.step(float(self._sim.data.time))
@@ -251,6 +246,12 @@ class Emulator:
             packet = bytes(damaged)
         self._delayed.append((time.monotonic() + 1e-3 * self._faults.delay_ms, packet))
         self._send_due()
+
+    def _idle_wait_s(self) -> float:
+        """How long to wait for the next command: until the next delayed reply is due, at most STOP_CHECK_S."""
+        if not self._delayed:
+            return STOP_CHECK_S
+        return min(self._delayed[0][0] - time.monotonic(), STOP_CHECK_S)
 
     def _send_due(self) -> None:
         """Send the replies whose delay is over."""

@@ -16,22 +16,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from quadcal.backends.base import Backend, Command, SceneSpec, SensorState, StartPose
+from quadcal.model import standing
+from quadcal.model.standing import FOOT_RADIUS_M  # the experiments import it from here
 from quadcal.profile import ProfileFile
-
-FOOT_RADIUS_M = 0.02  # the foot spheres of models/a1.xml
 
 
 def standing_start(profile_file: ProfileFile, clearance_m: float = 0.0) -> StartPose:
-    """Standing on flat ground in the profile's stand pose, feet `clearance_m` above the ground."""
-    from quadcal.model.kinematics import RobotKinematics
-
-    profile = profile_file.profile
-    q = np.tile(profile.gains.stand_q_rad, 4)
-    height = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M + clearance_m
-    return StartPose(base_pos_world_m=(0.0, 0.0, height), q_joint_rad=tuple(q))
+    """Standing on flat ground in the profile's stand pose, feet `clearance_m` above the ground
+    (quadcal.model.standing, which the emulator uses too)."""
+    return standing.standing_start(profile_file.profile, clearance_m)
 
 
 @dataclass

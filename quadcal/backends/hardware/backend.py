@@ -7,7 +7,7 @@ wheels, wheel feedback arrive, then arms the wheel drivers at zero torque; nothi
 BackendError naming the address. The first `read_state()` repeats that handshake, so the time an experiment
 spends in set-up does not age the first state it sees.
 Reading: `read_state()` takes every packet and frame waiting (newest wins); if the answer to the last command is
-not among them (it is late, or lost), it waits up to half a control period for it: after a tick that overran
+not among them (it is late, or lost), it waits for it (in select) up to half a control period: after a tick that overran
 (a slow MPC solve), a state a fraction of a millisecond late beats one from before the last command.
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
@@ -113,6 +113,9 @@ class _NullLink:
         self._tick += 1
         self._newest_at_s = time.monotonic()
         return sensors_to_lowstate(self._state, self._tick)
+
+    def wait_readable(self, timeout_s: float) -> bool:
+        return self._answer_due
 
     def age_s(self) -> float:
         return time.monotonic() - self._newest_at_s
@@ -254,7 +257,7 @@ class HardwareBackend:
         else:
             give_up_s = time.monotonic() + REPLY_WAIT_PERIODS * self.control_dt_s
             fresh = self._poll_link()
-            while not fresh and self._awaiting_reply and time.monotonic() < give_up_s:
+            while not fresh and self._awaiting_reply and self._link.wait_readable(give_up_s - time.monotonic()):
                 fresh = self._poll_link()
             self._poll_wheels()
             self._stale_ticks += not fresh

@@ -1,8 +1,10 @@
 """UDP transport for the Unitree low-level protocol: the controlling computer's side (`UdpLink`) and the
-robot's side for an emulator (`UdpRobotEndpoint`). Both sockets are non-blocking; nothing here waits."""
+robot's side for an emulator (`UdpRobotEndpoint`). Both sockets are non-blocking; only `wait_readable` waits
+(in select, so a waiting loop gives the CPU to the other end when both share a machine)."""
 
 from __future__ import annotations
 
+import select
 import socket
 import time
 from dataclasses import dataclass
@@ -38,6 +40,12 @@ def _receive_all(sock: socket.socket) -> list[tuple[bytes, tuple[str, int]]]:
             return datagrams
         except ConnectionError:  # an ICMP error reported on the socket; the next read goes on
             continue
+
+
+def _wait_readable(sock: socket.socket, timeout_s: float) -> bool:
+    """Block up to timeout_s (≤ 0: not at all) until a datagram is waiting; True when one is."""
+    readable, _, _ = select.select([sock], [], [], max(timeout_s, 0.0))
+    return bool(readable)
 
 
 def _tick_ahead(tick: int, ref: int) -> int:
@@ -129,6 +137,10 @@ class UdpLink:
             self.stats.stale_ticks += 1
         return fresh
 
+    def wait_readable(self, timeout_s: float) -> bool:
+        """Wait up to timeout_s for a datagram; True when one is waiting (poll() then takes it)."""
+        return _wait_readable(self._sock, timeout_s)
+
     def age_s(self) -> float:
         """Seconds since the newest state arrived (monotonic clock); inf before the first."""
         return time.monotonic() - self._newest_at_s
@@ -168,6 +180,10 @@ class UdpRobotEndpoint:
             self.stats.received += 1
             self._peer = sender
         return last
+
+    def wait_readable(self, timeout_s: float) -> bool:
+        """Wait up to timeout_s for a datagram; True when one is waiting (poll() then takes it)."""
+        return _wait_readable(self._sock, timeout_s)
 
     def reply(self, lowstate_bytes: bytes) -> bool:
         """Send a packed LowState to the peer; False (nothing sent) before any valid command arrived."""
