@@ -64,20 +64,25 @@ def test_read_write_advance_close(backend):
 
 @pytest.mark.parametrize("wheel_driver", ["odrive", "mit"])
 def test_wheel_torque_over_can_spins_the_wheels(hw_profile, emulator, wheel_driver):
+    """Relative to the held trunk, ω = τ t / I_spin in rad/s over robot time t: no turns/s, sign or inertia slip.
+    5 %: the trunk turns a little in its hold, and a state read a tick late may come with the newer wheel speed."""
     path = hw_profile(wheel_driver=wheel_driver)
     em = emulator(path, "--start", "drop", "--release-after", "30")
     b = _hardware(path, ("127.0.0.1", em.port))
+    tau_nm = np.array([0.5, -0.5])
     try:
-        s = b.read_state()
+        s0 = s = b.read_state()
         cmd = Command.joint_pd(s.q_joint_rad, 60.0, 2.0, 2)
-        cmd.tau_wheel_nm[:] = [0.5, -0.5]
+        cmd.tau_wheel_nm[:] = tau_nm
         for _ in range(100):
             b.write_command(cmd)
             b.advance()
             s = b.read_state()
     finally:
         b.close()
-    assert s.wheel_speed_rad_s[0] > 1.0 and s.wheel_speed_rad_s[1] < -1.0  # about 0.5 N m × 0.1 s / inertia
+    spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in load_profile(path).profile.wheels])
+    assert s.t_s - s0.t_s > 0.09
+    np.testing.assert_allclose(s.wheel_speed_rad_s, tau_nm * (s.t_s - s0.t_s) / spin_kgm2, rtol=0.05)
     stats = em.stop()
     assert not stats["wheels_active"] and stats["wheel_torque_nm"] == [0.0, 0.0]
 
