@@ -5,7 +5,10 @@ HardwareBackend for --seconds of robot time and times every tick: the period bet
 `advance()` returns) and its jitter |period − control_dt|. `--loop runner` is the real loop (runner, safety layer
 with soft start and watchdog, MCAP recorder thread); `--loop bare` is read → watchdog → safety filter → write →
 advance without the runner and the recorder, to tell the link's cost from the recording's. Fault options pass to
-the emulator (e.g. --drop-rate 0.1).
+the emulator (e.g. --drop-rate 0.1). `stale_frac` is the share of ticks whose reply was not in within half a
+period (they ran on the previous state). The emulator shares this machine's cores with the loop; `--emulator-nice`
+(default −10, as the tests run it, when allowed) puts it ahead of other work, as a robot of its own would be.
+The load average before and after goes into the JSON: timings here mean little on a busy machine.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import re
 import subprocess
 import sys
@@ -69,9 +73,16 @@ def bare_loop(backend: HardwareBackend, profile, seconds: float) -> str | None:
     return None
 
 
-def start_emulator(profile: str, faults: list[str]) -> tuple[subprocess.Popen, int]:
+def start_emulator(profile: str, faults: list[str], nice: int) -> tuple[subprocess.Popen, int]:
+    def renice() -> None:
+        try:
+            os.nice(nice)
+        except PermissionError:
+            pass
+
     proc = subprocess.Popen([sys.executable, "-m", "quadcal", "emulate", "--profile", profile, "--bind",
-                             "127.0.0.1:0", "--start", "stand", *faults], stdout=subprocess.PIPE, text=True)
+                             "127.0.0.1:0", "--start", "stand", *faults], stdout=subprocess.PIPE, text=True,
+                            preexec_fn=renice)
     line = proc.stdout.readline()
     match = READY.search(line)
     if not match:
@@ -88,11 +99,13 @@ def main() -> None:
     ap.add_argument("--drop-rate", type=float, default=0.0)
     ap.add_argument("--delay-ms", type=float, default=0.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--emulator-nice", type=int, default=-10)
     args = ap.parse_args()
+    load_before = os.getloadavg()
 
     profile_file = load_profile(args.profile)
     faults = ["--drop-rate", str(args.drop_rate), "--delay-ms", str(args.delay_ms), "--seed", str(args.seed)]
-    emulator, port = start_emulator(args.profile, faults)
+    emulator, port = start_emulator(args.profile, faults, args.emulator_nice)
     try:
         hw = dataclasses.replace(profile_file.profile.hardware, robot_host="127.0.0.1", robot_port=port,
                                  local_port=0, can_interface="udp_multicast", can_channel="")
@@ -123,7 +136,9 @@ def main() -> None:
     print(json.dumps({
         "profile": args.profile, "loop": args.loop, "control_dt_ms": dt_s * 1e3, "seconds": args.seconds,
         "faults": {"drop_rate": args.drop_rate, "delay_ms": args.delay_ms},
-        "ticks": len(starts), "rate_hz": (len(starts) - 1) / wall_s,
+        "load_average_1min": {"before": load_before[0], "after": os.getloadavg()[0]},
+        "emulator_nice": args.emulator_nice,
+        "ticks": len(starts), "rate_hz": (len(starts) - 1) / wall_s, "stale_frac": link["stale_ticks"] / len(starts),
         "period_ms": {"median": float(np.median(period_ms)), "p99": float(np.percentile(period_ms, 99)),
                       "max": float(period_ms.max())},
         "jitter_ms": {"median": float(np.median(jitter_ms)), "p99": float(np.percentile(jitter_ms, 99)),
