@@ -1,5 +1,6 @@
 """Rotation helpers shared by every room: quaternions (w, x, y, z as MuJoCo and the A1 IMU report them),
-ZYX Euler angles (roll, pitch, yaw) and the cross-product matrix."""
+ZYX Euler angles (roll, pitch, yaw) with R(θ) = R_z(ψ) R_y(ϑ) R_x(φ) body → world, the cross-product
+matrix and a row-wise cross product."""
 
 from __future__ import annotations
 
@@ -37,3 +38,27 @@ def quat_wxyz_to_rpy(q: np.ndarray) -> np.ndarray:
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b for (..., 3) arrays (np.cross without its per-call overhead)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def rpy_matrix_and_derivatives(rpy_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R(θ) = R_z(ψ) R_y(ϑ) R_x(φ) (3, 3) and its partial derivatives ∂R/∂θ_j stacked as (3, 3, 3), j first."""
+    cr, sr = float(np.cos(rpy_rad[0])), float(np.sin(rpy_rad[0]))
+    cp, sp = float(np.cos(rpy_rad[1])), float(np.sin(rpy_rad[1]))
+    cy, sy = float(np.cos(rpy_rad[2])), float(np.sin(rpy_rad[2]))
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    drx = np.array([[0.0, 0.0, 0.0], [0.0, -sr, -cr], [0.0, cr, -sr]])
+    dry = np.array([[-sp, 0.0, cp], [0.0, 0.0, 0.0], [-cp, 0.0, -sp]])
+    drz = np.array([[-sy, -cy, 0.0], [cy, -sy, 0.0], [0.0, 0.0, 0.0]])
+    rzy = rz @ ry
+    return rzy @ rx, np.stack([rzy @ drx, rz @ dry @ rx, drz @ ry @ rx])

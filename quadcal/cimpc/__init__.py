@@ -2,7 +2,6 @@
 
 Modules, each with one job:
     model           centroidal model of eq. 3.31 (body + four point-mass feet, foot forces as inputs)
-    rotations       Z-Y-X Euler angles, their derivatives, quaternion conversion
     surfaces        signed-distance contact surfaces (ground, smooth box step, wall) and environments
     residual        time-stepping contact residual of eq. 3.9–3.18 and its Jacobians
     interior_point  Mehrotra primal-dual interior point for complementarity residuals

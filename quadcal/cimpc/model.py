@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadcal.cimpc.rotations import cross, euler_matrix_and_derivatives, skew
+from quadcal.rotations import cross, rpy_matrix_and_derivatives, skew
 
 N_Q = 18
 N_U = 12
@@ -82,7 +82,7 @@ class CentroidalModel:
 
     def apply_input(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
         """B(q) u (18) without forming B."""
-        rot, _ = euler_matrix_and_derivatives(q[BODY_RPY])
+        rot, _ = rpy_matrix_and_derivatives(q[BODY_RPY])
         u_feet = u.reshape(N_FEET, 3)
         arms_world_m = q[FEET].reshape(N_FEET, 3) - q[BODY_POS]
         out = np.empty(N_Q)
@@ -93,7 +93,7 @@ class CentroidalModel:
 
     def input_map(self, q: np.ndarray) -> np.ndarray:
         """B(q) (18, 12)."""
-        rot, _ = euler_matrix_and_derivatives(q[BODY_RPY])
+        rot, _ = rpy_matrix_and_derivatives(q[BODY_RPY])
         out = np.zeros((N_Q, N_U))
         for i in range(N_FEET):
             cols = slice(3 * i, 3 * i + 3)
@@ -104,7 +104,7 @@ class CentroidalModel:
 
     def input_map_config_jacobian(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
         """∂(B(q) u)/∂q (18, 18); only the torque rows τ = Rᵀ Σ (p_i − p_body) × u_i depend on q."""
-        rot, d_rot = euler_matrix_and_derivatives(q[BODY_RPY])
+        rot, d_rot = rpy_matrix_and_derivatives(q[BODY_RPY])
         u_feet = u.reshape(N_FEET, 3)
         arms_world_m = q[FEET].reshape(N_FEET, 3) - q[BODY_POS]
         moment_world = cross(arms_world_m, u_feet).sum(axis=0)

@@ -2,13 +2,13 @@
 
 The policy needs the pair (q_{k−1}, q_k) one reference step h apart. From a measured state at one
 instant, q_k is the configuration and q_{k−1} = q_k − h q̇ is the constant-velocity back-step, with the
-Euler-angle rates θ̇ = E(θ)⁻¹ ω_body of the Z-Y-X convention (`rotations`).
+Euler-angle rates θ̇ = E(θ)⁻¹ ω_body of the Z-Y-X convention (quadcal.rotations).
 """
 
 import numpy as np
 
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET, N_Q
-from quadcal.cimpc.rotations import euler_from_quaternion_wxyz
+from quadcal.rotations import quat_wxyz_to_rpy
 
 
 def configuration(base_position_world_m: np.ndarray, base_quat_wxyz: np.ndarray,
@@ -17,7 +17,7 @@ def configuration(base_position_world_m: np.ndarray, base_quat_wxyz: np.ndarray,
     RR, RL order, all in the world frame."""
     q = np.empty(N_Q)
     q[BODY_POS] = base_position_world_m
-    q[BODY_RPY] = euler_from_quaternion_wxyz(base_quat_wxyz)
+    q[BODY_RPY] = quat_wxyz_to_rpy(np.asarray(base_quat_wxyz, dtype=float) / np.linalg.norm(base_quat_wxyz))
     q[FEET] = np.asarray(feet_position_world_m, dtype=float).reshape(N_FEET * 3)
     return q
 

@@ -31,14 +31,13 @@ from quadcal import __version__
 from quadcal.backends.base import GroundTruth
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.reference import Reference
-from quadcal.cimpc.rotations import euler_matrix_and_derivatives
 from quadcal.errors import InputError
 from quadcal.experiments.base import RunContext, Target
 from quadcal.experiments.cimpc_observer import FOOT_RADIUS_M
 from quadcal.experiments.runner import RunOutcome, json_section, plain, record_outcome, write_summary_and_report
-from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
+from quadcal.rotations import rpy_matrix_and_derivatives, rpy_to_quat_wxyz
 
 CONTACT_FORCE_N = 1.0
 CENTROIDAL_TOPIC = "/centroidal"
@@ -90,7 +89,7 @@ class CentroidalPlant:
         h = self.control_dt_s
         q0 = self.q_prev.copy()
         if self._wrench.any():
-            rot, _ = euler_matrix_and_derivatives(self.q_now[BODY_RPY])
+            rot, _ = rpy_matrix_and_derivatives(self.q_now[BODY_RPY])
             q0[BODY_POS] -= h**2 * self._wrench[:3] / self.params.body_mass_kg
             inertia = np.asarray(self.params.body_inertia_kgm2)
             q0[BODY_RPY] -= h**2 * np.linalg.solve(inertia, rot.T @ self._wrench[3:])

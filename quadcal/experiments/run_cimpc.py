@@ -28,7 +28,6 @@ from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains, tracki
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
 from quadcal.cimpc.reference import Reference
-from quadcal.cimpc.rotations import euler_matrix_and_derivatives
 from quadcal.cimpc.state import configuration
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
@@ -38,6 +37,7 @@ from quadcal.experiments.cimpc_observer import FOOT_RADIUS_M, CentroidalObserver
 from quadcal.experiments.cimpc_references import POLICIES, check_params, load_reference, reference_name
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile, ProfileFile
+from quadcal.rotations import rpy_matrix_and_derivatives
 
 PUSH_DURATION_S = 0.1
 HOLD_AFTER_REFERENCE_S = 2.0
@@ -149,7 +149,7 @@ class RunCimpc(Experiment):
         q0 = self.reference.q[0]
         kin = RobotKinematics(profile_file.profile)
         radius = np.array([0.0, 0.0, FOOT_RADIUS_M])
-        rot, _ = euler_matrix_and_derivatives(q0[BODY_RPY])
+        rot, _ = rpy_matrix_and_derivatives(q0[BODY_RPY])
         com, feet = q0[BODY_POS] + radius, q0[FEET].reshape(N_FEET, 3) + radius
         q_joint = np.tile(profile_file.profile.gains.stand_q_rad, 4).astype(float)
         try:

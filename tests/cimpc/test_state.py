@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from quadcal.cimpc.rotations import euler_from_quaternion_wxyz, euler_matrix_and_derivatives
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_matrix_and_derivatives
 from quadcal.cimpc.state import configuration, euler_rates, previous_configuration
 
 
@@ -13,20 +13,13 @@ def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
 QUAT = np.array([0.95, 0.1, -0.2, 0.22]) / np.linalg.norm([0.95, 0.1, -0.2, 0.22])
 
 
 def test_euler_angles_reproduce_the_quaternion_rotation() -> None:
-    rpy = euler_from_quaternion_wxyz(QUAT)
-    rot, _ = euler_matrix_and_derivatives(rpy)
-    np.testing.assert_allclose(rot, _quat_to_matrix(QUAT), atol=1e-12)
+    rpy = quat_wxyz_to_rpy(QUAT)
+    rot, _ = rpy_matrix_and_derivatives(rpy)
+    np.testing.assert_allclose(rot, quat_wxyz_to_matrix(QUAT), atol=1e-12)
 
 
 def test_euler_rates_match_a_small_body_rotation() -> None:
@@ -34,8 +27,8 @@ def test_euler_rates_match_a_small_body_rotation() -> None:
     dt = 1e-6
     angle = np.linalg.norm(omega_body) * dt
     delta = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * omega_body / np.linalg.norm(omega_body)])
-    rpy0 = euler_from_quaternion_wxyz(QUAT)
-    rpy1 = euler_from_quaternion_wxyz(_quat_multiply(QUAT, delta))  # body-frame increment
+    rpy0 = quat_wxyz_to_rpy(QUAT)
+    rpy1 = quat_wxyz_to_rpy(_quat_multiply(QUAT, delta))  # body-frame increment
     np.testing.assert_allclose(euler_rates(rpy0, omega_body), (rpy1 - rpy0) / dt, atol=1e-5)
 
 
