@@ -138,29 +138,32 @@ def box_climb(step_height_m: float = 0.2, step_edge_x_m: float = 0.25, height_m:
     return Design(q, phase[2:] != 1, periodic=False)
 
 
-def wall_lean(wall_x_m: float = 0.25, foot_height_m: float = 0.2, press_n: float = 20.0,
+def wall_lean(wall_x_m: float = 0.25, foot_height_m: float = 0.2, press_n: float = 15.0,
               height_m: float = 0.28, weight_n: float = 13.5 * 9.81 + 4 * 0.2 * 9.81) -> Design:
-    """The front-right foot onto a wall at x = wall_x (the CoM shifting over the other three feet first),
-    then the CoM shifts back and the body pitches nose-up while the foot presses the wall; ends in a
-    held static pose. This is the part of the thesis' wall-lean (§3.6.6) that ran on hardware.
+    """Both front feet onto a wall at x = wall_x, one at a time, then the body leans back on the rear feet
+    and pitches nose-up against the wall; ends in a held static pose (thesis §3.6.6: the support shifts
+    from the ground to the wall).
 
-    Contacts are the four ground contacts followed by the four wall contacts (`surfaces.wall`); the
-    wall contact of the front-right foot is loaded (target press_n) once the foot is there. The ground
-    contacts' normal-force targets share weight_n, the model's total weight (m_b + 4 m_f) g (default:
-    the default centroidal parameters); they only regularize the optimization."""
-    on_wall = np.array([wall_x_m, FOOT_Y_M[0], foot_height_m])
+    The CoM first shifts back-left over FL, RR, RL and FR goes to the wall; it then moves back between
+    the rear feet, where RR, RL and the pressing FR (pitch moment 0.2 m · press plus the wall's vertical
+    friction) hold it while FL goes to the wall. Contacts are the four ground contacts followed by the
+    four wall contacts (`surfaces.wall`); a front foot's wall contact is loaded (target press_n) once it is
+    there. The ground contacts' normal-force targets share weight_n, the model's total weight
+    (m_b + 4 m_f) g (default: the default centroidal parameters); they only regularize the optimization."""
+    on_wall_fr = np.array([wall_x_m, FOOT_Y_M[0], foot_height_m])
+    on_wall_fl = np.array([wall_x_m, FOOT_Y_M[1], foot_height_m])
     start = np.array([0.0, 0.0, height_m, 0.0, 0.0, 0.0])
     back_left = np.array([-0.05, 0.04, height_m, 0.0, 0.0, 0.0])
-    lean = np.array([-0.08, 0.03, height_m + 0.02, 0.0, -0.1, 0.0])
-    body = [(0, start), (2, start), (14, back_left), (30, back_left), (46, lean)]
-    n = 54
-    q, phase = _crawl(body, [(0, 16, 26, on_wall, 0.04)], n)
+    back = np.array([-0.11, 0.0, height_m, 0.0, -0.05, 0.0])
+    lean = np.array([-0.11, 0.0, height_m + 0.02, 0.0, -0.15, 0.0])
+    body = [(0, start), (2, start), (14, back_left), (28, back_left), (40, back), (56, back), (68, lean)]
+    n = 76
+    q, phase = _crawl(body, [(0, 16, 26, on_wall_fr, 0.04), (1, 42, 52, on_wall_fl, 0.04)], n)
     active = np.zeros((n - 2, 2 * N_FEET), dtype=bool)
     active[:, :N_FEET] = phase[2:] == 0
-    active[:, 1:N_FEET] = True
-    active[:, N_FEET] = phase[2:, 0] == 2
+    active[:, N_FEET:] = phase[2:] == 2
     ground_loaded = active[:, :N_FEET].sum(axis=1, keepdims=True)
     normal = np.zeros(active.shape)
     normal[:, :N_FEET] = np.where(active[:, :N_FEET], weight_n / ground_loaded, 0.0)
-    normal[:, N_FEET] = np.where(active[:, N_FEET], press_n, 0.0)
+    normal[:, N_FEET:] = np.where(active[:, N_FEET:], press_n, 0.0)
     return Design(q, active, periodic=False, normal_targets_n=normal)

@@ -5,13 +5,19 @@ Given a hand design (configurations and which contacts are loaded at each step),
     min  Σ_t ½‖W_q (q_t − q_t^design)‖² + ½ w_u² ‖u_t − ū_static‖² + ½ ‖W_f (f_t − f̄_t)‖²
     s.t. dynamics rows of eq. 3.10 at every step (contact force f = (β₁, β₂, γ) in the contact frame for
          loaded contacts, zero otherwise),
-         loaded contacts: φ(q_{t+2}) = 0 and no tangential motion t_k · (p(q_{t+2}) − p(q_{t+1})) = 0,
+         loaded contacts: φ(q_{t+2}) = 0, no tangential motion t_k · (p(q_{t+2}) − p(q_{t+1})) = 0 and
+         the friction pyramid |β₁| + |β₂| ≤ μ γ (four faces μγ ∓ β₁ ∓ β₂ ≥ 0, so γ ≥ 0),
          periodic: q_T = q_0 + stride, q_{T+1} = q_1 + stride; otherwise a static start (on its loaded
          surfaces) and a static end,
 
-by Gauss-Newton SQP (sparse KKT). f̄ has no tangential part and shares the weight evenly over the
-loaded contacts; W_f weighs tangential forces more, which keeps them inside the friction pyramid
-(checked afterwards, not imposed). The contact schedule stands in for the complementarity constraints; the
+by Gauss-Newton SQP (sparse KKT) with a primal-dual log barrier for the pyramid faces g = A f ≥ 0:
+face multipliers z with g z = ρ, the term Aᵀ diag(z/g) A in the KKT Hessian and Aᵀ ρ/g in its gradient,
+fraction-to-boundary steps (99 %) for g and z, and ρ lowered to a tenth of the mean g z each time the
+equality constraints are met to 1e-4, down to its floor; every iterate stays strictly inside the
+pyramid. The KKT system is regularized for its redundant rows and the regularization's error removed by
+iterative refinement with the same factorization. f̄ has no tangential part and shares the weight evenly
+over the loaded contacts (or follows the design's normal targets); W_f weighs tangential forces more.
+The contact schedule stands in for the complementarity constraints; the
 result is then written as full step solutions w̄_t and checked against eq. 3.10–3.18 at κ = 0
 (unilateral γ ≥ 0, the friction pyramid, φ ≥ 0 in flight) and against hard re-solves of each step.
 """
@@ -30,6 +36,10 @@ from quadcal.cimpc.residual import THETA_Q0, THETA_Q1, THETA_U
 from quadcal.cimpc.surfaces import Environment, box_step, flat_ground, wall
 from quadcal.errors import SolverFailed
 
+REFINEMENT_STEPS = 3
+BARRIER_UPDATE_VIOLATION = 1e-4
+BARRIER_REDUCTION = 0.1
+
 
 @dataclass(frozen=True)
 class TrajOptSettings:
@@ -43,6 +53,8 @@ class TrajOptSettings:
     tangential_force_weight: float = 0.3
     max_iterations: int = 30
     constraint_tol: float = 1e-8
+    friction_barrier_start: float = 1.0
+    friction_barrier_end: float = 1e-6
 
 
 class _Variables:
@@ -75,6 +87,12 @@ def _step_w(dyn: ContactDynamics, q2: np.ndarray, forces: np.ndarray) -> np.ndar
     beta[:, 0], beta[:, 1] = forces[:, 0], forces[:, 1]
     w[lay.beta] = beta.ravel()
     return w
+
+
+def _fraction_to_boundary(value: np.ndarray, change: np.ndarray, keep: float = 0.99) -> float:
+    """Largest α ≤ 1 with value + α change ≥ (1 − keep) value (value > 0)."""
+    closing = change < 0.0
+    return min(1.0, keep * float(np.min(-value[closing] / change[closing], initial=np.inf)))
 
 
 def optimize(dyn: ContactDynamics, design: gaits.Design, settings: TrajOptSettings = TrajOptSettings()
@@ -178,16 +196,38 @@ def optimize(dyn: ContactDynamics, design: gaits.Design, settings: TrajOptSettin
         return np.concatenate(rows), np.vstack(jac_rows)
 
     w2 = weights**2
+    mu = dyn.residual.friction_coefficient
+    faces = np.array([[-s1, -s2, mu] for s1 in (1.0, -1.0) for s2 in (1.0, -1.0)])
+    pyramid = sparse.kron(sparse.eye(n_forces), faces, format="csr")  # g = A f ≥ 0, f = y[f_start:]
+    barrier = settings.friction_barrier_start
+    face_force = barrier / (pyramid @ y[var.f_start:])  # the faces' multipliers z, g z = ρ on the central path
     for _ in range(settings.max_iterations):
         c_val, c_jac = constraints(y)
-        if np.abs(c_val).max() <= settings.constraint_tol:
+        if np.abs(c_val).max() <= settings.constraint_tol and barrier <= settings.friction_barrier_end:
             break
         n_con = c_val.size
         jac = sparse.csr_matrix(c_jac)
+        face_gap = pyramid @ y[var.f_start:]
+        hessian = sparse.diags(w2) + sparse.block_diag([
+            sparse.csr_matrix((var.f_start, var.f_start)),
+            pyramid.T @ sparse.diags(face_force / face_gap) @ pyramid])
+        kkt = sparse.bmat([[hessian, jac.T], [jac, None]], format="csc")
         # Dual regularization: no-slip rows chained over a stance and the periodicity rows are redundant.
-        kkt = sparse.bmat([[sparse.diags(w2 + 1e-9), jac.T], [jac, -1e-12 * sparse.eye(n_con)]], format="csc")
-        rhs = np.concatenate([-w2 * (y - y_design), -c_val])
-        y = y + spla.spsolve(kkt, rhs)[: var.size]
+        regularized = spla.splu((kkt + sparse.diags(np.concatenate([np.full(var.size, 1e-9),
+                                                                      np.full(n_con, -1e-12)]))).tocsc())
+        gradient = w2 * (y - y_design)
+        gradient[var.f_start:] -= pyramid.T @ (barrier / face_gap)
+        rhs = np.concatenate([-gradient, -c_val])
+        step = regularized.solve(rhs)
+        for _ in range(REFINEMENT_STEPS):  # the regularization's error, removed with the same factorization
+            step += regularized.solve(rhs - kkt @ step)
+        gap_step = pyramid @ step[var.f_start: var.size]
+        force_step = barrier / face_gap - face_force - face_force / face_gap * gap_step
+        y = y + _fraction_to_boundary(face_gap, gap_step) * step[: var.size]
+        face_force = face_force + _fraction_to_boundary(face_force, force_step) * force_step
+        if np.abs(c_val).max() <= BARRIER_UPDATE_VIOLATION:  # near the constraints: follow the path down
+            barrier = max(BARRIER_REDUCTION * float(np.mean(face_force * (pyramid @ y[var.f_start:]))),
+                          settings.friction_barrier_end)
     else:
         raise SolverFailed(f"reference optimization: constraints not met after {settings.max_iterations} "
                            f"iterations (max violation {np.abs(c_val).max():.2e})")
@@ -264,10 +304,9 @@ def box_climb_reference(dt_s: float = 0.05, step_height_m: float = 0.2, step_edg
 
 def wall_lean_reference(dt_s: float = 0.05, wall_x_m: float = 0.25,
                         params: CentroidalParams = CentroidalParams()) -> Reference:
-    """Front-right foot pressed against a wall, the CoM shifted back (thesis §3.6.6); non-periodic.
-    The normal-force targets are tracked harder here so that the foot presses the wall instead of
-    hanging on it."""
-    settings = TrajOptSettings(force_weight=0.3, tangential_force_weight=1.0)
+    """Both front feet onto a wall, the CoM shifted back (thesis §3.6.6); non-periodic. The normal-force
+    targets are tracked harder here so that the feet press the wall instead of hanging on it."""
+    settings = TrajOptSettings(force_weight=0.3)
     weight_n = (params.body_mass_kg + 4 * params.foot_mass_kg) * params.gravity_m_s2
     return generate("wall-lean", gaits.wall_lean(wall_x_m, weight_n=weight_n), wall(wall_x_m), dt_s, params, settings,
                     design_settings={"wall_x_m": wall_x_m})

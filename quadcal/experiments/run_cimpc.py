@@ -310,7 +310,7 @@ class RunCimpc(Experiment):
             out.append(Target("both front feet on the box", len(feet) == 2, ", ".join(feet) or "none"))
         if "feet_on_wall" in metrics:
             feet = metrics["feet_on_wall"]
-            out.append(Target("a foot on the wall", len(feet) >= 1, ", ".join(feet) or "none"))
+            out.append(Target("both front feet on the wall", {"FR", "FL"} <= set(feet), ", ".join(feet) or "none"))
             out.append(Target("CoM shifted ≥ 5 cm", metrics["com_shift_m"] >= 0.05, f"{metrics['com_shift_m']:.3f} m"))
         return out
 

@@ -45,7 +45,10 @@ def test_box_climb_and_wall_lean_references_are_feasible(box_climb: Reference) -
     np.testing.assert_allclose(box.q[-1], box.q[-2], atol=1e-9)  # held static end
     assert box.q[-1, 8] > 0.19 and box.q[-1, 11] > 0.19  # both front feet on the box top
     lean = refgen.wall_lean_reference()
-    assert check_feasibility(lean).ok()
+    report = check_feasibility(lean)  # min_slack ≥ 0 includes μγ − Σβ: friction inside the pyramid
+    assert report.ok(), report.to_dict()
     lay = lean.dynamics().layout
-    assert lean.w[-1][lay.gamma][4] > 0.0  # the front-right foot presses the wall at the end
-    assert abs(lean.q[-1, 6] - 0.25) < 1e-6
+    assert np.all(lean.w[-1][lay.gamma][4:6] > 5.0)  # both front feet press the wall at the end
+    assert np.all(lean.w[-1][lay.gamma][:2] == 0.0)  # and no longer stand on the ground
+    np.testing.assert_allclose(lean.q[-1, [6, 9]], 0.25, atol=1e-6)
+    assert lean.q[-1, 0] - lean.q[0, 0] < -0.1  # the CoM shifted back onto the rear feet
