@@ -16,8 +16,8 @@ leaving a 6 n_c = 24-dimensional LCP per knot, z = S x + K_θ θ + c, x ∘ z = 
 step is
 (Z X⁻¹ + S) Δx = −r_c / x + r_z with r_z = z − S x − K_θ θ − c, r_c = x ∘ z − κ, and
 Δz = S Δx − r_z; the IFT sensitivity is ∂x/∂θ = −(Z X⁻¹ + S)⁻¹ K_θ (eq. 3.27). The H knots of a
-horizon are solved as one batch (one stacked 24 × 24 solve per iteration), with Mehrotra centring and
-per-knot fraction-to-boundary steps; `dense_residual` / `dense_jacobian` give the same problem as the
+horizon are solved as one batch (one LU factorization of each knot's 24 × 24 Newton matrix per
+iteration, shared by the Mehrotra predictor and corrector), with per-knot fraction-to-boundary steps; `dense_residual` / `dense_jacobian` give the same problem as the
 full 66 × 66 system, for checking.
 """
 
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from quadcal.cimpc.dynamics import ContactDynamics
 from quadcal.cimpc.model import N_Q
@@ -125,6 +126,22 @@ def _boundary_step(v: np.ndarray, dv: np.ndarray, tau: float) -> np.ndarray:
     return ratio.min(axis=1)
 
 
+def _lu_factor(matrices: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """LAPACK LU factors (getrf) of each square matrix of an (H, n, n) stack."""
+    return [lapack.dgetrf(m)[:2] for m in matrices]
+
+
+def _lu_solve(factors: list[tuple[np.ndarray, np.ndarray]], rhs: np.ndarray) -> np.ndarray:
+    """Solutions (H, n) of M_k v_k = rhs_k from `_lu_factor` factors."""
+    return np.stack([lapack.dgetrs(lu, piv, b)[0] for (lu, piv), b in zip(factors, rhs)])
+
+
+def _inverse(matrices: np.ndarray) -> np.ndarray:
+    """Inverse of each matrix of an (H, n, n) stack (getrf + getri; faster than numpy's batched inv
+    at n = 24)."""
+    return np.stack([lapack.dgetri(*lapack.dgetrf(m)[:2])[0] for m in matrices])
+
+
 def contact_slack_map(n_contacts: int, friction_coefficient: float) -> np.ndarray:
     """L (5 n_c, 6 n_c) with L x = [γ; μ γ_c − s₁ f₁ − s₂ f₂ for each contact c and signs s ∈ {±1}²],
     the normal forces and the faces of the friction pyramid for the net tangential force
@@ -165,8 +182,7 @@ class LinearizedTrajectory:
         select = np.concatenate([self.e_x[knots], np.broadcast_to(self.slack_map, (len(knots),)
                                                                    + self.slack_map.shape)], axis=1)
         return KnotWindow(self.s[knots], self.k_theta[knots], self.c_offset[knots], self.e_x[knots],
-                          self.e_theta[knots], self.q_offset[knots], np.ascontiguousarray(select.transpose(0, 2, 1)),
-                          self.slack_map)
+                          self.e_theta[knots], self.q_offset[knots], select, self.slack_map)
 
     def solve(self, knots: np.ndarray, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray,
               options: LCPOptions = LCPOptions()) -> BatchSolution:
@@ -189,7 +205,7 @@ class KnotWindow:
     e_x: np.ndarray
     e_theta: np.ndarray
     q_offset: np.ndarray
-    select_t: np.ndarray
+    select: np.ndarray
     slack_map: np.ndarray
 
     def solve(self, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray, options: LCPOptions = LCPOptions(),
@@ -220,15 +236,16 @@ class KnotWindow:
             newton[:, diag, diag] = s[:, diag, diag] + z / x
             mu = xz.mean(axis=1, keepdims=True)
             if mu.max() > 10.0 * kappa:
-                dx_a = np.linalg.solve(newton, (r_z - z)[:, :, None])[:, :, 0]
+                factors = _lu_factor(newton)  # one factorization for the predictor and the corrector
+                dx_a = _lu_solve(factors, r_z - z)
                 dz_a = (s @ dx_a[:, :, None])[:, :, 0] - r_z
                 alpha_a = np.minimum(_boundary_step(x, dx_a, 1.0), _boundary_step(z, dz_a, 1.0))[:, None]
                 mu_a = ((x + alpha_a * dx_a) * (z + alpha_a * dz_a)).mean(axis=1, keepdims=True)
                 target = np.maximum(mu * (mu_a / mu) ** 3, kappa)
                 r_c = xz - target + np.where(target > kappa, dx_a * dz_a, 0.0)
+                dx = _lu_solve(factors, r_z - r_c / x)
             else:
-                r_c = xz - kappa
-            dx = np.linalg.solve(newton, (r_z - r_c / x)[:, :, None])[:, :, 0]
+                dx = np.linalg.solve(newton, (r_z - (xz - kappa) / x)[:, :, None])[:, :, 0]
             dz = (s @ dx[:, :, None])[:, :, 0] - r_z
             alpha = np.minimum(_boundary_step(x, dx, tau), _boundary_step(z, dz, tau))[:, None]
             x = x + alpha * dx
@@ -238,9 +255,8 @@ class KnotWindow:
         if not sensitivities:
             return BatchSolution(x, z, q2, None, slacks, None, converged, iterations)
         newton[:, diag, diag] = s[:, diag, diag] + z / x
-        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ and ∂σ/∂θ = −L (Z X⁻¹ + S)⁻¹ K_θ, by one transposed
-        # solve with 18 + 5 n_c right-hand sides (instead of 48).
-        y = np.linalg.solve(newton.transpose(0, 2, 1), self.select_t)
-        chained = y.transpose(0, 2, 1) @ self.k_theta
+        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ and ∂σ/∂θ = −L (Z X⁻¹ + S)⁻¹ K_θ: the 24 × 24 inverses
+        # chained with [E_x; L] (18 + 5 n_c rows) first, then with K_θ (48 columns).
+        chained = (self.select @ _inverse(newton)) @ self.k_theta
         dq2_dtheta = self.e_theta - chained[:, :N_Q]
         return BatchSolution(x, z, q2, dq2_dtheta, slacks, -chained[:, N_Q:], converged, iterations)

@@ -34,7 +34,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 from quadcal.cimpc.linearized import BatchSolution, KnotWindow, LCPOptions, LinearizedTrajectory
 from quadcal.cimpc.model import BODY_POS, FEET, N_Q, N_U
@@ -138,10 +138,11 @@ class CIMPCPolicy:
         self._force_index = np.concatenate([np.arange(nc), np.arange(2 * nc, dyn.layout.n_pairs)])
         self._lcp = LCPOptions(kappa=options.kappa, max_iterations=options.lcp_max_iterations)
         self._u_weight2 = options.u_weight**2
-        h = options.horizon
-        self._u_select = np.zeros((h, N_U, h * N_U))
-        for j in range(h):
-            self._u_select[j, :, j * N_U:(j + 1) * N_U] = np.eye(N_U)
+        # State-error rows as matrices: W_q T (T takes the feet relative to the body) and W_v / h.
+        relative = np.eye(N_Q)
+        relative[FEET, BODY_POS] = -np.tile(np.eye(3), (4, 1))
+        self._q_error_map = options.q_weights[:, None] * relative
+        self._v_error_map = np.diag(options.v_weights / self.dt_s)
         self.solves = 0
         self.overruns = 0
         self.fallbacks = 0
@@ -250,13 +251,6 @@ class CIMPCPolicy:
         return np.stack([opt.q_weights * _relative_feet(q[2:] - win.q[1:]),
                          opt.v_weights * ((q[2:] - q[1:-1]) / self.dt_s - win.v)])
 
-    def _state_error_jacobian(self, gamma: np.ndarray) -> np.ndarray:
-        """∂e/∂U (2, H, 18, 12H) for δq_{j+2} = Γ_j δU (δq_1 = 0)."""
-        opt = self.options
-        previous = np.concatenate([np.zeros_like(gamma[:1]), gamma[:-1]])
-        return np.stack([opt.q_weights[:, None] * _relative_feet_rows(gamma),
-                         opt.v_weights[:, None] * (gamma - previous) / self.dt_s])
-
     def _merit(self, plan: _Plan, sol: BatchSolution, q2: np.ndarray, win: _Window) -> tuple[float, np.ndarray]:
         """Cost − ρ_b Σ log σ_loaded + ρ Σ‖defect‖₁, and the defects s_j − q_{j+2} (H, 18)."""
         opt = self.options
@@ -268,37 +262,44 @@ class CIMPCPolicy:
 
     def _gauss_newton_step(self, plan: _Plan, sol: BatchSolution, defects: np.ndarray,
                            win: _Window) -> tuple[np.ndarray, np.ndarray]:
-        """Condensed, barrier-augmented Gauss-Newton step (δQ, δU) with δq_{j+2} = Γ_j δU + ξ_j."""
+        """Condensed, barrier-augmented Gauss-Newton step (δQ, δU) with δq_{j+2} = Γ_j δU + ξ_j.
+
+        All residual rows are stacked, R = [W_q T Γ; W_v (Γ_{j+2} − Γ_{j+1})/h; √c Dσ ∂θ/∂U] with
+        c = ρ_b / σ² for the loaded slacks, and the normal matrix RᵀR + (w_u² + damping) I is formed as one
+        symmetric rank-k update (upper triangle) and solved by Cholesky."""
         opt = self.options
         h = opt.horizon
         nu_all = h * N_U
-        a0 = np.ascontiguousarray(sol.dq2_dtheta[:, :, :N_Q])
-        a1 = np.ascontiguousarray(sol.dq2_dtheta[:, :, N_Q:2 * N_Q])
+        step_pair = sol.dq2_dtheta[:, :, :2 * N_Q]  # [A0_j A1_j]: ∂q_{j+2}/∂(q_j, q_{j+1})
         gamma = np.zeros((h + 2, N_Q, nu_all))
         xi = np.zeros((h + 2, N_Q))
+        # pairs[j] = [Γ_j; Γ_{j+1}] (36, 12H), a view of gamma's consecutive rows.
+        pairs = np.lib.stride_tricks.as_strided(gamma, (h, 2 * N_Q, nu_all), gamma.strides[:1] + gamma.strides[1:])
         for j in range(h):
             c = N_U * j  # q_{j+1} depends on u_0..u_{j−1} only (Γ is block lower triangular)
             if j > 0:
-                gamma[j + 2, :, :c] = a0[j] @ gamma[j, :, :c] + a1[j] @ gamma[j + 1, :, :c]
+                gamma[j + 2, :, :c] = step_pair[j] @ pairs[j, :, :c]
             gamma[j + 2, :, c:c + N_U] = sol.dq2_dtheta[j, :, 2 * N_Q:]
-            xi[j + 2] = defects[j] + a0[j] @ xi[j] + a1[j] @ xi[j + 1]
-        errors = self._state_errors(plan.q + xi, win).ravel()
-        jac = self._state_error_jacobian(gamma[2:]).reshape(-1, nu_all)
-        hess = jac.T @ jac
-        hess[np.diag_indices(nu_all)] += self._u_weight2 + opt.damping
-        rhs = -(jac.T @ errors + self._u_weight2 * (plan.u - win.u).ravel())
-        # Loaded slacks σ + Δσ, Δσ = Dσ (δθ_ξ + Θ δU) with θ_j = (q_j, q_{j+1}, u_j).
-        dtheta_du = np.concatenate([gamma[:-2], gamma[1:-1], self._u_select], axis=1)
-        dtheta_xi = np.concatenate([xi[:-2], xi[1:-1], np.zeros((h, N_U))], axis=1)
+            xi[j + 2] = defects[j] + step_pair[j] @ xi[j:j + 2].ravel()
+        errors = self._state_errors(plan.q + xi, win)
+        # Loaded slacks σ + Δσ, Δσ = Dσ (δθ_ξ + ∂θ/∂U δU) with θ_j = (q_j, q_{j+1}, u_j).
+        d_slack = sol.dslacks_dtheta
+        j_slack = d_slack[:, :, :2 * N_Q] @ pairs
+        j_slack.reshape(h, -1, h, N_U)[np.arange(h), :, np.arange(h)] += d_slack[:, :, 2 * N_Q:]
+        xi_pairs = np.concatenate([xi[:-2], xi[1:-1]], axis=1)
+        shift_slack = (d_slack[:, :, :2 * N_Q] @ xi_pairs[:, :, None])[:, :, 0]
         mask = win.loaded
-        slack = sol.slacks[mask]
-        j_slack = (sol.dslacks_dtheta @ dtheta_du)[mask]
-        shift_slack = (sol.dslacks_dtheta @ dtheta_xi[:, :, None])[:, :, 0][mask]
-        curvature = opt.slack_barrier / slack**2
-        hess += j_slack.T @ (curvature[:, None] * j_slack)
-        rhs -= j_slack.T @ (curvature * shift_slack - opt.slack_barrier / slack)
+        slack, j_slack, shift_slack = sol.slacks[mask], j_slack[mask], shift_slack[mask]
+        root = np.sqrt(opt.slack_barrier) / slack
+        rows = np.concatenate([(self._q_error_map @ gamma[2:]).reshape(-1, nu_all),
+                               (self._v_error_map @ (gamma[2:] - gamma[1:-1])).reshape(-1, nu_all),
+                               root[:, None] * j_slack])
+        residual = np.concatenate([errors[0].ravel(), errors[1].ravel(), root * shift_slack - np.sqrt(opt.slack_barrier)])
+        hess = blas.dsyrk(1.0, rows.T)  # upper triangle of RᵀR (rows.T is Fortran-ordered: no copy)
+        hess[np.diag_indices(nu_all)] += self._u_weight2 + opt.damping
+        rhs = -(rows.T @ residual + self._u_weight2 * (plan.u - win.u).ravel())
         _, delta_u, info = lapack.dposv(hess, rhs)
-        if info != 0:  # JᵀJ + (w_u² + damping) I is positive definite unless the data are not finite
+        if info != 0:  # RᵀR + (w_u² + damping) I is positive definite unless the data are not finite
             raise SolverFailed(f"CI-MPC Gauss-Newton normal matrix not positive definite (LAPACK info {info})")
         # The defect-closing part ξ is kept whole; the input step is cut so that the predicted loaded
         # slacks keep a fraction (1 − τ) of their values after ξ.
@@ -342,13 +343,6 @@ def _relative_feet(q: np.ndarray) -> np.ndarray:
     feet = out[..., FEET].reshape(q.shape[:-1] + (4, 3))
     feet -= q[..., None, BODY_POS]
     out[..., FEET] = feet.reshape(q.shape[:-1] + (12,))
-    return out
-
-
-def _relative_feet_rows(jac: np.ndarray) -> np.ndarray:
-    """T J for (H, 18, n) Jacobians (T applied to the configuration rows)."""
-    out = jac.copy()
-    out[:, FEET, :] -= np.tile(jac[:, BODY_POS, :], (1, 4, 1))
     return out
 
 
