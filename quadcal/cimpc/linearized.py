@@ -107,7 +107,8 @@ class LCPOptions:
 @dataclass
 class BatchSolution:
     """Solution of H linearized knots: x, z (H, 24), q₂ (H, 18) with ∂q₂/∂θ (H, 18, 48), and the
-    contact slacks σ = L x (H, 5 n_c) with ∂σ/∂θ (H, 5 n_c, 48), see `contact_slack_map`."""
+    contact slacks σ = L x (H, 5 n_c) with ∂σ/∂θ (H, 5 n_c, 48), see `contact_slack_map`, and
+    ∂x/∂θ (H, 24, 48) for `KnotWindow.predict`."""
 
     x: np.ndarray
     z: np.ndarray
@@ -117,6 +118,7 @@ class BatchSolution:
     dslacks_dtheta: np.ndarray | None
     converged: bool
     iterations: int
+    dx_dtheta: np.ndarray | None = None
 
 
 def _boundary_step(v: np.ndarray, dv: np.ndarray, tau: float) -> np.ndarray:
@@ -255,8 +257,19 @@ class KnotWindow:
         if not sensitivities:
             return BatchSolution(x, z, q2, None, slacks, None, converged, iterations)
         newton[:, diag, diag] = s[:, diag, diag] + z / x
-        # ∂q₂/∂θ = E_θ − E_x (Z X⁻¹ + S)⁻¹ K_θ and ∂σ/∂θ = −L (Z X⁻¹ + S)⁻¹ K_θ: the 24 × 24 inverses
-        # chained with [E_x; L] (18 + 5 n_c rows) first, then with K_θ (48 columns).
-        chained = (self.select @ _inverse(newton)) @ self.k_theta
-        dq2_dtheta = self.e_theta - chained[:, :N_Q]
-        return BatchSolution(x, z, q2, dq2_dtheta, slacks, -chained[:, N_Q:], converged, iterations)
+        # ∂x/∂θ = −(Z X⁻¹ + S)⁻¹ K_θ (explicit 24 × 24 inverses), ∂q₂/∂θ = E_θ + E_x ∂x/∂θ and
+        # ∂σ/∂θ = L ∂x/∂θ.
+        dx_dtheta = -_inverse(newton) @ self.k_theta
+        chained = self.select @ dx_dtheta
+        return BatchSolution(x, z, q2, self.e_theta + chained[:, :N_Q], slacks, chained[:, N_Q:], converged,
+                             iterations, dx_dtheta)
+
+    def predict(self, solution: BatchSolution, dtheta: np.ndarray, floor_fraction: float = 0.1
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Tangent warm start for data θ + Δθ (Δθ: H, 48) from a solution with sensitivities:
+        x + ∂x/∂θ Δθ and z + S Δx + K_θ Δθ (the linear rows move with it), each kept ≥ floor_fraction
+        of its old value so that the start stays interior."""
+        dx = (solution.dx_dtheta @ dtheta[:, :, None])[:, :, 0]
+        dz = (self.s @ dx[:, :, None] + self.k_theta @ dtheta[:, :, None])[:, :, 0]
+        return (np.maximum(solution.x + dx, floor_fraction * solution.x),
+                np.maximum(solution.z + dz, floor_fraction * solution.z))

@@ -201,14 +201,17 @@ class CIMPCPolicy:
         win = self._window(knot)
         trial = self._warm_start(knot, q_prev, q_now, win)
         self.solves += 1
-        best: tuple[float, _Plan, np.ndarray] | None = None
+        best: tuple[float, _Plan, np.ndarray, BatchSolution, np.ndarray] | None = None  # and its θ
         step: tuple[np.ndarray, np.ndarray] = (np.zeros_like(trial.q), np.zeros_like(trial.u))
         scale = 1.0
         iterations = 0
         out_of_time = False
         for iterations in range(1, opt.iterations + 1):
             theta = np.concatenate([trial.q[:-2] - win.offsets, trial.q[1:-1] - win.offsets, trial.u], axis=1)
-            sol = win.lcp.solve(theta, trial.x, trial.z, self._lcp, sensitivities=iterations < opt.iterations)
+            start_xz = (trial.x, trial.z)
+            if best is not None and best[3].dx_dtheta is not None:  # a Gauss-Newton trial: tangent warm start
+                start_xz = win.lcp.predict(best[3], theta - best[4])
+            sol = win.lcp.solve(theta, *start_xz, self._lcp, sensitivities=iterations < opt.iterations)
             if not sol.converged:
                 self.lcp_failures += 1
                 break
@@ -220,7 +223,7 @@ class CIMPCPolicy:
             merit, defects = self._merit(trial, sol, q2, win)
             improved = best is None or merit <= best[0]
             if improved:
-                best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), q2[0])
+                best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), q2[0], sol, theta)
             out_of_time = time.perf_counter() - start > opt.time_budget_s
             if iterations == opt.iterations or out_of_time:
                 break
