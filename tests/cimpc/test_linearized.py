@@ -77,3 +77,25 @@ def test_batched_sensitivities_match_finite_differences(trot: Reference) -> None
         sm = lin.solve(knots, minus, base.x, base.z, TIGHT)
         np.testing.assert_allclose(base.dq2_dtheta[:, :, k], (sp.q2 - sm.q2) / (2 * eps), atol=1e-5)
         np.testing.assert_allclose(base.dslacks_dtheta[:, :, k], (sp.slacks - sm.slacks) / (2 * eps), atol=1e-3)
+
+
+def test_tangent_prediction_starts_near_the_new_solution(trot: Reference) -> None:
+    """x + ∂x/∂θ Δθ is first-order accurate (error ∝ |Δθ|², not |Δθ|), stays interior, and the solve
+    from it needs fewer Newton iterations than from the old solution."""
+    lin = trot.linearize()
+    knots = np.array([2, 9])
+    thetas = np.stack([_perturbed_theta(trot, k, 20 + int(k)) for k in knots])
+    x0, z0 = lin.reference_start(knots, 1.0)
+    window = lin.window(knots)
+    base = window.solve(thetas, x0, z0, TIGHT)
+    direction = np.random.default_rng(3).standard_normal(thetas.shape) * np.r_[np.full(36, 1e-3), np.full(12, 1.0)]
+    errors = []
+    for scale in (1.0, 0.5):
+        target = window.solve(thetas + scale * direction, base.x, base.z, TIGHT)
+        x_pred, z_pred = window.predict(base, scale * direction)
+        assert np.all(x_pred > 0.0) and np.all(z_pred > 0.0)
+        errors.append(np.abs(x_pred - target.x).max())
+        assert errors[-1] < 0.1 * np.abs(base.x - target.x).max()
+        from_prediction = window.solve(thetas + scale * direction, x_pred, z_pred, TIGHT)
+        assert from_prediction.converged and from_prediction.iterations < target.iterations
+    assert errors[1] < 0.35 * errors[0]  # halving Δθ cuts the error about fourfold
