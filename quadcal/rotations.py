@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-# The helpers below run every control tick on 3- and 4-vectors: they compute on Python floats (`tolist()`),
-# which for arrays this small is several times faster than numpy scalar arithmetic and gives the same doubles.
+# skew and the quaternion conversions run every control tick on single 3- and 4-vectors: they compute on
+# Python floats (`tolist()`), several times faster than numpy scalar arithmetic, with the same doubles.
 
 
 def skew(v: np.ndarray) -> np.ndarray:
