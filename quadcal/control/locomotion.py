@@ -53,6 +53,17 @@ def line_com_reference_y(line_y_m: float, com_height_m: float, k_phi_rad_per_nms
     return line_y_m - com_height_m * float(np.sin(k_phi_rad_per_nms * rho_x_nms))
 
 
+def line_foothold_y(foothold_y_m: np.ndarray, hip_y_m: np.ndarray, line_y_m: float,
+                    half_width_m: float) -> np.ndarray:
+    """Eq. 2.20 footholds on a line support: y = y_line + clip(p_d,y − p_hip,y, ±half_width).
+
+    The velocity step of eq. 2.20 is taken from the line instead of the hip, so footholds sit on the line at
+    rest (0 half-width: always) and step toward a lateral disturbance within the band, moving the support line
+    under the CoM instead of leaving the whole correction to the roll wheel.
+    """
+    return line_y_m + np.clip(foothold_y_m - hip_y_m, -half_width_m, half_width_m)
+
+
 @dataclass(frozen=True)
 class VelocityCommand:
     """Desired body velocity in the yaw frame: forward vx, lateral vy (m/s), yaw rate wz (rad/s)."""
@@ -68,6 +79,8 @@ class LocomotionInfo:
     mpc: MpcResult | None
     stance: np.ndarray
     foot_des_world_m: np.ndarray
+    com_world_m: np.ndarray          # (3,) the CoM the MPC used (belief + com_correction_base_m)
+    com_vel_world_m_s: np.ndarray
 
 
 class LocomotionController:
@@ -101,6 +114,8 @@ class LocomotionController:
         self.scheduler = GaitScheduler(profile.gaits["stand"])
         self._gait_t0 = 0.0
         self.line_y_world_m: float | None = None  # narrow gaits on a beam: footholds and CoM on y = line
+        self.line_half_width_m = 0.0  # footholds within y_line ± this (0: on the line)
+        self.com_correction_base_m = np.zeros(3)  # added to the model's CoM (e.g. an online estimate of its error)
         self._tick = 0
         self._last_mpc: MpcResult | None = None
         self._yaw_des = 0.0
@@ -136,8 +151,9 @@ class LocomotionController:
         self._yaw_des += cmd_vel.wz_rad_s * self.dt
         rz = rot_z(np.float64(yaw))
         v_des_world = rz @ np.array([cmd_vel.vx_m_s, cmd_vel.vy_m_s, 0.0])
-        com_world = est.pos_world_m + rot @ est.com_base_m
-        com_vel_world = est.vel_world_m_s + skew(est.ang_vel_world_rad_s) @ (rot @ est.com_base_m)
+        com_base = est.com_base_m + self.com_correction_base_m
+        com_world = est.pos_world_m + rot @ com_base
+        com_vel_world = est.vel_world_m_s + skew(est.ang_vel_world_rad_s) @ (rot @ com_base)
         stance_feet = est.feet_world_m[phase.stance]
         if stance_feet.size:
             self._ground_z += 0.01 * (float(stance_feet[:, 2].mean()) - self._ground_z)
@@ -149,11 +165,13 @@ class LocomotionController:
         target = foothold_world(hips_world, com_vel_world, v_des_world, phase.stance_duration_s)
         target[:, 2] = self._ground_z
         if self.line_y_world_m is not None:
-            target[:, 1] = self.line_y_world_m
+            target[:, 1] = line_foothold_y(target[:, 1], hips_world[:, 1], self.line_y_world_m,
+                                           self.line_half_width_m)
         swing = ~phase.stance
         self._foot_target[swing] = target[swing]
         rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
-        mpc_res = self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho)
+        mpc_res = self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho,
+                                 float(com_base[2]))
         tau = np.zeros(12)
         foot_des = est.feet_world_m.copy()
         if swing.any():
@@ -178,7 +196,7 @@ class LocomotionController:
             cmd.tau_wheel_nm = (mpc_res.wheel_torque_nm.copy() if self.use_wheels
                                 else wheel_hold_torque_nm(state.wheel_speed_rad_s))
         self._tick += 1
-        return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des)
+        return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des, com_world, com_vel_world)
 
     def _odometry_feet(self, state: SensorState, stance: np.ndarray) -> np.ndarray:
         """The feet the estimator treats as fixed on the ground: scheduled stance, and (with a contact threshold)
@@ -205,7 +223,7 @@ class LocomotionController:
 
     def _mpc_step(self, est: BodyEstimate, stance: np.ndarray, tg: float, com_world: np.ndarray,
                   com_vel_world: np.ndarray, v_des_world: np.ndarray, cmd_vel: VelocityCommand,
-                  wheel_momentum_nms: np.ndarray) -> MpcResult:
+                  wheel_momentum_nms: np.ndarray, com_base_z_m: float) -> MpcResult:
         if self._last_mpc is not None and self._tick % self.mpc_every:
             return self._last_mpc
         s = self.profile.mpc
@@ -214,7 +232,7 @@ class LocomotionController:
         schedule = self.scheduler.contact_schedule(tg, n, dt)
         schedule[0] = stance
         ref_com = com_world + steps * dt * v_des_world
-        ref_com[:, 2] = self._ground_z + s.body_height_m + est.com_base_m[2]
+        ref_com[:, 2] = self._ground_z + s.body_height_m + com_base_z_m
         if self.line_y_world_m is not None:
             height = float(com_world[2] - np.mean(est.feet_world_m[:, 2]))
             ref_com[:, 1] = line_com_reference_y(self.line_y_world_m, height, s.k_phi_rad_per_nms,

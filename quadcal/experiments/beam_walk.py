@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
+from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import FOOT_RADIUS_M, Experiment, RunContext, Target
@@ -36,6 +37,8 @@ PUSH_DURATION_S = 0.1
 PUSH_INTERVAL_S = (1.0, 2.0)
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
 CONTACT_SETTLE_S = 0.03     # … for this long (the touchdown slide is not odometry)
+FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
+OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
 
 
 @dataclass(frozen=True)
@@ -95,13 +98,19 @@ def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float) -
     return kin.leg_ik(target, q_stand)
 
 
+def foothold_half_width_m(beam_width_m: float) -> float:
+    """Half-width of the band around the centre line that footholds may use: the beam less an edge margin."""
+    return max(0.0, beam_width_m / 2 - FOOTHOLD_EDGE_MARGIN_M)
+
+
 class BeamWalk(Experiment):
     name = "beam-walk"
 
     def __init__(self, params: BeamWalkParams):
         self.p = params
         self.max_duration_s = params.run_duration_s
-        self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "x", "roll", "rho_x", "tau_w", "speed_w", "feet_y")}
+        self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "x", "roll", "rho_x", "tau_w", "speed_w", "feet_y",
+                                                         "com_bias_y")}
         self.tick_ms: list[float] = []
         self.failed_at: float | None = None
         self.fail_reason = ""
@@ -131,6 +140,10 @@ class BeamWalk(Experiment):
         self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels,
                                          contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S)
         self.ctrl.line_y_world_m = 0.0
+        self.ctrl.line_half_width_m = foothold_half_width_m(self.p.beam_width_m)
+        cfg = self.ctrl.mpc.cfg
+        self.observer = LineComObserver(cfg.mass_kg, float(cfg.inertia_base_kgm2[0, 0]), 0.0, FOOT_RADIUS_M,
+                                        OBSERVER_BANDWIDTH_RAD_S)
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
         self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
         self.roll_wheel = next((i for i, w in enumerate(profile.wheels) if w.name == "roll"), None)
@@ -156,8 +169,27 @@ class BeamWalk(Experiment):
         cmd, info = self.ctrl.compute(state, state.t_s, VelocityCommand(vx, 0.0, 0.0))
         if info.mpc is not None:
             self.tick_ms.append(info.mpc.build_ms + info.mpc.solve_ms)
+        self._observe_com_error(state, info)
         self._observe(ctx, state, t, cmd)
         return cmd
+
+    def _observe_com_error(self, state: SensorState, info: Any) -> None:
+        """Update the lateral CoM-error estimate and hand it to the controller's model for the next tick."""
+        stance = info.stance
+        rho_x = self._roll_momentum_nms(state)
+        model_com = info.com_world_m - info.estimate.rot_base_to_world @ self.ctrl.com_correction_base_m
+        s = LineSupportState(model_com_world_m=model_com, com_vel_world_m_s=info.com_vel_world_m_s,
+                             ang_vel_world_rad_s=info.estimate.ang_vel_world_rad_s, roll_momentum_nms=rho_x,
+                             stance_feet_world_m=info.estimate.feet_world_m[stance],
+                             stance_fz_n=info.mpc.forces_world_n[stance, 2])
+        bias_y = self.observer.update(s, self.ctrl.dt)
+        self.ctrl.com_correction_base_m = np.array([0.0, bias_y, 0.0])
+
+    def _roll_momentum_nms(self, state: SensorState) -> float:
+        """ρ_x: the roll wheel's momentum (0 without a roll wheel)."""
+        if self.roll_wheel is None:
+            return 0.0
+        return float(self.spin[self.roll_wheel] * state.wheel_speed_rad_s[self.roll_wheel])
 
     def _pushes(self, ctx: RunContext, t: float) -> None:
         if self.p.push_newtons <= 0:
@@ -185,7 +217,7 @@ class BeamWalk(Experiment):
             rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
             x, feet_y = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m[:, 1].copy()
             self._check(ctx, state, t, truth, rpy)
-        rho_x = self.spin[self.roll_wheel] * state.wheel_speed_rad_s[self.roll_wheel] if self.roll_wheel is not None else 0.0
+        rho_x = self._roll_momentum_nms(state)
         r = self.rows
         r["t"].append(t)
         r["x"].append(x)
@@ -194,6 +226,7 @@ class BeamWalk(Experiment):
         r["tau_w"].append(cmd.tau_wheel_nm.copy())
         r["speed_w"].append(state.wheel_speed_rad_s.copy())
         r["feet_y"].append(feet_y)
+        r["com_bias_y"].append(self.observer.bias_y_m)
 
     def _check(self, ctx: RunContext, state: SensorState, t: float, truth: Any, rpy: np.ndarray) -> None:
         if self.failed_at is not None:
