@@ -53,15 +53,17 @@ def line_com_reference_y(line_y_m: float, com_height_m: float, k_phi_rad_per_nms
     return line_y_m - com_height_m * float(np.sin(k_phi_rad_per_nms * rho_x_nms))
 
 
-def line_foothold_y(foothold_y_m: np.ndarray, hip_y_m: np.ndarray, line_y_m: float,
-                    half_width_m: float) -> np.ndarray:
-    """Eq. 2.20 footholds on a line support: y = y_line + clip(p_d,y − p_hip,y, ±half_width).
+def line_foothold_y(foothold_y_m: np.ndarray, hip_y_m: np.ndarray, line_y_m: float, half_width_m: float,
+                    k_momentum_m_per_nms: float, rho_x_nms: float) -> np.ndarray:
+    """Footholds on a line support: y = y_line + clip(p_d,y − p_hip,y − K_ρ ρ_x, ±half_width).
 
-    The velocity step of eq. 2.20 is taken from the line instead of the hip, so footholds sit on the line at
-    rest (0 half-width: always) and step toward a lateral disturbance within the band, moving the support line
-    under the CoM instead of leaving the whole correction to the roll wheel.
+    p_d − p_hip is the velocity step of eq. 2.20, taken from the line instead of the hip, so footholds sit on
+    the line at rest (0 half-width: always). −K_ρ ρ_x moves the support line to the side where gravity on the
+    CoM unloads the roll wheel (L̇ = −m g (y_CoM − y_support) about the line), without first having to roll
+    the body the other way.
     """
-    return line_y_m + np.clip(foothold_y_m - hip_y_m, -half_width_m, half_width_m)
+    step = foothold_y_m - hip_y_m - k_momentum_m_per_nms * rho_x_nms
+    return line_y_m + np.clip(step, -half_width_m, half_width_m)
 
 
 @dataclass(frozen=True)
@@ -114,7 +116,8 @@ class LocomotionController:
         self.scheduler = GaitScheduler(profile.gaits["stand"])
         self._gait_t0 = 0.0
         self.line_y_world_m: float | None = None  # narrow gaits on a beam: footholds and CoM on y = line
-        self.line_half_width_m = 0.0  # footholds within y_line ± this (0: on the line)
+        self.line_half_width_m = 0.0  # footholds within y_line ± this (0: on the line) …
+        self.line_k_momentum_m_per_nms = 0.0  # … stepping aside by this per unit roll-wheel momentum
         self.com_correction_base_m = np.zeros(3)  # added to the model's CoM (e.g. an online estimate of its error)
         self._tick = 0
         self._last_mpc: MpcResult | None = None
@@ -164,12 +167,13 @@ class LocomotionController:
         hips_world = self._hip_positions_world(est, rz)
         target = foothold_world(hips_world, com_vel_world, v_des_world, phase.stance_duration_s)
         target[:, 2] = self._ground_z
+        rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
         if self.line_y_world_m is not None:
             target[:, 1] = line_foothold_y(target[:, 1], hips_world[:, 1], self.line_y_world_m,
-                                           self.line_half_width_m)
+                                           self.line_half_width_m, self.line_k_momentum_m_per_nms,
+                                           self._roll_momentum(rho))
         swing = ~phase.stance
         self._foot_target[swing] = target[swing]
-        rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
         mpc_res = self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho,
                                  float(com_base[2]))
         tau = np.zeros(12)

@@ -38,6 +38,7 @@ PUSH_INTERVAL_S = (1.0, 2.0)
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
 CONTACT_SETTLE_S = 0.03     # … for this long (the touchdown slide is not odometry)
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
+FOOT_MOMENTUM_STEP_M_PER_NMS = 0.04  # footholds step 15 mm aside at 0.38 N·m·s of roll-wheel momentum
 OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
 
 
@@ -141,6 +142,7 @@ class BeamWalk(Experiment):
                                          contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S)
         self.ctrl.line_y_world_m = 0.0
         self.ctrl.line_half_width_m = foothold_half_width_m(self.p.beam_width_m)
+        self.ctrl.line_k_momentum_m_per_nms = FOOT_MOMENTUM_STEP_M_PER_NMS
         cfg = self.ctrl.mpc.cfg
         self.observer = LineComObserver(cfg.mass_kg, float(cfg.inertia_base_kgm2[0, 0]), 0.0, FOOT_RADIUS_M,
                                         OBSERVER_BANDWIDTH_RAD_S)

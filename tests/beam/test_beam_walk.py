@@ -14,8 +14,9 @@ from quadcal.backends import open_backend
 from quadcal.cli.main import main
 from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcInput
-from quadcal.control.locomotion import LocomotionController, VelocityCommand, line_com_reference_y, mpc_config
-from quadcal.experiments.beam_walk import BeamWalk, BeamWalkParams, narrow_stand_q
+from quadcal.control.locomotion import (LocomotionController, VelocityCommand, line_com_reference_y,
+                                        line_foothold_y, mpc_config)
+from quadcal.experiments.beam_walk import BeamWalk, BeamWalkParams, foothold_half_width_m, narrow_stand_q
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import ProfileFile
 
@@ -37,7 +38,7 @@ def test_beam_scene_geometry_matches_parameters(a1_rw_profile_file: ProfileFile)
 
 
 def test_footholds_stay_on_the_line(a1_rw_profile_file: ProfileFile) -> None:
-    """Narrow trot on the beam for 1 s: every swing foot's target lies on the line y = line."""
+    """Narrow trot on the beam for 1 s without a foothold band: every swing foot's target lies on the line."""
     profile = a1_rw_profile_file.profile
     exp = BeamWalk(BeamWalkParams())
     backend = open_backend("mujoco", a1_rw_profile_file, exp.start_pose(a1_rw_profile_file), scene=exp.scene())
@@ -60,6 +61,17 @@ def test_footholds_stay_on_the_line(a1_rw_profile_file: ProfileFile) -> None:
         assert swung.all()
     finally:
         backend.close()
+
+
+def test_line_footholds_sit_on_the_line_at_rest_and_step_within_the_band() -> None:
+    hip_y = np.array([0.004, 0.004, -0.003, -0.003])  # the body beside the line does not drag the feet with it
+    np.testing.assert_allclose(line_foothold_y(hip_y, hip_y, 0.0, 0.015, 0.04, 0.0), 0.0)
+    # Roll-wheel momentum −0.2 N·m·s (a push toward +y taken up by the wheel): step +8 mm, to where gravity on
+    # the CoM unloads the wheel; a larger velocity step is clipped to the band.
+    np.testing.assert_allclose(line_foothold_y(hip_y, hip_y, 0.0, 0.015, 0.04, -0.2), 0.008)
+    np.testing.assert_allclose(line_foothold_y(hip_y + 0.05, hip_y, 0.0, 0.015, 0.04, 0.0), 0.015)
+    np.testing.assert_allclose(line_foothold_y(hip_y + 0.05, hip_y, 0.1, 0.0, 0.04, -0.2), 0.1)  # no band
+    assert foothold_half_width_m(0.06) == pytest.approx(0.015) and foothold_half_width_m(0.02) == 0.0
 
 
 def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float, seconds: float) -> np.ndarray:
