@@ -1,7 +1,8 @@
-# Beam walk, wheels on vs off, 10 seeds with light random lateral pushes (15 N for 0.1 s every 1-2 s).
-# quadcal sweep commands/beam_walk_seeds.yaml --workers 2   (2 grid points x 10 seeds = 20 runs)
+# Beam walk, wheels on vs off, with and without a 10 mm lateral CoM error in the controller's model, 10 seeds
+# each with light random lateral pushes (15 N for 0.1 s every 1-2 s).
+# quadcal sweep commands/beam_walk_seeds.yaml --workers 2   (4 grid points x 10 seeds = 40 runs)
 command: beam-walk
-description: wheel-assisted narrow trot vs the base MPC on a 6 cm x 3 m beam at 0.2 m/s, light pushes
+description: wheel-assisted narrow trot vs the base MPC on a 6 cm x 3 m beam at 0.2 m/s, light pushes, CoM error
 profile: a1_rw
 backend: mujoco
 params:
@@ -10,12 +11,15 @@ params:
 sweep:
   grid:
     no_wheels: [false, true]
+    com_error_mm: [0, 10]
   seeds: 10
   metrics:
     - completed
     - fell
+    - time_s
     - distance_m
     - max_roll_error_rad
     - foot_lateral_error_max_m
     - wheel_speed_max_rpm
+    - wheel_torque_saturation_frac
     - mpc_tick_ms.p99

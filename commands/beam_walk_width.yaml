@@ -1,0 +1,18 @@
+# The narrowest beam the wheel-assisted narrow trot still crosses (no pushes, seed 0), 3 m at 0.2 m/s.
+# quadcal sweep commands/beam_walk_width.yaml --workers 2
+command: beam-walk
+description: wheel-assisted narrow trot across beams 6 cm down to 2 cm wide
+profile: a1_rw
+backend: mujoco
+params:
+  speed: 0.2
+sweep:
+  grid:
+    beam_width: [0.06, 0.05, 0.04, 0.03, 0.025, 0.02]
+  metrics:
+    - completed
+    - fail_reason
+    - distance_m
+    - max_roll_error_rad
+    - foot_lateral_error_max_m
+    - wheel_speed_max_rpm
