@@ -5,13 +5,16 @@ recorder. Whatever ends the loop — done(), the time limit, a safety stop, Ctrl
 same safe stop is sent and recorded on /command (after the newest state, if that was not recorded yet),
 the log is finished and, unless an exception escaped, summary.json is written.
 A backend that talks to hardware (it has `link_status()`) gets its link health recorded on /link and checked
-by the safety layer's watchdog every tick, and a soft start (gains and torques ramped over SOFT_START_S).
+by the safety layer's watchdog every tick, and a soft start (joint gains ramped over SOFT_START_S).
+Ctrl-C takes effect at the start of a tick (a second one at once), never halfway through a send or a record.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -149,6 +152,34 @@ class _Recording:
         ctx.events.clear()
 
 
+class _CtrlCAtTickStart:
+    """Ctrl-C (SIGINT) in the loop only sets a flag; `check()` at the start of each tick turns it into
+    KeyboardInterrupt, so that no send, count or record is cut in half. A second Ctrl-C interrupts at once.
+    Outside the main thread (where signals cannot be caught) it does nothing."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+
+    def __enter__(self) -> "_CtrlCAtTickStart":
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+    def _on_sigint(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def check(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+
 def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorded: SensorState | None,
                t_s: float) -> None:
     """Send the safe command and record it, after the newest state if that one was not recorded yet."""
@@ -183,7 +214,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     wall0 = time.perf_counter()
     t_first = t_last = 0.0
     unrecorded: SensorState | None = None  # the newest state read, until it is recorded
-    with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
+    with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder, \
+            _CtrlCAtTickStart() as ctrl_c:
         rec = _Recording(recorder)
         ctx.recorder_hook = rec.extra
         try:
@@ -191,6 +223,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
             state = unrecorded = backend.read_state()
             t_first = state.t_s
             while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
+                ctrl_c.check()
                 if link_status is not None:
                     status = link_status()
                     rec.link(state.t_s, status)

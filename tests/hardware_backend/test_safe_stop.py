@@ -18,16 +18,15 @@ SCHEDULING_SLACK_MS = 5.0  # a loaded test machine may be a few ms late to notic
 HELD = ("--start", "drop", "--release-after", "30")  # held in the air for the whole test
 
 
-def _check_safe_stop(hw, run_dir, stats, interrupted: bool = False) -> None:
+def _check_safe_stop(hw, run_dir, stats) -> None:
     """The emulator ended on damping with idle wheels; the log ends with the safe command and accounts for
-    every packet the emulator saw. A stop found on a state answers it; a Ctrl-C may land before the state it
-    would answer was read."""
+    every packet the emulator saw. Every stop answers a state (Ctrl-C takes effect at the start of a tick)."""
     assert stats["last_mode"] == "damping" and stats["damping_commands"] >= SAFE_STOP_REPEATS + 1
     assert not stats["wheels_active"] and stats["wheel_torque_nm"] == [0.0, 0.0]
     commands = hw.messages(run_dir, "/command")
     assert commands[-1]["damping_only"] == 1 and not any(c["damping_only"] for c in commands[:-1])
     states = len(hw.messages(run_dir, "/state"))
-    assert states == len(commands) or (interrupted and states == len(commands) - 1)
+    assert states == len(commands)
     link = hw.messages(run_dir, "/link")[-1]
     assert link["sent"] == stats["commands"]  # every command sent, safe stop included, counted on both ends
     # every reply counted, but for those still in flight when the socket closed after the last damping commands
@@ -74,7 +73,7 @@ def test_ctrl_c_ends_in_the_safe_stop(hw, hw_profile, emulator, tmp_path):
             client.kill()
     stats = em.stop()
     assert client.returncode == 130 and "interrupted" in err, err
-    _check_safe_stop(hw, tmp_path, stats, interrupted=True)
+    _check_safe_stop(hw, tmp_path, stats)
 
 
 def test_a_run_goes_on_with_ten_percent_of_the_replies_lost(cli, hw, hw_profile, emulator, tmp_path):
