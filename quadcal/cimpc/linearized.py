@@ -264,12 +264,11 @@ class KnotWindow:
         return BatchSolution(x, z, q2, self.e_theta + chained[:, :N_Q], slacks, chained[:, N_Q:], converged,
                              iterations, dx_dtheta)
 
-    def predict(self, solution: BatchSolution, dtheta: np.ndarray, floor_fraction: float = 0.1
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Tangent warm start for data θ + Δθ (Δθ: H, 48) from a solution with sensitivities:
+    def predict(self, x: np.ndarray, z: np.ndarray, dx_dtheta: np.ndarray, dtheta: np.ndarray,
+                floor_fraction: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+        """Tangent warm start for data θ + Δθ (Δθ: H, 48) from x, z > 0 at θ with sensitivity ∂x/∂θ:
         x + ∂x/∂θ Δθ and z + S Δx + K_θ Δθ (the linear rows move with it), each kept ≥ floor_fraction
         of its old value so that the start stays interior."""
-        dx = (solution.dx_dtheta @ dtheta[:, :, None])[:, :, 0]
+        dx = (dx_dtheta @ dtheta[:, :, None])[:, :, 0]
         dz = (self.s @ dx[:, :, None] + self.k_theta @ dtheta[:, :, None])[:, :, 0]
-        return (np.maximum(solution.x + dx, floor_fraction * solution.x),
-                np.maximum(solution.z + dz, floor_fraction * solution.z))
+        return np.maximum(x + dx, floor_fraction * x), np.maximum(z + dz, floor_fraction * z)

@@ -15,7 +15,8 @@ a log barrier −ρ_b Σ log σ on these slacks σ (linearized by the same sensi
 and the input step is cut so that the predicted σ keep a fraction of their value (without this the
 linear model, which cannot see lift-off or slip, asks for forces outside the pyramid). Every iteration
 evaluates one trial; a trial is accepted only if the merit (cost + barrier + ρ Σ‖defect‖₁) does not
-increase, otherwise the step is halved.
+increase, otherwise the step is halved. A trial's LCPs start from the tangent prediction
+x + ∂x/∂θ Δθ of the plan it steps from (same convergence tests, fewer interior-point iterations).
 
 Time indexing: at knot k the measured pair (q_prev, q_now) stands for (q̄_k, q̄_{k+1}); advance k by one
 every h = reference.dt_s (past the end, periodic references wrap with their stride, others hold).
@@ -99,13 +100,16 @@ class PolicyOutput:
 
 @dataclass
 class _Plan:
-    """Plan of one solve: Q (H+2, 18), U (H, 12) and the knots' LCP variables x, z (H, 24)."""
+    """Plan of one solve: Q (H+2, 18), U (H, 12), the knots' LCP variables x, z (H, 24) and, within a
+    solve, the tangent (θ (H, 48), ∂x/∂θ (H, 24, 48)) from which the LCPs of a Gauss-Newton trial from
+    this plan start (`KnotWindow.predict`)."""
 
     knot: int
     q: np.ndarray
     u: np.ndarray
     x: np.ndarray
     z: np.ndarray
+    tangent: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -181,6 +185,8 @@ class CIMPCPolicy:
         if plan is not None and plan.knot == knot - 1:
             q[2:h + 1] = plan.q[3:]
             q[h + 1] = q[h] + (win.q[h] - win.q[h - 1])
+            # No tangent: predicting from the previous solve (stale, and the measured pair can be far off)
+            # was seen to cost interior-point iterations.
             return _Plan(knot, q, np.vstack([plan.u[1:], win.u[-1:]]), _shift(plan.x), _shift(plan.z))
         q[2:] = win.q[1:] + (q_now - win.q[0])
         x, z = self.linear.reference_start(win.base, 1.0)
@@ -201,7 +207,7 @@ class CIMPCPolicy:
         win = self._window(knot)
         trial = self._warm_start(knot, q_prev, q_now, win)
         self.solves += 1
-        best: tuple[float, _Plan, np.ndarray, BatchSolution, np.ndarray] | None = None  # and its θ
+        best: tuple[float, _Plan, np.ndarray] | None = None
         step: tuple[np.ndarray, np.ndarray] = (np.zeros_like(trial.q), np.zeros_like(trial.u))
         scale = 1.0
         iterations = 0
@@ -209,8 +215,8 @@ class CIMPCPolicy:
         for iterations in range(1, opt.iterations + 1):
             theta = np.concatenate([trial.q[:-2] - win.offsets, trial.q[1:-1] - win.offsets, trial.u], axis=1)
             start_xz = (trial.x, trial.z)
-            if best is not None and best[3].dx_dtheta is not None:  # a Gauss-Newton trial: tangent warm start
-                start_xz = win.lcp.predict(best[3], theta - best[4])
+            if trial.tangent is not None:  # tangent warm start of the LCPs
+                start_xz = win.lcp.predict(trial.x, trial.z, trial.tangent[1], theta - trial.tangent[0])
             sol = win.lcp.solve(theta, *start_xz, self._lcp, sensitivities=iterations < opt.iterations)
             if not sol.converged:
                 self.lcp_failures += 1
@@ -223,7 +229,10 @@ class CIMPCPolicy:
             merit, defects = self._merit(trial, sol, q2, win)
             improved = best is None or merit <= best[0]
             if improved:
-                best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), q2[0], sol, theta)
+                dx_dtheta = sol.dx_dtheta if sol.dx_dtheta is not None else (
+                    trial.tangent[1] if trial.tangent is not None else None)
+                tangent = None if dx_dtheta is None else (theta, dx_dtheta)
+                best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z, tangent), q2[0])
             out_of_time = time.perf_counter() - start > opt.time_budget_s
             if iterations == opt.iterations or out_of_time:
                 break
@@ -233,7 +242,8 @@ class CIMPCPolicy:
             else:
                 scale *= 0.5
             point = best[1]
-            trial = _Plan(knot, point.q + scale * step[0], point.u + scale * step[1], point.x, point.z)
+            trial = _Plan(knot, point.q + scale * step[0], point.u + scale * step[1], point.x, point.z,
+                          point.tangent)
         elapsed = time.perf_counter() - start
         self.overruns += int(elapsed > opt.time_budget_s)
         if best is None:

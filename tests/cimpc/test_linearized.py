@@ -92,7 +92,7 @@ def test_tangent_prediction_starts_near_the_new_solution(trot: Reference) -> Non
     errors = []
     for scale in (1.0, 0.5):
         target = window.solve(thetas + scale * direction, base.x, base.z, TIGHT)
-        x_pred, z_pred = window.predict(base, scale * direction)
+        x_pred, z_pred = window.predict(base.x, base.z, base.dx_dtheta, scale * direction)
         assert np.all(x_pred > 0.0) and np.all(z_pred > 0.0)
         errors.append(np.abs(x_pred - target.x).max())
         assert errors[-1] < 0.1 * np.abs(base.x - target.x).max()
