@@ -261,7 +261,7 @@ class CIMPCPolicy:
     def _state_errors(self, q: np.ndarray, win: _Window) -> np.ndarray:
         """e (2, H, 18): W_q T (q_{j+2} − q̄_{j+2}) and W_v ((q_{j+2} − q_{j+1})/h − v̄_{j+2})."""
         opt = self.options
-        return np.stack([opt.q_weights * _relative_feet(q[2:] - win.q[1:]),
+        return np.stack([(q[2:] - win.q[1:]) @ self._q_error_map.T,
                          opt.v_weights * ((q[2:] - q[1:-1]) / self.dt_s - win.v)])
 
     def _merit(self, plan: _Plan, sol: BatchSolution, q2: np.ndarray, win: _Window) -> tuple[float, np.ndarray]:
@@ -287,7 +287,7 @@ class CIMPCPolicy:
         gamma = np.zeros((h + 2, N_Q, nu_all))
         xi = np.zeros((h + 2, N_Q))
         # pairs[j] = [Γ_j; Γ_{j+1}] (36, 12H), a view of gamma's consecutive rows.
-        pairs = np.lib.stride_tricks.as_strided(gamma, (h, 2 * N_Q, nu_all), gamma.strides[:1] + gamma.strides[1:])
+        pairs = np.lib.stride_tricks.as_strided(gamma, (h, 2 * N_Q, nu_all), gamma.strides, writeable=False)
         for j in range(h):
             c = N_U * j  # q_{j+1} depends on u_0..u_{j−1} only (Γ is block lower triangular)
             if j > 0:
@@ -348,15 +348,6 @@ class CIMPCPolicy:
             plan = _Plan(knot, np.vstack([q_now, win.q]), win.u.copy(), x, z)
         self._plan = plan
         return self._output(plan, "fallback", 0, elapsed)
-
-
-def _relative_feet(q: np.ndarray) -> np.ndarray:
-    """T q for (..., 18) arrays: feet positions taken relative to the body position."""
-    out = q.copy()
-    feet = out[..., FEET].reshape(q.shape[:-1] + (4, 3))
-    feet -= q[..., None, BODY_POS]
-    out[..., FEET] = feet.reshape(q.shape[:-1] + (12,))
-    return out
 
 
 def _shift(a: np.ndarray) -> np.ndarray:
