@@ -144,6 +144,16 @@ def _inverse(matrices: np.ndarray) -> np.ndarray:
     return np.stack([lapack.dgetri(*lapack.dgetrf(m)[:2])[0] for m in matrices])
 
 
+def tangent_start(s: np.ndarray, k_theta: np.ndarray, x: np.ndarray, z: np.ndarray, dx_dtheta: np.ndarray,
+                  dtheta: np.ndarray, floor_fraction: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Warm start for data θ + Δθ (Δθ: H, 48) from x, z > 0 (H, 24) at θ with sensitivity ∂x/∂θ:
+    x + ∂x/∂θ Δθ and z + S Δx + K_θ Δθ (the linear rows move with it), each kept ≥ floor_fraction of
+    its old value so that the start stays interior."""
+    dx = (dx_dtheta @ dtheta[:, :, None])[:, :, 0]
+    dz = (s @ dx[:, :, None] + k_theta @ dtheta[:, :, None])[:, :, 0]
+    return np.maximum(x + dx, floor_fraction * x), np.maximum(z + dz, floor_fraction * z)
+
+
 def contact_slack_map(n_contacts: int, friction_coefficient: float) -> np.ndarray:
     """L (5 n_c, 6 n_c) with L x = [γ; μ γ_c − s₁ f₁ − s₂ f₂ for each contact c and signs s ∈ {±1}²],
     the normal forces and the faces of the friction pyramid for the net tangential force
@@ -172,6 +182,7 @@ class LinearizedTrajectory:
         self.e_x = np.stack([k.e_x for k in knots])
         self.e_theta = np.stack([k.e_theta for k in knots])
         self.q_offset = np.stack([k.q_offset for k in knots])
+        self.theta_ref = np.stack([k.theta_ref for k in knots])
         self.x_ref = np.stack([k.w_ref[N_Q : N_Q + k.s_matrix.shape[0]] for k in knots])
         self.z_ref = np.stack([k.w_ref[N_Q + k.s_matrix.shape[0] :] for k in knots])
         self.n_knots = len(knots)
@@ -190,6 +201,18 @@ class LinearizedTrajectory:
               options: LCPOptions = LCPOptions()) -> BatchSolution:
         """Solve the reduced LCPs of knots[k] at data theta[k] (H, 48) from x0, z0 > 0 (H, 24)."""
         return self.window(knots).solve(theta, x0, z0, options)
+
+    def central_path(self, options: LCPOptions) -> BatchSolution:
+        """Every knot's LCP solved at its own θ̄ with options.kappa, with sensitivities (a start for
+        knots without a previous solution, see `predict`)."""
+        knots = np.arange(self.n_knots)
+        x0, z0 = self.reference_start(knots, 1.0)
+        return self.window(knots).solve(self.theta_ref, x0, z0, options)
+
+    def predict(self, knots: np.ndarray, central: BatchSolution, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Starts for knots[k] at data theta[k] by `tangent_start` from their `central_path` solutions."""
+        return tangent_start(self.s[knots], self.k_theta[knots], central.x[knots], central.z[knots],
+                             central.dx_dtheta[knots], theta - self.theta_ref[knots])
 
     def reference_start(self, knots: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
         """A strictly positive start: the reference x, z of knots raised to at least `floor`."""
@@ -264,11 +287,7 @@ class KnotWindow:
         return BatchSolution(x, z, q2, self.e_theta + chained[:, :N_Q], slacks, chained[:, N_Q:], converged,
                              iterations, dx_dtheta)
 
-    def predict(self, x: np.ndarray, z: np.ndarray, dx_dtheta: np.ndarray, dtheta: np.ndarray,
-                floor_fraction: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-        """Tangent warm start for data θ + Δθ (Δθ: H, 48) from x, z > 0 at θ with sensitivity ∂x/∂θ:
-        x + ∂x/∂θ Δθ and z + S Δx + K_θ Δθ (the linear rows move with it), each kept ≥ floor_fraction
-        of its old value so that the start stays interior."""
-        dx = (dx_dtheta @ dtheta[:, :, None])[:, :, 0]
-        dz = (self.s @ dx[:, :, None] + self.k_theta @ dtheta[:, :, None])[:, :, 0]
-        return np.maximum(x + dx, floor_fraction * x), np.maximum(z + dz, floor_fraction * z)
+    def predict(self, x: np.ndarray, z: np.ndarray, dx_dtheta: np.ndarray, dtheta: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """`tangent_start` for these knots."""
+        return tangent_start(self.s, self.k_theta, x, z, dx_dtheta, dtheta)

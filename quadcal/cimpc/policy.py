@@ -141,6 +141,9 @@ class CIMPCPolicy:
         self._contact_map = np.vstack([dyn.residual.normal_map, dyn.residual.direction_map])[:, FEET]
         self._force_index = np.concatenate([np.arange(nc), np.arange(2 * nc, dyn.layout.n_pairs)])
         self._lcp = LCPOptions(kappa=options.kappa, max_iterations=options.lcp_max_iterations)
+        self._central = self.linear.central_path(self._lcp)
+        if not self._central.converged:
+            raise SolverFailed(f"CI-MPC: the reference's linearized LCPs do not converge at κ = {options.kappa:g}")
         self._u_weight2 = options.u_weight**2
         # State-error rows as matrices: W_q T (T takes the feet relative to the body) and W_v / h.
         relative = np.eye(N_Q)
@@ -185,9 +188,15 @@ class CIMPCPolicy:
         if plan is not None and plan.knot == knot - 1:
             q[2:h + 1] = plan.q[3:]
             q[h + 1] = q[h] + (win.q[h] - win.q[h - 1])
-            # No tangent: predicting from the previous solve (stale, and the measured pair can be far off)
-            # was seen to cost interior-point iterations.
-            return _Plan(knot, q, np.vstack([plan.u[1:], win.u[-1:]]), _shift(plan.x), _shift(plan.z))
+            u = np.vstack([plan.u[1:], win.u[-1:]])
+            x, z = _shift(plan.x), _shift(plan.z)
+            # The new last knot has no previous solution: its start is the tangent prediction from the
+            # knot's own central-path solution at θ̄. (Predicting the other knots from the previous
+            # solve, whose pair the measurement replaces, was seen to cost iterations.)
+            theta_last = np.concatenate([q[h - 1] - win.offsets[-1], q[h] - win.offsets[-1], u[-1]])
+            x_last, z_last = self.linear.predict(win.base[-1:], self._central, theta_last[None])
+            x[-1], z[-1] = x_last[0], z_last[0]
+            return _Plan(knot, q, u, x, z)
         q[2:] = win.q[1:] + (q_now - win.q[0])
         x, z = self.linear.reference_start(win.base, 1.0)
         return _Plan(knot, q, win.u.copy(), x, z)

@@ -99,3 +99,19 @@ def test_tangent_prediction_starts_near_the_new_solution(trot: Reference) -> Non
         from_prediction = window.solve(thetas + scale * direction, x_pred, z_pred, TIGHT)
         assert from_prediction.converged and from_prediction.iterations < target.iterations
     assert errors[1] < 0.35 * errors[0]  # halving Δθ cuts the error about fourfold
+
+
+def test_central_path_start_for_a_knot_without_a_previous_solution(trot: Reference) -> None:
+    lin = trot.linearize()
+    central = lin.central_path(LCPOptions(kappa=KAPPA))
+    assert central.converged
+    np.testing.assert_allclose(central.x * central.z, KAPPA, rtol=2e-2)
+    knots = np.array([4, 11])
+    x_same, _ = lin.predict(knots, central, lin.theta_ref[knots])
+    np.testing.assert_array_equal(x_same, central.x[knots])
+    thetas = np.stack([_perturbed_theta(trot, k, 30 + int(k)) for k in knots])
+    options = LCPOptions(kappa=KAPPA)
+    from_prediction = lin.solve(knots, thetas, *lin.predict(knots, central, thetas), options)
+    from_reference = lin.solve(knots, thetas, *lin.reference_start(knots, 1.0), options)
+    assert from_prediction.converged and from_reference.converged
+    assert from_prediction.iterations < from_reference.iterations
