@@ -17,8 +17,9 @@ step is
 (Z X⁻¹ + S) Δx = −r_c / x + r_z with r_z = z − S x − K_θ θ − c, r_c = x ∘ z − κ, and
 Δz = S Δx − r_z; the IFT sensitivity is ∂x/∂θ = −(Z X⁻¹ + S)⁻¹ K_θ (eq. 3.27). The H knots of a
 horizon are solved as one batch (one LU factorization of each knot's 24 × 24 Newton matrix per
-iteration, shared by the Mehrotra predictor and corrector), with per-knot fraction-to-boundary steps; `dense_residual` / `dense_jacobian` give the same problem as the
-full 66 × 66 system, for checking.
+iteration, shared by the Mehrotra predictor and corrector), with per-knot fraction-to-boundary steps;
+a solve can start from the tangent prediction x + ∂x/∂θ Δθ of a nearby solution (`tangent_start`).
+`dense_residual` / `dense_jacobian` give the same problem as the full 66 × 66 system, for checking.
 """
 
 from dataclasses import dataclass

@@ -316,7 +316,8 @@ class CIMPCPolicy:
         rows = np.concatenate([(self._q_error_map @ gamma[2:]).reshape(-1, nu_all),
                                (self._v_error_map @ (gamma[2:] - gamma[1:-1])).reshape(-1, nu_all),
                                root[:, None] * j_slack])
-        residual = np.concatenate([errors[0].ravel(), errors[1].ravel(), root * shift_slack - np.sqrt(opt.slack_barrier)])
+        residual = np.concatenate([errors[0].ravel(), errors[1].ravel(),
+                                   root * shift_slack - np.sqrt(opt.slack_barrier)])
         hess = blas.dsyrk(1.0, rows.T)  # upper triangle of RᵀR (rows.T is Fortran-ordered: no copy)
         hess[np.diag_indices(nu_all)] += self._u_weight2 + opt.damping
         rhs = -(rows.T @ residual + self._u_weight2 * (plan.u - win.u).ravel())
