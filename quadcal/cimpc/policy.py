@@ -15,7 +15,8 @@ a log barrier −ρ_b Σ log σ on these slacks σ (linearized by the same sensi
 and the input step is cut so that the predicted σ keep a fraction of their value (without this the
 linear model, which cannot see lift-off or slip, asks for forces outside the pyramid). Every iteration
 evaluates one trial; a trial is accepted only if the merit (cost + barrier + ρ Σ‖defect‖₁) does not
-increase, otherwise the step is halved.
+increase, otherwise the step is halved. A trial's LCPs start from the tangent prediction
+x + ∂x/∂θ Δθ of the plan it steps from (same convergence tests, fewer interior-point iterations).
 
 Time indexing: at knot k the measured pair (q_prev, q_now) stands for (q̄_k, q̄_{k+1}); advance k by one
 every h = reference.dt_s (past the end, periodic references wrap with their stride, others hold).
@@ -99,13 +100,16 @@ class PolicyOutput:
 
 @dataclass
 class _Plan:
-    """Plan of one solve: Q (H+2, 18), U (H, 12) and the knots' LCP variables x, z (H, 24)."""
+    """Plan of one solve: Q (H+2, 18), U (H, 12), the knots' LCP variables x, z (H, 24) and, within a
+    solve, the tangent (θ (H, 48), ∂x/∂θ (H, 24, 48)) from which the LCPs of a Gauss-Newton trial from
+    this plan start (`KnotWindow.predict`)."""
 
     knot: int
     q: np.ndarray
     u: np.ndarray
     x: np.ndarray
     z: np.ndarray
+    tangent: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -137,6 +141,9 @@ class CIMPCPolicy:
         self._contact_map = np.vstack([dyn.residual.normal_map, dyn.residual.direction_map])[:, FEET]
         self._force_index = np.concatenate([np.arange(nc), np.arange(2 * nc, dyn.layout.n_pairs)])
         self._lcp = LCPOptions(kappa=options.kappa, max_iterations=options.lcp_max_iterations)
+        self._central = self.linear.central_path(self._lcp)
+        if not self._central.converged:
+            raise SolverFailed(f"CI-MPC: the reference's linearized LCPs do not converge at κ = {options.kappa:g}")
         self._u_weight2 = options.u_weight**2
         # State-error rows as matrices: W_q T (T takes the feet relative to the body) and W_v / h.
         relative = np.eye(N_Q)
@@ -181,7 +188,15 @@ class CIMPCPolicy:
         if plan is not None and plan.knot == knot - 1:
             q[2:h + 1] = plan.q[3:]
             q[h + 1] = q[h] + (win.q[h] - win.q[h - 1])
-            return _Plan(knot, q, np.vstack([plan.u[1:], win.u[-1:]]), _shift(plan.x), _shift(plan.z))
+            u = np.vstack([plan.u[1:], win.u[-1:]])
+            x, z = _shift(plan.x), _shift(plan.z)
+            # The new last knot has no previous solution: its start is the tangent prediction from the
+            # knot's own central-path solution at θ̄. (Predicting the other knots from the previous
+            # solve, whose pair the measurement replaces, was seen to cost iterations.)
+            theta_last = np.concatenate([q[h - 1] - win.offsets[-1], q[h] - win.offsets[-1], u[-1]])
+            x_last, z_last = self.linear.predict(win.base[-1:], self._central, theta_last[None])
+            x[-1], z[-1] = x_last[0], z_last[0]
+            return _Plan(knot, q, u, x, z)
         q[2:] = win.q[1:] + (q_now - win.q[0])
         x, z = self.linear.reference_start(win.base, 1.0)
         return _Plan(knot, q, win.u.copy(), x, z)
@@ -201,7 +216,7 @@ class CIMPCPolicy:
         win = self._window(knot)
         trial = self._warm_start(knot, q_prev, q_now, win)
         self.solves += 1
-        best: tuple[float, _Plan, np.ndarray, BatchSolution, np.ndarray] | None = None  # and its θ
+        best: tuple[float, _Plan, np.ndarray] | None = None
         step: tuple[np.ndarray, np.ndarray] = (np.zeros_like(trial.q), np.zeros_like(trial.u))
         scale = 1.0
         iterations = 0
@@ -209,8 +224,8 @@ class CIMPCPolicy:
         for iterations in range(1, opt.iterations + 1):
             theta = np.concatenate([trial.q[:-2] - win.offsets, trial.q[1:-1] - win.offsets, trial.u], axis=1)
             start_xz = (trial.x, trial.z)
-            if best is not None and best[3].dx_dtheta is not None:  # a Gauss-Newton trial: tangent warm start
-                start_xz = win.lcp.predict(best[3], theta - best[4])
+            if trial.tangent is not None:  # tangent warm start of the LCPs
+                start_xz = win.lcp.predict(trial.x, trial.z, trial.tangent[1], theta - trial.tangent[0])
             sol = win.lcp.solve(theta, *start_xz, self._lcp, sensitivities=iterations < opt.iterations)
             if not sol.converged:
                 self.lcp_failures += 1
@@ -223,7 +238,10 @@ class CIMPCPolicy:
             merit, defects = self._merit(trial, sol, q2, win)
             improved = best is None or merit <= best[0]
             if improved:
-                best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z), q2[0], sol, theta)
+                dx_dtheta = sol.dx_dtheta if sol.dx_dtheta is not None else (
+                    trial.tangent[1] if trial.tangent is not None else None)
+                tangent = None if dx_dtheta is None else (theta, dx_dtheta)
+                best = (merit, _Plan(knot, trial.q, trial.u, sol.x, sol.z, tangent), q2[0])
             out_of_time = time.perf_counter() - start > opt.time_budget_s
             if iterations == opt.iterations or out_of_time:
                 break
@@ -233,7 +251,8 @@ class CIMPCPolicy:
             else:
                 scale *= 0.5
             point = best[1]
-            trial = _Plan(knot, point.q + scale * step[0], point.u + scale * step[1], point.x, point.z)
+            trial = _Plan(knot, point.q + scale * step[0], point.u + scale * step[1], point.x, point.z,
+                          point.tangent)
         elapsed = time.perf_counter() - start
         self.overruns += int(elapsed > opt.time_budget_s)
         if best is None:
@@ -251,7 +270,7 @@ class CIMPCPolicy:
     def _state_errors(self, q: np.ndarray, win: _Window) -> np.ndarray:
         """e (2, H, 18): W_q T (q_{j+2} − q̄_{j+2}) and W_v ((q_{j+2} − q_{j+1})/h − v̄_{j+2})."""
         opt = self.options
-        return np.stack([opt.q_weights * _relative_feet(q[2:] - win.q[1:]),
+        return np.stack([(q[2:] - win.q[1:]) @ self._q_error_map.T,
                          opt.v_weights * ((q[2:] - q[1:-1]) / self.dt_s - win.v)])
 
     def _merit(self, plan: _Plan, sol: BatchSolution, q2: np.ndarray, win: _Window) -> tuple[float, np.ndarray]:
@@ -277,7 +296,7 @@ class CIMPCPolicy:
         gamma = np.zeros((h + 2, N_Q, nu_all))
         xi = np.zeros((h + 2, N_Q))
         # pairs[j] = [Γ_j; Γ_{j+1}] (36, 12H), a view of gamma's consecutive rows.
-        pairs = np.lib.stride_tricks.as_strided(gamma, (h, 2 * N_Q, nu_all), gamma.strides[:1] + gamma.strides[1:])
+        pairs = np.lib.stride_tricks.as_strided(gamma, (h, 2 * N_Q, nu_all), gamma.strides, writeable=False)
         for j in range(h):
             c = N_U * j  # q_{j+1} depends on u_0..u_{j−1} only (Γ is block lower triangular)
             if j > 0:
@@ -297,7 +316,8 @@ class CIMPCPolicy:
         rows = np.concatenate([(self._q_error_map @ gamma[2:]).reshape(-1, nu_all),
                                (self._v_error_map @ (gamma[2:] - gamma[1:-1])).reshape(-1, nu_all),
                                root[:, None] * j_slack])
-        residual = np.concatenate([errors[0].ravel(), errors[1].ravel(), root * shift_slack - np.sqrt(opt.slack_barrier)])
+        residual = np.concatenate([errors[0].ravel(), errors[1].ravel(),
+                                   root * shift_slack - np.sqrt(opt.slack_barrier)])
         hess = blas.dsyrk(1.0, rows.T)  # upper triangle of RᵀR (rows.T is Fortran-ordered: no copy)
         hess[np.diag_indices(nu_all)] += self._u_weight2 + opt.damping
         rhs = -(rows.T @ residual + self._u_weight2 * (plan.u - win.u).ravel())
@@ -338,15 +358,6 @@ class CIMPCPolicy:
             plan = _Plan(knot, np.vstack([q_now, win.q]), win.u.copy(), x, z)
         self._plan = plan
         return self._output(plan, "fallback", 0, elapsed)
-
-
-def _relative_feet(q: np.ndarray) -> np.ndarray:
-    """T q for (..., 18) arrays: feet positions taken relative to the body position."""
-    out = q.copy()
-    feet = out[..., FEET].reshape(q.shape[:-1] + (4, 3))
-    feet -= q[..., None, BODY_POS]
-    out[..., FEET] = feet.reshape(q.shape[:-1] + (12,))
-    return out
 
 
 def _shift(a: np.ndarray) -> np.ndarray:
