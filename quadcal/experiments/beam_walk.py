@@ -1,8 +1,15 @@
 """Beam walking (thesis §2.7.3–2.7.4; Lee et al., ICRA 2023): a narrow trot along a 6 cm beam.
 
-All four footholds lie on the beam's centre line, so the support polygon is a line and roll about it is
+All four footholds lie on the beam's centre line at rest, so the support polygon is a line and roll about it is
 underactuated by the legs: the roll wheel, through the wheel-assisted convex MPC and the eq. 2.19 momentum
-feedback, keeps the robot upright. `--no-wheels` runs the base MPC with the same gait as the baseline.
+feedback, keeps the robot upright. Two additions make that hold under pushes and a wrong CoM in the model:
+
+- footholds step aside within the beam (its width less FOOTHOLD_EDGE_MARGIN_M each side) by the eq. 2.20
+  velocity step and by −K_ρ ρ_x, moving the support line to where gravity unloads the roll wheel: a 15 N ×
+  0.1 s push at trunk height is ≈ 0.42 N·m·s about the line, more than the wheel's 0.38 N·m·s;
+- a lateral CoM-error observer (control/line_com_observer.py) corrects the CoM of the controller's model.
+
+`--no-wheels` runs the base MPC with the same gait, observer and footholds as the baseline.
 
 The run fails when a foot leaves the beam top (its centre drops below the top surface), the trunk
 touches anything, or the robot tips over; it completes when the base passes the beam's far end − 0.25 m.
@@ -19,7 +26,7 @@ import numpy as np
 
 from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
-from quadcal.control.locomotion import LocomotionController, VelocityCommand
+from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import FOOT_RADIUS_M, Experiment, RunContext, Target
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
@@ -175,13 +182,13 @@ class BeamWalk(Experiment):
         self._observe(ctx, state, t, cmd)
         return cmd
 
-    def _observe_com_error(self, state: SensorState, info: Any) -> None:
+    def _observe_com_error(self, state: SensorState, info: LocomotionInfo) -> None:
         """Update the lateral CoM-error estimate and hand it to the controller's model for the next tick."""
         stance = info.stance
-        rho_x = self._roll_momentum_nms(state)
         model_com = info.com_world_m - info.estimate.rot_base_to_world @ self.ctrl.com_correction_base_m
         s = LineSupportState(model_com_world_m=model_com, com_vel_world_m_s=info.com_vel_world_m_s,
-                             ang_vel_world_rad_s=info.estimate.ang_vel_world_rad_s, roll_momentum_nms=rho_x,
+                             ang_vel_world_rad_s=info.estimate.ang_vel_world_rad_s,
+                             roll_momentum_nms=self._roll_momentum_nms(state),
                              stance_feet_world_m=info.estimate.feet_world_m[stance],
                              stance_fz_n=info.mpc.forces_world_n[stance, 2])
         bias_y = self.observer.update(s, self.ctrl.dt)
@@ -267,6 +274,7 @@ class BeamWalk(Experiment):
             "rms_roll_error_rad": float(np.sqrt(np.mean(r["roll"][sel] ** 2))) if sel.any() else None,
             "foot_lateral_error_max_m": (float(np.nanmax(np.abs(np.stack(r["feet_y"])[sel])))
                                          if sel.any() and np.isfinite(np.stack(r["feet_y"])).any() else None),
+            "com_error_estimate_mm": -1e3 * self.observer.bias_y_m,  # model − true, as --com-error-mm
             "wheels_used": self.p.wheels, "mpc_tick_ms": timing_stats(self.tick_ms),
             "qp_failures": self.ctrl.mpc.failures,
         }
@@ -286,17 +294,20 @@ class BeamWalk(Experiment):
 
         r = self.rows
         t = np.asarray(r["t"])
-        fig, axes = new_figure(3)
+        fig, axes = new_figure(4)
         axes[0].plot(t, r["roll"])
         axes[0].set_ylabel("roll error (rad)")
         axes[1].plot(t, r["rho_x"])
         axes[1].set_ylabel("roll-wheel momentum (N·m·s)")
+        axes[2].plot(t, -1e3 * np.asarray(r["com_bias_y"]))
+        axes[2].axhline(self.p.com_error_mm, color="0.5", ls="--", lw=0.8)
+        axes[2].set_ylabel("CoM error estimate (mm)")
         feet = np.stack(r["feet_y"])
         for k, leg in enumerate(("FR", "FL", "RR", "RL")):
-            axes[2].plot(t, feet[:, k] * 1e3, label=leg, lw=0.8)
+            axes[3].plot(t, feet[:, k] * 1e3, label=leg, lw=0.8)
         half = self.p.beam_width_m / 2 * 1e3
-        axes[2].axhspan(-half, half, color="0.85", zorder=0)
-        axes[2].set_ylabel("foot y (mm)")
-        axes[2].set_xlabel("time (s)")
-        axes[2].legend(ncol=4, fontsize=8)
+        axes[3].axhspan(-half, half, color="0.85", zorder=0)
+        axes[3].set_ylabel("foot y (mm)")
+        axes[3].set_xlabel("time (s)")
+        axes[3].legend(ncol=4, fontsize=8)
         return [save(fig, out_dir / "beam_walk.png")]

@@ -16,12 +16,16 @@ from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcInput
 from quadcal.control.locomotion import (LocomotionController, VelocityCommand, line_com_reference_y,
                                         line_foothold_y, mpc_config)
-from quadcal.experiments.beam_walk import BeamWalk, BeamWalkParams, foothold_half_width_m, narrow_stand_q
+from quadcal.control.line_com_observer import LineComObserver, LineSupportState
+from quadcal.experiments.base import FOOT_RADIUS_M
+from quadcal.experiments.beam_walk import (OBSERVER_BANDWIDTH_RAD_S, BeamWalk, BeamWalkParams, foothold_half_width_m,
+                                           narrow_stand_q)
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import ProfileFile
 
 METRICS = ("completed", "distance_m", "fell", "time_s", "max_roll_error_rad", "rms_roll_error_rad",
-           "foot_lateral_error_max_m", "wheel_speed_max_rpm", "wheel_torque_saturation_frac", "mpc_tick_ms")
+           "foot_lateral_error_max_m", "wheel_speed_max_rpm", "wheel_torque_saturation_frac", "mpc_tick_ms",
+           "com_error_estimate_mm")
 
 
 def test_beam_scene_geometry_matches_parameters(a1_rw_profile_file: ProfileFile) -> None:
@@ -74,36 +78,46 @@ def test_line_footholds_sit_on_the_line_at_rest_and_step_within_the_band() -> No
     assert foothold_half_width_m(0.06) == pytest.approx(0.015) and foothold_half_width_m(0.02) == 0.0
 
 
-def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float, seconds: float) -> np.ndarray:
-    """ρ_x over time: the MPC on four feet in a line, the plant its own SRB model plus the gravity torque
-    −m g (y + e − y_line) of a true CoM e to the +y side of the believed one (no simulator)."""
+def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float, seconds: float,
+                              observe: bool = False) -> tuple[np.ndarray, float]:
+    """ρ_x over time and the final CoM-error estimate: the MPC on four feet in a line, the plant its own SRB
+    model (its lever arms fixed at the start) plus the gravity torque −m g (y + e − y_line) of a true CoM e to the
+    +y side of the model's, starting at rest with the true CoM over the line (no simulator). With
+    `observe`, the line CoM observer's estimate corrects the CoM the MPC is given."""
     narrow = dataclasses.replace(profile, mpc=dataclasses.replace(profile.mpc_narrow, k_phi_rad_per_nms=k_phi_rad_per_nms))
     kin = RobotKinematics(narrow)
     q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), narrow.mpc.body_height_m)
     cfg = mpc_config(narrow, kin, q, use_wheels=True)
     mpc, model = ConvexMpc(cfg), srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
+    observer = LineComObserver(cfg.mass_kg, float(cfg.inertia_base_kgm2[0, 0]), 0.0, FOOT_RADIUS_M,
+                               OBSERVER_BANDWIDTH_RAD_S)
     n, dt, h = cfg.horizon, cfg.dt_s, 0.3
-    feet = np.array([[0.18, 0.0, -h], [0.18, 0.0, -h], [-0.18, 0.0, -h], [-0.18, 0.0, -h]])
-    ad, bd, cd = (m[0] for m in model.discrete(np.zeros(1), feet, dt))
+    feet = np.array([[0.18, 0.0, 0.0], [0.18, 0.0, 0.0], [-0.18, 0.0, 0.0], [-0.18, 0.0, 0.0]])
+    ad, bd, cd = (m[0] for m in model.discrete(np.zeros(1), feet - [0.0, 0.0, h], dt))
     inertia_inv = np.linalg.inv(cfg.inertia_base_kgm2)
     x = np.zeros(cfg.nx)
-    x[srb.POS] = [0.0, 0.0, h]
+    x[srb.POS] = [0.0, -error_m, h]
     rho_x = []
     for _ in range(int(seconds / dt)):
         roll_momentum = float(cfg.wheel_axes[:, 0] @ x[srb.N_BASE_STATES:])
+        com = x[srb.POS] + [0.0, observer.bias_y_m, 0.0]
         ref_com = np.tile([0.0, line_com_reference_y(0.0, h, k_phi_rad_per_nms, roll_momentum), h], (n, 1))
         res = mpc.solve(MpcInput(
-            rpy_rad=x[srb.THETA], com_world_m=x[srb.POS], ang_vel_world_rad_s=x[srb.OMEGA],
+            rpy_rad=x[srb.THETA], com_world_m=com, ang_vel_world_rad_s=x[srb.OMEGA],
             lin_vel_world_m_s=x[srb.VEL], wheel_momentum_nms=x[srb.N_BASE_STATES:],
-            feet_rel_com_world_m=feet - np.r_[x[3:5], 0.0], contact_schedule=np.ones((n, 4), bool),
+            feet_rel_com_world_m=feet - com, contact_schedule=np.ones((n, 4), bool),
             ref_rpy_rad=np.zeros((n, 3)), ref_com_world_m=ref_com, ref_ang_vel_world=np.zeros((n, 3)),
             ref_lin_vel_world=np.zeros((n, 3))))
+        if observe:
+            observer.update(LineSupportState(
+                model_com_world_m=x[srb.POS], com_vel_world_m_s=x[srb.VEL], ang_vel_world_rad_s=x[srb.OMEGA],
+                roll_momentum_nms=roll_momentum, stance_feet_world_m=feet + [0.0, 0.0, FOOT_RADIUS_M],
+                stance_fz_n=res.forces_world_n[:, 2]), dt)
         u = np.r_[res.forces_world_n.ravel(), res.wheel_torque_nm]
-        gravity_torque_x = -cfg.mass_kg * 9.81 * (x[4] + error_m)
         x = ad @ x + bd @ u + cd
-        x[6] += dt * inertia_inv[0, 0] * gravity_torque_x
+        x[6] += dt * inertia_inv[0, 0] * (-cfg.mass_kg * 9.81 * (x[4] + error_m))
         rho_x.append(float(cfg.wheel_axes[:, 0] @ x[srb.N_BASE_STATES:]))
-    return np.array(rho_x)
+    return np.array(rho_x), observer.bias_y_m
 
 
 def test_eq_2_19_feedback_stops_the_roll_wheel_drain(a1_rw_profile_file: ProfileFile) -> None:
@@ -112,8 +126,8 @@ def test_eq_2_19_feedback_stops_the_roll_wheel_drain(a1_rw_profile_file: Profile
     back toward zero."""
     profile = a1_rw_profile_file.profile
     rho_max = profile.wheels[0].momentum_max_nms
-    without = _momentum_under_com_error(profile, 0.0, 0.002, 4.0)
-    with_feedback = _momentum_under_com_error(profile, profile.mpc_narrow.k_phi_rad_per_nms, 0.002, 4.0)
+    without, _ = _momentum_under_com_error(profile, 0.0, 0.002, 4.0)
+    with_feedback, _ = _momentum_under_com_error(profile, profile.mpc_narrow.k_phi_rad_per_nms, 0.002, 4.0)
     assert np.abs(without).max() > 0.95 * rho_max
     assert np.abs(with_feedback).max() < 0.85 * rho_max
     last_second = with_feedback[-40:]
@@ -121,14 +135,31 @@ def test_eq_2_19_feedback_stops_the_roll_wheel_drain(a1_rw_profile_file: Profile
     assert abs(with_feedback[-1]) < np.abs(with_feedback).max()  # driven back from its peak
 
 
+def test_com_observer_empties_the_roll_wheel_under_a_10_mm_error(a1_rw_profile_file: ProfileFile) -> None:
+    """10 mm is about what eq. 2.19 alone can hold with the whole momentum (K_φ ρ_max h ≈ 11 mm): the wheel sits
+    at its limit. With the observer's estimate in the MPC's model it stays below the limit and returns to
+    near zero, and the estimate is the true error."""
+    profile = a1_rw_profile_file.profile
+    rho_max = profile.wheels[0].momentum_max_nms
+    k_phi = profile.mpc_narrow.k_phi_rad_per_nms
+    alone, _ = _momentum_under_com_error(profile, k_phi, 0.01, 3.0)
+    observed, bias_m = _momentum_under_com_error(profile, k_phi, 0.01, 3.0, observe=True)
+    steps_per_s = round(1.0 / profile.mpc_narrow.dt_s)
+    assert (np.abs(alone) > 0.95 * rho_max).sum() > steps_per_s  # at the limit for more than a second
+    assert np.abs(observed).max() < 0.95 * rho_max
+    assert np.abs(observed[-steps_per_s // 2:]).max() < 0.05 * rho_max
+    assert bias_m == pytest.approx(0.01, abs=5e-4)
+
+
 def test_short_cli_run_gives_a_complete_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
     with pytest.raises(SystemExit) as exc:
-        main(["beam-walk", "--duration", "2", "--out", str(out), "--json"])
+        main(["beam-walk", "--duration", "2", "--com-error-mm", "10", "--out", str(out), "--json"])
     assert exc.value.code == 0
     summary = json.loads(capsys.readouterr().out)
     metrics = summary["metrics"]
     assert all(k in metrics for k in METRICS)
     assert metrics["fell"] is False and metrics["completed"] is False  # 2 s is too short to cross
+    assert metrics["com_error_estimate_mm"] == pytest.approx(10.0, abs=1.5)  # the observer found the model's error
     assert set(metrics["mpc_tick_ms"]) >= {"median", "p99", "max"}
     assert (out / "beam_walk.png").is_file() and (out / "summary.json").is_file()
