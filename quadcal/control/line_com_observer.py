@@ -10,8 +10,9 @@ changes only through gravity and the moments of the contact forces:
 
     L̇ = −m g (y + b − y_l) + Σ_stance (y_i − y_l) f_z,i,
 
-y the believed CoM, b = true − believed (lateral, constant: a CoM error of the model, world ≈ base y on a beam
-along x). The observer integrates the model with a correction on e = L − L̂,
+y the CoM of the controller's model (before the b̂ correction) and b = true − model: a constant lateral CoM
+error of the model (world y ≈ base y on a beam along x). Lateral contact forces act on the line and have no
+moment about it. The observer integrates the model with a correction on e = L − L̂,
 
     L̂̇ = τ_known − m g b̂ + l₁ e,   b̂̇ = −l₂ e / (m g),   l₁ = 2ω₀, l₂ = ω₀²,
 
@@ -24,7 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-GRAVITY_M_S2 = 9.81
+from quadcal.control.srb_model import GRAVITY_WORLD_M_S2
+
+GRAVITY_M_S2 = float(-GRAVITY_WORLD_M_S2[2])
 
 
 @dataclass(frozen=True)
@@ -41,7 +44,7 @@ class LineSupportState:
 
 
 class LineComObserver:
-    """b̂ (m): how far the true CoM lies to +y of the believed one."""
+    """b̂ (m): how far the true CoM lies to +y of the model's."""
 
     def __init__(self, mass_kg: float, inertia_xx_kgm2: float, line_y_world_m: float, foot_radius_m: float,
                  bandwidth_rad_s: float):
