@@ -4,13 +4,18 @@ safe command after every command and state of the run. With 10 % of the replies 
 
 from __future__ import annotations
 
+import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
 
+import pytest
+
 from quadcal.backends.hardware.backend import SAFE_STOP_REPEATS
+from quadcal.backends.hardware.udp_link import UdpLink
 
 WATCHDOG_MS = 20.0
 ONE_TICK_MS = 1.0
@@ -87,3 +92,31 @@ def test_a_run_goes_on_with_ten_percent_of_the_replies_lost(cli, hw, hw_profile,
     assert code == 0, err
     link = hw.messages(tmp_path, "/link")[-1]
     assert stats["dropped"] > 0.05 * (stats["dropped"] + stats["states_sent"]) and link["lost"] > 0
+
+
+class _CtrlCJustAfterSending:
+    """A socket whose sendto sends, then gets a SIGINT before it returns: a Ctrl-C at the worst moment."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self._sock = sock
+
+    def sendto(self, data: bytes, address: tuple[str, int]) -> int:
+        sent = self._sock.sendto(data, address)
+        os.kill(os.getpid(), signal.SIGINT)
+        return sent
+
+
+def test_a_ctrl_c_right_after_a_send_still_counts_it():
+    robot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    robot.bind(("127.0.0.1", 0))
+    robot.settimeout(1.0)
+    link = UdpLink("127.0.0.1", robot.getsockname()[1], 0, "127.0.0.1")
+    real = link._sock
+    link._sock = _CtrlCJustAfterSending(real)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            link.send(b"lowcmd")
+        assert robot.recv(64) == b"lowcmd" and link.stats.sent == 1
+    finally:
+        real.close()
+        robot.close()
