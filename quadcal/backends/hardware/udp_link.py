@@ -5,7 +5,6 @@ robot's side for an emulator (`UdpRobotEndpoint`). Both sockets are non-blocking
 from __future__ import annotations
 
 import select
-import signal
 import socket
 import time
 from dataclasses import dataclass
@@ -17,7 +16,6 @@ ROBOT_PORT = 8007
 LOCAL_PORT = 8080
 _MAX_DATAGRAM_BYTES = 2048
 _TICK_MODULUS = 1 << 32
-_HELD_SIGNALS = {signal.SIGINT}
 
 
 def _open_udp(host: str, port: int) -> socket.socket:
@@ -110,16 +108,15 @@ class UdpLink:
         return self._newest
 
     def send(self, lowcmd_bytes: bytes) -> None:
-        """Send one packed LowCmd to the robot. SIGINT is held off from the send until it is counted: a Ctrl-C
-        landing just after the datagram left would otherwise leave it out of `stats.sent` (and the log)."""
+        """Send one packed LowCmd to the robot. It is counted before it goes: CPython raises a Ctrl-C's
+        KeyboardInterrupt when a call returns, so counting after the send let one land between the datagram
+        leaving and its count (then missing from /link); nothing between the count and the send can raise."""
+        self.stats.sent += 1
         try:
-            signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
             self._sock.sendto(lowcmd_bytes, self._robot)
-            self.stats.sent += 1
         except OSError as exc:
+            self.stats.sent -= 1
             raise BackendError(f"cannot send to robot {self._robot[0]}:{self._robot[1]}: {exc}") from exc
-        finally:  # a SIGINT that came meanwhile is raised here, after the count
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD_SIGNALS)
 
     def poll(self) -> LowState | None:
         """Drain all waiting datagrams; return the newest valid state if it is newer than the last one."""
