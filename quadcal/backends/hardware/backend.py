@@ -224,18 +224,21 @@ class HardwareBackend:
         return True
 
     def _handshake(self) -> None:
-        """Send safe commands once per period until a fresh state (and wheel feedback) arrives."""
+        """Send safe commands, at most one per period, until a fresh state (and wheel feedback) arrives; return as
+        soon as it does (a command more, its answer still to come, would add a tick to the robot's clock)."""
         give_up_s = time.monotonic() + OPEN_TIMEOUT_S
         fresh = False
         while True:
+            next_send_s = time.monotonic() + self.control_dt_s
             self._send_safe()
-            time.sleep(self.control_dt_s)
+            self._link.wait_readable(self.control_dt_s)
             fresh = self._poll() or fresh
             wheels_ok = self._wheels is None or math.isfinite(self._wheel_feedback.age_s)
             if fresh and wheels_ok:
                 return
             if time.monotonic() > give_up_s:
                 break
+            time.sleep(max(next_send_s - time.monotonic(), 0.0))
         stats = self._link.stats
         if not fresh:
             raise BackendError(f"no state from {self._robot} within {OPEN_TIMEOUT_S:g} s ({stats.sent} commands "
