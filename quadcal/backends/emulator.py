@@ -2,8 +2,10 @@
 wheel drivers' CAN protocol for the wheels), so the hardware backend can run without a robot.
 
 Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together:
-n periods under the last of them) and is answered with one LowState whose tick counts those periods. A run is
-deterministic and goes at the client's pace. Wheel torques are the simulated drivers' (OdriveSim / MitMotorSim)
+n periods under the last of them) and is answered with one LowState whose tick counts those periods. A run goes
+at the client's pace, and is deterministic while every answer is in before the client gives up waiting for it
+(half a period): a late one makes the client act on the previous state. Between commands it waits in select on
+the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel torques are the simulated drivers' (OdriveSim / MitMotorSim)
 after the CAN frames that came before the LowCmd; the ODrive's encoder estimates go out after the step. Legs in
 damping mode zero the wheel torque too (the MuJoCo backend's damping command).
 Set-up, as a technician does it by hand: `stand` (on the ground) or `drop` (held in the air at a height and
