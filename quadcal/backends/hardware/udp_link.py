@@ -108,12 +108,15 @@ class UdpLink:
         return self._newest
 
     def send(self, lowcmd_bytes: bytes) -> None:
-        """Send one packed LowCmd to the robot."""
+        """Send one packed LowCmd to the robot. It is counted before it goes: CPython raises a Ctrl-C's
+        KeyboardInterrupt when a call returns, so counting after the send let one land between the datagram
+        leaving and its count (then missing from /link); nothing between the count and the send can raise."""
+        self.stats.sent += 1
         try:
             self._sock.sendto(lowcmd_bytes, self._robot)
         except OSError as exc:
+            self.stats.sent -= 1
             raise BackendError(f"cannot send to robot {self._robot[0]}:{self._robot[1]}: {exc}") from exc
-        self.stats.sent += 1
 
     def poll(self) -> LowState | None:
         """Drain all waiting datagrams; return the newest valid state if it is newer than the last one."""
