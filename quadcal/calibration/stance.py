@@ -18,7 +18,6 @@ from quadcal.rotations import quat_wxyz_to_matrix, rpy_to_quat_wxyz
 from quadcal.profile import Profile
 
 IK_TOL_M = 1e-7
-FOOT_RADIUS_M = 0.02  # foot sphere radius in models/a1.xml
 
 # Diagonal support pairs (indices into LEG_NAMES) and the pair lifted while each one supports.
 DIAGONALS: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {

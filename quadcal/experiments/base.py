@@ -18,7 +18,6 @@ from typing import Any, Callable
 
 from quadcal.backends.base import Backend, Command, SceneSpec, SensorState, StartPose
 from quadcal.model import standing
-from quadcal.model.standing import FOOT_RADIUS_M  # the experiments import it from here
 from quadcal.profile import ProfileFile
 
 

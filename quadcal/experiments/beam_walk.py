@@ -28,9 +28,10 @@ from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
-from quadcal.experiments.base import FOOT_RADIUS_M, Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.model.kinematics import RobotKinematics
+from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
@@ -160,13 +161,13 @@ class BeamWalk(Experiment):
         self._next_push = STAND_S + RAMP_S + self.rng.uniform(*PUSH_INTERVAL_S)
         self._push_end = -1.0
         self._push_sign = 1.0
+        self._start_pos_world_m = np.asarray(self.start_pose(ctx.profile_file).base_pos_world_m)  # not in a tick
         self._started = self._gait_on = False
         self._t0 = 0.0
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:
-            start = self.start_pose(ctx.profile_file)
-            self.ctrl.reset(state, np.asarray(start.base_pos_world_m))
+            self.ctrl.reset(state, self._start_pos_world_m)
             self._t0, self._started = state.t_s, True
         t = state.t_s - self._t0
         if not self._gait_on and t >= STAND_S:

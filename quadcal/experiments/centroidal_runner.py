@@ -33,7 +33,7 @@ from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.reference import Reference
 from quadcal.errors import InputError
 from quadcal.experiments.base import RunContext, Target
-from quadcal.experiments.cimpc_observer import FOOT_RADIUS_M
+from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.experiments.runner import RunOutcome, json_section, plain, record_outcome, write_summary_and_report
 from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder

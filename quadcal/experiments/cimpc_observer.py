@@ -34,7 +34,7 @@ from quadcal.cimpc.model import N_FEET
 from quadcal.cimpc.state import configuration, previous_configuration
 from quadcal.cimpc.surfaces import Environment
 from quadcal.control.estimator import BodyEstimate, LegImuEstimator
-from quadcal.experiments.base import FOOT_RADIUS_M
+from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.model.kinematics import RobotKinematics
 
 LOADED_FOOT_FORCE_N = 5.0

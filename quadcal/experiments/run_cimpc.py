@@ -33,9 +33,10 @@ from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
-from quadcal.experiments.cimpc_observer import FOOT_RADIUS_M, CentroidalObserver
+from quadcal.experiments.cimpc_observer import CentroidalObserver
 from quadcal.experiments.cimpc_references import POLICIES, check_params, load_reference, reference_name
 from quadcal.model.kinematics import RobotKinematics
+from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.profile import Profile, ProfileFile
 from quadcal.rotations import rpy_matrix_and_derivatives
 

@@ -90,6 +90,9 @@ class RunMpc(Experiment):
         every = 1 if self.p.mpc_rate_hz is None else max(1, int(round(1.0 / (self.p.mpc_rate_hz * dt))))
         self.ctrl = LocomotionController(profile, dt, use_wheels=self.p.wheels, mpc_every=every)
         self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
+        # The start pose needs the kinematics model: load it here, not in the first tick (a hardware
+        # watchdog counts that tick's time).
+        self._start_pos_world_m = np.asarray(self.start_pose(ctx.profile_file).base_pos_world_m)
         self._started = False
         self._gait_on = False
         self._t0 = 0.0
@@ -101,8 +104,7 @@ class RunMpc(Experiment):
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:
-            start = self.start_pose(ctx.profile_file)
-            self.ctrl.reset(state, np.asarray(start.base_pos_world_m))
+            self.ctrl.reset(state, self._start_pos_world_m)
             self._t0 = state.t_s
             self._started = True
         t = state.t_s - self._t0

@@ -17,7 +17,7 @@ from quadcal.control.convex_mpc import ConvexMpc, MpcInput
 from quadcal.control.locomotion import (LocomotionController, VelocityCommand, line_com_reference_y,
                                         line_foothold_y, mpc_config)
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
-from quadcal.experiments.base import FOOT_RADIUS_M
+from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.experiments.beam_walk import (OBSERVER_BANDWIDTH_RAD_S, BeamWalk, BeamWalkParams, foothold_half_width_m,
                                            narrow_stand_q)
 from quadcal.model.kinematics import RobotKinematics
