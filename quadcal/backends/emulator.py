@@ -5,9 +5,10 @@ Lockstep: each LowCmd received advances the physics by one control period (n com
 n periods under the last of them) and is answered with one LowState whose tick counts those periods. A run goes
 at the client's pace, and is deterministic while every answer is in before the client gives up waiting for it
 (half a period): a late one makes the client act on the previous state. Between commands it waits in select on
-the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel torques are the simulated drivers' (OdriveSim / MitMotorSim)
-after the CAN frames that came before the LowCmd; the ODrive's encoder estimates go out after the step. Legs in
-damping mode zero the wheel torque too (the MuJoCo backend's damping command).
+the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel torques are
+the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames that came before the LowCmd; the
+ODrive's encoder estimates go out after the step. Legs in damping mode zero the wheel torque too (the MuJoCo
+backend's damping command).
 Set-up, as a technician does it by hand: `stand` (on the ground) or `drop` (held in the air at a height and
 attitude by a stiff hold on the trunk, let go after release_after_s of robot time).
 Faults, on the replies: each is dropped with probability drop_rate, else corrupted (one byte flipped, so its
