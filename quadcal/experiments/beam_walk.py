@@ -31,7 +31,7 @@ from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.model.kinematics import RobotKinematics
-from quadcal.model.standing import FOOT_RADIUS_M
+from quadcal.model.standing import FOOT_RADIUS_M, base_height_m
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
@@ -139,8 +139,8 @@ class BeamWalk(Experiment):
         profile = profile_file.profile
         kin = RobotKinematics(profile)
         q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m)
-        height = -kin.foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M
-        return StartPose(base_pos_world_m=(START_X_M, 0.0, self.p.beam_height_m + height), q_joint_rad=tuple(q))
+        height = self.p.beam_height_m + base_height_m(kin, q)
+        return StartPose(base_pos_world_m=(START_X_M, 0.0, height), q_joint_rad=tuple(q))
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile

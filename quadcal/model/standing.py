@@ -1,17 +1,28 @@
 """The standing start on flat ground, for every simulated start (experiments and the emulator).
 
-With the profile's stand pose q_s, the base at height h = −min_i z_i(q_s) + r_foot + clearance puts the lowest
-foot sphere clearance above the ground z = 0, where z_i is foot i's centre in the base frame (level base).
+With a stance q, the base at height h = −min_i z_i(q) + r_foot above a surface puts the lowest foot sphere on
+it, where z_i is foot i's centre in the base frame (level base); the standing start uses the profile's stand
+pose and the ground z = 0, plus a clearance.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from quadcal.backends.base import StartPose
 from quadcal.profile import Profile
 
+if TYPE_CHECKING:
+    from quadcal.model.kinematics import RobotKinematics
+
 FOOT_RADIUS_M = 0.02  # the foot spheres of models/a1.xml
+
+
+def base_height_m(kin: "RobotKinematics", q_joint_rad: np.ndarray) -> float:
+    """Height of a level base above the surface its lowest foot sphere rests on, in stance q."""
+    return float(-kin.foot_positions_base(q_joint_rad)[:, 2].min() + FOOT_RADIUS_M)
 
 
 def standing_start(profile: Profile, clearance_m: float = 0.0) -> StartPose:
@@ -19,5 +30,5 @@ def standing_start(profile: Profile, clearance_m: float = 0.0) -> StartPose:
     from quadcal.model.kinematics import RobotKinematics
 
     q = np.tile(profile.gains.stand_q_rad, 4)
-    height_m = -RobotKinematics(profile).foot_positions_base(q)[:, 2].min() + FOOT_RADIUS_M + clearance_m
-    return StartPose(base_pos_world_m=(0.0, 0.0, float(height_m)), q_joint_rad=tuple(q))
+    height_m = base_height_m(RobotKinematics(profile), q) + clearance_m
+    return StartPose(base_pos_world_m=(0.0, 0.0, height_m), q_joint_rad=tuple(q))
