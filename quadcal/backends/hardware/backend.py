@@ -227,6 +227,8 @@ class HardwareBackend:
         """Send safe commands, at most one per period, until a fresh state (and wheel feedback) arrives; return as
         soon as it does (a command more, its answer still to come, would add a tick to the robot's clock)."""
         give_up_s = time.monotonic() + OPEN_TIMEOUT_S
+        stats = self._link.stats
+        sent0, received0 = stats.sent, stats.received
         fresh = False
         while True:
             next_send_s = time.monotonic() + self.control_dt_s
@@ -235,15 +237,25 @@ class HardwareBackend:
             fresh = self._poll() or fresh
             wheels_ok = self._wheels is None or math.isfinite(self._wheel_feedback.age_s)
             if fresh and wheels_ok:
+                self._await_replies(sent0, received0)
                 return
             if time.monotonic() > give_up_s:
                 break
             time.sleep(max(next_send_s - time.monotonic(), 0.0))
-        stats = self._link.stats
         if not fresh:
             raise BackendError(f"no state from {self._robot} within {OPEN_TIMEOUT_S:g} s ({stats.sent} commands "
                                f"sent, {stats.bad_crc + stats.bad_size} bad packets received)")
         raise BackendError(f"no wheel feedback on {self._can} within {OPEN_TIMEOUT_S:g} s")
+
+    def _await_replies(self, sent0: int, received0: int) -> None:
+        """Wait, up to a control period, for the answers to the safe commands sent since the counts were
+        sent0/received0 (a safe command sent while the wheel feedback was still missing): the first state read
+        must count them all, or the one still in flight adds a tick to the robot's clock later."""
+        stats = self._link.stats
+        give_up_s = time.monotonic() + self.control_dt_s
+        while (stats.sent - sent0 > stats.received - received0
+               and self._link.wait_readable(give_up_s - time.monotonic())):
+            self._poll()
 
     def _robot_time_s(self) -> float:
         assert self._newest is not None  # the handshake got one
