@@ -36,6 +36,11 @@ def _leg_actuators(backend):
     return np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}_motor") for n in JOINT_NAMES])
 
 
+def _wheel_actuators(backend):
+    m = backend.model
+    return [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ("roll_wheel_motor", "pitch_wheel_motor")]
+
+
 def _run(backend, seconds):
     for _ in range(int(round(seconds / backend.control_dt_s))):
         backend.advance()
@@ -276,8 +281,7 @@ def test_servo_law_produces_commanded_torque(one_step):
     be.advance()
     np.testing.assert_allclose(be.data.actuator_force[acts], expected, atol=1e-9)
     np.testing.assert_allclose(be.read_state().tau_joint_nm, expected, atol=1e-9)
-    wheel_acts = [mujoco.mj_name2id(be.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
-                  for n in ("roll_wheel_motor", "pitch_wheel_motor")]
+    wheel_acts = _wheel_actuators(be)
     np.testing.assert_allclose(be.data.actuator_force[wheel_acts], [1.5, -2.5], atol=1e-12)
 
 
@@ -291,8 +295,7 @@ def test_servo_torque_clamped_to_actuator_range(one_step):
     be.write_command(cmd)
     be.advance()
     np.testing.assert_allclose(be.data.actuator_force[acts], np.array([33.5, -33.5] * 6), atol=1e-12)
-    wheel_acts = [mujoco.mj_name2id(be.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
-                  for n in ("roll_wheel_motor", "pitch_wheel_motor")]
+    wheel_acts = _wheel_actuators(be)
     np.testing.assert_allclose(be.data.actuator_force[wheel_acts], [5.0, -5.0], atol=1e-12)
 
 
@@ -308,6 +311,5 @@ def test_damping_mode(one_step):
     be.advance()
     np.testing.assert_allclose(be.data.actuator_force[acts], -DAMPING_MODE_KD_NM_S_PER_RAD * s.dq_joint_rad_s,
                                atol=1e-9)
-    wheel_acts = [mujoco.mj_name2id(be.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
-                  for n in ("roll_wheel_motor", "pitch_wheel_motor")]
+    wheel_acts = _wheel_actuators(be)
     np.testing.assert_array_equal(be.data.actuator_force[wheel_acts], 0.0)  # damping mode: wheels unpowered
