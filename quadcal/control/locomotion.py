@@ -110,6 +110,7 @@ class LocomotionController:
         self.kp = np.asarray(profile.gains.swing_kp_n_per_m)
         self.kd = np.asarray(profile.gains.swing_kd_n_s_per_m)
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
+        self._roll_axis_x = np.array([w.axis_in_base[0] for w in profile.wheels])  # ρ_x = Σ_j W_jx ρ_j
         hips = np.array([[0.1805, -1], [0.1805, 1], [-0.1805, -1], [-0.1805, 1]])
         self._hip_x = hips[:, 0]
         self._hip_side = hips[:, 1]
@@ -217,8 +218,7 @@ class LocomotionController:
         """ρ_x: wheel momentum about the base x axis (0 without wheels)."""
         if not self.use_wheels:
             return 0.0
-        axes = np.array([w.axis_in_base for w in self.profile.wheels])
-        return float(axes[:, 0] @ wheel_momentum_nms)
+        return float(self._roll_axis_x @ wheel_momentum_nms)
 
     def _hip_positions_world(self, est: BodyEstimate, rz: np.ndarray) -> np.ndarray:
         """Where each foot would sit under its hip, in the yaw frame, on the ground (narrow gaits: on the line)."""
