@@ -28,6 +28,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from quadcal.control import mpc_kernels as kernels
 from quadcal.control import srb_model as srb
 from quadcal.errors import InputError
 
@@ -45,7 +46,6 @@ _OSQP_SETTINGS = dict(
 )
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INF = osqp.constant("OSQP_INFTY")  # OSQP's stand-in for an absent bound
-_ROWS_PER_FOOT = 5  # f_z box, f_x ∓ μ f_z, f_y ∓ μ f_z
 
 
 @dataclass(frozen=True)
@@ -202,11 +202,11 @@ class _QpLayout:
         local_row = np.array([0, 1, 1, 2, 2, 3, 3, 4, 4])
         local_axis = np.array([2, 0, 2, 0, 2, 1, 2, 1, 2])
         coef = np.array([1.0, 1.0, -cfg.mu, 1.0, cfg.mu, 1.0, -cfg.mu, 1.0, cfg.mu])
-        foot_row0 = self.force_row0 + _ROWS_PER_FOOT * (k[:, :, None] * srb.N_LEGS + foot)
+        foot_row0 = self.force_row0 + kernels.ROWS_PER_FOOT * (k[:, :, None] * srb.N_LEGS + foot)
         add(foot_row0 + local_row, u_col(k[:, :, None], 3 * foot + local_axis), coef)
 
         # Wheel torque rows on u_k, then wheel momentum rows on x_{k+1}.
-        self.torque_row0 = self.force_row0 + n * srb.N_LEGS * _ROWS_PER_FOOT
+        self.torque_row0 = self.force_row0 + n * srb.N_LEGS * kernels.ROWS_PER_FOOT
         self.momentum_row0 = self.torque_row0 + n * n_w
         self.n_rows = self.momentum_row0 + n * n_w
         wheel = np.arange(n_w)
@@ -224,6 +224,9 @@ class _QpLayout:
         csc_pos = np.empty_like(ids)
         csc_pos[entry_at] = np.arange(pattern.nnz)
         self.dynamic_pos = csc_pos[:n_dynamic]  # CSC positions of the E, −F, −G values, in that order
+        self.dynamic_flat_idx = tuple(i * m.shape[1] + j for (i, j), m in  # the same entries, flat per step
+                                      zip((self.mask_e, self.mask_f, self.mask_g), (e_samples[0], f_samples[0],
+                                                                                    g_samples[0])))
         pattern.data = np.concatenate(vals)[entry_at]
         self.matrix = pattern
 
@@ -317,19 +320,23 @@ class ConvexMpc:
 
         self._ax = lay.matrix.data.copy()  # current constraint values, CSC order (unscaled)
         self._q = np.zeros(lay.n_vars)
-        self._zero_momenta = np.zeros((n, cfg.n_wheels))
+        self._x_ref = np.zeros((n, nx))
+        self._dynamic = np.zeros(len(lay.dynamic_pos))
+        self._f_first = np.zeros((nx, nx))
+        self._inertia_inv_base = np.linalg.inv(cfg.inertia_base_kgm2)
+        self._wheel_axes = np.ascontiguousarray(cfg.wheel_axes, float)
         self._gravity_step = self._model.gravity_term * cfg.dt_s  # h of the dynamics rows
         self._l, self._u = np.zeros(lay.n_rows), np.zeros(lay.n_rows)
         self._l[: n * nx] = self._u[: n * nx] = np.tile(self._gravity_step, n)
         self._force_l = np.array([cfg.fz_min_n, -_INF, 0.0, -_INF, 0.0])
         self._force_u = np.array([cfg.fz_max_n, 0.0, _INF, 0.0, _INF])
         self._torque_max = 0.0 if cfg.wheel is None else float(cfg.wheel.torque_max_nm)
-        if cfg.wheel is not None:
-            self._l[lay.torque_row0 : lay.momentum_row0] = -self._torque_max
-            self._u[lay.torque_row0 : lay.momentum_row0] = self._torque_max
-            self._momentum_max = np.asarray(cfg.wheel.momentum_max_nms, float)
-            self._momentum_drain = np.arange(1, n + 1)[:, None] * cfg.dt_s * self._torque_max
-            self._set_momentum_bounds(np.zeros(cfg.n_wheels))
+        self._momentum_max = np.zeros(0) if cfg.wheel is None else np.asarray(cfg.wheel.momentum_max_nms, float)
+        self._momentum_drain = np.arange(1, n + 1) * cfg.dt_s * self._torque_max  # per step k: (k+1) dt τ_max
+        self._l[lay.torque_row0 : lay.momentum_row0] = -self._torque_max
+        self._u[lay.torque_row0 : lay.momentum_row0] = self._torque_max
+        self._l[lay.momentum_row0 :] = -np.tile(self._momentum_max, n)
+        self._u[lay.momentum_row0 :] = np.tile(self._momentum_max, n)
         # Scaling: forces start out in body weights and wheel torques in their limit (from newtons alone the
         # equilibration leaves the forces poorly resolved). The inequality rows keep physical units, so OSQP's
         # tolerance eps means eps × (a foot's share of the weight, the torque limit, the momentum limit).
@@ -343,7 +350,18 @@ class ConvexMpc:
         if cfg.wheel is not None:
             row_unit[lay.momentum_row0 :] = np.tile(self._momentum_max, n)
         self._qp = _ScaledQp(p_diag, lay.matrix, lay.dynamic_pos, self._l, self._u, var_unit, row_unit)
+        self._warm_up()
         self.reset()
+
+    def _warm_up(self) -> None:
+        """Load the compiled kernels (`quadcal.jit`) and run OSQP once, on a standing robot, so that the first
+        control tick costs what every tick costs (a hardware watchdog counts it)."""
+        n, zeros = self.cfg.horizon, np.zeros((self.cfg.horizon, 3))
+        stance = np.ones((n, srb.N_LEGS), bool)
+        feet = np.array([[0.18, -0.13, -0.3], [0.18, 0.13, -0.3], [-0.18, -0.13, -0.3], [-0.18, 0.13, -0.3]])
+        self.solve(MpcInput(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(self.cfg.n_wheels),
+                            np.tile(feet, (n, 1, 1)), stance, zeros, zeros, zeros, zeros))
+        self._clip_to_cone(np.zeros((n, srb.N_LEGS, 3)), stance)  # the fallback's kernel
 
     def reset(self) -> None:
         """Forget the previous plan, the warm start and the failure count."""
@@ -354,30 +372,34 @@ class ConvexMpc:
     def solve(self, inp: MpcInput) -> MpcResult:
         """One MPC tick: update the QP values, warm-start, solve; fall back on failure."""
         cfg, lay = self.cfg, self._layout
-        n, nx, nu = cfg.horizon, cfg.nx, cfg.nu
         t0 = time.perf_counter()
         x0 = np.concatenate([inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s,
                              np.reshape(inp.wheel_momentum_nms, cfg.n_wheels)])
         contact = np.asarray(inp.contact_schedule, bool)
         feet = np.asarray(inp.feet_rel_com_world_m, float)
-        x_ref = self._reference(inp, x0)
+        if feet.ndim == 2:
+            feet = np.ascontiguousarray(np.broadcast_to(feet, (cfg.horizon,) + feet.shape))
+        roll_offset = (cfg.k_phi_rad_per_nms * float(self._roll_axis_components @ x0[srb.N_BASE_STATES :])
+                       if cfg.wheel is not None else 0.0)
+        x_ref = self._x_ref
+        kernels.reference_states(np.asarray(inp.ref_rpy_rad, float), np.asarray(inp.ref_com_world_m, float),
+                                 np.asarray(inp.ref_ang_vel_world, float), np.asarray(inp.ref_lin_vel_world, float),
+                                 float(x0[2]), roll_offset, x_ref)
         if not np.isfinite(x0.sum() + feet.sum() + x_ref.sum()):  # any NaN or ±inf makes the sum non-finite
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
-        origin = np.zeros(nx)  # of the local frame: measured yaw and horizontal CoM position
+        origin = np.zeros(cfg.nx)  # of the local frame: measured yaw and horizontal CoM position
         origin[2:5] = x0[2:5]
-        yaw = np.empty(n)  # step k is linearized at the yaw of x_k
+        yaw = np.empty(cfg.horizon)  # step k is linearized at the yaw of x_k
         yaw[0], yaw[1:] = x0[2], x_ref[:-1, 2]
 
-        e, f, g, _ = self._model.trapezoidal(yaw, feet, cfg.dt_s)
-        (ei, ej), (fi, fj), (gi, gj) = lay.mask_e, lay.mask_f, lay.mask_g
-        dynamic = np.concatenate([e[:, ei, ej].ravel(), -f[1:, fi, fj].ravel(), -g[:, gi, gj].ravel()])
+        dynamic, f_first = self._dynamic, self._f_first
+        kernels.dynamics_values(yaw, feet, cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg,
+                                *lay.dynamic_flat_idx, dynamic, f_first)
         self._ax[lay.dynamic_pos] = dynamic
-        self._l[:nx] = self._u[:nx] = self._gravity_step + f[0] @ (x0 - origin)
-        self._l[lay.force_row0 : lay.torque_row0] = np.where(contact[:, :, None], self._force_l, 0.0).ravel()
-        self._u[lay.force_row0 : lay.torque_row0] = np.where(contact[:, :, None], self._force_u, 0.0).ravel()
-        if cfg.wheel is not None:
-            self._set_momentum_bounds(x0[srb.N_BASE_STATES :])
-        self._q[: lay.n_state_vars] = ((origin - x_ref) * self._q_weights).ravel()
+        self._l[: cfg.nx] = self._u[: cfg.nx] = self._gravity_step + f_first @ (x0 - origin)
+        kernels.bounds_and_cost(contact, self._force_l, self._force_u, lay.force_row0, x0[srb.N_BASE_STATES :],
+                                self._momentum_max, self._momentum_drain, lay.momentum_row0, x_ref, origin,
+                                self._q_weights, self._l, self._u, self._q)
         accepted = self._qp.update(self._q, self._l, self._u, dynamic)
         t1 = time.perf_counter()
         status, z = self._qp.solve() if accepted else ("update rejected", None)
@@ -387,33 +409,18 @@ class ConvexMpc:
             return self._fallback(contact, x0, status, build_ms, solve_ms)
 
         self._solution = z  # [x_1 … x_N (local frame), u_0 … u_{N-1}] before the projection below
-        inputs = z[lay.n_state_vars :].reshape(n, nu)
-        forces = self._clip_to_cone(inputs[:, : srb.N_FORCES].reshape(n, srb.N_LEGS, 3), contact)
-        wheel_torque = np.minimum(np.maximum(inputs[:, srb.N_FORCES :], -self._torque_max), self._torque_max)
-        self._plan = _Plan(forces, wheel_torque, z[: lay.n_state_vars].reshape(n, nx) + origin)
-        return _result(self._plan, contact[0], status, False, build_ms, solve_ms)
-
-    def _reference(self, inp: MpcInput, x0: np.ndarray) -> np.ndarray:
-        """(N, nx) reference for x_1 … x_N: yaw unwrapped next to ψ_0, roll + K_φ ρ_x (eq. 2.19), ρ^ref = 0."""
-        x_ref = np.concatenate([inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world,
-                                inp.ref_lin_vel_world, self._zero_momenta], axis=1)
-        x_ref[:, 2] = x0[2] + (x_ref[:, 2] - x0[2] + np.pi) % (2 * np.pi) - np.pi
-        if self.cfg.wheel is not None:
-            x_ref[:, 0] += self.cfg.k_phi_rad_per_nms * (self._roll_axis_components @ x0[srb.N_BASE_STATES :])
-        return x_ref
-
-    def _set_momentum_bounds(self, rho0_nms: np.ndarray) -> None:
-        """|ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max): an over-limit start comes back as fast as allowed."""
-        bound = np.maximum(self._momentum_max, np.abs(rho0_nms) - self._momentum_drain).ravel()
-        row0 = self._layout.momentum_row0
-        self._l[row0:], self._u[row0:] = -bound, bound
+        n = cfg.horizon
+        plan = _Plan(np.empty((n, srb.N_LEGS, 3)), np.empty((n, cfg.n_wheels)), np.empty((n, cfg.nx)))
+        kernels.plan_from_solution(z, contact, cfg.mu, cfg.fz_min_n, cfg.fz_max_n, self._torque_max, origin,
+                                   plan.forces, plan.wheel_torque, plan.states)
+        self._plan = plan
+        return _result(plan, contact[0], status, False, build_ms, solve_ms)
 
     def _clip_to_cone(self, forces_n: np.ndarray, contact: np.ndarray) -> np.ndarray:
-        """Remove the solver-tolerance violations: f_z into [f_min, f_max] (0 in swing), |f_x|, |f_y| ≤ μ f_z."""
-        fz = np.minimum(np.maximum(forces_n[..., 2:], self.cfg.fz_min_n), self.cfg.fz_max_n)
-        fz *= contact[..., None]
-        limit = self.cfg.mu * fz
-        return np.concatenate([np.minimum(np.maximum(forces_n[..., :2], -limit), limit), fz], axis=-1)
+        """Forces within the friction pyramid and the normal-force box (0 on swing feet)."""
+        out = np.empty_like(forces_n)
+        kernels.clip_to_cone(forces_n, contact, self.cfg.mu, self.cfg.fz_min_n, self.cfg.fz_max_n, out)
+        return out
 
     def _fallback(self, contact: np.ndarray, x0: np.ndarray, status: str, build_ms: float,
                   solve_ms: float) -> MpcResult:

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadcal.backends.base import SensorState
+from quadcal.jit import njit
 from quadcal.model.kinematics import RobotKinematics
-from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, skew
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 
 GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])
 
@@ -57,6 +58,15 @@ class LegImuEstimator:
         self._r_meas = np.repeat([self.r_pos, self.r_vel], 3)
         self.foot_anchor_world = np.zeros((4, 3))
         self.was_stance = np.zeros(4, dtype=bool)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load the compiled filter step (`quadcal.jit`) on scratch copies, so the first tick costs what every
+        tick costs."""
+        three, legs = np.zeros(3), np.zeros((4, 3))
+        _kalman_step(self.x.copy(), self.p_cov.copy(), self._f, self._q_process, self._r_meas, self.dt, np.eye(3),
+                     three, three, np.zeros(12), legs, np.zeros((4, 3, 3)), np.ones(4, bool), self.was_stance.copy(),
+                     legs.copy(), legs.copy(), legs.copy())
 
     def reset(self, state: SensorState, base_pos_world_m: np.ndarray) -> None:
         """Start at a known base position, at rest, with all four feet latched where they are."""
@@ -68,37 +78,69 @@ class LegImuEstimator:
         self.was_stance[:] = True
 
     def update(self, state: SensorState, stance: np.ndarray) -> BodyEstimate:
-        kin, dt = self.kin, self.dt
+        """One predict-correct step with this tick's IMU, encoders and the feet counted as standing."""
         rot = quat_wxyz_to_matrix(state.imu_quat_wxyz)
         omega_b = state.imu_gyro_rad_s
-        q, dq = state.q_joint_rad, state.dq_joint_rad_s
-        feet_b, jac, com_b = kin.leg_state_base(q)
-        feet_vel_b = np.einsum("lij,lj->li", jac, dq.reshape(4, 3))
-        # Predict.
-        acc = rot @ state.imu_acc_m_s2 + GRAVITY_WORLD_M_S2
-        self.x[0:3] += dt * self.x[3:6] + 0.5 * dt * dt * acc
-        self.x[3:6] += dt * acc
-        self.p_cov = self._f @ self.p_cov @ self._f.T + self._q_process
-        # Latch feet that just touched down, at their current estimated world position.
-        feet_w_now = self.x[0:3] + feet_b @ rot.T
-        touchdown = stance & ~self.was_stance
-        self.foot_anchor_world[touchdown] = feet_w_now[touchdown]
-        self.was_stance = stance.copy()
-        # Correct with every stance foot.
-        legs = np.flatnonzero(stance)
-        if legs.size:
-            vel_meas = -(feet_vel_b[legs] + feet_b[legs] @ skew(omega_b).T) @ rot.T
-            pos_meas = self.foot_anchor_world[legs] - feet_b[legs] @ rot.T
-            z = np.concatenate([pos_meas.mean(axis=0), vel_meas.mean(axis=0)])
-            # The measurement is the state itself (H = I): S = P + R/n, K = P S⁻¹.
-            s_cov = self.p_cov + np.diag(self._r_meas / legs.size)
-            k = np.linalg.solve(s_cov, self.p_cov).T
-            self.x = self.x + k @ (z - self.x)
-            self.p_cov = self.p_cov - k @ self.p_cov
-        pos = self.x[0:3].copy()
+        feet_b, jac, com_b = self.kin.leg_state_base(state.q_joint_rad)
+        feet_vel_b, feet_w = np.empty((4, 3)), np.empty((4, 3))
+        _kalman_step(self.x, self.p_cov, self._f, self._q_process, self._r_meas, self.dt, rot,
+                     np.asarray(state.imu_acc_m_s2, float), np.asarray(omega_b, float),
+                     np.asarray(state.dq_joint_rad_s, float), feet_b, jac, np.asarray(stance, np.bool_),
+                     self.was_stance, self.foot_anchor_world, feet_vel_b, feet_w)
         return BodyEstimate(
             rot_base_to_world=rot, rpy_rad=quat_wxyz_to_rpy(state.imu_quat_wxyz),
             ang_vel_world_rad_s=rot @ omega_b, ang_vel_base_rad_s=omega_b.copy(),
-            pos_world_m=pos, vel_world_m_s=self.x[3:6].copy(), feet_base_m=feet_b,
-            feet_world_m=pos + feet_b @ rot.T, feet_vel_base_m_s=feet_vel_b, leg_jacobians_base=jac,
-            com_base_m=com_b)
+            pos_world_m=self.x[0:3].copy(), vel_world_m_s=self.x[3:6].copy(), feet_base_m=feet_b,
+            feet_world_m=feet_w, feet_vel_base_m_s=feet_vel_b, leg_jacobians_base=jac, com_base_m=com_b)
+
+
+@njit
+def _kalman_step(x: np.ndarray, p_cov: np.ndarray, f: np.ndarray, q_process: np.ndarray, r_meas: np.ndarray,
+                 dt_s: float, rot: np.ndarray, imu_acc_m_s2: np.ndarray, omega_base_rad_s: np.ndarray,
+                 dq_joint_rad_s: np.ndarray, feet_base_m: np.ndarray, jac_base: np.ndarray, stance: np.ndarray,
+                 was_stance: np.ndarray, anchor_world_m: np.ndarray, feet_vel_base_out: np.ndarray,
+                 feet_world_out: np.ndarray) -> None:
+    """The filter in place (x, P, anchors, was_stance); fills the feet's base-frame velocity J dq and the
+    feet's world positions after the correction.
+
+    Predict: a = R f_imu + g, p += v dt + ½ a dt², v += a dt, P = F P Fᵀ + Q. Touchdown latches a foot at
+    p + R p_i,b. Correct (H = I) with the mean over the n stance feet of p_i,world − R p_i,b and
+    −R (J_i dq_i + ω_b × p_i,b): S = P + R_meas/n, K = P S⁻¹, x += K (z − x), P −= K P.
+    """
+    acc = rot @ imu_acc_m_s2 + GRAVITY_WORLD_M_S2
+    for a in range(3):
+        x[a] += dt_s * x[3 + a] + 0.5 * dt_s * dt_s * acc[a]
+        x[3 + a] += dt_s * acc[a]
+    p_cov[:, :] = f @ p_cov @ f.T + q_process
+    wx, wy, wz = omega_base_rad_s[0], omega_base_rad_s[1], omega_base_rad_s[2]
+    z = np.zeros(6)
+    n_stance = 0
+    for leg in range(4):
+        p = feet_base_m[leg]
+        for a in range(3):
+            feet_vel_base_out[leg, a] = (jac_base[leg, a, 0] * dq_joint_rad_s[3 * leg]
+                                         + jac_base[leg, a, 1] * dq_joint_rad_s[3 * leg + 1]
+                                         + jac_base[leg, a, 2] * dq_joint_rad_s[3 * leg + 2])
+        rel_world = rot @ p
+        if stance[leg] and not was_stance[leg]:
+            anchor_world_m[leg] = x[0:3] + rel_world
+        was_stance[leg] = stance[leg]
+        if stance[leg]:
+            n_stance += 1
+            v = feet_vel_base_out[leg]
+            v_rel = np.array([v[0] + wy * p[2] - wz * p[1], v[1] + wz * p[0] - wx * p[2],
+                              v[2] + wx * p[1] - wy * p[0]])
+            vel_world = rot @ v_rel
+            for a in range(3):
+                z[a] += anchor_world_m[leg, a] - rel_world[a]
+                z[3 + a] -= vel_world[a]
+    if n_stance:
+        z /= n_stance
+        s_cov = p_cov.copy()
+        for i in range(6):
+            s_cov[i, i] += r_meas[i] / n_stance
+        gain = np.linalg.solve(s_cov, p_cov).T
+        x += gain @ (z - x)
+        p_cov[:, :] = p_cov - gain @ p_cov
+    for leg in range(4):
+        feet_world_out[leg] = x[0:3] + rot @ feet_base_m[leg]

@@ -1,8 +1,8 @@
 """Locomotion controller (thesis Fig. 2.1): gait scheduler, convex MPC for the stance feet (and wheels),
 Raibert footholds and task-space PD for the swing feet, from the state estimator's view of the robot.
 
-Stance legs: τ_i = −J_iᵀ Rᵀ f_i (eq. 2.18, with f_i the ground-reaction force ON the foot that the MPC plans;
-the leg pushes with −f_i). Swing legs: eq. 2.21 on the Bezier reference toward the eq. 2.20 foothold.
+Joint torques: `leg_torques` (stance −Jᵀ Rᵀ f, eq. 2.18; swing eq. 2.21 on the Bezier reference toward the
+eq. 2.20 foothold).
 """
 
 from __future__ import annotations
@@ -17,9 +17,10 @@ from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
 from quadcal.control.srb_model import rot_z
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
-from quadcal.control.swing import foothold_world, swing_reference, task_space_pd_torque
+from quadcal.control.leg_torques import leg_torques
+from quadcal.control.swing import foothold_world
 from quadcal.model.kinematics import RobotKinematics
-from quadcal.rotations import skew
+from quadcal.rotations import cross
 from quadcal.profile import Gait, Profile
 
 HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip
@@ -107,8 +108,8 @@ class LocomotionController:
         self.contact_threshold_n = contact_threshold_n
         self.contact_settle_s = contact_settle_s
         self._loaded_s = np.zeros(4)
-        self.kp = np.asarray(profile.gains.swing_kp_n_per_m)
-        self.kd = np.asarray(profile.gains.swing_kd_n_s_per_m)
+        self.kp = np.asarray(profile.gains.swing_kp_n_per_m, float)
+        self.kd = np.asarray(profile.gains.swing_kd_n_s_per_m, float)
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
         self._roll_axis_x = np.array([w.axis_in_base[0] for w in profile.wheels])  # ρ_x = Σ_j W_jx ρ_j
         hips = np.array([[0.1805, -1], [0.1805, 1], [-0.1805, -1], [-0.1805, 1]])
@@ -126,6 +127,15 @@ class LocomotionController:
         self._yaw_des = 0.0
         self._swing_start = np.zeros((4, 3))
         self._foot_target = np.zeros((4, 3))
+        n = profile.mpc.horizon
+        self._steps_dt = profile.mpc.dt_s * np.arange(1, n + 1)[:, None]  # (N, 1): t of x_1 … x_N
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load the compiled torque kernel (`quadcal.jit`) so the first tick costs what every tick costs."""
+        legs, three = np.zeros((4, 3)), np.zeros(3)
+        leg_torques(np.ones(4, bool), legs, legs, 0.0, np.zeros(4), 1.0, np.eye(3), three, three, three,
+                    np.zeros((4, 3, 3)), legs, legs, legs, self.kp, self.kd, legs, np.empty(12), np.empty((4, 3)))
 
     # --- set-up --------------------------------------------------------------------------------
     def reset(self, state: SensorState, base_pos_world_m: np.ndarray) -> None:
@@ -154,11 +164,12 @@ class LocomotionController:
         est = self.estimator.update(state, self._odometry_feet(state, phase.stance))
         rot, yaw = est.rot_base_to_world, float(est.rpy_rad[2])
         self._yaw_des += cmd_vel.wz_rad_s * self.dt
-        rz = rot_z(np.float64(yaw))
+        rz = rot_z(yaw)
         v_des_world = rz @ np.array([cmd_vel.vx_m_s, cmd_vel.vy_m_s, 0.0])
         com_base = est.com_base_m + self.com_correction_base_m
-        com_world = est.pos_world_m + rot @ com_base
-        com_vel_world = est.vel_world_m_s + skew(est.ang_vel_world_rad_s) @ (rot @ com_base)
+        com_rel_world = rot @ com_base
+        com_world = est.pos_world_m + com_rel_world
+        com_vel_world = est.vel_world_m_s + cross(est.ang_vel_world_rad_s, com_rel_world)
         stance_feet = est.feet_world_m[phase.stance]
         if stance_feet.size:
             self._ground_z += 0.01 * (float(stance_feet[:, 2].mean()) - self._ground_z)
@@ -179,22 +190,11 @@ class LocomotionController:
         solve_now = self._last_mpc is None or self._tick % self.mpc_every == 0
         mpc_res = (self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho,
                                   float(com_base[2])) if solve_now else self._last_mpc)
-        tau = np.zeros(12)
-        foot_des = est.feet_world_m.copy()
-        if swing.any():
-            idx = np.flatnonzero(swing)
-            p_ref, v_ref = swing_reference(self._swing_start[idx], self._foot_target[idx], self.gait.swing_height_m,
-                                           phase.swing_progress[idx], phase.swing_duration_s)
-            foot_des[idx] = p_ref
-            omega_skew_b = skew(est.ang_vel_base_rad_s)
-            for k, i in enumerate(idx):
-                p_des_b = rot.T @ (p_ref[k] - est.pos_world_m)
-                v_des_b = rot.T @ (v_ref[k] - est.vel_world_m_s) - omega_skew_b @ p_des_b
-                tau[3 * i:3 * i + 3] = task_space_pd_torque(est.leg_jacobians_base[i], p_des_b, est.feet_base_m[i],
-                                                           v_des_b, est.feet_vel_base_m_s[i], self.kp, self.kd)
-        for i in np.flatnonzero(phase.stance):
-            f_base = rot.T @ mpc_res.forces_world_n[i]
-            tau[3 * i:3 * i + 3] = -est.leg_jacobians_base[i].T @ f_base
+        tau, foot_des = np.empty(12), np.empty((4, 3))
+        leg_torques(phase.stance, self._swing_start, self._foot_target, self.gait.swing_height_m,
+                    phase.swing_progress, phase.swing_duration_s, rot, est.pos_world_m, est.vel_world_m_s,
+                    est.ang_vel_base_rad_s, est.leg_jacobians_base, est.feet_base_m, est.feet_vel_base_m_s,
+                    est.feet_world_m, self.kp, self.kd, mpc_res.forces_world_n, tau, foot_des)
         cmd = Command.zero(self.n_wheels)
         cmd.tau_joint_nm = tau
         cmd.kd_nm_s_per_rad = np.repeat(np.where(swing, SWING_JOINT_KD_NM_S_PER_RAD, 0.0), 3)
@@ -231,23 +231,25 @@ class LocomotionController:
                   com_vel_world: np.ndarray, v_des_world: np.ndarray, cmd_vel: VelocityCommand,
                   wheel_momentum_nms: np.ndarray, com_base_z_m: float) -> MpcResult:
         s = self.profile.mpc
-        n, dt = s.horizon, s.dt_s
-        steps = np.arange(1, n + 1)[:, None]
-        schedule = self.scheduler.contact_schedule(tg, n, dt)
+        n, steps_dt = s.horizon, self._steps_dt
+        schedule = self.scheduler.contact_schedule(tg, n, s.dt_s)
         schedule[0] = stance
-        ref_com = com_world + steps * dt * v_des_world
+        com_path = com_world + steps_dt * v_des_world  # at x_1 … x_N
+        ref_com = com_path.copy()
         ref_com[:, 2] = self._ground_z + s.body_height_m + com_base_z_m
         if self.line_y_world_m is not None:
             height = float(com_world[2] - np.mean(est.feet_world_m[:, 2]))
             ref_com[:, 1] = line_com_reference_y(self.line_y_world_m, height, s.k_phi_rad_per_nms,
                                                  self._roll_momentum(wheel_momentum_nms))
         ref_rpy = np.zeros((n, 3))
-        ref_rpy[:, 2] = self._yaw_des + steps[:, 0] * dt * cmd_vel.wz_rad_s
-        ref_w = np.tile([0.0, 0.0, cmd_vel.wz_rad_s], (n, 1))
-        ref_v = np.tile(v_des_world, (n, 1))
+        ref_rpy[:, 2] = self._yaw_des + steps_dt[:, 0] * cmd_vel.wz_rad_s
+        ref_w = np.zeros((n, 3))
+        ref_w[:, 2] = cmd_vel.wz_rad_s
+        ref_v = np.empty((n, 3))
+        ref_v[:] = v_des_world
         # Feet over the horizon: stance feet stay, swing feet land on their targets.
         feet = np.where(stance[:, None], est.feet_world_m, self._foot_target)
-        feet_rel = feet[None, :, :] - (com_world + (steps - 1) * dt * v_des_world)[:, None, :]
+        feet_rel = feet[None, :, :] - (com_path - s.dt_s * v_des_world)[:, None, :]  # CoM at x_0 … x_{N−1}
         inp = MpcInput(rpy_rad=est.rpy_rad, com_world_m=com_world, ang_vel_world_rad_s=est.ang_vel_world_rad_s,
                        lin_vel_world_m_s=com_vel_world, wheel_momentum_nms=wheel_momentum_nms,
                        feet_rel_com_world_m=feet_rel, contact_schedule=schedule, ref_rpy_rad=ref_rpy,

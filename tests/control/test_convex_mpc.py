@@ -6,6 +6,7 @@ import numpy as np
 import osqp
 import pytest
 
+from quadcal.control import mpc_kernels as kernels
 from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, WheelModel
 from quadcal.errors import InputError
@@ -41,6 +42,23 @@ def make_input(n_wheels: int = 2, contact: np.ndarray = TROT, **overrides) -> Mp
         ref_lin_vel_world=np.tile([0.3, 0.0, 0.0], (N, 1)),
     )
     return replace(inp, **overrides)
+
+
+@pytest.mark.parametrize("wheels", [True, False])
+def test_compiled_dynamics_values_equal_the_numpy_model(wheels):
+    """The tick's kernel writes exactly the E, −F, −G entries of `SrbModel.trapezoidal` (random yaw and feet)."""
+    cfg = make_config(wheels)
+    rng = np.random.default_rng(5)
+    yaw, feet = rng.uniform(-np.pi, np.pi, N), rng.uniform(-0.4, 0.4, (N, 4, 3))
+    lay = ConvexMpc(cfg)._layout
+    out, f_first = np.empty(len(lay.dynamic_pos)), np.empty((cfg.nx, cfg.nx))
+    kernels.dynamics_values(yaw, feet, cfg.dt_s, np.linalg.inv(cfg.inertia_base_kgm2), cfg.wheel_axes, cfg.mass_kg,
+                            *lay.dynamic_flat_idx, out, f_first)
+    e, f, g, _ = srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes).trapezoidal(yaw, feet, cfg.dt_s)
+    (ei, ej), (fi, fj), (gi, gj) = lay.mask_e, lay.mask_f, lay.mask_g
+    expected = np.concatenate([e[:, ei, ej].ravel(), -f[1:, fi, fj].ravel(), -g[:, gi, gj].ravel()])
+    np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(f_first, f[0], rtol=1e-13, atol=1e-15)
 
 
 @pytest.mark.parametrize("wheels", [True, False])

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 from quadcal.control.gait import GaitScheduler
+from quadcal.control.leg_torques import leg_torques
 from quadcal.control.swing import foothold_world, swing_reference, task_space_pd_torque
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Gait, load_profile
+from quadcal.rotations import quat_wxyz_to_matrix, rpy_to_quat_wxyz
 
 
 @pytest.fixture(scope="module")
@@ -54,22 +56,49 @@ def test_foothold_moves_with_velocity_eq_2_20() -> None:
 
 
 def test_stance_mapping_matches_finite_difference_jacobian(kin: RobotKinematics) -> None:
-    """τ = −Jᵀ f: the joint torques balancing a foot force f equal −∂(f·p)/∂q by virtual work."""
+    """The controller's stance torques τ = −Jᵀ Rᵀ f balance a world foot force f: by virtual work they equal
+    −∂(f · R p(q))/∂q, with R a tilted base."""
     rng = np.random.default_rng(3)
     q = np.tile([0.05, 0.85, -1.7], 4) + rng.normal(0, 0.05, 12)
-    jac = kin.leg_jacobians_base(q)
+    rot = quat_wxyz_to_matrix(rpy_to_quat_wxyz(0.1, -0.2, 0.7))
     f = rng.normal(0, 40, (4, 3))
+    legs, three = np.zeros((4, 3)), np.zeros(3)
+    tau = np.empty(12)
+    leg_torques(np.ones(4, bool), legs, legs, 0.0, np.zeros(4), 1.0, rot, three, three, three,
+                kin.leg_jacobians_base(q), kin.foot_positions_base(q), legs, legs, three, three, f, tau,
+                np.empty((4, 3)))
     eps = 1e-6
     for leg in range(4):
-        tau = -jac[leg].T @ f[leg]
         fd = np.zeros(3)
         for j in range(3):
             dq = np.zeros(12)
             dq[3 * leg + j] = eps
-            p_plus = kin.foot_positions_base(q + dq)[leg]
-            p_minus = kin.foot_positions_base(q - dq)[leg]
+            p_plus = rot @ kin.foot_positions_base(q + dq)[leg]
+            p_minus = rot @ kin.foot_positions_base(q - dq)[leg]
             fd[j] = -f[leg] @ (p_plus - p_minus) / (2 * eps)
-        np.testing.assert_allclose(tau, fd, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(tau[3 * leg:3 * leg + 3], fd, rtol=1e-6, atol=1e-6)
+
+
+def test_swing_torques_track_the_reference_in_the_base_frame(kin: RobotKinematics) -> None:
+    """A swing leg gets eq. 2.21 on its Bezier reference moved into the (moving, rotating) base frame."""
+    rng = np.random.default_rng(4)
+    q = np.tile([0.0, 0.9, -1.8], 4)
+    jac, feet_b = kin.leg_jacobians_base(q), kin.foot_positions_base(q)
+    rot = quat_wxyz_to_matrix(rpy_to_quat_wxyz(0.05, 0.1, -0.4))
+    pos, vel, omega = np.array([0.3, 0.1, 0.3]), np.array([0.4, -0.1, 0.05]), np.array([0.2, -0.3, 0.5])
+    start, end = rng.normal(0, 0.2, (4, 3)), rng.normal(0, 0.2, (4, 3))
+    progress, feet_vel_b = rng.uniform(0, 1, 4), rng.normal(0, 0.3, (4, 3))
+    kp, kd = np.array([400.0, 500.0, 600.0]), np.array([8.0, 9.0, 10.0])
+    tau, foot_des = np.empty(12), np.empty((4, 3))
+    leg_torques(np.zeros(4, bool), start, end, 0.08, progress, 0.15, rot, pos, vel, omega, jac, feet_b, feet_vel_b,
+                np.zeros((4, 3)), kp, kd, np.zeros((4, 3)), tau, foot_des)
+    p_ref, v_ref = swing_reference(start, end, 0.08, progress, 0.15)
+    np.testing.assert_allclose(foot_des, p_ref, atol=1e-15)
+    for leg in range(4):
+        p_des = rot.T @ (p_ref[leg] - pos)
+        v_des = rot.T @ (v_ref[leg] - vel) - np.cross(omega, p_des)
+        expected = jac[leg].T @ (kp * (p_des - feet_b[leg]) + kd * (v_des - feet_vel_b[leg]))
+        np.testing.assert_allclose(tau[3 * leg:3 * leg + 3], expected, rtol=1e-12, atol=1e-12)
 
 
 def test_task_space_pd_pulls_foot_toward_target(kin: RobotKinematics) -> None:
