@@ -13,6 +13,7 @@ import numpy as np
 
 from quadcal.backends.base import LEG_NAMES, Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.errors import BackendError, InputError
+from quadcal.jit import njit
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco
 from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
@@ -52,15 +53,15 @@ class MujocoBackend:
             return i
 
         legs = [jid(n) for n in MJCF_JOINT_NAMES]
-        self._qadr = m.jnt_qposadr[legs]
-        self._vadr = m.jnt_dofadr[legs]
-        self._leg_act = np.array([self._actuator_for(j) for j in legs])
+        self._qadr = m.jnt_qposadr[legs].astype(np.intp)
+        self._vadr = m.jnt_dofadr[legs].astype(np.intp)
+        self._leg_act = np.array([self._actuator_for(j) for j in legs], dtype=np.intp)
         wheels = [jid(w.joint) for w in profile.wheels]
         self._wheel_vadr = m.jnt_dofadr[wheels].astype(int)
         self._wheel_qadr = m.jnt_qposadr[wheels].astype(int)
-        self._wheel_act = np.array([self._actuator_for(j) for j in wheels], dtype=int)
-        self._leg_ctrl_max = m.actuator_ctrlrange[self._leg_act, 1]
-        self._wheel_ctrl_max = m.actuator_ctrlrange[self._wheel_act, 1] if wheels else np.zeros(0)
+        self._wheel_act = np.array([self._actuator_for(j) for j in wheels], dtype=np.intp)
+        self._leg_ctrl_max = m.actuator_ctrlrange[self._leg_act, 1].copy()
+        self._wheel_ctrl_max = m.actuator_ctrlrange[self._wheel_act, 1].copy() if wheels else np.zeros(0)
         self._sensor = {name: self._sensor_slice(name) for name in
                         ["imu_quat", "imu_gyro", "imu_acc"] + [f"{leg}_foot_touch" for leg in LEG_NAMES]}
         self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
@@ -68,13 +69,17 @@ class MujocoBackend:
                                       for leg in LEG_NAMES])
         self._lock_eq = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"lock_{n}")
                                   for n in MJCF_JOINT_NAMES])
-        foot_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot_geom") for leg in LEG_NAMES}
-        self._foot_geom_index = {g: i for i, g in enumerate(
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot_geom") for leg in LEG_NAMES)}
+        self._foot_of_geom = np.full(m.ngeom, -1, dtype=np.intp)  # leg index of each foot geom, −1 elsewhere
+        for i, leg in enumerate(LEG_NAMES):
+            self._foot_of_geom[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot_geom")] = i
         robot_bodies = self._subtree(self._trunk)
         self._robot_geom = np.isin(m.geom_bodyid, list(robot_bodies))
-        self._foot_geoms = foot_geoms
-        self._cmd = Command.zero(self.n_wheels)
+        self._cmd = c = Command.zero(self.n_wheels)
+        # Load the compiled kernels (`quadcal.jit`) now, not in the first tick.
+        _servo_ctrl(self.data.qpos, self.data.qvel, self._qadr, self._vadr, self._leg_act, self._wheel_act,
+                    self._leg_ctrl_max, self._wheel_ctrl_max, c.tau_joint_nm, c.q_des_rad, c.dq_des_rad_s,
+                    c.kp_nm_per_rad, c.kd_nm_s_per_rad, c.tau_wheel_nm, False, self.data.ctrl.copy())
+        _robot_contacts(np.zeros((0, 2), np.int32), 0, self._robot_geom, self._foot_of_geom, np.zeros(4, bool))
         self.reset(start)
 
     # --- set-up -------------------------------------------------------------------------------
@@ -138,19 +143,14 @@ class MujocoBackend:
 
     def advance(self) -> None:
         mj, m, d, c = self._mj, self.model, self.data, self._cmd
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
         for _ in range(self.substeps):
-            q, dq = d.qpos[self._qadr], d.qvel[self._vadr]
-            if c.damping_only:
-                tau = -DAMPING_MODE_KD_NM_S_PER_RAD * dq
-            else:
-                tau = c.tau_joint_nm + c.kp_nm_per_rad * (c.q_des_rad - q) + c.kd_nm_s_per_rad * (c.dq_des_rad_s - dq)
-            d.ctrl[self._leg_act] = np.clip(tau, -self._leg_ctrl_max, self._leg_ctrl_max)
-            if self.n_wheels:
-                wheel_tau = np.zeros(self.n_wheels) if c.damping_only else c.tau_wheel_nm
-                d.ctrl[self._wheel_act] = np.clip(wheel_tau, -self._wheel_ctrl_max, self._wheel_ctrl_max)
+            _servo_ctrl(qpos, qvel, self._qadr, self._vadr, self._leg_act, self._wheel_act, self._leg_ctrl_max,
+                        self._wheel_ctrl_max, c.tau_joint_nm, c.q_des_rad, c.dq_des_rad_s, c.kp_nm_per_rad,
+                        c.kd_nm_s_per_rad, c.tau_wheel_nm, c.damping_only, ctrl)
             mj.mj_step(m, d)
         self._truth = None
-        if not np.all(np.isfinite(d.qpos)):
+        if not np.isfinite(qpos).all():
             raise BackendError("MuJoCo simulation diverged (non-finite state)")
 
     def close(self) -> None:
@@ -165,15 +165,8 @@ class MujocoBackend:
     def _compute_truth(self) -> GroundTruth:
         d = self.data
         contact = np.zeros(4, dtype=bool)
-        non_foot = False
-        for k in range(d.ncon):
-            g1, g2 = int(d.contact.geom1[k]), int(d.contact.geom2[k])
-            for a, b in ((g1, g2), (g2, g1)):
-                if self._robot_geom[a] and not self._robot_geom[b]:
-                    if a in self._foot_geom_index:
-                        contact[self._foot_geom_index[a]] = True
-                    else:
-                        non_foot = True
+        non_foot = _robot_contacts(np.ascontiguousarray(d.contact.geom), d.ncon, self._robot_geom, self._foot_of_geom,
+                                   contact)
         return GroundTruth(
             t_s=float(d.time),
             base_pos_world_m=d.qpos[0:3].copy(),
@@ -211,3 +204,38 @@ class MujocoBackend:
     def wheel_angles_rad(self) -> np.ndarray:
         """Wheel rotor angles (encoders), used for kinematics only."""
         return self.data.qpos[self._wheel_qadr].copy()
+
+
+@njit
+def _servo_ctrl(qpos: np.ndarray, qvel: np.ndarray, qadr: np.ndarray, vadr: np.ndarray, leg_act: np.ndarray,
+                wheel_act: np.ndarray, leg_ctrl_max: np.ndarray, wheel_ctrl_max: np.ndarray, tau_ff: np.ndarray,
+                q_des: np.ndarray, dq_des: np.ndarray, kp: np.ndarray, kd: np.ndarray, tau_wheel: np.ndarray,
+                damping_only: bool, ctrl: np.ndarray) -> None:
+    """Actuator controls for one physics step: the servo law τ = τ_ff + kp (q_des − q) + kd (dq_des − dq)
+    (damping mode: τ = −kd_damping dq, wheels 0), each clamped to its actuator's range."""
+    for j in range(qadr.shape[0]):
+        q, dq = qpos[qadr[j]], qvel[vadr[j]]
+        if damping_only:
+            tau = -DAMPING_MODE_KD_NM_S_PER_RAD * dq
+        else:
+            tau = tau_ff[j] + kp[j] * (q_des[j] - q) + kd[j] * (dq_des[j] - dq)
+        ctrl[leg_act[j]] = min(max(tau, -leg_ctrl_max[j]), leg_ctrl_max[j])
+    for w in range(wheel_act.shape[0]):
+        tau = 0.0 if damping_only else tau_wheel[w]
+        ctrl[wheel_act[w]] = min(max(tau, -wheel_ctrl_max[w]), wheel_ctrl_max[w])
+
+
+@njit
+def _robot_contacts(geom_pairs: np.ndarray, n_contacts: int, robot_geom: np.ndarray, foot_of_geom: np.ndarray,
+                    foot_contact_out: np.ndarray) -> bool:
+    """Contacts between the robot and the world: marks the feet touching in foot_contact_out, and returns
+    whether any other robot geom touches the world. Robot–robot contacts are not counted."""
+    non_foot = False
+    for k in range(n_contacts):
+        for a, b in ((geom_pairs[k, 0], geom_pairs[k, 1]), (geom_pairs[k, 1], geom_pairs[k, 0])):
+            if robot_geom[a] and not robot_geom[b]:
+                if foot_of_geom[a] >= 0:
+                    foot_contact_out[foot_of_geom[a]] = True
+                else:
+                    non_foot = True
+    return non_foot

@@ -7,6 +7,7 @@ eq. 2.20 foothold).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,12 +16,11 @@ from quadcal.backends.base import Command, SensorState
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, MpcResult, WheelModel
 from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
-from quadcal.control.srb_model import rot_z
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.control.leg_torques import leg_torques
 from quadcal.control.swing import foothold_world
 from quadcal.model.kinematics import RobotKinematics
-from quadcal.rotations import cross
+from quadcal.jit import njit
 from quadcal.profile import Gait, Profile
 
 HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip
@@ -65,6 +65,40 @@ def line_foothold_y(foothold_y_m: np.ndarray, hip_y_m: np.ndarray, line_y_m: flo
     """
     step = foothold_y_m - hip_y_m - k_momentum_m_per_nms * rho_x_nms
     return line_y_m + np.clip(step, -half_width_m, half_width_m)
+
+
+@njit
+def _swing_targets(stance: np.ndarray, swing_progress: np.ndarray, swing_duration_s: float, stance_duration_s: float,
+                   dt_s: float, feet_world_m: np.ndarray, base_pos_world_m: np.ndarray, hips_yaw_frame_m: np.ndarray,
+                   rot_yaw: np.ndarray, com_vel_world_m_s: np.ndarray, v_des_world_m_s: np.ndarray, ground_z_m: float,
+                   swing_start_world_m: np.ndarray, hips_world_out: np.ndarray, target_out: np.ndarray) -> float:
+    """One tick of the swing bookkeeping; returns the new ground height.
+
+    Ground height: low-pass (1 % per tick) toward the mean stance-foot height. A foot lifting off (within 1.5
+    ticks of its swing start) starts its swing where it is. Hips on the ground: p + R_z h_i (h_i from
+    `_hips_on_ground_yaw_frame`); footholds by eq. 2.20 (`foothold_world`) at the ground height.
+    """
+    n_stance, z_sum = 0, 0.0
+    for leg in range(4):
+        if stance[leg]:
+            n_stance += 1
+            z_sum += feet_world_m[leg, 2]
+        elif swing_progress[leg] * swing_duration_s < dt_s * 1.5:
+            swing_start_world_m[leg] = feet_world_m[leg]
+        hips_world_out[leg] = base_pos_world_m + rot_yaw @ hips_yaw_frame_m[leg]
+    if n_stance:
+        ground_z_m += 0.01 * (z_sum / n_stance - ground_z_m)
+    target_out[:, :] = foothold_world(hips_world_out, com_vel_world_m_s, v_des_world_m_s, stance_duration_s)
+    target_out[:, 2] = ground_z_m
+    return ground_z_m
+
+
+def _hips_on_ground_yaw_frame(gait: Gait) -> np.ndarray:
+    """(4, 3) offsets from the base origin, in the yaw frame, of where each foot would sit under its hip
+    (height 0: the foothold's height comes from the ground estimate; narrow gaits: at foot_lateral_m)."""
+    lateral = HIP_OFFSET_Y_M if gait.foot_lateral_m is None else gait.foot_lateral_m
+    return np.array([[0.1805, -lateral, 0.0], [0.1805, lateral, 0.0], [-0.1805, -lateral, 0.0],
+                     [-0.1805, lateral, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -112,11 +146,9 @@ class LocomotionController:
         self.kd = np.asarray(profile.gains.swing_kd_n_s_per_m, float)
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
         self._roll_axis_x = np.array([w.axis_in_base[0] for w in profile.wheels])  # ρ_x = Σ_j W_jx ρ_j
-        hips = np.array([[0.1805, -1], [0.1805, 1], [-0.1805, -1], [-0.1805, 1]])
-        self._hip_x = hips[:, 0]
-        self._hip_side = hips[:, 1]
         self.gait_name = "stand"
         self.scheduler = GaitScheduler(profile.gaits["stand"])
+        self._hips_yaw_frame = _hips_on_ground_yaw_frame(self.gait)
         self._gait_t0 = 0.0
         self.line_y_world_m: float | None = None  # narrow gaits on a beam: footholds and CoM on y = line
         self.line_half_width_m = 0.0  # footholds within y_line ± this (0: on the line) …
@@ -132,8 +164,10 @@ class LocomotionController:
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """Load the compiled torque kernel (`quadcal.jit`) so the first tick costs what every tick costs."""
+        """Load the compiled kernels (`quadcal.jit`) so the first tick costs what every tick costs."""
         legs, three = np.zeros((4, 3)), np.zeros(3)
+        _swing_targets(np.ones(4, bool), np.zeros(4), 0.1, 0.1, self.dt, legs, three, legs, np.eye(3), three, three,
+                       0.0, legs.copy(), legs.copy(), legs.copy())
         leg_torques(np.ones(4, bool), legs, legs, 0.0, np.zeros(4), 1.0, np.eye(3), three, three, three,
                     np.zeros((4, 3, 3)), legs, legs, legs, self.kp, self.kd, legs, np.empty(12), np.empty((4, 3)))
 
@@ -151,6 +185,7 @@ class LocomotionController:
         """Switch gait; the new gait's counter starts now."""
         self.gait_name = name
         self.scheduler = GaitScheduler(self.profile.gaits[name])
+        self._hips_yaw_frame = _hips_on_ground_yaw_frame(self.gait)
         self._gait_t0 = t_s
 
     @property
@@ -164,22 +199,19 @@ class LocomotionController:
         est = self.estimator.update(state, self._odometry_feet(state, phase.stance))
         rot, yaw = est.rot_base_to_world, float(est.rpy_rad[2])
         self._yaw_des += cmd_vel.wz_rad_s * self.dt
-        rz = rot_z(yaw)
-        v_des_world = rz @ np.array([cmd_vel.vx_m_s, cmd_vel.vy_m_s, 0.0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # R_z(ψ): yaw frame → world
+        v_des_world = np.array([c * cmd_vel.vx_m_s - s * cmd_vel.vy_m_s, s * cmd_vel.vx_m_s + c * cmd_vel.vy_m_s, 0.0])
         com_base = est.com_base_m + self.com_correction_base_m
         com_rel_world = rot @ com_base
         com_world = est.pos_world_m + com_rel_world
-        com_vel_world = est.vel_world_m_s + cross(est.ang_vel_world_rad_s, com_rel_world)
-        stance_feet = est.feet_world_m[phase.stance]
-        if stance_feet.size:
-            self._ground_z += 0.01 * (float(stance_feet[:, 2].mean()) - self._ground_z)
-
-        # Swing feet: footholds and references.
-        lift_off = ~phase.stance & (phase.swing_progress * phase.swing_duration_s < self.dt * 1.5)
-        self._swing_start[lift_off] = est.feet_world_m[lift_off]
-        hips_world = self._hip_positions_world(est, rz)
-        target = foothold_world(hips_world, com_vel_world, v_des_world, phase.stance_duration_s)
-        target[:, 2] = self._ground_z
+        (wx, wy, wz), (rx, ry, rz_) = est.ang_vel_world_rad_s.tolist(), com_rel_world.tolist()
+        com_vel_world = est.vel_world_m_s + np.array([wy * rz_ - wz * ry, wz * rx - wx * rz_, wx * ry - wy * rx])
+        hips_world, target = np.empty((4, 3)), np.empty((4, 3))
+        self._ground_z = _swing_targets(phase.stance, phase.swing_progress, phase.swing_duration_s,
+                                        phase.stance_duration_s, self.dt, est.feet_world_m, est.pos_world_m,
+                                        self._hips_yaw_frame, rz, com_vel_world, v_des_world, self._ground_z,
+                                        self._swing_start, hips_world, target)
         rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
         if self.line_y_world_m is not None:
             target[:, 1] = line_foothold_y(target[:, 1], hips_world[:, 1], self.line_y_world_m,
@@ -219,13 +251,6 @@ class LocomotionController:
         if not self.use_wheels:
             return 0.0
         return float(self._roll_axis_x @ wheel_momentum_nms)
-
-    def _hip_positions_world(self, est: BodyEstimate, rz: np.ndarray) -> np.ndarray:
-        """Where each foot would sit under its hip, in the yaw frame, on the ground (narrow gaits: on the line)."""
-        lateral = self.gait.foot_lateral_m
-        y = self._hip_side * (HIP_OFFSET_Y_M if lateral is None else lateral)
-        local = np.stack([self._hip_x, y, np.zeros(4)], axis=1)
-        return est.pos_world_m + local @ rz.T
 
     def _mpc_step(self, est: BodyEstimate, stance: np.ndarray, tg: float, com_world: np.ndarray,
                   com_vel_world: np.ndarray, v_des_world: np.ndarray, cmd_vel: VelocityCommand,

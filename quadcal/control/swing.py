@@ -8,15 +8,17 @@ import numpy as np
 from quadcal.jit import njit
 
 
+@njit
 def foothold_world(p_hip_ground_world_m: np.ndarray, v_com_world_m_s: np.ndarray, v_des_world_m_s: np.ndarray,
                    stance_duration_s: float, k_velocity_s: float = 0.03) -> np.ndarray:
     """p_d = p_hip + v Δt/2 + k (v − v_des) in the ground plane, for (4, 3) hip projections (eq. 2.20).
 
     The velocity-error term is the usual capture-point correction that steps toward a disturbance.
     """
-    step = v_com_world_m_s * stance_duration_s / 2 + k_velocity_s * (v_com_world_m_s - v_des_world_m_s)
-    out = np.array(p_hip_ground_world_m, dtype=float)
-    out[..., 0:2] += step[0:2]
+    out = p_hip_ground_world_m.copy()
+    for a in range(2):
+        step = v_com_world_m_s[a] * stance_duration_s / 2 + k_velocity_s * (v_com_world_m_s[a] - v_des_world_m_s[a])
+        out[:, a] += step
     return out
 
 

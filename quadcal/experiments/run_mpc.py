@@ -98,9 +98,10 @@ class RunMpc(Experiment):
         self._t0 = 0.0
 
     def _velocity(self, t: float) -> VelocityCommand:
-        ramp = np.clip((t - STAND_S) / RAMP_S, 0.0, 1.0)
-        vx, vy, wz = (ramp * v for v in self.p.speed)
-        return VelocityCommand(vx, vy, wz)
+        """The commanded speed, ramped up over RAMP_S after the stand."""
+        ramp = min(max((t - STAND_S) / RAMP_S, 0.0), 1.0)
+        vx, vy, wz = self.p.speed
+        return VelocityCommand(ramp * vx, ramp * vy, ramp * wz)
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:

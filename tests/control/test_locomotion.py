@@ -19,7 +19,7 @@ def kin() -> RobotKinematics:
 def test_trot_pairs_diagonals_and_duty() -> None:
     sched = GaitScheduler(Gait(period_s=0.3, duty=0.5, offsets=(0.0, 0.5, 0.5, 0.0)))
     times = np.linspace(0, 0.9, 901, endpoint=False)
-    stance = sched.phases(times) < 0.5
+    stance = np.array([sched.at(t).stance for t in times])
     assert np.array_equal(stance[:, 0], stance[:, 3]) and np.array_equal(stance[:, 1], stance[:, 2])
     assert not np.any(stance[:, 0] & stance[:, 1])
     assert abs(stance[:, 0].mean() - 0.5) < 0.01
