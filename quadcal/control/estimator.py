@@ -5,6 +5,8 @@ Process (world frame, per control tick dt): p⁺ = p + v dt + ½ a dt², v⁺ = 
 a = R f_imu + g (R from the IMU quaternion, f_imu the specific force). Measurements from each stance foot i:
     velocity  v = −(R (J_i dq_i + ω_b × p_i,b))          (the foot does not slip)
     position  p = p_i,world − R p_i,b                     (p_i,world latched at touchdown)
+The three axes decouple (F, Q and R act on each axis' (p, v) alike), so a single 2×2 covariance over
+(p, v) serves all three: the 6×6 filter's covariance is that 2×2 one on each axis, exactly.
 Ground truth is never read here.
 """
 
@@ -50,12 +52,10 @@ class LegImuEstimator:
         self.r_vel = leg_vel_noise_m_s ** 2
         self.r_pos = leg_pos_noise_m ** 2
         self.x = np.zeros(6)
-        self.p_cov = np.eye(6) * 1e-4
-        self._f = np.eye(6)
-        self._f[0:3, 3:6] = dt_s * np.eye(3)
-        g = np.repeat([0.5 * dt_s * dt_s, dt_s], 3)
-        self._q_process = np.diag(g * g * self.q_acc)
-        self._r_meas = np.repeat([self.r_pos, self.r_vel], 3)
+        self.p_cov = np.eye(2) * 1e-4  # over (p, v) of each axis
+        # [dt, q_p, q_v, r_p, r_v]: step, process noise of p and v (the acceleration's ½ a dt², a dt), leg noise
+        self._noise = np.array([dt_s, (0.5 * dt_s * dt_s) ** 2 * self.q_acc, dt_s ** 2 * self.q_acc, self.r_pos,
+                                self.r_vel])
         self.foot_anchor_world = np.zeros((4, 3))
         self.was_stance = np.zeros(4, dtype=bool)
         self._warm_up()
@@ -64,16 +64,16 @@ class LegImuEstimator:
         """Load the compiled filter step (`quadcal.jit`) on scratch copies, so the first tick costs what every
         tick costs."""
         three, legs = np.zeros(3), np.zeros((4, 3))
-        _kalman_step(self.x.copy(), self.p_cov.copy(), self._f, self._q_process, self._r_meas, self.dt, np.eye(3),
-                     three, three, np.zeros(12), legs, np.zeros((4, 3, 3)), np.ones(4, bool), self.was_stance.copy(),
-                     legs.copy(), legs.copy(), legs.copy())
+        _kalman_step(self.x.copy(), self.p_cov.copy(), self._noise, np.eye(3), three, three, np.zeros(12), legs,
+                     np.zeros((4, 3, 3)), np.ones(4, bool), self.was_stance.copy(), legs.copy(), legs.copy(),
+                     legs.copy())
 
     def reset(self, state: SensorState, base_pos_world_m: np.ndarray) -> None:
         """Start at a known base position, at rest, with all four feet latched where they are."""
         rot = quat_wxyz_to_matrix(state.imu_quat_wxyz)
         feet_b = self.kin.foot_positions_base(state.q_joint_rad)
         self.x[0:3], self.x[3:6] = base_pos_world_m, 0.0
-        self.p_cov = np.eye(6) * 1e-6
+        self.p_cov = np.eye(2) * 1e-6
         self.foot_anchor_world = base_pos_world_m + feet_b @ rot.T
         self.was_stance[:] = True
 
@@ -83,8 +83,7 @@ class LegImuEstimator:
         omega_b = state.imu_gyro_rad_s
         feet_b, jac, com_b = self.kin.leg_state_base(state.q_joint_rad)
         feet_vel_b, feet_w = np.empty((4, 3)), np.empty((4, 3))
-        _kalman_step(self.x, self.p_cov, self._f, self._q_process, self._r_meas, self.dt, rot,
-                     np.asarray(state.imu_acc_m_s2, float), np.asarray(omega_b, float),
+        _kalman_step(self.x, self.p_cov, self._noise, rot, np.asarray(state.imu_acc_m_s2, float), np.asarray(omega_b, float),
                      np.asarray(state.dq_joint_rad_s, float), feet_b, jac, np.asarray(stance, np.bool_),
                      self.was_stance, self.foot_anchor_world, feet_vel_b, feet_w)
         return BodyEstimate(
@@ -95,52 +94,61 @@ class LegImuEstimator:
 
 
 @njit
-def _kalman_step(x: np.ndarray, p_cov: np.ndarray, f: np.ndarray, q_process: np.ndarray, r_meas: np.ndarray,
-                 dt_s: float, rot: np.ndarray, imu_acc_m_s2: np.ndarray, omega_base_rad_s: np.ndarray,
-                 dq_joint_rad_s: np.ndarray, feet_base_m: np.ndarray, jac_base: np.ndarray, stance: np.ndarray,
-                 was_stance: np.ndarray, anchor_world_m: np.ndarray, feet_vel_base_out: np.ndarray,
-                 feet_world_out: np.ndarray) -> None:
-    """The filter in place (x, P, anchors, was_stance); fills the feet's base-frame velocity J dq and the
-    feet's world positions after the correction.
+def _kalman_step(x: np.ndarray, p_cov: np.ndarray, noise: np.ndarray, rot: np.ndarray, imu_acc_m_s2: np.ndarray,
+                 omega_base_rad_s: np.ndarray, dq_joint_rad_s: np.ndarray, feet_base_m: np.ndarray,
+                 jac_base: np.ndarray, stance: np.ndarray, was_stance: np.ndarray, anchor_world_m: np.ndarray,
+                 feet_vel_base_out: np.ndarray, feet_world_out: np.ndarray) -> None:
+    """The filter in place (x, the 2×2 P, anchors, was_stance); fills the feet's base-frame velocity J dq and
+    the feet's world positions after the correction. noise = [dt, q_p, q_v, r_p, r_v].
 
-    Predict: a = R f_imu + g, p += v dt + ½ a dt², v += a dt, P = F P Fᵀ + Q. Touchdown latches a foot at
-    p + R p_i,b. Correct (H = I) with the mean over the n stance feet of p_i,world − R p_i,b and
-    −R (J_i dq_i + ω_b × p_i,b): S = P + R_meas/n, K = P S⁻¹, x += K (z − x), P −= K P.
+    Predict: a = R f_imu + g, p += v dt + ½ a dt², v += a dt, P = F P Fᵀ + diag(q_p, q_v), F = [[1, dt], [0, 1]].
+    Touchdown latches a foot at p + R p_i,b. Correct (H = I) with the mean over the n stance feet of
+    p_i,world − R p_i,b and −R (J_i dq_i + ω_b × p_i,b): S = P + diag(r_p, r_v)/n, K = P S⁻¹, x += K (z − x),
+    P −= K P.
     """
-    acc = rot @ imu_acc_m_s2 + GRAVITY_WORLD_M_S2
+    dt, q_p, q_v, r_p, r_v = noise[0], noise[1], noise[2], noise[3], noise[4]
     for a in range(3):
-        x[a] += dt_s * x[3 + a] + 0.5 * dt_s * dt_s * acc[a]
-        x[3 + a] += dt_s * acc[a]
-    p_cov[:, :] = f @ p_cov @ f.T + q_process
+        acc = (rot[a, 0] * imu_acc_m_s2[0] + rot[a, 1] * imu_acc_m_s2[1] + rot[a, 2] * imu_acc_m_s2[2]
+               + GRAVITY_WORLD_M_S2[a])
+        x[a] += dt * x[3 + a] + 0.5 * dt * dt * acc
+        x[3 + a] += dt * acc
+    p_pp, p_pv, p_vv = p_cov[0, 0], p_cov[0, 1], p_cov[1, 1]
+    p_pp, p_pv, p_vv = p_pp + 2 * dt * p_pv + dt * dt * p_vv + q_p, p_pv + dt * p_vv, p_vv + q_v
     wx, wy, wz = omega_base_rad_s[0], omega_base_rad_s[1], omega_base_rad_s[2]
     z = np.zeros(6)
     n_stance = 0
+    rel_world = np.empty(3)
     for leg in range(4):
         p = feet_base_m[leg]
+        v = feet_vel_base_out[leg]
         for a in range(3):
-            feet_vel_base_out[leg, a] = (jac_base[leg, a, 0] * dq_joint_rad_s[3 * leg]
-                                         + jac_base[leg, a, 1] * dq_joint_rad_s[3 * leg + 1]
-                                         + jac_base[leg, a, 2] * dq_joint_rad_s[3 * leg + 2])
-        rel_world = rot @ p
+            v[a] = (jac_base[leg, a, 0] * dq_joint_rad_s[3 * leg] + jac_base[leg, a, 1] * dq_joint_rad_s[3 * leg + 1]
+                    + jac_base[leg, a, 2] * dq_joint_rad_s[3 * leg + 2])
+            rel_world[a] = rot[a, 0] * p[0] + rot[a, 1] * p[1] + rot[a, 2] * p[2]
         if stance[leg] and not was_stance[leg]:
-            anchor_world_m[leg] = x[0:3] + rel_world
+            for a in range(3):
+                anchor_world_m[leg, a] = x[a] + rel_world[a]
         was_stance[leg] = stance[leg]
         if stance[leg]:
             n_stance += 1
-            v = feet_vel_base_out[leg]
-            v_rel = np.array([v[0] + wy * p[2] - wz * p[1], v[1] + wz * p[0] - wx * p[2],
-                              v[2] + wx * p[1] - wy * p[0]])
-            vel_world = rot @ v_rel
+            v_rel = (v[0] + wy * p[2] - wz * p[1], v[1] + wz * p[0] - wx * p[2], v[2] + wx * p[1] - wy * p[0])
             for a in range(3):
                 z[a] += anchor_world_m[leg, a] - rel_world[a]
-                z[3 + a] -= vel_world[a]
+                z[3 + a] -= rot[a, 0] * v_rel[0] + rot[a, 1] * v_rel[1] + rot[a, 2] * v_rel[2]
     if n_stance:
-        z /= n_stance
-        s_cov = p_cov.copy()
-        for i in range(6):
-            s_cov[i, i] += r_meas[i] / n_stance
-        gain = np.linalg.solve(s_cov, p_cov).T
-        x += gain @ (z - x)
-        p_cov[:, :] = p_cov - gain @ p_cov
+        s_pp, s_vv = p_pp + r_p / n_stance, p_vv + r_v / n_stance
+        det = s_pp * s_vv - p_pv * p_pv
+        # K = P S⁻¹, S⁻¹ = [[s_vv, −p_pv], [−p_pv, s_pp]] / det (S and P share the off-diagonal p_pv)
+        k_pp, k_pv = (p_pp * s_vv - p_pv * p_pv) / det, (p_pv * s_pp - p_pp * p_pv) / det
+        k_vp, k_vv = (p_pv * s_vv - p_vv * p_pv) / det, (p_vv * s_pp - p_pv * p_pv) / det
+        for a in range(3):
+            e_p, e_v = z[a] / n_stance - x[a], z[3 + a] / n_stance - x[3 + a]
+            x[a] += k_pp * e_p + k_pv * e_v
+            x[3 + a] += k_vp * e_p + k_vv * e_v
+        p_pp, p_pv, p_vv = (p_pp - (k_pp * p_pp + k_pv * p_pv), p_pv - (k_pp * p_pv + k_pv * p_vv),
+                            p_vv - (k_vp * p_pv + k_vv * p_vv))
+    p_cov[0, 0], p_cov[0, 1], p_cov[1, 0], p_cov[1, 1] = p_pp, p_pv, p_pv, p_vv
     for leg in range(4):
-        feet_world_out[leg] = x[0:3] + rot @ feet_base_m[leg]
+        for a in range(3):
+            feet_world_out[leg, a] = x[a] + (rot[a, 0] * feet_base_m[leg, 0] + rot[a, 1] * feet_base_m[leg, 1]
+                                             + rot[a, 2] * feet_base_m[leg, 2])
