@@ -318,11 +318,9 @@ class ConvexMpc:
         r_diag = np.r_[np.full(srb.N_FORCES, cfg.r_force), np.full(cfg.n_wheels, cfg.r_wheel_torque)]
         p_diag = np.concatenate([np.tile(self._q_weights, n), np.tile(r_diag, n)])
 
-        self._ax = lay.matrix.data.copy()  # current constraint values, CSC order (unscaled)
         self._q = np.zeros(lay.n_vars)
-        self._x_ref = np.zeros((n, nx))
-        self._dynamic = np.zeros(len(lay.dynamic_pos))
-        self._f_first = np.zeros((nx, nx))
+        self._x_ref, self._origin = np.zeros((n, nx)), np.zeros(nx)
+        self._dynamic = lay.matrix.data[lay.dynamic_pos].copy()  # this tick's E, −F, −G values (unscaled)
         self._inertia_inv_base = np.linalg.inv(cfg.inertia_base_kgm2)
         self._wheel_axes = np.ascontiguousarray(cfg.wheel_axes, float)
         self._gravity_step = self._model.gravity_term * cfg.dt_s  # h of the dynamics rows
@@ -381,25 +379,16 @@ class ConvexMpc:
             feet = np.ascontiguousarray(np.broadcast_to(feet, (cfg.horizon,) + feet.shape))
         roll_offset = (cfg.k_phi_rad_per_nms * float(self._roll_axis_components @ x0[srb.N_BASE_STATES :])
                        if cfg.wheel is not None else 0.0)
-        x_ref = self._x_ref
-        kernels.reference_states(np.asarray(inp.ref_rpy_rad, float), np.asarray(inp.ref_com_world_m, float),
-                                 np.asarray(inp.ref_ang_vel_world, float), np.asarray(inp.ref_lin_vel_world, float),
-                                 float(x0[2]), roll_offset, x_ref)
-        if not np.isfinite(x0.sum() + feet.sum() + x_ref.sum()):  # any NaN or ±inf makes the sum non-finite
+        origin, dynamic = self._origin, self._dynamic
+        finite = kernels.tick_values(
+            x0, feet, contact, np.asarray(inp.ref_rpy_rad, float), np.asarray(inp.ref_com_world_m, float),
+            np.asarray(inp.ref_ang_vel_world, float), np.asarray(inp.ref_lin_vel_world, float), roll_offset,
+            cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg, *lay.dynamic_flat_idx,
+            self._gravity_step, self._force_l, self._force_u, lay.force_row0, self._momentum_max,
+            self._momentum_drain, lay.momentum_row0, self._q_weights, self._x_ref, origin, dynamic, self._l,
+            self._u, self._q)
+        if not finite:
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
-        origin = np.zeros(cfg.nx)  # of the local frame: measured yaw and horizontal CoM position
-        origin[2:5] = x0[2:5]
-        yaw = np.empty(cfg.horizon)  # step k is linearized at the yaw of x_k
-        yaw[0], yaw[1:] = x0[2], x_ref[:-1, 2]
-
-        dynamic, f_first = self._dynamic, self._f_first
-        kernels.dynamics_values(yaw, feet, cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg,
-                                *lay.dynamic_flat_idx, dynamic, f_first)
-        self._ax[lay.dynamic_pos] = dynamic
-        self._l[: cfg.nx] = self._u[: cfg.nx] = self._gravity_step + f_first @ (x0 - origin)
-        kernels.bounds_and_cost(contact, self._force_l, self._force_u, lay.force_row0, x0[srb.N_BASE_STATES :],
-                                self._momentum_max, self._momentum_drain, lay.momentum_row0, x_ref, origin,
-                                self._q_weights, self._l, self._u, self._q)
         accepted = self._qp.update(self._q, self._l, self._u, dynamic)
         t1 = time.perf_counter()
         status, z = self._qp.solve() if accepted else ("update rejected", None)

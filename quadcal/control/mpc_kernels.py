@@ -133,6 +133,46 @@ def bounds_and_cost(contact: np.ndarray, force_lower: np.ndarray, force_upper: n
 
 
 @njit
+def tick_values(x0: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: np.ndarray, ref_rpy_rad: np.ndarray,
+                ref_com_world_m: np.ndarray, ref_ang_vel_world: np.ndarray, ref_lin_vel_world: np.ndarray,
+                roll_offset_rad: float, dt_s: float, inertia_inv_base: np.ndarray, wheel_axes_in_base: np.ndarray,
+                mass_kg: float, e_idx: np.ndarray, f_idx: np.ndarray, g_idx: np.ndarray, gravity_step: np.ndarray,
+                force_lower: np.ndarray, force_upper: np.ndarray, force_row0: int, momentum_max_nms: np.ndarray,
+                momentum_drain_nms: np.ndarray, momentum_row0: int, q_weights: np.ndarray, x_ref: np.ndarray,
+                origin: np.ndarray, dynamic: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                q: np.ndarray) -> bool:
+    """Everything one MPC tick changes in the QP, from the measured state x_0 and the horizon's references;
+    False (nothing written but x_ref) if an input is not finite.
+
+    x^ref by `reference_states`; the local frame's origin is x_0's yaw and horizontal CoM position; step k is
+    linearized at the yaw of x_k (ψ_0 measured, then x^ref); dynamics values by `dynamics_values`; the first
+    dynamics rows carry the x_0 terms, E_0 x_1 − G_0 u_0 = h + F_0 (x_0 − origin); bounds and cost by
+    `bounds_and_cost`.
+    """
+    reference_states(ref_rpy_rad, ref_com_world_m, ref_ang_vel_world, ref_lin_vel_world, x0[2], roll_offset_rad,
+                     x_ref)
+    if not (np.isfinite(x0).all() and np.isfinite(feet_rel_com_world_m).all() and np.isfinite(x_ref).all()):
+        return False
+    nx, n = x0.shape[0], x_ref.shape[0]
+    origin[:] = 0.0
+    origin[2:5] = x0[2:5]
+    yaw = np.empty(n)
+    yaw[0] = x0[2]
+    yaw[1:] = x_ref[:-1, 2]
+    f_first = np.empty((nx, nx))
+    dynamics_values(yaw, feet_rel_com_world_m, dt_s, inertia_inv_base, wheel_axes_in_base, mass_kg, e_idx, f_idx,
+                    g_idx, dynamic, f_first)
+    for i in range(nx):
+        row = gravity_step[i]
+        for j in range(nx):
+            row += f_first[i, j] * (x0[j] - origin[j])
+        lower[i] = upper[i] = row
+    bounds_and_cost(contact, force_lower, force_upper, force_row0, x0[12:], momentum_max_nms, momentum_drain_nms,
+                    momentum_row0, x_ref, origin, q_weights, lower, upper, q)
+    return True
+
+
+@njit
 def clip_to_cone(forces_n: np.ndarray, contact: np.ndarray, mu: float, fz_min_n: float, fz_max_n: float,
                  out: np.ndarray) -> None:
     """(N, 4, 3) forces with f_z in [f_min, f_max] (0 on swing feet) and |f_x|, |f_y| ≤ μ f_z: removes the

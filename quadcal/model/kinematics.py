@@ -10,9 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import dataclass
+from typing import Any
+
 from quadcal.backends.base import LEG_NAMES, N_JOINTS
+from quadcal.jit import njit
 from quadcal.model.builder import load_pinocchio
 from quadcal.profile import Profile
+
+_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 
 
 class RobotKinematics:
@@ -29,6 +35,8 @@ class RobotKinematics:
         self.mass_kg = float(pin.computeTotalMass(self.model))
         self._q = pin.neutral(self.model)
         self._inertia_override = profile.mass_properties.inertia_kgm2
+        self._tree = _KinematicTree.of(self.model, self.foot_frame_ids)
+        self.leg_state_base(np.zeros(N_JOINTS))  # loads the compiled kernel now, not in a control tick
 
     def q_pin(self, base_pos_world_m: np.ndarray, base_quat_wxyz: np.ndarray, q_joint_rad: np.ndarray,
               wheel_angle_rad: np.ndarray | None = None) -> np.ndarray:
@@ -67,17 +75,16 @@ class RobotKinematics:
         return out
 
     def leg_state_base(self, q_joint_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One kinematics pass: foot positions (4, 3), leg Jacobians (4, 3, 3) and whole-robot CoM (3,), base frame."""
-        pin = self._pin
-        q = self._at_identity(q_joint_rad)
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        feet = np.empty((4, 3))
-        jac = np.empty((4, 3, 3))
-        for i, f in enumerate(self.foot_frame_ids):
-            feet[i] = self.data.oMf[f].translation
-            jac[i] = pin.getFrameJacobian(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED)[0:3, 6 + 3 * i:9 + 3 * i]
-        com = np.array(pin.centerOfMass(self.model, self.data, False))  # from the placements just computed
+        """One kinematics pass: foot positions (4, 3), leg Jacobians (4, 3, 3) and whole-robot CoM (3,), base frame.
+
+        Compiled (`_tree_kinematics`) from the Pinocchio model's joint placements, axes and inertias: it runs
+        every control tick, where a dozen Pinocchio calls cost more than the arithmetic.
+        """
+        feet, jac, com = np.empty((4, 3)), np.empty((4, 3, 3)), np.empty(3)
+        t = self._tree
+        _tree_kinematics(np.asarray(q_joint_rad, float), t.q_index, t.parent, t.placement_rot, t.placement_pos,
+                         t.axis, t.mass_kg, t.lever_m, t.base_mass_kg, t.base_lever_m, t.foot_joint, t.foot_offset_m,
+                         feet, jac, com)
         return feet, jac, com
 
     def foot_jacobians_world(self, q_pin: np.ndarray) -> np.ndarray:
@@ -122,3 +129,91 @@ class RobotKinematics:
                 j = jac[i]
                 q[3 * i:3 * i + 3] += j.T @ np.linalg.solve(j @ j.T + 1e-8 * np.eye(3), err[i])
         raise ValueError(f"leg IK did not converge (foot error {np.max(np.abs(err)) * 1e3:.3f} mm)")
+
+
+@dataclass(frozen=True)
+class _KinematicTree:
+    """The revolute joints below the free-flyer base, in Pinocchio's order (parents first), as arrays.
+
+    Joint k: angle q_joint[q_index[k]] (−1: held at 0, e.g. a wheel), parent joint (−1: the base), placement
+    in the parent's frame (R, p), unit axis in its own frame, body mass and CoM lever in its frame.
+    """
+
+    q_index: np.ndarray
+    parent: np.ndarray
+    placement_rot: np.ndarray
+    placement_pos: np.ndarray
+    axis: np.ndarray
+    mass_kg: np.ndarray
+    lever_m: np.ndarray
+    base_mass_kg: float
+    base_lever_m: np.ndarray
+    foot_joint: np.ndarray  # (4,) the joint each foot frame hangs from
+    foot_offset_m: np.ndarray  # (4, 3) the foot frame's position in that joint's frame
+
+    @staticmethod
+    def of(model: Any, foot_frame_ids: list[int]) -> "_KinematicTree":
+        first = 2  # 0 is the universe, 1 the free-flyer base
+        if model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise ValueError("the kinematics model needs a free-flyer base as joint 1")
+        joints = range(first, model.njoints)
+        names = [model.joints[j].shortname() for j in joints]
+        unknown = sorted(set(names) - set(_AXES))
+        if unknown:
+            raise ValueError(f"compiled kinematics handles revolute X/Y/Z joints only, not {unknown}")
+        q0 = 7  # joint angles start after the free flyer's position and quaternion
+        return _KinematicTree(
+            q_index=np.array([model.joints[j].idx_q - q0 if model.joints[j].idx_q - q0 < N_JOINTS else -1
+                              for j in joints], dtype=np.intp),
+            parent=np.array([model.parents[j] - first for j in joints], dtype=np.intp),
+            placement_rot=np.array([model.jointPlacements[j].rotation for j in joints]),
+            placement_pos=np.array([model.jointPlacements[j].translation for j in joints]),
+            axis=np.array([_AXES[name] for name in names]),
+            mass_kg=np.array([model.inertias[j].mass for j in joints]),
+            lever_m=np.array([model.inertias[j].lever for j in joints]),
+            base_mass_kg=float(model.inertias[1].mass), base_lever_m=np.array(model.inertias[1].lever),
+            foot_joint=np.array([model.frames[f].parentJoint - first for f in foot_frame_ids], dtype=np.intp),
+            foot_offset_m=np.array([model.frames[f].placement.translation for f in foot_frame_ids]))
+
+
+@njit
+def _tree_kinematics(q_joint: np.ndarray, q_index: np.ndarray, parent: np.ndarray, placement_rot: np.ndarray,
+                     placement_pos: np.ndarray, axis: np.ndarray, mass_kg: np.ndarray, lever_m: np.ndarray,
+                     base_mass_kg: float, base_lever_m: np.ndarray, foot_joint: np.ndarray, foot_offset_m: np.ndarray,
+                     feet_out: np.ndarray, jac_out: np.ndarray, com_out: np.ndarray) -> None:
+    """Forward kinematics with the base at the identity: joint frames R_k = R_parent R_place,k Rot(a_k, q_k),
+    p_k = p_parent + R_parent p_place,k; feet p = p_joint + R_joint offset; CoM Σ m (R c + p) / Σ m; leg
+    Jacobian columns ∂p_foot/∂q_j = (R_j a_j) × (p_foot − p_j) for the three joints of the foot's chain."""
+    n = q_index.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    world_axis = np.empty((n, 3))
+    com = base_mass_kg * base_lever_m
+    total = base_mass_kg
+    for k in range(n):
+        angle = q_joint[q_index[k]] if q_index[k] >= 0 else 0.0
+        if parent[k] >= 0:
+            r_parent, p_parent = rot[parent[k]], pos[parent[k]]
+        else:
+            r_parent, p_parent = np.eye(3), np.zeros(3)
+        r_place = r_parent @ placement_rot[k]
+        pos[k] = p_parent + r_parent @ placement_pos[k]
+        # Rodrigues: Rot(a, θ) = I + sin θ [a]× + (1 − cos θ) [a]×²
+        ax, ay, az = axis[k, 0], axis[k, 1], axis[k, 2]
+        c, s = np.cos(angle), np.sin(angle)
+        skew = np.array([[0.0, -az, ay], [az, 0.0, -ax], [-ay, ax, 0.0]])
+        rot[k] = r_place @ (np.eye(3) + s * skew + (1.0 - c) * (skew @ skew))
+        world_axis[k] = r_place @ axis[k]
+        com += mass_kg[k] * (rot[k] @ lever_m[k] + pos[k])
+        total += mass_kg[k]
+    com_out[:] = com / total
+    for leg in range(4):
+        j = foot_joint[leg]
+        feet_out[leg] = pos[j] + rot[j] @ foot_offset_m[leg]
+        for col in range(2, -1, -1):  # the foot's joint and its two ancestors: calf, thigh, hip
+            d = feet_out[leg] - pos[j]
+            a = world_axis[j]
+            jac_out[leg, 0, col] = a[1] * d[2] - a[2] * d[1]
+            jac_out[leg, 1, col] = a[2] * d[0] - a[0] * d[2]
+            jac_out[leg, 2, col] = a[0] * d[1] - a[1] * d[0]
+            j = parent[j]

@@ -82,8 +82,8 @@ def test_dynamics_rows_reproduce_a_rollout_of_the_linear_model(wheels):
     z = np.concatenate([(np.array(xs[1:]) - origin).ravel(), u.ravel()])
 
     lay = mpc._layout
-    a_qp = lay.matrix.copy()
-    a_qp.data = mpc._ax
+    a_qp = lay.matrix.copy()  # the constant entries, and this tick's dynamics values where they change
+    a_qp.data[lay.dynamic_pos] = mpc._dynamic
     dyn_rows = slice(0, N * cfg.nx)
     np.testing.assert_allclose((a_qp @ z)[dyn_rows], mpc._l[dyn_rows], atol=1e-9)
     np.testing.assert_array_equal(mpc._l[dyn_rows], mpc._u[dyn_rows])

@@ -1,4 +1,5 @@
-"""Leg IK reaches its targets; rotation conventions (ZYX rpy, (w, x, y, z) quaternions) match scipy."""
+"""Leg IK reaches its targets; the compiled per-tick kinematics match Pinocchio; rotation conventions (ZYX
+rpy, (w, x, y, z) quaternions) match scipy."""
 
 from __future__ import annotations
 
@@ -103,3 +104,17 @@ def test_rotation_direction_convention():
     assert x_axis[2] == pytest.approx(-np.sin(0.3))
     y_axis = quat_wxyz_to_matrix(rpy_to_quat_wxyz(0.3, 0.0, 0.0))[:, 1]
     assert y_axis[2] == pytest.approx(np.sin(0.3))
+
+
+def test_compiled_leg_state_equals_pinocchio(kin_and_profile):
+    """The per-tick kinematics (compiled from the model's placements) agree with Pinocchio's own FK, frame
+    Jacobians and CoM over the joint ranges."""
+    kin, profile = kin_and_profile
+    lo, hi = _ranges(profile)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q = rng.uniform(lo, hi)
+        feet, jac, com = kin.leg_state_base(q)
+        np.testing.assert_allclose(feet, kin.foot_positions_base(q), atol=1e-14)
+        np.testing.assert_allclose(jac, kin.leg_jacobians_base(q), atol=1e-14)
+        np.testing.assert_allclose(com, kin.com_base(q), atol=1e-14)
