@@ -167,12 +167,13 @@ class MujocoBackend:
         contact = np.zeros(4, dtype=bool)
         non_foot = _robot_contacts(np.ascontiguousarray(d.contact.geom), d.ncon, self._robot_geom, self._foot_of_geom,
                                    contact)
+        base_qpos, base_qvel = d.qpos[0:7].copy(), d.qvel[0:6].copy()
         return GroundTruth(
             t_s=float(d.time),
-            base_pos_world_m=d.qpos[0:3].copy(),
-            base_quat_wxyz=d.qpos[3:7].copy(),
-            base_lin_vel_world_m_s=d.qvel[0:3].copy(),
-            base_ang_vel_base_rad_s=d.qvel[3:6].copy(),
+            base_pos_world_m=base_qpos[0:3],
+            base_quat_wxyz=base_qpos[3:7],
+            base_lin_vel_world_m_s=base_qvel[0:3],
+            base_ang_vel_base_rad_s=base_qvel[3:6],
             com_world_m=d.subtree_com[self._trunk].copy(),
             foot_contact=contact,
             non_foot_contact=non_foot,

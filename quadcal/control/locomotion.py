@@ -227,13 +227,15 @@ class LocomotionController:
                     phase.swing_progress, phase.swing_duration_s, rot, est.pos_world_m, est.vel_world_m_s,
                     est.ang_vel_base_rad_s, est.leg_jacobians_base, est.feet_base_m, est.feet_vel_base_m_s,
                     est.feet_world_m, self.kp, self.kd, mpc_res.forces_world_n, tau, foot_des)
-        cmd = Command.zero(self.n_wheels)
-        cmd.tau_joint_nm = tau
-        cmd.kd_nm_s_per_rad = np.repeat(np.where(swing, SWING_JOINT_KD_NM_S_PER_RAD, 0.0), 3)
-        cmd.q_des_rad = state.q_joint_rad.copy()
-        if self.n_wheels:
-            cmd.tau_wheel_nm = (mpc_res.wheel_torque_nm.copy() if self.use_wheels
-                                else wheel_hold_torque_nm(state.wheel_speed_rad_s))
+        if not self.n_wheels:
+            tau_wheel = np.zeros(0)
+        elif self.use_wheels:
+            tau_wheel = mpc_res.wheel_torque_nm.copy()
+        else:
+            tau_wheel = wheel_hold_torque_nm(state.wheel_speed_rad_s)
+        cmd = Command(tau_joint_nm=tau, q_des_rad=state.q_joint_rad.copy(), dq_des_rad_s=np.zeros(12),
+                      kp_nm_per_rad=np.zeros(12), kd_nm_s_per_rad=np.repeat(swing * SWING_JOINT_KD_NM_S_PER_RAD, 3),
+                      tau_wheel_nm=tau_wheel)
         self._tick += 1
         return cmd, LocomotionInfo(est, mpc_res, phase.stance.copy(), foot_des, com_world, com_vel_world, solve_now)
 
