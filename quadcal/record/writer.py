@@ -1,22 +1,43 @@
-"""MCAP recorder for a 1 kHz control loop: `write()` only enqueues; a background thread encodes and writes.
+"""MCAP recorder for a 1 kHz control loop: the caller encodes, a child process owns the file.
 
-Channels are JSON-schema + JSON, so Foxglove opens them. Metadata and attachments given to the
-constructor are written first, so even a killed run keeps them; chunks are small and pushed to the
-file as soon as they are complete, so a kill loses at most the open chunk and the queue.
+`write()` encodes the message to JSON at once (orjson; numpy arrays natively) and appends it to a batch in
+the caller: a fixed header (kind, channel id, log time, sequence, payload size) and the payload. The batch
+goes down a pipe to a forked writer process once it holds 16 KiB or is 5 ms old (or on `flush_batch()`),
+so a 1 kHz loop makes about one system call every few ticks and runs no recorder Python code in its own
+process between ticks (a recorder thread used to hold the GIL while the loop waited in MuJoCo's step).
+Channel registration, metadata and the stop record travel on the same stream, so the file holds the
+records in the order of the calls.
+
+The writer process owns the file and the mcap Writer: it writes the records in order, pushes each
+completed chunk to the file, ends a chunk after `max_chunk_age_s` on a quiet log, and finishes the file
+(footer and summary) on the stop record or when the pipe reaches end-of-file because the control process
+died, even by SIGKILL. It ignores SIGINT, so Ctrl-C on the process group stops only the control loop.
+A killed control process therefore leaves a complete MCAP with everything it had sent; only the unsent
+batch (at most 16 KiB or 5 ms) is lost. Metadata and attachments given to the constructor are written by
+the caller before the fork and are on disk when the constructor returns.
+
+Channels are JSON-schema + JSON, so Foxglove opens them.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import importlib.util
 import json
-import queue
-import threading
+import multiprocessing
+import os
+import pickle
+import select
+import signal
+import struct
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from enum import IntEnum
+from multiprocessing.connection import Connection
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import orjson
@@ -110,28 +131,24 @@ def _encode(msg: Mapping[str, Any]) -> bytes:
     return orjson.dumps(msg, default=_to_builtin, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
-def _snapshot(value: Any) -> Any:
-    """Copy the mutable numpy arrays in a message so the caller may reuse its buffers after write()."""
-    if isinstance(value, np.ndarray):
-        return value.copy()
-    if isinstance(value, dict):
-        return {key: _snapshot(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [_snapshot(item) for item in value]
-    return value
+# One batched record: kind, channel id, log time (ns), sequence, payload size; then the payload.
+_HEADER = struct.Struct("<BHQII")
+_MESSAGE, _CHANNEL, _METADATA, _STOP = range(4)
+_Record = tuple[int, int, int, int, bytes]
 
-
-_Message = tuple[str, int, dict[str, Any]]
-_Op = Callable[[], None]
-_STOP = None
+_BATCH_BYTES = 16 * 1024  # send the batch once it holds this much ...
+_BATCH_AGE_NS = 5_000_000  # ... or when the last send is this long ago
+_PIPE_BYTES = 1 << 20  # the pipe absorbs a writer process that falls behind (~0.3 s of a 1 kHz run)
+_READ_BYTES = 64 * 1024
+_JOIN_TIMEOUT_S = 30.0
 
 
 class Recorder:
     """Writes an MCAP log without stalling the caller; use as a context manager so the file is always finished.
 
-    `write()` never drops data: when the queue is full it blocks, and the time spent blocked adds up in
-    `blocked_s`. Errors from the background thread (an unencodable message, a full disk) are raised by
-    the next `write()` or by `close()`.
+    Call it from one thread. `write()` never drops data: when the writer process falls behind and the pipe
+    is full, sending blocks; the time spent sending adds up in `blocked_s`. Errors in the writer process
+    (a full disk) are raised by a later `write()` (it checks whenever it sends a batch) or by `close()`.
     """
 
     def __init__(
@@ -141,38 +158,40 @@ class Recorder:
         metadata: Mapping[str, Mapping[str, str]],
         attachments: Sequence[tuple[str, bytes, str]] = (),
         chunk_size_bytes: int = 64 * 1024,
-        queue_len: int = 10_000,
         max_chunk_age_s: float = 1.0,
     ) -> None:
-        """Open `path` and write `metadata` (name -> {key: value}) and `attachments` (name, data, media type).
+        """Create `path` with `metadata` (name -> {key: value}) and `attachments` (name, data, media type) on disk,
+        then fork the writer process.
 
-        `max_chunk_age_s` bounds how long a message can sit in an unfinished chunk on a quiet log.
+        `max_chunk_age_s` bounds how long a message the writer process has received can sit in an unfinished
+        chunk on a quiet log.
         """
         self.path = Path(path)
         sections = {name: _checked_metadata(name, data) for name, data in metadata.items()}
-        try:
-            self._file = open(self.path, "wb")
-        except OSError as exc:
-            raise InputError(f"{self.path}: cannot create log ({exc.strerror})") from exc
-        self._writer = Writer(self._file, chunk_size=chunk_size_bytes, compression=pick_compression())
-        self._writer.start(library=f"quadcal {__version__}")
-        for name, data in sections.items():
-            self._writer.add_metadata(name, data)
-        now_ns = time.time_ns()
-        for name, data, media_type in attachments:
-            self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
-        self._file.flush()
+        file, writer = _start_log(self.path, sections, attachments, chunk_size_bytes)
+        with file:  # the writer process has its own copy; this one is closed once it is forked
+            read_fd, self._fd = os.pipe()
+            with contextlib.suppress(OSError):
+                fcntl.fcntl(self._fd, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
+            context = multiprocessing.get_context("fork")
+            self._errors, errors_out = context.Pipe(duplex=False)
+            self._process = context.Process(
+                target=_serve, args=(read_fd, self._fd, errors_out, writer, file, max_chunk_age_s),
+                name="quadcal-recorder", daemon=True)
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # the child starts with it blocked
+            try:
+                self._process.start()
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+                os.close(read_fd)
+                errors_out.close()
 
-        self._max_chunk_age_s = max_chunk_age_s
-        self._queue: queue.Queue[_Message | _Op | None] = queue.Queue(maxsize=queue_len)
-        self._topics: set[str] = set()
+        self._batch = bytearray()
+        self._sent_ns = time.monotonic_ns()
         self._channel_ids: dict[str, int] = {}
         self.message_counts: dict[str, int] = {}
         self.blocked_s = 0.0
-        self._error: BaseException | None = None
         self._closed = False
-        self._thread = threading.Thread(target=self._serve, name="quadcal-recorder", daemon=True)
-        self._thread.start()
 
     def __enter__(self) -> Recorder:
         return self
@@ -187,35 +206,39 @@ class Recorder:
 
     def add_channel(self, topic: str, schema_name: str, json_schema: Mapping[str, Any]) -> None:
         """Register `topic` with a JSON schema (use PERMISSIVE_SCHEMA for free-form messages)."""
-        if topic in self._topics:
+        if topic in self._channel_ids:
             raise ValueError(f"channel {topic!r} already added")
-        self._topics.add(topic)
+        channel = len(self._channel_ids)
+        schema = json.dumps(json_schema).encode()
+        self._append(_CHANNEL, channel, 0, 0, pickle.dumps((topic, schema_name, schema)))
+        self._channel_ids[topic] = channel
         self.message_counts[topic] = 0
-        schema_bytes = json.dumps(json_schema).encode()
-
-        def register() -> None:
-            schema_id = self._writer.register_schema(schema_name, "jsonschema", schema_bytes)
-            self._channel_ids[topic] = self._writer.register_channel(topic, "json", schema_id)
-
-        self._put(register)
 
     def write(self, topic: str, t_ns: int, msg: dict[str, Any]) -> None:
-        """Enqueue one message and return before it is written.
+        """Encode one message and batch it; it reaches the writer process with the next batch sent.
 
-        Values may hold numpy arrays and scalars; arrays are copied here, so the caller may reuse its buffers.
+        Values may hold numpy arrays and scalars; they are encoded here, so the caller may reuse its buffers.
+        Raises TypeError for a message that cannot be encoded (nothing is recorded for it).
         """
-        if topic not in self._topics:
+        channel = self._channel_ids.get(topic)
+        if channel is None:
             raise KeyError(f"unknown topic {topic!r}; call add_channel first")
-        self._put((topic, t_ns, _snapshot(msg)))
+        try:
+            payload = _encode(msg)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"{self.path}: {topic} message at t_ns={t_ns} is not JSON-encodable: {exc}") from exc
+        count = self.message_counts[topic]
+        self._append(_MESSAGE, channel, t_ns, count % 2**32, payload)
+        self.message_counts[topic] = count + 1
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Write a metadata record (e.g. metrics after the loop), after every message written so far."""
         checked = _checked_metadata(name, data)
-        self._put(lambda: self._writer.add_metadata(name, checked))
+        self._append(_METADATA, 0, 0, 0, pickle.dumps((name, checked)))
 
     def log_event(self, t_ns: int, message: str, level: int = LogLevel.INFO, name: str = "quadcal") -> None:
         """Write a foxglove.Log message on /events (level 1 DEBUG … 5 FATAL)."""
-        if EVENTS_TOPIC not in self._topics:
+        if EVENTS_TOPIC not in self._channel_ids:
             self.add_channel(EVENTS_TOPIC, LOG_SCHEMA_NAME, LOG_SCHEMA)
         event = {
             "timestamp": foxglove_time(t_ns),
@@ -236,7 +259,7 @@ class Recorder:
         rotation_xyzw: Sequence[float],
     ) -> None:
         """Write a foxglove.FrameTransform on /tf: `child` in `parent`, quaternion as (x, y, z, w)."""
-        if TF_TOPIC not in self._topics:
+        if TF_TOPIC not in self._channel_ids:
             self.add_channel(TF_TOPIC, FRAME_TRANSFORM_SCHEMA_NAME, FRAME_TRANSFORM_SCHEMA)
         x, y, z = (float(v) for v in translation_m)
         qx, qy, qz, qw = (float(v) for v in rotation_xyzw)
@@ -249,74 +272,161 @@ class Recorder:
         }
         self.write(TF_TOPIC, t_ns, transform)
 
-    def close(self) -> None:
-        """Drain the queue, finish and close the file; idempotent. Raises a pending background error."""
-        if not self._closed:
-            self._closed = True
-            self._queue.put(_STOP)
-            self._thread.join()
-            try:
-                self._writer.finish()
-            finally:
-                self._file.close()
-        self._raise_pending()
-
-    def _put(self, item: _Message | _Op) -> None:
-        """Enqueue without dropping; time spent waiting on a full queue adds to blocked_s."""
+    def flush_batch(self) -> None:
+        """Send the batch to the writer process now, e.g. before a pause in writing; raises its pending error."""
         if self._closed:
             raise RuntimeError(f"{self.path}: recorder is closed")
+        self._send()
         self._raise_pending()
+
+    def close(self) -> None:
+        """Send the batch and the stop record and wait for the writer process to finish the file; idempotent.
+
+        Raises an error of the writer process that no `write()` has raised yet.
+        """
+        if self._closed:
+            return
+        self._closed = True
         try:
-            self._queue.put_nowait(item)
-        except queue.Full:
-            start_s = time.perf_counter()
-            self._queue.put(item)
-            self.blocked_s += time.perf_counter() - start_s
+            self._batch += _HEADER.pack(_STOP, 0, 0, 0, 0)
+            self._send()
+        finally:
+            os.close(self._fd)
+            self._process.join(_JOIN_TIMEOUT_S)
+            if self._process.exitcode is None:
+                self._process.kill()
+                self._process.join()
+                raise RuntimeError(f"{self.path}: the writer process did not finish the log within "
+                                   f"{_JOIN_TIMEOUT_S:.0f} s and was killed; the log has no summary")
+        self._raise_pending()
+
+    def _append(self, kind: int, channel: int, t_ns: int, sequence: int, payload: bytes) -> None:
+        """Batch one record (in one step, so an interrupt cannot leave half a record); send if it is due."""
+        if self._closed:
+            raise RuntimeError(f"{self.path}: recorder is closed")
+        self._batch += _HEADER.pack(kind, channel, t_ns, sequence, len(payload)) + payload
+        if len(self._batch) >= _BATCH_BYTES or time.monotonic_ns() - self._sent_ns >= _BATCH_AGE_NS:
+            self._send()
+            self._raise_pending()
+
+    def _send(self) -> None:
+        """Write the whole batch to the pipe; a partial write leaves the rest batched (the stream stays whole)."""
+        start_s = time.perf_counter()
+        try:
+            while self._batch:
+                del self._batch[: os.write(self._fd, self._batch)]
+        except BrokenPipeError:
+            self._process.join(_JOIN_TIMEOUT_S)
+            self._raise_pending()
+            raise RuntimeError(f"{self.path}: the writer process exited (code {self._process.exitcode}); "
+                               "the log ends early") from None
+        self._sent_ns = time.monotonic_ns()
+        self.blocked_s += time.perf_counter() - start_s
 
     def _raise_pending(self) -> None:
-        error, self._error = self._error, None
-        if error is not None:
+        """Raise the error the writer process reported, if any (it reports its first one only)."""
+        if self._errors.poll():
+            try:
+                error = self._errors.recv()
+            except EOFError:  # the writer process has exited without one
+                return
             raise error
 
-    def _serve(self) -> None:
-        """Background loop until the stop sentinel; errors are kept for the caller, never lost."""
-        last_flush_s = time.monotonic()
-        while True:
-            try:
-                item = self._queue.get(timeout=self._max_chunk_age_s)
-            except queue.Empty:
-                pass
+
+def _start_log(path: Path, sections: Mapping[str, dict[str, str]], attachments: Sequence[tuple[str, bytes, str]],
+               chunk_size_bytes: int) -> tuple[BinaryIO, Writer]:
+    """Create the file and write the header, metadata and attachments to disk."""
+    try:
+        file = open(path, "wb")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot create log ({exc.strerror})") from exc
+    writer = Writer(file, chunk_size=chunk_size_bytes, compression=pick_compression())
+    writer.start(library=f"quadcal {__version__}")
+    for name, data in sections.items():
+        writer.add_metadata(name, data)
+    now_ns = time.time_ns()
+    for name, data, media_type in attachments:
+        writer.add_attachment(now_ns, now_ns, name, media_type, data)
+    file.flush()
+    return file, writer
+
+
+def _serve(read_fd: int, write_fd: int, errors: Connection, writer: Writer, file: BinaryIO,
+           max_chunk_age_s: float) -> None:
+    """The writer process: write the records from `read_fd` in order, then finish the file.
+
+    After an error it reports the error and stops writing, but reads on to the stop record or end-of-file,
+    so the caller never blocks on a full pipe.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by the caller around the fork
+    os.close(write_fd)  # so the pipe reaches end-of-file when the caller's process dies
+    batches = _batches(read_fd, max_chunk_age_s)
+    try:
+        _write(batches, writer, file, max_chunk_age_s)
+    except Exception as exc:
+        try:
+            errors.send(exc)
+        except Exception:  # an exception that does not pickle
+            errors.send(RuntimeError(f"{type(exc).__name__}: {exc}"))
+        for _ in batches:
+            pass
+        with contextlib.suppress(OSError):
+            file.close()
+
+
+def _write(batches: Iterator[list[_Record]], writer: Writer, file: BinaryIO, max_chunk_age_s: float) -> None:
+    """Write the records, pushing completed chunks to the file as they come, then finish and close the file."""
+    channel_ids: list[int] = []  # the mcap channel id of each of the caller's channel ids
+    last_flush_s = time.monotonic()
+    for batch in batches:
+        for kind, channel, t_ns, sequence, payload in batch:
+            if kind == _MESSAGE:
+                writer.add_message(channel_ids[channel], t_ns, payload, t_ns, sequence)
+            elif kind == _CHANNEL:
+                topic, schema_name, schema = pickle.loads(payload)
+                schema_id = writer.register_schema(schema_name, "jsonschema", schema)
+                channel_ids.append(writer.register_channel(topic, "json", schema_id))
             else:
-                if item is _STOP:
-                    return
-                self._guarded(lambda: self._handle(item))
-            if self._queue.empty():
-                if time.monotonic() - last_flush_s > self._max_chunk_age_s:
-                    self._guarded(self._writer.flush)
-                    last_flush_s = time.monotonic()
-                else:
-                    self._guarded(self._file.flush)
+                writer.flush()  # metadata: end the open chunk first, so the file keeps the order of the calls
+                writer.add_metadata(*pickle.loads(payload))
+        if time.monotonic() - last_flush_s > max_chunk_age_s:
+            writer.flush()
+            last_flush_s = time.monotonic()
+        else:
+            file.flush()
+    writer.finish()
+    file.close()
 
-    def _handle(self, item: _Message | _Op) -> None:
-        if not isinstance(item, tuple):
-            item()
+
+def _batches(fd: int, timeout_s: float) -> Iterator[list[_Record]]:
+    """The records arriving on `fd`, one list per read ([] after `timeout_s` without data), until the stop
+    record or end-of-file (a record cut short by the caller's death is dropped)."""
+    poller = select.poll()
+    poller.register(fd, select.POLLIN)
+    pending = bytearray()
+    while True:
+        if not poller.poll(1e3 * timeout_s):
+            yield []
+            continue
+        data = os.read(fd, _READ_BYTES)
+        if not data:
             return
-        topic, t_ns, msg = item
-        try:
-            data = _encode(msg)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"{self.path}: {topic} message at t_ns={t_ns} is not JSON-encodable: {exc}") from exc
-        count = self.message_counts[topic]
-        self._writer.add_message(self._channel_ids[topic], t_ns, data, t_ns, count % 2**32)
-        self.message_counts[topic] = count + 1
-
-    def _guarded(self, op: _Op) -> None:
-        """Run `op` on the background thread, keeping its first exception for the caller."""
-        try:
-            op()
-        except Exception as exc:  # re-raised in the caller's thread by _raise_pending
-            if self._error is None:
-                self._error = exc
+        pending += data
+        records: list[_Record] = []
+        offset = 0
+        while len(pending) - offset >= _HEADER.size:
+            kind, channel, t_ns, sequence, size = _HEADER.unpack_from(pending, offset)
+            if kind == _STOP:
+                yield records
+                return
+            end = offset + _HEADER.size + size
+            if end > len(pending):
+                break
+            records.append((kind, channel, t_ns, sequence, bytes(pending[offset + _HEADER.size : end])))
+            offset = end
+        del pending[:offset]
+        yield records
 
 
 def _checked_metadata(name: str, data: Mapping[str, str]) -> dict[str, str]:

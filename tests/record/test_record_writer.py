@@ -1,20 +1,29 @@
-"""Recorder: round trip, finishing on errors, the non-blocking queue, and a killed writer process."""
+"""Recorder: round trip, finishing on errors, the writer process (slow, failing, SIGINT) and a killed caller."""
 
 from __future__ import annotations
 
+import errno
+import itertools
 import json
+import multiprocessing
+import os
+import re
+import signal
 import subprocess
 import sys
 import textwrap
-import threading
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
+from mcap.records import Message, Metadata
+from mcap.stream_reader import StreamReader
 
 import quadcal.record.writer as writer
 from quadcal.errors import InputError
-from quadcal.record.reader import iter_messages, read_log
+from quadcal.record.reader import LogContents, iter_messages, read_log
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 
 TOPICS = ("/state", "/command", "/mpc")
@@ -90,49 +99,94 @@ def test_context_manager_finishes_file_on_exception(tmp_path: Path, error: type[
     rec.close()  # idempotent
 
 
-def test_write_returns_before_the_message_is_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    release = threading.Event()
-    encode = writer._encode
+def _hold_writer_process(monkeypatch: pytest.MonkeyPatch, hold) -> None:
+    """Run `hold()` in the writer process before each message it writes (set before the Recorder forks)."""
+    add_message = writer.Writer.add_message
 
-    def held_encode(msg: dict) -> bytes:
-        release.wait(timeout=10)
-        return encode(msg)
+    def held(self, *args, **kwargs):
+        hold()
+        add_message(self, *args, **kwargs)
 
-    monkeypatch.setattr(writer, "_encode", held_encode)
-    path = tmp_path / "queued.mcap"
+    monkeypatch.setattr(writer.Writer, "add_message", held)
+
+
+def test_write_returns_before_the_writer_process_writes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    release = multiprocessing.get_context("fork").Event()
+    _hold_writer_process(monkeypatch, lambda: release.wait(timeout=10))
+    path = tmp_path / "held.mcap"
     rec = _open(path)
+    assert read_log(path).metadata == METADATA  # on disk when the constructor returns
     q = np.zeros(3)
     rec.write("/state", 0, {"q": q})
+    rec.flush_batch()
     q[:] = 9.0  # the caller may reuse its buffers once write() returns
-    assert rec.message_counts["/state"] == 0  # returned while the worker is still holding the message
+    assert rec.message_counts["/state"] == 1
+    assert "/state" not in read_log(path).channels  # the writer process is still holding the message
     release.set()
     rec.close()
     assert list(iter_messages(path)) == [("/state", 0, {"q": [0.0, 0.0, 0.0]})]
 
 
-def test_full_queue_blocks_instead_of_dropping(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    release = threading.Event()
-    encode = writer._encode
-    monkeypatch.setattr(writer, "_encode", lambda msg: release.wait(timeout=10) and encode(msg))
+def test_slow_writer_process_blocks_write_instead_of_dropping(tmp_path: Path,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    _hold_writer_process(monkeypatch, lambda: time.sleep(0.001))
     path = tmp_path / "full.mcap"
-    timer = threading.Timer(0.05, release.set)
-    with _open(path, queue_len=2) as rec:
-        timer.start()
-        for i in range(20):
-            rec.write("/command", i, {"i": i})
-    timer.join()
-    assert rec.blocked_s > 0.0
-    assert read_log(path).channels["/command"].message_count == 20
+    n = 400  # 2.4 MB: more than the pipe holds
+    with _open(path) as rec:
+        for i in range(n):
+            rec.write("/command", i, {"i": i, "pad": "x" * 6000})
+    assert rec.blocked_s > 0.05
+    assert [msg["i"] for _, _, msg in iter_messages(path)] == list(range(n))
 
 
-def test_background_errors_reach_the_caller_and_the_file_is_finished(tmp_path: Path) -> None:
+def test_unencodable_message_raises_in_write(tmp_path: Path) -> None:
     path = tmp_path / "bad.mcap"
-    with pytest.raises(TypeError, match="not JSON-encodable"), _open(path) as rec:
+    with _open(path) as rec:
         rec.write("/state", 0, {"ok": 1})
-        rec.write("/state", 1, {"bad": object()})
+        with pytest.raises(TypeError, match=re.escape(f"{path}: /state message at t_ns=1 is not JSON-encodable")):
+            rec.write("/state", 1, {"bad": object()})
         rec.write("/state", 2, {"ok": 2})
+    assert rec.message_counts["/state"] == 2
     log = read_log(path)
     assert not log.truncated and log.channels["/state"].message_count == 2
+    assert [t_ns for _, t_ns, _ in iter_messages(path)] == [0, 2]
+
+
+def _disk_full(*args, **kwargs):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def test_writer_process_errors_reach_the_caller(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(writer.Writer, "add_message", _disk_full)
+    path = tmp_path / "full_disk.mcap"
+    rec = _open(path)
+    deadline = time.monotonic() + 10
+    with pytest.raises(OSError, match="No space left"):  # from a write() that sends a batch
+        for i in itertools.count():
+            assert time.monotonic() < deadline, "the writer process's error never reached write()"
+            rec.write("/state", i, {"i": i})
+            rec.flush_batch()
+            time.sleep(0.01)
+    rec.close()  # raised once already
+    assert read_log(path).metadata == METADATA  # the file ends where the error happened
+
+    with pytest.raises(OSError, match="No space left"), _open(tmp_path / "full_disk_2.mcap") as rec:
+        rec.write("/state", 0, {"i": 0})  # the error arrives after the last write(): close() raises it
+
+
+def test_metadata_and_messages_keep_the_order_of_the_calls(tmp_path: Path) -> None:
+    path = tmp_path / "order.mcap"
+    with _open(path) as rec:
+        for i in range(5):
+            rec.write("/state", i, {"i": i})
+        rec.add_metadata("middle", {"after": "5"})
+        for i in range(5, 10):
+            rec.write("/state", i, {"i": i})
+        rec.add_metadata("end", {"after": "10"})
+    with open(path, "rb") as f:
+        order = [record.name if isinstance(record, Metadata) else record.log_time
+                 for record in StreamReader(f).records if isinstance(record, Metadata | Message)]
+    assert order == [*METADATA, 0, 1, 2, 3, 4, "middle", 5, 6, 7, 8, 9, "end"]
 
 
 def test_misuse_is_rejected(tmp_path: Path) -> None:
@@ -159,23 +213,73 @@ KILLED_WRITER = textwrap.dedent(
     rec = Recorder(Path(sys.argv[1]), metadata={"run": {"seed": "3"}}, chunk_size_bytes=4096)
     rec.add_channel("/state", "quadcal.state", PERMISSIVE_SCHEMA)
     next_s = time.perf_counter()
-    for i in range(600):
+    for i in range(int(sys.argv[2])):
         rec.write("/state", i * 1_000_000, {"i": i, "q": [0.1 * i] * 12})
         next_s += 0.001
         time.sleep(max(0.0, next_s - time.perf_counter()))
-    time.sleep(0.2)
+    rec.flush_batch()
     os.kill(os.getpid(), signal.SIGKILL)
     """
 )
 
 
-def test_killed_process_leaves_readable_log(tmp_path: Path) -> None:
+def _finished(path: Path, timeout_s: float = 30.0) -> LogContents:
+    """The log once its writer process, which outlives a killed caller, has finished it."""
+    deadline = time.monotonic() + timeout_s
+    while (log := read_log(path)).truncated:
+        assert time.monotonic() < deadline, f"the log was never finished: {log.lost}"
+        time.sleep(0.05)
+    return log
+
+
+def test_killed_process_leaves_a_complete_log(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
-    result = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(path)], timeout=60, check=False)
-    assert result.returncode != 0
-    log = read_log(path)
-    assert log.truncated and "no footer" in (log.lost or "")
+    n = 300
+    result = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(path), str(n)], timeout=60, check=False)
+    assert result.returncode == -signal.SIGKILL
+    log = _finished(path)
     assert log.metadata == {"run": {"seed": "3"}}
-    count = log.channels["/state"].message_count
-    assert 0 < count <= 600
-    assert [msg["i"] for _, _, msg in iter_messages(path)] == list(range(count))
+    assert log.channels["/state"].message_count == n
+    assert [msg["i"] for _, _, msg in iter_messages(path)] == list(range(n))
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()  # through the footer
+    assert summary is not None and summary.statistics.message_count == n
+
+
+SIGINT_WRITER = textwrap.dedent(
+    """
+    import signal, sys
+    from pathlib import Path
+    from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
+
+    with Recorder(Path(sys.argv[1]), metadata={}) as rec:  # the writer process keeps Python's Ctrl-C handler
+        signal.signal(signal.SIGINT, lambda *_: print("SIGINT", flush=True))  # as the runner does
+        rec.add_channel("/state", "quadcal.state", PERMISSIVE_SCHEMA)
+        for i in range(100):
+            rec.write("/state", i, {"i": i})
+        rec.flush_batch()
+        print("ready", flush=True)
+        sys.stdin.readline()  # the test sends SIGINT to the process group meanwhile
+        for i in range(100, 200):
+            rec.write("/state", i, {"i": i})
+    """
+)
+
+
+def test_sigint_to_the_process_group_does_not_stop_the_writer_process(tmp_path: Path) -> None:
+    path = tmp_path / "sigint.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", SIGINT_WRITER, str(path)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline() == "ready\n"
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.stdout.readline() == "SIGINT\n"
+        time.sleep(0.1)  # a writer process that did not ignore it is gone by now
+        out, _ = proc.communicate("go\n", timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+    assert proc.returncode == 0, out
+    log = read_log(path)
+    assert not log.truncated and log.channels["/state"].message_count == 200
