@@ -233,7 +233,7 @@ def _state_count(path: Path) -> int:
     return 0 if channel is None else channel.message_count
 
 
-def test_sigkill_mid_run_leaves_a_readable_log(tmp_path):
+def test_sigkill_mid_run_leaves_a_complete_log(tmp_path):
     out = tmp_path / "run"
     path = out / "run.mcap"
     proc = subprocess.Popen([sys.executable, "-c", LONG_RUN, str(out)], stdout=subprocess.DEVNULL,
@@ -251,23 +251,23 @@ def test_sigkill_mid_run_leaves_a_readable_log(tmp_path):
             proc.kill()
             proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
-    summary = summarize(path)  # must not raise
-    print(f"killed run: truncated={summary.truncated}, lost={summary.lost}")
+    # the recorder's writer process outlives the run and finishes the log with everything the run had sent
+    deadline = time.monotonic() + 30.0
+    while (summary := summarize(path)).truncated:  # must not raise, even while the summary is being written
+        assert time.monotonic() < deadline, f"the killed run's log was never finished: {summary.lost}"
+        time.sleep(0.05)
     counts = {t.name: t.count for t in summary.topics}
     assert counts["/state"] >= 2000
     state_rate = {t.name: t.rate_hz for t in summary.topics}["/state"]
     assert state_rate == pytest.approx(1000.0, rel=0.01)
     assert "run" in summary.metadata and "hold" in summary.metadata["run"]["command"]
     assert not (out / "summary.json").exists()
-    if summary.truncated:
-        assert summary.lost
-    # every /state message that was read is whole and in order
+    # every /state message is whole and in order
     arrays = topic_arrays(path, "/state", ["q_joint_rad"])
     assert arrays["q_joint_rad"].shape == (counts["/state"], 12)
     assert np.all(np.diff(arrays["t_ns"]) > 0)
-    # and the CLI reads it too: exit 3 (lossy) if truncated, else 0; one error line at most, no traceback
+    # and the CLI reads it too, with no error
     cli = subprocess.run([sys.executable, "-m", "quadcal", "log", "summarize", str(path)],
                          capture_output=True, text=True, timeout=120)
-    assert cli.returncode == (3 if summary.truncated else 0), cli.stderr
-    assert "Traceback" not in cli.stderr and len(cli.stderr.strip().splitlines()) <= 1
+    assert cli.returncode == 0, cli.stderr
     assert "/state" in cli.stdout
