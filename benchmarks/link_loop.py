@@ -3,7 +3,7 @@
 Starts `quadcal emulate` (robot standing) as a separate process, then runs a stand-still joint hold through the
 HardwareBackend for --seconds of robot time and times every tick: the period between consecutive tick starts (when
 `advance()` returns) and its jitter |period − control_dt|. `--loop runner` is the real loop (runner, safety layer
-with soft start and watchdog, MCAP recorder thread); `--loop bare` is read → watchdog → safety filter → write →
+with soft start and watchdog, MCAP recorder and its writer process); `--loop bare` is read → watchdog → safety filter → write →
 advance without the runner and the recorder, to tell the link's cost from the recording's. Fault options pass to
 the emulator (e.g. --drop-rate 0.1). `stale_frac` is the share of ticks whose reply was not in within half a
 period (they ran on the previous state). The emulator shares this machine's cores with the loop; `--emulator-nice`

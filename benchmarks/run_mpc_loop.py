@@ -4,8 +4,8 @@ prints JSON.
 Runs `quadcal run-mpc`'s experiment (trot at 0.3 m/s, MPC every 1 ms tick) through the experiment runner and
 times each stage of every tick with the thread's CPU clock, so other processes' load inflates the figures
 less than it inflates wall time: reading the state, the estimator, the MPC (build + solve), the rest of the
-controller, the experiment's own bookkeeping, the safety filter, recording (the main thread's share; the
-recorder's own thread is not counted), and MuJoCo's step. The report written after the loop is timed apart.
+controller, the experiment's own bookkeeping, the safety filter, recording (encoding and batching; the
+recorder's writer process is not counted), and MuJoCo's step. The report written after the loop is timed apart.
 The wall time and real-time factor of the whole run are reported beside them (a real-time factor of 1 needs a
 tick under 1 ms). The timers wrap methods of the run's own objects; they add about 1 µs per call.
 """

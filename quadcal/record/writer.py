@@ -330,6 +330,7 @@ class Recorder:
                 error = self._errors.recv()
             except EOFError:  # the writer process has exited without one
                 return
+            error.add_note(f"{self.path}: in the recorder's writer process")
             raise error
 
 
