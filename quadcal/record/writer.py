@@ -11,7 +11,8 @@ records in the order of the calls.
 The writer process owns the file and the mcap Writer: it writes the records in order, pushes each
 completed chunk to the file, ends a chunk after `max_chunk_age_s` on a quiet log, and finishes the file
 (footer and summary) on the stop record or when the pipe reaches end-of-file because the control process
-died, even by SIGKILL. It ignores SIGINT, so Ctrl-C on the process group stops only the control loop.
+died, even by SIGKILL. It ignores SIGINT, so Ctrl-C on the process group stops only the control loop, and
+runs as SCHED_BATCH: it gets its share of the CPU, but its wake-ups never preempt the control loop.
 A killed control process therefore leaves a complete MCAP with everything it had sent; only the unsent
 batch (at most 16 KiB or 5 ms) is lost. Metadata and attachments given to the constructor are written by
 the caller before the fork and are on disk when the constructor returns.
@@ -362,6 +363,7 @@ def _serve(read_fd: int, write_fd: int, errors: Connection, writer: Writer, file
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by the caller around the fork
     os.close(write_fd)  # so the pipe reaches end-of-file when the caller's process dies
+    os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))  # waking up, it never preempts the control loop
     batches = _batches(read_fd, max_chunk_age_s)
     try:
         _write(batches, writer, file, max_chunk_age_s)
