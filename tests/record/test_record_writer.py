@@ -161,11 +161,10 @@ def test_writer_process_errors_reach_the_caller(tmp_path: Path, monkeypatch: pyt
     path = tmp_path / "full_disk.mcap"
     rec = _open(path)
     deadline = time.monotonic() + 10
-    with pytest.raises(OSError, match="No space left"):  # from a write() that sends a batch
+    with pytest.raises(OSError, match="No space left"):
         for i in itertools.count():
             assert time.monotonic() < deadline, "the writer process's error never reached write()"
-            rec.write("/state", i, {"i": i})
-            rec.flush_batch()
+            rec.write("/state", i, {"i": i})  # sends the batch (over 5 ms old) and looks for an error
             time.sleep(0.01)
     rec.close()  # raised once already
     assert read_log(path).metadata == METADATA  # the file ends where the error happened
