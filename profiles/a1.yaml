@@ -26,6 +26,7 @@ hardware:
   robot_port: 8007
   local_port: 8080
   watchdog_ms: 20.0
+  realtime_priority: 40    # SCHED_FIFO for the control loop while on the robot (needs root); 0: off
 control:
   control_dt_s: 0.001
   friction_mu: 0.6

@@ -11,9 +11,10 @@ not among them (it is late, or lost), it waits for it (in select) up to half a c
 (a slow MPC solve), a state a fraction of a millisecond late beats one from before the last command.
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
-While it is open, the interpreter's GIL switch interval is GIL_SWITCH_INTERVAL_S, and from the first read on,
-the objects that existed then are frozen out of garbage collection (both undone on close): a full collection
-over the whole heap stalled the loop for ~40 ms.
+While it is open, the process runs under real-time scheduling at hardware.realtime_priority when allowed
+(`realtime`; `link_status()` reports the priority obtained), and from the first read on, the objects that
+existed then are frozen out of garbage collection (both undone on close): a full collection over the whole heap
+stalled the loop for ~40 ms.
 Closing always sends the damping command SAFE_STOP_REPEATS times, one per period, and idles the wheel drivers.
 A dry run opens no socket and no bus and transmits nothing: it reads a null robot, at rest in the standing pose,
 that answers every command at once, so the loop, the safety layer and the log all run as on the robot.
@@ -23,7 +24,6 @@ from __future__ import annotations
 
 import gc
 import math
-import sys
 import time
 
 import can
@@ -33,6 +33,7 @@ from quadcal.backends.base import Command, GroundTruth, SensorState, StartPose
 from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.can_mit import MitRanges, MitWheels
 from quadcal.backends.hardware.can_odrive import OdriveWheels
+from quadcal.backends.hardware.realtime import enter_realtime
 from quadcal.backends.hardware.udp_link import LinkStats, UdpLink
 from quadcal.backends.hardware.unitree_lowlevel import LowState, command_to_lowcmd, lowstate_to_sensors, \
     sensors_to_lowstate
@@ -44,9 +45,6 @@ from quadcal.safety import SOFT_START_S, SafetyLayer
 OPEN_TIMEOUT_S = 1.0
 SAFE_STOP_REPEATS = 5
 SPIN_S = 0.0003  # the last part of a tick is busy-waited: sleep overshoots by up to ~0.1 ms
-# While the loop runs, another thread (the recorder) holding the GIL gives it back within this time
-# (Python's default, 5 ms, would be five ticks late).
-GIL_SWITCH_INTERVAL_S = 0.0001
 REPLY_WAIT_PERIODS = 0.5  # how long read_state() waits for the answer to the last command
 GRAVITY_M_S2 = 9.81
 _TICK_MODULUS = 1 << 32
@@ -178,8 +176,7 @@ class HardwareBackend:
             self._wheels = _NullWheels(self.n_wheels) if self.n_wheels else None
         else:
             self._link = UdpLink(hw.robot_host, hw.robot_port, hw.local_port)
-        self._switch_interval_s = sys.getswitchinterval()
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        self._scheduling = enter_realtime(0 if dry_run else hw.realtime_priority)
         try:
             if self.n_wheels and not dry_run:
                 self._wheels = wheel_driver(profile, open_wheel_bus(hw))
@@ -335,7 +332,7 @@ class HardwareBackend:
                     self._wheels.close()
             finally:
                 self._link.close()
-                sys.setswitchinterval(self._switch_interval_s)
+                self._scheduling.restore()
                 gc.unfreeze()
 
     def truth(self) -> GroundTruth | None:
@@ -359,7 +356,8 @@ class HardwareBackend:
             "sent": stats.sent, "received": stats.received, "bad_crc": stats.bad_crc, "bad_size": stats.bad_size,
             "lost": stats.lost, "late": stats.late, "stale_ticks": self._stale_ticks,
             "state_age_ms": 1e3 * self._link.age_s(), "crc_error_streak": self._crc_error_streak,
-            "overruns": self._overruns, "lock_active": int(self._lock is not None)}
+            "overruns": self._overruns, "lock_active": int(self._lock is not None),
+            "realtime_priority": self._scheduling.granted_priority, "realtime_refused": self._scheduling.refused}
         if self._wheels is not None:
             errors = self._wheel_feedback.errors
             status.update(wheel_feedback_age_ms=1e3 * self._wheel_feedback.age_s, wheel_errors=len(errors),
