@@ -16,9 +16,10 @@ raised by K_φ ρ_x, ρ_x the wheel momentum about the base x axis. Wheel sign c
 The QP is posed in local coordinates: Θ and r relative to the measured yaw and horizontal CoM position (the
 dynamics are invariant to both offsets), so its numbers do not grow as the robot walks away from the origin.
 The OSQP problem is set up once; each tick writes new values into the fixed CSC pattern of the constraint
-matrix and new bounds, then warm-starts from the previous solution. The solution is projected onto the friction
-pyramid and the torque limit (removing violations within the solver tolerance). A failed or non-finite solve
-falls back to the previous plan's next step.
+matrix and new bounds (all of them computed in one compiled kernel, `mpc_kernels.tick_values`), then
+warm-starts from the previous solution. The solution is projected onto the friction pyramid and the torque
+limit (removing violations within the solver tolerance). A failed or non-finite solve falls back to the
+previous plan's next step.
 """
 
 import time
