@@ -48,7 +48,8 @@ class RunningEmulator:
 @pytest.fixture
 def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
     """hw_profile(watchdog_ms=..., base=..., wheel_driver=...) -> a profile YAML for tests (wheel node ids
-    drawn from the pid and a counter)."""
+    drawn from the pid and a counter; real-time priority off: on one machine a SCHED_FIFO client would hold
+    back the emulator, which stands in for a robot of its own)."""
     made = iter(range(1000))
 
     def make(watchdog_ms: float = 500.0, base: str = "a1_rw", wheel_driver: str = "odrive") -> Path:
@@ -59,6 +60,7 @@ def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
             hardware:
               local_port: 0
               watchdog_ms: {watchdog_ms}
+              realtime_priority: 0
               wheel_driver: {wheel_driver}
               wheel_node_ids: [{node}, {node + 1}]
             """)

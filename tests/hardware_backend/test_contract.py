@@ -78,6 +78,9 @@ def test_wheel_torque_over_can_spins_the_wheels(hw_profile, emulator, wheel_driv
             b.write_command(cmd)
             b.advance()
             s = b.read_state()
+        for _ in range(20):  # take the answers still on their way (on a loaded machine the emulator lags)
+            b.advance()
+            s = b.read_state()
     finally:
         b.close()
     spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in load_profile(path).profile.wheels])
