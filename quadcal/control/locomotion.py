@@ -22,6 +22,7 @@ from quadcal.control.swing import foothold_world
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.jit import njit
 from quadcal.profile import Gait, Profile
+from quadcal.rotations import cross
 
 HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip
 SWING_JOINT_KD_NM_S_PER_RAD = 0.5
@@ -205,8 +206,7 @@ class LocomotionController:
         com_base = est.com_base_m + self.com_correction_base_m
         com_rel_world = rot @ com_base
         com_world = est.pos_world_m + com_rel_world
-        (wx, wy, wz), (rx, ry, rz_) = est.ang_vel_world_rad_s.tolist(), com_rel_world.tolist()
-        com_vel_world = est.vel_world_m_s + np.array([wy * rz_ - wz * ry, wz * rx - wx * rz_, wx * ry - wy * rx])
+        com_vel_world = est.vel_world_m_s + cross(est.ang_vel_world_rad_s, com_rel_world)
         hips_world, target = np.empty((4, 3)), np.empty((4, 3))
         self._ground_z = _swing_targets(phase.stance, phase.swing_progress, phase.swing_duration_s,
                                         phase.stance_duration_s, self.dt, est.feet_world_m, est.pos_world_m,

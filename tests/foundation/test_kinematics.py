@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from quadcal.model.kinematics import RobotKinematics
-from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
+from quadcal.rotations import cross, quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
 
 
 @pytest.fixture(scope="module", params=["a1", "a1_rw"])
@@ -118,3 +118,11 @@ def test_compiled_leg_state_equals_pinocchio(kin_and_profile):
         np.testing.assert_allclose(feet, kin.foot_positions_base(q), atol=1e-14)
         np.testing.assert_allclose(jac, kin.leg_jacobians_base(q), atol=1e-14)
         np.testing.assert_allclose(com, kin.com_base(q), atol=1e-14)
+
+
+def test_cross_equals_numpy_for_one_pair_and_for_rows():
+    rng = np.random.default_rng(12)
+    a, b = rng.normal(size=3), rng.normal(size=3)
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+    rows_a, rows_b = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    np.testing.assert_allclose(cross(rows_a, rows_b), np.cross(rows_a, rows_b), rtol=0, atol=1e-15)
