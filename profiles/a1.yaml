@@ -26,6 +26,7 @@ hardware:
   robot_port: 8007
   local_port: 8080
   watchdog_ms: 20.0
+  reply_wait_ms: 0.5       # how long a tick waits for the answer to its command before going on
   realtime_priority: 40    # SCHED_FIFO for the control loop while on the robot (needs root); 0: off
 control:
   control_dt_s: 0.001

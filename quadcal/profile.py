@@ -95,6 +95,7 @@ class Hardware:
     wheel_driver: str = field(default="odrive", metadata={"choices": ("odrive", "mit")})
     wheel_node_ids: tuple[int, ...] = field(default=(0, 1), metadata=rng(0, 63))
     watchdog_ms: float = field(default=20.0, metadata=rng(1.0, 1000.0))
+    reply_wait_ms: float = field(default=0.5, metadata=rng(0.0, 100.0))  # wait for the answer to a command
     realtime_priority: int = field(default=40, metadata=rng(0, 99))  # SCHED_FIFO while the backend is open; 0: off
     mit_p_max_rad: float = field(default=12.5, metadata=rng(0.1, 1000.0))
     mit_v_max_rad_s: float = field(default=450.0, metadata=rng(1.0, 2000.0))

@@ -1,9 +1,11 @@
 """Trot under the convex MPC, with or without the reaction wheels, and take an impulse (thesis §2.7.1).
 
-Timeline: 0.5 s standing (MPC on four feet), then the gait, the commanded speed ramped in over 1 s.
+Timeline: standing for the hardware soft start's SOFT_START_S (MPC on four feet; the same on every backend, so
+the gait starts on full gains everywhere), then the gait, the commanded speed ramped in over 1 s.
 The impulse F along a body axis for d seconds at t_imp is applied by the simulator at a point of the trunk;
 it is a disturbance, not a control input, so it uses the simulator's pose. Metrics come from ground truth
-when the backend has it (MuJoCo), else from the estimator.
+when the backend has it (MuJoCo), else from the estimator; `estimated_distance_m` and
+`estimated_mean_speed_error_mps` come from the estimator on every backend (what a run on the robot can compare).
 """
 
 from __future__ import annotations
@@ -21,9 +23,10 @@ from quadcal.experiments.base import Experiment, RunContext, Target, standing_st
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
+from quadcal.safety import SOFT_START_S
 from quadcal.units import RAD_S_TO_RPM
 
-STAND_S = 0.5
+STAND_S = SOFT_START_S
 RAMP_S = 1.0
 FELL_HEIGHT_M = 0.12
 FELL_ATTITUDE_RAD = 1.0
@@ -46,8 +49,9 @@ class RunMpcParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not 0.5 < self.duration_s <= 600:
-            raise InputError(f"--duration: expected more than 0.5 s and at most 600 s, got {self.duration_s:g}")
+        if not STAND_S < self.duration_s <= 600:
+            raise InputError(f"--duration: expected more than the {STAND_S:g} s stand and at most 600 s, "
+                             f"got {self.duration_s:g}")
         if self.impulse_axis not in AXES:
             raise InputError(f"--impulse-axis: expected x, y or z, got '{self.impulse_axis}'")
         if not 0 < self.impulse_duration_s <= 1.0:
@@ -67,6 +71,21 @@ class RunMpcParams:
             raise InputError(f"profile '{profile.name}' has no wheel module: use --no-wheels or a1_rw")
 
 
+def _in_yaw_frame(vel_world_m_s: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """(v_forward, v_left): the planar velocity in the heading frame, R_z(yaw)ᵀ v."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.array([c * vel_world_m_s[0] + s * vel_world_m_s[1], -s * vel_world_m_s[0] + c * vel_world_m_s[1]])
+
+
+def _tracking(v_yaw: np.ndarray, ramped: np.ndarray, speed: tuple[float, float, float],
+              dt_s: float) -> tuple[float | None, float]:
+    """Mean |v - v_cmd| over the ticks after the speed ramp, and the distance ∫ v_forward dt over the run."""
+    if not len(v_yaw):
+        return None, 0.0
+    err = np.hypot(v_yaw[ramped, 0] - speed[0], v_yaw[ramped, 1] - speed[1])
+    return (float(err.mean()) if err.size else None), float(np.sum(v_yaw[:, 0]) * dt_s)
+
+
 class RunMpc(Experiment):
     name = "run-mpc"
 
@@ -74,7 +93,7 @@ class RunMpc(Experiment):
         self.p = params
         self.max_duration_s = params.duration_s
         self.rows: dict[str, list[Any]] = {k: [] for k in (
-            "t", "roll", "pitch", "yaw", "vx", "vy", "height", "tau_w", "speed_w", "fz", "status")}
+            "t", "roll", "pitch", "yaw", "v_yaw", "est_v_yaw", "height", "tau_w", "speed_w", "fz", "status")}
         self.build_ms: list[float] = []
         self.solve_ms: list[float] = []
         self.fell_at: float | None = None
@@ -156,14 +175,13 @@ class RunMpc(Experiment):
                     ctx.event(state.t_s, f"fell: {self.fell_reason}")
         else:
             rpy, vel, height = info.estimate.rpy_rad, info.estimate.vel_world_m_s, float(info.estimate.pos_world_m[2])
-        c, s = np.cos(rpy[2]), np.sin(rpy[2])
         r = self.rows
         r["t"].append(t)
         r["roll"].append(rpy[0])
         r["pitch"].append(rpy[1])
         r["yaw"].append(rpy[2])
-        r["vx"].append(c * vel[0] + s * vel[1])
-        r["vy"].append(-s * vel[0] + c * vel[1])
+        r["v_yaw"].append(_in_yaw_frame(vel, rpy[2]))
+        r["est_v_yaw"].append(_in_yaw_frame(info.estimate.vel_world_m_s, info.estimate.rpy_rad[2]))
         r["height"].append(height)
         r["tau_w"].append(cmd.tau_wheel_nm.copy())
         r["speed_w"].append(state.wheel_speed_rad_s.copy())
@@ -188,7 +206,9 @@ class RunMpc(Experiment):
                 recovery = 0.0 if outside.size == 0 else (float(t[outside[-1]] - end) + ctx.backend.control_dt_s
                                                           if outside[-1] < len(t) - 1 else None)
         ramped = t >= STAND_S + RAMP_S
-        speed_err = np.hypot(r["vx"][ramped] - self.p.speed[0], r["vy"][ramped] - self.p.speed[1])
+        dt = ctx.backend.control_dt_s
+        speed_err, distance = _tracking(r["v_yaw"], ramped, self.p.speed, dt)
+        est_speed_err, est_distance = _tracking(r["est_v_yaw"], ramped, self.p.speed, dt)
         out: dict[str, Any] = {
             "fell": self.fell_at is not None, "fell_at_s": self.fell_at, "fell_reason": self.fell_reason or None,
             "wheels_used": self.p.wheels,
@@ -196,8 +216,8 @@ class RunMpc(Experiment):
             "peak_pitch_error_rad": float(np.abs(pitch[walking]).max()) if walking.any() else None,
             "rms_attitude_error_rad": float(np.sqrt(np.mean(att[walking] ** 2))) if walking.any() else None,
             "recovery_time_s": recovery,
-            "mean_speed_error_mps": float(speed_err.mean()) if speed_err.size else None,
-            "distance_m": float(np.sum(r["vx"]) * ctx.backend.control_dt_s) if t.size else 0.0,
+            "mean_speed_error_mps": speed_err, "distance_m": distance,
+            "estimated_mean_speed_error_mps": est_speed_err, "estimated_distance_m": est_distance,
             "mpc_build_ms": timing_stats(self.build_ms), "mpc_solve_ms": timing_stats(self.solve_ms),
             "mpc_tick_ms": timing_stats(np.add(self.build_ms, self.solve_ms).tolist()),
             "qp_failures": self.ctrl.mpc.failures,

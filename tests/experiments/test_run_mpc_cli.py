@@ -12,7 +12,7 @@ from quadcal.cli.main import main
 from quadcal.record.reader import iter_messages, read_log
 
 METRICS = ("fell", "peak_roll_error_rad", "peak_pitch_error_rad", "rms_attitude_error_rad", "recovery_time_s",
-           "mean_speed_error_mps", "distance_m", "mpc_build_ms", "mpc_solve_ms", "mpc_tick_ms", "qp_failures",
+           "mean_speed_error_mps", "distance_m", "estimated_mean_speed_error_mps", "estimated_distance_m", "mpc_build_ms", "mpc_solve_ms", "mpc_tick_ms", "qp_failures",
            "wheel_torque_saturation_frac", "wheel_speed_max_rpm")
 
 
@@ -34,7 +34,7 @@ def test_short_trot_with_an_impulse_gives_a_complete_summary(tmp_path: Path, cap
     assert metrics["fell"] is False and metrics["qp_failures"] == 0
     assert metrics["recovery_time_s"] is not None and 0.0 <= metrics["recovery_time_s"] < 0.6
     assert 0.005 < metrics["peak_roll_error_rad"] < 0.05  # the push shows in the roll, and is taken
-    assert 0.1 < metrics["distance_m"] < 0.5  # 0.5 s stand, 1 s ramp to 0.3 m/s, then 0.7 s at speed
+    assert 0.1 < metrics["distance_m"] < 0.5  # 1 s stand, 1 s ramp to 0.3 m/s, then 0.2 s at speed
     assert metrics["wheel_speed_max_rpm"] > 50.0  # the roll wheel worked against the push
     for timing in ("mpc_build_ms", "mpc_solve_ms", "mpc_tick_ms"):
         assert set(metrics[timing]) >= {"median", "p99", "max"}
@@ -59,7 +59,7 @@ def test_base_mpc_on_the_bare_a1_at_a_lower_mpc_rate(tmp_path: Path, capsys) -> 
 @pytest.mark.parametrize("argv, words", [
     (["--profile", "a1"], "has no wheel module"),
     (["--impulse-axis", "q"], "'q' is not one of"),
-    (["--duration", "0.1"], "--duration: expected more than 0.5 s"),
+    (["--duration", "0.1"], "--duration: expected more than the 1 s stand"),
     (["--mpc-rate", "0"], "--mpc-rate: expected a positive rate"),
     (["--gait", "gallop"], "--gait: 'gallop' is not in profile"),
 ])

@@ -47,12 +47,13 @@ class RunningEmulator:
 
 @pytest.fixture
 def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
-    """hw_profile(watchdog_ms=..., base=..., wheel_driver=...) -> a profile YAML for tests (wheel node ids
-    drawn from the pid and a counter; real-time priority off: on one machine a SCHED_FIFO client would hold
-    back the emulator, which stands in for a robot of its own)."""
+    """hw_profile(watchdog_ms=..., base=..., wheel_driver=..., reply_wait_ms=...) -> a profile YAML for tests
+    (wheel node ids drawn from the pid and a counter; real-time priority off: on one machine a SCHED_FIFO client
+    would hold back the emulator, which stands in for a robot of its own)."""
     made = iter(range(1000))
 
-    def make(watchdog_ms: float = 500.0, base: str = "a1_rw", wheel_driver: str = "odrive") -> Path:
+    def make(watchdog_ms: float = 500.0, base: str = "a1_rw", wheel_driver: str = "odrive",
+             reply_wait_ms: float = 0.5) -> Path:
         node = 2 + (os.getpid() * 7 + 2 * next(made)) % 60
         return write_yaml(f"{base}_test_{node}.yaml", f"""
             inherits: {base}
@@ -60,6 +61,7 @@ def hw_profile(write_yaml: Callable[[str, str], Path]) -> Callable[..., Path]:
             hardware:
               local_port: 0
               watchdog_ms: {watchdog_ms}
+              reply_wait_ms: {reply_wait_ms}
               realtime_priority: 0
               wheel_driver: {wheel_driver}
               wheel_node_ids: [{node}, {node + 1}]

@@ -7,8 +7,12 @@ wheels, wheel feedback arrive, then arms the wheel drivers at zero torque; nothi
 BackendError naming the address. The first `read_state()` repeats that handshake, so the time an experiment
 spends in set-up does not age the first state it sees.
 Reading: `read_state()` takes every packet and frame waiting (newest wins); if the answer to the last command is
-not among them (it is late, or lost), it waits for it (in select) up to half a control period: after a tick that overran
-(a slow MPC solve), a state a fraction of a millisecond late beats one from before the last command.
+not among them (it is late, or lost), it waits for it (in select) up to hardware.reply_wait_ms: after a tick that
+overran (a slow MPC solve), a state a fraction of a millisecond late beats one from before the last command.
+The robot answers each LowCmd with one LowState, so `sent - received - lost` commands are still unanswered: a
+state newer than the last one read is not yet the answer to the last command while that count is above zero
+(a robot that answers later than the wait would otherwise leave every tick acting on the answer to the command
+before, with no tick counted stale). Ticks that go on with the count above zero are `behind_ticks` on /link.
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
 While it is open, the process runs under real-time scheduling at hardware.realtime_priority when allowed
@@ -45,7 +49,6 @@ from quadcal.safety import SOFT_START_S, SafetyLayer
 OPEN_TIMEOUT_S = 1.0
 SAFE_STOP_REPEATS = 5
 SPIN_S = 0.0003  # the last part of a tick is busy-waited: sleep overshoots by up to ~0.1 ms
-REPLY_WAIT_PERIODS = 0.5  # how long read_state() waits for the answer to the last command
 GRAVITY_M_S2 = 9.81
 _TICK_MODULUS = 1 << 32
 
@@ -152,6 +155,7 @@ class HardwareBackend:
         hw = profile.hardware
         self.name = "hardware-dry-run" if dry_run else "hardware"
         self.control_dt_s = profile.control.control_dt_s
+        self._reply_wait_s = 1e-3 * hw.reply_wait_ms
         self.n_wheels = len(profile.wheels)
         self._profile = profile
         self._robot = f"robot {hw.robot_host}:{hw.robot_port}"
@@ -169,6 +173,8 @@ class HardwareBackend:
         self._handshake_due = True
         self._awaiting_reply = False
         self._stale_ticks = 0
+        self._behind_ticks = 0
+        self._unanswered_floor = 0
         self._closed = False
         self._wheels: WheelDriver | None = None
         if dry_run:
@@ -254,6 +260,15 @@ class HardwareBackend:
                and self._link.wait_readable(give_up_s - time.monotonic())):
             self._poll()
 
+    def _unanswered(self) -> int:
+        """Commands sent whose answer has neither arrived nor been counted lost (a later answer skipped its tick),
+        counted from the lowest value seen since the first state: an answer lost before it (no tick to tell) or one
+        that came after a later one does not shift the count for the rest of the run."""
+        stats = self._link.stats
+        raw = stats.sent - stats.received - stats.lost
+        self._unanswered_floor = min(self._unanswered_floor, raw)
+        return raw - self._unanswered_floor
+
     def _robot_time_s(self) -> float:
         assert self._newest is not None  # the handshake got one
         return ((self._newest.tick - self._tick0) % _TICK_MODULUS) * self.control_dt_s
@@ -261,18 +276,22 @@ class HardwareBackend:
     # --- Backend protocol -----------------------------------------------------------------------------
     def read_state(self) -> SensorState:
         """The newest state, with the newest wheel speeds. When the answer to the last command is not in yet,
-        wait for it up to REPLY_WAIT_PERIODS of a control period, then take the previous state again."""
+        wait for it up to hardware.reply_wait_ms, then go on with the newest state there is."""
         if self._handshake_due:
             self._handshake()
             self._handshake_due = False
+            stats = self._link.stats
+            self._unanswered_floor = stats.sent - stats.received - stats.lost
             gc.freeze()  # what set-up allocated stays out of the collector's full passes (one took ~40 ms here)
         else:
-            give_up_s = time.monotonic() + REPLY_WAIT_PERIODS * self.control_dt_s
+            give_up_s = time.monotonic() + self._reply_wait_s
             fresh = self._poll_link()
-            while not fresh and self._awaiting_reply and self._link.wait_readable(give_up_s - time.monotonic()):
-                fresh = self._poll_link()
+            while ((not fresh or self._unanswered() > 0) and self._awaiting_reply
+                   and self._link.wait_readable(give_up_s - time.monotonic())):
+                fresh = self._poll_link() or fresh
             self._poll_wheels()
             self._stale_ticks += not fresh
+            self._behind_ticks += self._unanswered() > 0
         self._awaiting_reply = False
         assert self._newest is not None
         return lowstate_to_sensors(self._newest, self._robot_time_s(), self._wheel_feedback.speed_rad_s)
@@ -355,6 +374,7 @@ class HardwareBackend:
         status: dict[str, float | int | str] = {
             "sent": stats.sent, "received": stats.received, "bad_crc": stats.bad_crc, "bad_size": stats.bad_size,
             "lost": stats.lost, "late": stats.late, "stale_ticks": self._stale_ticks,
+            "behind_ticks": self._behind_ticks,
             "state_age_ms": 1e3 * self._link.age_s(), "crc_error_streak": self._crc_error_streak,
             "overruns": self._overruns, "lock_active": int(self._lock is not None),
             "realtime_priority": self._scheduling.granted_priority, "realtime_refused": self._scheduling.refused}
