@@ -34,8 +34,9 @@ from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M, base_height_m
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
+from quadcal.safety import SOFT_START_S
 
-STAND_S = 0.5
+STAND_S = SOFT_START_S  # the gait starts once a hardware run's soft start has the gains up
 RAMP_S = 1.0
 START_X_M = 0.3
 END_MARGIN_M = 0.25

@@ -26,7 +26,7 @@ from quadcal.profile import Profile, ProfileFile
 from quadcal.safety import SOFT_START_S
 from quadcal.units import RAD_S_TO_RPM
 
-STAND_S = SOFT_START_S
+STAND_S = SOFT_START_S  # the gait starts once a hardware run's soft start has the gains up
 RAMP_S = 1.0
 FELL_HEIGHT_M = 0.12
 FELL_ATTITUDE_RAD = 1.0
