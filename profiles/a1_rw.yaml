@@ -25,6 +25,6 @@ hardware:
   wheel_node_ids: [0, 1]
 mpc:
   # Eq. 2.19: the roll reference leans by K_φ ρ_x against the roll wheel's momentum, so the legs take
-  # back what the wheel absorbed before it saturates (with the 350 N impulse: peak roll 0.021 rad
-  # against 0.027 at -0.03, 0.025 at -0.1, 0.062 at -0.2, 0.037 without it).
+  # back what the wheel absorbed before it saturates (with the 350 N impulse: peak roll 0.017 rad
+  # against 0.023 at -0.03, 0.026 at -0.1, 0.062 at -0.2, 0.032 without it).
   k_phi_rad_per_nms: -0.05

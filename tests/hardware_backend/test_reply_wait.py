@@ -22,7 +22,7 @@ from quadcal.profile import load_profile
 
 TICKS = 30
 HANDSHAKE_DELAY_S = 0.0002
-COMPUTE_S = 0.0012  # a tick's work, longer than a control period: the read follows the send at once
+WORK_S = 0.005  # a tick's work (slept, so the robot thread runs): the read follows the send at once
 
 
 class _SlowRobot:
@@ -69,9 +69,7 @@ def _lags(robot: _SlowRobot, profile_path) -> tuple[list[int], dict]:
         s0 = b.read_state()
         lags = []
         for k in range(1, TICKS + 1):
-            busy_until_s = time.monotonic() + COMPUTE_S
-            while time.monotonic() < busy_until_s:
-                pass
+            time.sleep(WORK_S)
             b.write_command(Command.zero(0))
             b.advance()
             s = b.read_state()
@@ -89,12 +87,12 @@ def test_ticks_behind_a_robot_slower_than_the_wait_are_counted(hw_profile):
 
 
 def test_one_answer_later_than_the_wait_leaves_one_tick_behind(hw_profile):
-    """The answer to command 11 comes 0.5 ms after the client stopped waiting for it, during the next tick's
-    work; the robot is fast again after that. The next read finds that answer, newer than the last state but not
-    the answer to the command just sent, and must still wait for its own: else every tick after it goes on with
-    the answer to the command before, as long as a tick's work outlasts the robot's delay."""
+    """The answer to command 11 comes 3 ms after the client stopped waiting for it (10 ms), during the next
+    tick's work; the robot answers in 0.8 ms again after that. The next read finds that answer, newer than the
+    last state but not the answer to the command just sent, and must still wait for its own: else every tick
+    after it goes on with the answer to the command before, as long as a tick's work outlasts the robot's delay."""
     late = 11
-    lags, status = _lags(_SlowRobot(lambda n: 0.0025 if n == late else 0.0008),
-                         hw_profile(base="a1", reply_wait_ms=2.0))
+    lags, status = _lags(_SlowRobot(lambda n: 0.013 if n == late else 0.0008),
+                         hw_profile(base="a1", reply_wait_ms=10.0))
     assert lags == [0] * (late - 1) + [1] + [0] * (TICKS - late)
     assert status["behind_ticks"] == 1 and status["stale_ticks"] == 1

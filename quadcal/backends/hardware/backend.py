@@ -260,12 +260,15 @@ class HardwareBackend:
                and self._link.wait_readable(give_up_s - time.monotonic())):
             self._poll()
 
-    def _unanswered(self) -> int:
-        """Commands sent whose answer has neither arrived nor been counted lost (a later answer skipped its tick),
-        counted from the lowest value seen since the first state: an answer lost before it (no tick to tell) or one
-        that came after a later one does not shift the count for the rest of the run."""
+    def _unanswered_raw(self) -> int:
+        """Commands sent whose answer has neither arrived nor been counted lost (a later answer skipped its tick)."""
         stats = self._link.stats
-        raw = stats.sent - stats.received - stats.lost
+        return stats.sent - stats.received - stats.lost
+
+    def _unanswered(self) -> int:
+        """_unanswered_raw counted from the lowest value seen since the first state: an answer lost before it
+        (no tick to tell) or one that came after a later one does not shift the count for the rest of the run."""
+        raw = self._unanswered_raw()
         self._unanswered_floor = min(self._unanswered_floor, raw)
         return raw - self._unanswered_floor
 
@@ -280,8 +283,7 @@ class HardwareBackend:
         if self._handshake_due:
             self._handshake()
             self._handshake_due = False
-            stats = self._link.stats
-            self._unanswered_floor = stats.sent - stats.received - stats.lost
+            self._unanswered_floor = self._unanswered_raw()
             gc.freeze()  # what set-up allocated stays out of the collector's full passes (one took ~40 ms here)
         else:
             give_up_s = time.monotonic() + self._reply_wait_s
