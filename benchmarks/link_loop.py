@@ -5,8 +5,9 @@ HardwareBackend for --seconds of robot time and times every tick: the period bet
 `advance()` returns) and its jitter |period − control_dt|. `--loop runner` is the real loop (runner, safety layer
 with soft start and watchdog, MCAP recorder and its writer process); `--loop bare` is read → watchdog → safety filter → write →
 advance without the runner and the recorder, to tell the link's cost from the recording's. Fault options pass to
-the emulator (e.g. --drop-rate 0.1). `stale_frac` is the share of ticks whose reply was not in within half a
-period (they ran on the previous state). The emulator shares this machine's cores with the loop; `--emulator-nice`
+the emulator (e.g. --drop-rate 0.1). `stale_frac` is the share of ticks that got no new state within
+hardware.reply_wait_ms (they ran on the previous state), `behind_frac` the share that went on without the answer
+to their own command. The emulator shares this machine's cores with the loop; `--emulator-nice`
 (default −10, as the tests run it, when allowed) puts it ahead of other work, as a robot of its own would be.
 The load average before and after goes into the JSON: timings here mean little on a busy machine.
 """
@@ -139,6 +140,7 @@ def main() -> None:
         "load_average_1min": {"before": load_before[0], "after": os.getloadavg()[0]},
         "emulator_nice": args.emulator_nice,
         "ticks": len(starts), "rate_hz": (len(starts) - 1) / wall_s, "stale_frac": link["stale_ticks"] / len(starts),
+        "behind_frac": link["behind_ticks"] / len(starts),
         "period_ms": {"median": float(np.median(period_ms)), "p99": float(np.percentile(period_ms, 99)),
                       "max": float(period_ms.max())},
         "jitter_ms": {"median": float(np.median(jitter_ms)), "p99": float(np.percentile(jitter_ms, 99)),

@@ -4,10 +4,12 @@ wheel drivers' CAN protocol for the wheels), so the hardware backend can run wit
 Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together:
 n periods under the last of them) and is answered with one LowState whose tick counts those periods. A run goes
 at the client's pace, and is deterministic while every answer is in before the client gives up waiting for it
-(half a period): a late one makes the client act on the previous state. Between commands it waits in select on
-the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel torques are
-the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames that came before the LowCmd; the
-ODrive's encoder estimates go out after the step. Legs in damping mode zero the wheel torque too (the MuJoCo
+(hardware.reply_wait_ms): a late one makes the client act on the previous state. Between commands it waits in
+select on the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel
+torques are the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames of the period: the client
+sends them before the LowCmd, but on two sockets a LowCmd may overtake them (about 1 % of periods here), so the
+emulator waits up to WHEEL_SETPOINT_WAIT_S for each armed wheel's setpoint (`late_wheel_setpoints` counts the
+periods it gave up). The ODrive's encoder estimates go out after the step. Legs in damping mode zero the wheel torque too (the MuJoCo
 backend's damping command).
 Set-up, as a technician does it by hand: `stand` (on the ground) or `drop` (held in the air at a height and
 attitude by a stiff hold on the trunk, let go after release_after_s of robot time).
@@ -44,6 +46,7 @@ from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
 
 STOP_CHECK_S = 0.01  # the longest wait for a command between two looks at should_stop()
+WHEEL_SETPOINT_WAIT_S = 0.002  # the longest wait for a period's wheel setpoints after its LowCmd
 HOLD_KP_N_PER_M = 4000.0  # the technician's hold on the trunk before a drop
 HOLD_KD_N_S_PER_M = 400.0
 HOLD_KP_NM_PER_RAD = 300.0
@@ -86,7 +89,8 @@ class Faults:
 
 @dataclass
 class EmulatorStats:
-    """What the emulator saw: commands (damping among them, and the mode of the last), replies sent or lost."""
+    """What the emulator saw: commands (damping among them, and the mode of the last), replies sent or lost,
+    periods whose wheel setpoints it stopped waiting for."""
 
     commands: int = 0
     damping_commands: int = 0
@@ -97,6 +101,7 @@ class EmulatorStats:
     corrupted: int = 0
     sim_time_s: float = 0.0
     stopped_answering: bool = False
+    late_wheel_setpoints: int = 0
     wheels_active: bool = False
     wheel_torque_nm: tuple[float, ...] = ()
 
@@ -203,6 +208,7 @@ class Emulator:
             self.stats.stopped_answering = True
             return
         if self._wheels is not None:
+            self.stats.late_wheel_setpoints += not self._wheels.await_setpoints(WHEEL_SETPOINT_WAIT_S)
             cmd.tau_wheel_nm = self._wheels.step(float(data.time))
         for _ in range(n):
             self._hold_or_release()

@@ -1,6 +1,7 @@
 """MIT mini-cheetah packing, and MitWheels against MitMotorSim over python-can's virtual bus."""
 
 import math
+import threading
 import uuid
 
 import numpy as np
@@ -100,6 +101,22 @@ def test_torque_out_speed_back(buses):
     assert np.allclose(sim.step(0.002), [5.0, -5.0])
     wheels.safe_stop()
     assert np.allclose(sim.step(0.003), 0.0) and not sim.motor_mode.any()
+
+
+def test_await_setpoints_waits_for_every_motor_in_motor_mode(buses):
+    host, motors = buses
+    sim = MitMotorSim(motors, NODES, lambda: np.zeros(2), ranges=WHEEL)
+    wheels = mit.MitWheels(host, NODES, ranges=WHEEL)
+    assert sim.await_setpoints(0.5)  # not in motor mode: nothing to wait for
+    wheels.enable()
+    sim.step(0.0)
+    sim.await_setpoints(0.0)
+    timer = threading.Timer(0.02, wheels.set_torque, (np.array([1.0, -2.0]),))
+    timer.start()
+    assert sim.await_setpoints(2.0)
+    timer.join()
+    np.testing.assert_allclose(sim.applied_torque_nm(), [1.0, -2.0], atol=10.0 / 4095)
+    assert not sim.await_setpoints(0.05)
 
 
 def test_speed_beyond_range_is_an_error(buses):

@@ -2,6 +2,8 @@
 
 import math
 import struct
+import threading
+import time
 import uuid
 
 import can
@@ -78,6 +80,26 @@ def test_torque_out_speed_back_cyclic(buses):
     fb = wheels.poll()
     assert np.allclose(fb.speed_rad_s, speeds, rtol=1e-6) and fb.age_s < 1.0 and fb.errors == ()
     assert list(wheels.axis_state) == [od.AXIS_STATE_CLOSED_LOOP] * 2
+
+
+def test_await_setpoints_waits_for_every_axis_in_torque_control(buses):
+    """The emulator's lockstep: a setpoint sent before its LowCmd but arriving after it is still waited for;
+    without one the wait gives up at its timeout, and idle axes are not waited for."""
+    host, motors = buses
+    sim = make_sim(motors, np.zeros(2))
+    wheels = od.OdriveWheels(host, NODES)
+    assert sim.await_setpoints(0.5)  # idle axes: nothing to wait for
+    wheels.enable()
+    sim.step(0.0)
+    sim.await_setpoints(0.0)  # forget enable()'s zero setpoints
+    timer = threading.Timer(0.02, wheels.set_torque, (np.array([0.3, -0.2]),))
+    timer.start()
+    assert sim.await_setpoints(2.0)
+    timer.join()
+    np.testing.assert_allclose(sim.applied_torque_nm(), [0.3, -0.2], rtol=1e-6)
+    t0 = time.monotonic()
+    assert not sim.await_setpoints(0.05)  # no setpoint this period
+    assert time.monotonic() - t0 >= 0.05
 
 
 def test_speed_by_remote_request(buses):

@@ -86,13 +86,14 @@ def test_ticks_behind_a_robot_slower_than_the_wait_are_counted(hw_profile):
     assert status["behind_ticks"] == sum(lag > 0 for lag in lags) >= TICKS - 1
 
 
-def test_one_answer_later_than_the_wait_leaves_one_tick_behind(hw_profile):
+def test_one_answer_later_than_the_wait_leaves_two_ticks_behind(hw_profile):
     """The answer to command 11 comes 3 ms after the client stopped waiting for it (10 ms), during the next
-    tick's work; the robot answers in 0.8 ms again after that. The next read finds that answer, newer than the
-    last state but not the answer to the command just sent, and must still wait for its own: else every tick
-    after it goes on with the answer to the command before, as long as a tick's work outlasts the robot's delay."""
+    tick's work; the robot answers in 0.8 ms again after that. The tick after the wait in vain takes the newer
+    state it finds (the late answer) as it is; the one after that finds the answer to the command before again,
+    and waits for its own: else every tick after it would go on with the answer to the command before, as long
+    as a tick's work outlasts the robot's delay."""
     late = 11
     lags, status = _lags(_SlowRobot(lambda n: 0.013 if n == late else 0.0008),
                          hw_profile(base="a1", reply_wait_ms=10.0))
-    assert lags == [0] * (late - 1) + [1] + [0] * (TICKS - late)
-    assert status["behind_ticks"] == 1 and status["stale_ticks"] == 1
+    assert lags == [0] * (late - 1) + [1, 1] + [0] * (TICKS - late - 1)
+    assert status["behind_ticks"] == 2 and status["stale_ticks"] == 1

@@ -10,9 +10,12 @@ Reading: `read_state()` takes every packet and frame waiting (newest wins); if t
 not among them (it is late, or lost), it waits for it (in select) up to hardware.reply_wait_ms: after a tick that
 overran (a slow MPC solve), a state a fraction of a millisecond late beats one from before the last command.
 The robot answers each LowCmd with one LowState, so `sent - received - lost` commands are still unanswered: a
-state newer than the last one read is not yet the answer to the last command while that count is above zero
-(a robot that answers later than the wait would otherwise leave every tick acting on the answer to the command
-before, with no tick counted stale). Ticks that go on with the count above zero are `behind_ticks` on /link.
+state newer than the last one read is not yet the answer to the last command while that count is above zero.
+On a tick that started late (its command went just before the read) the wait goes on for the tick's own answer:
+else, once one answer came after the wait, a loop whose work outlasts a period would find the answer to the
+command before at every read, and run a tick behind to the end. On a tick that started on time, a whole period
+after its command, a newer state is taken as it is (waiting there only made the next command later still), and
+so it is after a wait that gave up. Ticks that go on with the count above zero are `behind_ticks` on /link.
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
 While it is open, the process runs under real-time scheduling at hardware.realtime_priority when allowed
@@ -175,6 +178,8 @@ class HardwareBackend:
         self._stale_ticks = 0
         self._behind_ticks = 0
         self._unanswered_floor = 0
+        self._gave_up_waiting = False
+        self._started_late = False
         self._closed = False
         self._wheels: WheelDriver | None = None
         if dry_run:
@@ -288,8 +293,12 @@ class HardwareBackend:
         else:
             give_up_s = time.monotonic() + self._reply_wait_s
             fresh = self._poll_link()
-            while ((not fresh or self._unanswered() > 0) and self._awaiting_reply
-                   and self._link.wait_readable(give_up_s - time.monotonic())):
+            wait_for_own = self._started_late and not self._gave_up_waiting
+            self._gave_up_waiting = False
+            while self._awaiting_reply and (not fresh or (wait_for_own and self._unanswered() > 0)):
+                if not self._link.wait_readable(give_up_s - time.monotonic()):
+                    self._gave_up_waiting = True
+                    break
                 fresh = self._poll_link() or fresh
             self._poll_wheels()
             self._stale_ticks += not fresh
@@ -323,7 +332,8 @@ class HardwareBackend:
         if self._deadline_s is None:
             self._deadline_s = now_s
         self._deadline_s += self.control_dt_s
-        if now_s >= self._deadline_s:
+        self._started_late = now_s >= self._deadline_s
+        if self._started_late:
             self._overruns += 1
             if now_s - self._deadline_s > self.control_dt_s:
                 self._deadline_s = now_s

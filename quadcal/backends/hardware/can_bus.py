@@ -1,6 +1,9 @@
-"""python-can plumbing shared by the wheel drivers and their simulators: open a bus, send, drain."""
+"""python-can plumbing shared by the wheel drivers and their simulators: open a bus, send, drain, wait."""
 
 from __future__ import annotations
+
+import time
+from collections.abc import Callable
 
 import can
 
@@ -33,3 +36,19 @@ def drain(bus: can.BusABC) -> list[can.Message]:
     except (can.CanError, OSError) as exc:
         raise BackendError(f"CAN receive on {bus.channel_info} failed: {exc}") from exc
     return frames
+
+
+def receive_while(bus: can.BusABC, waiting: Callable[[], bool], handle: Callable[[can.Message], None],
+                  timeout_s: float) -> bool:
+    """Handle frames as they arrive while waiting() holds, up to timeout_s; False when it timed out waiting."""
+    give_up_s = time.monotonic() + timeout_s
+    try:
+        while waiting():
+            remaining_s = give_up_s - time.monotonic()
+            if remaining_s <= 0:
+                return False
+            if (msg := bus.recv(timeout=remaining_s)) is not None:
+                handle(msg)
+    except (can.CanError, OSError) as exc:
+        raise BackendError(f"CAN receive on {bus.channel_info} failed: {exc}") from exc
+    return True

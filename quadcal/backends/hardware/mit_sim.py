@@ -1,5 +1,6 @@
 """Simulated MIT-protocol motors answering CAN frames, for an emulator that runs simulated wheels behind the
-real protocol. Wheel speeds come from a callback; `step` returns the torque each motor applies."""
+real protocol. Wheel speeds come from a callback; `step` returns the torque each motor applies; a lockstep
+emulator can wait for each motor's command of the period (`await_setpoints`)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import can
 import numpy as np
 
 from quadcal.backends.hardware import can_mit as mit
-from quadcal.backends.hardware.can_bus import drain, send_frame
+from quadcal.backends.hardware.can_bus import drain, receive_while, send_frame
 
 
 class MitMotorSim:
@@ -31,6 +32,7 @@ class MitMotorSim:
         self._reply_id = reply_id
         n = len(self._nodes)
         self.motor_mode = np.zeros(n, dtype=bool)
+        self._command_since_wait = np.zeros(n, dtype=bool)
         self._cmd = [mit.MitCommand(0.0, 0.0, 0.0, 0.0, 0.0)] * n
         self._pos_rad = np.zeros(n)
         self._speed_rad_s = np.zeros(n)
@@ -56,6 +58,14 @@ class MitMotorSim:
                 tau[slot] = min(max(wire, r.t_min), r.t_max) * self._nm_per_wire_unit
         return tau
 
+    def await_setpoints(self, timeout_s: float) -> bool:
+        """Handle frames until every motor in motor mode got a command since the last call, up to timeout_s
+        (False: it timed out)."""
+        done = receive_while(self._bus, lambda: bool(np.any(self.motor_mode & ~self._command_since_wait)),
+                             self._handle, timeout_s)
+        self._command_since_wait[:] = False
+        return done
+
     def _handle(self, msg: can.Message) -> None:
         """Apply one frame addressed to a simulated motor, then reply."""
         slot = self._slot.get(msg.arbitration_id)
@@ -70,6 +80,7 @@ class MitMotorSim:
             self._pos_rad[slot] = 0.0
         else:
             self._cmd[slot] = mit.unpack_command(data, self._ranges)
+            self._command_since_wait[slot] = True
         tau_wire = float(self.applied_torque_nm()[slot]) / self._nm_per_wire_unit
         reply = mit.MitReply(msg.arbitration_id, float(self._pos_rad[slot]), float(self._speed_rad_s[slot]),
                              tau_wire)

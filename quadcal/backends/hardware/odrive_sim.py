@@ -1,5 +1,6 @@
 """A simulated set of ODrive axes answering CAN Simple frames, for an emulator that runs simulated wheels
-behind the real protocol. It reads wheel speeds from a callback and returns the commanded torques."""
+behind the real protocol. It reads wheel speeds from a callback and returns the commanded torques; a lockstep
+emulator can wait for each armed axis's torque setpoint of the period (`await_setpoints`)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import can
 import numpy as np
 
 from quadcal.backends.hardware import can_odrive as od
-from quadcal.backends.hardware.can_bus import drain, send_frame
+from quadcal.backends.hardware.can_bus import drain, receive_while, send_frame
 
 
 class OdriveSim:
@@ -32,6 +33,7 @@ class OdriveSim:
         self.axis_state = np.full(n, od.AXIS_STATE_IDLE)
         self.control_mode = np.zeros(n, dtype=int)
         self.input_torque_nm = np.zeros(n)
+        self._setpoint_since_wait = np.zeros(n, dtype=bool)
         self._pos_rad = np.zeros(n)
         self._speed_rad_s = np.zeros(n)
         self._last_step_s: float | None = None
@@ -58,8 +60,18 @@ class OdriveSim:
 
     def applied_torque_nm(self) -> np.ndarray:
         """Torque each axis applies now."""
-        active = (self.axis_state == od.AXIS_STATE_CLOSED_LOOP) & (self.control_mode == od.CONTROL_MODE_TORQUE)
-        return np.where(active, self.input_torque_nm, 0.0)
+        return np.where(self._in_torque_control(), self.input_torque_nm, 0.0)
+
+    def await_setpoints(self, timeout_s: float) -> bool:
+        """Handle frames until every axis in torque control got a torque setpoint since the last call, up to
+        timeout_s (False: it timed out)."""
+        done = receive_while(self._bus, lambda: bool(np.any(self._in_torque_control() & ~self._setpoint_since_wait)),
+                             self._handle, timeout_s)
+        self._setpoint_since_wait[:] = False
+        return done
+
+    def _in_torque_control(self) -> np.ndarray:
+        return (self.axis_state == od.AXIS_STATE_CLOSED_LOOP) & (self.control_mode == od.CONTROL_MODE_TORQUE)
 
     def inject_error(self, node_id: int, axis_error: int) -> None:
         """Fault an axis as a real ODrive would: set the error, drop to idle."""
@@ -86,6 +98,7 @@ class OdriveSim:
                 self._send_encoder(node)
         elif cmd == od.CMD_SET_INPUT_TORQUE:
             self.input_torque_nm[slot] = od.decode_f32(msg.data)
+            self._setpoint_since_wait[slot] = True
         elif cmd == od.CMD_SET_AXIS_STATE:
             requested = od.decode_u32(msg.data)
             if requested != od.AXIS_STATE_CLOSED_LOOP or self.axis_error[slot] == 0:
