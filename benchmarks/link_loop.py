@@ -3,12 +3,13 @@
 Starts `quadcal emulate` (robot standing) as a separate process, then runs a stand-still joint hold through the
 HardwareBackend for --seconds of robot time and times every tick: the period between consecutive tick starts (when
 `advance()` returns) and its jitter |period − control_dt|. `--loop runner` is the real loop (runner, safety layer
-with soft start and watchdog, MCAP recorder and its writer process); `--loop bare` is read → watchdog → safety filter → write →
-advance without the runner and the recorder, to tell the link's cost from the recording's. Fault options pass to
-the emulator (e.g. --drop-rate 0.1). `stale_frac` is the share of ticks that got no new state within
-hardware.reply_wait_ms (they ran on the previous state), `behind_frac` the share that went on without the answer
-to their own command. The emulator shares this machine's cores with the loop; `--emulator-nice`
-(default −10, as the tests run it, when allowed) puts it ahead of other work, as a robot of its own would be.
+with soft start and watchdog, MCAP recorder and its writer process); `--loop bare` is read → watchdog → safety
+filter → write → advance without the runner and the recorder, to tell the link's cost from the recording's.
+Fault options pass to the emulator (e.g. --drop-rate 0.1). `stale_frac` is the share of ticks that got no new
+state within hardware.reply_wait_ms (they ran on the previous state), `behind_frac` the share that went on
+without the answer to their own command. The emulator shares this machine's cores with the loop;
+`--emulator-nice` (default −10, as the tests run it, when allowed) puts it ahead of other work, as a robot of
+its own would be.
 The load average before and after goes into the JSON: timings here mean little on a busy machine.
 """
 

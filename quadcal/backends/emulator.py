@@ -7,10 +7,10 @@ at the client's pace, and is deterministic while every answer is in before the c
 (hardware.reply_wait_ms): a late one makes the client act on the previous state. Between commands it waits in
 select on the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel
 torques are the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames of the period: the client
-sends them before the LowCmd, but on two sockets a LowCmd may overtake them (about 1 % of periods here), so the
-emulator waits up to WHEEL_SETPOINT_WAIT_S for each armed wheel's setpoint (`late_wheel_setpoints` counts the
-periods it gave up). The ODrive's encoder estimates go out after the step. Legs in damping mode zero the wheel torque too (the MuJoCo
-backend's damping command).
+sends them before the LowCmd, but on two sockets a LowCmd may overtake them (4 of 5010 periods in a 5 s trot
+here), so the emulator waits up to WHEEL_SETPOINT_WAIT_S for each armed wheel's setpoint
+(`late_wheel_setpoints` counts the periods it gave up). The ODrive's encoder estimates go out after the step.
+Legs in damping mode zero the wheel torque too (the MuJoCo backend's damping command).
 Set-up, as a technician does it by hand: `stand` (on the ground) or `drop` (held in the air at a height and
 attitude by a stiff hold on the trunk, let go after release_after_s of robot time).
 Faults, on the replies: each is dropped with probability drop_rate, else corrupted (one byte flipped, so its

@@ -210,7 +210,8 @@ class BeamWalk(Experiment):
             if truth is None:
                 raise InputError("--push-newtons needs a simulator backend")
             self._push_sign = self.rng.choice([-1.0, 1.0])
-            force = quat_wxyz_to_matrix(truth.base_quat_wxyz) @ np.array([0.0, self._push_sign * self.p.push_newtons, 0.0])
+            push_base_n = np.array([0.0, self._push_sign * self.p.push_newtons, 0.0])
+            force = quat_wxyz_to_matrix(truth.base_quat_wxyz) @ push_base_n
             ctx.backend.apply_wrench("trunk", force, np.zeros(3))
             self._push_on, self._push_end = True, t + PUSH_DURATION_S
             ctx.event(ctx.backend.read_state().t_s, f"push {self._push_sign * self.p.push_newtons:+.0f} N along body y")

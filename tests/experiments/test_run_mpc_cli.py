@@ -12,7 +12,8 @@ from quadcal.cli.main import main
 from quadcal.record.reader import iter_messages, read_log
 
 METRICS = ("fell", "peak_roll_error_rad", "peak_pitch_error_rad", "rms_attitude_error_rad", "recovery_time_s",
-           "mean_speed_error_mps", "distance_m", "estimated_mean_speed_error_mps", "estimated_distance_m", "mpc_build_ms", "mpc_solve_ms", "mpc_tick_ms", "qp_failures",
+           "mean_speed_error_mps", "distance_m", "estimated_mean_speed_error_mps", "estimated_distance_m",
+           "mpc_build_ms", "mpc_solve_ms", "mpc_tick_ms", "qp_failures",
            "wheel_torque_saturation_frac", "wheel_speed_max_rpm")
 
 

@@ -65,12 +65,15 @@ class OdriveSim:
     def await_setpoints(self, timeout_s: float) -> bool:
         """Handle frames until every axis in torque control got a torque setpoint since the last call, up to
         timeout_s (False: it timed out)."""
-        done = receive_while(self._bus, lambda: bool(np.any(self._in_torque_control() & ~self._setpoint_since_wait)),
-                             self._handle, timeout_s)
+        def missing() -> bool:
+            return bool(np.any(self._in_torque_control() & ~self._setpoint_since_wait))
+
+        done = receive_while(self._bus, missing, self._handle, timeout_s)
         self._setpoint_since_wait[:] = False
         return done
 
     def _in_torque_control(self) -> np.ndarray:
+        """Per axis: closed loop in torque control (the axes that apply their setpoint)."""
         return (self.axis_state == od.AXIS_STATE_CLOSED_LOOP) & (self.control_mode == od.CONTROL_MODE_TORQUE)
 
     def inject_error(self, node_id: int, axis_error: int) -> None:
