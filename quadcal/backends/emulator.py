@@ -2,9 +2,10 @@
 wheel drivers' CAN protocol for the wheels), so the hardware backend can run without a robot.
 
 Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together:
-n periods under the last of them) and is answered with one LowState whose tick counts those periods. A run goes
-at the client's pace, and is deterministic while every answer is in before the client gives up waiting for it
-(hardware.reply_wait_ms): a late one makes the client act on the previous state. Between commands it waits in
+n periods under the last of them) and is answered with one LowState whose tick is the simulated time in µs, as
+the robot's tick is its clock. A run goes at the client's pace, and is deterministic while every answer is in
+before the client gives up waiting for it (hardware.reply_wait_ms): a late one makes the client act on the
+previous state. Between commands it waits in
 select on the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel
 torques are the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames of the period: the client
 sends them before the LowCmd, but on two sockets a LowCmd may overtake them (4 of 5010 periods in a 5 s trot
@@ -33,7 +34,7 @@ from can import BusABC
 
 from quadcal.backends.base import SceneSpec, StartPose
 from quadcal.backends.hardware import can_odrive
-from quadcal.backends.hardware.backend import mit_ranges
+from quadcal.backends.hardware.backend import mit_ranges, period_ticks
 from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.mit_sim import MitMotorSim
 from quadcal.backends.hardware.odrive_sim import OdriveSim
@@ -136,7 +137,8 @@ class Emulator:
         self._holding = world.start == "drop"
         self._rng = np.random.default_rng(faults.seed)
         self._delayed: deque[tuple[float, bytes]] = deque()
-        self._tick = 0
+        self._periods = 0
+        self._ticks_per_period = period_ticks(profile.control.control_dt_s)
         self._commands_seen = 0
         self.stats = EmulatorStats()
         self._endpoint = UdpRobotEndpoint(*bind)
@@ -214,11 +216,11 @@ class Emulator:
             self._hold_or_release()
             self._sim.write_command(cmd)
             self._sim.advance()
-        self._tick += n
+        self._periods += n
         if self._wheels is not None:
             self._wheels.step(float(data.time))
         self.stats.sim_time_s = float(data.time)
-        self._reply(sensors_to_lowstate(self._sim.read_state(), self._tick).pack())
+        self._reply(sensors_to_lowstate(self._sim.read_state(), self._periods * self._ticks_per_period).pack())
 
     def _hold_or_release(self) -> None:
         """While held, a stiff spring-damper wrench keeps the trunk at its start pose (carrying the weight, so

@@ -77,6 +77,25 @@ def test_tick_wraps_around(pair):
     assert link.stats.lost == 0 and link.stats.late == 0
 
 
+def test_lost_answers_counted_in_periods_of_the_robot_clock():
+    """The robot's tick is its µs clock: a gap of three 1 ms periods is two answers lost; jitter is not a loss."""
+    robot = UdpRobotEndpoint(HOST, 0)
+    link = UdpLink(HOST, robot_port=robot.local_address[1], local_port=0, local_host=HOST, answer_period_ticks=1000)
+    try:
+        connect(link, robot)
+        push_states(robot, [1000])
+        link.poll()
+        push_states(robot, [2000])
+        link.poll()
+        push_states(robot, [5000])
+        link.poll()
+        push_states(robot, [5990])
+        assert link.poll().tick == 5990 and link.stats.lost == 2
+    finally:
+        link.close()
+        robot.close()
+
+
 def test_bad_packets_counted_not_raised(pair):
     link, robot = pair
     good = LowState(tick=9).pack()

@@ -118,7 +118,7 @@ def test_only_safe_commands_before_the_first_state(hw_profile):
             if (lc := robot.poll()) is not None:
                 seen.append(lc)
                 if len(seen) > 3:
-                    robot.reply(LowState(tick=len(seen)).pack())
+                    robot.reply(LowState(tick=1000 * len(seen)).pack())  # a 1 ms period on the µs clock
             time.sleep(0.0002)
 
     thread = threading.Thread(target=serve, daemon=True)
@@ -209,7 +209,7 @@ def test_lock_sends_the_lock_gains_after_the_soft_start(hw_profile):
         while not done.is_set():
             if (lc := robot.poll()) is not None:
                 seen.append(lc)
-                robot.reply(sensors_to_lowstate(standing, 1000 * len(seen)).pack())
+                robot.reply(sensors_to_lowstate(standing, 1_000_000 * len(seen)).pack())  # µs
             time.sleep(0.0002)
 
     path = hw_profile(base="a1")

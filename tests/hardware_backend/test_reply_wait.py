@@ -22,13 +22,15 @@ from quadcal.profile import load_profile
 
 TICKS = 30
 HANDSHAKE_DELAY_S = 0.0002
+PERIOD_TICKS = 1000  # 1 ms on the robot's µs clock
+TICK0 = (1 << 32) - 10 * PERIOD_TICKS
 WORK_S = 0.005  # a tick's work (slept, so the robot thread runs): the read follows the send at once
 
 
 class _SlowRobot:
     """Answers every command with one state: a damping command (the handshake's) at once, the n-th other one
-    delay_s(n) later. Its tick counts the commands (as the emulator's does), so a state's robot time says which
-    command it answers."""
+    delay_s(n) later. Its clock (the tick, in µs) moves one control period per command, as the emulator's does,
+    so a state's robot time says which command it answers; it starts 10 periods before the u32 wraps."""
 
     def __init__(self, delay_s: Callable[[int], float]) -> None:
         self._delay_s = delay_s
@@ -51,7 +53,8 @@ class _SlowRobot:
                     delay_s = HANDSHAKE_DELAY_S if damping else self._delay_s(self._driven)
                     self._due.append((time.monotonic() + delay_s, self._commands))
             while self._due and self._due[0][0] <= time.monotonic():
-                self.endpoint.reply(LowState(tick=self._due.popleft()[1]).pack())
+                commands = self._due.popleft()[1]
+                self.endpoint.reply(LowState(tick=(TICK0 + commands * PERIOD_TICKS) & 0xFFFFFFFF).pack())
             time.sleep(0.0001)
 
     def close(self) -> None:

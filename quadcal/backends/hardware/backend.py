@@ -1,7 +1,8 @@
 """The real robot behind the Backend protocol: legs over Unitree low-level UDP, reaction wheels over CAN.
 
-Time: `SensorState.t_s` is the robot's clock, the LowState tick counted in control periods since the first
-state (the emulator advances one control period per command and counts its ticks so).
+Time: `SensorState.t_s` is the robot's clock: the LowState tick (microseconds, wrapping u32) summed over the
+steps between newest states since the first state, so a run longer than the 71.6-minute wrap keeps counting
+(the emulator's tick is its simulated time, one control period per command).
 Opening sends damping commands (and zero wheel torque) once per control period until a state and, with
 wheels, wheel feedback arrive, then arms the wheel drivers at zero torque; nothing within OPEN_TIMEOUT_S is a
 BackendError naming the address. The first `read_state()` repeats that handshake, so the time an experiment
@@ -41,8 +42,8 @@ from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.can_mit import MitRanges, MitWheels
 from quadcal.backends.hardware.can_odrive import OdriveWheels
 from quadcal.backends.hardware.realtime import enter_realtime
-from quadcal.backends.hardware.udp_link import LinkStats, UdpLink
-from quadcal.backends.hardware.unitree_lowlevel import LowState, command_to_lowcmd, lowstate_to_sensors, \
+from quadcal.backends.hardware.udp_link import LinkStats, UdpLink, tick_ahead
+from quadcal.backends.hardware.unitree_lowlevel import TICK_S, LowState, command_to_lowcmd, lowstate_to_sensors, \
     sensors_to_lowstate
 from quadcal.backends.hardware.wheel_driver import WheelDriver, WheelFeedback
 from quadcal.errors import BackendError, InputError
@@ -53,7 +54,6 @@ OPEN_TIMEOUT_S = 1.0
 SAFE_STOP_REPEATS = 5
 SPIN_S = 0.0003  # the last part of a tick is busy-waited: sleep overshoots by up to ~0.1 ms
 GRAVITY_M_S2 = 9.81
-_TICK_MODULUS = 1 << 32
 
 
 def can_address(hw: Hardware) -> str:
@@ -91,6 +91,11 @@ def null_sensor_state(profile: Profile) -> SensorState:
                        wheel_speed_rad_s=np.zeros(len(profile.wheels)))
 
 
+def period_ticks(control_dt_s: float) -> int:
+    """A control period on the robot's clock, in LowState ticks."""
+    return round(control_dt_s / TICK_S)
+
+
 def _leaves_legs_free(cmd: Command) -> bool:
     """No gain and no torque on any leg joint."""
     return not (cmd.kp_nm_per_rad.any() or cmd.kd_nm_s_per_rad.any() or cmd.tau_joint_nm.any())
@@ -104,6 +109,7 @@ class _NullLink:
         self.stats = LinkStats()
         self._state = null_sensor_state(profile)
         self._tick = 0
+        self._ticks_per_answer = period_ticks(profile.control.control_dt_s)
         self._answer_due = False
         self._newest_at_s = -math.inf
 
@@ -114,7 +120,7 @@ class _NullLink:
         if not self._answer_due:
             return None
         self._answer_due = False
-        self._tick += 1
+        self._tick += self._ticks_per_answer
         self._newest_at_s = time.monotonic()
         return sensors_to_lowstate(self._state, self._tick)
 
@@ -168,7 +174,7 @@ class HardwareBackend:
         self._lock: Command | None = None
         self._lock_safety = SafetyLayer(profile, soft_start_s=SOFT_START_S)
         self._newest: LowState | None = None
-        self._tick0 = 0
+        self._robot_ticks = 0
         self._wheel_feedback = WheelFeedback(np.zeros(self.n_wheels), math.inf, ())
         self._crc_error_streak = 0
         self._overruns = 0
@@ -186,7 +192,8 @@ class HardwareBackend:
             self._link: UdpLink | _NullLink = _NullLink(profile)
             self._wheels = _NullWheels(self.n_wheels) if self.n_wheels else None
         else:
-            self._link = UdpLink(hw.robot_host, hw.robot_port, hw.local_port)
+            self._link = UdpLink(hw.robot_host, hw.robot_port, hw.local_port,
+                                 answer_period_ticks=period_ticks(self.control_dt_s))
         self._scheduling = enter_realtime(0 if dry_run else hw.realtime_priority)
         try:
             if self.n_wheels and not dry_run:
@@ -226,8 +233,8 @@ class HardwareBackend:
             self._crc_error_streak += stats.bad_crc - bad_crc
         if fresh is None:
             return False
-        if self._newest is None:
-            self._tick0 = fresh.tick
+        if self._newest is not None:
+            self._robot_ticks += tick_ahead(fresh.tick, self._newest.tick)
         self._newest = fresh
         return True
 
@@ -278,8 +285,7 @@ class HardwareBackend:
         return raw - self._unanswered_floor
 
     def _robot_time_s(self) -> float:
-        assert self._newest is not None  # the handshake got one
-        return ((self._newest.tick - self._tick0) % _TICK_MODULUS) * self.control_dt_s
+        return self._robot_ticks * TICK_S
 
     # --- Backend protocol -----------------------------------------------------------------------------
     def read_state(self) -> SensorState:

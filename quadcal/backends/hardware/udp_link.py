@@ -48,7 +48,7 @@ def _wait_readable(sock: socket.socket, timeout_s: float) -> bool:
     return bool(readable)
 
 
-def _tick_ahead(tick: int, ref: int) -> int:
+def tick_ahead(tick: int, ref: int) -> int:
     """How far `tick` is ahead of `ref` on the wrapping u32 counter (negative when behind)."""
     d = (tick - ref) % _TICK_MODULUS
     return d - _TICK_MODULUS if d >= _TICK_MODULUS // 2 else d
@@ -56,8 +56,9 @@ def _tick_ahead(tick: int, ref: int) -> int:
 
 @dataclass
 class LinkStats:
-    """Counters of a UdpLink. `late`: a valid state not newer than the newest seen; `lost`: ticks skipped in the
-    sequence of newest states; `stale_ticks`: polls that brought nothing new."""
+    """Counters of a UdpLink. `late`: a valid state not newer than the newest seen; `lost`: answers missing from
+    the sequence of newest states (a gap of n answer periods between two of them is n - 1 lost); `stale_ticks`:
+    polls that brought nothing new."""
 
     sent: int = 0
     received: int = 0
@@ -87,11 +88,13 @@ def _count_bad(stats: LinkStats | EndpointStats, exc: BadPacket) -> None:
 
 
 class UdpLink:
-    """The controlling computer's end: send one LowCmd per tick, poll for the newest LowState."""
+    """The controlling computer's end: send one LowCmd per tick, poll for the newest LowState. The robot answers
+    each command, so consecutive answers are `answer_period_ticks` of its clock apart."""
 
     def __init__(self, robot_host: str, robot_port: int = ROBOT_PORT, local_port: int = LOCAL_PORT,
-                 local_host: str = "0.0.0.0") -> None:
+                 local_host: str = "0.0.0.0", answer_period_ticks: int = 1) -> None:
         self._robot = (robot_host, robot_port)
+        self._answer_period_ticks = answer_period_ticks
         self._sock = _open_udp(local_host, local_port)
         self.stats = LinkStats()
         self._newest: LowState | None = None
@@ -129,11 +132,11 @@ class UdpLink:
                 continue
             self.stats.received += 1
             if self._newest is not None:
-                ahead = _tick_ahead(state.tick, self._newest.tick)
+                ahead = tick_ahead(state.tick, self._newest.tick)
                 if ahead <= 0:
                     self.stats.late += 1
                     continue
-                self.stats.lost += ahead - 1
+                self.stats.lost += max(round(ahead / self._answer_period_ticks) - 1, 0)
             self._newest = fresh = state
             self._newest_at_s = time.monotonic()
         if fresh is None:

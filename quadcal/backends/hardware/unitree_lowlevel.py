@@ -4,7 +4,9 @@ to quadcal's `Command` / `SensorState`.
 Wire structs are packed little-endian (A1 layout, no Go1 `head` field): LowCmd is 730 bytes, LowState 891,
 each ending in a `crc32_core` word over the first size//4 - 1 words (bytes 0–723 / 0–883; CRC at 726 / 887).
 Arrays in the dataclasses hold the 20 motor slots of the SDK; the A1 uses slots 0–11. After `unpack` they
-carry the wire dtypes (float32, uint8, int8, int16); `pack` casts whatever it is given.
+carry the wire dtypes (float32, uint8, int8, int16); `pack` casts whatever it is given. LowState's `tick` is the
+motion controller's clock in microseconds (the SDK's comm.h: "reference real-time from motion controller (unit:
+us)"), a u32 that wraps after about 71.6 minutes.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ VEL_STOP_F = 16000.0
 N_MOTOR_SLOTS = 20
 LOWCMD_SIZE = 730
 LOWSTATE_SIZE = 891
+TICK_S = 1e-6  # one LowState tick: the robot's clock counts microseconds
 # Used when a damping-only command carries no Kd of its own.
 DAMPING_KD_NM_S_PER_RAD = 2.0
 
