@@ -25,9 +25,11 @@ import scipy.sparse as sp
 from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput
 from quadcal.control.locomotion import mpc_config
+from quadcal.experiments.run_mpc import RAMP_S, STAND_S
 from quadcal.profile import load_profile
 
-STEADY_FROM_S = 2.0  # after run-mpc's 0.5 s stand and 1 s speed ramp
+STEADY_FROM_S = STAND_S + RAMP_S + 0.5  # half a second into the trot at full speed
+
 
 
 class _InputTap:
