@@ -5,7 +5,8 @@ recorder. Whatever ends the loop — done(), the time limit, a safety stop, Ctrl
 same safe stop is sent and recorded on /command (after the newest state, if that was not recorded yet),
 the log is finished and, unless an exception escaped, summary.json is written.
 A backend that talks to hardware (it has `link_status()`) gets its link health recorded on /link and checked
-by the safety layer's watchdog every tick, and a soft start (joint gains ramped over SOFT_START_S).
+by the safety layer's watchdog every tick, and a soft start (joint gains ramped over SOFT_START_S); its counters
+after the close go into the summary and the log's outcome as `link`.
 Ctrl-C takes effect at the start of a tick (a second one at once), never halfway through a send or a record.
 """
 
@@ -206,6 +207,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
     link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
+    link_final: dict[str, Any] | None = None  # the link's counters after the close, for the summary
     safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link_status is not None else 0.0)
     ctx = RunContext(profile_file=profile_file, backend=backend, params=params)
     safety_stop: str | None = None
@@ -255,7 +257,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
             finally:
                 backend.close()
                 if link_status is not None:
-                    rec.link(t_last, link_status(), force=True)
+                    link_final = link_status()
+                    rec.link(t_last, link_final, force=True)
         wall_s = time.perf_counter() - wall0
         sim_s = t_last - t_first + (backend.control_dt_s if ticks else 0.0)
         metrics = experiment.metrics(ctx)
@@ -264,7 +267,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
             "params": plain(params), "metrics": plain(metrics), "safety_stop": safety_stop,
             "interrupted": interrupted, "ticks": ticks, "duration_s": sim_s, "wall_time_s": wall_s,
             "realtime_factor": (sim_s / wall_s) if wall_s > 0 else None,
-            "safety_counters": plain(safety.counters), "version": __version__, "log": "run.mcap",
+            "safety_counters": plain(safety.counters), "link": plain(link_final), "version": __version__,
+            "log": "run.mcap",
         }
         record_outcome(recorder, summary)
     report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
@@ -274,8 +278,11 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
 def record_outcome(recorder: Recorder, summary: dict[str, Any]) -> None:
     """The run's metrics and outcome as the log's closing metadata."""
     recorder.add_metadata("metrics", json_section(summary["metrics"]))
-    recorder.add_metadata("outcome", json_section({k: summary[k] for k in (
-        "safety_stop", "interrupted", "ticks", "duration_s", "wall_time_s", "realtime_factor")}))
+    outcome = {k: summary[k] for k in ("safety_stop", "interrupted", "ticks", "duration_s", "wall_time_s",
+                                        "realtime_factor")}
+    if summary.get("link") is not None:  # a hardware run: its link health at the end
+        outcome["link"] = summary["link"]
+    recorder.add_metadata("outcome", json_section(outcome))
 
 
 def write_summary_and_report(out_dir: Path, summary: dict[str, Any], experiment: Experiment,

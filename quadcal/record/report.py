@@ -60,6 +60,9 @@ def render_report(summary: dict[str, Any], targets: list[Target], plots: list[Pa
     lines += [f"| {k} | {format_value(v)} |" for k, v in flatten("", summary["metrics"])]
     lines += ["", "## Parameters", "", "| parameter | value |", "|---|---|"]
     lines += [f"| {k} | {format_value(v)} |" for k, v in flatten("", summary["params"])]
+    if summary.get("link"):  # a hardware run: its link counters at the end
+        lines += ["", "## Link", "", "| counter | value |", "|---|---|"]
+        lines += [f"| {k} | {format_value(v)} |" for k, v in flatten("", summary["link"])]
     if plots:
         lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
     return "\n".join(lines) + "\n"
