@@ -1,17 +1,16 @@
 """The emulator: the MuJoCo robot behind the robot's own protocols (Unitree low-level UDP for the legs, the
 wheel drivers' CAN protocol for the wheels), so the hardware backend can run without a robot.
 
-Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together:
-n periods under the last of them) and is answered with one LowState whose tick is the simulated time in µs, as
-the robot's tick is its clock. A run goes at the client's pace, and is deterministic while every answer is in
-before the client gives up waiting for it (hardware.reply_wait_ms): a late one makes the client act on the
-previous state. Between commands it waits in
-select on the socket, so it wakes when a command arrives and leaves the CPU to the client meanwhile. Wheel
-torques are the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames of the period: the client
-sends them before the LowCmd, but on two sockets a LowCmd may overtake them (4 of 5010 periods in a 5 s trot
-here), so the emulator waits up to WHEEL_SETPOINT_WAIT_S for each armed wheel's setpoint
-(`late_wheel_setpoints` counts the periods it gave up). The ODrive's encoder estimates go out after the step.
-Legs in damping mode zero the wheel torque too (the MuJoCo backend's damping command).
+Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together: n
+periods under the last of them) and is answered with one LowState whose tick is the simulated time in µs, as the
+robot's tick is its clock. A run goes at the client's pace, and is deterministic while every answer is in before the
+client gives up waiting for it (hardware.reply_wait_ms): a late one makes the client act on the previous state.
+Between commands it waits in select on the socket, so it wakes when a command arrives and leaves the CPU to the
+client meanwhile. Wheel torques are the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames of the
+period: the client sends them before the LowCmd, but on two sockets a LowCmd may overtake them (4 of 5010 periods in
+a 5 s trot here), so the emulator waits up to WHEEL_SETPOINT_WAIT_S for each armed wheel's setpoint
+(`late_wheel_setpoints` counts the periods it gave up). The ODrive's encoder estimates go out after the step. Legs
+in damping mode zero the wheel torque too (the MuJoCo backend's damping command).
 Set-up, as a technician does it by hand: `stand` (on the ground) or `drop` (held in the air at a height and
 attitude by a stiff hold on the trunk, let go after release_after_s of robot time).
 Faults, on the replies: each is dropped with probability drop_rate, else corrupted (one byte flipped, so its

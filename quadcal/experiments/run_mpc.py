@@ -71,19 +71,17 @@ class RunMpcParams:
             raise InputError(f"profile '{profile.name}' has no wheel module: use --no-wheels or a1_rw")
 
 
-def _in_yaw_frame(vel_world_m_s: np.ndarray, yaw_rad: float) -> np.ndarray:
-    """(v_forward, v_left): the planar velocity in the heading frame, R_z(yaw)ᵀ v."""
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    return np.array([c * vel_world_m_s[0] + s * vel_world_m_s[1], -s * vel_world_m_s[0] + c * vel_world_m_s[1]])
-
-
-def _tracking(v_yaw: np.ndarray, ramped: np.ndarray, speed: tuple[float, float, float],
-              dt_s: float) -> tuple[float | None, float]:
-    """Mean |v - v_cmd| over the ticks after the speed ramp, and the distance ∫ v_forward dt over the run."""
-    if not len(v_yaw):
+def _tracking(vel_world_m_s: np.ndarray, yaw_rad: np.ndarray, ramped: np.ndarray,
+              speed: tuple[float, float, float], dt_s: float) -> tuple[float | None, float]:
+    """Mean |v - v_cmd| over the ticks after the speed ramp, and the distance ∫ v_forward dt over the run, with
+    v = (v_forward, v_left) the planar velocity in the heading frame, R_z(yaw)ᵀ v_world (one row per tick)."""
+    if not len(vel_world_m_s):
         return None, 0.0
-    err = np.hypot(v_yaw[ramped, 0] - speed[0], v_yaw[ramped, 1] - speed[1])
-    return (float(err.mean()) if err.size else None), float(np.sum(v_yaw[:, 0]) * dt_s)
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    v_forward = c * vel_world_m_s[:, 0] + s * vel_world_m_s[:, 1]
+    v_left = -s * vel_world_m_s[:, 0] + c * vel_world_m_s[:, 1]
+    err = np.hypot(v_forward[ramped] - speed[0], v_left[ramped] - speed[1])
+    return (float(err.mean()) if err.size else None), float(np.sum(v_forward) * dt_s)
 
 
 class RunMpc(Experiment):
@@ -93,7 +91,8 @@ class RunMpc(Experiment):
         self.p = params
         self.max_duration_s = params.duration_s
         self.rows: dict[str, list[Any]] = {k: [] for k in (
-            "t", "roll", "pitch", "yaw", "v_yaw", "est_v_yaw", "height", "tau_w", "speed_w", "fz", "status")}
+            "t", "roll", "pitch", "yaw", "vel", "est_vel", "est_yaw", "height", "tau_w", "speed_w", "fz",
+            "status")}
         self.build_ms: list[float] = []
         self.solve_ms: list[float] = []
         self.fell_at: float | None = None
@@ -180,8 +179,9 @@ class RunMpc(Experiment):
         r["roll"].append(rpy[0])
         r["pitch"].append(rpy[1])
         r["yaw"].append(rpy[2])
-        r["v_yaw"].append(_in_yaw_frame(vel, rpy[2]))
-        r["est_v_yaw"].append(_in_yaw_frame(info.estimate.vel_world_m_s, info.estimate.rpy_rad[2]))
+        r["vel"].append(vel.copy())
+        r["est_vel"].append(info.estimate.vel_world_m_s.copy())
+        r["est_yaw"].append(info.estimate.rpy_rad[2])
         r["height"].append(height)
         r["tau_w"].append(cmd.tau_wheel_nm.copy())
         r["speed_w"].append(state.wheel_speed_rad_s.copy())
@@ -207,8 +207,8 @@ class RunMpc(Experiment):
                                                           if outside[-1] < len(t) - 1 else None)
         ramped = t >= STAND_S + RAMP_S
         dt = ctx.backend.control_dt_s
-        speed_err, distance = _tracking(r["v_yaw"], ramped, self.p.speed, dt)
-        est_speed_err, est_distance = _tracking(r["est_v_yaw"], ramped, self.p.speed, dt)
+        speed_err, distance = _tracking(r["vel"], r["yaw"], ramped, self.p.speed, dt)
+        est_speed_err, est_distance = _tracking(r["est_vel"], r["est_yaw"], ramped, self.p.speed, dt)
         out: dict[str, Any] = {
             "fell": self.fell_at is not None, "fell_at_s": self.fell_at, "fell_reason": self.fell_reason or None,
             "wheels_used": self.p.wheels,

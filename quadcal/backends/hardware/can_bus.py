@@ -27,14 +27,19 @@ def send_frame(bus: can.BusABC, msg: can.Message) -> None:
         raise BackendError(f"CAN send of id 0x{msg.arbitration_id:03x} on {bus.channel_info} failed: {exc}") from exc
 
 
+def _recv(bus: can.BusABC, timeout_s: float) -> can.Message | None:
+    """One frame, waiting up to timeout_s (0: not at all); a bus failure becomes a BackendError."""
+    try:
+        return bus.recv(timeout=timeout_s)
+    except (can.CanError, OSError) as exc:
+        raise BackendError(f"CAN receive on {bus.channel_info} failed: {exc}") from exc
+
+
 def drain(bus: can.BusABC) -> list[can.Message]:
     """Every frame already received, oldest first, without waiting."""
     frames = []
-    try:
-        while (msg := bus.recv(timeout=0.0)) is not None:
-            frames.append(msg)
-    except (can.CanError, OSError) as exc:
-        raise BackendError(f"CAN receive on {bus.channel_info} failed: {exc}") from exc
+    while (msg := _recv(bus, 0.0)) is not None:
+        frames.append(msg)
     return frames
 
 
@@ -42,13 +47,10 @@ def receive_while(bus: can.BusABC, waiting: Callable[[], bool], handle: Callable
                   timeout_s: float) -> bool:
     """Handle frames as they arrive while waiting() holds, up to timeout_s; False when it timed out waiting."""
     give_up_s = time.monotonic() + timeout_s
-    try:
-        while waiting():
-            remaining_s = give_up_s - time.monotonic()
-            if remaining_s <= 0:
-                return False
-            if (msg := bus.recv(timeout=remaining_s)) is not None:
-                handle(msg)
-    except (can.CanError, OSError) as exc:
-        raise BackendError(f"CAN receive on {bus.channel_info} failed: {exc}") from exc
+    while waiting():
+        remaining_s = give_up_s - time.monotonic()
+        if remaining_s <= 0:
+            return False
+        if (msg := _recv(bus, remaining_s)) is not None:
+            handle(msg)
     return True
