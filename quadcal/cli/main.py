@@ -51,6 +51,16 @@ def cli() -> None:
     """Calibration and experiments for quadruped robots (Unitree A1, optional reaction-wheel module)."""
 
 
+def _click_message(exc: click.ClickException) -> str:
+    """click's own error (unknown option, missing argument, bad value) as one line naming the command;
+    usage errors point at that command's --help instead of printing its usage block."""
+    message = " ".join(exc.format_message().split()).rstrip(".")
+    if isinstance(exc, click.UsageError) and exc.ctx is not None:
+        path = exc.ctx.command_path
+        return f"{path}: {message}; see '{path} --help'"
+    return message
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the group, turn errors into one line and an exit code."""
     try:
@@ -58,7 +68,7 @@ def main(argv: list[str] | None = None) -> None:
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
-        exc.show()
+        click.echo(f"quadcal: error: {_click_message(exc)}", err=True)
         sys.exit(exc.exit_code)
     except (click.exceptions.Abort, KeyboardInterrupt):
         click.echo("quadcal: interrupted", err=True)

@@ -80,6 +80,20 @@ def test_unknown_command_is_a_usage_error(capsys):
     assert "Traceback" not in err and "no-such-command" in err
 
 
+@pytest.mark.parametrize("argv, expected", [
+    (("log", "compare", "--bogus", "a", "b"),
+     "quadcal: error: quadcal log compare: No such option '--bogus'; see 'quadcal log compare --help'"),
+    (("log", "video", "x.mcap", "--out", "x.mp4", "--fps", "0"),
+     "quadcal: error: quadcal log video: Invalid value for '--fps': 0 is not in the range 1<=x<=120; "
+     "see 'quadcal log video --help'"),
+    (("log", "summarize"),
+     "quadcal: error: quadcal log summarize: Missing argument 'LOG_PATH'; see 'quadcal log summarize --help'"),
+])
+def test_click_usage_errors_print_one_quadcal_line(capsys, argv, expected):
+    code, out, err = _main(capsys, *argv)
+    assert (code, out, err) == (2, "", expected + "\n")
+
+
 def test_import_cli_does_not_import_heavy_libraries():
     code = ("import sys, json; import quadcal.cli.main; "
             f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))")
