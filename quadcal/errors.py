@@ -33,6 +33,10 @@ class SafetyStop(QuadcalError):
     """The safety layer stopped the run (NaN, a limit violation, stale data)."""
 
 
+class Regression(QuadcalError):
+    """A comparison of runs that crossed a `--fail-if` threshold."""
+
+
 class LogError(QuadcalError):
     """A log that cannot be read at all."""
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from quadcal.errors import LossyLog
+from quadcal.errors import LossyLog, Regression
 
 
 @click.group("log")
@@ -43,21 +43,31 @@ def summarize_cmd(log_path: Path, as_json: bool) -> None:
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path, dir_okay=False), default=None,
               help="Overlay the main signals (attitude, wheel torque, MPC solve time) in this PNG.")
 @click.option("--all", "all_rows", is_flag=True, help="Every parameter and metric, not only those that differ.")
+@click.option("--fail-if", "fail_if", multiple=True, metavar="METRIC>X",
+              help="Exit 1 if a run after the first crosses this: METRIC>X or METRIC<X on its value, "
+                   "METRIC>+N% or METRIC<-N% on its change against the first run. Repeatable.")
 def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_path: Path | None,
-                all_rows: bool) -> None:
-    """Runs side by side: parameters and metrics that differ, with changes against the first run.
+                all_rows: bool, fail_if: tuple[str, ...]) -> None:
+    """Runs side by side: parameters and metrics that differ, with changes against the first run
+    (absolute; % only where the base is not near zero) and better/worse where a metric has a direction.
 
     LOG_PATHS are run.mcap files or run folders; --plot aligns time at the disturbance (an /events
-    message naming an impulse or a free fall) or at the start. Exit 3 if a log is truncated."""
-    from quadcal.record.compare import compare_logs, to_json, to_markdown, to_text
+    message naming an impulse or a free fall) or at the start. Exit 1 if a --fail-if threshold is
+    crossed, 3 if a log is truncated."""
+    from quadcal.record.compare import (check_thresholds, command_mismatch, compare_logs, parse_threshold,
+                                        to_json, to_markdown, to_text)
 
     if len(log_paths) < 2:
         raise click.UsageError("give at least two logs to compare")
     if as_json and as_md:
         raise click.UsageError("--json and --md are exclusive")
+    thresholds = [parse_threshold(text) for text in fail_if]
     paths = [_log_path(p) for p in log_paths]
     comparison = compare_logs(paths, all_rows=all_rows)
-    data = to_json(comparison)
+    if (mismatch := command_mismatch(comparison)) is not None:
+        click.echo(f"quadcal: warning: {mismatch}", err=True)
+    regressions = check_thresholds(comparison, thresholds)
+    data = {**to_json(comparison), "regressions": regressions}
     if plot_path is not None:
         from quadcal.record.signals import load_signals, plot_signals
 
@@ -70,6 +80,8 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
     else:
         click.echo(to_markdown(comparison) if as_md else to_text(comparison))
     lossy = [label for label, cut in zip(comparison.labels, comparison.truncated) if cut]
+    if regressions:
+        raise Regression("regression: " + "; ".join(regressions) + (f" (truncated log(s): {', '.join(lossy)})" if lossy else ""))
     if lossy:
         raise LossyLog(f"truncated log(s): {', '.join(lossy)}")
 

@@ -1,28 +1,77 @@
 """Runs side by side: their parameters and metrics (only what differs, unless all), with the absolute and
-percent change of every number against the first run."""
+relative change of every number against the first run, whether a metric's change is better or worse, and
+`--fail-if` thresholds that turn a regression into exit 1.
+
+Relative change: (value − base)/|base|, shown only where the base is not near zero, i.e. where
+|base| ≥ NEAR_ZERO_RATIO·max(|base|, |value|); below that the value moved more than tenfold (or off zero) and
+a percentage only amplifies noise around zero, so only the absolute change is shown.
+
+Direction (metrics only), by a naming rule on the metric's name (its first dotted component), split at "_":
+lower is better when a word is one of LOWER_IS_BETTER_WORDS (errors, failures, falls, uncertainty, lost or
+stale data, `ms` compute times) or the name is in LOWER_IS_BETTER_NAMES; higher is better when a word is in
+HIGHER_IS_BETTER_WORDS or the name is in HIGHER_IS_BETTER_NAMES; other metrics have no direction.
+"""
 
 from __future__ import annotations
 
+import difflib
 import json
+import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from quadcal.errors import InputError
 from quadcal.record.report import flatten, format_value
 from quadcal.record.summarize import METRICS, PARAMS, RUN, parse_metrics, summarize
 
 RUN_KEYS = ("command", "profile", "backend")  # what of the "run" section is compared (not times or paths)
+NEAR_ZERO_RATIO = 0.1
+LOWER_IS_BETTER_WORDS = frozenset({"error", "errors", "uncertainty", "failures", "falls", "overruns", "lost",
+                                   "stale", "ms"})
+LOWER_IS_BETTER_NAMES = frozenset({"wall_time_s", "recovery_time_s", "max_tilt_rad"})
+HIGHER_IS_BETTER_WORDS = frozenset({"distance"})
+HIGHER_IS_BETTER_NAMES = frozenset({"balance_held_s"})
+LOWER, HIGHER = "lower", "higher"
+
+
+def metric_direction(key: str) -> str | None:
+    """LOWER or HIGHER (is better) for a metric's dotted key by the module's naming rule, else None."""
+    name = key.split(".", 1)[0]
+    words = set(name.split("_"))
+    if name in LOWER_IS_BETTER_NAMES or words & LOWER_IS_BETTER_WORDS:
+        return LOWER
+    if name in HIGHER_IS_BETTER_NAMES or words & HIGHER_IS_BETTER_WORDS:
+        return HIGHER
+    return None
+
+
+def relative_change(base: float, value: float) -> float | None:
+    """(value − base)/|base| as a fraction, or None where the base is near zero (module docstring)."""
+    if base == 0 or abs(base) < NEAR_ZERO_RATIO * max(abs(base), abs(value)):
+        return None
+    return (value - base) / abs(base)
 
 
 @dataclass(frozen=True)
 class Row:
-    """One compared key; delta and percent are None for the first run and for non-numbers."""
+    """One compared key; delta and percent are None for the first run and for non-numbers, percent also
+    for a near-zero base; verdict is "better"/"worse" where the metric has a direction and changed."""
 
     section: str
     key: str
     values: list[Any]
     delta: list[float | None]
     percent: list[float | None]
+    direction: str | None = None
+
+    @property
+    def verdict(self) -> list[str | None]:
+        if self.direction is None:
+            return [None] * len(self.values)
+        sign = -1.0 if self.direction == LOWER else 1.0
+        return [None if not d else ("better" if sign * d > 0 else "worse") for d in self.delta]
 
     @property
     def differs(self) -> bool:
@@ -36,6 +85,8 @@ class Comparison:
     truncated: list[bool]
     rows: list[Row]
     all_rows: bool
+    commands: list[str | None]
+    metrics: list[dict[str, Any]]  # per run: every metric by dotted key, for thresholds
 
 
 def compare_logs(paths: list[Path], all_rows: bool = False) -> Comparison:
@@ -46,11 +97,83 @@ def compare_logs(paths: list[Path], all_rows: bool = False) -> Comparison:
     rows = []
     for section, key in keys:
         values = [column.get((section, key)) for column in columns]
-        row = Row(section, key, values, *_changes(values))
+        direction = metric_direction(key) if section == METRICS else None
+        row = Row(section, key, values, *_changes(values), direction=direction)
         if all_rows or row.differs:
             rows.append(row)
+    metrics = [{k: v for (section, k), v in column.items() if section == METRICS} for column in columns]
     return Comparison(labels=_labels([Path(p) for p in paths]), paths=[s.path for s in summaries],
-                      truncated=[s.truncated for s in summaries], rows=rows, all_rows=all_rows)
+                      truncated=[s.truncated for s in summaries], rows=rows, all_rows=all_rows,
+                      commands=[column.get((RUN, "command")) for column in columns], metrics=metrics)
+
+
+def command_mismatch(comparison: Comparison) -> str | None:
+    """A warning when the runs ran different commands (a drop test against a trot), else None."""
+    if len({json.dumps(c) for c in comparison.commands}) < 2:
+        return None
+    runs = ", ".join(f"{label}: {command}" for label, command in zip(comparison.labels, comparison.commands))
+    return f"the runs ran different commands ({runs}); their metrics measure different things"
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """`--fail-if KEY>X` (a run's value above X), `KEY<X`, or `KEY>+N%` / `KEY<-N%` (its change relative to
+    the first run, exact: a zero base makes any increase +inf %)."""
+
+    text: str
+    key: str
+    above: bool
+    limit: float
+    relative: bool
+
+
+_THRESHOLD = re.compile(r"^\s*(?:metrics\.)?(?P<key>[^<>\s]+)\s*(?P<op>[<>])\s*"
+                        r"(?P<num>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(?P<pct>%)?\s*$")
+
+
+def parse_threshold(text: str) -> Threshold:
+    """A --fail-if expression; InputError (exit 2) if it is not METRIC>X, METRIC<X or METRIC>+N%."""
+    match = _THRESHOLD.match(text)
+    if match is None:
+        raise InputError(f"--fail-if: expected METRIC>X, METRIC<X or METRIC>+N% (change against the first run), "
+                         f"got '{text}'")
+    return Threshold(text=text.strip(), key=match["key"], above=match["op"] == ">",
+                     limit=float(match["num"]), relative=match["pct"] is not None)
+
+
+def check_thresholds(comparison: Comparison, thresholds: list[Threshold]) -> list[str]:
+    """One line per (threshold, run after the first) that crosses it; InputError if a run lacks the metric."""
+    breaches = []
+    for threshold in thresholds:
+        values = [_metric(comparison, i, threshold) for i in range(len(comparison.labels))]
+        for label, value in zip(comparison.labels[1:], values[1:]):
+            if threshold.relative:
+                seen = _exact_percent(values[0], value)
+                shown = f"{seen:+.1f}% ({format_value(values[0])} → {format_value(value)})"
+            else:
+                seen, shown = value, format_value(value)
+            if (seen > threshold.limit) if threshold.above else (seen < threshold.limit):
+                breaches.append(f"{threshold.key} in {label}: {shown}, limit {threshold.text}")
+    return breaches
+
+
+def _exact_percent(base: float, value: float) -> float:
+    """100·(value − base)/|base|; from a zero base, ±inf by the sign of the change (0 if none)."""
+    if base != 0:
+        return 100.0 * (value - base) / abs(base)
+    return math.copysign(math.inf, value) if value != 0 else 0.0
+
+
+def _metric(comparison: Comparison, i: int, threshold: Threshold) -> float:
+    metrics = comparison.metrics[i]
+    value = metrics.get(threshold.key)
+    if not _is_number(value):
+        known = [k for k, v in metrics.items() if _is_number(v)]
+        guess = difflib.get_close_matches(threshold.key, known, n=1)
+        hint = f" (did you mean '{guess[0]}'?)" if guess else f" (numeric metrics: {', '.join(known) or 'none'})"
+        got = "no such metric" if threshold.key not in metrics else f"not a number: {format_value(value)}"
+        raise InputError(f"{comparison.paths[i]}: metrics.{threshold.key}: --fail-if needs a number, {got}{hint}")
+    return float(value)
 
 
 def _columns(metadata: dict[str, dict[str, str]]) -> dict[tuple[str, str], Any]:
@@ -69,7 +192,8 @@ def _changes(values: list[Any]) -> tuple[list[float | None], list[float | None]]
     for value in values[1:]:
         if _is_number(base) and _is_number(value):
             delta.append(value - base)
-            percent.append(100.0 * (value - base) / abs(base) if base != 0 else None)
+            fraction = relative_change(base, value)
+            percent.append(None if fraction is None else 100.0 * fraction)
         else:
             delta.append(None)
             percent.append(None)
@@ -89,8 +213,8 @@ def _labels(paths: list[Path]) -> list[str]:
 def to_json(comparison: Comparison) -> dict[str, Any]:
     runs = [{"label": label, "path": str(path), "truncated": truncated}
             for label, path, truncated in zip(comparison.labels, comparison.paths, comparison.truncated)]
-    rows = [{"section": r.section, "key": r.key, "values": r.values, "delta": r.delta, "percent": r.percent}
-            for r in comparison.rows]
+    rows = [{"section": r.section, "key": r.key, "values": r.values, "delta": r.delta, "percent": r.percent,
+             "better": r.direction, "verdict": r.verdict} for r in comparison.rows]
     return {"runs": runs, "all": comparison.all_rows, "rows": rows}
 
 
@@ -99,13 +223,15 @@ def _cell(row: Row, i: int) -> str:
     if row.delta[i] is None:
         return text
     pct = f", {row.percent[i]:+.1f}%" if row.percent[i] is not None else ""
-    return f"{text} ({row.delta[i]:+.4g}{pct})"
+    verdict = f", {row.verdict[i]}" if row.verdict[i] else ""
+    return f"{text} ({row.delta[i]:+.4g}{pct}{verdict})"
 
 
 def to_markdown(comparison: Comparison) -> str:
     """A Markdown table: key, then one column per run (changes against the first in parentheses)."""
     lines = [f"Compared against `{comparison.labels[0]}`; "
-             + ("all keys." if comparison.all_rows else "only keys that differ (`--all` for every key)."), ""]
+             + ("all keys." if comparison.all_rows else "only keys that differ (`--all` for every key).")
+             + f" % only where |base| ≥ {NEAR_ZERO_RATIO:g}·|value|.", ""]
     if not comparison.rows:
         return "\n".join(lines + ["No differences in parameters or metrics."]) + "\n"
     header = ["key", *comparison.labels]
