@@ -222,7 +222,7 @@ def load_profile(ref: str | Path) -> ProfileFile:
     """Read, merge (`inherits`), validate and resolve a profile; raises ProfileError with the key path."""
     path = find_profile(ref)
     text = path.read_text()
-    data = _merged_mapping(path, seen=())
+    data = _merged_mapping(path)
     source = str(path)
     data.pop("inherits", None)
     try:
@@ -235,9 +235,26 @@ def load_profile(ref: str | Path) -> ProfileFile:
     return ProfileFile(path=path, text=text, profile=profile)
 
 
-def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
-    if path.resolve() in seen:
-        raise ProfileError(f"{path}: inherits: profile inherits from itself")
+def inheritance_chain(ref: str | Path) -> list[tuple[Path, dict[str, Any]]]:
+    """The profile file and the files it inherits from, root first, each with its own mapping as written
+    (model paths anchored; see _anchor_model_paths). Raises ProfileError on a cycle or an unreadable file."""
+    chain: list[tuple[Path, dict[str, Any]]] = []
+    path = find_profile(ref)
+    while True:
+        if path.resolve() in [p.resolve() for p, _ in chain]:
+            raise ProfileError(f"{chain[-1][0]}: inherits: profile inherits from itself")
+        data = _read_mapping(path)
+        chain.append((path, data))
+        parent_ref = data.get("inherits")
+        if parent_ref is None:
+            return chain[::-1]
+        if not isinstance(parent_ref, str):
+            raise ProfileError(f"{path}: inherits: expected a profile name or path")
+        parent_path = path.parent / parent_ref
+        path = parent_path if parent_path.is_file() else find_profile(parent_ref)
+
+
+def _read_mapping(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text()
     except OSError as exc:
@@ -248,17 +265,18 @@ def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ProfileError(f"{path}: expected a mapping at the top, got {type(data).__name__}")
     _anchor_model_paths(data, path)
-    parent_ref = data.get("inherits")
-    if parent_ref is None:
-        return data
-    if not isinstance(parent_ref, str):
-        raise ProfileError(f"{path}: inherits: expected a profile name or path")
-    parent_path = path.parent / parent_ref
-    parent = parent_path if parent_path.is_file() else find_profile(parent_ref)
-    base = _merged_mapping(parent, seen + (path.resolve(),))
-    base.pop("inherits", None)
-    base.pop("provenance", None)  # provenance describes one file, not its descendants
-    return _deep_merge(base, data)
+    return data
+
+
+def _merged_mapping(path: Path) -> dict[str, Any]:
+    """The chain's mappings deep-merged, each file over its ancestors (without their `inherits` and
+    `provenance`: provenance describes one file, not its descendants)."""
+    merged: dict[str, Any] = {}
+    for _, data in inheritance_chain(path):
+        merged.pop("inherits", None)
+        merged.pop("provenance", None)
+        merged = _deep_merge(merged, data)
+    return merged
 
 
 def _anchor_model_paths(data: dict[str, Any], path: Path) -> None:

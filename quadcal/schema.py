@@ -4,6 +4,9 @@ Each dataclass field may carry `metadata={"range": (lo, hi)}` (inclusive) or `{"
 Errors name the file and the dotted key path and say what was expected:
     profiles/a1.yaml: limits.joint_torque_nm: expected a number in [0, 100], got -3
 Unknown keys get a "did you mean" from the known ones.
+
+`json_schema(cls)` exports the same schema as JSON Schema (draft 2020-12) for editors: ranges as
+minimum/maximum, choices as enum, defaults, and the unit that a field name's suffix states (UNIT_SUFFIXES).
 """
 
 from __future__ import annotations
@@ -128,6 +131,110 @@ def _describe(value: Any) -> str:
 
 def _join(prefix: str, name: str) -> str:
     return f"{prefix}.{name}" if prefix else name
+
+
+# Field-name suffix -> unit (quadcal names carry their units); longest suffix first.
+UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
+    ("_nm_s_per_rad", "N·m·s/rad"), ("_rad_per_nms", "rad/(N·m·s)"), ("_nm_per_rad", "N·m/rad"),
+    ("_n_s_per_m", "N·s/m"), ("_n_per_m", "N/m"), ("_rad_s", "rad/s"), ("_kgm2", "kg·m²"), ("_nms", "N·m·s"),
+    ("_nm", "N·m"), ("_rpm", "rpm"), ("_rad", "rad"), ("_kg", "kg"), ("_ms", "ms"), ("_m", "m"), ("_s", "s"),
+    ("_n", "N"),
+)
+JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+
+
+def unit_of(name: str) -> str | None:
+    """The unit a field name states by its suffix (`torque_nm` -> N·m), or None."""
+    return next((unit for suffix, unit in UNIT_SUFFIXES if name.endswith(suffix)), None)
+
+
+def json_schema(cls: type) -> dict[str, Any]:
+    """A JSON Schema (draft 2020-12) of the dataclass `cls` as load_dataclass reads it: nested dataclasses
+    in $defs, unknown keys refused, keys without a default required."""
+    defs: dict[str, Any] = {}
+    top = _object_schema(cls, defs)
+    return {"$schema": JSON_SCHEMA_DIALECT, **top, "$defs": {k: v for k, v in defs.items() if k != cls.__name__}}
+
+
+def _object_schema(cls: type, defs: dict[str, Any]) -> dict[str, Any]:
+    hints = get_type_hints(cls)
+    properties: dict[str, Any] = {}
+    required = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        prop = _value_schema(hints[f.name], f.metadata, defs)
+        notes = [text for text in (unit_of(f.name), _range_note(f.metadata)) if text]
+        if notes:
+            prop["description"] = "; ".join(notes)
+        if f.default is not dataclasses.MISSING:
+            if not dataclasses.is_dataclass(f.default):  # a section's default is its fields' defaults
+                prop["default"] = _json_value(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            prop["default"] = _json_value(f.default_factory())
+        else:
+            required.append(f.name)
+        properties[f.name] = prop
+    out: dict[str, Any] = {"type": "object", "properties": properties, "additionalProperties": False}
+    if required:
+        out["required"] = required
+    doc = (cls.__doc__ or "").strip()
+    if doc and not doc.startswith(f"{cls.__name__}("):  # not dataclass's generated signature
+        out["description"] = " ".join(doc.split())
+    return out
+
+
+def _value_schema(tp: Any, meta: typing.Mapping[str, Any], defs: dict[str, Any]) -> dict[str, Any]:
+    origin = get_origin(tp)
+    if origin in (Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        inner = _value_schema(args[0], meta, defs)
+        return {"anyOf": [inner, {"type": "null"}]} if type(None) in get_args(tp) else inner
+    if dataclasses.is_dataclass(tp):
+        if tp.__name__ not in defs:
+            defs[tp.__name__] = {}  # reserve the name first: a dataclass may refer to itself
+            defs[tp.__name__] = _object_schema(tp, defs)
+        return {"$ref": f"#/$defs/{tp.__name__}"}
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            out = {"type": "array", "items": _value_schema(args[0], meta, defs)}
+            if meta.get("length") is not None:
+                out.update(minItems=meta["length"], maxItems=meta["length"])
+            return out
+        return {"type": "array", "prefixItems": [_value_schema(a, meta, defs) for a in args], "items": False,
+                "minItems": len(args), "maxItems": len(args)}
+    if origin is dict:
+        return {"type": "object", "additionalProperties": _value_schema(get_args(tp)[1], meta, defs)}
+    if tp in (float, int):
+        out = {"type": "number" if tp is float else "integer"}
+        if meta.get("range") is not None:
+            out.update(minimum=meta["range"][0], maximum=meta["range"][1])
+        return out
+    if tp is bool:
+        return {"type": "boolean"}
+    if tp is str:
+        return {"type": "string", "enum": list(meta["choices"])} if meta.get("choices") else {"type": "string"}
+    if tp is Path:
+        return {"type": "string", "description": "a file path"}
+    raise TypeError(f"unsupported schema type {tp!r}")
+
+
+def _range_note(meta: typing.Mapping[str, Any]) -> str | None:
+    rng = meta.get("range")
+    return f"in [{rng[0]:g}, {rng[1]:g}]" if rng is not None else None
+
+
+def _json_value(value: Any) -> Any:
+    if dataclasses.is_dataclass(value):
+        return _json_value(dataclasses.asdict(value))
+    if isinstance(value, dict):
+        return {str(k): _json_value(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    return value
 
 
 def rng(lo: float, hi: float, **extra: Any) -> dict[str, Any]:

@@ -81,7 +81,8 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
         click.echo(to_markdown(comparison) if as_md else to_text(comparison))
     lossy = [label for label, cut in zip(comparison.labels, comparison.truncated) if cut]
     if regressions:
-        raise Regression("regression: " + "; ".join(regressions) + (f" (truncated log(s): {', '.join(lossy)})" if lossy else ""))
+        cut = f" (truncated log(s): {', '.join(lossy)})" if lossy else ""
+        raise Regression("regression: " + "; ".join(regressions) + cut)
     if lossy:
         raise LossyLog(f"truncated log(s): {', '.join(lossy)}")
 

@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate-com": ("quadcal.cli.calibrate_com:calibrate_com", "Find the CoM by bisection on two feet; write a calibrated profile."),
     "excite-inertia": ("quadcal.cli.excite_inertia:excite_inertia", "Identify body inertia by sinusoidal excitation; write a calibrated profile."),
     "log": ("quadcal.cli.log:log", "Read the MCAP logs runs write (summarize, compare, report, video)."),
+    "profile": ("quadcal.cli.profile:profile", "Show, validate, diff robot profiles; export their JSON Schema or a URDF."),
     "run": ("quadcal.cli.run:run", "Run a saved run file (commands/*.yaml); --check validates only."),
     "sweep": ("quadcal.cli.sweep:sweep", "Run a grid or Monte Carlo sweep of a run file, in parallel."),
 }

@@ -118,7 +118,13 @@ def load_mujoco(profile: Profile, scene_mjcf: Path | None = None,
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise ProfileError(f"{profile.model.robot_mjcf}: MuJoCo rejected the model: {exc}") from None
+        raise ProfileError(f"{profile.model.robot_mjcf}: MuJoCo rejected the model: "
+                           f"{mujoco_error_text(exc)}") from None
+
+
+def mujoco_error_text(exc: ValueError) -> str:
+    """MuJoCo's compile error (several lines: the error, then the element) on one line."""
+    return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
 
 
 def load_pinocchio(profile: Profile) -> "pinocchio.Model":

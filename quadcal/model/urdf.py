@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from quadcal.errors import ProfileError
-from quadcal.model.builder import MJCF_JOINT_NAMES, robot_xml
+from quadcal.model.builder import MJCF_JOINT_NAMES, mujoco_error_text, robot_xml
 from quadcal.profile import Profile
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 
@@ -40,7 +40,8 @@ def robot_urdf(profile: Profile, *, truth: bool = True) -> str:
     try:
         model = mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise ProfileError(f"{profile.model.robot_mjcf}: MuJoCo rejected the model: {exc}") from None
+        raise ProfileError(f"{profile.model.robot_mjcf}: MuJoCo rejected the model: "
+                           f"{mujoco_error_text(exc)}") from None
     velocity_rad_s = {name: profile.limits.velocity_rad_s for name in MJCF_JOINT_NAMES}
     velocity_rad_s.update({w.joint: w.speed_max_rad_s for w in profile.wheels})
     robot = ET.Element("robot", name=profile.name)
