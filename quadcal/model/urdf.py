@@ -42,6 +42,9 @@ def robot_urdf(profile: Profile, *, truth: bool = True) -> str:
     except ValueError as exc:
         raise ProfileError(f"{profile.model.robot_mjcf}: MuJoCo rejected the model: "
                            f"{mujoco_error_text(exc)}") from None
+    roots = [_body_name(model, b) for b in range(1, model.nbody) if model.body_parentid[b] == 0]
+    if len(roots) != 1:
+        raise ProfileError(f"{profile.model.robot_mjcf}: URDF needs one root body under <worldbody>, got {roots}")
     velocity_rad_s = {name: profile.limits.velocity_rad_s for name in MJCF_JOINT_NAMES}
     velocity_rad_s.update({w.joint: w.speed_max_rad_s for w in profile.wheels})
     robot = ET.Element("robot", name=profile.name)
