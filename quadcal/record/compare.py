@@ -211,6 +211,7 @@ def _labels(paths: list[Path]) -> list[str]:
 
 
 def to_json(comparison: Comparison) -> dict[str, Any]:
+    """Runs, and rows with values, delta, percent, `better` ("lower"/"higher"/null) and verdict per run."""
     runs = [{"label": label, "path": str(path), "truncated": truncated}
             for label, path, truncated in zip(comparison.labels, comparison.paths, comparison.truncated)]
     rows = [{"section": r.section, "key": r.key, "values": r.values, "delta": r.delta, "percent": r.percent,

@@ -150,9 +150,9 @@ def _errors(schema: dict[str, Any], value: Any, root: dict[str, Any], where: str
     kind = schema.get("type")
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
     if kind == "number" and not number or kind == "integer" and not (number and float(value).is_integer()):
-        return [f"{where}: not a {kind}"]
+        return [f"{where}: not of type {kind}"]
     if kind in TYPES and not isinstance(value, TYPES[kind]):
-        return [f"{where}: not a {kind}"]
+        return [f"{where}: not of type {kind}"]
     errors = []
     if number and "minimum" in schema and value < schema["minimum"]:
         errors.append(f"{where}: below minimum")
@@ -184,12 +184,12 @@ def _document(path: Path) -> Any:
 SCHEMA_BREAKERS = {  # a shipped file with one change -> the error path the schema must report
     "unknown_key": (lambda d: d["limits"].update(torque_nn=3.0), ".limits.torque_nn: not allowed"),
     "out_of_range": (lambda d: d["limits"].update(torque_nm=100.0), ".limits.torque_nm: above maximum"),
-    "wrong_type": (lambda d: d["control"].update(control_dt_s="fast"), ".control.control_dt_s: not a number"),
-    "bool_for_number": (lambda d: d["control"].update(friction_mu=True), ".control.friction_mu: not a number"),
+    "wrong_type": (lambda d: d["control"].update(control_dt_s="fast"), ".control.control_dt_s: not of type number"),
+    "bool_for_number": (lambda d: d["control"].update(friction_mu=True), ".control.friction_mu: not of type number"),
     "wrong_length": (lambda d: d["gains"].update(stand_q_rad=[0.0, 0.9]), ".gains.stand_q_rad: wrong length 2"),
     "range_in_list": (lambda d: d["gains"].update(stand_q_rad=[0.0, 0.9, -4.0]),
                       ".gains.stand_q_rad[2]: below minimum"),
-    "not_whole": (lambda d: d["hardware"].update(robot_port=80.5), ".hardware.robot_port: not a integer"),
+    "not_whole": (lambda d: d["hardware"].update(robot_port=80.5), ".hardware.robot_port: not of type integer"),
     "no_name": (lambda d: d.pop("name"), ": matches none of anyOf"),
 }
 
