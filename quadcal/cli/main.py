@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate-com": ("quadcal.cli.calibrate_com:calibrate_com", "Find the CoM by bisection on two feet; write a calibrated profile."),
     "excite-inertia": ("quadcal.cli.excite_inertia:excite_inertia", "Identify body inertia by sinusoidal excitation; write a calibrated profile."),
     "log": ("quadcal.cli.log:log", "Read the MCAP logs runs write (summarize, compare, report, video)."),
+    "profile": ("quadcal.cli.profile:profile", "Show, validate, diff robot profiles; export their JSON Schema or a URDF."),
     "run": ("quadcal.cli.run:run", "Run a saved run file (commands/*.yaml); --check validates only."),
     "sweep": ("quadcal.cli.sweep:sweep", "Run a grid or Monte Carlo sweep of a run file, in parallel."),
 }
@@ -51,6 +52,16 @@ def cli() -> None:
     """Calibration and experiments for quadruped robots (Unitree A1, optional reaction-wheel module)."""
 
 
+def _click_message(exc: click.ClickException) -> str:
+    """click's own error (unknown option, missing argument, bad value) as one line naming the command;
+    usage errors point at that command's --help instead of printing its usage block."""
+    message = " ".join(exc.format_message().split()).rstrip(".")
+    if isinstance(exc, click.UsageError) and exc.ctx is not None:
+        path = exc.ctx.command_path
+        return f"{path}: {message}; see '{path} --help'"
+    return message
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the group, turn errors into one line and an exit code."""
     try:
@@ -58,7 +69,7 @@ def main(argv: list[str] | None = None) -> None:
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
-        exc.show()
+        click.echo(f"quadcal: error: {_click_message(exc)}", err=True)
         sys.exit(exc.exit_code)
     except (click.exceptions.Abort, KeyboardInterrupt):
         click.echo("quadcal: interrupted", err=True)
