@@ -1,6 +1,6 @@
 """`quadcal profile show | validate | diff | schema | urdf` on shipped and broken profiles; the JSON Schema
 checked against the shipped files by a validator written here for the keywords it uses (and by the
-`jsonschema` package where it is installed)."""
+`jsonschema` package, a test dependency)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import pytest
 
 from quadcal import yaml_text
@@ -230,7 +231,6 @@ def test_schema_describes_units_ranges_and_choices(capsys, tmp_path: Path) -> No
 
 
 def test_schema_with_the_jsonschema_package() -> None:
-    jsonschema = pytest.importorskip("jsonschema")
     schema = profile_json_schema()
     validator = jsonschema.Draft202012Validator(schema)
     jsonschema.Draft202012Validator.check_schema(schema)
