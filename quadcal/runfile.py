@@ -117,6 +117,7 @@ def command_args(runfile: RunFile, command: click.Command) -> list[str]:
     if missing:
         raise InputError(f"{runfile.path}: command: '{runfile.command}' is not an experiment command "
                          f"(it has no {missing[0]} option)")
+    defaults = click.Context(command, info_name=runfile.command)  # for Option.get_default only; never invoked
     argv: list[str] = []
     for top in ("profile", "backend"):
         value = getattr(runfile, top)
@@ -133,7 +134,7 @@ def command_args(runfile: RunFile, command: click.Command) -> list[str]:
             guess = difflib.get_close_matches(key, known + list(dests), n=1)
             hint = f" (did you mean '{dests.get(guess[0], guess[0])}'?)" if guess else f" (known: {', '.join(known)})"
             raise InputError(f"{where}: unknown parameter of '{runfile.command}'{hint}")
-        argv += _option_args(option, value, where, negated)
+        argv += _option_args(option, value, where, negated, defaults)
     return argv
 
 
@@ -165,8 +166,11 @@ def _options_by_key(command: click.Command) -> dict[str, tuple[click.Option, boo
     return out
 
 
-def _option_args(option: click.Option, value: Any, where: str, negated: bool) -> list[str]:
-    """One key's value as command-line words; `negated` when the key names the option's --no-x form."""
+def _option_args(option: click.Option, value: Any, where: str, negated: bool, ctx: click.Context) -> list[str]:
+    """One key's value as command-line words; `negated` when the key names the option's --no-x form.
+
+    A flag without an --x/--no-x pair is only written when it is to be on; set to its default state (off,
+    per `Option.get_default`) it adds no words, and only a flag that defaults to on cannot be switched off."""
     name = option.opts[0]
     if isinstance(value, dict):
         raise InputError(f"{where}: expected a value or a list, got a mapping")
@@ -179,7 +183,7 @@ def _option_args(option: click.Option, value: Any, where: str, negated: bool) ->
             return [name]
         if option.secondary_opts:
             return [option.secondary_opts[0]]
-        if option.default:
+        if option.get_default(ctx):
             raise InputError(f"{where}: {name} cannot be switched off")
         return []
     if option.multiple:

@@ -32,8 +32,10 @@ def test_calibrate_com_finds_a_known_payload(capsys, tmp_path):
     for name in RUN_FILES:
         assert (out / name).is_file(), name
     assert metrics["failure"] is None
+    # Each probe halves a line's 48 mm interval until it is at most 6 mm wide: ⌈log₂(48 / 6)⌉ = 3 probes a line,
+    # whichever way the robot tips (quadcal.calibration.bisection), so 2 × 3 in all.
     assert metrics["iterations"] == {"FR-RL": 3, "FL-RR": 3} and metrics["probes"] == 6
-    assert metrics["com_error_mm"]["planar"] <= 6.0
+    assert metrics["com_error_mm"]["planar"] <= 6.0  # the --tolerance-mm the search narrows to
     assert metrics["com_error_mm"]["z"] <= 5.0
     assert metrics["balance_held_s"] == pytest.approx(1.5, abs=0.01)
     assert set(metrics["com_true_m"]) == set(metrics["com_estimate_m"]) == {"x", "y", "z"}

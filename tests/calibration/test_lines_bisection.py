@@ -49,3 +49,19 @@ def test_bisection_converges_on_a_known_crossing():
     assert steps == 7
     assert search.lower_m <= crossing <= search.upper_m
     assert search.upper_m - search.lower_m <= 0.001
+
+
+@pytest.mark.parametrize("width_m, tolerance_m, probes", [(0.048, 0.006, 3), (0.05, 0.001, 6), (0.08, 0.001, 7),
+                                                         (0.048, 0.0065, 3), (0.002, 0.0005, 2)])
+def test_bisection_takes_ceil_log2_probes_whatever_the_centre_and_the_tips(width_m, tolerance_m, probes):
+    """⌈log₂(W / tol)⌉ probes (hand-computed: 48/6 = 2³, 50/1 → 2⁶ = 64, 80/1 → 2⁷, 48/6.5 → 2³, 2/0.5 = 2²), also
+    when W / tol is a power of two and the midpoints round; the interval then is at most the tolerance wide."""
+    rng = np.random.default_rng(3)
+    for centre_m in rng.uniform(-0.05, 0.05, 300):
+        search = Bisection(centre_m - width_m / 2, centre_m + width_m / 2, tolerance_m)
+        steps = 0
+        while not search.done:
+            search.update(com_on_positive_side=bool(rng.integers(2)))
+            steps += 1
+        assert steps == probes
+        assert search.upper_m - search.lower_m <= tolerance_m * (1 + 1e-9)

@@ -17,9 +17,13 @@ from quadcal.backends.hardware.unitree_lowlevel import (
     sensors_to_lowstate)
 from quadcal.errors import BackendError
 
-f32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
-f32_edges = st.sampled_from([0.0, -0.0, math.inf, -math.inf, math.nan, 3.4028235e38, -3.4028235e38,
-                             1.4e-45, 1.1754944e-38, POS_STOP_F, VEL_STOP_F])
+F32 = np.finfo(np.float32)
+# The codec copies float32 bytes unchanged, so the wire carries every float32, subnormals included. The edges
+# are exact float32 values (a decimal such as 3.4028235e38 is not, and hypothesis refuses what float32 rounds).
+f32 = st.floats(width=32, allow_nan=True, allow_infinity=True, allow_subnormal=True)
+f32_edges = st.sampled_from([float(np.float32(x)) for x in (
+    0.0, -0.0, math.inf, -math.inf, math.nan, F32.max, -F32.max, F32.smallest_subnormal, F32.tiny,
+    POS_STOP_F, VEL_STOP_F)])
 floats = st.one_of(f32, f32_edges)
 
 
