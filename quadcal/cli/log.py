@@ -57,6 +57,7 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
         raise click.UsageError("--json and --md are exclusive")
     paths = [_log_path(p) for p in log_paths]
     comparison = compare_logs(paths, all_rows=all_rows)
+    _warn_if_made_differently(comparison.labels, paths)
     data = to_json(comparison)
     if plot_path is not None:
         from quadcal.record.signals import load_signals, plot_signals
@@ -72,6 +73,17 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
     lossy = [label for label, cut in zip(comparison.labels, comparison.truncated) if cut]
     if lossy:
         raise LossyLog(f"truncated log(s): {', '.join(lossy)}")
+
+
+def _warn_if_made_differently(labels: list[str], paths: list[Path]) -> None:
+    """One warning line on stderr when the runs' provenance (versions, commit, CPU) differs."""
+    from quadcal.provenance import logged_provenance, provenance_warning
+    from quadcal.record.reader import read_log
+
+    records = [logged_provenance(read_log(p).metadata.get("run", {})) for p in paths]
+    warning = provenance_warning(labels, records)
+    if warning is not None:
+        click.echo(f"quadcal: warning: {warning}", err=True)
 
 
 @log.command("report")

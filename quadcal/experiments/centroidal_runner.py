@@ -36,6 +36,7 @@ from quadcal.experiments.base import RunContext, Target
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.experiments.runner import RunOutcome, json_section, plain, record_outcome, write_summary_and_report
 from quadcal.profile import ProfileFile
+from quadcal.provenance import provenance
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.rotations import rpy_matrix_and_derivatives, rpy_to_quat_wxyz
 
@@ -132,7 +133,8 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
     plant = CentroidalPlant(ref, ref.q[0], ref.q[1])
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
                 "backend": plant.name, "profile": profile.name, "profile_path": str(profile_file.path),
-                "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None)}
+                "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None),
+                "provenance": provenance()}
     metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
@@ -179,7 +181,7 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
             "metrics": plain(metrics), "safety_stop": None, "interrupted": interrupted, "ticks": steps,
             "duration_s": plant.t_s, "wall_time_s": wall_s,
             "realtime_factor": plant.t_s / wall_s if wall_s > 0 else None,
-            "safety_counters": None, "version": __version__, "log": "run.mcap",
+            "safety_counters": None, "version": __version__, "provenance": provenance(), "log": "run.mcap",
         }
         record_outcome(recorder, summary)
     report_error = write_summary_and_report(out_dir, summary, experiment, ctx)

@@ -29,6 +29,7 @@ from quadcal.backends.base import Backend, Command, GroundTruth, SensorState
 from quadcal.errors import SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile
+from quadcal.provenance import provenance
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
 
@@ -202,7 +203,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     profile = profile_file.profile
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
                 "backend": backend.name, "profile": profile.name, "profile_path": str(profile_file.path),
-                "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None)}
+                "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None),
+                "provenance": provenance()}
     metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
@@ -268,7 +270,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
             "interrupted": interrupted, "ticks": ticks, "duration_s": sim_s, "wall_time_s": wall_s,
             "realtime_factor": (sim_s / wall_s) if wall_s > 0 else None,
             "safety_counters": plain(safety.counters), "link": plain(link_final), "version": __version__,
-            "log": "run.mcap",
+            "provenance": provenance(), "log": "run.mcap",
         }
         record_outcome(recorder, summary)
     report_error = write_summary_and_report(out_dir, summary, experiment, ctx)

@@ -38,14 +38,18 @@ def run_log() -> Callable[..., Path]:
 
 def write_run_log(path: Path, *, params: dict, metrics: dict, pitch0_rad: float, command: str = "drop-test",
                   event: str | None = "free fall detected", event_t_s: float = 0.1, ticks: int = 300,
-                  mpc: bool = False) -> Path:
-    """A small log laid out as the runner writes it: /state, /command at 1 kHz, one /events message, metadata."""
+                  mpc: bool = False, provenance: dict[str, str] | None = None) -> Path:
+    """A small log laid out as the runner writes it: /state, /command at 1 kHz, one /events message, metadata
+    (`provenance`, when given, in the run section)."""
     path.parent.mkdir(parents=True, exist_ok=True)
 
     def section(values: dict) -> dict[str, str]:
         return {k: json.dumps(v) for k, v in values.items()}
 
-    metadata = {"run": section({"command": command, "profile": "a1_rw", "backend": "mujoco", "seed": 0}),
+    run = {"command": command, "profile": "a1_rw", "backend": "mujoco", "seed": 0}
+    if provenance is not None:
+        run["provenance"] = provenance
+    metadata = {"run": section(run),
                 "params": section(params), "profile": {"resolved": "{}"}}
     with Recorder(path, metadata=metadata, chunk_size_bytes=4096) as rec:
         rec.add_channel("/state", "quadcal.SensorState", STATE_SCHEMA)
