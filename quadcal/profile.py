@@ -12,6 +12,7 @@ controllers and estimators never read it. `mass_properties` is the controller's 
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -196,7 +197,11 @@ class ProfileFile:
     profile: Profile
 
     def resolved_dict(self) -> dict[str, Any]:
-        return _plain(dataclasses.asdict(self.profile))
+        """The validated profile as plain data, its model files named portably (see `portable_model_path`)."""
+        data = _plain(dataclasses.asdict(self.profile))
+        data["model"] = {key: None if value is None else portable_model_path(Path(value), self.path)
+                         for key, value in data["model"].items()}
+        return data
 
     def with_payloads(self, payloads: tuple[Payload, ...]) -> "ProfileFile":
         """The same profile with `simulation.payloads` replaced (ground truth for MuJoCo only)."""
@@ -253,12 +258,48 @@ def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
         return data
     if not isinstance(parent_ref, str):
         raise ProfileError(f"{path}: inherits: expected a profile name or path")
-    parent_path = path.parent / parent_ref
-    parent = parent_path if parent_path.is_file() else find_profile(parent_ref)
-    base = _merged_mapping(parent, seen + (path.resolve(),))
+    base = _merged_mapping(_inherited_path(path, parent_ref), seen + (path.resolve(),))
     base.pop("inherits", None)
     base.pop("provenance", None)  # provenance describes one file, not its descendants
     return _deep_merge(base, data)
+
+
+def _inherited_path(path: Path, ref: str) -> Path:
+    """`inherits: REF` in the profile at `path`: a YAML path (relative to that file's folder, or absolute), else
+    the name of a shipped profile. Never relative to the working directory, so a folder of profiles can move."""
+    if Path(ref).suffix in (".yaml", ".yml") or "/" in ref:
+        parent = path.parent / ref
+        if not parent.is_file():
+            raise ProfileError(f"{path}: inherits: profile file not found: {parent}")
+        return parent
+    shipped = data_root() / "profiles" / f"{ref}.yaml"
+    if not shipped.is_file():
+        raise ProfileError(f"{path}: inherits: no shipped profile '{ref}' (known: {', '.join(known_profiles())}; "
+                           "a file needs its .yaml path, relative to this one)")
+    return shipped
+
+
+def shipped_profile_name(path: Path) -> str | None:
+    """The name of the shipped profile at `path` (what --profile and `inherits:` take), or None for any other."""
+    shipped = data_root() / "profiles"
+    path = Path(path).resolve()
+    return path.stem if path.parent == shipped.resolve() and path.suffix == ".yaml" else None
+
+
+def profile_ref(path: Path) -> str:
+    """How to name the profile at `path` without this machine's folders: a shipped profile by its name, any
+    other by the path it was loaded from (the one the user gave)."""
+    return shipped_profile_name(path) or str(path)
+
+
+def portable_model_path(model_path: Path, profile_path: Path) -> str:
+    """A resolved model file named as a profile would name it: relative to quadcal's data root for a shipped
+    model (which every profile finds there), else relative to the profile's folder (where it was found)."""
+    root = data_root().resolve()
+    model_path = Path(model_path).resolve()
+    if model_path.is_relative_to(root):
+        return str(model_path.relative_to(root))
+    return os.path.relpath(model_path, Path(profile_path).resolve().parent)
 
 
 def _anchor_model_paths(data: dict[str, Any], path: Path) -> None:

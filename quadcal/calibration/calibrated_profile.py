@@ -1,17 +1,21 @@
 """Calibrated profiles: a new YAML file that `inherits:` the input profile and overrides what was identified.
 
-    inherits: /abs/path/input.yaml          # the input profile, never modified
+    inherits: a1_rw                         # the input profile, never modified: a shipped one by its name,
+                                            # any other by its path relative to this file
     name: <input>_calibrated
     mass_properties: {com_offset_in_base_m: [...], inertia_kgm2: [...]}   # only the identified keys
     provenance: {command, command_line, run_folder, date_utc, input_profile, identified, uncertainty}
 
+The file names no absolute path of the machine (run_folder too is relative to it), so a folder holding the
+run, or the input profile and its calibrated child, loads after it is moved or copied to another computer.
 Profiles resolve relative model paths against the profile file that is loaded (the child), not the one that
 named them; where the input's model files would not resolve the same way from the new file's folder, the new
-file pins them by absolute path. The file is read back with `load_profile` before it is returned.
+file pins them by their path relative to it. The file is read back with `load_profile` before it is returned.
 """
 
 from __future__ import annotations
 
+import os
 import shlex
 import sys
 from datetime import datetime, timezone
@@ -21,15 +25,24 @@ from typing import Any
 import yaml
 
 from quadcal.errors import InputError, ProfileError
-from quadcal.profile import ProfileFile, load_profile
+from quadcal.profile import ProfileFile, load_profile, shipped_profile_name
 
-def provenance(command: str, run_folder: Path, source: ProfileFile, identified: str,
-               uncertainty: str) -> dict[str, str]:
-    """The provenance strings of a calibrated profile (the same keys for every command, so a child overrides all)."""
+
+def provenance(command: str, run_folder: Path, source: ProfileFile, identified: str, uncertainty: str,
+               profile_path: Path) -> dict[str, str]:
+    """The provenance strings of the calibrated profile to be written at `profile_path` (the same keys for every
+    command, so a child overrides all); run_folder and input_profile are named relative to that file."""
     return {"command": command, "command_line": shlex.join(["quadcal"] + sys.argv[1:]),
-            "run_folder": str(run_folder.resolve()),
+            "run_folder": _relative_to_file(run_folder, profile_path),
             "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "input_profile": str(source.path.resolve()), "identified": identified, "uncertainty": uncertainty}
+            "input_profile": inherits_ref(source.path, profile_path), "identified": identified,
+            "uncertainty": uncertainty}
+
+
+def inherits_ref(source_path: Path, profile_path: Path) -> str:
+    """What a profile at `profile_path` writes to inherit the one at `source_path`: a shipped profile's name,
+    else the path relative to the new file's folder (which the loader resolves `inherits:` against)."""
+    return shipped_profile_name(source_path) or _relative_to_file(source_path, profile_path)
 
 
 def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: dict[str, list[float]],
@@ -39,7 +52,7 @@ def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: d
     if path.exists() and path.resolve() == source.path.resolve():
         raise InputError(f"--write-profile {path}: refusing to overwrite the input profile")
     doc: dict[str, Any] = {
-        "inherits": str(source.path.resolve()),
+        "inherits": inherits_ref(source.path, path),
         "name": f"{source.profile.name}_calibrated",
         "description": f"{source.profile.name} with mass properties from quadcal {provenance_strings['command']}",
         "mass_properties": {k: [float(f"{x:.9g}") for x in v] for k, v in mass_properties.items()},
@@ -52,12 +65,18 @@ def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: d
         written = None
     if written is None or written.profile.model != source.profile.model:
         m = source.profile.model
-        doc["model"] = {"robot_mjcf": str(m.robot_mjcf), "scene_mjcf": str(m.scene_mjcf)}
+        doc["model"] = {"robot_mjcf": _relative_to_file(m.robot_mjcf, path),
+                        "scene_mjcf": _relative_to_file(m.scene_mjcf, path)}
         if m.wheel_module_mjcf is not None:
-            doc["model"]["wheel_module_mjcf"] = str(m.wheel_module_mjcf)
+            doc["model"]["wheel_module_mjcf"] = _relative_to_file(m.wheel_module_mjcf, path)
         _dump(path, doc, provenance_strings)
         written = load_profile(path)
     return written
+
+
+def _relative_to_file(target: Path, file: Path) -> str:
+    """`target` as a path relative to the folder of `file` (both resolved, so the link is exact)."""
+    return os.path.relpath(Path(target).resolve(), Path(file).resolve().parent)
 
 
 def _dump(path: Path, doc: dict[str, Any], prov: dict[str, str]) -> None:

@@ -90,5 +90,6 @@ def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: boo
         path, source, {"com_offset_in_base_m": offset},
         provenance("calibrate-com", outcome.out_dir, source,
                    "mass_properties.com_offset_in_base_m",
-                   f"CoM planar ±{sigma['planar']:.2f} mm (worst case of the two lines' brackets), z {z_text}"))
+                   f"CoM planar ±{sigma['planar']:.2f} mm (worst case of the two lines' brackets), z {z_text}",
+                   path))
     echo_result(f"calibrated profile: {written.path}", as_json)

@@ -55,5 +55,5 @@ def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bo
     written = write_calibrated_profile(
         path, source, {"inertia_kgm2": inertia},
         provenance("excite-inertia", outcome.out_dir, source, "mass_properties.inertia_kgm2",
-                   f"{PROFILE_METHOD} fit, R² " + ", ".join(f"{a} {v:.3f}" for a, v in r2.items())))
+                   f"{PROFILE_METHOD} fit, R² " + ", ".join(f"{a} {v:.3f}" for a, v in r2.items()), path))
     echo_result(f"calibrated profile: {written.path}", as_json)

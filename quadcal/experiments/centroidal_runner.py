@@ -35,7 +35,7 @@ from quadcal.errors import InputError
 from quadcal.experiments.base import RunContext, Target
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.experiments.runner import RunOutcome, json_section, plain, record_outcome, write_summary_and_report
-from quadcal.profile import ProfileFile
+from quadcal.profile import ProfileFile, profile_ref
 from quadcal.provenance import provenance
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.rotations import rpy_matrix_and_derivatives, rpy_to_quat_wxyz
@@ -132,7 +132,7 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
     ref = experiment.reference
     plant = CentroidalPlant(ref, ref.q[0], ref.q[1])
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
-                "backend": plant.name, "profile": profile.name, "profile_path": str(profile_file.path),
+                "backend": plant.name, "profile": profile.name, "profile_ref": profile_ref(profile_file.path),
                 "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None),
                 "provenance": provenance()}
     metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),

@@ -28,7 +28,7 @@ from quadcal import __version__
 from quadcal.backends.base import Backend, Command, GroundTruth, SensorState
 from quadcal.errors import SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
-from quadcal.profile import ProfileFile
+from quadcal.profile import ProfileFile, profile_ref
 from quadcal.provenance import provenance
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
@@ -202,7 +202,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     out_dir.mkdir(parents=True, exist_ok=True)
     profile = profile_file.profile
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
-                "backend": backend.name, "profile": profile.name, "profile_path": str(profile_file.path),
+                "backend": backend.name, "profile": profile.name, "profile_ref": profile_ref(profile_file.path),
                 "started_utc": datetime.now(timezone.utc).isoformat(), "seed": getattr(params, "seed", None),
                 "provenance": provenance()}
     metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),

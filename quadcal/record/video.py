@@ -113,7 +113,7 @@ def render_log_video(log_path: Path, out_path: Path, fps: int = FPS, width_px: i
     truth = contents.channels.get(TRUTH)
     if truth is None or truth.message_count == 0:
         raise LogError(f"{log_path}: no {TRUTH} poses: a video needs a simulated run's log")
-    profile = _logged_profile(log_path, contents.metadata.get("profile", {}))
+    profile = _logged_profile(log_path, contents.metadata.get("profile", {}), contents.metadata.get("run", {}))
     model = load_mujoco(profile)
     data = mujoco.MjData(model)
     legs = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in MJCF_JOINT_NAMES]
@@ -142,8 +142,9 @@ def render_log_video(log_path: Path, out_path: Path, fps: int = FPS, width_px: i
     return VideoInfo(path=video.path, frames=video.frames, fps=fps, duration_s=video.frames / fps)
 
 
-def _logged_profile(log_path: Path, section: dict[str, str]) -> Profile:
-    """The resolved profile the run used, from the log's "profile" metadata; model files that have moved
+def _logged_profile(log_path: Path, section: dict[str, str], run: dict[str, str]) -> Profile:
+    """The resolved profile the run used, from the log's "profile" metadata. A relative model path is looked
+    up as the loader would (the run's profile folder, then quadcal's data root); model files that have moved
     since are looked up by name in this installation's models/."""
     from quadcal.resources import data_root
     from quadcal.schema import load_dataclass
@@ -151,9 +152,13 @@ def _logged_profile(log_path: Path, section: dict[str, str]) -> Profile:
     if "resolved" not in section:
         raise LogError(f"{log_path}: no resolved profile in the log's metadata: not a quadcal run")
     profile = load_dataclass(Profile, json.loads(section["resolved"]), f"{log_path}: profile")
-    moved = {}
+    ref = json.loads(run.get("profile_ref", "null"))
+    folders = ([Path(ref).parent] if isinstance(ref, str) and ref.endswith((".yaml", ".yml")) else []) + [data_root()]
+    found = {}
     for f in dataclasses.fields(profile.model):
         path = getattr(profile.model, f.name)
-        if path is not None and not Path(path).exists():
-            moved[f.name] = data_root() / "models" / Path(path).name
-    return dataclasses.replace(profile, model=dataclasses.replace(profile.model, **moved)) if moved else profile
+        if path is None:
+            continue
+        candidates = [Path(path)] if Path(path).is_absolute() else [folder / path for folder in folders]
+        found[f.name] = next((c for c in candidates if c.is_file()), data_root() / "models" / Path(path).name)
+    return dataclasses.replace(profile, model=dataclasses.replace(profile.model, **found))

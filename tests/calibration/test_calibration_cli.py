@@ -5,12 +5,15 @@ search bounds ends in one clear line and exit 1."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
+import yaml
 
 from quadcal.cli.main import main
 from quadcal.profile import load_profile
+from quadcal.resources import data_root
 
 RUN_FILES = ("run.mcap", "summary.json", "report.md", "calibrated_profile.yaml")
 
@@ -40,10 +43,14 @@ def test_calibrate_com_finds_a_known_payload(capsys, tmp_path):
     assert metrics["balance_held_s"] == pytest.approx(1.5, abs=0.01)
     assert set(metrics["com_true_m"]) == set(metrics["com_estimate_m"]) == {"x", "y", "z"}
     assert "calibrated profile:" in stderr
-    calibrated = load_profile(out / "calibrated_profile.yaml").profile
+    text = (out / "calibrated_profile.yaml").read_text()
+    assert str(tmp_path) not in text and str(data_root()) not in text  # no path of this machine
+    moved = shutil.move(out, tmp_path / "elsewhere" / "copied_run")  # e.g. to the robot's laptop
+    calibrated = load_profile(Path(moved) / "calibrated_profile.yaml").profile
     offset = metrics["com_offset_in_base_m"]
     assert calibrated.mass_properties.com_offset_in_base_m == pytest.approx([offset[k] for k in "xyz"])
-    assert calibrated.provenance["run_folder"] == str(out.resolve())
+    assert calibrated.wheels == load_profile("a1_rw").profile.wheels  # inherits the shipped a1_rw by name
+    assert calibrated.provenance["run_folder"] == "." and calibrated.provenance["input_profile"] == "a1_rw"
 
 
 def test_calibrate_com_outside_the_bounds_fails_clearly(capsys, tmp_path):
@@ -56,10 +63,15 @@ def test_calibrate_com_outside_the_bounds_fails_clearly(capsys, tmp_path):
 
 
 def test_excite_inertia_one_axis(capsys, tmp_path):
+    """Also from a profile of one's own: the calibrated file beside it inherits it by the relative path, and the
+    folder of the two loads after it has moved."""
     out = tmp_path / "run"
-    profile_path = tmp_path / "mine.yaml"
-    code, stdout, stderr = _run(capsys, "excite-inertia", "--axis", "x", "--cycles", "4", "--out", str(out),
-                                "--write-profile", str(profile_path), "--json")
+    robot = tmp_path / "robot"
+    robot.mkdir()
+    (robot / "base.yaml").write_text("inherits: a1_rw\nname: base\n")
+    code, stdout, stderr = _run(capsys, "excite-inertia", "--profile", str(robot / "base.yaml"), "--axis", "x",
+                                "--cycles", "4", "--out", str(out), "--write-profile",
+                                str(robot / "calibrated" / "mine.yaml"), "--json")
     assert code == 0, stderr
     metrics = json.loads(stdout)["metrics"]
     for method in ("fft", "time_domain"):
@@ -67,6 +79,11 @@ def test_excite_inertia_one_axis(capsys, tmp_path):
         assert metrics["fit_r2"][method]["x"] > 0.99
     assert metrics["actuator_by_axis"] == {"x": "legs"}
     assert (out / "excite_inertia_fit.png").is_file()
-    inertia = load_profile(profile_path).profile.mass_properties.inertia_kgm2
-    assert inertia[0] == pytest.approx(metrics["inertia_estimate_kgm2"]["time_domain"]["x"])
     assert not Path(out / "calibrated_profile.yaml").exists()
+    written = yaml.safe_load((robot / "calibrated" / "mine.yaml").read_text())
+    assert written["inherits"] == "../base.yaml" and written["provenance"]["run_folder"] == "../../run"
+    moved = Path(shutil.move(robot, tmp_path / "elsewhere" / "robot2"))
+    calibrated = load_profile(moved / "calibrated" / "mine.yaml").profile
+    assert calibrated.name == "base_calibrated"
+    assert calibrated.mass_properties.inertia_kgm2[0] == pytest.approx(
+        metrics["inertia_estimate_kgm2"]["time_domain"]["x"])
