@@ -174,12 +174,13 @@ def run_task(task: RunTask) -> RunResult:
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
     (out / "point.json").write_text(json.dumps(task.invocation, indent=2) + "\n")
-    argv = [sys.executable, "-m", "quadcal", "run", task.runfile]
+    # The child runs in its folder and is given relative paths, so its log names no folder of this machine.
+    argv = [sys.executable, "-m", "quadcal", "run", os.path.relpath(task.runfile, out)]
     for assignment in task.assignments:
         argv += ["--set", assignment]
-    argv += ["--out", task.out_dir, "--json"]
+    argv += ["--out", ".", "--json"]
     proc = subprocess.run(argv, capture_output=True, text=True, env={**SINGLE_THREADED, **os.environ},
-                          stdin=subprocess.DEVNULL)
+                          stdin=subprocess.DEVNULL, cwd=out)
     (out / "stderr.txt").write_text(proc.stderr)
     return _result(task.name, out, ran=True, returncode=proc.returncode, stderr=proc.stderr)
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from quadcal.errors import InputError
+from quadcal.record.reader import read_log
 from quadcal.runfile import load_runfile
 from quadcal.sweep import draw, execute, parse_sweep, plan
 
@@ -135,3 +136,14 @@ def test_scheduler_without_dask_is_one_clear_error(monkeypatch: pytest.MonkeyPat
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(InputError, match=r"--scheduler needs Dask: pip install 'quadcal\[cluster\]'"):
         list(execute([], 1, "tcp://127.0.0.1:8786"))
+
+
+def test_point_logs_name_no_folder_of_this_machine(local_sweep: tuple[Path, Path, dict]) -> None:
+    """Each point runs in its folder with relative paths: its log (command line, run file) moves with the sweep."""
+    path, out, report = local_sweep
+    for name in (row["run"] for row in report["rows"] if row["status"] == "ok"):
+        metadata = read_log(out / "runs" / name / "run.mcap").metadata
+        assert not [k for section in metadata.values() for k, v in section.items() if str(out.parent) in v]
+        runfile = json.loads(metadata["runfile"]["path"])
+        assert (out / "runs" / name / runfile).resolve() == path.resolve()
+        assert json.loads(metadata["run"]["command_line"]).endswith(" --out . --json")
