@@ -179,10 +179,17 @@ def run_task(task: RunTask) -> RunResult:
     for assignment in task.assignments:
         argv += ["--set", assignment]
     argv += ["--out", ".", "--json"]
-    proc = subprocess.run(argv, capture_output=True, text=True, env={**SINGLE_THREADED, **os.environ},
-                          stdin=subprocess.DEVNULL, cwd=out)
+    proc = subprocess.run(argv, capture_output=True, text=True, env=_child_env(), stdin=subprocess.DEVNULL, cwd=out)
     (out / "stderr.txt").write_text(proc.stderr)
     return _result(task.name, out, ran=True, returncode=proc.returncode, stderr=proc.stderr)
+
+
+def _child_env() -> dict[str, str]:
+    """Single-threaded maths, and this quadcal first on the import path (the child starts in another folder,
+    where neither a checkout's `python -m` nor a relative PYTHONPATH would find it)."""
+    package_root = str(Path(__file__).resolve().parent.parent)
+    path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH", "")) if p)
+    return {**SINGLE_THREADED, **os.environ, "PYTHONPATH": path}
 
 
 def is_complete(out: Path, invocation: dict[str, Any]) -> bool:
