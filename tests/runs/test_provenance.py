@@ -4,12 +4,14 @@ checked against a second source), and `quadcal log compare` warns, in one line, 
 from __future__ import annotations
 
 import json
+import platform
 import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from packaging.version import Version
 
 from quadcal.provenance import LIBRARIES, provenance
 from quadcal.record.reader import read_log
@@ -52,12 +54,14 @@ def test_summary_and_log_record_what_made_the_run(short_drop: Path) -> None:
     record = summary["provenance"]
     assert all(isinstance(v, str) for v in record.values())
     assert json.loads(read_log(short_drop / "run.mcap").metadata["run"]["provenance"]) == record
-    assert {k: record[k] for k in LIBRARIES} == _library_versions()
+    for name, version in _library_versions().items():  # a wheel's post-release tag is not in __version__
+        assert Version(record[name]).release == Version(version).release, name
     assert record["quadcal_version"] == summary["version"]
     assert record["python"] == ".".join(map(str, sys.version_info[:3]))
     cpuinfo = Path("/proc/cpuinfo").read_text().splitlines()
     assert record["cpu_cores"] == str(sum(line.startswith("processor") for line in cpuinfo))
-    assert record["cpu_model"] in {line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")}
+    models = {line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")}
+    assert record["cpu_model"] in (models or {platform.processor() or "unknown"})  # ARM kernels name no model
     if (REPO / ".git").exists():  # run from a checkout (as CI does)
         head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True)
         assert record["git_commit"] == head.stdout.strip()
