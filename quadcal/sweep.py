@@ -174,14 +174,22 @@ def run_task(task: RunTask) -> RunResult:
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").unlink(missing_ok=True)
     (out / "point.json").write_text(json.dumps(task.invocation, indent=2) + "\n")
-    argv = [sys.executable, "-m", "quadcal", "run", task.runfile]
+    # The child runs in its folder and is given relative paths, so its log names no folder of this machine.
+    argv = [sys.executable, "-m", "quadcal", "run", os.path.relpath(task.runfile, out)]
     for assignment in task.assignments:
         argv += ["--set", assignment]
-    argv += ["--out", task.out_dir, "--json"]
-    proc = subprocess.run(argv, capture_output=True, text=True, env={**SINGLE_THREADED, **os.environ},
-                          stdin=subprocess.DEVNULL)
+    argv += ["--out", ".", "--json"]
+    proc = subprocess.run(argv, capture_output=True, text=True, env=_child_env(), stdin=subprocess.DEVNULL, cwd=out)
     (out / "stderr.txt").write_text(proc.stderr)
     return _result(task.name, out, ran=True, returncode=proc.returncode, stderr=proc.stderr)
+
+
+def _child_env() -> dict[str, str]:
+    """Single-threaded maths, and this quadcal first on the import path (the child starts in another folder,
+    where neither a checkout's `python -m` nor a relative PYTHONPATH would find it)."""
+    package_root = str(Path(__file__).resolve().parent.parent)
+    path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH", "")) if p)
+    return {**SINGLE_THREADED, **os.environ, "PYTHONPATH": path}
 
 
 def is_complete(out: Path, invocation: dict[str, Any]) -> bool:

@@ -66,6 +66,7 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
     comparison = compare_logs(paths, all_rows=all_rows)
     if (mismatch := command_mismatch(comparison)) is not None:
         click.echo(f"quadcal: warning: {mismatch}", err=True)
+    _warn_if_made_differently(comparison.labels, paths)
     regressions = check_thresholds(comparison, thresholds)
     data = {**to_json(comparison), "regressions": regressions}
     if plot_path is not None:
@@ -85,6 +86,17 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
         raise Regression("regression: " + "; ".join(regressions) + cut)
     if lossy:
         raise LossyLog(f"truncated log(s): {', '.join(lossy)}")
+
+
+def _warn_if_made_differently(labels: list[str], paths: list[Path]) -> None:
+    """One warning line on stderr when the runs' provenance (versions, commit, CPU) differs."""
+    from quadcal.provenance import logged_provenance, provenance_warning
+    from quadcal.record.reader import read_log
+
+    records = [logged_provenance(read_log(p).metadata.get("run", {})) for p in paths]
+    warning = provenance_warning(labels, records)
+    if warning is not None:
+        click.echo(f"quadcal: warning: {warning}", err=True)
 
 
 @log.command("report")
