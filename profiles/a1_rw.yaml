@@ -21,6 +21,7 @@ hardware:
   can_interface: socketcan
   can_channel: can0
   can_bitrate: 1000000
+  can_udp_hop_limit: 0       # udp_multicast only: 0 keeps the frames on this computer; raise it to bridge computers
   wheel_driver: odrive
   wheel_node_ids: [0, 1]
 mpc:

@@ -9,5 +9,5 @@ description: Unitree A1 with the reaction-wheel module, played by the emulator o
 hardware:
   robot_host: 127.0.0.1
   can_interface: udp_multicast
-  can_channel: ""
+  can_channel: 239.74.163.2     # an administratively scoped IPv4 group, on loopback (hop limit 0, from a1_rw)
   reply_wait_ms: 5.0

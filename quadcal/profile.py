@@ -92,6 +92,7 @@ class Hardware:
     can_interface: str = "socketcan"
     can_channel: str = "can0"
     can_bitrate: int = field(default=1_000_000, metadata=rng(10_000, 8_000_000))
+    can_udp_hop_limit: int = field(default=0, metadata=rng(0, 255))  # udp_multicast: router hops; 0: this computer
     wheel_driver: str = field(default="odrive", metadata={"choices": ("odrive", "mit")})
     wheel_node_ids: tuple[int, ...] = field(default=(0, 1), metadata=rng(0, 63))
     watchdog_ms: float = field(default=20.0, metadata=rng(1.0, 1000.0))

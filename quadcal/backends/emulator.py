@@ -145,7 +145,7 @@ class Emulator:
         self._bus: BusABC | None = None
         if profile.wheels:
             try:
-                self._bus = open_bus(*can_address, profile.hardware.can_bitrate)
+                self._bus = open_bus(*can_address, profile.hardware.can_bitrate, profile.hardware.can_udp_hop_limit)
             except BaseException:
                 self._endpoint.close()
                 raise

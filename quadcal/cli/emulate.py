@@ -31,7 +31,9 @@ def _can(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, s
 @click.option("--bind", default="127.0.0.1:8007", show_default=True, callback=_bind, metavar="HOST:PORT",
               help="Where the robot answers on UDP (port 0: any free port, printed when ready).")
 @click.option("--can", "can_address", default="udp_multicast", show_default=True, callback=_can,
-              metavar="INTERFACE[:CHANNEL]", help="The wheels' CAN bus (udp_multicast: python-can's default group).")
+              metavar="INTERFACE[:CHANNEL]",
+              help="The wheels' CAN bus (udp_multicast: IPv4 group 239.74.163.2 on this computer only, unless "
+                   "the profile's hardware.can_udp_hop_limit is above 0).")
 @click.option("--start", type=click.Choice(["stand", "drop"]), default="stand", show_default=True,
               help="Standing on the ground, or held in the air and let go.")
 @click.option("--height", "height_m", type=float, default=0.5, show_default=True, help="Drop: height of the feet (m).")

@@ -70,7 +70,7 @@ def mit_ranges(hw: Hardware) -> MitRanges:
 
 def open_wheel_bus(hw: Hardware) -> can.BusABC:
     """The CAN bus of the wheel drivers, as the profile names it (an empty channel: the interface's default)."""
-    return open_bus(hw.can_interface, hw.can_channel or None, hw.can_bitrate)
+    return open_bus(hw.can_interface, hw.can_channel or None, hw.can_bitrate, hw.can_udp_hop_limit)
 
 
 def wheel_driver(profile: Profile, bus: can.BusABC) -> WheelDriver:

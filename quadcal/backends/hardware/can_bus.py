@@ -1,4 +1,6 @@
-"""python-can plumbing shared by the wheel drivers and their simulators: open a bus, send, drain, wait."""
+"""python-can plumbing shared by the wheel drivers and their simulators: open a bus, send, drain, wait.
+`udp_multicast` opens quadcal's own bus in python-can's wire format (`can_udp`: on loopback unless a hop limit
+is given); every other interface is python-can's."""
 
 from __future__ import annotations
 
@@ -7,13 +9,18 @@ from collections.abc import Callable
 
 import can
 
+from quadcal.backends.hardware import can_udp
 from quadcal.errors import BackendError
 
 
-def open_bus(interface: str, channel: str | None, bitrate: int | None = 1_000_000) -> can.BusABC:
-    """Open a python-can bus; any failure becomes one BackendError line naming the interface."""
+def open_bus(interface: str, channel: str | None, bitrate: int | None = 1_000_000,
+             udp_hop_limit: int = 0) -> can.BusABC:
+    """Open a python-can bus; any failure becomes one BackendError line naming the interface. `udp_hop_limit`
+    is for udp_multicast only (0: frames stay on this computer; hardware.can_udp_hop_limit)."""
     kwargs = {} if bitrate is None else {"bitrate": bitrate}
     try:
+        if interface == can_udp.INTERFACE:
+            return can_udp.UdpMulticastCanBus(channel, hop_limit=udp_hop_limit)
         return can.Bus(interface=interface, channel=channel, **kwargs)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         raise BackendError(f"cannot open CAN interface {interface!r} channel {channel!r}: {exc}") from exc
