@@ -12,7 +12,8 @@ Every command passes `SafetyLayer.filter` before it reaches a backend:
   first tick; feed-forward torques (legs and wheels) pass within their limits from the start. The ramp is
   for a gain switched onto a position error; a stance leg's −Jᵀf is all feed-forward, and ramping it would
   let a standing robot sag for the first second (the wheels then spin up to catch the body).
-`check_link` is the watchdog for backends that talk to hardware (see there).
+`check_link` is the watchdog for backends that talk to hardware (see there); `check_link_trust` its part on
+states the link refused as untrustworthy, which the hardware backend also applies while it opens.
 `safe_command()` is what every stop sends: leg motors in damping mode, wheels at zero torque.
 """
 
@@ -94,8 +95,9 @@ class SafetyLayer:
     def check_link(self, status: Mapping[str, Any]) -> None:
         """The watchdog, on a hardware backend's `link_status()`: raise SafetyStop when the newest robot state
         (`state_age_ms`) or the newest wheel feedback (`wheel_feedback_age_ms`, absent without wheels) is older
-        than hardware.watchdog_ms, when `crc_error_streak` reaches CRC_ERROR_STREAK_MAX, or when a wheel driver
-        reports a fault (`wheel_fault`, empty when all is well)."""
+        than hardware.watchdog_ms, when `crc_error_streak` reaches CRC_ERROR_STREAK_MAX, when a wheel driver
+        reports a fault (`wheel_fault`, empty when all is well), or on a link fault (`check_link_trust`)."""
+        check_link_trust(status)
         age_ms = float(status["state_age_ms"])
         if age_ms > self.watchdog_ms:
             raise SafetyStop(f"watchdog: newest robot state is {age_ms:.1f} ms old "
@@ -144,6 +146,15 @@ class SafetyLayer:
         cmd = Command.zero(len(self.profile.wheels))
         cmd.damping_only = True
         return cmd
+
+
+def check_link_trust(status: Mapping[str, Any]) -> None:
+    """Raise SafetyStop when the link refused a state from the robot as a fault (`link_fault`, the first in words;
+    `tick_jumps`, `bad_quaternion`, `bad_mode` count them): a tick jump, an IMU quaternion off unit norm, or joint
+    motors in a mode not commanded (quadcal.backends.hardware.udp_link). One is enough: each means the robot, or
+    what speaks for it, no longer reports what the controller can act on."""
+    if status.get("link_fault"):
+        raise SafetyStop(f"link fault: {status['link_fault']}")
 
 
 _OK, _CODE_BASE = -1, 1000

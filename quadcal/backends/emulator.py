@@ -3,7 +3,7 @@ wheel drivers' CAN protocol for the wheels), so the hardware backend can run wit
 
 Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together: n
 periods under the last of them) and is answered with one LowState whose tick is the simulated time in µs, as the
-robot's tick is its clock. A run goes at the client's pace, and is deterministic while every answer is in before the
+robot's tick is its clock, and whose joint motors report the modes that command set. A run goes at the client's pace, and is deterministic while every answer is in before the
 client gives up waiting for it (hardware.reply_wait_ms): a late one makes the client act on the previous state.
 Between commands it waits in select on the socket, so it wakes when a command arrives and leaves the CPU to the
 client meanwhile. Wheel torques are the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames of the
@@ -38,7 +38,8 @@ from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.mit_sim import MitMotorSim
 from quadcal.backends.hardware.odrive_sim import OdriveSim
 from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
-from quadcal.backends.hardware.unitree_lowlevel import LOWSTATE_SIZE, LowCmd, lowcmd_to_command, sensors_to_lowstate
+from quadcal.backends.hardware.unitree_lowlevel import LOWSTATE_SIZE, MOTOR_OF_JOINT, LowCmd, lowcmd_to_command, \
+    sensors_to_lowstate
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.errors import InputError
 from quadcal.model.standing import standing_start
@@ -219,7 +220,8 @@ class Emulator:
         if self._wheels is not None:
             self._wheels.step(float(data.time))
         self.stats.sim_time_s = float(data.time)
-        self._reply(sensors_to_lowstate(self._sim.read_state(), self._periods * self._ticks_per_period).pack())
+        self._reply(sensors_to_lowstate(self._sim.read_state(), self._periods * self._ticks_per_period,
+                                        lowcmd.motor.mode[MOTOR_OF_JOINT]).pack())
 
     def _hold_or_release(self) -> None:
         """While held, a stiff spring-damper wrench keeps the trunk at its start pose (carrying the weight, so

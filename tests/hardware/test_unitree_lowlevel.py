@@ -195,8 +195,8 @@ def test_sensors_round_trip_and_rpy():
                     tau_joint_nm=np.linspace(-5, 5, 12), imu_quat_wxyz=quat, imu_gyro_rad_s=np.array([0.1, 0.2, 0.3]),
                     imu_acc_m_s2=np.array([0.0, 0.0, 9.81]), wheel_speed_rad_s=np.array([10.0, -20.0]),
                     foot_force_n=np.array([10.4, 0.0, 99999.0, -3.6]))
-    ls = LowState.unpack(sensors_to_lowstate(s, tick=77).pack())
-    assert ls.tick == 77
+    ls = LowState.unpack(sensors_to_lowstate(s, tick=77, joint_mode=MODE_SERVO).pack())
+    assert ls.tick == 77 and (ls.motor.mode[:12] == MODE_SERVO).all() and (ls.motor.mode[12:] == 0).all()
     assert np.allclose(ls.imu.rpy_rad, [0.0, pitch, 0.0], atol=1e-6)
     back = lowstate_to_sensors(ls, t_s=1.5, wheel_speed_rad_s=s.wheel_speed_rad_s)
     for name in ("q_joint_rad", "dq_joint_rad_s", "tau_joint_nm", "imu_quat_wxyz", "imu_gyro_rad_s", "imu_acc_m_s2",

@@ -205,11 +205,12 @@ def test_lock_sends_the_lock_gains_after_the_soft_start(hw_profile):
     seen: list[LowCmd] = []
     done = threading.Event()
 
-    def serve() -> None:  # a standing robot whose clock jumps by 1 s a command: the soft start is soon over
+    def serve() -> None:  # a standing robot whose µs clock jumps by 1 s a command (within the 2 × 0.5 s watchdog
+        # the link allows): the soft start is soon over
         while not done.is_set():
             if (lc := robot.poll()) is not None:
                 seen.append(lc)
-                robot.reply(sensors_to_lowstate(standing, 1_000_000 * len(seen)).pack())  # µs
+                robot.reply(sensors_to_lowstate(standing, 1_000_000 * len(seen), lc.motor.mode[:N_JOINTS]).pack())
             time.sleep(0.0002)
 
     path = hw_profile(base="a1")

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from quadcal.backends.base import Command
+from quadcal.backends.base import N_JOINTS, Command
 from quadcal.backends.hardware.backend import HardwareBackend
 from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, LowState
@@ -46,15 +46,17 @@ class _SlowRobot:
         while not self._done.is_set():
             received = self.endpoint.stats.received
             if (lowcmd := self.endpoint.poll()) is not None:
-                damping = lowcmd.motor.mode[0] == MODE_DAMPING
+                mode = int(lowcmd.motor.mode[0])
                 for _ in range(self.endpoint.stats.received - received):
                     self._commands += 1
-                    self._driven += not damping
-                    delay_s = HANDSHAKE_DELAY_S if damping else self._delay_s(self._driven)
-                    self._due.append((time.monotonic() + delay_s, self._commands))
+                    self._driven += mode != MODE_DAMPING
+                    delay_s = HANDSHAKE_DELAY_S if mode == MODE_DAMPING else self._delay_s(self._driven)
+                    self._due.append((time.monotonic() + delay_s, self._commands, mode))
             while self._due and self._due[0][0] <= time.monotonic():
-                commands = self._due.popleft()[1]
-                self.endpoint.reply(LowState(tick=(TICK0 + commands * PERIOD_TICKS) & 0xFFFFFFFF).pack())
+                _, commands, mode = self._due.popleft()
+                state = LowState(tick=(TICK0 + commands * PERIOD_TICKS) & 0xFFFFFFFF)
+                state.motor.mode[:N_JOINTS] = mode  # the joint motors in the mode they were commanded
+                self.endpoint.reply(state.pack())
             time.sleep(0.0001)
 
     def close(self) -> None:

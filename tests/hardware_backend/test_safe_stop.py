@@ -16,6 +16,7 @@ import pytest
 
 from quadcal.backends.hardware.backend import SAFE_STOP_REPEATS
 from quadcal.backends.hardware.udp_link import UdpLink
+from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING
 
 WATCHDOG_MS = 20.0
 ONE_TICK_MS = 1.0
@@ -114,7 +115,7 @@ def test_a_ctrl_c_right_after_a_send_still_counts_it():
     link._sock = _CtrlCJustAfterSending(real)
     try:
         with pytest.raises(KeyboardInterrupt):
-            link.send(b"lowcmd")
+            link.send(b"lowcmd", MODE_DAMPING)
         assert robot.recv(64) == b"lowcmd" and link.stats.sent == 1
     finally:
         real.close()

@@ -43,12 +43,12 @@ from quadcal.backends.hardware.can_mit import MitRanges, MitWheels
 from quadcal.backends.hardware.can_odrive import OdriveWheels
 from quadcal.backends.hardware.realtime import enter_realtime
 from quadcal.backends.hardware.udp_link import LinkStats, UdpLink, tick_ahead
-from quadcal.backends.hardware.unitree_lowlevel import TICK_S, LowState, command_to_lowcmd, lowstate_to_sensors, \
-    sensors_to_lowstate
+from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, TICK_S, LowState, \
+    command_to_lowcmd, lowstate_to_sensors, sensors_to_lowstate
 from quadcal.backends.hardware.wheel_driver import WheelDriver, WheelFeedback
 from quadcal.errors import BackendError, InputError
 from quadcal.profile import Hardware, Profile
-from quadcal.safety import SOFT_START_S, SafetyLayer
+from quadcal.safety import SOFT_START_S, SafetyLayer, check_link_trust
 
 OPEN_TIMEOUT_S = 1.0
 SAFE_STOP_REPEATS = 5
@@ -111,10 +111,12 @@ class _NullLink:
         self._tick = 0
         self._ticks_per_answer = period_ticks(profile.control.control_dt_s)
         self._answer_due = False
+        self._joint_mode = MODE_DAMPING
         self._newest_at_s = -math.inf
 
-    def send(self, lowcmd_bytes: bytes) -> None:
+    def send(self, lowcmd_bytes: bytes, joint_mode: int) -> None:
         self._answer_due = True
+        self._joint_mode = joint_mode
 
     def poll(self) -> LowState | None:
         if not self._answer_due:
@@ -122,7 +124,7 @@ class _NullLink:
         self._answer_due = False
         self._tick += self._ticks_per_answer
         self._newest_at_s = time.monotonic()
-        return sensors_to_lowstate(self._state, self._tick)
+        return sensors_to_lowstate(self._state, self._tick, self._joint_mode)
 
     def wait_readable(self, timeout_s: float) -> bool:
         return self._answer_due
@@ -193,7 +195,7 @@ class HardwareBackend:
             self._wheels = _NullWheels(self.n_wheels) if self.n_wheels else None
         else:
             self._link = UdpLink(hw.robot_host, hw.robot_port, hw.local_port,
-                                 answer_period_ticks=period_ticks(self.control_dt_s))
+                                 answer_period_ticks=period_ticks(self.control_dt_s), watchdog_s=1e-3 * hw.watchdog_ms)
         self._scheduling = enter_realtime(0 if dry_run else hw.realtime_priority)
         try:
             if self.n_wheels and not dry_run:
@@ -210,7 +212,7 @@ class HardwareBackend:
         """Wheels at zero torque, legs in damping mode."""
         if self._wheels is not None:
             self._wheels.set_torque(self._zero_wheel_nm)
-        self._link.send(self._safe_lowcmd)
+        self._link.send(self._safe_lowcmd, MODE_DAMPING)
 
     def _poll(self) -> bool:
         """Take every packet and frame waiting; True when a newer state arrived."""
@@ -250,6 +252,7 @@ class HardwareBackend:
             self._send_safe()
             self._link.wait_readable(self.control_dt_s)
             fresh = self._poll() or fresh
+            check_link_trust(self.link_status())
             wheels_ok = self._wheels is None or math.isfinite(self._wheel_feedback.age_s)
             if fresh and wheels_ok:
                 self._await_replies(sent0, received0)
@@ -259,7 +262,8 @@ class HardwareBackend:
             time.sleep(max(next_send_s - time.monotonic(), 0.0))
         if not fresh:
             raise BackendError(f"no state from {self._robot} within {OPEN_TIMEOUT_S:g} s ({stats.sent} commands "
-                               f"sent, {stats.bad_crc + stats.bad_size} bad packets received)")
+                               f"sent, {stats.bad_crc + stats.bad_size} bad packets received, {stats.foreign} "
+                               "from other addresses)")
         raise BackendError(f"no wheel feedback on {self._can} within {OPEN_TIMEOUT_S:g} s")
 
     def _await_replies(self, sent0: int, received0: int) -> None:
@@ -321,7 +325,7 @@ class HardwareBackend:
             cmd = self._with_lock(cmd)
         if self._wheels is not None:
             self._wheels.set_torque(self._zero_wheel_nm if cmd.damping_only else cmd.tau_wheel_nm)
-        self._link.send(command_to_lowcmd(cmd).pack())
+        self._link.send(command_to_lowcmd(cmd).pack(), MODE_DAMPING if cmd.damping_only else MODE_SERVO)
         self._awaiting_reply = True
 
     def _with_lock(self, cmd: Command) -> Command:
@@ -391,7 +395,9 @@ class HardwareBackend:
         stats = self._link.stats
         status: dict[str, float | int | str] = {
             "sent": stats.sent, "received": stats.received, "bad_crc": stats.bad_crc, "bad_size": stats.bad_size,
-            "lost": stats.lost, "late": stats.late, "stale_ticks": self._stale_ticks,
+            "lost": stats.lost, "late": stats.late, "stale_ticks": self._stale_ticks, "foreign": stats.foreign,
+            "tick_jumps": stats.tick_jumps, "bad_quaternion": stats.bad_quaternion, "bad_mode": stats.bad_mode,
+            "link_fault": stats.fault,
             "behind_ticks": self._behind_ticks,
             "state_age_ms": 1e3 * self._link.age_s(), "crc_error_streak": self._crc_error_streak,
             "overruns": self._overruns, "lock_active": int(self._lock is not None),

@@ -289,12 +289,13 @@ def _rpy_from_quat_wxyz(q: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
-def sensors_to_lowstate(s: SensorState, tick: int) -> LowState:
-    """Inverse of `lowstate_to_sensors` (for an emulator): joints in servo mode, raw = filtered values,
-    foot forces rounded into int16, roll-pitch-yaw computed from the quaternion."""
+def sensors_to_lowstate(s: SensorState, tick: int, joint_mode: int | np.ndarray) -> LowState:
+    """Inverse of `lowstate_to_sensors` (for an emulator): joint motors in `joint_mode` (one mode, or one per
+    joint in model order: the modes the robot was commanded), raw = filtered values, foot forces rounded into
+    int16, roll-pitch-yaw computed from the quaternion."""
     j = MOTOR_OF_JOINT
     m = MotorState()
-    m.mode[j] = MODE_SERVO
+    m.mode[j] = joint_mode
     m.q_rad[j] = m.q_raw_rad[j] = s.q_joint_rad
     m.dq_rad_s[j] = m.dq_raw_rad_s[j] = s.dq_joint_rad_s
     m.tau_est_nm[j] = s.tau_joint_nm
