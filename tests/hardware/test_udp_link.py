@@ -1,14 +1,17 @@
 """UdpLink / UdpRobotEndpoint on loopback with ephemeral ports."""
 
+import dataclasses
 import math
 import socket
 import time
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from quadcal.backends.hardware.udp_link import UdpLink, UdpRobotEndpoint
-from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState
+from quadcal.backends.hardware.unitree_lowlevel import LOWSTATE_SIZE, MODE_DAMPING, MODE_SERVO, LowCmd, LowState
 from quadcal.errors import BackendError
 
 HOST = "127.0.0.1"
@@ -248,3 +251,95 @@ def push_states_of(robot, states):
     for state in states:
         assert robot.reply(state.pack())
     time.sleep(0.02)
+
+
+class _RawRobot:
+    """A raw socket standing in for the robot (so it can send anything) and a link to it, 1 ms period, 20 ms
+    watchdog, after one servo command; each `trusted_newest()` first makes a fresh, trusted state the newest."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((HOST, 0))
+        self.link = UdpLink(HOST, robot_port=self.sock.getsockname()[1], local_port=0, local_host=HOST,
+                            answer_period_ticks=1000, watchdog_s=0.02)
+        self.link.send(LowCmd().pack(), MODE_SERVO)
+        self.tick = 0
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendto(data, self.link.local_address)  # on loopback the datagram is queued before this returns
+
+    def trusted_newest(self) -> LowState:
+        self.tick += 1000
+        self.send(_servo_state(self.tick).pack())
+        state = self.link.poll()
+        assert state is not None and state.tick == self.tick
+        return state
+
+    def close(self) -> None:
+        self.link.close()
+        self.sock.close()
+
+
+_flip_at = st.integers(0, LOWSTATE_SIZE * 8 - 1)
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.one_of(st.binary(max_size=1200), st.lists(_flip_at, min_size=1, max_size=4)))
+def test_any_datagram_from_the_robot_is_counted_and_never_taken(data):
+    """Random bytes, or a good state with 1-4 bits flipped: poll never raises, the newest state stays, and the
+    datagram is counted once, as bad size or bad CRC (a flip the CRC misses would have to be one of its 2⁻³²)."""
+    robot = _RawRobot()
+    try:
+        newest = robot.trusted_newest()
+        if isinstance(data, list):
+            packet = bytearray(_servo_state(robot.tick + 1000).pack())
+            for bit in set(data):
+                packet[bit // 8] ^= 1 << (bit % 8)
+            data = bytes(packet)
+        before = dataclasses.replace(robot.link.stats)
+        robot.send(data)
+        assert robot.link.poll() is None and robot.link.newest is newest
+        stats = robot.link.stats
+        assert (stats.bad_size - before.bad_size) + (stats.bad_crc - before.bad_crc) == 1
+        assert stats.bad_size - before.bad_size == (len(data) != LOWSTATE_SIZE)
+    finally:
+        robot.close()
+
+
+_f32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=200, deadline=None)
+@given(ahead=st.one_of(st.integers(1, 20_000), st.integers(1_000_000, 2**31 - 1), st.integers(-50_000, 0)),
+       quat=st.one_of(st.lists(_f32, min_size=4, max_size=4),
+                      st.tuples(st.floats(0.998, 1.002).map(lambda w: float(np.float32(w))), st.just(0.0), st.just(0.0), st.just(0.0))),
+       modes=st.one_of(st.just([MODE_SERVO] * 12), st.lists(st.sampled_from([0x00, 0x0A, 0x0B, 0xFF]),
+                                                           min_size=12, max_size=12)))
+def test_a_well_formed_state_is_taken_exactly_when_it_passes_every_check(ahead, quat, modes):
+    """Against a predicate of its own: newer than the newest and at most 42 ms (2 × (20 + 1) ms, the newest a
+    moment old) ahead of it, quaternion norm within 1e-3 of 1, every joint motor in the servo mode commanded.
+    Ticks are kept away from the bound (a moment's age moves it) and norms from the tolerance's edge."""
+    norm = math.sqrt(math.fsum(float(np.float32(c)) ** 2 for c in quat))
+    assume(not math.isfinite(norm) or abs(abs(norm - 1.0) - 1e-3) > 1e-6)
+    robot = _RawRobot()
+    try:
+        newest = robot.trusted_newest()
+        state = _servo_state((newest.tick + ahead) % (1 << 32), quat)
+        state.motor.mode[:12] = modes
+        robot.send(state.pack())
+        newer = ahead > 0
+        tick_ok = ahead <= 20_000
+        quat_ok = math.isfinite(norm) and abs(norm - 1.0) <= 1e-3
+        modes_ok = all(m == MODE_SERVO for m in modes)
+        got = robot.link.poll()
+        stats = robot.link.stats
+        if newer and tick_ok and quat_ok and modes_ok:
+            assert got is not None and got.tick == state.tick and stats.fault == ""
+            return
+        assert got is None and robot.link.newest is newest
+        assert stats.late == (not newer)
+        assert stats.tick_jumps == (newer and not tick_ok)
+        assert stats.bad_quaternion == (newer and tick_ok and not quat_ok)
+        assert stats.bad_mode == (newer and tick_ok and quat_ok and not modes_ok)
+    finally:
+        robot.close()
