@@ -26,9 +26,12 @@ import pytest
 from mcap.reader import make_reader
 
 from quadcal.backends.hardware import can_odrive
-from quadcal.backends.hardware.backend import SAFE_STOP_REPEATS
+from quadcal.backends.hardware.backend import SAFE_STOP_REPEATS, HardwareBackend
 from quadcal.backends.hardware.can_bus import open_bus
+from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState
+from quadcal.cli.common import HardwareOptions, with_hardware_addresses
+from quadcal.errors import SafetyStop
 from quadcal.profile import load_profile
 
 HOST = "127.0.0.1"
@@ -242,3 +245,42 @@ def test_a_bad_packet_is_dropped_or_ends_in_the_safe_stop(name, hw_profile, emul
     assert stats["last_mode"] == "damping" and stats["wheel_torque_nm"] == [0.0, 0.0] and not stats["wheels_active"]
     commands = log["/command"]
     assert commands[-1]["damping_only"] == 1 and not any(c["damping_only"] for c in commands[:-1])
+
+
+@pytest.mark.parametrize("change, faulty", [(_zero_quaternion, True), (_damping_mode, False)])
+def test_a_fault_while_opening_stops_at_once(change, faulty, hw_profile):
+    """A robot whose first answer is already faulty (a zero quaternion) stops the open with the link fault on that
+    answer (tick 1000): one handshake command and the safe stop's, not a second of handshake until the open
+    timeout; damping only. One answering damping to damping commands opens."""
+    robot = UdpRobotEndpoint(HOST, 0)
+    modes: list[int] = []
+    done = threading.Event()
+
+    def serve() -> None:
+        while not done.is_set():
+            if (lc := robot.poll()) is not None:
+                modes.append(int(lc.motor.mode[0]))
+                state = LowState(tick=1000 * len(modes))
+                state.motor.mode[:N_JOINTS] = lc.motor.mode[:N_JOINTS]
+                change(state)
+                robot.reply(state.pack())
+            time.sleep(0.0002)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    path = hw_profile(base="a1")
+    profile = with_hardware_addresses(load_profile(path), HardwareOptions(robot=robot.local_address, can=None))
+    try:
+        if not faulty:
+            HardwareBackend(profile.profile).close()
+        else:
+            with pytest.raises(SafetyStop, match=r"link fault: IMU quaternion of norm 0 at tick 1000"):
+                HardwareBackend(profile.profile)
+            time.sleep(0.05)  # the safe stop's last commands reach the robot thread
+    finally:
+        done.set()
+        thread.join()
+        robot.close()
+    assert modes and all(m == MODE_DAMPING for m in modes)
+    if faulty:
+        assert len(modes) == 1 + SAFE_STOP_REPEATS

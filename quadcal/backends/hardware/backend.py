@@ -17,6 +17,10 @@ else, once one answer came after the wait, a loop whose work outlasts a period w
 command before at every read, and run a tick behind to the end. On a tick that started on time, a whole period
 after its command, a newer state is taken as it is (waiting there only made the next command later still), and
 so it is after a wait that gave up. Ticks that go on with the count above zero are `behind_ticks` on /link.
+Trust: the link takes states from the robot's address only, and refuses a tick jump, an IMU quaternion off unit
+norm and joint motors in a mode not commanded (udp_link); each is counted on /link with the first in words
+(`link_fault`), which stops the run (safety.check_link_trust; during the handshake too, so a robot whose first
+answers are faulty stops the open at once instead of timing out).
 Pacing: `advance()` waits for the next tick deadline on the monotonic clock (sleep, then a short spin); a tick
 late by more than a whole period restarts the grid instead of bursting to catch up (both count as overruns).
 While it is open, the process runs under real-time scheduling at hardware.realtime_priority when allowed
