@@ -3,8 +3,9 @@ wheel drivers' CAN protocol for the wheels), so the hardware backend can run wit
 
 Lockstep: each LowCmd received advances the physics by one control period (n commands that arrive together: n
 periods under the last of them) and is answered with one LowState whose tick is the simulated time in µs, as the
-robot's tick is its clock, and whose joint motors report the modes that command set. A run goes at the client's pace, and is deterministic while every answer is in before the
-client gives up waiting for it (hardware.reply_wait_ms): a late one makes the client act on the previous state.
+robot's tick is its clock, and whose joint motors report the modes that command set. A run goes at the client's
+pace, and is deterministic while every answer is in before the client gives up waiting for it
+(hardware.reply_wait_ms): a late one makes the client act on the previous state.
 Between commands it waits in select on the socket, so it wakes when a command arrives and leaves the CPU to the
 client meanwhile. Wheel torques are the simulated drivers' (OdriveSim / MitMotorSim) after the CAN frames of the
 period: the client sends them before the LowCmd, but on two sockets a LowCmd may overtake them (4 of 5010 periods in

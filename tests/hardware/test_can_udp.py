@@ -102,5 +102,5 @@ def test_the_hop_limit_key_defaults_to_zero_and_is_range_checked(write_yaml):
             hardware:
               can_udp_hop_limit: {bad}
             """)
-        with pytest.raises(ProfileError, match=r"hardware\.can_udp_hop_limit: expected a (whole )?number in \[0, 255\]"):
+        with pytest.raises(ProfileError, match=r"hardware\.can_udp_hop_limit: expected a .*number in \[0, 255\]"):
             load_profile(path)

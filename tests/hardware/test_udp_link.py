@@ -307,12 +307,13 @@ def test_any_datagram_from_the_robot_is_counted_and_never_taken(data):
 
 
 _f32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
+_near_one = st.floats(0.998, 1.002).map(lambda w: float(np.float32(w)))  # both sides of the 1e-3 tolerance
 
 
 @settings(max_examples=200, deadline=None)
 @given(ahead=st.one_of(st.integers(1, 20_000), st.integers(1_000_000, 2**31 - 1), st.integers(-50_000, 0)),
        quat=st.one_of(st.lists(_f32, min_size=4, max_size=4),
-                      st.tuples(st.floats(0.998, 1.002).map(lambda w: float(np.float32(w))), st.just(0.0), st.just(0.0), st.just(0.0))),
+                      st.tuples(_near_one, st.just(0.0), st.just(0.0), st.just(0.0))),
        modes=st.one_of(st.just([MODE_SERVO] * 12), st.lists(st.sampled_from([0x00, 0x0A, 0x0B, 0xFF]),
                                                            min_size=12, max_size=12)))
 def test_a_well_formed_state_is_taken_exactly_when_it_passes_every_check(ahead, quat, modes):
