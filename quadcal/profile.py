@@ -208,9 +208,9 @@ def find_profile(ref: str | Path) -> Path:
     """A profile name (`a1_rw`) or a path to a YAML file."""
     path = Path(ref)
     if path.suffix in (".yaml", ".yml") or path.exists():
-        if not path.is_file():
+        if not path.exists():
             raise ProfileError(f"{path}: profile file not found")
-        return path
+        return path  # a directory, FIFO or device is refused by the reader
     candidate = data_root() / "profiles" / f"{ref}.yaml"
     if candidate.is_file():
         return candidate
@@ -221,8 +221,8 @@ def find_profile(ref: str | Path) -> Path:
 def load_profile(ref: str | Path) -> ProfileFile:
     """Read, merge (`inherits`), validate and resolve a profile; raises ProfileError with the key path."""
     path = find_profile(ref)
-    text = path.read_text()
-    data = _merged_mapping(path, seen=())
+    text = yaml_text.read_file(path, "profile", ProfileError)
+    data = _merged_mapping(path, text, seen=())
     source = str(path)
     data.pop("inherits", None)
     try:
@@ -235,13 +235,10 @@ def load_profile(ref: str | Path) -> ProfileFile:
     return ProfileFile(path=path, text=text, profile=profile)
 
 
-def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+def _merged_mapping(path: Path, text: str, seen: tuple[Path, ...]) -> dict[str, Any]:
+    """The file's mapping (its text already read) deep-merged over what it inherits."""
     if path.resolve() in seen:
         raise ProfileError(f"{path}: inherits: profile inherits from itself")
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ProfileError(f"{path}: cannot read: {exc.strerror}") from None
     data = yaml_text.load(text, str(path), ProfileError)
     if data is None:
         data = {}
@@ -255,7 +252,7 @@ def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
         raise ProfileError(f"{path}: inherits: expected a profile name or path")
     parent_path = path.parent / parent_ref
     parent = parent_path if parent_path.is_file() else find_profile(parent_ref)
-    base = _merged_mapping(parent, seen + (path.resolve(),))
+    base = _merged_mapping(parent, yaml_text.read_file(parent, "profile", ProfileError), seen + (path.resolve(),))
     base.pop("inherits", None)
     base.pop("provenance", None)  # provenance describes one file, not its descendants
     return _deep_merge(base, data)

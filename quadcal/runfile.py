@@ -23,7 +23,7 @@ from typing import Any
 import click
 
 from quadcal import yaml_text
-from quadcal.errors import InputError
+from quadcal.errors import InputError, brief
 
 TOP_KEYS = ("command", "description", "profile", "backend", "params", "sweep")
 # Options a run file may not set in `params`: where they belong instead.
@@ -63,26 +63,21 @@ class LogExtras:
 def load_runfile(path: Path) -> RunFile:
     """Read and check the structure of a run file (not yet its parameters: see command_args)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputError(f"{path}: run file not found") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read run file ({exc.strerror})") from None
+    text = yaml_text.read_file(path, "run file")
     data = yaml_text.load(text, str(path))
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a mapping with a 'command' key, got {type(data).__name__}")
     for key in data:
         if key not in TOP_KEYS:
-            raise InputError(f"{path}: {key}: unknown key{did_you_mean(str(key), TOP_KEYS)}")
+            raise InputError(f"{path}: {str(key)[:60]}: unknown key{did_you_mean(str(key)[:60], TOP_KEYS)}")
     if not isinstance(data.get("command"), str):
         raise InputError(f"{path}: command: required, the name of a quadcal command (e.g. drop-test)")
     for key in ("profile", "backend", "description"):
         if data.get(key) is not None and not isinstance(data[key], str):
-            raise InputError(f"{path}: {key}: expected a string, got {data[key]!r}")
+            raise InputError(f"{path}: {key}: expected a string, got {brief(data[key])}")
     for key in ("params", "sweep"):
         if data.get(key) is not None and not isinstance(data[key], dict):
-            raise InputError(f"{path}: {key}: expected a mapping, got {data[key]!r}")
+            raise InputError(f"{path}: {key}: expected a mapping, got {brief(data[key])}")
     return RunFile(path=path, text=text, command=data["command"], profile=_profile_ref(path, data.get("profile")),
                    backend=data.get("backend"), params=dict(data.get("params") or {}), sweep=data.get("sweep"))
 
@@ -174,7 +169,7 @@ def _option_args(option: click.Option, value: Any, where: str, negated: bool) ->
         return []
     if option.is_flag:
         if not isinstance(value, bool):
-            raise InputError(f"{where}: {name} is a flag: expected true or false, got {value!r}")
+            raise InputError(f"{where}: {name} is a flag: expected true or false, got {brief(value)}")
         if value != negated:
             return [name]
         if option.secondary_opts:

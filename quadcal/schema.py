@@ -15,7 +15,7 @@ import typing
 from pathlib import Path
 from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
 
-from quadcal.errors import InputError
+from quadcal.errors import InputError, brief
 
 T = TypeVar("T")
 
@@ -36,9 +36,10 @@ def load_dataclass(cls: type[T], data: Any, source: str, key: str = "") -> T:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for name in data:
         if name not in fields:
-            guess = difflib.get_close_matches(str(name), list(fields), n=1)
+            text = str(name) if len(str(name)) <= 60 else brief(str(name))
+            guess = difflib.get_close_matches(text, list(fields), n=1)
             hint = f" (did you mean '{guess[0]}'?)" if guess else f" (known keys: {', '.join(fields)})"
-            raise SchemaError(source, _join(key, str(name)), f"unknown key{hint}")
+            raise SchemaError(source, _join(key, text), f"unknown key{hint}")
     values: dict[str, Any] = {}
     for name, f in fields.items():
         sub = _join(key, name)
@@ -99,7 +100,7 @@ def _convert(tp: Any, value: Any, source: str, key: str, meta: typing.Mapping[st
         if choices and value not in choices:
             guess = difflib.get_close_matches(value, choices, n=1)
             hint = f" (did you mean '{guess[0]}'?)" if guess else ""
-            raise SchemaError(source, key, f"expected one of {', '.join(choices)}, got '{value}'{hint}")
+            raise SchemaError(source, key, f"expected one of {', '.join(choices)}, got {brief(value)}{hint}")
         return value
     if tp is Path:
         if not isinstance(value, str):
@@ -111,7 +112,7 @@ def _convert(tp: Any, value: Any, source: str, key: str, meta: typing.Mapping[st
 def _check_range(value: float, source: str, key: str, meta: typing.Mapping[str, Any]) -> None:
     rng = meta.get("range")
     if rng is not None and not (rng[0] <= value <= rng[1]):
-        raise SchemaError(source, key, f"expected a number{_range_text(meta)}, got {value:g}")
+        raise SchemaError(source, key, f"expected a number{_range_text(meta)}, got {brief(value)}")
 
 
 def _range_text(meta: typing.Mapping[str, Any]) -> str:
@@ -122,8 +123,7 @@ def _range_text(meta: typing.Mapping[str, Any]) -> str:
 def _describe(value: Any) -> str:
     if value is None:
         return "null"
-    text = repr(value)
-    return f"{type(value).__name__} {text if len(text) < 40 else text[:37] + '...'}"
+    return f"{type(value).__name__} {brief(value)}"
 
 
 def _join(prefix: str, name: str) -> str:

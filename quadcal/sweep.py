@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
 import re
 import subprocess
@@ -29,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.errors import BackendError, InputError
+from quadcal.errors import BackendError, InputError, brief
 from quadcal.runfile import RunFile, did_you_mean
 
 SWEEP_KEYS = ("grid", "seeds", "random", "metrics")
+MAX_POINTS = 10_000  # runs in one sweep (each is a process of seconds to minutes)
 RANDOM_DECIMALS = 6  # drawn values are rounded so names, tables and --set stay readable
 SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -77,7 +79,7 @@ def parse_sweep(runfile: RunFile) -> SweepSpec:
         raise InputError(f"{where}: the run file has no sweep section (grid, seeds, random)")
     for key in section:
         if key not in SWEEP_KEYS:
-            raise InputError(f"{where}.{key}: unknown key{did_you_mean(str(key), SWEEP_KEYS)}")
+            raise InputError(f"{where}.{str(key)[:60]}: unknown key{did_you_mean(str(key)[:60], SWEEP_KEYS)}")
     grid = section.get("grid") or {}
     random = section.get("random") or {}
     seeds = section.get("seeds")
@@ -87,16 +89,19 @@ def parse_sweep(runfile: RunFile) -> SweepSpec:
     if not isinstance(random, dict):
         raise InputError(f"{where}.random: expected a mapping of parameter -> [low, high]")
     for key, spec in random.items():
-        _check_range(spec, f"{where}.random.{key}")
+        _check_range(spec, f"{where}.random.{str(key)[:60]}")
     both = set(grid) & set(random)
     if both:
-        raise InputError(f"{where}: {sorted(both)[0]}: in both grid and random")
+        raise InputError(f"{where}: {sorted(map(str, both))[0][:60]}: in both grid and random")
     if seeds is not None and (isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1):
-        raise InputError(f"{where}.seeds: expected a whole number ≥ 1, got {seeds!r}")
+        raise InputError(f"{where}.seeds: expected a whole number ≥ 1, got {brief(seeds)}")
     if "seed" in grid and seeds is not None:
         raise InputError(f"{where}: seed: give either grid.seed or seeds, not both")
     if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
         raise InputError(f"{where}.metrics: expected a list of dotted metric names")
+    points = math.prod(len(values) for values in grid.values()) * (seeds or 1)
+    if points > MAX_POINTS:
+        raise InputError(f"{where}: {points} points, more than the cap of {MAX_POINTS} runs in one sweep")
     return SweepSpec(grid=dict(grid), seeds=seeds, random=dict(random), metrics=tuple(metrics))
 
 
@@ -110,7 +115,8 @@ def _check_range(spec: Any, where: str) -> None:
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    """A finite number (a draw from an infinite range has no value)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _is_range(value: Any) -> bool:
@@ -134,6 +140,7 @@ def plan(runfile: RunFile, spec: SweepSpec, out_root: Path) -> list[RunTask]:
     """Every distinct point in a fixed order (grid in file order, then seeds), each with its own run folder."""
     seeds = list(range(spec.seeds)) if spec.seeds else [None]
     tasks = []
+    names: set[str] = set()
     for combo in itertools.product(*spec.grid.values()):
         for seed in seeds:
             values = dict(zip(spec.grid, combo))
@@ -144,8 +151,9 @@ def plan(runfile: RunFile, spec: SweepSpec, out_root: Path) -> list[RunTask]:
             invocation = {"command": runfile.command, "profile": runfile.profile, "backend": runfile.backend,
                           "params": {**runfile.params, **values}}
             name = run_name(values, invocation)
-            if any(task.name == name for task in tasks):  # a value listed twice in the grid: one run
+            if name in names:  # a value listed twice in the grid: one run
                 continue
+            names.add(name)
             tasks.append(RunTask(name=name, values=values, runfile=str(runfile.path.resolve()),
                                  out_dir=str((out_root / "runs" / name).resolve()), invocation=invocation))
     return tasks

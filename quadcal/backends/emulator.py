@@ -66,6 +66,15 @@ class WorldSetup:
     release_after_s: float = 1.2
     scene: SceneSpec | None = None
 
+    def validate(self) -> None:
+        if not 0.0 <= self.height_m <= 3.0:
+            raise InputError(f"--height: expected 0 to 3 m, got {self.height_m:g}")
+        for name, value in (("--roll", self.roll_rad), ("--pitch", self.pitch_rad)):
+            if not -1.2 <= value <= 1.2:
+                raise InputError(f"{name}: expected |angle| ≤ 1.2 rad, got {value:g}")
+        if not 0.0 <= self.release_after_s <= 600.0:
+            raise InputError(f"--release-after: expected 0 to 600 s, got {self.release_after_s:g}")
+
 
 @dataclass(frozen=True)
 class Faults:
@@ -83,8 +92,10 @@ class Faults:
                 raise InputError(f"{name}: expected a probability 0 to 1, got {rate:g}")
         if not 0.0 <= self.delay_ms <= 1000.0:
             raise InputError(f"--delay-ms: expected 0 to 1000 ms, got {self.delay_ms:g}")
-        if self.stop_after_s is not None and self.stop_after_s < 0:
+        if self.stop_after_s is not None and not 0 <= self.stop_after_s <= 1e6:
             raise InputError(f"--stop-after: expected seconds ≥ 0, got {self.stop_after_s:g}")
+        if not 0 <= self.seed <= 2**63 - 1:  # what numpy's generators take
+            raise InputError(f"--seed: expected a whole number 0 to 2^63 - 1, got {self.seed}")
 
 
 @dataclass
@@ -121,6 +132,7 @@ class Emulator:
                  can_address: tuple[str, str | None] = ("udp_multicast", None), world: WorldSetup = WorldSetup(),
                  faults: Faults = Faults()) -> None:
         faults.validate()
+        world.validate()
         self._profile = profile
         self._world = world
         self._faults = faults

@@ -37,7 +37,7 @@ def payload_adjuster(payload: Payload4 | None, backend: str) -> Callable[[Profil
     mass, *pos = payload
     if not 0.0 <= mass <= 20.0:
         raise InputError(f"--sim-payload: mass expected 0 to 20 kg, got {mass:g}")
-    if max(abs(v) for v in pos) > 0.5:
+    if not all(-0.5 <= v <= 0.5 for v in pos):
         raise InputError(f"--sim-payload: position expected within ±0.5 m of the base, got {pos}")
     return lambda pf: pf.with_payloads((Payload(mass_kg=mass, pos_in_base_m=tuple(pos)),))
 

@@ -21,8 +21,35 @@ from quadcal.profile import ProfileFile
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras
 
 HARDWARE_OPTIONS_KEY = "quadcal.hardware_options"
+# Context meta key: present (a profile cache, ref -> ProfileFile) when the command is only to be checked.
+CHECK_ONLY_KEY = "quadcal.check_only"
 VIDEO_KEY = "quadcal.video"
 CAN_INTERFACE_HINT = "socketcan, udp_multicast, virtual, pcan, …"
+
+
+class CheckPassed(Exception):
+    """Raised instead of running under `quadcal run --check` (context meta CHECK_ONLY_KEY), once the command's
+    parameters have passed their own checks and the profile has loaded and passed theirs."""
+
+
+def load_profile_for(profile_ref: str) -> ProfileFile:
+    """load_profile, through the check's cache when only checking (a sweep checks many points on one profile)."""
+    from quadcal.profile import load_profile
+
+    ctx = click.get_current_context(silent=True)
+    cache = None if ctx is None else ctx.meta.get(CHECK_ONLY_KEY)
+    if cache is None:
+        return load_profile(profile_ref)
+    if profile_ref not in cache:
+        cache[profile_ref] = load_profile(profile_ref)
+    return cache[profile_ref]
+
+
+def stop_if_checking() -> None:
+    """End the command here, with CheckPassed, when it is only being checked."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.meta.get(CHECK_ONLY_KEY) is not None:
+        raise CheckPassed
 
 
 @dataclass(frozen=True)
@@ -112,18 +139,18 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     summary; a safety stop exits 1. Returns the RunOutcome."""
     from quadcal.backends import open_backend
     from quadcal.experiments.runner import default_out_dir, run_experiment
-    from quadcal.profile import load_profile
 
     hardware = hardware_options()
     if backend_name != "hardware" and (hardware.robot or hardware.can or hardware.dry_run):
         raise InputError("--robot, --can and --dry-run need --backend hardware")
-    profile_file = load_profile(profile_ref)
+    profile_file = load_profile_for(profile_ref)
     if adjust_profile is not None:
         profile_file = adjust_profile(profile_file)
     if backend_name == "hardware":
         profile_file = with_hardware_addresses(profile_file, hardware)
     if hasattr(params, "validate"):
         params.validate(profile_file.profile)
+    stop_if_checking()
     if backend_name == "hardware" and not hardware.dry_run and not hardware.yes:
         confirm_hardware_run(profile_file)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)

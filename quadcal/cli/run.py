@@ -1,4 +1,8 @@
-"""`quadcal run FILE`: run (or only check) a saved run file through its command's own click parser."""
+"""`quadcal run FILE`: run (or only check) a saved run file through its command's own click parser.
+
+A check parses the arguments with the command's parser and then runs the command in check-only mode
+(common.CHECK_ONLY_KEY): its parameters pass their own checks and the profile's, then it stops before
+the robot or simulator starts. A sweep's every point is checked that way before any of them runs."""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import click
 
+from quadcal.cli.common import CHECK_ONLY_KEY, CheckPassed
 from quadcal.errors import InputError
 from quadcal.runfile import (LOG_EXTRAS_KEY, RunFile, check_args, command_args, did_you_mean, load_runfile,
                              log_extras, with_overrides)
@@ -32,7 +37,8 @@ def resolve(runfile: RunFile, ctx: click.Context) -> tuple[click.Command, list[s
 
 
 def checked_sweep(runfile: RunFile, ctx: click.Context, out_root: Path) -> tuple[SweepSpec, list[RunTask]]:
-    """The sweep's points, every one parsed by the command (a bad value is the file's fault: nothing runs)."""
+    """The sweep's points, every one checked as `quadcal run --check` would (a bad value is the file's fault:
+    nothing runs)."""
     from quadcal.sweep import parse_sweep, plan
 
     spec = parse_sweep(runfile)
@@ -40,14 +46,23 @@ def checked_sweep(runfile: RunFile, ctx: click.Context, out_root: Path) -> tuple
     tasks = plan(runfile, spec, out_root)
     for task in tasks:
         point = with_overrides(runfile, task.assignments)
-        check_args(point, command, command_args(point, command))
+        check_point(point, command, command_args(point, command), ctx, f"sweep point {task.name}: ")
     return spec, tasks
 
 
-def profile_option_value(sub: click.Context, command: click.Command) -> str:
-    """The value the parsed command line gives its --profile option."""
-    option = next(p for p in command.params if isinstance(p, click.Option) and "--profile" in p.opts)
-    return str(sub.params[option.name])
+def check_point(runfile: RunFile, command: click.Command, argv: list[str], ctx: click.Context,
+                where: str = "") -> None:
+    """Parse `argv` and run the command in check-only mode; a bad value raises InputError naming the file."""
+    sub = check_args(runfile, command, argv, parent=ctx)
+    ctx.meta.setdefault(CHECK_ONLY_KEY, {})
+    try:
+        with sub:
+            command.invoke(sub)
+    except CheckPassed:
+        return
+    except InputError as exc:
+        raise InputError(f"{runfile.path}: {where}{exc}") from None
+    raise AssertionError(f"{runfile.command} ran to its end in check-only mode")  # every command stops first
 
 
 @click.command("run")
@@ -68,14 +83,12 @@ def run(ctx: click.Context, file: Path, check: bool, assignments: tuple[str, ...
         argv += ["--out", str(out)]
     if as_json:
         argv.append("--json")
-    sub = check_args(runfile, command, argv, parent=ctx)
     if check:
-        from quadcal.profile import load_profile
-
-        load_profile(profile_option_value(sub, command))
+        check_point(runfile, command, argv, ctx)
         points = f"; sweep of {len(checked_sweep(runfile, ctx, Path('.'))[1])} runs" if runfile.sweep else ""
         click.echo(f"{file}: ok: quadcal {shlex.join([runfile.command, *argv])}{points}")
         return
+    sub = check_args(runfile, command, argv, parent=ctx)
     ctx.meta[LOG_EXTRAS_KEY] = log_extras(runfile, argv)
     with sub:
         command.invoke(sub)

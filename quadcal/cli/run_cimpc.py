@@ -25,7 +25,7 @@ import click  # noqa: E402
 
 from quadcal.backends import BACKENDS  # noqa: E402
 from quadcal.cli.common import (VIDEO_KEY, experiment_options, format_metrics, hardware_options,  # noqa: E402
-                                run_and_report)
+                                load_profile_for, run_and_report, stop_if_checking)
 from quadcal.errors import InputError  # noqa: E402
 from quadcal.experiments.cimpc_references import POLICIES  # noqa: E402
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras  # noqa: E402
@@ -90,9 +90,9 @@ for _param in run_cimpc.params:
 def _make_reference(policy: str, speed_m_s: float, profile_ref: str, out_reference: Path | None,
                     as_json: bool) -> None:
     from quadcal.experiments.cimpc_references import make_reference, references_dir
-    from quadcal.profile import load_profile
 
-    profile = load_profile(profile_ref).profile
+    profile = load_profile_for(profile_ref).profile
+    stop_if_checking()
     click.echo(f"optimizing the {policy} reference for {profile.name} …", err=True)
     ref = make_reference(policy, speed_m_s, profile)
     base = (out_reference or references_dir() / ref.name).with_suffix("")
@@ -117,7 +117,6 @@ def _run_centroidal(experiment: RunCimpc, params: RunCimpcParams, profile_ref: s
     """run_and_report's steps for the centroidal model (no robot: no hardware options, no video)."""
     from quadcal.experiments.centroidal_runner import run_centroidal
     from quadcal.experiments.runner import default_out_dir
-    from quadcal.profile import load_profile
 
     hardware = hardware_options()
     ctx = click.get_current_context()
@@ -125,8 +124,9 @@ def _run_centroidal(experiment: RunCimpc, params: RunCimpcParams, profile_ref: s
         raise InputError("--robot, --can and --dry-run need --backend hardware")
     if ctx.meta.get(VIDEO_KEY) is not None:
         raise InputError("--video needs a MuJoCo run (the centroidal model has no robot to render)")
-    profile_file = load_profile(profile_ref)
+    profile_file = load_profile_for(profile_ref)
     params.validate(profile_file.profile)
+    stop_if_checking()
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
     extras = ctx.meta.get(LOG_EXTRAS_KEY, LogExtras())
     outcome = run_centroidal(experiment, profile_file, params, out_dir,

@@ -22,9 +22,10 @@ from quadcal.runfile import load_runfile
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
               help="Sweep folder (default logs/sweep_<file>/); runs already complete there are kept, not rerun.")
 @click.option("--json", "as_json", is_flag=True, help="Print sweep.json to stdout (progress to stderr).")
+@click.option("--check", is_flag=True, help="Check every point (parameters, types, profile); run none.")
 @click.pass_context
 def sweep(ctx: click.Context, file: Path, workers: int, scheduler: str | None, out: Path | None,
-          as_json: bool) -> None:
+          as_json: bool, check: bool) -> None:
     """Run every point of the file's sweep section; write sweep.csv, sweep.md and sweep.png. Exit 1 if a run failed."""
     from quadcal.record.sweep_table import build_table, plot_table, to_markdown, write_csv
     from quadcal.sweep import execute
@@ -32,6 +33,9 @@ def sweep(ctx: click.Context, file: Path, workers: int, scheduler: str | None, o
     runfile = load_runfile(file)
     out_dir = out or Path("logs") / f"sweep_{file.stem}"
     spec, tasks = checked_sweep(runfile, ctx, out_dir)
+    if check:
+        click.echo(f"{file}: ok: sweep of {len(tasks)} runs")
+        return
     results = {}
     for done, result in enumerate(execute(tasks, workers, scheduler), start=1):
         results[result.name] = result

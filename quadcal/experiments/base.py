@@ -17,8 +17,17 @@ from pathlib import Path
 from typing import Any, Callable
 
 from quadcal.backends.base import Backend, Command, SceneSpec, SensorState, StartPose
+from quadcal.errors import InputError
 from quadcal.model import standing
 from quadcal.profile import ProfileFile
+
+SEED_MAX = 2**63 - 1
+
+
+def check_seed(seed: int) -> None:
+    """Seeds are what numpy's generators take: whole numbers 0 to 2⁶³ − 1."""
+    if not 0 <= seed <= SEED_MAX:
+        raise InputError(f"--seed: expected a whole number 0 to 2^63 - 1, got {seed}")
 
 
 def standing_start(profile_file: ProfileFile, clearance_m: float = 0.0) -> StartPose:

@@ -28,7 +28,7 @@ from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M, base_height_m
@@ -74,10 +74,11 @@ class BeamWalkParams:
             raise InputError(f"--beam-height: expected 0.05 to 2 m, got {self.beam_height_m:g}")
         if not 0.0 <= self.push_newtons <= 500.0:
             raise InputError(f"--push-newtons: expected 0 to 500 N, got {self.push_newtons:g}")
-        if abs(self.com_error_mm) > 50.0:
+        if not -50.0 <= self.com_error_mm <= 50.0:
             raise InputError(f"--com-error-mm: expected at most 50 mm, got {self.com_error_mm:g}")
         if self.duration_s is not None and not 1.0 <= self.duration_s <= 600.0:
             raise InputError(f"--duration: expected 1 to 600 s, got {self.duration_s:g}")
+        check_seed(self.seed)
 
     @property
     def run_duration_s(self) -> float:

@@ -39,7 +39,7 @@ from quadcal.calibration.stance import DIAGONALS, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError, SolverFailed
-from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
+from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
@@ -94,6 +94,7 @@ class CalibrateComParams:
             raise InputError(f"--verify-com: expected estimate or nominal, got {self.verify_com}")
         if not 1.0 <= self.verify_s <= 60.0:
             raise InputError(f"--verify-s: expected 1 to 60 s, got {self.verify_s:g}")
+        check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:
         """Checks that need the profile."""

@@ -24,7 +24,7 @@ from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.control.attitude_mpc import AttitudeMpc, AttitudeMpcConfig
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
+from quadcal.experiments.base import Experiment, check_seed, RunContext, Target, standing_start
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
@@ -50,12 +50,13 @@ class DropTestParams:
         if not 0.05 <= self.height_m <= 3.0:
             raise InputError(f"--height: expected 0.05 to 3 m, got {self.height_m:g}")
         for name, value in (("--roll", self.roll_rad), ("--pitch", self.pitch_rad)):
-            if abs(value) > 1.2:
+            if not -1.2 <= value <= 1.2:
                 raise InputError(f"{name}: expected |angle| ≤ 1.2 rad, got {value:g}")
         if not 2 <= self.horizon <= 100:
             raise InputError(f"--horizon: expected 2 to 100 steps, got {self.horizon}")
         if not 0.0 <= self.settle_s <= 5.0:
             raise InputError(f"settle_s: expected 0 to 5 s, got {self.settle_s:g}")
+        check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:
         """Checks that need the profile."""

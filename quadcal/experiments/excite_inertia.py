@@ -37,7 +37,7 @@ from quadcal.calibration.stance_control import StanceController
 from quadcal.calibration.stance_wrench import StanceWrench
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
+from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile, ProfileFile
 
@@ -76,6 +76,9 @@ class ExciteInertiaParams:
             raise InputError(f"--cycles: expected 3 to 50 periods per segment, got {self.cycles}")
         if self.actuator not in ("legs", "wheels"):
             raise InputError(f"--actuator: expected legs or wheels, got {self.actuator}")
+        if not 0.0 < self.wheel_torque_nm <= 20.0:
+            raise InputError(f"--wheel-torque-nm: expected more than 0 and at most 20 N·m, got {self.wheel_torque_nm:g}")
+        check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:
         """Checks that need the profile."""
@@ -90,7 +93,7 @@ class ExciteInertiaParams:
                 for f in self.frequencies_hz:
                     limit = WHEEL_SPEED_MARGIN * w.speed_max_rad_s * w.spin_inertia_kgm2 * 2 * np.pi * f
                     top = min(limit, w.torque_max_nm)
-                    if self.wheel_torque_nm > top:
+                    if not self.wheel_torque_nm <= top:
                         raise InputError(f"--wheel-torque-nm: {self.wheel_torque_nm:g} N·m at {f:g} Hz would spin the "
                                          f"{w.name} wheel past {WHEEL_SPEED_MARGIN:.0%} of its speed limit; "
                                          f"use at most {top:.2f} N·m or a higher frequency")

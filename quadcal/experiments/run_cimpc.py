@@ -31,7 +31,7 @@ from quadcal.cimpc.reference import Reference
 from quadcal.cimpc.state import configuration
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
 from quadcal.experiments.cimpc_observer import CentroidalObserver
 from quadcal.experiments.cimpc_references import POLICIES, check_params, load_reference, reference_name
@@ -67,7 +67,7 @@ class RunCimpcParams:
             raise InputError(f"--policy: expected one of {', '.join(POLICIES)}, got {self.policy!r}")
         if self.speed_m_s != 0.0 and self.policy != "trot":
             raise InputError(f"--speed: only the trot has a speed, got {self.speed_m_s:g} m/s for {self.policy}")
-        if abs(self.speed_m_s) > 0.5:
+        if not -0.5 <= self.speed_m_s <= 0.5:
             raise InputError(f"--speed: expected |v| ≤ 0.5 m/s, got {self.speed_m_s:g}")
         if not 1 <= self.horizon <= 20:
             raise InputError(f"--horizon: expected 1 to 20 knots, got {self.horizon}")
@@ -75,8 +75,17 @@ class RunCimpcParams:
             raise InputError(f"--duration: expected 0.1 to 600 s, got {self.duration_s:g}")
         if not 0.0 <= self.push_newtons <= 500.0:
             raise InputError(f"--push-newtons: expected 0 to 500 N, got {self.push_newtons:g}")
-        if self.push_time_s < 0.0:
-            raise InputError(f"--push-time: expected a time ≥ 0 s, got {self.push_time_s:g}")
+        if not 0.0 <= self.push_time_s <= 600.0:
+            raise InputError(f"--push-time: expected a time within the run (≥ 0 s), got {self.push_time_s:g}")
+        duration_s = self.duration_s or DEFAULT_DURATION_S.get(self.policy)
+        if duration_s is not None:
+            self._check_push_within(duration_s)
+        check_seed(self.seed)
+
+    def _check_push_within(self, duration_s: float) -> None:
+        if self.push_newtons > 0 and not self.push_time_s + PUSH_DURATION_S <= duration_s:
+            raise InputError(f"--push-time: expected the {PUSH_DURATION_S:g} s push within the {duration_s:g} s run, "
+                             f"0 to {duration_s - PUSH_DURATION_S:g} s, got {self.push_time_s:g}")
         if not 0.0 < self.time_budget_ms <= 1000.0:
             raise InputError(f"--time-budget-ms: expected 0 to 1000 ms, got {self.time_budget_ms:g}")
 
@@ -86,8 +95,11 @@ class RunCimpcParams:
         return self.reference or reference_name(self.policy, self.speed_m_s)
 
     def validate(self, profile: Profile) -> None:
-        """The reference exists and was made for the profile's robot."""
-        check_params(load_reference(self.reference_ref), profile)
+        """The reference exists and was made for the profile's robot; a push falls within a run as long as it."""
+        ref = load_reference(self.reference_ref)
+        check_params(ref, profile)
+        if self.duration_s is None and not ref.periodic:
+            self._check_push_within(ref.n_knots * ref.dt_s + HOLD_AFTER_REFERENCE_S)
 
 
 def scene_for(ref: Reference) -> SceneSpec | None:

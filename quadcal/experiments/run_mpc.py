@@ -19,7 +19,7 @@ import numpy as np
 from quadcal.backends.base import Command, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
+from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
@@ -32,6 +32,8 @@ FELL_HEIGHT_M = 0.12
 FELL_ATTITUDE_RAD = 1.0
 RECOVERED_RAD = 0.05
 AXES = {"x": 0, "y": 1, "z": 2}
+IMPULSE_POINT_MAX_M = 0.5  # the trunk is 0.27 × 0.19 × 0.11 m
+MPC_RATE_MAX_HZ = 10_000.0  # the fastest control tick a profile allows (control_dt_s ≥ 1e-4 s)
 
 
 @dataclass(frozen=True)
@@ -56,12 +58,20 @@ class RunMpcParams:
             raise InputError(f"--impulse-axis: expected x, y or z, got '{self.impulse_axis}'")
         if not 0 < self.impulse_duration_s <= 1.0:
             raise InputError(f"--impulse-duration: expected 0 to 1 s, got {self.impulse_duration_s:g}")
-        if abs(self.impulse_n) > 5000:
+        if not -5000 <= self.impulse_n <= 5000:
             raise InputError(f"--impulse: expected at most 5000 N, got {self.impulse_n:g}")
-        if self.mpc_rate_hz is not None and self.mpc_rate_hz <= 0:
-            raise InputError(f"--mpc-rate: expected a positive rate in Hz, got {self.mpc_rate_hz:g}")
-        if max(abs(v) for v in self.speed) > 2.0:
-            raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {self.speed}")
+        if self.impulse_n != 0 and not 0 <= self.impulse_time_s <= self.duration_s - self.impulse_duration_s:
+            raise InputError(f"--impulse-time: expected the impulse within the run, 0 to "
+                             f"{self.duration_s - self.impulse_duration_s:g} s, got {self.impulse_time_s:g}")
+        if not all(-IMPULSE_POINT_MAX_M <= v <= IMPULSE_POINT_MAX_M for v in self.impulse_point_m):
+            raise InputError(f"--impulse-point: expected each coordinate within ±{IMPULSE_POINT_MAX_M:g} m of the "
+                             f"trunk's origin, got {' '.join(f'{v:g}' for v in self.impulse_point_m)}")
+        if self.mpc_rate_hz is not None and not 0 < self.mpc_rate_hz <= MPC_RATE_MAX_HZ:
+            raise InputError(f"--mpc-rate: expected a positive rate of at most {MPC_RATE_MAX_HZ:g} Hz, "
+                             f"got {self.mpc_rate_hz:g}")
+        if not all(-2.0 <= v <= 2.0 for v in self.speed):
+            raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {' '.join(f'{v:g}' for v in self.speed)}")
+        check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:
         if self.gait not in profile.gaits:
