@@ -24,7 +24,8 @@ def _log_path(path: Path) -> Path:
 @click.argument("log_path", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def summarize_cmd(log_path: Path, as_json: bool) -> None:
-    """Duration, topics with counts and rates, the run's parameters and metrics. Exit 3 if truncated."""
+    """Duration, topics with counts and rates, the run's parameters and metrics. Every chunk's CRC is checked;
+    exit 3 if the log is truncated or a part of it fails verification."""
     from quadcal.record.summarize import format_summary, summarize, summary_to_json
 
     summary = summarize(_log_path(log_path))
@@ -32,8 +33,8 @@ def summarize_cmd(log_path: Path, as_json: bool) -> None:
         click.echo(json.dumps(summary_to_json(summary), indent=2))
     else:
         click.echo(format_summary(summary))
-    if summary.truncated:
-        raise LossyLog(f"{summary.path}: log is truncated: {summary.lost}")
+    if summary.lossy:
+        raise LossyLog(f"{summary.path}: {summary.loss_line}")
 
 
 @log.command("compare")
@@ -48,7 +49,7 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
     """Runs side by side: parameters and metrics that differ, with changes against the first run.
 
     LOG_PATHS are run.mcap files or run folders; --plot aligns time at the disturbance (an /events
-    message naming an impulse or a free fall) or at the start. Exit 3 if a log is truncated."""
+    message naming an impulse or a free fall) or at the start. Exit 3 if a log is truncated or damaged."""
     from quadcal.record.compare import compare_logs, to_json, to_markdown, to_text
 
     if len(log_paths) < 2:
@@ -58,10 +59,13 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
     paths = [_log_path(p) for p in log_paths]
     comparison = compare_logs(paths, all_rows=all_rows)
     data = to_json(comparison)
+    lossy = [label for label, cut in zip(comparison.labels, comparison.truncated) if cut]
     if plot_path is not None:
         from quadcal.record.signals import load_signals, plot_signals
 
-        made = plot_signals([load_signals(p, label) for p, label in zip(paths, comparison.labels)], plot_path)
+        runs = [load_signals(p, label) for p, label in zip(paths, comparison.labels)]
+        lossy += [run.label for run in runs if run.skipped and run.label not in lossy]
+        made = plot_signals(runs, plot_path)
         data["plot"] = str(made) if made else None
         if made is None:
             click.echo("quadcal: warning: no signals to plot (/state, /command, /mpc)", err=True)
@@ -69,9 +73,8 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
         click.echo(json.dumps(data, indent=2))
     else:
         click.echo(to_markdown(comparison) if as_md else to_text(comparison))
-    lossy = [label for label, cut in zip(comparison.labels, comparison.truncated) if cut]
     if lossy:
-        raise LossyLog(f"truncated log(s): {', '.join(lossy)}")
+        raise LossyLog(f"truncated or damaged log(s): {', '.join(lossy)} (see `quadcal log summarize`)")
 
 
 @log.command("report")
@@ -80,14 +83,15 @@ def compare_cmd(log_paths: tuple[Path, ...], as_json: bool, as_md: bool, plot_pa
               help="Folder for report.md and signals.png (default: the log's folder).")
 def report_cmd(log_path: Path, out: Path | None) -> None:
     """Write report.md again from a log alone: parameters, metrics, targets (when the experiment offers
-    them) and plots of the log's signals. Exit 3 if the log is truncated."""
+    them) and plots of the log's signals. Exit 3 if the log is truncated or damaged (the report covers what
+    was read)."""
     from quadcal.record.report import report_from_log
 
     path = _log_path(log_path)
     result = report_from_log(path, out or path.parent)
     click.echo(f"{result.path}: {result.targets_note}")
-    if result.truncated:
-        raise LossyLog(f"{path}: log is truncated; the report covers what was read")
+    if result.lost:
+        raise LossyLog(f"{path}: {result.lost}; the report covers what was read")
 
 
 @log.command("video")
@@ -96,7 +100,8 @@ def report_cmd(log_path: Path, out: Path | None) -> None:
               help="The MP4 to write.")
 @click.option("--fps", type=click.IntRange(1, 120), default=30, show_default=True, help="Frames per second.")
 def video_cmd(log_path: Path, out_path: Path, fps: int) -> None:
-    """Render an MP4 of a simulated run from its log (offscreen, camera following the trunk)."""
+    """Render an MP4 of a simulated run from its log (offscreen, camera following the trunk). Exit 3 if the log
+    is truncated or damaged (the video shows what was read)."""
     from quadcal.record.video import prepare_offscreen_gl
 
     prepare_offscreen_gl()
@@ -104,3 +109,5 @@ def video_cmd(log_path: Path, out_path: Path, fps: int) -> None:
 
     info = render_log_video(_log_path(log_path), out_path, fps=fps)
     click.echo(f"{info.path}: {info.frames} frames, {info.duration_s:.2f} s at {info.fps} fps")
+    if info.lost:
+        raise LossyLog(f"{info.path}: {info.lost}; the video shows what was read")

@@ -50,7 +50,7 @@ def compare_logs(paths: list[Path], all_rows: bool = False) -> Comparison:
         if all_rows or row.differs:
             rows.append(row)
     return Comparison(labels=_labels([Path(p) for p in paths]), paths=[s.path for s in summaries],
-                      truncated=[s.truncated for s in summaries], rows=rows, all_rows=all_rows)
+                      truncated=[s.lossy for s in summaries], rows=rows, all_rows=all_rows)
 
 
 def _columns(metadata: dict[str, dict[str, str]]) -> dict[tuple[str, str], Any]:

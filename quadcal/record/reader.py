@@ -1,33 +1,49 @@
-"""Read MCAP logs, complete or cut short.
+"""Read MCAP logs, complete, cut short or damaged, verifying what is read.
 
-A finished file is summarized from its summary section (statistics and indexes, no message decoding).
-A file without a footer (a killed or crashed run) is read record by record up to the break, and
-everything before the break is kept.
+A finished file is summarized from its summary section (statistics and indexes, no message decoding) once
+the summary's CRC and every chunk's CRC check out (and the data section's, when the writer recorded one).
+Otherwise the file is read record by record: a file without a footer (a killed or crashed run) up to the
+break, keeping everything before it; a chunk that fails its CRC or does not decompress is skipped and
+reported, and the records after it are still read. `LogContents.lossy` says whether anything was lost
+(the CLI's exit 3); iter_messages never yields a message from a chunk that fails verification.
 """
 
 from __future__ import annotations
 
 import operator
 import struct
+import zlib
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from functools import reduce
+from io import BytesIO
 from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
 import orjson
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Attachment, Channel, ChunkIndex, McapRecord, Message, MessageIndex, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import (Attachment, Channel, Chunk, ChunkIndex, McapRecord, Message, MessageIndex, Metadata,
+                          Schema)
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from mcap.summary import Summary
 
 from quadcal.errors import LogError
 
 MAGIC = b"\x89MCAP0\r\n"
-# What a damaged record or chunk raises while being parsed or decompressed (lz4 raises RuntimeError).
-_BROKEN = (EndOfFile, McapError, struct.error, RuntimeError, ValueError)
+# What a damaged record or chunk raises while being parsed or decompressed (lz4 raises RuntimeError; a
+# corrupted size field may ask for more memory than there is; the CRC check raises a ValueError).
+_BROKEN = (EndOfFile, McapError, struct.error, RuntimeError, ValueError, MemoryError, OverflowError)
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, summary CRC
+_DATA_END = struct.Struct("<BQI")  # opcode, length, data section CRC
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+MAX_CHUNK_BYTES = 1 << 30  # a chunk claiming more, uncompressed, is damaged (writers use kilobytes to megabytes)
+DAMAGE_SHOWN = 3  # damaged parts named in `lost`; the rest are counted
 
 
 @dataclass(frozen=True)
@@ -44,7 +60,8 @@ class ChannelInfo:
 
 @dataclass
 class LogContents:
-    """Everything but the messages. `lost` says what could not be read when `truncated`."""
+    """Everything but the messages. `truncated`: no footer (the file ends early); `damage`: parts that failed
+    verification (each a phrase); `lost` says in one line what could not be read when either is set."""
 
     path: Path
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -53,20 +70,35 @@ class LogContents:
     start_ns: int | None = None
     end_ns: int | None = None
     truncated: bool = False
+    damage: list[str] = field(default_factory=list)
     lost: str | None = None
+
+    @property
+    def lossy(self) -> bool:
+        """Whether anything in the file could not be read or failed verification."""
+        return self.truncated or bool(self.damage)
+
+
+def describe_damage(damage: list[str]) -> str:
+    """The first few damaged parts, and how many more."""
+    shown = "; ".join(damage[:DAMAGE_SHOWN])
+    return shown + (f"; and {len(damage) - DAMAGE_SHOWN} more" if len(damage) > DAMAGE_SHOWN else "")
 
 
 def read_log(path: Path) -> LogContents:
-    """Metadata, attachments and per-topic counts of a log; raises LogError if it is not an MCAP file."""
+    """Metadata, attachments and per-topic counts of a log, verified; raises LogError if it is not an MCAP file."""
     path = Path(path)
     _check_magic(path)
     with open(path, "rb") as f:
-        contents = _read_indexed(path, f)
-    return contents if contents is not None else _read_streamed(path)
+        contents, damage = _read_indexed(path, f)
+    return contents if contents is not None else _read_streamed(path, damage)
 
 
-def iter_messages(path: Path, topics: set[str] | None = None) -> Iterator[tuple[str, int, dict[str, Any]]]:
-    """(topic, t_ns, message) for JSON channels in file order, up to the break in a truncated file."""
+def iter_messages(path: Path, topics: set[str] | None = None, skipped: Counter[str] | None = None
+                  ) -> Iterator[tuple[str, int, dict[str, Any]]]:
+    """(topic, t_ns, message) for JSON channels in file order, up to the break in a truncated file and without
+    the chunks that fail verification. A message that is not a JSON object raises LogError, or, given
+    `skipped`, is counted there by topic and passed over."""
     path = Path(path)
     _check_magic(path)
     scan = _Scan(path)
@@ -76,11 +108,31 @@ def iter_messages(path: Path, topics: set[str] | None = None) -> Iterator[tuple[
             if channel is None or channel.message_encoding != "json":
                 continue
             if topics is None or channel.topic in topics:
-                try:
-                    msg = orjson.loads(record.data)
-                except ValueError as exc:
-                    raise LogError(f"{path}: {channel.topic} message at t_ns={record.log_time} is not JSON") from exc
+                msg = decode_json_object(record.data)
+                if msg is None:
+                    if skipped is None:
+                        raise LogError(f"{path}: {channel.topic} message at t_ns={record.log_time} is not a JSON "
+                                       "object")
+                    skipped[channel.topic] += 1
+                    continue
                 yield channel.topic, record.log_time, msg
+
+
+def decode_json_object(data: bytes) -> dict[str, Any] | None:
+    """A message payload as a JSON object, or None when it is not one."""
+    try:
+        msg = orjson.loads(data)
+    except ValueError:
+        return None
+    return msg if isinstance(msg, dict) else None
+
+
+def describe_skipped(skipped: Counter[str]) -> str | None:
+    """'N messages on /a, M on /b were not JSON objects', or None when nothing was skipped."""
+    if not skipped:
+        return None
+    parts = [f"{count} on {topic}" for topic, count in sorted(skipped.items())]
+    return f"{sum(skipped.values())} messages were not JSON objects and were skipped ({', '.join(parts)})"
 
 
 def topic_arrays(path: Path, topic: str, fields: list[str]) -> dict[str, np.ndarray]:
@@ -120,22 +172,98 @@ def _check_magic(path: Path) -> None:
         raise LogError(f"{path}: not an MCAP file (bad magic {head[:8]!r})")
 
 
-def _read_indexed(path: Path, f: BinaryIO) -> LogContents | None:
-    """Contents from the summary section, or None when the file has no usable one."""
-    f.seek(-len(MAGIC), 2)
-    if f.read() != MAGIC:
-        return None
+def _read_indexed(path: Path, f: BinaryIO) -> tuple[LogContents | None, list[str]]:
+    """Contents from the summary section once it and every chunk verify; else None and what failed in the
+    summary (a damaged chunk is left for the record-by-record read to find, skip and report)."""
+    size = f.seek(0, 2)
+    if size < 2 * len(MAGIC) + _FOOTER.size:
+        return None, []
+    f.seek(size - len(MAGIC) - _FOOTER.size)
+    tail = f.read()
+    if tail[_FOOTER.size:] != MAGIC:
+        return None, []
+    opcode, _, summary_start, _, summary_crc = _FOOTER.unpack_from(tail)
+    if opcode != Opcode.FOOTER or not 0 < summary_start <= size - len(MAGIC) - _FOOTER.size:
+        return None, []
+    if summary_crc and _file_crc(f, summary_start, size - len(MAGIC) - 4) != summary_crc:
+        return None, ["the summary section fails its CRC (every record was read instead)"]
     try:
-        return _from_summary(path, f)
+        f.seek(0)
+        reader = SeekingReader(f, record_size_limit=size)
+        summary = reader.get_summary()
+        if summary is None or not _data_section_ok(f, summary_start) or not _chunks_ok(f, summary):
+            return None, []
+        return _from_summary(path, f, reader, summary), []
     except (*_BROKEN, OSError):
-        return None
+        return None, []
 
 
-def _from_summary(path: Path, f: BinaryIO) -> LogContents | None:
-    f.seek(0)
-    reader = SeekingReader(f)
-    summary = reader.get_summary()
-    if summary is None or summary.statistics is None or not summary.chunk_indexes:
+def _file_crc(f: BinaryIO, start: int, end: int) -> int:
+    """CRC-32 of the bytes [start, end) of the file."""
+    crc = 0
+    f.seek(start)
+    while start < end:
+        block = f.read(min(1 << 20, end - start))
+        if not block:
+            break
+        crc = zlib.crc32(block, crc)
+        start += len(block)
+    return crc
+
+
+def _data_section_ok(f: BinaryIO, summary_start: int) -> bool:
+    """The DataEnd record's CRC of the data section (magic to DataEnd) matches, or the writer left it 0."""
+    at = summary_start - _DATA_END.size
+    if at < len(MAGIC):
+        return False
+    f.seek(at)
+    opcode, length, crc = _DATA_END.unpack(f.read(_DATA_END.size))
+    if opcode != Opcode.DATA_END or length != 4:
+        return False
+    return crc == 0 or _file_crc(f, 0, at) == crc
+
+
+def _chunks_ok(f: BinaryIO, summary: Summary) -> bool:
+    """Every chunk the summary indexes is a chunk record that decompresses to the size and CRC it states."""
+    for index in summary.chunk_indexes:
+        f.seek(index.chunk_start_offset)
+        raw = f.read(index.chunk_length)
+        if len(raw) != index.chunk_length or raw[0] != Opcode.CHUNK:
+            return False
+        chunk_data(Chunk.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:]))))
+    return True
+
+
+def chunk_data(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed and checked against the chunk's size and CRC; raises one of _BROKEN."""
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise McapError(f"claims {chunk.uncompressed_size} bytes uncompressed")
+    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+    if size != chunk.uncompressed_size:
+        raise McapError(f"decompresses to {size} bytes, not the {chunk.uncompressed_size} it states")
+    return stream.read(size)
+
+
+def chunk_records(data: bytes) -> list[McapRecord]:
+    """The schema, channel and message records of a chunk's decompressed data (others are skipped)."""
+    records: list[McapRecord] = []
+    stream = ReadDataStream(BytesIO(data))
+    while stream.count < len(data):
+        opcode, length = stream.read1(), stream.read8()
+        if length > len(data) - stream.count:
+            raise McapError(f"a record of {length} bytes overruns the chunk")
+        body = ReadDataStream(BytesIO(stream.read(length)))
+        if opcode == Opcode.MESSAGE:
+            records.append(Message.read(body, length))
+        elif opcode == Opcode.CHANNEL:
+            records.append(Channel.read(body))
+        elif opcode == Opcode.SCHEMA:
+            records.append(Schema.read(body))
+    return records
+
+
+def _from_summary(path: Path, f: BinaryIO, reader: SeekingReader, summary: Summary) -> LogContents | None:
+    if summary.statistics is None or not summary.chunk_indexes:
         return None
     if any(not index.message_index_offsets for index in summary.chunk_indexes):
         return None
@@ -184,12 +312,16 @@ def _index_times(f: BinaryIO, offset: int) -> list[int]:
 
 
 class _ExactFile:
-    """A file whose reads return exactly what was asked or raise EndOfFile, so a cut record never parses."""
+    """A file whose reads return exactly what was asked or raise EndOfFile, so a cut record never parses; a
+    read past the end is refused before any memory is set aside for it (a damaged length field)."""
 
-    def __init__(self, f: BinaryIO) -> None:
+    def __init__(self, f: BinaryIO, size: int) -> None:
         self._f = f
+        self._size = size
 
     def read(self, size: int = -1) -> bytes:
+        if size > self._size - self._f.tell():
+            raise EndOfFile()
         data = self._f.read(size)
         if size > 0 and len(data) < size:
             raise EndOfFile()
@@ -197,7 +329,8 @@ class _ExactFile:
 
 
 class _Scan:
-    """Records of a log in file order, stopping quietly at a break; `error` and `good_bytes` tell where."""
+    """Records of a log in file order, chunks opened and verified here: a chunk that fails is skipped and
+    named in `damage`; the scan stops quietly at a break in the file, and `error` and `good_bytes` tell where."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -206,27 +339,43 @@ class _Scan:
         self.complete = False
         self.error: str | None = None
         self.good_bytes = 0
+        self.damage: list[str] = []
 
     def records(self) -> Iterator[McapRecord]:
         with open(self.path, "rb") as f:
-            reader = StreamReader(_ExactFile(f))
+            size = f.seek(0, 2)
+            f.seek(0)
+            reader = StreamReader(_ExactFile(f, size), emit_chunks=True, record_size_limit=size)
             try:
                 for record in reader.records:
-                    if isinstance(record, Schema):
-                        self.schemas[record.id] = record
-                    elif isinstance(record, Channel):
-                        self.channels[record.id] = record
+                    inner = self._open_chunk(record, f.tell()) if isinstance(record, Chunk) else [record]
+                    for item in inner:
+                        if isinstance(item, Schema):
+                            self.schemas[item.id] = item
+                        elif isinstance(item, Channel):
+                            self.channels[item.id] = item
                     self.good_bytes = f.tell()
-                    yield record
+                    yield from inner
             except _BROKEN as exc:
                 self.error = type(exc).__name__ if not str(exc) else f"{type(exc).__name__}: {exc}"
             else:
                 self.complete = True  # the reader stops only after the footer and the closing magic
 
+    def _open_chunk(self, chunk: Chunk, end: int) -> list[McapRecord]:
+        try:
+            return chunk_records(chunk_data(chunk))
+        except _BROKEN as exc:
+            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            self.damage.append(f"the chunk ending at byte {end} fails verification ({reason[:80]}); "
+                               f"its messages (log time {chunk.message_start_time * 1e-9:.3f} to "
+                               f"{chunk.message_end_time * 1e-9:.3f} s) are lost")
+            return []
 
-def _read_streamed(path: Path) -> LogContents:
-    """Contents by reading every record; counts and times come from the messages themselves."""
-    contents = LogContents(path=path)
+
+def _read_streamed(path: Path, damage: list[str]) -> LogContents:
+    """Contents by reading every record; counts and times come from the messages themselves. `damage`: what
+    the indexed read already found wrong."""
+    contents = LogContents(path=path, damage=list(damage))
     scan = _Scan(path)
     counts: dict[int, int] = {}
     first: dict[int, int] = {}
@@ -246,13 +395,16 @@ def _read_streamed(path: Path) -> LogContents:
         _add_channel(contents, info)
     if first:
         contents.start_ns, contents.end_ns = min(first.values()), max(last.values())
+    contents.damage += scan.damage
+    lost = []
     if not scan.complete:
         contents.truncated = True
         reason = f" ({scan.error})" if scan.error else ""
-        contents.lost = (
-            f"no footer/summary; read {sum(counts.values())} messages up to byte {scan.good_bytes}"
-            f" of {path.stat().st_size}{reason}; the rest is lost"
-        )
+        lost.append(f"no footer/summary; read {sum(counts.values())} messages up to byte {scan.good_bytes}"
+                    f" of {path.stat().st_size}{reason}; the rest is lost")
+    if contents.damage:
+        lost.append(f"read {sum(counts.values())} messages; {describe_damage(contents.damage)}")
+    contents.lost = "; ".join(lost) or None
     return contents
 
 

@@ -40,7 +40,7 @@ def render_report(summary: dict[str, Any], targets: list[Target], plots: list[Pa
     """Markdown text of a run's report; `targets_note` says how (or why not) the targets were evaluated."""
     lines = [f"# {summary['command']} on {summary['profile']} ({summary['backend']})", ""]
     if summary.get("truncated"):
-        lines += [f"**Truncated log:** {summary['truncated']}", ""]
+        lines += [f"**Log read in part:** {summary['truncated']}", ""]
     if summary.get("safety_stop"):
         lines += [f"**Safety stop:** {summary['safety_stop']}", ""]
     if summary.get("interrupted"):
@@ -69,11 +69,16 @@ def render_report(summary: dict[str, Any], targets: list[Target], plots: list[Pa
 
 
 def _timing_line(summary: dict[str, Any]) -> str:
-    duration, wall, ticks = summary.get("duration_s"), summary.get("wall_time_s"), summary.get("ticks")
+    duration, wall, ticks = (_number(summary.get(key)) for key in ("duration_s", "wall_time_s", "ticks"))
     text = f"Simulated/robot time {duration:.3f} s" if duration is not None else "Simulated/robot time unknown"
     if wall is not None:
         text += f" in {wall:.2f} s wall"
-    return text + (f" ({ticks} ticks)." if ticks is not None else ".")
+    return text + (f" ({ticks:g} ticks)." if ticks is not None else ".")
+
+
+def _number(value: Any) -> float | None:
+    """A logged number, or None for anything else (a foreign or damaged log may hold any JSON there)."""
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
 def write_report(out_dir: Path, summary: dict[str, Any], targets: list[Target], plots: list[Path],
@@ -88,11 +93,12 @@ class RegeneratedReport:
     path: Path
     plots: list[Path]
     targets_note: str
-    truncated: bool
+    lost: str | None  # how the log was lossy (truncated, damaged, messages that were not JSON objects), if it was
 
 
 def report_from_log(log_path: Path, out_dir: Path) -> RegeneratedReport:
     """Write report.md (and signals.png) into out_dir from the log alone; PNGs already there are linked too."""
+    from quadcal.record.reader import describe_skipped
     from quadcal.record.signals import load_signals, plot_signals
     from quadcal.record.summarize import OUTCOME, PARAMS, RUN, parse_metrics, summarize
 
@@ -101,16 +107,19 @@ def report_from_log(log_path: Path, out_dir: Path) -> RegeneratedReport:
     params = parse_metrics(log.metadata.get(PARAMS, {}))
     summary = {"command": run.get("command", "unknown command"), "profile": run.get("profile", "unknown profile"),
                "backend": run.get("backend", "unknown backend"), "duration_s": log.duration_s,
-               **outcome, "params": params, "metrics": log.metrics, "truncated": log.lost if log.truncated else None}
+               **outcome, "params": params, "metrics": log.metrics, "truncated": log.lost if log.lossy else None}
     if log.metrics:
         targets, note = recompute_targets(str(summary["command"]), params, log.metrics)
     else:
         targets, note = [], "Targets not re-evaluated: the log has no metrics (the run did not finish)."
     out_dir.mkdir(parents=True, exist_ok=True)
-    generated = plot_signals([load_signals(log_path)], out_dir / "signals.png")
+    signals = load_signals(log_path)
+    generated = plot_signals([signals], out_dir / "signals.png")
     plots = ([generated] if generated else []) + sorted(p for p in out_dir.glob("*.png") if p != generated)
+    lost = "; ".join(filter(None, [log.loss_line if log.lossy else None, describe_skipped(signals.skipped)]))
+    summary["truncated"] = lost or None
     path = write_report(out_dir, summary, targets, plots, note)
-    return RegeneratedReport(path=path, plots=plots, targets_note=note, truncated=log.truncated)
+    return RegeneratedReport(path=path, plots=plots, targets_note=note, lost=lost or None)
 
 
 def recompute_targets(command: str, params: dict[str, Any], metrics: dict[str, Any]) -> tuple[list[Target], str]:

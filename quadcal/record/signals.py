@@ -3,29 +3,30 @@ disturbance: roll and pitch from /state imu_quat_wxyz, wheel torque from /comman
 MPC solve time from /mpc solve_ms when the log has it.
 
 Time zero is the first /events message naming an impulse or a free fall, else the first message.
-A complete log is sampled through its chunk and message indexes, decoding only the kept messages;
-a truncated one is read message by message up to the break.
+A complete log that verifies (reader.read_log) is sampled through its chunk and message indexes, decoding
+only the kept messages; a truncated or damaged one is read message by message, without its bad chunks.
 """
 
 from __future__ import annotations
 
 import struct
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
-import orjson
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Chunk
-from mcap.stream_reader import get_chunk_data_stream
+from mcap.records import Chunk, Message
 
 from quadcal.rotations import quat_wxyz_to_rpy
-from quadcal.record.reader import iter_messages, read_log
+from quadcal.errors import LogError
+from quadcal.record.reader import chunk_data, chunk_records, decode_json_object, iter_messages, read_log
 
 STATE, COMMAND, MPC, EVENTS = "/state", "/command", "/mpc", "/events"
 ALIGN_WORDS = ("impulse", "free fall")
@@ -42,19 +43,23 @@ class Signals:
     label: str
     align_event: str | None
     series: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    skipped: Counter[str] = field(default_factory=Counter)  # sampled messages that were not JSON objects
 
 
 def load_signals(path: Path, label: str | None = None, max_points: int = MAX_POINTS) -> Signals:
-    """Read the main signals of one log (missing topics or fields are simply absent)."""
+    """Read the main signals of one log (missing topics or fields are simply absent; messages that are not JSON
+    objects are counted in `skipped`)."""
     path = Path(path)
     rows: dict[str, list[tuple[int, dict[str, Any]]]] = {topic: [] for topic in (STATE, COMMAND, MPC, EVENTS)}
-    for topic, t_ns, msg in sample_messages(path, set(rows), max_points):
+    skipped: Counter[str] = Counter()
+    for topic, t_ns, msg in sample_messages(path, set(rows), max_points, skipped):
         rows[topic].append((t_ns, msg))
     starts = [r[0][0] for r in rows.values() if r]
     align = next(((t, m["message"]) for t, m in sorted(rows[EVENTS], key=lambda r: r[0])
                   if any(w in str(m.get("message", "")).lower() for w in ALIGN_WORDS)), None)
     t0_ns = align[0] if align else min(starts, default=0)
-    signals = Signals(label=label or _default_label(path), align_event=align[1] if align else None)
+    signals = Signals(label=label or _default_label(path), align_event=align[1] if align else None,
+                      skipped=skipped)
     quat = _field(rows[STATE], "imu_quat_wxyz", t0_ns)
     if quat is not None and quat[1].ndim == 2 and quat[1].shape[1] == 4:
         rpy = quat_wxyz_to_rpy(quat[1].T)
@@ -73,7 +78,7 @@ def _default_label(path: Path) -> str:
 
 def _field(rows: list[tuple[int, dict[str, Any]]], key: str, t0_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
     """Times (s from t0) and stacked values of the messages that have a numeric `key`."""
-    kept = sorted((t, m[key]) for t, m in rows if key in m)
+    kept = sorted(((t, m[key]) for t, m in rows if key in m), key=lambda row: row[0])
     if not kept:
         return None
     try:
@@ -83,16 +88,21 @@ def _field(rows: list[tuple[int, dict[str, Any]]], key: str, t0_ns: int) -> tupl
     return (np.asarray([t for t, _ in kept], dtype=np.int64) - t0_ns) * 1e-9, values
 
 
-def sample_messages(path: Path, topics: set[str], max_points: int) -> Iterator[tuple[str, int, dict[str, Any]]]:
-    """(topic, t_ns, message) for about `max_points` evenly spaced messages of each topic, JSON channels only."""
-    with open(path, "rb") as f:
-        indexed = _indexed_summary(f)
-        if indexed is not None:
-            yield from _sample_indexed(f, indexed, topics, max_points)
-            return
-    counts = {t: info.message_count for t, info in read_log(path).channels.items()}
+def sample_messages(path: Path, topics: set[str], max_points: int, skipped: Counter[str] | None = None
+                    ) -> Iterator[tuple[str, int, dict[str, Any]]]:
+    """(topic, t_ns, message) for about `max_points` evenly spaced messages of each topic, JSON channels only,
+    from the chunks that pass verification. A message that is not a JSON object is counted in `skipped`
+    (by topic) and passed over; without `skipped` it raises LogError."""
+    contents = read_log(path)
+    if not contents.lossy:
+        with open(path, "rb") as f:
+            indexed = _indexed_summary(f)
+            if indexed is not None:
+                yield from _sample_indexed(path, f, indexed, topics, max_points, skipped)
+                return
+    counts = {t: info.message_count for t, info in contents.channels.items()}
     seen: dict[str, int] = {}
-    for topic, t_ns, msg in iter_messages(path, topics):
+    for topic, t_ns, msg in iter_messages(path, topics, skipped):
         k = seen.get(topic, 0)
         seen[topic] = k + 1
         if k % _stride(counts.get(topic, 0), max_points) == 0:
@@ -116,8 +126,8 @@ def _indexed_summary(f: Any) -> Any:
     return summary
 
 
-def _sample_indexed(f: Any, summary: Any, topics: set[str], max_points: int
-                    ) -> Iterator[tuple[str, int, dict[str, Any]]]:
+def _sample_indexed(path: Path, f: Any, summary: Any, topics: set[str], max_points: int,
+                    skipped: Counter[str] | None) -> Iterator[tuple[str, int, dict[str, Any]]]:
     wanted = {cid: ch.topic for cid, ch in summary.channels.items()
               if ch.topic in topics and ch.message_encoding == "json"}
     stride = {cid: _stride(summary.statistics.channel_message_counts.get(cid, 0), max_points) for cid in wanted}
@@ -128,23 +138,65 @@ def _sample_indexed(f: Any, summary: Any, topics: set[str], max_points: int
             continue
         f.seek(index.chunk_start_offset)
         raw = f.read(index.chunk_length + index.message_index_length)
-        chunk = Chunk.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:index.chunk_length])))
-        stream, size = get_chunk_data_stream(chunk)
-        data = stream.read(size)
-        for cid in present:
-            entries = _message_index(raw, index.message_index_offsets[cid] - index.chunk_start_offset)
+        try:
+            data = chunk_data(Chunk.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:index.chunk_length]))))
+        except _BROKEN_SUMMARY:  # changed on disk since read_log verified it: its messages are not shown
+            continue
+        for cid, messages in _chunk_messages(raw, index, present, data).items():
             first = seen[cid]
-            seen[cid] += len(entries)
-            for t_ns, offset in entries[(-first) % stride[cid]::stride[cid]]:
-                _, length = _RECORD_HEAD.unpack_from(data, int(offset))
-                start = int(offset) + _MESSAGE_HEAD_BYTES
-                yield wanted[cid], int(t_ns), orjson.loads(data[start:int(offset) + _RECORD_HEAD.size + length])
+            seen[cid] += len(messages)
+            for t_ns, payload in messages[(-first) % stride[cid]::stride[cid]]:
+                msg = decode_json_object(payload())
+                if msg is not None:
+                    yield wanted[cid], int(t_ns), msg
+                elif skipped is None:
+                    raise LogError(f"{path}: {wanted[cid]} message at t_ns={int(t_ns)} is not a JSON object")
+                else:
+                    skipped[wanted[cid]] += 1
 
 
-def _message_index(raw: bytes, at: int) -> np.ndarray:
-    """The (log_time_ns, offset) pairs of a MessageIndex record starting at byte `at` of `raw`."""
-    (records_bytes,) = struct.unpack_from("<I", raw, at + _RECORD_HEAD.size + 2)
-    return np.frombuffer(raw, dtype="<u8", count=records_bytes // 8, offset=at + _RECORD_HEAD.size + 6).reshape(-1, 2)
+def _chunk_messages(raw: bytes, index: Any, present: list[int], data: bytes
+                    ) -> dict[int, list[tuple[int, Callable[[], bytes]]]]:
+    """Per channel, its messages in the chunk as (log time, payload getter), through the message indexes, or
+    from the chunk's own records when an index does not match the chunk (the indexes carry no CRC)."""
+    def payload(offset: int) -> Callable[[], bytes]:
+        (length,) = struct.unpack_from("<Q", data, offset + 1)
+        return lambda: data[offset + _MESSAGE_HEAD_BYTES:offset + _RECORD_HEAD.size + length]
+
+    try:
+        return {cid: [(int(t_ns), payload(int(offset))) for t_ns, offset in
+                      _message_index(raw, index.message_index_offsets[cid] - index.chunk_start_offset, cid, data)]
+                for cid in present}
+    except (McapError, struct.error, ValueError):
+        by_channel: dict[int, list[tuple[int, Callable[[], bytes]]]] = {cid: [] for cid in present}
+        for record in chunk_records(data):
+            if isinstance(record, Message) and record.channel_id in by_channel:
+                by_channel[record.channel_id].append((record.log_time, lambda d=record.data: d))
+        return by_channel
+
+
+def _message_index(raw: bytes, at: int, channel_id: int, data: bytes) -> np.ndarray:
+    """The (log_time_ns, offset) pairs of the MessageIndex record starting at byte `at` of `raw`, each checked
+    to point at a message record of `channel_id` with that log time in the chunk's `data`."""
+    opcode, length = _RECORD_HEAD.unpack_from(raw, at)
+    cid, records_bytes = struct.unpack_from("<HI", raw, at + _RECORD_HEAD.size)
+    if opcode != Opcode.MESSAGE_INDEX or cid != channel_id or records_bytes % 16 or records_bytes + 6 > length:
+        raise McapError(f"no message index of channel {channel_id} at byte {at}")
+    entries = np.frombuffer(raw, dtype="<u8", count=records_bytes // 8,
+                            offset=at + _RECORD_HEAD.size + 6).reshape(-1, 2)
+    offsets = entries[:, 1]
+    if np.any(offsets > len(data) - _MESSAGE_HEAD_BYTES):
+        raise McapError(f"a message index of channel {channel_id} points outside its chunk")
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    at_offsets = offsets.astype(np.int64)[:, None]
+    heads = u8[at_offsets + np.arange(_MESSAGE_HEAD_BYTES - 8)]  # opcode, length, channel id, sequence, log time
+    ok = (heads[:, 0] == Opcode.MESSAGE) & (heads[:, 9:11].copy().view("<u2")[:, 0] == channel_id)
+    ok &= heads[:, 15:23].copy().view("<u8")[:, 0] == entries[:, 0]
+    lengths = heads[:, 1:9].copy().view("<u8")[:, 0]
+    ok &= (lengths >= _MESSAGE_HEAD_BYTES - _RECORD_HEAD.size) & (lengths <= len(data) - offsets - _RECORD_HEAD.size)
+    if not np.all(ok):
+        raise McapError(f"a message index of channel {channel_id} does not match its chunk")
+    return entries
 
 
 def plot_signals(runs: list[Signals], path: Path) -> Path | None:

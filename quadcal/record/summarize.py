@@ -48,11 +48,22 @@ class LogSummary:
     outcome: dict[str, Any] = field(default_factory=dict)
     attachments: list[str] = field(default_factory=list)
     truncated: bool = False
+    damage: list[str] = field(default_factory=list)
     lost: str | None = None
+
+    @property
+    def lossy(self) -> bool:
+        """Truncated, or a part failed verification (reader.LogContents.lossy)."""
+        return self.truncated or bool(self.damage)
+
+    @property
+    def loss_line(self) -> str:
+        """One line for the exit-3 message: how the log is lossy and what was lost."""
+        return f"log is {'truncated' if self.truncated else 'damaged'}: {self.lost}"
 
 
 def summarize(path: Path) -> LogSummary:
-    """Summarize a log (complete or truncated); raises LogError if it is not an MCAP file."""
+    """Summarize a log (complete, truncated or damaged); raises LogError if it is not an MCAP file."""
     contents = read_log(Path(path))
     span_ns = 0
     if contents.start_ns is not None and contents.end_ns is not None:
@@ -68,6 +79,7 @@ def summarize(path: Path) -> LogSummary:
         outcome=parse_metrics(contents.metadata.get(OUTCOME, {})),
         attachments=sorted(contents.attachments),
         truncated=contents.truncated,
+        damage=contents.damage,
         lost=contents.lost,
     )
 
@@ -98,8 +110,8 @@ def format_summary(summary: LogSummary) -> str:
     from quadcal.record.report import flatten, format_value
 
     lines = [f"log       {summary.path}", f"duration  {summary.duration_s:.3f} s"]
-    if summary.truncated:
-        lines.append(f"TRUNCATED {summary.lost}")
+    if summary.lossy:
+        lines.append(f"{'TRUNCATED' if summary.truncated else 'DAMAGED'} {summary.lost}")
     lines.append("")
     lines.extend(_topic_table(summary.topics))
     for title, values in ((RUN, summary.run), (PARAMS, summary.params), (OUTCOME, summary.outcome),

@@ -13,6 +13,7 @@ import dataclasses
 import json
 import os
 import sys
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -43,6 +44,7 @@ class VideoInfo:
     frames: int
     fps: int
     duration_s: float
+    lost: str | None = None  # how the log was lossy (truncated, damaged, unusable messages), if it was
 
 
 class TrunkVideo:
@@ -120,26 +122,48 @@ def render_log_video(log_path: Path, out_path: Path, fps: int = FPS, width_px: i
     wheels = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, w.joint) for w in profile.wheels]
     leg_adr, wheel_adr = model.jnt_qposadr[legs], model.jnt_qposadr[wheels]
     wheel_angle_rad = np.zeros(len(wheels))
-    state: dict[str, Any] | None = None
+    q_joint_rad: np.ndarray | None = None
     t_state_ns = next_frame_ns = None
+    skipped: Counter[str] = Counter()
     with TrunkVideo(model, out_path, fps, width_px, height_px) as video:
-        for topic, t_ns, msg in iter_messages(log_path, {STATE, TRUTH}):
+        for topic, t_ns, msg in iter_messages(log_path, {STATE, TRUTH}, skipped):
             if topic == STATE:
-                if t_state_ns is not None and wheels:
-                    wheel_angle_rad += np.asarray(msg["wheel_speed_rad_s"]) * (t_ns - t_state_ns) * 1e-9
-                state, t_state_ns = msg, t_ns
+                q = _vector(msg, "q_joint_rad", len(legs))
+                wheel_speed = _vector(msg, "wheel_speed_rad_s", len(wheels)) if wheels else np.zeros(0)
+                if q is None or wheel_speed is None:
+                    skipped[topic] += 1
+                    continue
+                if t_state_ns is not None:
+                    wheel_angle_rad += wheel_speed * (t_ns - t_state_ns) * 1e-9
+                q_joint_rad, t_state_ns = q, t_ns
+                continue
+            pos, quat = _vector(msg, "base_pos_world_m", 3), _vector(msg, "base_quat_wxyz", 4)
+            if pos is None or quat is None:
+                skipped[topic] += 1
                 continue
             if next_frame_ns is None:
                 next_frame_ns = t_ns
             if t_ns < next_frame_ns:
                 continue
-            data.qpos[0:3], data.qpos[3:7] = msg["base_pos_world_m"], msg["base_quat_wxyz"]
-            if state is not None:
-                data.qpos[leg_adr] = state["q_joint_rad"]
+            data.qpos[0:3], data.qpos[3:7] = pos, quat
+            if q_joint_rad is not None:
+                data.qpos[leg_adr] = q_joint_rad
                 data.qpos[wheel_adr] = wheel_angle_rad
             video.frame(data)
             next_frame_ns += int(1e9 / fps)
-    return VideoInfo(path=video.path, frames=video.frames, fps=fps, duration_s=video.frames / fps)
+    unusable = (f"{sum(skipped.values())} messages were not JSON objects with finite poses and were skipped"
+                if skipped else None)
+    lost = "; ".join(filter(None, [contents.lost if contents.lossy else None, unusable])) or None
+    return VideoInfo(path=video.path, frames=video.frames, fps=fps, duration_s=video.frames / fps, lost=lost)
+
+
+def _vector(msg: dict[str, Any], key: str, size: int) -> np.ndarray | None:
+    """msg[key] as a finite vector of `size` numbers, or None."""
+    try:
+        value = np.asarray(msg.get(key), dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return value if value.shape == (size,) and np.all(np.isfinite(value)) else None
 
 
 def _logged_profile(log_path: Path, section: dict[str, str]) -> Profile:
@@ -150,7 +174,11 @@ def _logged_profile(log_path: Path, section: dict[str, str]) -> Profile:
 
     if "resolved" not in section:
         raise LogError(f"{log_path}: no resolved profile in the log's metadata: not a quadcal run")
-    profile = load_dataclass(Profile, json.loads(section["resolved"]), f"{log_path}: profile")
+    try:
+        resolved = json.loads(section["resolved"])
+    except ValueError:
+        raise LogError(f"{log_path}: the resolved profile in the log's metadata is not JSON") from None
+    profile = load_dataclass(Profile, resolved, f"{log_path}: profile")
     moved = {}
     for f in dataclasses.fields(profile.model):
         path = getattr(profile.model, f.name)

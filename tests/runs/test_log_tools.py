@@ -90,7 +90,7 @@ def test_compare_needs_two_logs_and_flags_a_truncated_one(two_logs: tuple[Path, 
     assert code == 2 and "at least two logs" in err
     cut = _truncate(b / "run.mcap")
     code, out, err = quadcal("log", "compare", str(a), str(cut), "--json", "--plot", str(cut.with_suffix(".png")))
-    assert code == 3 and "truncated log(s): cut" in err
+    assert code == 3 and "truncated or damaged log(s): cut" in err
     assert json.loads(out)["runs"][1]["truncated"] is True
 
 
@@ -150,4 +150,4 @@ def test_report_is_honest_about_targets_it_cannot_evaluate(tmp_path: Path, run_l
     cut = _truncate(log)
     code, out, err = quadcal("log", "report", str(cut), "--out", str(tmp_path / "cut"))
     assert code == 3 and "the log has no metrics" in out
-    assert "**Truncated log:**" in (tmp_path / "cut" / "report.md").read_text()
+    assert "**Log read in part:** log is truncated" in (tmp_path / "cut" / "report.md").read_text()
