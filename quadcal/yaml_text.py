@@ -111,21 +111,27 @@ def _read_at_most(fd: int, limit: int) -> bytes:
 
 def load(text: str, source: str, error: type[InputError] = InputError) -> Any:
     """Parse YAML text; a syntax error raises `error` with one line: "<source>: not valid YAML at line L, column C"."""
-    loader = _Loader(text)
+    loader = None
     try:
+        loader = _Loader(text)  # the reader refuses control characters already here
         node = loader.get_single_node()
         if node is None:
             return None
         _check_expanded_size(node)
         return loader.construct_document(node)
+    except yaml.reader.ReaderError as exc:
+        raise error(f"{source}: not valid YAML: character #x{exc.character:04x} at offset {exc.position}: "
+                    f"{exc.reason}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise error(f"{source}: not valid YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise error(f"{source}: not valid YAML{where}: {problem}") from None
     except ValueError as exc:  # an integer past Python's digit limit
         raise error(f"{source}: not valid YAML: {str(exc)[:80]}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def _check_expanded_size(root: Node) -> None:
