@@ -107,7 +107,8 @@ def video_cmd(log_path: Path, out_path: Path, fps: int) -> None:
     prepare_offscreen_gl()
     from quadcal.record.video import render_log_video
 
-    info = render_log_video(_log_path(log_path), out_path, fps=fps)
+    path = _log_path(log_path)
+    info = render_log_video(path, out_path, fps=fps)
     click.echo(f"{info.path}: {info.frames} frames, {info.duration_s:.2f} s at {info.fps} fps")
     if info.lost:
-        raise LossyLog(f"{info.path}: {info.lost}; the video shows what was read")
+        raise LossyLog(f"{path}: {info.lost}; the video shows what was read")

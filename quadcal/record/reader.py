@@ -78,6 +78,15 @@ class LogContents:
         """Whether anything in the file could not be read or failed verification."""
         return self.truncated or bool(self.damage)
 
+    @property
+    def loss_line(self) -> str:
+        """One line for the exit-3 message: how the log is lossy and what was lost."""
+        return loss_line(self.truncated, self.lost)
+
+
+def loss_line(truncated: bool, lost: str | None) -> str:
+    return f"log is {'truncated' if truncated else 'damaged'}: {lost}"
+
 
 def describe_damage(damage: list[str]) -> str:
     """The first few damaged parts, and how many more."""
@@ -175,27 +184,38 @@ def _check_magic(path: Path) -> None:
 def _read_indexed(path: Path, f: BinaryIO) -> tuple[LogContents | None, list[str]]:
     """Contents from the summary section once it and every chunk verify; else None and what failed in the
     summary (a damaged chunk is left for the record-by-record read to find, skip and report)."""
-    size = f.seek(0, 2)
-    if size < 2 * len(MAGIC) + _FOOTER.size:
-        return None, []
-    f.seek(size - len(MAGIC) - _FOOTER.size)
-    tail = f.read()
-    if tail[_FOOTER.size:] != MAGIC:
-        return None, []
-    opcode, _, summary_start, _, summary_crc = _FOOTER.unpack_from(tail)
-    if opcode != Opcode.FOOTER or not 0 < summary_start <= size - len(MAGIC) - _FOOTER.size:
-        return None, []
-    if summary_crc and _file_crc(f, summary_start, size - len(MAGIC) - 4) != summary_crc:
-        return None, ["the summary section fails its CRC (every record was read instead)"]
+    reader, summary, summary_start, damage = _verified_summary(f)
+    if summary is None:
+        return None, damage
     try:
-        f.seek(0)
-        reader = SeekingReader(f, record_size_limit=size)
-        summary = reader.get_summary()
-        if summary is None or not _data_section_ok(f, summary_start) or not _chunks_ok(f, summary):
+        if not _data_section_ok(f, summary_start) or not _chunks_ok(f, summary):
             return None, []
         return _from_summary(path, f, reader, summary), []
     except (*_BROKEN, OSError):
         return None, []
+
+
+def _verified_summary(f: BinaryIO) -> tuple[SeekingReader, Summary | None, int, list[str]]:
+    """The reader, summary section and its start of a finished file whose summary passes its CRC (or has none);
+    summary None when there is no usable one, with what failed."""
+    size = f.seek(0, 2)
+    f.seek(0)
+    reader = SeekingReader(f, record_size_limit=size)
+    if size < 2 * len(MAGIC) + _FOOTER.size:
+        return reader, None, 0, []
+    f.seek(size - len(MAGIC) - _FOOTER.size)
+    tail = f.read()
+    if tail[_FOOTER.size:] != MAGIC:
+        return reader, None, 0, []
+    opcode, _, summary_start, _, summary_crc = _FOOTER.unpack_from(tail)
+    if opcode != Opcode.FOOTER or not 0 < summary_start <= size - len(MAGIC) - _FOOTER.size:
+        return reader, None, 0, []
+    if summary_crc and _file_crc(f, summary_start, size - len(MAGIC) - 4) != summary_crc:
+        return reader, None, 0, ["the summary section fails its CRC (every record was read instead)"]
+    try:
+        return reader, reader.get_summary(), summary_start, []
+    except (*_BROKEN, OSError):
+        return reader, None, 0, []
 
 
 def _file_crc(f: BinaryIO, start: int, end: int) -> int:
@@ -343,6 +363,10 @@ class _Scan:
 
     def records(self) -> Iterator[McapRecord]:
         with open(self.path, "rb") as f:
+            summary = _verified_summary(f)[1]
+            if summary is not None:  # channels known up front: the chunk that defined them may be the damaged one
+                self.schemas.update(summary.schemas)
+                self.channels.update(summary.channels)
             size = f.seek(0, 2)
             f.seek(0)
             reader = StreamReader(_ExactFile(f, size), emit_chunks=True, record_size_limit=size)

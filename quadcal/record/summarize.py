@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadcal.record.reader import ChannelInfo, read_log
+from quadcal.record.reader import ChannelInfo, loss_line, read_log
 
 # Metadata sections a quadcal run writes, each value JSON-encoded.
 PARAMS, PROFILE, RUN, METRICS, OUTCOME, RUNFILE = "params", "profile", "run", "metrics", "outcome", "runfile"
@@ -59,7 +59,7 @@ class LogSummary:
     @property
     def loss_line(self) -> str:
         """One line for the exit-3 message: how the log is lossy and what was lost."""
-        return f"log is {'truncated' if self.truncated else 'damaged'}: {self.lost}"
+        return loss_line(self.truncated, self.lost)
 
 
 def summarize(path: Path) -> LogSummary:

@@ -153,7 +153,7 @@ def render_log_video(log_path: Path, out_path: Path, fps: int = FPS, width_px: i
             next_frame_ns += int(1e9 / fps)
     unusable = (f"{sum(skipped.values())} messages were not JSON objects with finite poses and were skipped"
                 if skipped else None)
-    lost = "; ".join(filter(None, [contents.lost if contents.lossy else None, unusable])) or None
+    lost = "; ".join(filter(None, [contents.loss_line if contents.lossy else None, unusable])) or None
     return VideoInfo(path=video.path, frames=video.frames, fps=fps, duration_s=video.frames / fps, lost=lost)
 
 
