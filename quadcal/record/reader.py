@@ -11,6 +11,8 @@ reported, and the records after it are still read. `LogContents.lossy` says whet
 from __future__ import annotations
 
 import operator
+import os
+import stat
 import struct
 import zlib
 from collections import Counter
@@ -170,9 +172,15 @@ def topic_arrays(path: Path, topic: str, fields: list[str]) -> dict[str, np.ndar
 
 
 def _check_magic(path: Path) -> None:
+    """A regular file (a FIFO must not block the reader) that starts with the MCAP magic."""
     try:
-        with open(path, "rb") as f:
-            head = f.read(len(MAGIC))
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise LogError(f"{path}: not a regular file")
+            head = os.read(fd, len(MAGIC))
+        finally:
+            os.close(fd)
     except FileNotFoundError:
         raise LogError(f"{path}: log file not found") from None
     except OSError as exc:
