@@ -203,6 +203,11 @@ def _read_indexed(path: Path, f: BinaryIO) -> tuple[LogContents | None, list[str
         return None, []
 
 
+def verified_summary(f: BinaryIO) -> Summary | None:
+    """The summary section of a finished log when it passes its CRC (or has none), else None."""
+    return _verified_summary(f)[1]
+
+
 def _verified_summary(f: BinaryIO) -> tuple[SeekingReader, Summary | None, int, list[str]]:
     """The reader, summary section and its start of a finished file whose summary passes its CRC (or has none);
     summary None when there is no usable one, with what failed."""

@@ -21,12 +21,12 @@ import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.reader import SeekingReader
 from mcap.records import Chunk, Message
 
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.errors import LogError
-from quadcal.record.reader import chunk_data, chunk_records, decode_json_object, iter_messages, read_log
+from quadcal.record.reader import (chunk_data, chunk_records, decode_json_object, iter_messages, read_log,
+                                   verified_summary)
 
 STATE, COMMAND, MPC, EVENTS = "/state", "/command", "/mpc", "/events"
 ALIGN_WORDS = ("impulse", "free fall")
@@ -91,16 +91,14 @@ def _field(rows: list[tuple[int, dict[str, Any]]], key: str, t0_ns: int) -> tupl
 def sample_messages(path: Path, topics: set[str], max_points: int, skipped: Counter[str] | None = None
                     ) -> Iterator[tuple[str, int, dict[str, Any]]]:
     """(topic, t_ns, message) for about `max_points` evenly spaced messages of each topic, JSON channels only,
-    from the chunks that pass verification. A message that is not a JSON object is counted in `skipped`
-    (by topic) and passed over; without `skipped` it raises LogError."""
-    contents = read_log(path)
-    if not contents.lossy:
-        with open(path, "rb") as f:
-            indexed = _indexed_summary(f)
-            if indexed is not None:
-                yield from _sample_indexed(path, f, indexed, topics, max_points, skipped)
-                return
-    counts = {t: info.message_count for t, info in contents.channels.items()}
+    from the chunks that pass verification (read_log reports the others). A message that is not a JSON object
+    is counted in `skipped` (by topic) and passed over; without `skipped` it raises LogError."""
+    with open(path, "rb") as f:
+        indexed = _indexed_summary(f)
+        if indexed is not None:
+            yield from _sample_indexed(path, f, indexed, topics, max_points, skipped)
+            return
+    counts = {t: info.message_count for t, info in read_log(path).channels.items()}
     seen: dict[str, int] = {}
     for topic, t_ns, msg in iter_messages(path, topics, skipped):
         k = seen.get(topic, 0)
@@ -114,11 +112,9 @@ def _stride(count: int, max_points: int) -> int:
 
 
 def _indexed_summary(f: Any) -> Any:
-    """The summary of a finished log with chunk and message indexes, else None."""
-    try:
-        summary = SeekingReader(f).get_summary()
-    except _BROKEN_SUMMARY:  # no footer, a damaged summary: the message-by-message path copes
-        return None
+    """The summary of a finished log, passing its CRC, with chunk and message indexes, else None (the
+    message-by-message path copes with the rest)."""
+    summary = verified_summary(f)
     if summary is None or summary.statistics is None or not summary.chunk_indexes:
         return None
     if any(not index.message_index_offsets for index in summary.chunk_indexes):
@@ -140,7 +136,7 @@ def _sample_indexed(path: Path, f: Any, summary: Any, topics: set[str], max_poin
         raw = f.read(index.chunk_length + index.message_index_length)
         try:
             data = chunk_data(Chunk.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:index.chunk_length]))))
-        except _BROKEN_SUMMARY:  # changed on disk since read_log verified it: its messages are not shown
+        except _BROKEN_SUMMARY:  # a damaged chunk: its messages are not shown (read_log reports it)
             continue
         for cid, messages in _chunk_messages(raw, index, present, data).items():
             first = seen[cid]
