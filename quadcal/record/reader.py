@@ -304,8 +304,14 @@ def _from_summary(path: Path, f: BinaryIO, reader: SeekingReader, summary: Summa
     contents = LogContents(path=path)
     for record in reader.iter_metadata():
         contents.metadata.setdefault(record.name, {}).update(record.metadata)
-    for attachment in reader.iter_attachments():
-        contents.attachments[attachment.name] = attachment.data
+    for index in summary.attachment_indexes:
+        name, data = _verified_attachment(f, index.offset, index.length)
+        if data is None:
+            contents.damage.append(f"attachment {name[:60]!r} at byte {index.offset} fails its CRC (left out)")
+        else:
+            contents.attachments[name] = data
+    if contents.damage:
+        contents.lost = f"read every message; {describe_damage(contents.damage)}"
     for channel_id, channel in summary.channels.items():
         count = stats.channel_message_counts.get(channel_id, 0)
         first, last = _channel_time_range(f, summary, channel_id) if count else (None, None)
@@ -313,6 +319,19 @@ def _from_summary(path: Path, f: BinaryIO, reader: SeekingReader, summary: Summa
     if stats.message_count:
         contents.start_ns, contents.end_ns = stats.message_start_time, stats.message_end_time
     return contents
+
+
+def _verified_attachment(f: BinaryIO, offset: int, length: int) -> tuple[str, bytes | None]:
+    """An attachment record's name and data, or its name and None when its CRC (over the record after the
+    opcode and length, up to the CRC) does not match; raises one of _BROKEN when the record is not one."""
+    f.seek(offset)
+    raw = f.read(length)
+    if len(raw) != length or length < _RECORD_HEAD.size + 4 or raw[0] != Opcode.ATTACHMENT:
+        raise McapError(f"no attachment record at byte {offset}")
+    record = Attachment.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:])))
+    (crc,) = struct.unpack_from("<I", raw, length - 4)
+    ok = crc == 0 or zlib.crc32(raw[_RECORD_HEAD.size:-4]) == crc
+    return record.name, record.data if ok else None
 
 
 def _channel_time_range(f: BinaryIO, summary: Summary, channel_id: int) -> tuple[int, int]:

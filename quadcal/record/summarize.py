@@ -90,7 +90,7 @@ def parse_metrics(section: dict[str, str]) -> dict[str, Any]:
     for key, text in section.items():
         try:
             metrics[key] = json.loads(text)
-        except json.JSONDecodeError:
+        except (ValueError, RecursionError):  # not JSON, a number past Python's digit limit, nesting too deep
             metrics[key] = text
     return metrics
 

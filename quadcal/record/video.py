@@ -176,7 +176,7 @@ def _logged_profile(log_path: Path, section: dict[str, str]) -> Profile:
         raise LogError(f"{log_path}: no resolved profile in the log's metadata: not a quadcal run")
     try:
         resolved = json.loads(section["resolved"])
-    except ValueError:
+    except (ValueError, RecursionError):
         raise LogError(f"{log_path}: the resolved profile in the log's metadata is not JSON") from None
     profile = load_dataclass(Profile, resolved, f"{log_path}: profile")
     moved = {}

@@ -214,3 +214,17 @@ def test_video_of_a_truncated_log_exits_3_with_the_frames_it_could_make(tmp_path
     assert proc.stderr.count("\n") == 1 and "log is truncated" in proc.stderr
     frames = sum(1 for _ in imageio_ffmpeg.read_frames(str(video))) - 1  # the first item is the metadata
     assert 1 <= frames <= 6 and f"{frames} frames" in proc.stdout  # at most half of the second's 10
+
+
+def test_an_attachment_that_fails_its_crc_is_left_out(tmp_path: Path, quadcal: Cli) -> None:
+    path = tmp_path / "run.mcap"
+    with Recorder(path, metadata={}, attachments=[("run.yaml", b"command: drop-test\n", "application/yaml")]) as rec:
+        rec.add_channel("/state", "quadcal.SensorState", STATE_SCHEMA)
+        rec.write("/state", 0, {"t_s": 0.0})
+    assert read_log(path).attachments == {"run.yaml": b"command: drop-test\n"} and not read_log(path).lossy
+    damaged = bytearray(path.read_bytes())
+    damaged[damaged.index(b"drop-test")] ^= 0x01
+    path.write_bytes(damaged)
+    code, out, err = _timed(quadcal, "log", "summarize", "--json", str(path))
+    assert code == 3 and "attachment 'run.yaml'" in err and "fails its CRC" in err
+    assert json.loads(out)["attachments"] == [] and json.loads(out)["topics"][0]["count"] == 1
