@@ -43,7 +43,6 @@ _BROKEN = (EndOfFile, McapError, struct.error, RuntimeError, ValueError, MemoryE
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, summary CRC
 _DATA_END = struct.Struct("<BQI")  # opcode, length, data section CRC
-_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 MAX_CHUNK_BYTES = 1 << 30  # a chunk claiming more, uncompressed, is damaged (writers use kilobytes to megabytes)
 DAMAGE_SHOWN = 3  # damaged parts named in `lost`; the rest are counted
 
@@ -259,12 +258,21 @@ def _data_section_ok(f: BinaryIO, summary_start: int) -> bool:
 def _chunks_ok(f: BinaryIO, summary: Summary) -> bool:
     """Every chunk the summary indexes is a chunk record that decompresses to the size and CRC it states."""
     for index in summary.chunk_indexes:
-        f.seek(index.chunk_start_offset)
-        raw = f.read(index.chunk_length)
-        if len(raw) != index.chunk_length or raw[0] != Opcode.CHUNK:
+        raw = read_span(f, index.chunk_start_offset, index.chunk_length)
+        if raw[0] != Opcode.CHUNK:
             return False
         chunk_data(Chunk.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:]))))
     return True
+
+
+def read_span(f: BinaryIO, offset: int, length: int) -> bytes:
+    """Bytes [offset, offset + length) of the file; raises EndOfFile for a span the file does not hold (checked
+    before reading: a damaged index may name any length)."""
+    size = f.seek(0, 2)
+    if not (0 <= offset and 0 < length <= size - offset):
+        raise EndOfFile()
+    f.seek(offset)
+    return f.read(length)
 
 
 def chunk_data(chunk: Chunk) -> bytes:
@@ -324,9 +332,8 @@ def _from_summary(path: Path, f: BinaryIO, reader: SeekingReader, summary: Summa
 def _verified_attachment(f: BinaryIO, offset: int, length: int) -> tuple[str, bytes | None]:
     """An attachment record's name and data, or its name and None when its CRC (over the record after the
     opcode and length, up to the CRC) does not match; raises one of _BROKEN when the record is not one."""
-    f.seek(offset)
-    raw = f.read(length)
-    if len(raw) != length or length < _RECORD_HEAD.size + 4 or raw[0] != Opcode.ATTACHMENT:
+    raw = read_span(f, offset, length)
+    if length < _RECORD_HEAD.size + 4 or raw[0] != Opcode.ATTACHMENT:
         raise McapError(f"no attachment record at byte {offset}")
     record = Attachment.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:])))
     (crc,) = struct.unpack_from("<I", raw, length - 4)

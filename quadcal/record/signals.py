@@ -26,7 +26,7 @@ from mcap.records import Chunk, Message
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.errors import LogError
 from quadcal.record.reader import (chunk_data, chunk_records, decode_json_object, iter_messages, read_log,
-                                   verified_summary)
+                                   read_span, verified_summary)
 
 STATE, COMMAND, MPC, EVENTS = "/state", "/command", "/mpc", "/events"
 ALIGN_WORDS = ("impulse", "free fall")
@@ -132,9 +132,8 @@ def _sample_indexed(path: Path, f: Any, summary: Any, topics: set[str], max_poin
         present = [cid for cid in wanted if cid in index.message_index_offsets]
         if not present:
             continue
-        f.seek(index.chunk_start_offset)
-        raw = f.read(index.chunk_length + index.message_index_length)
         try:
+            raw = read_span(f, index.chunk_start_offset, index.chunk_length + index.message_index_length)
             data = chunk_data(Chunk.read(ReadDataStream(BytesIO(raw[_RECORD_HEAD.size:index.chunk_length]))))
         except _BROKEN_SUMMARY:  # a damaged chunk: its messages are not shown (read_log reports it)
             continue
