@@ -30,6 +30,7 @@ TOP_KEYS = ("command", "description", "profile", "backend", "params", "sweep")
 RESERVED = {"profile": "the top-level 'profile' key", "backend": "the top-level 'backend' key",
             "out": "quadcal run --out", "json": "quadcal run --json"}
 REQUIRED_OPTIONS = ("--profile", "--backend", "--out")
+CLICK_MESSAGE_CHARS = 200
 # click Context.meta key under which `quadcal run` leaves the LogExtras for the runner.
 LOG_EXTRAS_KEY = "quadcal.log_extras"
 
@@ -137,8 +138,10 @@ def check_args(runfile: RunFile, command: click.Command, argv: list[str],
     """Parse `argv` with the command's own parser (types, choices, counts) without running it."""
     try:
         return command.make_context(runfile.command, list(argv), parent=parent)
-    except click.ClickException as exc:
-        raise InputError(f"{runfile.path}: {_error_key(exc)}{exc.format_message()}") from None
+    except click.ClickException as exc:  # click's message quotes the value: cut it, however large the value
+        message = exc.format_message()
+        message = message if len(message) <= CLICK_MESSAGE_CHARS else message[:CLICK_MESSAGE_CHARS - 3] + "..."
+        raise InputError(f"{runfile.path}: {_error_key(exc)}{message}") from None
 
 
 def log_extras(runfile: RunFile, argv: list[str]) -> LogExtras:
