@@ -2,7 +2,7 @@
 
 A check parses the arguments with the command's parser and then runs the command in check-only mode
 (common.CHECK_ONLY_KEY): its parameters pass their own checks and the profile's, then it stops before
-the robot or simulator starts. A sweep's every point is checked that way before any of them runs."""
+the robot or simulator starts. A sweep's every point is checked that way too."""
 
 from __future__ import annotations
 
@@ -36,9 +36,11 @@ def resolve(runfile: RunFile, ctx: click.Context) -> tuple[click.Command, list[s
     return command, command_args(runfile, command)
 
 
-def checked_sweep(runfile: RunFile, ctx: click.Context, out_root: Path) -> tuple[SweepSpec, list[RunTask]]:
-    """The sweep's points, every one checked as `quadcal run --check` would (a bad value is the file's fault:
-    nothing runs)."""
+def checked_sweep(runfile: RunFile, ctx: click.Context, out_root: Path, *, full: bool
+                  ) -> tuple[SweepSpec, list[RunTask]]:
+    """The sweep's points, every one parsed by the command (a bad value type is the file's fault: nothing runs);
+    `full`: also checked as `quadcal run --check` checks a run (a value out of range then fails the check
+    instead of its run)."""
     from quadcal.sweep import parse_sweep, plan
 
     spec = parse_sweep(runfile)
@@ -46,7 +48,11 @@ def checked_sweep(runfile: RunFile, ctx: click.Context, out_root: Path) -> tuple
     tasks = plan(runfile, spec, out_root)
     for task in tasks:
         point = with_overrides(runfile, task.assignments)
-        check_point(point, command, command_args(point, command), ctx, f"sweep point {task.name}: ")
+        argv = command_args(point, command)
+        if full:
+            check_point(point, command, argv, ctx, f"sweep point {task.name}: ")
+        else:
+            check_args(point, command, argv)
     return spec, tasks
 
 
@@ -85,7 +91,10 @@ def run(ctx: click.Context, file: Path, check: bool, assignments: tuple[str, ...
         argv.append("--json")
     if check:
         check_point(runfile, command, argv, ctx)
-        points = f"; sweep of {len(checked_sweep(runfile, ctx, Path('.'))[1])} runs" if runfile.sweep else ""
+        if runfile.sweep:
+            points = f"; sweep of {len(checked_sweep(runfile, ctx, Path('.'), full=True)[1])} runs"
+        else:
+            points = ""
         click.echo(f"{file}: ok: quadcal {shlex.join([runfile.command, *argv])}{points}")
         return
     sub = check_args(runfile, command, argv, parent=ctx)

@@ -32,7 +32,7 @@ def sweep(ctx: click.Context, file: Path, workers: int, scheduler: str | None, o
 
     runfile = load_runfile(file)
     out_dir = out or Path("logs") / f"sweep_{file.stem}"
-    spec, tasks = checked_sweep(runfile, ctx, out_dir)
+    spec, tasks = checked_sweep(runfile, ctx, out_dir, full=check)
     if check:
         click.echo(f"{file}: ok: sweep of {len(tasks)} runs")
         return
