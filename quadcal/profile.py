@@ -214,9 +214,9 @@ def find_profile(ref: str | Path) -> Path:
     """A profile name (`a1_rw`) or a path to a YAML file."""
     path = Path(ref)
     if path.suffix in (".yaml", ".yml") or path.exists():
-        if not path.is_file():
+        if not path.exists():
             raise ProfileError(f"{path}: profile file not found")
-        return path
+        return path  # a directory, FIFO or device is refused by the reader
     candidate = data_root() / "profiles" / f"{ref}.yaml"
     if candidate.is_file():
         return candidate
@@ -227,7 +227,7 @@ def find_profile(ref: str | Path) -> Path:
 def load_profile(ref: str | Path) -> ProfileFile:
     """Read, merge (`inherits`), validate and resolve a profile; raises ProfileError with the key path."""
     path = find_profile(ref)
-    text = path.read_text()
+    text = yaml_text.read_file(path, "profile", ProfileError)
     data = _merged_mapping(path)
     source = str(path)
     data.pop("inherits", None)
@@ -260,10 +260,7 @@ def inheritance_chain(ref: str | Path) -> list[tuple[Path, dict[str, Any]]]:
 
 
 def _read_mapping(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ProfileError(f"{path}: cannot read: {exc.strerror}") from None
+    text = yaml_text.read_file(path, "profile", ProfileError)
     data = yaml_text.load(text, str(path), ProfileError)
     if data is None:
         data = {}

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadcal.record.reader import ChannelInfo, read_log
+from quadcal.record.reader import ChannelInfo, loss_line, read_log
 
 # Metadata sections a quadcal run writes, each value JSON-encoded.
 PARAMS, PROFILE, RUN, METRICS, OUTCOME, RUNFILE = "params", "profile", "run", "metrics", "outcome", "runfile"
@@ -48,11 +48,22 @@ class LogSummary:
     outcome: dict[str, Any] = field(default_factory=dict)
     attachments: list[str] = field(default_factory=list)
     truncated: bool = False
+    damage: list[str] = field(default_factory=list)
     lost: str | None = None
+
+    @property
+    def lossy(self) -> bool:
+        """Truncated, or a part failed verification (reader.LogContents.lossy)."""
+        return self.truncated or bool(self.damage)
+
+    @property
+    def loss_line(self) -> str:
+        """One line for the exit-3 message: how the log is lossy and what was lost."""
+        return loss_line(self.truncated, self.lost)
 
 
 def summarize(path: Path) -> LogSummary:
-    """Summarize a log (complete or truncated); raises LogError if it is not an MCAP file."""
+    """Summarize a log (complete, truncated or damaged); raises LogError if it is not an MCAP file."""
     contents = read_log(Path(path))
     span_ns = 0
     if contents.start_ns is not None and contents.end_ns is not None:
@@ -68,6 +79,7 @@ def summarize(path: Path) -> LogSummary:
         outcome=parse_metrics(contents.metadata.get(OUTCOME, {})),
         attachments=sorted(contents.attachments),
         truncated=contents.truncated,
+        damage=contents.damage,
         lost=contents.lost,
     )
 
@@ -78,7 +90,7 @@ def parse_metrics(section: dict[str, str]) -> dict[str, Any]:
     for key, text in section.items():
         try:
             metrics[key] = json.loads(text)
-        except json.JSONDecodeError:
+        except (ValueError, RecursionError):  # not JSON, a number past Python's digit limit, nesting too deep
             metrics[key] = text
     return metrics
 
@@ -98,8 +110,8 @@ def format_summary(summary: LogSummary) -> str:
     from quadcal.record.report import flatten, format_value
 
     lines = [f"log       {summary.path}", f"duration  {summary.duration_s:.3f} s"]
-    if summary.truncated:
-        lines.append(f"TRUNCATED {summary.lost}")
+    if summary.lossy:
+        lines.append(f"{'TRUNCATED' if summary.truncated else 'DAMAGED'} {summary.lost}")
     lines.append("")
     lines.extend(_topic_table(summary.topics))
     for title, values in ((RUN, summary.run), (PARAMS, summary.params), (OUTCOME, summary.outcome),

@@ -99,9 +99,9 @@ def test_run_with_no_wheels_set_either_way_checks_out(quadcal: Callable[..., tup
 
 @pytest.mark.parametrize("name", sorted(SWEEP_POINTS))
 def test_shipped_sweep_plans_every_point(tmp_path: Path, name: str) -> None:
-    """What `quadcal sweep FILE` does before it starts the first run: every point parsed by the command."""
+    """What `quadcal sweep --check FILE` does: every point parsed and checked by the command."""
     runfile = load_runfile(COMMANDS / name)
-    _, tasks = checked_sweep(runfile, click.Context(cli), tmp_path)
+    _, tasks = checked_sweep(runfile, click.Context(cli), tmp_path, full=True)
     assert len(tasks) == SWEEP_POINTS[name]
     if "no_wheels" in (runfile.sweep or {}).get("grid", {}):
         assert {t.values["no_wheels"] for t in tasks} == {False, True}
