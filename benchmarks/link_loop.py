@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadcal.backends.base import Command
+from quadcal.robot import Command
 from quadcal.backends.hardware.backend import HardwareBackend
 from quadcal.experiments.base import Experiment
 from quadcal.errors import SafetyStop

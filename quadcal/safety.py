@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import JOINT_NAMES, N_JOINTS, Command, SensorState
+from quadcal.robot import JOINT_NAMES, N_JOINTS, Command, SensorState
 from quadcal.errors import SafetyStop
 from quadcal.jit import njit
 from quadcal.profile import Profile

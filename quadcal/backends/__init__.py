@@ -5,7 +5,8 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-from quadcal.backends.base import Backend, StartPose
+from quadcal.backends.base import Backend
+from quadcal.robot import StartPose
 from quadcal.errors import InputError
 from quadcal.profile import ProfileFile
 

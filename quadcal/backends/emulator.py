@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 from can import BusABC
 
-from quadcal.backends.base import SceneSpec, StartPose
+from quadcal.robot import SceneSpec, StartPose
 from quadcal.backends.hardware import can_odrive
 from quadcal.backends.hardware.backend import mit_ranges, period_ticks
 from quadcal.backends.hardware.can_bus import open_bus

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadcal.backends.base import LEG_NAMES, Command, GroundTruth, SceneSpec, SensorState, StartPose
+from quadcal.robot import LEG_NAMES, Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.errors import BackendError, InputError
 from quadcal.jit import njit
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco

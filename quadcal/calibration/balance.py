@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState
+from quadcal.robot import Command, SensorState
 from quadcal.calibration.probe import balance_offset, com_beside_line, drop_toward_rad
 from quadcal.calibration.stance import StanceKinematics
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile
 from quadcal.units import RAD_S_TO_RPM
+from quadcal.constants import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 FALLEN_RAD = 0.08            # |θ − θ_eq| beyond this: the balance is lost (the lifted feet catch the robot)
 LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
 

@@ -21,6 +21,16 @@ MIN_TOTAL_FORCE_N = 1.0
 
 
 @dataclass(frozen=True)
+class PoseSample:
+    """Means over one tilted four-foot pose (heading frame): CoP, R_t·c_nom, R_t, and the lever [R_t e_z]_xy."""
+
+    rpy_rad: tuple[float, float]
+    cop_m: np.ndarray
+    com_nominal_m: np.ndarray
+    r_tilt: np.ndarray
+
+
+@dataclass(frozen=True)
 class HeightFit:
     com_offset_z_m: float
     std_error_m: float

@@ -12,7 +12,7 @@ from quadcal.record.plots import new_figure, save
 
 if TYPE_CHECKING:
     from quadcal.calibration.com_search import LineSearch
-    from quadcal.experiments.calibrate_com import PoseSample
+    from quadcal.calibration.com_height import PoseSample
 
 
 def convergence_plot(searches: Sequence["LineSearch"], errors_m: dict[str, list[float]] | None,

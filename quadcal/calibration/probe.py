@@ -26,15 +26,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadcal.backends.base import N_JOINTS, SensorState
+from quadcal.robot import N_JOINTS, SensorState
 from quadcal.calibration.lines import Line2D
 from quadcal.calibration.stance import StanceKinematics
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.errors import SolverFailed
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
+from quadcal.constants import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadcal.backends.base import JOINT_NAMES, LEG_NAMES
+from quadcal.robot import JOINT_NAMES, LEG_NAMES
 from quadcal.errors import InputError, SolverFailed
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_matrix, rpy_to_quat_wxyz

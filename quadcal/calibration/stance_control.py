@@ -10,16 +10,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState
+from quadcal.robot import Command, SensorState
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.probe import tilt_rotation
 from quadcal.calibration.stance_wrench import StanceWrench
 from quadcal.calibration.weight_support import WeightSupport
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile
+from quadcal.constants import GRAVITY_M_S2
 
 ALL_FEET = (0, 1, 2, 3)
-GRAVITY_M_S2 = 9.81
 WHEEL_HOLD_NM_S_PER_RAD = 0.05
 FEEDFORWARD_PERIOD_S = 0.005  # the weight feed-forward changes slowly: refresh it at 200 Hz
 

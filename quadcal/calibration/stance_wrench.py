@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadcal.backends.base import N_JOINTS
+from quadcal.robot import N_JOINTS
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_matrix

@@ -17,11 +17,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from quadcal.backends.base import N_JOINTS
+from quadcal.robot import N_JOINTS
 from quadcal.calibration.probe import tilt_rotation
 from quadcal.model.kinematics import RobotKinematics
+from quadcal.constants import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 
 
 class WeightSupport:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadcal.cimpc.model import BODY_POS, N_FEET, N_Q, foot_slice
+from quadcal.constants import GRAVITY_M_S2
 
 FOOT_X_M = np.array([0.18, 0.18, -0.18, -0.18])
 FOOT_Y_M = np.array([-0.13, 0.13, -0.13, 0.13])
@@ -139,7 +140,7 @@ def box_climb(step_height_m: float = 0.2, step_edge_x_m: float = 0.25, height_m:
 
 
 def wall_lean(wall_x_m: float = 0.25, foot_height_m: float = 0.2, press_n: float = 15.0,
-              height_m: float = 0.28, weight_n: float = 13.5 * 9.81 + 4 * 0.2 * 9.81) -> Design:
+              height_m: float = 0.28, weight_n: float = (13.5 + 4 * 0.2) * GRAVITY_M_S2) -> Design:
     """Both front feet onto a wall at x = wall_x, one at a time, then the body leans back on the rear feet
     and pitches nose-up against the wall; ends in a held static pose (thesis §3.6.6: the support shifts
     from the ground to the wall).

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadcal.rotations import cross, rpy_matrix_and_derivatives, skew
+from quadcal.constants import GRAVITY_M_S2
 
 N_Q = 18
 N_U = 12
@@ -45,7 +46,7 @@ class CentroidalParams:
     body_mass_kg: float = 13.5
     body_inertia_kgm2: np.ndarray = field(default_factory=_default_inertia)
     foot_mass_kg: float = 0.2
-    gravity_m_s2: float = 9.81
+    gravity_m_s2: float = GRAVITY_M_S2
     friction_coefficient: float = 0.3
 
 

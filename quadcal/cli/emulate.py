@@ -54,7 +54,7 @@ def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str
             drop_rate: float, delay_ms: float, corrupt_rate: float, stop_after_s: float | None, seed: int) -> None:
     """Run the simulated robot behind the robot's protocols until SIGINT or SIGTERM; prints one line when ready
     and one with what it saw when it stops."""
-    from quadcal.backends.base import SceneSpec
+    from quadcal.robot import SceneSpec
     from quadcal.backends.emulator import Emulator, Faults, WorldSetup
     from quadcal.profile import load_profile
 

@@ -27,7 +27,7 @@ from quadcal.backends import BACKENDS  # noqa: E402
 from quadcal.cli.common import (VIDEO_KEY, experiment_options, format_metrics, hardware_options,  # noqa: E402
                                 load_profile_for, run_and_report, stop_if_checking)
 from quadcal.errors import InputError  # noqa: E402
-from quadcal.experiments.cimpc_references import POLICIES  # noqa: E402
+from quadcal.cimpc.reference_library import POLICIES  # noqa: E402
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras  # noqa: E402
 
 if TYPE_CHECKING:
@@ -89,7 +89,7 @@ for _param in run_cimpc.params:
 
 def _make_reference(policy: str, speed_m_s: float, profile_ref: str, out_reference: Path | None,
                     as_json: bool) -> None:
-    from quadcal.experiments.cimpc_references import make_reference, references_dir
+    from quadcal.cimpc.reference_library import make_reference, references_dir
 
     profile = load_profile_for(profile_ref).profile
     stop_if_checking()

@@ -16,12 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadcal.backends.base import SensorState
+from quadcal.robot import SensorState
 from quadcal.jit import njit
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
+from quadcal.constants import GRAVITY_M_S2
 
-GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])
+GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -GRAVITY_M_S2])
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadcal.control.srb_model import GRAVITY_WORLD_M_S2
+from quadcal.constants import GRAVITY_M_S2
 
-GRAVITY_M_S2 = float(-GRAVITY_WORLD_M_S2[2])
 
 
 @dataclass(frozen=True)

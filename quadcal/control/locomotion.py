@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState
+from quadcal.robot import Command, SensorState
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, MpcResult, WheelModel
 from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler

@@ -20,8 +20,9 @@ zero-order-hold discretization a two-term series (`SrbModel.discrete`) and the t
 """
 
 import numpy as np
+from quadcal.constants import GRAVITY_M_S2
 
-GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])
+GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -GRAVITY_M_S2])
 N_LEGS = 4
 N_BASE_STATES = 12
 N_FORCES = 3 * N_LEGS

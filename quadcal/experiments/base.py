@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from quadcal.backends.base import Backend, Command, SceneSpec, SensorState, StartPose
+from quadcal.backends.base import Backend
+from quadcal.robot import Command, SceneSpec, SensorState, StartPose
 from quadcal.errors import InputError
 from quadcal.model import standing
 from quadcal.profile import ProfileFile

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
+from quadcal.robot import Command, SceneSpec, SensorState, StartPose
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError

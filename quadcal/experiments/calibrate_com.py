@@ -27,10 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState, StartPose
+from quadcal.robot import Command, SensorState, StartPose
 from quadcal.calibration.balance import BalanceResult, WheelBalance
 from quadcal.calibration.bisection import Bisection
-from quadcal.calibration.com_height import centre_of_pressure, fit_com_height
+from quadcal.calibration.com_height import PoseSample, centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.probe import (ProbeState, balance_offset, capture_line, drop_rate_rad_s, drop_toward_rad,
@@ -106,16 +106,6 @@ class CalibrateComParams:
     def probes_per_line(self) -> int:
         lo, hi = self.bounds_mm
         return int(np.ceil(np.log2((hi - lo) / self.tolerance_mm)))
-
-
-@dataclass(frozen=True)
-class PoseSample:
-    """Means over one tilted four-foot pose (heading frame): CoP, R_t·c_nom, R_t, and the lever [R_t e_z]_xy."""
-
-    rpy_rad: tuple[float, float]
-    cop_m: np.ndarray
-    com_nominal_m: np.ndarray
-    r_tilt: np.ndarray
 
 
 class CalibrateCom(Experiment):

@@ -28,7 +28,7 @@ from typing import Any, Mapping, Protocol
 import numpy as np
 
 from quadcal import __version__
-from quadcal.backends.base import GroundTruth
+from quadcal.robot import GroundTruth
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.reference import Reference
 from quadcal.errors import InputError

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState, StartPose
+from quadcal.robot import Command, SensorState, StartPose
 from quadcal.control.attitude_mpc import AttitudeMpc, AttitudeMpcConfig
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
@@ -29,8 +29,8 @@ from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_t
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
+from quadcal.constants import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 FREE_FALL_ACC_M_S2 = 2.0
 TOUCHDOWN_FOOT_FORCE_N = 10.0
 TOUCHDOWN_ACC_M_S2 = 3.0 * GRAVITY_M_S2

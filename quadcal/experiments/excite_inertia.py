@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState, StartPose
+from quadcal.robot import Command, SensorState, StartPose
 from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.sinusoid import sinusoid_at

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Command, SceneSpec, SensorState, StartPose
+from quadcal.robot import Command, SceneSpec, SensorState, StartPose
 from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains, tracking_torques
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
@@ -33,8 +33,8 @@ from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
-from quadcal.experiments.cimpc_observer import CentroidalObserver
-from quadcal.experiments.cimpc_references import POLICIES, check_params, load_reference, reference_name
+from quadcal.cimpc.observer import CentroidalObserver
+from quadcal.cimpc.reference_library import POLICIES, check_params, load_reference, reference_name
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.profile import Profile, ProfileFile

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState, StartPose
+from quadcal.robot import Command, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start

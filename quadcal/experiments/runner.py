@@ -25,7 +25,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from quadcal import __version__
-from quadcal.backends.base import Backend, Command, GroundTruth, SensorState
+from quadcal.backends.base import Backend
+from quadcal.robot import Command, GroundTruth, SensorState
 from quadcal.errors import SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile, profile_ref

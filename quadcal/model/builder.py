@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from quadcal.backends.base import JOINT_NAMES
+from quadcal.robot import JOINT_NAMES
 from quadcal.errors import ProfileError
 from quadcal.profile import Profile
 

@@ -13,7 +13,7 @@ import numpy as np
 from dataclasses import dataclass
 from typing import Any
 
-from quadcal.backends.base import LEG_NAMES, N_JOINTS
+from quadcal.robot import LEG_NAMES, N_JOINTS
 from quadcal.jit import njit
 from quadcal.model.builder import load_pinocchio
 from quadcal.profile import Profile

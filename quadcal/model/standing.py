@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from quadcal.backends.base import StartPose
+from quadcal.robot import StartPose
 from quadcal.profile import Profile
 
 if TYPE_CHECKING:

@@ -4,7 +4,7 @@ leg odometry on a robot moving at a known velocity."""
 import numpy as np
 import pytest
 
-from quadcal.backends.base import SensorState
+from quadcal.robot import SensorState
 from quadcal.control.estimator import GRAVITY_WORLD_M_S2, LegImuEstimator
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import load_profile

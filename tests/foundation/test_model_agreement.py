@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from quadcal.backends.base import LEG_NAMES
+from quadcal.robot import LEG_NAMES
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco, load_pinocchio
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_matrix

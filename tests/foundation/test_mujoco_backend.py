@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadcal.backends.base import JOINT_NAMES, Command, StartPose
+from quadcal.robot import JOINT_NAMES, Command, StartPose
 from quadcal.backends.mujoco_sim import DAMPING_MODE_KD_NM_S_PER_RAD, MujocoBackend
 from quadcal.errors import InputError
 from quadcal.model.kinematics import RobotKinematics

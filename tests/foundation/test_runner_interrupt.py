@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadcal.backends.base import Command, StartPose
+from quadcal.robot import Command, StartPose
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.experiments.base import Experiment
 from quadcal.experiments.runner import run_experiment
@@ -202,7 +202,7 @@ LONG_RUN = textwrap.dedent("""
     import sys
     from pathlib import Path
     import numpy as np
-    from quadcal.backends.base import Command, StartPose
+    from quadcal.robot import Command, StartPose
     from quadcal.backends.mujoco_sim import MujocoBackend
     from quadcal.experiments.base import Experiment
     from quadcal.experiments.runner import run_experiment

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadcal.backends.base import Command, SensorState
+from quadcal.robot import Command, SensorState
 from quadcal.errors import SafetyStop
 from quadcal.safety import SafetyLayer
 

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from quadcal.backends.base import Command, SensorState
+from quadcal.robot import Command, SensorState
 from quadcal.backends.hardware.crc import crc32_core
 from quadcal.backends.hardware.unitree_lowlevel import (
     LOWCMD_SIZE, LOWLEVEL, LOWSTATE_SIZE, MODE_DAMPING, MODE_SERVO, POS_STOP_F, VEL_STOP_F, BadPacket, Imu,

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from quadcal.backends.base import N_JOINTS, Command, GroundTruth, SensorState, StartPose
+from quadcal.robot import N_JOINTS, Command, GroundTruth, SensorState, StartPose
 from quadcal.backends.hardware.backend import OPEN_TIMEOUT_S, HardwareBackend, null_sensor_state
 from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState, \

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadcal.backends.base import LEG_NAMES
+from quadcal.robot import LEG_NAMES
 from quadcal.backends.emulator import WorldSetup, start_pose
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.experiments.drop_test import DropTest, DropTestParams

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from quadcal.backends.base import N_JOINTS, Command
+from quadcal.robot import N_JOINTS, Command
 from quadcal.backends.hardware.backend import HardwareBackend
 from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, LowState

@@ -9,7 +9,7 @@ import dataclasses
 
 import numpy as np
 
-from quadcal.backends.base import Command
+from quadcal.robot import Command
 from quadcal.backends.hardware.backend import null_sensor_state
 from quadcal.profile import load_profile
 from quadcal.safety import SafetyLayer

@@ -41,7 +41,7 @@ import time
 import can
 import numpy as np
 
-from quadcal.backends.base import Command, GroundTruth, SensorState, StartPose
+from quadcal.robot import Command, GroundTruth, SensorState, StartPose
 from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.can_mit import MitRanges, MitWheels
 from quadcal.backends.hardware.can_odrive import OdriveWheels
@@ -53,11 +53,11 @@ from quadcal.backends.hardware.wheel_driver import WheelDriver, WheelFeedback
 from quadcal.errors import BackendError, InputError
 from quadcal.profile import Hardware, Profile
 from quadcal.safety import SOFT_START_S, SafetyLayer, check_link_trust
+from quadcal.constants import GRAVITY_M_S2
 
 OPEN_TIMEOUT_S = 1.0
 SAFE_STOP_REPEATS = 5
 SPIN_S = 0.0003  # the last part of a tick is busy-waited: sleep overshoots by up to ~0.1 ms
-GRAVITY_M_S2 = 9.81
 
 
 def can_address(hw: Hardware) -> str:

@@ -17,7 +17,7 @@ from typing import Literal
 
 import numpy as np
 
-from quadcal.backends.base import Command, SensorState
+from quadcal.robot import Command, SensorState
 from quadcal.backends.hardware.crc import crc32_core
 from quadcal.errors import BackendError
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadcal.backends.base import SensorState
+from quadcal.robot import SensorState
 from quadcal.cimpc.force_tracking import foot_velocities_world
 from quadcal.cimpc.model import N_FEET
 from quadcal.cimpc.state import configuration, previous_configuration
