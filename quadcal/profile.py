@@ -235,6 +235,12 @@ def load_profile(ref: str | Path) -> ProfileFile:
     return ProfileFile(path=path, text=text, profile=profile)
 
 
+def parent_profile_path(path: Path, ref: str) -> Path:
+    """The file that `inherits: ref` in the profile at `path` names: a path relative to it, else a name."""
+    parent_path = path.parent / ref
+    return parent_path if parent_path.is_file() else find_profile(ref)
+
+
 def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
     if path.resolve() in seen:
         raise ProfileError(f"{path}: inherits: profile inherits from itself")
@@ -253,9 +259,7 @@ def _merged_mapping(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
         return data
     if not isinstance(parent_ref, str):
         raise ProfileError(f"{path}: inherits: expected a profile name or path")
-    parent_path = path.parent / parent_ref
-    parent = parent_path if parent_path.is_file() else find_profile(parent_ref)
-    base = _merged_mapping(parent, seen + (path.resolve(),))
+    base = _merged_mapping(parent_profile_path(path, parent_ref), seen + (path.resolve(),))
     base.pop("inherits", None)
     base.pop("provenance", None)  # provenance describes one file, not its descendants
     return _deep_merge(base, data)

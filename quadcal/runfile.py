@@ -28,7 +28,7 @@ from quadcal.errors import InputError
 TOP_KEYS = ("command", "description", "profile", "backend", "params", "sweep")
 # Options a run file may not set in `params`: where they belong instead.
 RESERVED = {"profile": "the top-level 'profile' key", "backend": "the top-level 'backend' key",
-            "out": "quadcal run --out", "json": "quadcal run --json"}
+            "out": "quadcal run --out", "overwrite": "quadcal run --overwrite", "json": "quadcal run --json"}
 REQUIRED_OPTIONS = ("--profile", "--backend", "--out")
 # click Context.meta key under which `quadcal run` leaves the LogExtras for the runner.
 LOG_EXTRAS_KEY = "quadcal.log_extras"

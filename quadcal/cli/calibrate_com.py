@@ -22,8 +22,21 @@ def sim_payload_option(f: Callable) -> Callable:
 
 
 def write_profile_option(f: Callable) -> Callable:
+    """--write-profile PATH and --force (replace an existing file; never the input profile or its parents)."""
+    f = click.option("--force", is_flag=True,
+                     help="Let --write-profile replace an existing file (never the input profile or a parent).")(f)
     return click.option("--write-profile", type=click.Path(path_type=Path, dir_okay=False), default=None,
-                        help="Where to write the calibrated profile (default RUN/calibrated_profile.yaml).")(f)
+                        help="Where to write the calibrated profile (default RUN/calibrated_profile.yaml); "
+                             "an existing file needs --force.")(f)
+
+
+def check_write_profile(write_profile: Path | None, profile_ref: str, force: bool) -> None:
+    """Refuse a --write-profile target before the run rather than after it (quadcal.output_paths rules)."""
+    if write_profile is not None:
+        from quadcal.output_paths import check_profile_target
+        from quadcal.profile import load_profile
+
+        check_profile_target(write_profile, load_profile(profile_ref), force=force)
 
 
 def payload_adjuster(payload: Payload4 | None, backend: str) -> Callable[[ProfileFile], ProfileFile] | None:
@@ -64,7 +77,7 @@ def echo_result(line: str, as_json: bool) -> None:
 def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
                   bounds_mm: tuple[float, float], t_thres_s: float, tolerance_mm: float, tilt_deg: float,
                   sim_payload: Payload4 | None, verify: bool, verify_com: str, verify_s: float,
-                  write_profile: Path | None) -> None:
+                  write_profile: Path | None, force: bool) -> None:
     """Find the CoM by standing on diagonal feet (bisection), tilt for its height, write a calibrated profile."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
     from quadcal.experiments.calibrate_com import CalibrateCom, CalibrateComParams
@@ -74,6 +87,7 @@ def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: boo
                                 tilt_deg=tilt_deg, verify=verify, verify_com=verify_com, verify_s=verify_s,
                                 sim_payload=sim_payload, seed=seed)
     experiment = CalibrateCom(params)
+    check_write_profile(write_profile, profile_ref, force)
     outcome = run_and_report(experiment, params, profile_ref, backend, out, as_json,
                              adjust_profile=payload_adjuster(sim_payload, backend))
     metrics = outcome.summary["metrics"]
@@ -86,6 +100,7 @@ def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: boo
         offset[2] = source.profile.mass_properties.com_offset_in_base_m[2]
     z_text = "not measured (--tilt-deg 0)" if sigma["z"] is None else f"±{sigma['z']:.2f} mm (1 σ)"
     path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
+    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     written = write_calibrated_profile(
         path, source, {"com_offset_in_base_m": offset},
         provenance("calibrate-com", outcome.out_dir, source,

@@ -4,6 +4,7 @@ so that commands need not pass them on."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import shlex
@@ -19,9 +20,11 @@ from quadcal.backends import BACKENDS
 from quadcal.errors import InputError, QuadcalError
 from quadcal.profile import ProfileFile
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras
+from quadcal.stop_signals import StopSignal
 
 HARDWARE_OPTIONS_KEY = "quadcal.hardware_options"
 VIDEO_KEY = "quadcal.video"
+OVERWRITE_KEY = "quadcal.overwrite"
 CAN_INTERFACE_HINT = "socketcan, udp_multicast, virtual, pcan, …"
 
 
@@ -82,8 +85,13 @@ def _keep_video(ctx: click.Context, param: click.Parameter, value: Path | None) 
         ctx.meta[VIDEO_KEY] = value
 
 
+def _keep_overwrite(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    ctx.meta[OVERWRITE_KEY] = value
+
+
 def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--profile, --backend, --out, --json, --seed, --video, and the hardware options (kept in the context)."""
+    """--profile, --backend, --out, --overwrite, --json, --seed, --video, and the hardware options (kept in the
+    context)."""
     f = click.option("--video", type=click.Path(path_type=Path, dir_okay=False), expose_value=False,
                      callback=_keep_video, help="Also render the run as an MP4 (MuJoCo; quadcal[video]).")(f)
     f = click.option("--yes", is_flag=True, expose_value=False, callback=_keep,
@@ -97,6 +105,9 @@ def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
                      help="Hardware: the robot's UDP address instead of the profile's.")(f)
     f = click.option("--seed", type=int, default=0, show_default=True, help="Seed for every random choice.")(f)
     f = click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout (progress to stderr).")(f)
+    f = click.option("--overwrite", is_flag=True, expose_value=False, callback=_keep_overwrite,
+                     help="Replace the run already in --out (its log, summary, report and plots are deleted "
+                          "first; other files stay).")(f)
     f = click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
                      help="Run folder (default logs/<utc>_<command>_<profile>/).")(f)
     f = click.option("--backend", type=click.Choice(sorted(BACKENDS)), default="mujoco", show_default=True,
@@ -108,8 +119,9 @@ def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name: str, out: Path | None,
                    as_json: bool, adjust_profile: Callable[[ProfileFile], ProfileFile] | None = None) -> Any:
-    """Load the profile (then `adjust_profile` it, e.g. a --sim-payload), open the backend, run, print the
-    summary; a safety stop exits 1. Returns the RunOutcome."""
+    """Load the profile (then `adjust_profile` it, e.g. a --sim-payload), claim the run folder, open the
+    backend, run, print the summary; a safety stop exits 1, a stop signal 128 + its number. Returns the
+    RunOutcome."""
     from quadcal.backends import open_backend
     from quadcal.experiments.runner import default_out_dir, run_experiment
     from quadcal.profile import load_profile
@@ -127,35 +139,51 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     if backend_name == "hardware" and not hardware.dry_run and not hardware.yes:
         confirm_hardware_run(profile_file)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
-    options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
-    if backend_name == "mujoco" and experiment.scene() is not None:
-        options["scene"] = experiment.scene()  # a real robot's world (a beam, a box) is set up by hand
-    backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
-    command_line = shlex.join(["quadcal"] + sys.argv[1:])
     meta = click.get_current_context().meta
-    extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
-    outcome = run_experiment(experiment, backend, profile_file, params, out_dir, command_line=command_line,
-                             extra_metadata=extras.metadata, extra_attachments=extras.attachments)
-    if outcome.report_error:
-        click.echo(f"quadcal: warning: report.md not written: {outcome.report_error}", err=True)
-    if meta.get(VIDEO_KEY) is not None:
-        from quadcal.record.video import render_log_video
+    with claimed_run_folder(out_dir, profile_file):
+        options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
+        if backend_name == "mujoco" and experiment.scene() is not None:
+            options["scene"] = experiment.scene()  # a real robot's world (a beam, a box) is set up by hand
+        backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
+        command_line = shlex.join(["quadcal"] + sys.argv[1:])
+        extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
+        outcome = run_experiment(experiment, backend, profile_file, params, out_dir, command_line=command_line,
+                                 extra_metadata=extras.metadata, extra_attachments=extras.attachments)
+        if outcome.report_error:
+            click.echo(f"quadcal: warning: report.md not written: {outcome.report_error}", err=True)
+        if meta.get(VIDEO_KEY) is not None and outcome.stop_signal is None:
+            from quadcal.record.video import render_log_video
 
-        try:
-            video = render_log_video(outcome.out_dir / "run.mcap", meta[VIDEO_KEY])
-            click.echo(f"video: {video.path} ({video.frames} frames)", err=True)
-        except QuadcalError as exc:  # the run and its log are kept; only the video is missing
-            click.echo(f"quadcal: warning: video not written: {exc}", err=True)
+            try:
+                video = render_log_video(outcome.out_dir / "run.mcap", meta[VIDEO_KEY])
+                click.echo(f"video: {video.path} ({video.frames} frames)", err=True)
+            except QuadcalError as exc:  # the run and its log are kept; only the video is missing
+                click.echo(f"quadcal: warning: video not written: {exc}", err=True)
     if as_json:
         click.echo(json.dumps(outcome.summary, indent=2))
     else:
         click.echo(format_metrics(outcome.summary))
         click.echo(f"run folder: {outcome.out_dir}")
-    if outcome.interrupted:
-        raise KeyboardInterrupt
+    end_of_run(outcome)
     if outcome.safety_stop:
         raise QuadcalError(f"safety stop: {outcome.safety_stop} (log kept in {outcome.out_dir})")
     return outcome
+
+
+def claimed_run_folder(out_dir: Path, profile_file: ProfileFile) -> contextlib.AbstractContextManager[Path]:
+    """The run folder held for this run (`quadcal.run_folder`), cleared first with --overwrite; the input
+    profile and its parents are never deleted."""
+    from quadcal.output_paths import inherits_chain
+    from quadcal.run_folder import claim_run_folder
+
+    overwrite = click.get_current_context().meta.get(OVERWRITE_KEY, False)
+    return claim_run_folder(out_dir, overwrite=overwrite, protected=inherits_chain(profile_file))
+
+
+def end_of_run(outcome: Any) -> None:
+    """Exit the way the run was stopped: a stop signal during it ends the command with that signal's code."""
+    if outcome.stop_signal is not None:
+        raise StopSignal(outcome.stop_signal)
 
 
 def with_hardware_addresses(profile_file: ProfileFile, options: HardwareOptions) -> ProfileFile:

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import click
 
-from quadcal.cli.calibrate_com import Payload4, echo_result, payload_adjuster, sim_payload_option, write_profile_option
+from quadcal.cli.calibrate_com import (Payload4, check_write_profile, echo_result, payload_adjuster,
+                                       sim_payload_option, write_profile_option)
 from quadcal.cli.common import experiment_options, run_and_report
 from quadcal.errors import QuadcalError
 
@@ -33,7 +34,7 @@ PROFILE_METHOD = "time_domain"  # which fit goes into the calibrated profile
 def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
                    axes: tuple[str, ...], amplitude_deg: float, frequencies_hz: tuple[float, ...], cycles: int,
                    actuator: str, wheel_torque_nm: float, sim_payload: Payload4 | None,
-                   write_profile: Path | None) -> None:
+                   write_profile: Path | None, force: bool) -> None:
     """Rock the body about each axis in turn and fit I and C of I ω̇ + C ω = τ; write a calibrated profile."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
     from quadcal.experiments.excite_inertia import ExciteInertia, ExciteInertiaParams
@@ -42,6 +43,7 @@ def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bo
     params = ExciteInertiaParams(axes=axes or ("x", "y", "z"), amplitude_deg=amplitude_deg,
                                  frequencies_hz=frequencies_hz or (4.0,), cycles=cycles, actuator=actuator,
                                  wheel_torque_nm=wheel_torque_nm, sim_payload=sim_payload, seed=seed)
+    check_write_profile(write_profile, profile_ref, force)
     outcome = run_and_report(ExciteInertia(params), params, profile_ref, backend, out, as_json,
                              adjust_profile=payload_adjuster(sim_payload, backend))
     metrics = outcome.summary["metrics"]
@@ -52,6 +54,7 @@ def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bo
     inertia = [estimate.get(a, metrics["inertia_believed_kgm2"][a]) for a in "xyz"]  # axes not excited: kept
     r2 = metrics["fit_r2"][PROFILE_METHOD]
     path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
+    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     written = write_calibrated_profile(
         path, source, {"inertia_kgm2": inertia},
         provenance("excite-inertia", outcome.out_dir, source, "mass_properties.inertia_kgm2",

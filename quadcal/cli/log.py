@@ -12,7 +12,7 @@ from quadcal.errors import LossyLog
 
 @click.group("log")
 def log() -> None:
-    """Read the MCAP logs runs write: summarize, compare, report, video."""
+    """Read the MCAP logs runs write: summarize, compare, report, video, recover."""
 
 
 def _log_path(path: Path) -> Path:
@@ -104,3 +104,21 @@ def video_cmd(log_path: Path, out_path: Path, fps: int) -> None:
 
     info = render_log_video(_log_path(log_path), out_path, fps=fps)
     click.echo(f"{info.path}: {info.frames} frames, {info.duration_s:.2f} s at {info.fps} fps")
+
+
+@log.command("recover")
+@click.argument("log_path", type=click.Path(path_type=Path))
+@click.argument("out_path", type=click.Path(path_type=Path, dir_okay=False), required=False)
+def recover_cmd(log_path: Path, out_path: Path | None) -> None:
+    """Rebuild a readable, indexed MCAP file from a log a killed writer left (as `mcap recover` does).
+
+    OUT_PATH defaults to IN's name with .recovered.mcap beside it; an existing file is never replaced."""
+    from quadcal.record.recover import default_output, recover_log
+
+    path = _log_path(log_path)
+    result = recover_log(path, out_path or default_output(path))
+    ending = ("the input was complete" if result.complete
+              else f"the input breaks after {result.read_bytes} of {result.input_bytes} bytes")
+    skipped = f", {result.chunks_skipped} broken chunk(s) skipped" if result.chunks_skipped else ""
+    click.echo(f"{result.output}: {result.messages} messages on {result.channels} channels, {result.metadata} "
+               f"metadata, {result.attachments} attachments recovered ({ending}{skipped})")

@@ -1,18 +1,23 @@
 """The `quadcal` command: a click group whose subcommands are imported only when run.
 
 Only this package prints. Errors a person can cause end in one line on stderr and an exit code:
-0 ok, 1 failure, 2 usage or bad input, 3 finished but lossy, 130 interrupted.
+0 ok, 1 failure, 2 usage or bad input, 3 finished but lossy, 130 / 143 / 129 stopped by SIGINT (Ctrl-C) /
+SIGTERM / SIGHUP (after the safe stop, with the log finished and summary.json written, when a run was going).
 """
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 from importlib import import_module
+from typing import NoReturn
 
 import click
 
 from quadcal import __version__
 from quadcal.errors import QuadcalError
+from quadcal.stop_signals import raising_handlers, signal_of
 
 # name -> (module:attribute, one-line help). Listed here so `--help` needs no heavy import.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -23,7 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "beam-walk": ("quadcal.cli.beam_walk:beam_walk", "Walk a narrow beam, feet on its centre line, with wheel assistance."),
     "calibrate-com": ("quadcal.cli.calibrate_com:calibrate_com", "Find the CoM by bisection on two feet; write a calibrated profile."),
     "excite-inertia": ("quadcal.cli.excite_inertia:excite_inertia", "Identify body inertia by sinusoidal excitation; write a calibrated profile."),
-    "log": ("quadcal.cli.log:log", "Read the MCAP logs runs write (summarize, compare, report, video)."),
+    "log": ("quadcal.cli.log:log", "Read the MCAP logs runs write (summarize, compare, report, video, recover)."),
     "run": ("quadcal.cli.run:run", "Run a saved run file (commands/*.yaml); --check validates only."),
     "sweep": ("quadcal.cli.sweep:sweep", "Run a grid or Monte Carlo sweep of a run file, in parallel."),
 }
@@ -53,21 +58,31 @@ def cli() -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the group, turn errors into one line and an exit code."""
-    try:
-        cli.main(args=argv, prog_name="quadcal", standalone_mode=False)
-    except click.exceptions.Exit as exc:
-        sys.exit(exc.exit_code)
-    except click.ClickException as exc:
-        exc.show()
-        sys.exit(exc.exit_code)
-    except (click.exceptions.Abort, KeyboardInterrupt):
-        click.echo("quadcal: interrupted", err=True)
-        sys.exit(130)
-    except QuadcalError as exc:
-        click.echo(f"quadcal: error: {exc}", err=True)
-        sys.exit(exc.exit_code)
-    except OSError as exc:
-        where = f"{exc.filename}: " if exc.filename else ""
-        click.echo(f"quadcal: error: {where}{exc.strerror or exc}", err=True)
-        sys.exit(1)
-    sys.exit(0)
+    with raising_handlers():
+        try:
+            cli.main(args=argv, prog_name="quadcal", standalone_mode=False)
+        except click.exceptions.Exit as exc:
+            sys.exit(exc.exit_code)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.exceptions.Abort as exc:  # click's wrapping of a KeyboardInterrupt (or of EOF at a prompt)
+            cause = exc.__cause__
+            _echo_stop(signal_of(cause) if isinstance(cause, KeyboardInterrupt) else signal.SIGINT)
+        except KeyboardInterrupt as exc:
+            _echo_stop(signal_of(exc))
+        except QuadcalError as exc:
+            click.echo(f"quadcal: error: {exc}", err=True)
+            sys.exit(exc.exit_code)
+        except OSError as exc:
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"quadcal: error: {where}{exc.strerror or exc}", err=True)
+            sys.exit(1)
+        sys.exit(0)
+
+
+def _echo_stop(signum: int) -> NoReturn:
+    """Exit 128 + signal number; the line may find no terminal after a SIGHUP."""
+    with contextlib.suppress(OSError):
+        click.echo(f"quadcal: interrupted ({signal.Signals(signum).name})", err=True)
+    sys.exit(128 + signum)

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import shlex
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
 from quadcal.errors import InputError
+from quadcal.output_paths import confined_outputs, output_option
 from quadcal.runfile import (LOG_EXTRAS_KEY, RunFile, check_args, command_args, did_you_mean, load_runfile,
                              log_extras, with_overrides)
 
@@ -41,6 +43,7 @@ def checked_sweep(runfile: RunFile, ctx: click.Context, out_root: Path) -> tuple
     for task in tasks:
         point = with_overrides(runfile, task.assignments)
         check_args(point, command, command_args(point, command))
+        confined_outputs(point.params, str(point.path))
     return spec, tasks
 
 
@@ -57,15 +60,32 @@ def profile_option_value(sub: click.Context, command: click.Command) -> str:
               help="Override a parameter (VALUE is YAML: 0.3, true, [0.3, 0, 0]); repeatable.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
               help="Run folder (default logs/<utc>_<command>_<profile>/).")
+@click.option("--overwrite", is_flag=True, help="Replace the run already in --out (its log, summary, report, plots).")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout (progress to stderr).")
 @click.pass_context
 def run(ctx: click.Context, file: Path, check: bool, assignments: tuple[str, ...], out: Path | None,
-        as_json: bool) -> None:
-    """Run a saved run file from commands/ exactly as the equivalent command line would."""
+        overwrite: bool, as_json: bool) -> None:
+    """Run a saved run file from commands/ exactly as the equivalent command line would.
+
+    File outputs the run file or --set names (video, write_profile, out_reference) go inside the run folder."""
     runfile = with_overrides(load_runfile(file), assignments)
     command, argv = resolve(runfile, ctx)
+    outputs = confined_outputs(runfile.params, str(runfile.path))
+    if outputs:  # file outputs go inside the run folder, which must then be known now
+        inputs = replace(runfile, params={k: v for k, v in runfile.params.items() if k not in outputs})
+        argv = command_args(inputs, command)
+        if out is None:
+            from quadcal.experiments.runner import default_out_dir
+            from quadcal.profile import load_profile
+
+            profile = load_profile(profile_option_value(check_args(runfile, command, argv, parent=ctx), command))
+            out = default_out_dir(runfile.command, profile.profile.name)
+        for key, rel in outputs.items():
+            argv += [output_option(key), str(out / rel)]
     if out is not None:
         argv += ["--out", str(out)]
+    if overwrite:
+        argv.append("--overwrite")
     if as_json:
         argv.append("--json")
     sub = check_args(runfile, command, argv, parent=ctx)

@@ -24,8 +24,8 @@ from typing import TYPE_CHECKING  # noqa: E402
 import click  # noqa: E402
 
 from quadcal.backends import BACKENDS  # noqa: E402
-from quadcal.cli.common import (VIDEO_KEY, experiment_options, format_metrics, hardware_options,  # noqa: E402
-                                run_and_report)
+from quadcal.cli.common import (VIDEO_KEY, claimed_run_folder, end_of_run, experiment_options,  # noqa: E402
+                                format_metrics, hardware_options, run_and_report)
 from quadcal.errors import InputError  # noqa: E402
 from quadcal.experiments.cimpc_references import POLICIES  # noqa: E402
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras  # noqa: E402
@@ -129,13 +129,13 @@ def _run_centroidal(experiment: RunCimpc, params: RunCimpcParams, profile_ref: s
     params.validate(profile_file.profile)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
     extras = ctx.meta.get(LOG_EXTRAS_KEY, LogExtras())
-    outcome = run_centroidal(experiment, profile_file, params, out_dir,
-                             command_line=shlex.join(["quadcal"] + sys.argv[1:]),
-                             extra_metadata=extras.metadata, extra_attachments=extras.attachments)
+    with claimed_run_folder(out_dir, profile_file):
+        outcome = run_centroidal(experiment, profile_file, params, out_dir,
+                                 command_line=shlex.join(["quadcal"] + sys.argv[1:]),
+                                 extra_metadata=extras.metadata, extra_attachments=extras.attachments)
     if outcome.report_error:
         click.echo(f"quadcal: warning: report.md not written: {outcome.report_error}", err=True)
     click.echo(json.dumps(outcome.summary, indent=2) if as_json else format_metrics(outcome.summary))
     if not as_json:
         click.echo(f"run folder: {outcome.out_dir}")
-    if outcome.interrupted:
-        raise KeyboardInterrupt
+    end_of_run(outcome)

@@ -32,6 +32,7 @@ import scipy.sparse as sp
 from quadcal.control import mpc_kernels as kernels
 from quadcal.control import srb_model as srb
 from quadcal.errors import InputError
+from quadcal.stop_signals import solve_passing_sigint
 
 _OSQP_SETTINGS = dict(
     verbose=False,
@@ -46,6 +47,7 @@ _OSQP_SETTINGS = dict(
     max_iter=250,  # about 5 ms; beyond that the tick falls back
 )
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+_INTERRUPTED = osqp.SolverStatus.OSQP_SIGINT
 _INF = osqp.constant("OSQP_INFTY")  # OSQP's stand-in for an absent bound
 
 
@@ -296,9 +298,14 @@ class _ScaledQp:
         self._x_good, self._y_good = x, y
         return status, x * self._col
 
-    def _run(self) -> tuple[int, str, np.ndarray, np.ndarray]:
-        """One OSQP solve: status value and text, scaled primal and dual solution."""
+    def _solve_once(self) -> int:
         self._solver.solve()
+        return self._solver.info.status_val
+
+    def _run(self) -> tuple[int, str, np.ndarray, np.ndarray]:
+        """One OSQP solve: status value and text, scaled primal and dual solution. A solve OSQP stopped for a
+        Ctrl-C is not a failure: the Ctrl-C goes on to Python and the solve is run again."""
+        solve_passing_sigint(self._solve_once, _INTERRUPTED.__eq__)
         info, solution = self._solver.info, self._solver.solution
         return info.status_val, info.status, solution.x, solution.y
 

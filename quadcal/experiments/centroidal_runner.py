@@ -11,7 +11,7 @@ so that the experiment's pushes, observations and metrics are the same code as o
     u_t = policy(q_{t−1}, q_t, t),   q_{t+1} = s(q_{t−1}, q_t, u_t)   (hard contact),
 
 writing the same run folder as the runner: run.mcap (/cimpc, /centroidal, /events), summary.json,
-report.md and plots.
+report.md and plots, and ending the same way on a stop signal (noted, acted on at the start of a step).
 
 An external force F and torque τ (world) on the body over a step enter the dynamics rows of eq. 3.10
 as M (q₁ − q₀)/h² + (F, Rᵀ τ): exactly what the step sees with q₀ ← q₀ − h² M⁻¹ (F, Rᵀ τ) in the body rows.
@@ -34,10 +34,12 @@ from quadcal.cimpc.reference import Reference
 from quadcal.errors import InputError
 from quadcal.experiments.base import RunContext, Target
 from quadcal.model.standing import FOOT_RADIUS_M
-from quadcal.experiments.runner import RunOutcome, json_section, plain, record_outcome, write_summary_and_report
+from quadcal.experiments.runner import (RunOutcome, json_section, plain, record_outcome, signal_name,
+                                        write_summary_and_report)
 from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.rotations import rpy_matrix_and_derivatives, rpy_to_quat_wxyz
+from quadcal.stop_signals import DeferredStop, signal_of
 
 CONTACT_FORCE_N = 1.0
 CENTROIDAL_TOPIC = "/centroidal"
@@ -138,49 +140,54 @@ def run_centroidal(experiment: CentroidalExperiment, profile_file: ProfileFile, 
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
     ctx = RunContext(profile_file=profile_file, backend=plant, params=params)  # type: ignore[arg-type]
     interrupted = False
+    stop_signal: int | None = None
     steps = 0
     wall0 = time.perf_counter()
-    with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
-        topics: set[str] = set()
+    with DeferredStop() as signals:
+        with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
+            topics: set[str] = set()
 
-        def record(topic: str, t_s: float, msg: dict[str, Any]) -> None:
-            if topic not in topics:
-                recorder.add_channel(topic, f"quadcal{topic.replace('/', '.')}", PERMISSIVE_SCHEMA)
-                topics.add(topic)
-            recorder.write(topic, int(round(t_s * 1e9)), msg)
+            def record(topic: str, t_s: float, msg: dict[str, Any]) -> None:
+                if topic not in topics:
+                    recorder.add_channel(topic, f"quadcal{topic.replace('/', '.')}", PERMISSIVE_SCHEMA)
+                    topics.add(topic)
+                recorder.write(topic, int(round(t_s * 1e9)), msg)
 
-        def flush_events(level: int = 2) -> None:
-            for t_s, message in ctx.events:
-                recorder.log_event(int(round(t_s * 1e9)), message, level=level)
-            ctx.events.clear()
+            def flush_events(level: int = 2) -> None:
+                for t_s, message in ctx.events:
+                    recorder.log_event(int(round(t_s * 1e9)), message, level=level)
+                ctx.events.clear()
 
-        ctx.recorder_hook = record
-        try:
-            experiment.setup_policy(ctx)
-            while plant.t_s < experiment.max_duration_s - 1e-9 and not experiment.finished(plant.t_s):
-                u = experiment.centroidal_step(ctx, plant.t_s, plant.q_prev, plant.q_now)
-                plant.step(u)
-                steps += 1
-                record(CENTROIDAL_TOPIC, plant.t_s, {"q": plant.q_now, "u_n": u,
-                                                     "contact_force_world_n": plant.contact_forces_world_n.ravel()})
-                flush_events()
-        except KeyboardInterrupt:
-            interrupted = True
-            ctx.event(plant.t_s, "interrupted (Ctrl-C)")
-            flush_events(level=3)
-        except BaseException as exc:
-            ctx.event(plant.t_s, f"run aborted by {type(exc).__name__}: {exc}")
-            flush_events(level=5)
-            raise
-        wall_s = time.perf_counter() - wall0
-        metrics = experiment.metrics(ctx)
-        summary = {
-            "command": experiment.name, "profile": profile.name, "backend": plant.name, "params": plain(params),
-            "metrics": plain(metrics), "safety_stop": None, "interrupted": interrupted, "ticks": steps,
-            "duration_s": plant.t_s, "wall_time_s": wall_s,
-            "realtime_factor": plant.t_s / wall_s if wall_s > 0 else None,
-            "safety_counters": None, "version": __version__, "log": "run.mcap",
-        }
-        record_outcome(recorder, summary)
-    report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
-    return RunOutcome(out_dir, summary, None, interrupted, report_error)
+            ctx.recorder_hook = record
+            try:
+                experiment.setup_policy(ctx)
+                while plant.t_s < experiment.max_duration_s - 1e-9 and not experiment.finished(plant.t_s):
+                    signals.check()
+                    u = experiment.centroidal_step(ctx, plant.t_s, plant.q_prev, plant.q_now)
+                    plant.step(u)
+                    steps += 1
+                    record(CENTROIDAL_TOPIC, plant.t_s, {
+                        "q": plant.q_now, "u_n": u, "contact_force_world_n": plant.contact_forces_world_n.ravel()})
+                    flush_events()
+            except KeyboardInterrupt as exc:
+                interrupted, stop_signal = True, signal_of(exc)
+                ctx.event(plant.t_s, f"interrupted ({signal_name(stop_signal)})")
+                flush_events(level=3)
+            except BaseException as exc:
+                ctx.event(plant.t_s, f"run aborted by {type(exc).__name__}: {exc}")
+                flush_events(level=5)
+                raise
+            wall_s = time.perf_counter() - wall0
+            metrics = experiment.metrics(ctx)
+            summary = {
+                "command": experiment.name, "profile": profile.name, "backend": plant.name, "params": plain(params),
+                "metrics": plain(metrics), "safety_stop": None, "interrupted": interrupted,
+                "stop_signal": signal_name(stop_signal), "ticks": steps,
+                "duration_s": plant.t_s, "wall_time_s": wall_s,
+                "realtime_factor": plant.t_s / wall_s if wall_s > 0 else None,
+                "safety_counters": None, "version": __version__, "log": "run.mcap",
+            }
+            record_outcome(recorder, summary)
+        report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
+    return RunOutcome(out_dir, summary, None, interrupted, report_error,
+                      stop_signal=stop_signal if stop_signal is not None else signals.signum)

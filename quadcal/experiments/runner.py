@@ -1,13 +1,15 @@
 """The one fixed-rate loop every experiment runs in: read state → experiment → safety → write → record.
 
 The runner owns timing (the backend's `advance()` paces the loop at control_dt), the safety layer and the
-recorder. Whatever ends the loop — done(), the time limit, a safety stop, Ctrl-C or an exception — the
-same safe stop is sent and recorded on /command (after the newest state, if that was not recorded yet),
-the log is finished and, unless an exception escaped, summary.json is written.
+recorder. Whatever ends the loop — done(), the time limit, a safety stop, a stop signal (Ctrl-C, SIGTERM,
+SIGHUP) or an exception — the same safe stop is sent and recorded on /command (after the newest state, if that
+was not recorded yet), the log is finished and, unless an exception escaped, summary.json is written.
 A backend that talks to hardware (it has `link_status()`) gets its link health recorded on /link and checked
 by the safety layer's watchdog every tick, and a soft start (joint gains ramped over SOFT_START_S); its counters
 after the close go into the summary and the log's outcome as `link`.
-Ctrl-C takes effect at the start of a tick (a second one at once), never halfway through a send or a record.
+A stop signal takes effect at the start of a tick (a second one at once), never halfway through a send or a
+record; one that arrives after the loop (while the summary and report are written) is kept in the outcome's
+`stop_signal`, for the command to exit with, but does not make the finished run an interrupted one.
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import signal
-import threading
 import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -31,6 +32,7 @@ from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
+from quadcal.stop_signals import DeferredStop, signal_of
 
 STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC, LINK_TOPIC = "/state", "/command", "/truth", "/link"
 TF_PERIOD_S = 0.02
@@ -62,6 +64,7 @@ class RunOutcome:
     safety_stop: str | None
     interrupted: bool
     report_error: str | None = None
+    stop_signal: int | None = None  # the stop signal that arrived during the run, if any (ends the command)
 
 
 def default_out_dir(command: str, profile_name: str, root: Path = Path("logs")) -> Path:
@@ -153,34 +156,6 @@ class _Recording:
         ctx.events.clear()
 
 
-class _CtrlCAtTickStart:
-    """Ctrl-C (SIGINT) in the loop only sets a flag; `check()` at the start of each tick turns it into
-    KeyboardInterrupt, so that no send, count or record is cut in half. A second Ctrl-C interrupts at once.
-    Outside the main thread (where signals cannot be caught) it does nothing."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._previous: Any = None
-
-    def __enter__(self) -> "_CtrlCAtTickStart":
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-
-    def _on_sigint(self, signum: int, frame: object) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-
-    def check(self) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-
-
 def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorded: SensorState | None,
                t_s: float) -> None:
     """Send the safe command and record it, after the newest state if that one was not recorded yet."""
@@ -212,74 +187,82 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     ctx = RunContext(profile_file=profile_file, backend=backend, params=params)
     safety_stop: str | None = None
     interrupted = False
+    stop_signal: int | None = None
     ticks = 0
     wall0 = time.perf_counter()
     t_first = t_last = 0.0
     unrecorded: SensorState | None = None  # the newest state read, until it is recorded
-    with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder, \
-            _CtrlCAtTickStart() as ctrl_c:
-        rec = _Recording(recorder)
-        ctx.recorder_hook = rec.extra
-        try:
-            experiment.setup(ctx)
-            state = unrecorded = backend.read_state()
-            t_first = state.t_s
-            while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
-                ctrl_c.check()
-                if link_status is not None:
-                    status = link_status()
-                    rec.link(state.t_s, status)
-                    safety.check_link(status)
-                cmd = safety.filter(experiment.step(ctx, state), state)
-                backend.write_command(cmd)
-                rec.tick(state, cmd, backend.truth())
-                unrecorded = None
-                rec.flush_events(ctx)
-                backend.advance()
-                ticks += 1
-                t_last = state.t_s
-                state = unrecorded = backend.read_state()
-        except SafetyStop as stop:
-            safety_stop = str(stop)
-            ctx.event(t_last, f"safety stop: {stop}")
-            rec.flush_events(ctx, level=4)
-        except KeyboardInterrupt:
-            interrupted = True
-            ctx.event(t_last, "interrupted (Ctrl-C): safe stop sent")
-            rec.flush_events(ctx, level=3)
-        except BaseException as exc:
-            ctx.event(t_last, f"run aborted by {type(exc).__name__}: {exc}; safe stop sent")
-            rec.flush_events(ctx, level=5)
-            raise
-        finally:
+    with DeferredStop() as signals:
+        with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
+            rec = _Recording(recorder)
+            ctx.recorder_hook = rec.extra
             try:
-                _safe_stop(backend, safety, rec, unrecorded, t_last)
+                experiment.setup(ctx)
+                state = unrecorded = backend.read_state()
+                t_first = state.t_s
+                while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
+                    signals.check()
+                    if link_status is not None:
+                        status = link_status()
+                        rec.link(state.t_s, status)
+                        safety.check_link(status)
+                    cmd = safety.filter(experiment.step(ctx, state), state)
+                    backend.write_command(cmd)
+                    rec.tick(state, cmd, backend.truth())
+                    unrecorded = None
+                    rec.flush_events(ctx)
+                    backend.advance()
+                    ticks += 1
+                    t_last = state.t_s
+                    state = unrecorded = backend.read_state()
+            except SafetyStop as stop:
+                safety_stop = str(stop)
+                ctx.event(t_last, f"safety stop: {stop}")
+                rec.flush_events(ctx, level=4)
+            except KeyboardInterrupt as exc:
+                interrupted, stop_signal = True, signal_of(exc)
+                ctx.event(t_last, f"interrupted ({signal_name(stop_signal)}): safe stop sent")
+                rec.flush_events(ctx, level=3)
+            except BaseException as exc:
+                ctx.event(t_last, f"run aborted by {type(exc).__name__}: {exc}; safe stop sent")
+                rec.flush_events(ctx, level=5)
+                raise
             finally:
-                backend.close()
-                if link_status is not None:
-                    link_final = link_status()
-                    rec.link(t_last, link_final, force=True)
-        wall_s = time.perf_counter() - wall0
-        sim_s = t_last - t_first + (backend.control_dt_s if ticks else 0.0)
-        metrics = experiment.metrics(ctx)
-        summary = {
-            "command": experiment.name, "profile": profile.name, "backend": backend.name,
-            "params": plain(params), "metrics": plain(metrics), "safety_stop": safety_stop,
-            "interrupted": interrupted, "ticks": ticks, "duration_s": sim_s, "wall_time_s": wall_s,
-            "realtime_factor": (sim_s / wall_s) if wall_s > 0 else None,
-            "safety_counters": plain(safety.counters), "link": plain(link_final), "version": __version__,
-            "log": "run.mcap",
-        }
-        record_outcome(recorder, summary)
-    report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
-    return RunOutcome(out_dir, summary, safety_stop, interrupted, report_error)
+                try:
+                    _safe_stop(backend, safety, rec, unrecorded, t_last)
+                finally:
+                    backend.close()
+                    if link_status is not None:
+                        link_final = link_status()
+                        rec.link(t_last, link_final, force=True)
+            wall_s = time.perf_counter() - wall0
+            sim_s = t_last - t_first + (backend.control_dt_s if ticks else 0.0)
+            metrics = experiment.metrics(ctx)
+            summary = {
+                "command": experiment.name, "profile": profile.name, "backend": backend.name,
+                "params": plain(params), "metrics": plain(metrics), "safety_stop": safety_stop,
+                "interrupted": interrupted, "stop_signal": signal_name(stop_signal), "ticks": ticks,
+                "duration_s": sim_s, "wall_time_s": wall_s,
+                "realtime_factor": (sim_s / wall_s) if wall_s > 0 else None,
+                "safety_counters": plain(safety.counters), "link": plain(link_final), "version": __version__,
+                "log": "run.mcap",
+            }
+            record_outcome(recorder, summary)
+        report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
+    return RunOutcome(out_dir, summary, safety_stop, interrupted, report_error,
+                      stop_signal=stop_signal if stop_signal is not None else signals.signum)
+
+
+def signal_name(signum: int | None) -> str | None:
+    """'SIGTERM' for a signal number; None stays None."""
+    return None if signum is None else signal.Signals(signum).name
 
 
 def record_outcome(recorder: Recorder, summary: dict[str, Any]) -> None:
     """The run's metrics and outcome as the log's closing metadata."""
     recorder.add_metadata("metrics", json_section(summary["metrics"]))
-    outcome = {k: summary[k] for k in ("safety_stop", "interrupted", "ticks", "duration_s", "wall_time_s",
-                                        "realtime_factor")}
+    outcome = {k: summary[k] for k in ("safety_stop", "interrupted", "stop_signal", "ticks", "duration_s",
+                                        "wall_time_s", "realtime_factor")}
     if summary.get("link") is not None:  # a hardware run: its link health at the end
         outcome["link"] = summary["link"]
     recorder.add_metadata("outcome", json_section(outcome))

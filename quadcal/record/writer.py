@@ -11,8 +11,10 @@ records in the order of the calls.
 The writer process owns the file and the mcap Writer: it writes the records in order, pushes each
 completed chunk to the file, ends a chunk after `max_chunk_age_s` on a quiet log, and finishes the file
 (footer and summary) on the stop record or when the pipe reaches end-of-file because the control process
-died, even by SIGKILL. It ignores SIGINT, so Ctrl-C on the process group stops only the control loop, and
-runs as SCHED_BATCH: it gets its share of the CPU, but its wake-ups never preempt the control loop.
+died, even by SIGKILL. It runs in a session of its own and ignores SIGINT, SIGTERM and SIGHUP, so neither
+Ctrl-C nor a SIGKILL of the run's process group (nor a closed terminal) reaches it: it finishes the file
+whatever happens to the control process. It runs as SCHED_BATCH: it gets its share of the CPU, but its
+wake-ups never preempt the control loop.
 A killed control process therefore leaves a complete MCAP with everything it had sent; only the unsent
 batch (at most 16 KiB or 5 ms) is lost. Metadata and attachments given to the constructor are written by
 the caller before the fork and are on disk when the constructor returns.
@@ -142,6 +144,7 @@ _BATCH_AGE_NS = 5_000_000  # ... or when the last send is this long ago
 _PIPE_BYTES = 1 << 20  # the pipe absorbs a writer process that falls behind (~0.3 s of a 1 kHz run)
 _READ_BYTES = 64 * 1024
 _JOIN_TIMEOUT_S = 30.0
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
 class Recorder:
@@ -179,7 +182,7 @@ class Recorder:
             self._process = context.Process(
                 target=_serve, args=(read_fd, self._fd, errors_out, writer, file, max_chunk_age_s),
                 name="quadcal-recorder", daemon=True)
-            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # the child starts with it blocked
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)  # the child starts with them blocked
             try:
                 self._process.start()
             finally:
@@ -360,8 +363,10 @@ def _serve(read_fd: int, write_fd: int, errors: Connection, writer: Writer, file
     After an error it reports the error and stops writing, but reads on to the stop record or end-of-file,
     so the caller never blocks on a full pipe.
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by the caller around the fork
+    os.setsid()  # out of the run's process group and session: a signal to the group leaves the writer be
+    for signum in _STOP_SIGNALS:  # the control process decides when the log ends (stop record or its death)
+        signal.signal(signum, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # blocked by the caller around the fork
     os.close(write_fd)  # so the pipe reaches end-of-file when the caller's process dies
     os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))  # waking up, it never preempts the control loop
     batches = _batches(read_fd, max_chunk_age_s)
