@@ -9,7 +9,8 @@ The run file's `sweep:` section:
 
 Each point runs in its own process (`python -m quadcal run FILE --set ... --out DIR --json`), on a local
 pool or on a Dask cluster, in its own folder named from its values and a hash of the whole invocation.
-A folder whose summary.json exists and whose point.json matches is complete and is not run again.
+A folder whose summary.json exists and whose point.json matches is complete and is not run again; any
+other point folder is run again with `--overwrite` (which leaves the sweep's point.json and stderr.txt).
 """
 
 from __future__ import annotations
@@ -177,7 +178,7 @@ def run_task(task: RunTask) -> RunResult:
     argv = [sys.executable, "-m", "quadcal", "run", task.runfile]
     for assignment in task.assignments:
         argv += ["--set", assignment]
-    argv += ["--out", task.out_dir, "--json"]
+    argv += ["--out", task.out_dir, "--overwrite", "--json"]  # an incomplete earlier run there is replaced
     proc = subprocess.run(argv, capture_output=True, text=True, env={**SINGLE_THREADED, **os.environ},
                           stdin=subprocess.DEVNULL)
     (out / "stderr.txt").write_text(proc.stderr)

@@ -140,7 +140,7 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         confirm_hardware_run(profile_file)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
     meta = click.get_current_context().meta
-    with claimed_run_folder(out_dir, profile_file):
+    with claimed_run_folder(out_dir, profile_file), stdout_for_json(as_json):
         options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
         if backend_name == "mujoco" and experiment.scene() is not None:
             options["scene"] = experiment.scene()  # a real robot's world (a beam, a box) is set up by hand
@@ -178,6 +178,12 @@ def claimed_run_folder(out_dir: Path, profile_file: ProfileFile) -> contextlib.A
 
     overwrite = click.get_current_context().meta.get(OVERWRITE_KEY, False)
     return claim_run_folder(out_dir, overwrite=overwrite, protected=inherits_chain(profile_file))
+
+
+def stdout_for_json(as_json: bool) -> contextlib.AbstractContextManager[Any]:
+    """With --json, what the run's libraries print to stdout goes to stderr (OSQP prints "Solver interrupted"
+    through Python's stdout), so that stdout holds the JSON alone."""
+    return contextlib.redirect_stdout(sys.stderr) if as_json else contextlib.nullcontext()
 
 
 def end_of_run(outcome: Any) -> None:

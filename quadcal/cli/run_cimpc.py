@@ -25,7 +25,7 @@ import click  # noqa: E402
 
 from quadcal.backends import BACKENDS  # noqa: E402
 from quadcal.cli.common import (VIDEO_KEY, claimed_run_folder, end_of_run, experiment_options,  # noqa: E402
-                                format_metrics, hardware_options, run_and_report)
+                                format_metrics, hardware_options, run_and_report, stdout_for_json)
 from quadcal.errors import InputError  # noqa: E402
 from quadcal.experiments.cimpc_references import POLICIES  # noqa: E402
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras  # noqa: E402
@@ -129,7 +129,7 @@ def _run_centroidal(experiment: RunCimpc, params: RunCimpcParams, profile_ref: s
     params.validate(profile_file.profile)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
     extras = ctx.meta.get(LOG_EXTRAS_KEY, LogExtras())
-    with claimed_run_folder(out_dir, profile_file):
+    with claimed_run_folder(out_dir, profile_file), stdout_for_json(as_json):
         outcome = run_centroidal(experiment, profile_file, params, out_dir,
                                  command_line=shlex.join(["quadcal"] + sys.argv[1:]),
                                  extra_metadata=extras.metadata, extra_attachments=extras.attachments)

@@ -25,6 +25,8 @@ import scipy.sparse as sp
 
 from quadcal.stop_signals import solve_passing_sigint
 
+_INTERRUPTED = "interrupted"  # OSQP's status text for a solve it stopped on SIGINT
+
 
 @dataclass(frozen=True)
 class AttitudeMpcConfig:
@@ -81,7 +83,6 @@ class AttitudeMpc:
         self._solver.setup(P=ones_p + sp.eye(self.n_u, format="csc") * n, q=np.zeros(self.n_u), A=ones_a,
                            l=-np.ones(n_con), u=np.ones(n_con), verbose=False, warm_starting=True,
                            polishing=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000)
-        self._interrupted = osqp.SolverStatus.OSQP_SIGINT  # a Ctrl-C OSQP took: passed on, solve run again
         self.failures = 0
 
     def _prediction(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -126,8 +127,8 @@ class AttitudeMpc:
         self._solver.update(Px=hess[self._p_idx], q=gamma.T @ (w * free), Ax=a_dense[self._a_idx],
                             l=np.concatenate([-tau, -h - free[rho_rows]]),
                             u=np.concatenate([tau, h - free[rho_rows]]))
-        res = solve_passing_sigint(lambda: self._solver.solve(raise_error=False),
-                                   lambda r: r.info.status_val == self._interrupted)
+        res = solve_passing_sigint(lambda: self._solver.solve(raise_error=False),  # a Ctrl-C OSQP took: passed on
+                                   lambda r: str(r.info.status) == _INTERRUPTED)
         status = str(res.info.status)
         u = res.x
         elapsed_ms = (time.perf_counter() - t0) * 1e3

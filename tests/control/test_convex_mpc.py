@@ -1,5 +1,8 @@
 """Convex MPC: QP rows against the linear model, contact and friction constraints, fallback on failure."""
 
+import os
+import signal
+import threading
 from dataclasses import replace
 
 import numpy as np
@@ -224,3 +227,30 @@ def test_config_is_validated():
         make_config(fz_min_n=300.0)
     with pytest.raises(InputError):
         make_config(wheel=WheelModel(np.eye(3)[:2], torque_max_nm=5.0, momentum_max_nms=np.array([1.0])))
+
+
+def test_a_ctrl_c_osqp_takes_inside_a_solve_reaches_python_and_the_tick_still_gets_a_solution(monkeypatch):
+    """OSQP catches SIGINT while it iterates and returns 'interrupted'; the MPC must pass the Ctrl-C on (here to
+    the runner's deferred handler) and not count a failure or fall back."""
+    from quadcal.control import convex_mpc
+    from quadcal.stop_signals import DeferredStop
+
+    # every solve runs all its iterations (about 0.1 s here): a signal 20 ms into one lands inside it
+    monkeypatch.setitem(convex_mpc._OSQP_SETTINGS, "max_iter", 4000)
+    monkeypatch.setitem(convex_mpc._OSQP_SETTINGS, "check_termination", 0)
+    mpc = ConvexMpc(make_config())
+    statuses: list[int] = []
+    solve_once = convex_mpc._ScaledQp._solve_once
+
+    def signalled_solve(qp):
+        if not statuses:  # the first solve gets a SIGINT 20 ms after it starts
+            threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
+        statuses.append(solve_once(qp))
+        return statuses[-1]
+
+    monkeypatch.setattr(convex_mpc._ScaledQp, "_solve_once", signalled_solve)
+    with DeferredStop() as stop:
+        res = mpc.solve(make_input())
+    assert statuses == [osqp.SolverStatus.OSQP_SIGINT, osqp.SolverStatus.OSQP_SOLVED]
+    assert stop.signum == signal.SIGINT
+    assert not res.used_fallback and mpc.failures == 0 and res.status == "solved"

@@ -5,6 +5,9 @@ gives zero torque."""
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
+import threading
 from types import SimpleNamespace
 
 import numpy as np
@@ -13,6 +16,7 @@ import scipy.linalg
 
 from quadcal.control.attitude_mpc import AttitudeMpc, AttitudeMpcConfig
 from quadcal.model.kinematics import RobotKinematics
+from quadcal.stop_signals import raising_handlers
 
 
 @pytest.fixture(scope="module")
@@ -155,3 +159,22 @@ def test_solver_failure_gives_zero_torque(cfg, monkeypatch):
     res = mpc.solve(np.array([0.0, 0.5]), np.zeros(2), np.zeros(2), 0.3)
     np.testing.assert_array_equal(res.wheel_torque_nm, [0.0, 0.0])
     assert res.status == "primal infeasible" and mpc.failures == 2
+
+
+def test_a_ctrl_c_osqp_takes_inside_a_solve_reaches_python_and_the_solve_is_redone(cfg):
+    """OSQP returns 'interrupted' for a SIGINT during its iterations: without a handler of our own the Ctrl-C
+    must still end the program (KeyboardInterrupt), not become a zero-torque failure."""
+    mpc = AttitudeMpc(dataclasses.replace(cfg, horizon=120))  # a solve of ~0.1 s or more: long enough to land in
+    solve = mpc._solver.solve
+    statuses: list[str] = []
+
+    def signalled_solve(**kwargs):
+        threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
+        res = solve(**kwargs)
+        statuses.append(res.info.status)
+        return res
+
+    mpc._solver.solve = signalled_solve
+    with raising_handlers(), pytest.raises(KeyboardInterrupt):
+        mpc.solve(np.array([0.3, 0.2]), np.array([1.0, -1.0]), np.zeros(mpc.n_w), 0.3)
+    assert statuses == ["interrupted"] and mpc.failures == 0
