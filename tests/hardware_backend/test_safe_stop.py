@@ -4,6 +4,7 @@ safe command after every command and state of the run. With 10 % of the replies 
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -21,6 +22,7 @@ WATCHDOG_MS = 20.0
 ONE_TICK_MS = 1.0
 SCHEDULING_SLACK_MS = 5.0  # a loaded test machine may be a few ms late to notice
 HELD = ("--start", "drop", "--release-after", "30")  # held in the air for the whole test
+CAN_IPV4 = "udp_multicast:239.74.163.7"  # an administratively scoped IPv4 group: routed on loopback in the test netns
 
 
 def _check_safe_stop(hw, run_dir, stats) -> None:
@@ -61,24 +63,30 @@ def test_crc_errors_in_a_row_stop_the_run(cli, hw, hw_profile, emulator, tmp_pat
     _check_safe_stop(hw, tmp_path, stats)
 
 
-def test_ctrl_c_ends_in_the_safe_stop(hw, hw_profile, emulator, tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
+def test_a_stop_signal_ends_in_the_safe_stop(hw, hw_profile, emulator, tmp_path, signum):
+    """Ctrl-C, SIGTERM (timeout, systemd, docker) and SIGHUP (a closed terminal): damping, idle wheels, the
+    summary with the outcome, exit 128 + signal."""
     path = hw_profile(watchdog_ms=200.0)
-    em = emulator(path, *HELD)
-    client = subprocess.Popen([sys.executable, "-m", "quadcal", "drop-test", *hw.hardware_args(path, em, tmp_path)],
+    em = emulator(path, *HELD, "--can", CAN_IPV4)
+    args = [CAN_IPV4 if a == "udp_multicast" else a for a in hw.hardware_args(path, em, tmp_path)]
+    client = subprocess.Popen([sys.executable, "-m", "quadcal", "drop-test", *args],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
         while not (tmp_path / "run.mcap").exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.5)  # into the loop
-        client.send_signal(signal.SIGINT)
+        client.send_signal(signum)
         _, err = client.communicate(timeout=30)
     finally:
         if client.poll() is None:
             client.kill()
     stats = em.stop()
-    assert client.returncode == 130 and "interrupted" in err, err
+    assert client.returncode == 128 + signum and f"interrupted ({signum.name})" in err, err
     _check_safe_stop(hw, tmp_path, stats)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["stop_signal"] == signum.name
 
 
 def test_a_run_goes_on_with_ten_percent_of_the_replies_lost(cli, hw, hw_profile, emulator, tmp_path):
