@@ -135,3 +135,17 @@ def test_scheduler_without_dask_is_one_clear_error(monkeypatch: pytest.MonkeyPat
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(InputError, match=r"--scheduler needs Dask: pip install 'quadcal\[cluster\]'"):
         list(execute([], 1, "tcp://127.0.0.1:8786"))
+
+
+def test_a_point_a_killed_run_left_is_run_again_over_its_log(local_sweep: tuple[Path, Path, dict]) -> None:
+    """A point folder with a log but no summary (its run was killed) is not complete: the sweep runs it again,
+    replacing that log (the run folder's --overwrite), and keeps the other complete points."""
+    path, out, first = local_sweep
+    ok = [r["run"] for r in first["rows"] if r["status"] == "ok"]
+    killed = out / "runs" / ok[0]
+    (killed / "summary.json").unlink()
+    (killed / "run.mcap").write_bytes(b"\x89MCAP0\r\n")  # what a run killed at once leaves
+    again = _sweep(path, out)
+    rows = {row["run"]: row for row in again["rows"]}
+    assert (again["kept"], again["ran"]) == (1, 3) and rows[ok[0]]["status"] == "ok"
+    assert (killed / "run.mcap").stat().st_size > 1000 and (killed / "summary.json").is_file()
