@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import click
 
 from quadcal.cli.common import parse_can, parse_host_port
+from quadcal.stop_signals import STOP_SIGNALS
 
 if TYPE_CHECKING:
     from quadcal.backends.emulator import WorldSetup
@@ -63,7 +64,7 @@ def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str
     faults = Faults(drop_rate=drop_rate, corrupt_rate=corrupt_rate, delay_ms=delay_ms, stop_after_s=stop_after_s,
                     seed=seed)
     stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in STOP_SIGNALS:
         signal.signal(signum, lambda *_: stop.set())
     emulator = Emulator(profile, bind=bind, can_address=can_address, world=world, faults=faults)
     try:

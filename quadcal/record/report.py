@@ -44,7 +44,8 @@ def render_report(summary: dict[str, Any], targets: list[Target], plots: list[Pa
     if summary.get("safety_stop"):
         lines += [f"**Safety stop:** {summary['safety_stop']}", ""]
     if summary.get("interrupted"):
-        lines += ["**Interrupted** (Ctrl-C); the log holds everything up to the stop.", ""]
+        by = summary.get("stop_signal") or "SIGINT"  # logs from before stop_signal was recorded: Ctrl-C only
+        lines += [f"**Interrupted** ({by}); the log holds everything up to the safe stop.", ""]
     lines += [_timing_line(summary), ""]
     if targets or targets_note:
         lines += ["## Targets", ""]
