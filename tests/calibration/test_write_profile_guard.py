@@ -57,7 +57,8 @@ def test_an_existing_file_needs_force(capsys, tmp_path) -> None:
     out = tmp_path / "run"
     code, _, err = _run(capsys, "excite-inertia", "--axis", "x", "--cycles", "4", "--write-profile", str(mine),
                         "--out", str(out))
-    assert code == 2 and err.strip() == f"quadcal: error: --write-profile {mine}: file exists; give --force to replace it"
+    assert code == 2
+    assert err.strip() == f"quadcal: error: --write-profile {mine}: file exists; give --force to replace it"
     assert mine.read_text() == "# something else\n" and not out.exists()
     code, _, err = _run(capsys, "excite-inertia", "--axis", "x", "--cycles", "4", "--write-profile", str(mine),
                         "--force", "--out", str(out))
