@@ -70,16 +70,23 @@ def raising_handlers() -> Iterator[None]:
 
 class DeferredStop:
     """Within the block a stop signal only sets `signum`; `check()` raises it as StopSignal. A second stop
-    signal raises at once. Outside the main thread (where signals cannot be caught) it does nothing."""
+    signal raises at once. Nested blocks share what they note: an inner block starts with the signal the
+    enclosing one noted and hands its own back on exit. Outside the main thread (where signals cannot be
+    caught) it does nothing."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
         self._previous: dict[int, object] = {}
+        self._outer: DeferredStop | None = None
 
     def __enter__(self) -> DeferredStop:
         if _in_main_thread():
             for signum in STOP_SIGNALS:
                 self._previous[signum] = signal.signal(signum, self._note)
+            outer = getattr(self._previous[signal.SIGINT], "__self__", None)
+            self._outer = outer if isinstance(outer, DeferredStop) else None
+            if self._outer is not None and self.signum is None:
+                self.signum = self._outer.signum
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
@@ -87,6 +94,8 @@ class DeferredStop:
         for signum, previous in self._previous.items():
             signal.signal(signum, previous)  # type: ignore[arg-type]
         self._previous.clear()
+        if self._outer is not None and self._outer.signum is None:
+            self._outer.signum = self.signum
 
     def _note(self, signum: int, frame: FrameType | None) -> None:
         if self.signum is not None:

@@ -20,7 +20,7 @@ from quadcal.backends import BACKENDS
 from quadcal.errors import InputError, QuadcalError
 from quadcal.profile import ProfileFile
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras
-from quadcal.stop_signals import StopSignal
+from quadcal.stop_signals import DeferredStop, StopSignal
 
 HARDWARE_OPTIONS_KEY = "quadcal.hardware_options"
 VIDEO_KEY = "quadcal.video"
@@ -144,14 +144,16 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
         if backend_name == "mujoco" and experiment.scene() is not None:
             options["scene"] = experiment.scene()  # a real robot's world (a beam, a box) is set up by hand
-        backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
         command_line = shlex.join(["quadcal"] + sys.argv[1:])
         extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
-        outcome = run_experiment(experiment, backend, profile_file, params, out_dir, command_line=command_line,
-                                 extra_metadata=extras.metadata, extra_attachments=extras.attachments)
+        with DeferredStop() as signals:  # a signal while the backend opens stops the run at its first tick
+            backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
+            outcome = run_experiment(experiment, backend, profile_file, params, out_dir,
+                                     command_line=command_line, extra_metadata=extras.metadata,
+                                     extra_attachments=extras.attachments)
         if outcome.report_error:
             click.echo(f"quadcal: warning: report.md not written: {outcome.report_error}", err=True)
-        if meta.get(VIDEO_KEY) is not None and outcome.stop_signal is None:
+        if meta.get(VIDEO_KEY) is not None and signals.signum is None:
             from quadcal.record.video import render_log_video
 
             try:
@@ -164,7 +166,7 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     else:
         click.echo(format_metrics(outcome.summary))
         click.echo(f"run folder: {outcome.out_dir}")
-    end_of_run(outcome)
+    end_of_run(signals.signum)
     if outcome.safety_stop:
         raise QuadcalError(f"safety stop: {outcome.safety_stop} (log kept in {outcome.out_dir})")
     return outcome
@@ -186,10 +188,10 @@ def stdout_for_json(as_json: bool) -> contextlib.AbstractContextManager[Any]:
     return contextlib.redirect_stdout(sys.stderr) if as_json else contextlib.nullcontext()
 
 
-def end_of_run(outcome: Any) -> None:
+def end_of_run(stop_signal: int | None) -> None:
     """Exit the way the run was stopped: a stop signal during it ends the command with that signal's code."""
-    if outcome.stop_signal is not None:
-        raise StopSignal(outcome.stop_signal)
+    if stop_signal is not None:
+        raise StopSignal(stop_signal)
 
 
 def with_hardware_addresses(profile_file: ProfileFile, options: HardwareOptions) -> ProfileFile:

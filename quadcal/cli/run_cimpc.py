@@ -138,4 +138,4 @@ def _run_centroidal(experiment: RunCimpc, params: RunCimpcParams, profile_ref: s
     click.echo(json.dumps(outcome.summary, indent=2) if as_json else format_metrics(outcome.summary))
     if not as_json:
         click.echo(f"run folder: {outcome.out_dir}")
-    end_of_run(outcome)
+    end_of_run(outcome.stop_signal)

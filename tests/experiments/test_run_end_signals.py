@@ -22,6 +22,7 @@ from quadcal.record.reader import MAGIC, iter_messages
 
 START_TIMEOUT_S = 60.0
 END_TIMEOUT_S = 60.0
+LONG_RUN = ("run-mpc", "--duration", "10")  # about 20 s of wall time: every signal below lands well before its end
 
 
 def _start(argv: list[str], **kwargs) -> subprocess.Popen:
@@ -59,14 +60,14 @@ def _stock_metadata(path: Path) -> dict[str, dict[str, str]]:
 
 
 @pytest.mark.parametrize("signum, delay_s", [
-    (signal.SIGINT, 0.0),  # as the run starts: during the experiment's setup
+    (signal.SIGINT, 0.0),  # as the run starts: during the experiment's setup (the MPC's construction)
     (signal.SIGINT, 1.0),  # in the loop
     (signal.SIGTERM, 1.0),
     (signal.SIGHUP, 1.0),
 ], ids=["SIGINT-setup", "SIGINT-loop", "SIGTERM", "SIGHUP"])
 def test_a_stop_signal_ends_in_the_safe_stop_with_summary_log_and_exit_code(tmp_path, signum, delay_s):
     out = tmp_path / "run"
-    proc = _start(_quadcal("drop-test", "--out", str(out), "--json"))
+    proc = _start(_quadcal(*LONG_RUN, "--out", str(out), "--json"))
     _wait_for(out / "run.mcap", proc)
     time.sleep(delay_s)
     proc.send_signal(signum)
@@ -141,7 +142,7 @@ def _wait_gone(pid: int, timeout_s: float = 20.0) -> None:
 
 def test_sigkill_of_the_whole_process_group_leaves_the_writer_to_finish_the_log(tmp_path):
     out = tmp_path / "run"
-    proc = _start(_quadcal("drop-test", "--out", str(out)))
+    proc = _start(_quadcal(*LONG_RUN, "--out", str(out)))
     _wait_for(out / "run.mcap", proc)
     time.sleep(1.0)
     (writer,) = _children(proc.pid)
@@ -158,7 +159,7 @@ def test_sigkill_of_the_whole_process_group_leaves_the_writer_to_finish_the_log(
 
 def test_log_recover_rebuilds_what_a_killed_writer_left_into_a_file_the_stock_reader_opens(tmp_path):
     out = tmp_path / "run"
-    proc = _start(_quadcal("drop-test", "--out", str(out)))
+    proc = _start(_quadcal(*LONG_RUN, "--out", str(out)))
     _wait_for(out / "run.mcap", proc)
     time.sleep(1.0)
     (writer,) = _children(proc.pid)

@@ -5,6 +5,7 @@ outputs (and nothing else) first but never the profile the new run reads."""
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -36,21 +37,26 @@ def _one_line(err: str) -> str:
 
 def test_a_second_run_on_the_same_folder_fails_at_once_and_the_first_log_stays_whole(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    first = subprocess.Popen([sys.executable, "-m", "quadcal", *SHORT_DROP, "--out", str(out)],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not (out / "run.mcap").exists():
-        assert first.poll() is None and time.monotonic() < deadline, first.communicate()
-        time.sleep(0.02)
-    second = subprocess.run([sys.executable, "-m", "quadcal", *SHORT_DROP, "--out", str(out)],
-                            capture_output=True, text=True, timeout=60)
-    assert first.poll() is None  # the second one was refused while the first was still running
-    _, first_err = first.communicate(timeout=60)
+    first = subprocess.Popen([sys.executable, "-m", "quadcal", "run-mpc", "--duration", "10", "--out", str(out)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # ~20 s: still running
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "run.mcap").exists():
+            assert first.poll() is None and time.monotonic() < deadline, first.communicate()
+            time.sleep(0.02)
+        second = subprocess.run([sys.executable, "-m", "quadcal", *SHORT_DROP, "--out", str(out)],
+                                capture_output=True, text=True, timeout=60)
+        assert first.poll() is None  # the second one was refused while the first was running
+        first.send_signal(signal.SIGINT)
+        _, first_err = first.communicate(timeout=60)
+    finally:
+        if first.poll() is None:
+            first.kill()
     assert second.returncode == 2
     assert _one_line(second.stderr) == f"quadcal: error: --out {out}: another run is using this folder"
-    assert first.returncode == 0, first_err
+    assert first.returncode == 130, first_err
     summary = json.loads((out / "summary.json").read_text())
-    assert _stock_count(out / "run.mcap") > summary["ticks"] > 0
+    assert summary["command"] == "run-mpc" and _stock_count(out / "run.mcap") > summary["ticks"] >= 0
 
 
 def test_the_lock_is_the_folder_held_not_a_file_left_behind(tmp_path: Path, quadcal: Cli) -> None:
