@@ -182,3 +182,20 @@ def test_log_recover_rebuilds_what_a_killed_writer_left_into_a_file_the_stock_re
     assert {"run", "params", "profile"} <= set(_stock_metadata(recovered))
     again = subprocess.run(_quadcal("log", "recover", str(out), str(recovered)), capture_output=True, text=True)
     assert again.returncode == 2 and again.stderr.count("\n") == 1 and "exists" in again.stderr
+
+
+def test_the_centroidal_loop_ends_the_same_way(tmp_path):
+    """`run-cimpc --backend centroidal` runs a loop of its own (no robot to stop): a SIGTERM still ends it with
+    the summary, a finished log and exit 143."""
+    out = tmp_path / "run"
+    proc = _start(_quadcal("run-cimpc", "--backend", "centroidal", "--duration", "60", "--out", str(out)))
+    _wait_for(out / "run.mcap", proc)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=END_TIMEOUT_S)
+    assert proc.returncode == 143, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["stop_signal"] == "SIGTERM"
+    assert 0 < summary["duration_s"] < 60.0
+    count, messages = _stock_messages(out / "run.mcap")
+    assert count == len(messages) and sum(topic == "/centroidal" for topic, _ in messages) == summary["ticks"]
