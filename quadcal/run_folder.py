@@ -24,8 +24,9 @@ PLOT_SUFFIX = ".png"
 
 
 def run_outputs(folder: Path) -> list[Path]:
-    """The files a run writes that are in `folder` now."""
-    return sorted(p for p in folder.iterdir() if p.is_file() and not p.is_symlink()
+    """The files a run writes that are in `folder` now. A symlink by such a name counts too (a run would write
+    through it); deleting it deletes the link, not what it points to."""
+    return sorted(p for p in folder.iterdir() if (p.is_file() or p.is_symlink())
                   and (p.name in RUN_OUTPUTS or p.suffix == PLOT_SUFFIX))
 
 

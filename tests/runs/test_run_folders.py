@@ -108,3 +108,17 @@ def test_overwrite_never_deletes_the_profile_the_run_reads(tmp_path: Path, quadc
     code, _, err = quadcal(*SHORT_DROP, "--profile", str(profile), "--out", str(out), "--overwrite")
     assert code == 2 and "would delete calibrated_profile.yaml" in _one_line(err)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == files
+
+
+def test_overwrite_deletes_a_symlinked_log_not_what_it_points_to(tmp_path: Path, quadcal: Cli) -> None:
+    elsewhere = tmp_path / "precious.mcap"
+    elsewhere.write_bytes(b"someone else's log")
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "run.mcap").symlink_to(elsewhere)
+    code, _, err = quadcal(*SHORT_DROP, "--out", str(out))
+    assert code == 2 and "holds another run (run.mcap)" in _one_line(err)
+    code, _, err = quadcal(*SHORT_DROP, "--out", str(out), "--overwrite")
+    assert code == 0, err
+    assert elsewhere.read_bytes() == b"someone else's log" and not (out / "run.mcap").is_symlink()
+    assert _stock_count(out / "run.mcap") > 0
