@@ -112,7 +112,8 @@ def video_cmd(log_path: Path, out_path: Path, fps: int) -> None:
 def recover_cmd(log_path: Path, out_path: Path | None) -> None:
     """Rebuild a readable, indexed MCAP file from a log a killed writer left (as `mcap recover` does).
 
-    OUT_PATH defaults to IN's name with .recovered.mcap beside it; an existing file is never replaced."""
+    LOG_PATH is a run.mcap or its run folder; OUT_PATH defaults to LOG_PATH's name with .recovered.mcap, beside
+    it. An existing file is never replaced."""
     from quadcal.record.recover import default_output, recover_log
 
     path = _log_path(log_path)
