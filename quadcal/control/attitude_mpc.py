@@ -23,6 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from quadcal.stop_signals import solve_passing_sigint
+
+_INTERRUPTED = "interrupted"  # OSQP's status text for a solve it stopped on SIGINT
+
 
 @dataclass(frozen=True)
 class AttitudeMpcConfig:
@@ -123,7 +127,8 @@ class AttitudeMpc:
         self._solver.update(Px=hess[self._p_idx], q=gamma.T @ (w * free), Ax=a_dense[self._a_idx],
                             l=np.concatenate([-tau, -h - free[rho_rows]]),
                             u=np.concatenate([tau, h - free[rho_rows]]))
-        res = self._solver.solve(raise_error=False)
+        res = solve_passing_sigint(lambda: self._solver.solve(raise_error=False),  # a Ctrl-C OSQP took: passed on
+                                   lambda r: str(r.info.status) == _INTERRUPTED)
         status = str(res.info.status)
         u = res.x
         elapsed_ms = (time.perf_counter() - t0) * 1e3
