@@ -247,12 +247,13 @@ def test_killed_process_leaves_a_complete_log(tmp_path: Path) -> None:
 
 SIGINT_WRITER = textwrap.dedent(
     """
-    import signal, sys
+    import os, signal, sys
     from pathlib import Path
     from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 
     with Recorder(Path(sys.argv[1]), metadata={}) as rec:  # the writer process keeps Python's Ctrl-C handler
-        signal.signal(signal.SIGINT, lambda *_: print("SIGINT", flush=True))  # as the runner does
+        # as the runner does; os.write, since the signal may land while print("ready") is still flushing
+        signal.signal(signal.SIGINT, lambda *_: os.write(1, b"SIGINT\\n"))
         rec.add_channel("/state", "quadcal.state", PERMISSIVE_SCHEMA)
         for i in range(100):
             rec.write("/state", i, {"i": i})
