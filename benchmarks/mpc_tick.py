@@ -25,10 +25,10 @@ import scipy.sparse as sp
 from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput
 from quadcal.control.locomotion import mpc_config
-from quadcal.experiments.run_mpc import RAMP_S, STAND_S
+from quadcal.experiments.run_mpc import TIMELINE
 from quadcal.profile import load_profile
 
-STEADY_FROM_S = STAND_S + RAMP_S + 0.5  # half a second into the trot at full speed
+STEADY_FROM_S = TIMELINE.walk_start_s + 0.5  # half a second into the trot at full speed
 
 
 

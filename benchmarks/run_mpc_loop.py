@@ -4,7 +4,7 @@ prints JSON.
 Runs `quadcal run-mpc`'s experiment (trot at 0.3 m/s, MPC every 1 ms tick) through the experiment runner and
 times each stage of every tick with the thread's CPU clock, so other processes' load inflates the figures
 less than it inflates wall time: reading the state, the estimator, the MPC (build + solve), the rest of the
-controller, the experiment's own bookkeeping, the safety filter, recording (encoding and batching; the
+controller, the experiment's own bookkeeping and trace row, the safety filter, recording (encoding and batching; the
 recorder's writer process is not counted), and MuJoCo's step. The report written after the loop is timed apart.
 The wall time and real-time factor of the whole run are reported beside them (a real-time factor of 1 needs a
 tick under 1 ms). The timers wrap methods of the run's own objects; they add about 1 µs per call.
@@ -31,14 +31,15 @@ from quadcal.safety import SafetyLayer
 
 # (label, class, method): each stage's CPU time is its method's time minus the stages nested inside it.
 STAGES = (
-    ("experiment step (bookkeeping, metrics rows)", RunMpc, "step"),
+    ("experiment step (bookkeeping)", RunMpc, "step"),
+    ("experiment observe (trace row, falls)", RunMpc, "observe"),
     ("controller (gait, swing, stance torques)", LocomotionController, "compute"),
     ("estimator (kinematics, Kalman filter)", LegImuEstimator, "update"),
     ("MPC build + solve", ConvexMpc, "solve"),
     ("safety filter", SafetyLayer, "filter"),
     ("recording", runner._Recording, "tick"),
 )
-NESTED = {"experiment step (bookkeeping, metrics rows)": ("controller (gait, swing, stance torques)",),
+NESTED = {"experiment step (bookkeeping)": ("controller (gait, swing, stance torques)",),
           "controller (gait, swing, stance torques)": ("estimator (kinematics, Kalman filter)", "MPC build + solve")}
 
 

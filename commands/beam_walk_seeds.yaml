@@ -7,7 +7,7 @@ profile: a1_rw
 backend: mujoco
 params:
   speed: 0.2
-  push_newtons: 15
+  push_n: 15
 sweep:
   grid:
     no_wheels: [false, true]

@@ -10,7 +10,7 @@ params:
 sweep:
   grid:
     beam_width: [0.06, 0.05, 0.04, 0.03, 0.025, 0.02, 0.015, 0.01]
-    push_newtons: [0, 15]
+    push_n: [0, 15]
   metrics:
     - completed
     - fail_reason

@@ -9,13 +9,13 @@ params:
   gait: trot
   speed: [0.3, 0.0, 0.0]
   duration: 6.0
-  impulse_axis: y
-  impulse_time: 3.6
-  impulse_duration: 0.05
+  push_axis: y
+  push_at_s: 3.6
+  push_duration_s: 0.05
 sweep:
   grid:
     no_wheels: [false, true]
-    impulse: [300, 350, 400, 450, 500, 550, 600, 650, 700]
+    push_n: [300, 350, 400, 450, 500, 550, 600, 650, 700]
   metrics:
     - fell
     - peak_roll_error_rad

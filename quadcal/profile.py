@@ -127,6 +127,15 @@ class Control:
 
 
 @dataclass(frozen=True)
+class FallThresholds:
+    """A walking run has fallen when the trunk's height above the ground drops below `height_min_m` or its roll or
+    pitch exceeds `attitude_max_rad` (quadcal.experiments.falls)."""
+
+    height_min_m: float = field(default=0.12, metadata=rng(0.0, 1.0))
+    attitude_max_rad: float = field(default=1.0, metadata=rng(0.1, 3.2))
+
+
+@dataclass(frozen=True)
 class Gait:
     """A periodic gait: leg i is in stance while (t/period + offset_i) mod 1 < duty (legs FR, FL, RR, RL).
 
@@ -179,6 +188,7 @@ class Profile:
     simulation: Simulation = Simulation()
     gaits: dict[str, Gait] = field(default_factory=_default_gaits)
     mpc: MpcSettings = MpcSettings()
+    falls: FallThresholds = FallThresholds()
     mpc_narrow: MpcSettings = MpcSettings(  # line supports (beam walking)
         q_rpy=(100.0, 100.0, 10.0), q_com_m=(5.0, 500.0, 200.0), q_lin_vel=(5.0, 50.0, 5.0),
         q_wheel_momentum=1.0, r_wheel_torque=1e-3, k_phi_rad_per_nms=-0.1)

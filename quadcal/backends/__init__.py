@@ -13,6 +13,7 @@ from quadcal.profile import ProfileFile
 BACKENDS = {
     "mujoco": "quadcal.backends.mujoco_sim:MujocoBackend",
     "hardware": "quadcal.backends.hardware.backend:HardwareBackend",
+    "centroidal": "quadcal.cimpc.centroidal_backend:CentroidalBackend",
 }
 
 

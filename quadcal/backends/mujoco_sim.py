@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadcal.robot import LEG_NAMES, Command, GroundTruth, SceneSpec, SensorState, StartPose
+from quadcal.backends.base import ClosingContext
 from quadcal.errors import BackendError, InputError
 from quadcal.jit import njit
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco
@@ -22,7 +23,7 @@ from quadcal.resources import resolve_model_file
 DAMPING_MODE_KD_NM_S_PER_RAD = 3.0  # passive damping of the motors in Unitree's damping mode
 
 
-class MujocoBackend:
+class MujocoBackend(ClosingContext):
     """Simulated A1 (with the wheel module when the profile has one)."""
 
     name = "mujoco"

@@ -116,9 +116,24 @@ def _keep_overwrite(ctx: click.Context, param: click.Parameter, value: bool) -> 
     ctx.meta[OVERWRITE_KEY] = value
 
 
-def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
+ROBOT_BACKENDS = ("hardware", "mujoco")
+BACKEND_HELP = {"mujoco": "the MuJoCo simulation", "hardware": "the real robot",
+                "centroidal": "the centroidal model of the reference"}
+MODEL_BACKENDS = ("centroidal",)  # no robot: nothing to render, no hardware options
+
+
+def experiment_options(f: Callable[..., Any] | None = None, *, default_profile: str = "a1_rw",
+                       backends: tuple[str, ...] = ROBOT_BACKENDS) -> Any:
     """--profile, --backend, --out, --overwrite, --json, --seed, --video, and the hardware options (kept in the
-    context)."""
+    context). Bare (`@experiment_options`) for the robot commands; called with the command's default profile
+    and backends otherwise (`@experiment_options(default_profile="a1", backends=(...))`)."""
+    if f is None:
+        return lambda g: experiment_options(g, default_profile=default_profile, backends=backends)
+    unknown = set(backends) - set(BACKENDS)
+    if unknown:
+        raise ValueError(f"experiment_options: unknown backends {sorted(unknown)}")
+    names = sorted(backends)
+    what = ", ".join(BACKEND_HELP[n] for n in names[:-1]) + f" or {BACKEND_HELP[names[-1]]}"
     f = click.option("--video", type=click.Path(path_type=Path, dir_okay=False), expose_value=False,
                      callback=_keep_video, help="Also render the run as an MP4 (MuJoCo; quadcal[video]).")(f)
     f = click.option("--yes", is_flag=True, expose_value=False, callback=_keep,
@@ -137,9 +152,9 @@ def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
                           "first; other files stay).")(f)
     f = click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
                      help="Run folder (default logs/<utc>_<command>_<profile>/).")(f)
-    f = click.option("--backend", type=click.Choice(sorted(BACKENDS)), default="mujoco", show_default=True,
-                     help="What to drive: the MuJoCo simulation or the real robot.")(f)
-    f = click.option("--profile", "profile_ref", default="a1_rw", show_default=True,
+    f = click.option("--backend", type=click.Choice(names), default="mujoco", show_default=True,
+                     help=f"What to drive: {what}.")(f)
+    f = click.option("--profile", "profile_ref", default=default_profile, show_default=True,
                      help="Robot profile: a name in profiles/ or a YAML path.")(f)
     return f
 
@@ -153,8 +168,11 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     from quadcal.experiments.runner import default_out_dir, run_experiment
 
     hardware = hardware_options()
+    meta = click.get_current_context().meta
     if backend_name != "hardware" and (hardware.robot or hardware.can or hardware.dry_run):
         raise InputError("--robot, --can and --dry-run need --backend hardware")
+    if backend_name in MODEL_BACKENDS and meta.get(VIDEO_KEY) is not None:
+        raise InputError(f"--video needs a robot to render (the {backend_name} backend has none)")
     profile_file = load_profile_for(profile_ref)
     if adjust_profile is not None:
         profile_file = adjust_profile(profile_file)
@@ -166,11 +184,9 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     if backend_name == "hardware" and not hardware.dry_run and not hardware.yes:
         confirm_hardware_run(profile_file)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
-    meta = click.get_current_context().meta
     with claimed_run_folder(out_dir, profile_file), stdout_for_json(as_json):
         options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
-        if backend_name == "mujoco" and experiment.scene() is not None:
-            options["scene"] = experiment.scene()  # a real robot's world (a beam, a box) is set up by hand
+        options.update(experiment.backend_options(backend_name))
         command_line = shlex.join(["quadcal"] + sys.argv[1:])
         extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
         with DeferredStop() as signals:  # a signal while the backend opens stops the run at its first tick

@@ -1,13 +1,18 @@
 """What an experiment is: a small object with hooks that the one runner calls.
 
     setup(ctx)            once, before the first tick (robot pose, controllers)
-    step(ctx, state)      every control tick: SensorState -> Command (the safety layer filters it)
-    done(ctx, state)      True ends the run before its maximum duration
+    step(ctx, state)      every control tick: the backend's state -> its command (the safety layer filters it)
+    observe(ctx, state, cmd, truth)
+                          every tick, after the command is sent: record what happened (truth: the simulator's
+                          ground truth, None on a robot); it may not change what is commanded
+    done(ctx, state)      True ends the run before its maximum duration (judged from the state, as on a robot)
     metrics(ctx)          after the loop: a JSON-able dict, the run's summary
     targets(metrics)      pass/fail lines against the experiment's targets, for the report
     plot(ctx, out_dir)    PNG files for the report
 
-An experiment never reads `ctx.backend.truth()` inside `step`; ground truth is for metrics only.
+Ground truth reaches an experiment through `observe` only, after the tick's command went out: it grades a
+run (metrics), it never steers one. Pushes (`disturbances()`) are the simulator's doing: the runner applies
+them after the command, and refuses to start them on a backend that is not a Simulator.
 """
 
 from __future__ import annotations
@@ -16,8 +21,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from quadcal.backends.base import Backend
-from quadcal.robot import Command, SceneSpec, SensorState, StartPose
+import numpy as np
+
+from quadcal.backends.base import Backend, Simulator
+from quadcal.experiments.disturbances import Disturbances
+from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.errors import InputError
 from quadcal.model import standing
 from quadcal.profile import ProfileFile
@@ -44,6 +52,17 @@ class RunContext:
     params: Any
     events: list[tuple[float, str]] = field(default_factory=list)
     recorder_hook: Callable[[str, float, dict[str, Any]], None] | None = None
+    joint_hold: Command | None = None  # set by lock_joints; the runner applies it
+
+    def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
+        """Hold the legs at q (None releases them): the runner gives every command that leaves the legs free
+        (no gain, no torque) the profile's lock-gain hold at q, through the one safety layer; a simulator
+        also holds them rigidly."""
+        gains = self.profile.gains
+        self.joint_hold = None if q_joint_rad is None else Command.joint_pd(
+            q_joint_rad, gains.lock_kp_nm_per_rad, gains.lock_kd_nm_s_per_rad, self.backend.n_wheels)
+        if isinstance(self.backend, Simulator):
+            self.backend.lock_joints(q_joint_rad)
 
     @property
     def profile(self):
@@ -80,13 +99,26 @@ class Experiment:
         """The simulated world, when it is not the profile's default scene."""
         return None
 
+    def backend_options(self, backend_name: str) -> dict[str, Any]:
+        """What opening the named backend takes from this experiment: MuJoCo its scene (a real robot's world,
+        a beam or a box, is set up by hand)."""
+        scene = self.scene()
+        return {"scene": scene} if backend_name == "mujoco" and scene is not None else {}
+
+    def disturbances(self) -> Disturbances | None:
+        """The pushes the simulator applies during the run (None: none)."""
+        return None
+
     def setup(self, ctx: RunContext) -> None:
         pass
 
-    def step(self, ctx: RunContext, state: SensorState) -> Command:
+    def step(self, ctx: RunContext, state: Any) -> Any:
         raise NotImplementedError
 
-    def done(self, ctx: RunContext, state: SensorState) -> bool:
+    def observe(self, ctx: RunContext, state: Any, cmd: Any, truth: GroundTruth | None) -> None:
+        pass
+
+    def done(self, ctx: RunContext, state: Any) -> bool:
         return False
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:

@@ -11,8 +11,13 @@ feedback, keeps the robot upright. Two additions make that hold under pushes and
 
 `--no-wheels` runs the base MPC with the same gait, observer and footholds as the baseline.
 
-The run fails when a foot leaves the beam top (its centre drops below the top surface), the trunk
-touches anything, or the robot tips over; it completes when the base passes the beam's far end − 0.25 m.
+The walk stops where the robot believes the far end is: once the estimated base x passes the beam's length
+− END_MARGIN_M (the beam starts at x = 0) the speed command goes to zero, and the run ends half a second later;
+an estimated roll or pitch beyond TIPPED_RAD ends it 0.1 s later. The truth grades the run: it fails when a
+foot leaves the beam top (its centre drops below the top surface), the trunk touches anything, or the robot
+tips over; it completes when the true base passes the far end − END_MARGIN_M with no failure before.
+Pushes (quadcal.experiments.disturbances): by default random, along body y with a random sign, 0.1 s each,
+1–2 s apart from the end of the speed ramp.
 """
 
 from __future__ import annotations
@@ -24,26 +29,25 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.robot import Command, SceneSpec, SensorState, StartPose
+from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
+from quadcal.experiments.disturbances import Disturbances, Push
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
+from quadcal.experiments.timeline import Timeline
+from quadcal.experiments.trace import Trace
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M, base_height_m
-from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
+from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
-from quadcal.safety import SOFT_START_S
 
-STAND_S = SOFT_START_S  # the gait starts once a hardware run's soft start has the gains up
-RAMP_S = 1.0
+TIMELINE = Timeline()
 START_X_M = 0.3
 END_MARGIN_M = 0.25
 OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
 TIPPED_RAD = 0.8
-PUSH_DURATION_S = 0.1
-PUSH_INTERVAL_S = (1.0, 2.0)
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
 CONTACT_SETTLE_S = 0.03     # … for this long (the touchdown slide is not odometry)
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
@@ -59,7 +63,13 @@ class BeamWalkParams:
     beam_width_m: float = 0.06
     beam_length_m: float = 3.0
     beam_height_m: float = 0.3
-    push_newtons: float = 0.0
+    push_n: float = 0.0
+    push_axis: str = "y"
+    push_frame: str = "body"
+    push_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    push_duration_s: float = 0.1
+    push_at_s: float | None = None
+    push_every_s: tuple[float, float] | None = (1.0, 2.0)
     com_error_mm: float = 0.0
     seed: int = 0
 
@@ -72,8 +82,7 @@ class BeamWalkParams:
             raise InputError(f"--beam-length: expected 1 to 20 m, got {self.beam_length_m:g}")
         if not 0.05 <= self.beam_height_m <= 2.0:
             raise InputError(f"--beam-height: expected 0.05 to 2 m, got {self.beam_height_m:g}")
-        if not 0.0 <= self.push_newtons <= 500.0:
-            raise InputError(f"--push-newtons: expected 0 to 500 N, got {self.push_newtons:g}")
+        self.push.check_within(self.run_duration_s)
         if not -50.0 <= self.com_error_mm <= 50.0:
             raise InputError(f"--com-error-mm: expected at most 50 mm, got {self.com_error_mm:g}")
         if self.duration_s is not None and not 1.0 <= self.duration_s <= 600.0:
@@ -81,11 +90,16 @@ class BeamWalkParams:
         check_seed(self.seed)
 
     @property
+    def push(self) -> Push:
+        return Push(self.push_n, self.push_axis, self.push_frame, self.push_point_m, self.push_duration_s,
+                    self.push_at_s, self.push_every_s)
+
+    @property
     def run_duration_s(self) -> float:
         """Default: long enough to cross at the commanded speed, plus the start and a margin."""
         if self.duration_s is not None:
             return self.duration_s
-        return STAND_S + RAMP_S + (self.beam_length_m - START_X_M - END_MARGIN_M) / self.speed_m_s + 2.0
+        return TIMELINE.walk_start_s + (self.beam_length_m - START_X_M - END_MARGIN_M) / self.speed_m_s + 2.0
 
     def validate(self, profile: Profile) -> None:
         if self.wheels and not profile.has_wheels:
@@ -114,19 +128,46 @@ def foothold_half_width_m(beam_width_m: float) -> float:
     return max(0.0, beam_width_m / 2 - FOOTHOLD_EDGE_MARGIN_M)
 
 
+@dataclass(kw_only=True)
+class BeamWalkTrace(Trace):
+    """One row a tick: base x and roll from the truth where there is one, else the estimate; the estimated x;
+    the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer) and the wheel
+    speeds; the true foot y (NaN on a robot); the lateral CoM-error estimate."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    est_x_m: np.ndarray
+    roll_rad: np.ndarray
+    rho_x_nms: np.ndarray
+    wheel_torque_nm: np.ndarray
+    wheel_speed_rad_s: np.ndarray
+    feet_y_m: np.ndarray
+    com_bias_y_m: np.ndarray
+
+    @classmethod
+    def for_run(cls, duration_s: float, dt_s: float, n_wheels: int) -> "BeamWalkTrace":
+        return cls.allocate(int(np.ceil(duration_s / dt_s)) + 2, {
+            "t_s": (), "x_m": (), "est_x_m": (), "roll_rad": (), "rho_x_nms": (), "wheel_torque_nm": (n_wheels,),
+            "wheel_speed_rad_s": (n_wheels,), "feet_y_m": (4,), "com_bias_y_m": ()})
+
+
 class BeamWalk(Experiment):
     name = "beam-walk"
 
     def __init__(self, params: BeamWalkParams):
         self.p = params
         self.max_duration_s = params.run_duration_s
-        self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "x", "roll", "rho_x", "tau_w", "speed_w", "feet_y",
-                                                         "com_bias_y")}
+        self.trace = BeamWalkTrace.for_run(params.run_duration_s, params.run_duration_s, 0)  # sized in setup
         self.tick_ms: list[float] = []
-        self.failed_at: float | None = None
+        self.failed_at: float | None = None  # graded from the truth
         self.fail_reason = ""
         self.completed_at: float | None = None
-        self._push_on = False
+        self.stopped_at: float | None = None  # the estimate reached the far end: the walk stops
+        self.tipped_at: float | None = None  # the estimate tipped over: the run ends
+        self._t = 0.0
+
+    def disturbances(self) -> Disturbances:
+        return Disturbances(self.p.push, self.p.seed, random_from_s=TIMELINE.walk_start_s)
 
     def scene(self) -> SceneSpec:
         p = self.p
@@ -159,10 +200,7 @@ class BeamWalk(Experiment):
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
         self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
         self.roll_wheel = next((i for i, w in enumerate(profile.wheels) if w.name == "roll"), None)
-        self.rng = np.random.default_rng(self.p.seed)
-        self._next_push = STAND_S + RAMP_S + self.rng.uniform(*PUSH_INTERVAL_S)
-        self._push_end = -1.0
-        self._push_sign = 1.0
+        self.trace = BeamWalkTrace.for_run(self.max_duration_s, ctx.backend.control_dt_s, len(profile.wheels))
         self._start_pos_world_m = np.asarray(self.start_pose(ctx.profile_file).base_pos_world_m)  # not in a tick
         self._started = self._gait_on = False
         self._t0 = 0.0
@@ -171,19 +209,29 @@ class BeamWalk(Experiment):
         if not self._started:
             self.ctrl.reset(state, self._start_pos_world_m)
             self._t0, self._started = state.t_s, True
-        t = state.t_s - self._t0
-        if not self._gait_on and t >= STAND_S:
+        t = self._t = state.t_s - self._t0
+        if not self._gait_on and TIMELINE.gait_started(t):
             self.ctrl.set_gait("narrow-trot", state.t_s)
             self._gait_on = True
-        self._pushes(ctx, t)
-        ramp = float(np.clip((t - STAND_S) / RAMP_S, 0.0, 1.0))
-        vx = 0.0 if self.completed_at is not None else ramp * self.p.speed_m_s
+        vx = 0.0 if self.stopped_at is not None else TIMELINE.ramp(t) * self.p.speed_m_s
         cmd, info = self.ctrl.compute(state, state.t_s, VelocityCommand(vx, 0.0, 0.0))
         if info.mpc_solved:
             self.tick_ms.append(info.mpc.build_ms + info.mpc.solve_ms)
         self._observe_com_error(state, info)
-        self._observe(ctx, state, t, cmd)
+        self._judge_from_estimate(ctx, state, t)
+        self._wheel_cmd_nm = cmd.tau_wheel_nm.copy()
         return cmd
+
+    def _judge_from_estimate(self, ctx: RunContext, state: SensorState, t: float) -> None:
+        """What ends the walk on the robot: the estimated base at the far end, or an estimated tip-over."""
+        est = self.ctrl.estimator
+        if self.stopped_at is None and float(est.x[0]) >= self.p.beam_length_m - END_MARGIN_M:
+            self.stopped_at = t
+            ctx.event(state.t_s, "the estimate reached the far end of the beam: walk stopped")
+        rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
+        if self.tipped_at is None and max(abs(rpy[0]), abs(rpy[1])) > TIPPED_RAD:
+            self.tipped_at = t
+            ctx.event(state.t_s, f"tipped over (IMU roll {rpy[0]:.2f}, pitch {rpy[1]:.2f} rad)")
 
     def _observe_com_error(self, state: SensorState, info: LocomotionInfo) -> None:
         """Update the lateral CoM-error estimate and hand it to the controller's model for the next tick."""
@@ -203,45 +251,22 @@ class BeamWalk(Experiment):
             return 0.0
         return float(self.spin[self.roll_wheel] * state.wheel_speed_rad_s[self.roll_wheel])
 
-    def _pushes(self, ctx: RunContext, t: float) -> None:
-        if self.p.push_newtons <= 0:
-            return
-        if not self._push_on and t >= self._next_push:
-            truth = ctx.backend.truth()
-            if truth is None:
-                raise InputError("--push-newtons needs a simulator backend")
-            self._push_sign = self.rng.choice([-1.0, 1.0])
-            push_base_n = np.array([0.0, self._push_sign * self.p.push_newtons, 0.0])
-            force = quat_wxyz_to_matrix(truth.base_quat_wxyz) @ push_base_n
-            ctx.backend.apply_wrench("trunk", force, np.zeros(3))
-            self._push_on, self._push_end = True, t + PUSH_DURATION_S
-            ctx.event(ctx.backend.read_state().t_s, f"push {self._push_sign * self.p.push_newtons:+.0f} N along body y")
-        elif self._push_on and t >= self._push_end:
-            ctx.backend.apply_wrench("trunk", np.zeros(3), np.zeros(3))
-            self._push_on = False
-            self._next_push = t + self.rng.uniform(*PUSH_INTERVAL_S)
-
-    def _observe(self, ctx: RunContext, state: SensorState, t: float, cmd: Command) -> None:
-        truth = ctx.backend.truth()
+    def observe(self, ctx: RunContext, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
+        """One trace row; the truth (where there is one) grades the walk."""
+        t = self._t
+        est_x = float(self.ctrl.estimator.x[0])
         if truth is None:
             rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
-            x, feet_y = float(self.ctrl.estimator.x[0]), np.full(4, np.nan)
+            x, feet_y = est_x, np.full(4, np.nan)
         else:
             rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
-            x, feet_y = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m[:, 1].copy()
+            x, feet_y = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m[:, 1]
             self._check(ctx, state, t, truth, rpy)
-        rho_x = self._roll_momentum_nms(state)
-        r = self.rows
-        r["t"].append(t)
-        r["x"].append(x)
-        r["roll"].append(rpy[0])
-        r["rho_x"].append(rho_x)
-        r["tau_w"].append(cmd.tau_wheel_nm.copy())
-        r["speed_w"].append(state.wheel_speed_rad_s.copy())
-        r["feet_y"].append(feet_y)
-        r["com_bias_y"].append(self.observer.bias_y_m)
+        self.trace.append(t_s=t, x_m=x, est_x_m=est_x, roll_rad=rpy[0], rho_x_nms=self._roll_momentum_nms(state),
+                          wheel_torque_nm=self._wheel_cmd_nm, wheel_speed_rad_s=state.wheel_speed_rad_s,
+                          feet_y_m=feet_y, com_bias_y_m=self.observer.bias_y_m)
 
-    def _check(self, ctx: RunContext, state: SensorState, t: float, truth: Any, rpy: np.ndarray) -> None:
+    def _check(self, ctx: RunContext, state: SensorState, t: float, truth: GroundTruth, rpy: np.ndarray) -> None:
         if self.failed_at is not None:
             return
         reason = ""
@@ -259,32 +284,34 @@ class BeamWalk(Experiment):
             ctx.event(state.t_s, "reached the far end of the beam")
 
     def done(self, ctx: RunContext, state: SensorState) -> bool:
+        """Judged from the estimate, as on the robot: 0.5 s after the walk stopped, 0.1 s after a tip-over."""
         t = state.t_s - self._t0
-        return (self.failed_at is not None and t > self.failed_at + 0.1) or \
-            (self.completed_at is not None and t > self.completed_at + 0.5)
+        return (self.tipped_at is not None and t > self.tipped_at + 0.1) or \
+            (self.stopped_at is not None and t > self.stopped_at + 0.5)
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
-        r = {k: np.asarray(v) for k, v in self.rows.items()}
-        t = r["t"]
-        walking = t >= STAND_S
+        tr = self.trace.view()
+        t = tr.t_s
+        walking = TIMELINE.walking(t)
         upto = t <= (self.failed_at if self.failed_at is not None else np.inf)
         sel = walking & upto
         out: dict[str, Any] = {
             "completed": self.completed_at is not None and self.failed_at is None,
             "fell": self.failed_at is not None, "fail_reason": self.fail_reason or None,
             "time_s": self.completed_at if self.completed_at is not None else (float(t[-1]) if t.size else 0.0),
-            "distance_m": float(r["x"].max() - START_X_M) if t.size else 0.0,
-            "max_roll_error_rad": float(np.abs(r["roll"][sel]).max()) if sel.any() else None,
-            "rms_roll_error_rad": float(np.sqrt(np.mean(r["roll"][sel] ** 2))) if sel.any() else None,
-            "foot_lateral_error_max_m": (float(np.nanmax(np.abs(np.stack(r["feet_y"])[sel])))
-                                         if sel.any() and np.isfinite(np.stack(r["feet_y"])).any() else None),
+            "distance_m": float(tr.x_m.max() - START_X_M) if t.size else 0.0,
+            "estimated_distance_m": float(tr.est_x_m.max() - START_X_M) if t.size else 0.0,
+            "max_roll_error_rad": float(np.abs(tr.roll_rad[sel]).max()) if sel.any() else None,
+            "rms_roll_error_rad": float(np.sqrt(np.mean(tr.roll_rad[sel] ** 2))) if sel.any() else None,
+            "foot_lateral_error_max_m": (float(np.nanmax(np.abs(tr.feet_y_m[sel])))
+                                         if sel.any() and np.isfinite(tr.feet_y_m).any() else None),
             "com_error_estimate_mm": -1e3 * self.observer.bias_y_m,  # model − true, as --com-error-mm
             "wheels_used": self.p.wheels, "mpc_tick_ms": timing_stats(self.tick_ms),
             "qp_failures": self.ctrl.mpc.failures,
         }
         if ctx.profile.wheels and t.size:
-            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(r["speed_w"])
-            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(r["tau_w"], self.tau_max)
+            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(tr.wheel_speed_rad_s)
+            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(tr.wheel_torque_nm, self.tau_max)
         else:
             out["wheel_speed_max_rpm"] = out["wheel_torque_saturation_frac"] = None
         return out
@@ -296,17 +323,17 @@ class BeamWalk(Experiment):
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
         from quadcal.record.plots import new_figure, save
 
-        r = self.rows
-        t = np.asarray(r["t"])
+        tr = self.trace.view()
+        t = tr.t_s
         fig, axes = new_figure(4)
-        axes[0].plot(t, r["roll"])
+        axes[0].plot(t, tr.roll_rad)
         axes[0].set_ylabel("roll error (rad)")
-        axes[1].plot(t, r["rho_x"])
+        axes[1].plot(t, tr.rho_x_nms)
         axes[1].set_ylabel("roll-wheel momentum (N·m·s)")
-        axes[2].plot(t, -1e3 * np.asarray(r["com_bias_y"]))
+        axes[2].plot(t, -1e3 * tr.com_bias_y_m)
         axes[2].axhline(self.p.com_error_mm, color="0.5", ls="--", lw=0.8)
         axes[2].set_ylabel("CoM error estimate (mm)")
-        feet = np.stack(r["feet_y"])
+        feet = tr.feet_y_m
         for k, leg in enumerate(("FR", "FL", "RR", "RL")):
             axes[3].plot(t, feet[:, k] * 1e3, label=leg, lw=0.8)
         half = self.p.beam_width_m / 2 * 1e3

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from quadcal.backends.base import Simulator
 from quadcal.robot import Command, SensorState, StartPose
 from quadcal.calibration.balance import BalanceResult, WheelBalance
 from quadcal.calibration.bisection import Bisection
@@ -412,7 +413,7 @@ class CalibrateCom(Experiment):
         return out
 
     def _truth(self, ctx: RunContext) -> MassTruth | None:
-        if ctx.backend.name != "mujoco":
+        if not isinstance(ctx.backend, Simulator):
             return None
         return mass_truth(ctx.profile, self.stance.q_stand_rad)
 

@@ -118,7 +118,7 @@ class DropTest(Experiment):
                 inertia_base_kgm2=self.inertia, wheel_axes_in_base=np.array([w.axis_in_base for w in wheels]),
                 wheel_spin_inertia_kgm2=self.spin, torque_max_nm=self.tau_max, momentum_max_nms=self.h_max,
                 horizon=self.p.horizon))
-        ctx.backend.lock_joints(self.q_stand)
+        ctx.lock_joints(self.q_stand)
         self.hold = Command.joint_pd(self.q_stand, profile.gains.lock_kp_nm_per_rad,
                                      profile.gains.lock_kd_nm_s_per_rad, len(wheels))
 

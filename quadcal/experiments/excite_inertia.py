@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from quadcal.backends.base import Simulator
 from quadcal.robot import Command, SensorState, StartPose
 from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis
 from quadcal.calibration.motion import JointMove
@@ -266,7 +267,7 @@ class ExciteInertia(Experiment):
         return out
 
     def _truth(self, ctx: RunContext) -> MassTruth | None:
-        if ctx.backend.name != "mujoco" or not self.recordings or not self.recordings[0].rows:
+        if not isinstance(ctx.backend, Simulator) or not self.recordings or not self.recordings[0].rows:
             return None
         q_mean = np.mean(np.vstack([r.array(1) for r in self.recordings]), axis=0)
         return mass_truth(ctx.profile, q_mean)

@@ -3,13 +3,14 @@
 Every h = 0.05 s (the reference's step) the policy plans from the measured centroidal pair (q_prev, q_now),
 which stands for reference knots (q̄_k, q̄_{k+1}); the knot advances by one per tick. Every control period
 the force-tracking controller (eq. 3.32) turns the held plan into joint torques. Both act on sensors only
-(CentroidalObserver); ground truth is read for metrics and for the push, a disturbance applied by the
-simulator (a lateral force on the trunk for PUSH_DURATION_S from push_time_s).
+(CentroidalObserver); ground truth reaches `observe` only, for metrics. A push (quadcal.experiments.disturbances)
+is the simulator's: by default along world +y, for 0.1 s from 2 s. A fall seen in the estimate ends the run
+half a second later; the truth (where there is one) grades it.
 
 The policy's time budget is enforced on a real robot only: in simulation the world waits for the solve,
 so every solve runs to its iteration count and a run does not depend on the machine's load; solves
 longer than the budget are still counted (budget_overruns). With `--backend centroidal` the same policy
-drives the centroidal model itself (centroidal_runner).
+drives the centroidal model itself (quadcal.cimpc.centroidal_backend), through the same runner.
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.robot import Command, SceneSpec, SensorState, StartPose
+from quadcal.backends.base import Simulator
+from quadcal.cimpc.centroidal_backend import CentroidalInput, CentroidalState
+from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains, tracking_torques
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
@@ -32,19 +35,18 @@ from quadcal.cimpc.state import configuration
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
+from quadcal.experiments.disturbances import Disturbances, Push
+from quadcal.experiments.falls import FallDetector
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
 from quadcal.cimpc.observer import CentroidalObserver
 from quadcal.cimpc.reference_library import POLICIES, check_params, load_reference, reference_name
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M
-from quadcal.profile import Profile, ProfileFile
+from quadcal.profile import FallThresholds, Profile, ProfileFile
 from quadcal.rotations import rpy_matrix_and_derivatives
 
-PUSH_DURATION_S = 0.1
 HOLD_AFTER_REFERENCE_S = 2.0
 DEFAULT_DURATION_S = {"trot": 10.0, "stand": 5.0}
-FELL_HEIGHT_M = 0.12
-FELL_ATTITUDE_RAD = 1.0
 BOX_LENGTH_M, BOX_WIDTH_M = 1.0, 1.2
 WALL_THICKNESS_M, WALL_HEIGHT_M, WALL_WIDTH_M = 0.1, 1.0, 2.0
 START_IK_ROUNDS = 5
@@ -56,8 +58,13 @@ class RunCimpcParams:
     speed_m_s: float = 0.0
     horizon: int = 2
     duration_s: float | None = None
-    push_newtons: float = 0.0
-    push_time_s: float = 2.0
+    push_n: float = 0.0
+    push_axis: str = "y"
+    push_frame: str = "world"
+    push_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    push_duration_s: float = 0.1
+    push_at_s: float | None = 2.0
+    push_every_s: tuple[float, float] | None = None
     reference: str | None = None
     time_budget_ms: float = 10.0
     seed: int = 0
@@ -73,21 +80,21 @@ class RunCimpcParams:
             raise InputError(f"--horizon: expected 1 to 20 knots, got {self.horizon}")
         if self.duration_s is not None and not 0.1 <= self.duration_s <= 600.0:
             raise InputError(f"--duration: expected 0.1 to 600 s, got {self.duration_s:g}")
-        if not 0.0 <= self.push_newtons <= 500.0:
-            raise InputError(f"--push-newtons: expected 0 to 500 N, got {self.push_newtons:g}")
-        if not 0.0 <= self.push_time_s <= 600.0:
-            raise InputError(f"--push-time: expected a time within the run (≥ 0 s), got {self.push_time_s:g}")
+        if not 0.0 < self.time_budget_ms <= 1000.0:
+            raise InputError(f"--time-budget-ms: expected 0 to 1000 ms, got {self.time_budget_ms:g}")
+        _ = self.push  # checks the push options
         duration_s = self.duration_s or DEFAULT_DURATION_S.get(self.policy)
         if duration_s is not None:
             self._check_push_within(duration_s)
         check_seed(self.seed)
 
+    @property
+    def push(self) -> Push:
+        return Push(self.push_n, self.push_axis, self.push_frame, self.push_point_m, self.push_duration_s,
+                    self.push_at_s, self.push_every_s)
+
     def _check_push_within(self, duration_s: float) -> None:
-        if self.push_newtons > 0 and not self.push_time_s + PUSH_DURATION_S <= duration_s:
-            raise InputError(f"--push-time: expected the {PUSH_DURATION_S:g} s push within the {duration_s:g} s run, "
-                             f"0 to {duration_s - PUSH_DURATION_S:g} s, got {self.push_time_s:g}")
-        if not 0.0 < self.time_budget_ms <= 1000.0:
-            raise InputError(f"--time-budget-ms: expected 0 to 1000 ms, got {self.time_budget_ms:g}")
+        self.push.check_within(duration_s)
 
     @property
     def reference_ref(self) -> str:
@@ -119,10 +126,9 @@ def scene_for(ref: Reference) -> SceneSpec | None:
     return None
 
 
-def actual_configuration(ctx: RunContext, fallback_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def actual_configuration(truth: GroundTruth | None, fallback_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The centroidal configuration and foot contacts from ground truth (CoM, base orientation, foot
     centres lowered by the foot radius); without ground truth, `fallback_q` (the estimate) and no contacts."""
-    truth = ctx.backend.truth()
     if truth is None:
         return fallback_q, np.zeros(N_FEET, dtype=bool)
     radius = np.array([0.0, 0.0, FOOT_RADIUS_M])
@@ -138,10 +144,11 @@ class RunCimpc(Experiment):
         self.max_duration_s = params.duration_s or DEFAULT_DURATION_S.get(params.policy, 10.0)
         self.log = CimpcLog()
         self.knot = 0
-        self.fell_at: float | None = None
-        self.fell_reason = ""
         self.non_foot_contact_at: float | None = None
-        self._push_on = False
+        self._planned: tuple[float, PolicyOutput, float, np.ndarray] | None = None  # for observe to log
+        self._q_estimate = np.zeros(0)
+        self.falls_estimated = FallDetector(FallThresholds())  # ends the run (the profile's, from setup)
+        self.falls = FallDetector(FallThresholds())  # grades it (from the truth where there is one)
         self._t0: float | None = None
         self._tick = 0
         self._targets: FootTargets | None = None
@@ -155,6 +162,15 @@ class RunCimpc(Experiment):
     # --- world and start ------------------------------------------------------------------------
     def scene(self) -> SceneSpec | None:
         return scene_for(self.reference)
+
+    def backend_options(self, backend_name: str) -> dict[str, Any]:
+        """MuJoCo: the reference's world; the centroidal model: the reference itself."""
+        if backend_name == "centroidal":
+            return {"reference": self.reference}
+        return super().backend_options(backend_name)
+
+    def disturbances(self) -> Disturbances:
+        return Disturbances(self.p.push, self.p.seed)
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         """At rest in the reference's first configuration: joints by leg IK so that the whole-robot CoM
@@ -189,12 +205,11 @@ class RunCimpc(Experiment):
         self.gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
                                         np.asarray(profile.gains.swing_kd_n_s_per_m))
         self._start = self.start_pose(ctx.profile_file)
+        self.falls_estimated, self.falls = FallDetector(profile.falls), FallDetector(profile.falls)
 
     def setup_policy(self, ctx: RunContext) -> None:
-        """The policy (budget enforced only without ground truth, i.e. on a robot) and the run length."""
-        if self.p.push_newtons > 0 and ctx.backend.truth() is None:
-            raise InputError("--push-newtons needs a simulator backend (a real robot is pushed by hand)")
-        real_time = ctx.backend.truth() is None
+        """The policy (budget enforced only on a robot, in real time: not on a Simulator) and the run length."""
+        real_time = not isinstance(ctx.backend, Simulator)
         budget_s = self.p.time_budget_ms * 1e-3 if real_time else np.inf
         self.policy = CIMPCPolicy(self.reference, PolicyOptions(horizon=self.p.horizon, time_budget_s=budget_s))
         self._reference_forces = self.reference.dynamics().residual.contact_forces_world
@@ -204,22 +219,24 @@ class RunCimpc(Experiment):
                        f"{self.reference.dt_s:g} s, horizon {self.p.horizon}")
 
     # --- one control period -------------------------------------------------------------------
-    def step(self, ctx: RunContext, state: SensorState) -> Command:
+    def step(self, ctx: RunContext, state: SensorState | CentroidalState) -> Command | CentroidalInput:
         if self._t0 is None:
-            self.observer.reset(state, np.asarray(self._start.base_pos_world_m))
+            if isinstance(state, SensorState):
+                self.observer.reset(state, np.asarray(self._start.base_pos_world_m))
             self._t0 = state.t_s
         t = state.t_s - self._t0
+        if isinstance(state, CentroidalState):  # the model: its state is the configuration pair
+            self._q_estimate = state.q_now
+            return CentroidalInput(self.plan(ctx, t, state.q_prev, state.q_now).u)
         view = self.observer.update(state)
         est = view.estimate
-        self._push(ctx, t)
+        self._q_estimate = view.q_now
         if self._tick % self._ticks_per_step == 0:
             out = self.plan(ctx, t, view.q_prev, view.q_now)
             self._targets = FootTargets(state.t_s, self.reference.dt_s,
                                         out.foot_position_target_m + view.offset_world_m,
                                         out.foot_velocity_target_m_s, out.foot_force_world_n)
         self._tick += 1
-        q_actual, contact = actual_configuration(ctx, view.q_now)
-        self._observe(ctx, t, q_actual, contact, state.foot_force_n)
         cmd = Command.zero(ctx.backend.n_wheels)
         cmd.tau_joint_nm = tracking_torques(self._targets, self.gains, state.t_s, est.leg_jacobians_base,
                                             est.rot_base_to_world, est.feet_world_m, view.feet_vel_world_m_s,
@@ -235,9 +252,7 @@ class RunCimpc(Experiment):
         base, offsets = self.policy.knot_window(self.knot, 2)
         self._q_reference = self.reference.q[base + 1] + offsets  # q̄_{k+1}, q̄_{k+2}
         self._tick_t_s = t_s
-        q_actual, _ = actual_configuration(ctx, q_now)
-        reference_forces_n = self._reference_forces(self.reference.w[base[0]])
-        self.log.add_tick(t_s, out, cpu_ms, q_actual, self._q_reference[0], reference_forces_n)
+        self._planned = (t_s, out, cpu_ms, self._reference_forces(self.reference.w[base[0]]))
         ctx.record("/cimpc", t_s, {
             "knot": self.knot, "status": out.status, "iterations": out.iterations,
             "solve_ms": 1e3 * out.solve_time_s, "q_prev": q_prev, "q_now": q_now,
@@ -250,45 +265,31 @@ class RunCimpc(Experiment):
         self.knot += 1
         return out
 
-    def centroidal_step(self, ctx: RunContext, t_s: float, q_prev: np.ndarray, q_now: np.ndarray) -> np.ndarray:
-        """One step of `--backend centroidal`: push, plan and observe; the policy's u drives the model."""
-        self._push(ctx, t_s)
-        out = self.plan(ctx, t_s, q_prev, q_now)
-        q_actual, contact = actual_configuration(ctx, q_now)
-        self._observe(ctx, t_s, q_actual, contact, None)
-        return out.u
-
-    def _push(self, ctx: RunContext, t: float) -> None:
-        p = self.p
-        active = p.push_newtons > 0 and p.push_time_s <= t < p.push_time_s + PUSH_DURATION_S
-        if active == self._push_on:
-            return
-        force = np.array([0.0, p.push_newtons if active else 0.0, 0.0])
-        ctx.backend.apply_wrench("trunk", force, np.zeros(3))
-        self._push_on = active
-        if active:
-            ctx.event(t, f"push {p.push_newtons:g} N along world y for {PUSH_DURATION_S:g} s")
-
-    def _observe(self, ctx: RunContext, t: float, q: np.ndarray, contact: np.ndarray,
-                 foot_force_n: np.ndarray | None) -> None:
+    def observe(self, ctx: RunContext, state: SensorState | CentroidalState, cmd: Any,
+                truth: GroundTruth | None) -> None:
+        """Log the tick against the actual configuration (truth, else the estimate); falls both ways."""
+        t = state.t_s - (self._t0 or 0.0)
+        q, contact = actual_configuration(truth, self._q_estimate)
+        if self._planned is not None:
+            tick_t_s, out, cpu_ms, reference_forces_n = self._planned
+            self.log.add_tick(tick_t_s, out, cpu_ms, q, self._q_reference[0], reference_forces_n)
+            self._planned = None
         s = min((t - self._tick_t_s) / self.reference.dt_s, 1.0)  # the reference between its knots
+        foot_force_n = state.foot_force_n if isinstance(state, SensorState) else None
         self.log.add_sample(t, q, (1.0 - s) * self._q_reference[0] + s * self._q_reference[1], contact, foot_force_n)
-        truth = ctx.backend.truth()
         if truth is not None and truth.non_foot_contact and self.non_foot_contact_at is None:
             self.non_foot_contact_at = t
             ctx.event(t, "a body other than a foot touched the world")
-        if self.fell_at is None:
-            height, tilt = float(q[2]), float(np.abs(q[3:5]).max())
-            if height < FELL_HEIGHT_M or tilt > FELL_ATTITUDE_RAD:
-                self.fell_at, self.fell_reason = t, f"CoM height {height:.3f} m, roll/pitch up to {tilt:.2f} rad"
-                ctx.event(t, f"fell: {self.fell_reason}")
+        q_est = self._q_estimate
+        if self.falls_estimated.update(t, float(q_est[2]), float(q_est[3]), float(q_est[4])) is not None:
+            ctx.event(t, f"fell (estimate): {self.falls_estimated.reason}")
+        if self.falls.update(t, float(q[2]), float(q[3]), float(q[4])) is not None:
+            ctx.event(t, f"fell: {self.falls.reason}")
 
-    def finished(self, t_s: float) -> bool:
-        """Half a second after a fall."""
-        return self.fell_at is not None and t_s > self.fell_at + 0.5
-
-    def done(self, ctx: RunContext, state: SensorState) -> bool:
-        return self._t0 is not None and self.finished(state.t_s - self._t0)
+    def done(self, ctx: RunContext, state: SensorState | CentroidalState) -> bool:
+        """Half a second after a fall seen in the estimate."""
+        fell_at = self.falls_estimated.fell_at_s if self._t0 is not None else None
+        return fell_at is not None and state.t_s - self._t0 > fell_at + 0.5
 
     # --- results ------------------------------------------------------------------------------
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
@@ -296,8 +297,8 @@ class RunCimpc(Experiment):
         q = np.asarray(log.q_actual)
         policy = getattr(self, "policy", None)
         out: dict[str, Any] = {
-            "reference": self.reference.name, "fell": self.fell_at is not None, "fell_at_s": self.fell_at,
-            "fell_reason": self.fell_reason or None, "non_foot_contact_at_s": self.non_foot_contact_at,
+            "reference": self.reference.name, "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s,
+            "fell_reason": self.falls.reason or None, "non_foot_contact_at_s": self.non_foot_contact_at,
             "distance_m": float(q[-1, 0] - q[0, 0]) if q.size else 0.0,
             "tracking_error": log.tracking_errors(),
             **log.solver(self.p.time_budget_ms),

@@ -1,10 +1,9 @@
-"""Trot under the convex MPC, with or without the reaction wheels, and take an impulse (thesis §2.7.1).
+"""Trot under the convex MPC, with or without the reaction wheels, and take a push (thesis §2.7.1).
 
-Timeline: standing for the hardware soft start's SOFT_START_S (MPC on four feet; the same on every backend, so
-the gait starts on full gains everywhere), then the gait, the commanded speed ramped in over 1 s.
-The impulse F along a body axis for d seconds at t_imp is applied by the simulator at a point of the trunk;
-it is a disturbance, not a control input, so it uses the simulator's pose. Metrics come from ground truth
-when the backend has it (MuJoCo), else from the estimator; `estimated_distance_m` and
+Timeline (quadcal.experiments.timeline): standing for the hardware soft start, then the gait, the commanded speed
+ramped in over 1 s. The push (quadcal.experiments.disturbances; by default F along body y for 0.05 s at 3.6 s) is
+the simulator's. A fall seen in the estimate ends the run half a second later. Metrics come from the trace:
+ground truth when the backend has it (MuJoCo), else the estimator; `estimated_distance_m` and
 `estimated_mean_speed_error_mps` come from the estimator on every backend (what a run on the robot can compare).
 """
 
@@ -16,23 +15,22 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.robot import Command, SensorState, StartPose
-from quadcal.control.locomotion import LocomotionController, VelocityCommand
+from quadcal.backends.base import Simulator
+from quadcal.robot import Command, GroundTruth, SensorState, StartPose
+from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
+from quadcal.experiments.disturbances import Disturbances, Push
+from quadcal.experiments.falls import FallDetector
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
-from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy
-from quadcal.profile import Profile, ProfileFile
-from quadcal.safety import SOFT_START_S
+from quadcal.experiments.timeline import Timeline
+from quadcal.experiments.trace import Trace
+from quadcal.rotations import quat_wxyz_to_rpy
+from quadcal.profile import FallThresholds, Profile, ProfileFile
 from quadcal.units import RAD_S_TO_RPM
 
-STAND_S = SOFT_START_S  # the gait starts once a hardware run's soft start has the gains up
-RAMP_S = 1.0
-FELL_HEIGHT_M = 0.12
-FELL_ATTITUDE_RAD = 1.0
+TIMELINE = Timeline()
 RECOVERED_RAD = 0.05
-AXES = {"x": 0, "y": 1, "z": 2}
-IMPULSE_POINT_MAX_M = 0.5  # the trunk is 0.27 × 0.19 × 0.11 m
 MPC_RATE_MAX_HZ = 10_000.0  # the fastest control tick a profile allows (control_dt_s ≥ 1e-4 s)
 
 
@@ -43,35 +41,31 @@ class RunMpcParams:
     duration_s: float = 10.0
     wheels: bool = True
     mpc_rate_hz: float | None = None
-    impulse_n: float = 0.0
-    impulse_axis: str = "y"
-    impulse_time_s: float = 3.6
-    impulse_duration_s: float = 0.05
-    impulse_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    push_n: float = 0.0
+    push_axis: str = "y"
+    push_frame: str = "body"
+    push_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    push_duration_s: float = 0.05
+    push_at_s: float | None = 3.6
+    push_every_s: tuple[float, float] | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not STAND_S < self.duration_s <= 600:
-            raise InputError(f"--duration: expected more than the {STAND_S:g} s stand and at most 600 s, "
+        if not TIMELINE.stand_s < self.duration_s <= 600:
+            raise InputError(f"--duration: expected more than the {TIMELINE.stand_s:g} s stand and at most 600 s, "
                              f"got {self.duration_s:g}")
-        if self.impulse_axis not in AXES:
-            raise InputError(f"--impulse-axis: expected x, y or z, got '{self.impulse_axis}'")
-        if not 0 < self.impulse_duration_s <= 1.0:
-            raise InputError(f"--impulse-duration: expected 0 to 1 s, got {self.impulse_duration_s:g}")
-        if not -5000 <= self.impulse_n <= 5000:
-            raise InputError(f"--impulse: expected at most 5000 N, got {self.impulse_n:g}")
-        if self.impulse_n != 0 and not 0 <= self.impulse_time_s <= self.duration_s - self.impulse_duration_s:
-            raise InputError(f"--impulse-time: expected the impulse within the run, 0 to "
-                             f"{self.duration_s - self.impulse_duration_s:g} s, got {self.impulse_time_s:g}")
-        if not all(-IMPULSE_POINT_MAX_M <= v <= IMPULSE_POINT_MAX_M for v in self.impulse_point_m):
-            raise InputError(f"--impulse-point: expected each coordinate within ±{IMPULSE_POINT_MAX_M:g} m of the "
-                             f"trunk's origin, got {' '.join(f'{v:g}' for v in self.impulse_point_m)}")
+        self.push.check_within(self.duration_s)
         if self.mpc_rate_hz is not None and not 0 < self.mpc_rate_hz <= MPC_RATE_MAX_HZ:
             raise InputError(f"--mpc-rate: expected a positive rate of at most {MPC_RATE_MAX_HZ:g} Hz, "
                              f"got {self.mpc_rate_hz:g}")
         if not all(-2.0 <= v <= 2.0 for v in self.speed):
             raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {' '.join(f'{v:g}' for v in self.speed)}")
         check_seed(self.seed)
+
+    @property
+    def push(self) -> Push:
+        return Push(self.push_n, self.push_axis, self.push_frame, self.push_point_m, self.push_duration_s,
+                    self.push_at_s, self.push_every_s)
 
     def validate(self, profile: Profile) -> None:
         if self.gait not in profile.gaits:
@@ -94,20 +88,49 @@ def _tracking(vel_world_m_s: np.ndarray, yaw_rad: np.ndarray, ramped: np.ndarray
     return (float(err.mean()) if err.size else None), float(np.sum(v_forward) * dt_s)
 
 
+@dataclass(kw_only=True)
+class RunMpcTrace(Trace):
+    """One row a tick: attitude, velocity (world) and height from the truth where there is one, else the
+    estimate; the estimate's velocity and yaw; the controller's wheel torques (before the safety layer) and the
+    wheel speeds; the MPC's planned vertical foot forces."""
+
+    t_s: np.ndarray
+    roll_rad: np.ndarray
+    pitch_rad: np.ndarray
+    yaw_rad: np.ndarray
+    vel_world_m_s: np.ndarray
+    est_vel_world_m_s: np.ndarray
+    est_yaw_rad: np.ndarray
+    height_m: np.ndarray
+    wheel_torque_nm: np.ndarray
+    wheel_speed_rad_s: np.ndarray
+    planned_fz_n: np.ndarray
+    mpc_fallback: np.ndarray
+    DTYPES = {"mpc_fallback": bool}
+
+    @classmethod
+    def for_run(cls, duration_s: float, dt_s: float, n_wheels: int) -> "RunMpcTrace":
+        return cls.allocate(int(np.ceil(duration_s / dt_s)) + 2, {
+            "t_s": (), "roll_rad": (), "pitch_rad": (), "yaw_rad": (), "vel_world_m_s": (3,),
+            "est_vel_world_m_s": (3,), "est_yaw_rad": (), "height_m": (), "wheel_torque_nm": (n_wheels,),
+            "wheel_speed_rad_s": (n_wheels,), "planned_fz_n": (4,), "mpc_fallback": ()})
+
+
 class RunMpc(Experiment):
     name = "run-mpc"
 
     def __init__(self, params: RunMpcParams):
         self.p = params
         self.max_duration_s = params.duration_s
-        self.rows: dict[str, list[Any]] = {k: [] for k in (
-            "t", "roll", "pitch", "yaw", "vel", "est_vel", "est_yaw", "height", "tau_w", "speed_w", "fz",
-            "status")}
+        self.trace = RunMpcTrace.for_run(params.duration_s, params.duration_s, 0)  # sized in setup
         self.build_ms: list[float] = []
         self.solve_ms: list[float] = []
-        self.fell_at: float | None = None
-        self.fell_reason = ""
-        self._impulse_on = False
+        self.falls_estimated = FallDetector(FallThresholds())  # ends the run (the profile's, from setup)
+        self.falls = FallDetector(FallThresholds())  # grades it (truth where there is one)
+        self._info: LocomotionInfo | None = None
+
+    def disturbances(self) -> Disturbances:
+        return Disturbances(self.p.push, self.p.seed)
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         return standing_start(profile_file)
@@ -118,6 +141,10 @@ class RunMpc(Experiment):
         every = 1 if self.p.mpc_rate_hz is None else max(1, int(round(1.0 / (self.p.mpc_rate_hz * dt))))
         self.ctrl = LocomotionController(profile, dt, use_wheels=self.p.wheels, mpc_every=every)
         self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
+        self.trace = RunMpcTrace.for_run(self.p.duration_s, dt, len(profile.wheels))
+        self.falls_estimated = FallDetector(profile.falls)
+        # On a robot the estimate grades the run too.
+        self.falls = FallDetector(profile.falls) if isinstance(ctx.backend, Simulator) else self.falls_estimated
         # The start pose needs the kinematics model: load it here, not in the first tick (a hardware
         # watchdog counts that tick's time).
         self._start_pos_world_m = np.asarray(self.start_pose(ctx.profile_file).base_pos_world_m)
@@ -126,8 +153,8 @@ class RunMpc(Experiment):
         self._t0 = 0.0
 
     def _velocity(self, t: float) -> VelocityCommand:
-        """The commanded speed, ramped up over RAMP_S after the stand."""
-        ramp = min(max((t - STAND_S) / RAMP_S, 0.0), 1.0)
+        """The commanded speed, ramped up after the stand."""
+        ramp = TIMELINE.ramp(t)
         vx, vy, wz = self.p.speed
         return VelocityCommand(ramp * vx, ramp * vy, ramp * wz)
 
@@ -137,11 +164,10 @@ class RunMpc(Experiment):
             self._t0 = state.t_s
             self._started = True
         t = state.t_s - self._t0
-        if not self._gait_on and t >= STAND_S:
+        if not self._gait_on and TIMELINE.gait_started(t):
             self.ctrl.set_gait(self.p.gait, state.t_s)
             self._gait_on = True
             ctx.event(state.t_s, f"gait {self.p.gait} started")
-        self._disturb(ctx, t)
         cmd, info = self.ctrl.compute(state, state.t_s, self._velocity(t))
         if info.mpc_solved:
             self.build_ms.append(info.mpc.build_ms)
@@ -150,77 +176,57 @@ class RunMpc(Experiment):
                                            "solve_ms": info.mpc.solve_ms, "fallback": info.mpc.used_fallback,
                                            "forces_world_n": info.mpc.forces_world_n.ravel(),
                                            "wheel_torque_nm": info.mpc.wheel_torque_nm})
-        self._log(ctx, state, t, cmd, info)
+        self._info, self._wheel_cmd_nm = info, cmd.tau_wheel_nm.copy()
         return cmd
 
-    def _disturb(self, ctx: RunContext, t: float) -> None:
-        p = self.p
-        active = p.impulse_n != 0 and p.impulse_time_s <= t < p.impulse_time_s + p.impulse_duration_s
-        if active == self._impulse_on:
-            return
-        truth = ctx.backend.truth()
-        if truth is None:
-            raise InputError("--impulse needs a simulator backend (a real robot is pushed by hand)")
-        axis = np.zeros(3)
-        axis[AXES[p.impulse_axis]] = 1.0
-        force = quat_wxyz_to_matrix(truth.base_quat_wxyz) @ axis * p.impulse_n if active else np.zeros(3)
-        ctx.backend.apply_wrench("trunk", force, np.zeros(3), np.asarray(p.impulse_point_m))
-        self._impulse_on = active
-        if active:
-            ctx.event(ctx.backend.read_state().t_s,
-                      f"impulse {p.impulse_n:g} N along body {p.impulse_axis} for {p.impulse_duration_s:g} s")
-
-    def _log(self, ctx: RunContext, state: SensorState, t: float, cmd: Command, info: Any) -> None:
-        truth = ctx.backend.truth()
+    def observe(self, ctx: RunContext, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
+        """One trace row; falls in the estimate (they end the run) and in the truth (they grade it)."""
+        info = self._info
+        assert info is not None
+        t = state.t_s - self._t0
+        est = info.estimate
+        est_height = float(est.pos_world_m[2])
+        if self.falls_estimated.update(t, est_height, est.rpy_rad[0], est.rpy_rad[1]) is not None:
+            ctx.event(state.t_s, f"fell (estimate): {self.falls_estimated.reason}")
         if truth is not None:
             rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
             vel, height = truth.base_lin_vel_world_m_s, float(truth.base_pos_world_m[2])
-            if self.fell_at is None:
-                if height < FELL_HEIGHT_M or max(abs(rpy[0]), abs(rpy[1])) > FELL_ATTITUDE_RAD:
-                    self.fell_at, self.fell_reason = t, f"height {height:.3f} m, roll {rpy[0]:.2f}, pitch {rpy[1]:.2f}"
-                elif truth.non_foot_contact:
-                    self.fell_at, self.fell_reason = t, "a body other than a foot touched the ground"
-                if self.fell_at is not None:
-                    ctx.event(state.t_s, f"fell: {self.fell_reason}")
+            if self.falls.update(t, height, rpy[0], rpy[1], truth.non_foot_contact) is not None:
+                ctx.event(state.t_s, f"fell: {self.falls.reason}")
         else:
-            rpy, vel, height = info.estimate.rpy_rad, info.estimate.vel_world_m_s, float(info.estimate.pos_world_m[2])
-        r = self.rows
-        r["t"].append(t)
-        r["roll"].append(rpy[0])
-        r["pitch"].append(rpy[1])
-        r["yaw"].append(rpy[2])
-        r["vel"].append(vel.copy())
-        r["est_vel"].append(info.estimate.vel_world_m_s.copy())
-        r["est_yaw"].append(info.estimate.rpy_rad[2])
-        r["height"].append(height)
-        r["tau_w"].append(cmd.tau_wheel_nm.copy())
-        r["speed_w"].append(state.wheel_speed_rad_s.copy())
-        r["fz"].append(info.mpc.forces_world_n[:, 2].copy() if info.mpc is not None else np.zeros(4))
-        r["status"].append(info.mpc.used_fallback if info.mpc is not None else False)
+            rpy, vel, height = est.rpy_rad, est.vel_world_m_s, est_height
+        mpc = info.mpc
+        self.trace.append(t_s=t, roll_rad=rpy[0], pitch_rad=rpy[1], yaw_rad=rpy[2], vel_world_m_s=vel,
+                          est_vel_world_m_s=est.vel_world_m_s, est_yaw_rad=est.rpy_rad[2], height_m=height,
+                          wheel_torque_nm=self._wheel_cmd_nm, wheel_speed_rad_s=state.wheel_speed_rad_s,
+                          planned_fz_n=mpc.forces_world_n[:, 2] if mpc is not None else 0.0,
+                          mpc_fallback=mpc.used_fallback if mpc is not None else False)
 
     def done(self, ctx: RunContext, state: SensorState) -> bool:
-        return self.fell_at is not None and (state.t_s - self._t0) > self.fell_at + 0.5
+        fell_at = self.falls_estimated.fell_at_s
+        return fell_at is not None and (state.t_s - self._t0) > fell_at + 0.5
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
-        r = {k: np.asarray(v) for k, v in self.rows.items()}
-        t = r["t"]
-        walking = t >= STAND_S
-        roll, pitch = r["roll"], r["pitch"]
+        tr = self.trace.view()
+        t = tr.t_s
+        walking = TIMELINE.walking(t)
+        roll, pitch = tr.roll_rad, tr.pitch_rad
         att = np.hypot(roll, pitch)
         recovery = None
-        if self.p.impulse_n and t.size:
-            end = self.p.impulse_time_s + self.p.impulse_duration_s
+        push = self.p.push
+        if push.active and push.every_s is None and t.size:
+            end = push.at_s + push.duration_s  # type: ignore[operator]
             after = t >= end
-            if after.any() and self.fell_at is None:
+            if after.any() and not self.falls.fell:
                 outside = np.flatnonzero(after & (att > RECOVERED_RAD))
                 recovery = 0.0 if outside.size == 0 else (float(t[outside[-1]] - end) + ctx.backend.control_dt_s
                                                           if outside[-1] < len(t) - 1 else None)
-        ramped = t >= STAND_S + RAMP_S
+        ramped = TIMELINE.ramped(t)
         dt = ctx.backend.control_dt_s
-        speed_err, distance = _tracking(r["vel"], r["yaw"], ramped, self.p.speed, dt)
-        est_speed_err, est_distance = _tracking(r["est_vel"], r["est_yaw"], ramped, self.p.speed, dt)
+        speed_err, distance = _tracking(tr.vel_world_m_s, tr.yaw_rad, ramped, self.p.speed, dt)
+        est_speed_err, est_distance = _tracking(tr.est_vel_world_m_s, tr.est_yaw_rad, ramped, self.p.speed, dt)
         out: dict[str, Any] = {
-            "fell": self.fell_at is not None, "fell_at_s": self.fell_at, "fell_reason": self.fell_reason or None,
+            "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s, "fell_reason": self.falls.reason or None,
             "wheels_used": self.p.wheels,
             "peak_roll_error_rad": float(np.abs(roll[walking]).max()) if walking.any() else None,
             "peak_pitch_error_rad": float(np.abs(pitch[walking]).max()) if walking.any() else None,
@@ -233,8 +239,8 @@ class RunMpc(Experiment):
             "qp_failures": self.ctrl.mpc.failures,
         }
         if ctx.profile.wheels and t.size:
-            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(r["tau_w"], self.tau_max)
-            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(r["speed_w"])
+            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(tr.wheel_torque_nm, self.tau_max)
+            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(tr.wheel_speed_rad_s)
         else:
             out["wheel_torque_saturation_frac"] = None
             out["wheel_speed_max_rpm"] = None
@@ -242,31 +248,31 @@ class RunMpc(Experiment):
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or "")]
-        if self.p.impulse_n:
+        if self.p.push.active and self.p.push.every_s is None:
             rec = metrics.get("recovery_time_s")
             out.append(Target("recovered to within 0.05 rad", rec is not None,
-                              "never" if rec is None else f"{rec:.2f} s after the impulse"))
+                              "never" if rec is None else f"{rec:.2f} s after the push"))
         return out
 
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
         from quadcal.record.plots import new_figure, save
 
-        r = self.rows
-        t = np.asarray(r["t"])
+        tr = self.trace.view()
+        t = tr.t_s
         fig, axes = new_figure(4)
-        axes[0].plot(t, r["roll"], label="roll")
-        axes[0].plot(t, r["pitch"], label="pitch")
+        axes[0].plot(t, tr.roll_rad, label="roll")
+        axes[0].plot(t, tr.pitch_rad, label="pitch")
         axes[0].set_ylabel("attitude error (rad)")
         axes[0].legend()
         if ctx.profile.wheels:
-            tau, spd = np.stack(r["tau_w"]), np.stack(r["speed_w"]) * RAD_S_TO_RPM
+            tau, spd = tr.wheel_torque_nm, tr.wheel_speed_rad_s * RAD_S_TO_RPM
             for k, w in enumerate(ctx.profile.wheels):
                 axes[1].plot(t, tau[:, k], label=f"{w.name}")
                 axes[2].plot(t, spd[:, k], label=f"{w.name}")
             axes[1].legend()
         axes[1].set_ylabel("wheel torque (N·m)")
         axes[2].set_ylabel("wheel speed (RPM)")
-        fz = np.stack(r["fz"])
+        fz = tr.planned_fz_n
         for k, leg in enumerate(("FR", "FL", "RR", "RL")):
             axes[3].plot(t, fz[:, k], label=leg, lw=0.8)
         axes[3].set_ylabel("planned f_z (N)")

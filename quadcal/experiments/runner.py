@@ -1,12 +1,18 @@
-"""The one fixed-rate loop every experiment runs in: read state → experiment → safety → write → record.
+"""The one fixed-rate loop every experiment runs in, on every backend:
+
+    read state → step → (joint hold) → safety → write → pushes → observe(truth) → record → advance
 
 The runner owns timing (the backend's `advance()` paces the loop at control_dt), the safety layer and the
 recorder. Whatever ends the loop — done(), the time limit, a safety stop, a stop signal (Ctrl-C, SIGTERM,
 SIGHUP) or an exception — the same safe stop is sent and recorded on /command (after the newest state, if that
 was not recorded yet), the log is finished and, unless an exception escaped, summary.json is written.
-A backend that talks to hardware (it has `link_status()`) gets its link health recorded on /link and checked
+Capabilities are asked with isinstance: a RobotLink backend gets its link health recorded on /link and checked
 by the safety layer's watchdog every tick, and a soft start (joint gains ramped over SOFT_START_S); its counters
-after the close go into the summary and the log's outcome as `link`.
+after the close go into the summary and the log's outcome as `link`. A Simulator's ground truth goes to the
+experiment's `observe` (after the command is sent) and to /truth; pushes need a Simulator (else InputError).
+A robot backend reads SensorState and takes Command (/state, /command); a model backend (the centroidal model)
+reads and takes its own types, recorded together on their topic (`message()`); its input is checked finite
+and the safe stop sends it nothing (a model has no motors to stop).
 A stop signal takes effect at the start of a tick (a second one at once), never halfway through a send or a
 record; one that arrives after the loop (while the summary and report are written) is kept in the outcome's
 `stop_signal`, for the command to exit with, but does not make the finished run an interrupted one.
@@ -26,9 +32,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from quadcal import __version__
-from quadcal.backends.base import Backend
+from quadcal.backends.base import Backend, RobotLink, Simulator
 from quadcal.robot import Command, GroundTruth, SensorState
-from quadcal.errors import SafetyStop
+from quadcal.errors import InputError, SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile, profile_ref
 from quadcal.provenance import provenance
@@ -127,10 +133,14 @@ class _Recording:
             "kp_nm_per_rad": cmd.kp_nm_per_rad, "kd_nm_s_per_rad": cmd.kd_nm_s_per_rad,
             "tau_wheel_nm": cmd.tau_wheel_nm, "damping_only": int(cmd.damping_only)})
 
-    def tick(self, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
+    def tick(self, state: Any, cmd: Any, truth: GroundTruth | None) -> None:
         t_ns = int(round(state.t_s * 1e9))
-        self.state(state)
-        self.command(state.t_s, cmd)
+        if isinstance(state, SensorState):
+            self.state(state)
+            self.command(state.t_s, cmd)
+        else:  # a model backend: its state and input, one message on the model's topic
+            self.last_state = state
+            self.extra(type(state).TOPIC, state.t_s, {**state.message(), **cmd.message()})
         if truth is None:
             return
         if not self._truth_added:
@@ -158,9 +168,12 @@ class _Recording:
         ctx.events.clear()
 
 
-def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorded: SensorState | None,
-               t_s: float) -> None:
-    """Send the safe command and record it, after the newest state if that one was not recorded yet."""
+def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorded: Any, t_s: float) -> None:
+    """Send the safe command and record it, after the newest state if that one was not recorded yet
+    (a robot's; a model backend gets nothing)."""
+    newest = unrecorded if unrecorded is not None else rec.last_state
+    if newest is not None and not isinstance(newest, SensorState):
+        return
     cmd = safety.safe_command()
     backend.write_command(cmd)
     if unrecorded is not None:
@@ -170,11 +183,36 @@ def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorde
     rec.command(t_s, cmd)
 
 
+def _leaves_legs_free(cmd: Command) -> bool:
+    """No gain and no torque on any leg joint."""
+    return not (cmd.kp_nm_per_rad.any() or cmd.kd_nm_s_per_rad.any() or cmd.tau_joint_nm.any())
+
+
+def _filtered(cmd: Any, state: Any, hold: Command | None, safety: SafetyLayer) -> Any:
+    """The command the backend gets: a robot's through the joint hold (legs left free get it) and the safety
+    layer; a model's input checked finite."""
+    if not isinstance(cmd, Command):
+        values = cmd.message()
+        bad = next((k for k, v in values.items() if not np.isfinite(v).all()), None)
+        if bad is not None:
+            raise SafetyStop(f"non-finite command value in {bad} at t={state.t_s:.3f} s")
+        return cmd
+    if hold is not None and not cmd.damping_only and _leaves_legs_free(cmd):
+        cmd = Command(hold.tau_joint_nm.copy(), hold.q_des_rad, hold.dq_des_rad_s, hold.kp_nm_per_rad,
+                      hold.kd_nm_s_per_rad, cmd.tau_wheel_nm)
+    return safety.filter(cmd, state)
+
+
 def run_experiment(experiment: Experiment, backend: Backend, profile_file: ProfileFile, params: Any,
                    out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = (),
                    extra_metadata: Mapping[str, Mapping[str, str]] | None = None) -> RunOutcome:
     """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir.
     `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own."""
+    sim = backend if isinstance(backend, Simulator) else None
+    disturbances = experiment.disturbances()
+    if disturbances is not None and disturbances.active and sim is None:
+        backend.close()
+        raise InputError(f"--push-n: pushes need a simulator, the {backend.name} backend cannot push the robot")
     out_dir.mkdir(parents=True, exist_ok=True)
     profile = profile_file.profile
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
@@ -184,9 +222,9 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
-    link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
+    link = backend if isinstance(backend, RobotLink) else None
     link_final: dict[str, Any] | None = None  # the link's counters after the close, for the summary
-    safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link_status is not None else 0.0)
+    safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link is not None else 0.0)
     ctx = RunContext(profile_file=profile_file, backend=backend, params=params)
     safety_stop: str | None = None
     interrupted = False
@@ -194,7 +232,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     ticks = 0
     wall0 = time.perf_counter()
     t_first = t_last = 0.0
-    unrecorded: SensorState | None = None  # the newest state read, until it is recorded
+    unrecorded: Any = None  # the newest state read, until it is recorded
     with DeferredStop() as signals:
         with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
             rec = _Recording(recorder)
@@ -205,13 +243,19 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 t_first = state.t_s
                 while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
                     signals.check()
-                    if link_status is not None:
-                        status = link_status()
+                    if link is not None:
+                        status = link.link_status()
                         rec.link(state.t_s, status)
                         safety.check_link(status)
-                    cmd = safety.filter(experiment.step(ctx, state), state)
+                    cmd = _filtered(experiment.step(ctx, state), state, ctx.joint_hold, safety)
                     backend.write_command(cmd)
-                    rec.tick(state, cmd, backend.truth())
+                    truth = sim.truth() if sim is not None else None
+                    if disturbances is not None and sim is not None and truth is not None:
+                        pushed = disturbances.update(sim, state.t_s - t_first, truth)
+                        if pushed is not None:
+                            ctx.event(state.t_s, pushed)
+                    experiment.observe(ctx, state, cmd, truth)
+                    rec.tick(state, cmd, truth)
                     unrecorded = None
                     rec.flush_events(ctx)
                     backend.advance()
@@ -235,8 +279,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                     _safe_stop(backend, safety, rec, unrecorded, t_last)
                 finally:
                     backend.close()
-                    if link_status is not None:
-                        link_final = link_status()
+                    if link is not None:
+                        link_final = link.link_status()
                         rec.link(t_last, link_final, force=True)
             wall_s = time.perf_counter() - wall0
             sim_s = t_last - t_first + (backend.control_dt_s if ticks else 0.0)

@@ -2,7 +2,7 @@
 disturbance: roll and pitch from /state imu_quat_wxyz, wheel torque from /command tau_wheel_nm, and the
 MPC solve time from /mpc solve_ms when the log has it.
 
-Time zero is the first /events message naming an impulse or a free fall, else the first message.
+Time zero is the first /events message naming a push (or an impulse) or a free fall, else the first message.
 A complete log that verifies (reader.read_log) is sampled through its chunk and message indexes, decoding
 only the kept messages; a truncated or damaged one is read message by message, without its bad chunks.
 """
@@ -29,7 +29,7 @@ from quadcal.record.reader import (chunk_data, chunk_records, decode_json_object
                                    read_span, verified_summary)
 
 STATE, COMMAND, MPC, EVENTS = "/state", "/command", "/mpc", "/events"
-ALIGN_WORDS = ("impulse", "free fall")
+ALIGN_WORDS = ("impulse", "push", "free fall")  # "impulse": logs from before pushes had one name
 MAX_POINTS = 2000  # per topic: more than a plot's pixels across, few enough to decode fast
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD_BYTES = 9 + 22  # record head + channel id, sequence, log time, publish time

@@ -24,9 +24,9 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return exc.value.code, out, err
 
 
-def test_short_trot_with_an_impulse_gives_a_complete_summary(tmp_path: Path, capsys) -> None:
+def test_short_trot_with_a_push_gives_a_complete_summary(tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
-    code, stdout, err = _run(["run-mpc", "--duration", "2.2", "--impulse", "250", "--impulse-time", "1.6",
+    code, stdout, err = _run(["run-mpc", "--duration", "2.2", "--push-n", "250", "--push-at-s", "1.6",
                               "--out", str(out), "--json"], capsys)
     assert code == 0, err
     summary = json.loads(stdout)
@@ -42,7 +42,7 @@ def test_short_trot_with_an_impulse_gives_a_complete_summary(tmp_path: Path, cap
         assert 0 < metrics[timing]["median"] <= metrics[timing]["p99"] <= metrics[timing]["max"]
     assert (out / "report.md").is_file() and (out / "run_mpc.png").is_file() and (out / "mpc_tick_hist.png").is_file()
     assert read_log(out / "run.mcap").channels["/mpc"].message_count == summary["ticks"]  # MPC every tick
-    assert any("impulse 250 N" in msg["message"] for _, _, msg in iter_messages(out / "run.mcap", {"/events"}))
+    assert any("push +250 N" in msg["message"] for _, _, msg in iter_messages(out / "run.mcap", {"/events"}))
 
 
 def test_base_mpc_on_the_bare_a1_at_a_lower_mpc_rate(tmp_path: Path, capsys) -> None:
@@ -59,7 +59,7 @@ def test_base_mpc_on_the_bare_a1_at_a_lower_mpc_rate(tmp_path: Path, capsys) -> 
 
 @pytest.mark.parametrize("argv, words", [
     (["--profile", "a1"], "has no wheel module"),
-    (["--impulse-axis", "q"], "'q' is not one of"),
+    (["--push-axis", "q"], "'q' is not one of"),
     (["--duration", "0.1"], "--duration: expected more than the 1 s stand"),
     (["--mpc-rate", "0"], "--mpc-rate: expected a positive rate"),
     (["--gait", "gallop"], "--gait: 'gallop' is not in profile"),

@@ -1,5 +1,6 @@
-"""The Backend contract on MuJoCo and on the hardware backend over the emulator; what the hardware backend
-sends before the first state and when no state comes; the parts only a simulator has."""
+"""The Backend contract on the FakeBackend, MuJoCo and the hardware backend over the emulator, with each one's
+capabilities; what the hardware backend sends before the first state and when no state comes; pushes and the
+joint-lock hold through the runner."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import numpy as np
 import pytest
 
 from quadcal.robot import N_JOINTS, Command, GroundTruth, SensorState, StartPose
+from quadcal.backends.base import Backend, RobotLink, Simulator
+from quadcal.backends.fake import JOINT_INERTIA_KGM2, FakeBackend
 from quadcal.backends.hardware.backend import OPEN_TIMEOUT_S, HardwareBackend, null_sensor_state
 from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState, \
@@ -18,6 +21,9 @@ from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO,
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.cli.common import HardwareOptions, with_hardware_addresses
 from quadcal.errors import BackendError, InputError
+from quadcal.experiments.base import Experiment
+from quadcal.experiments.run_mpc import RunMpc, RunMpcParams
+from quadcal.experiments.runner import run_experiment
 from quadcal.profile import load_profile
 
 TICKS = 20
@@ -28,12 +34,17 @@ def _hardware(profile_path, robot: tuple[str, int], can=("udp_multicast", None))
     return HardwareBackend(pf.profile)
 
 
-@pytest.fixture(params=["mujoco", "hardware"])
+CAPABILITIES = {"fake": (False, False), "mujoco": (True, False), "hardware": (False, True)}  # Simulator, RobotLink
+
+
+@pytest.fixture(params=["fake", "mujoco", "hardware"])
 def backend(request, hw_profile, emulator):
     path = hw_profile()
-    if request.param == "mujoco":
-        profile = load_profile(path).profile
-        stand = tuple(np.tile(profile.gains.stand_q_rad, 4))
+    profile = load_profile(path).profile
+    stand = tuple(np.tile(profile.gains.stand_q_rad, 4))
+    if request.param == "fake":
+        b = FakeBackend(profile, start=StartPose(q_joint_rad=stand))
+    elif request.param == "mujoco":
         b = MujocoBackend(profile, start=StartPose((0, 0, 0.5), q_joint_rad=stand))
     else:
         em = emulator(path, "--start", "stand")
@@ -56,10 +67,30 @@ def test_read_write_advance_close(backend):
     periods = (s.t_s - s0.t_s) / dt
     assert 0 < periods <= TICKS + 1e-6 and abs(periods - round(periods)) < 1e-6  # robot time, in whole ticks
     assert np.allclose(s.q_joint_rad, s0.q_joint_rad, atol=0.05)
-    truth = backend.truth()
-    assert isinstance(truth, GroundTruth) if backend.name == "mujoco" else truth is None
-    backend.close()
+    assert isinstance(backend, Backend)
+    assert (isinstance(backend, Simulator), isinstance(backend, RobotLink)) == CAPABILITIES[backend.name]
+    if isinstance(backend, Simulator):
+        assert isinstance(backend.truth(), GroundTruth)
+    with backend as same:
+        assert same is backend
     backend.close()  # a second close does nothing
+
+
+def test_fake_joint_follows_the_servo_law_by_semi_implicit_euler(hw_profile):
+    """One period from rest at q = 0 under kp = 10, τ_ff = 0.5: τ = 0.5 + 10 (q_des − 0), dq = τ/I dt, q = dq dt."""
+    profile = load_profile(hw_profile()).profile
+    b = FakeBackend(profile, start=StartPose(q_joint_rad=tuple(np.zeros(N_JOINTS))))
+    cmd = Command.joint_pd(np.full(N_JOINTS, 0.01), 10.0, 0.0, b.n_wheels)
+    cmd.tau_joint_nm[:] = 0.5
+    b.write_command(cmd)
+    b.advance()
+    s = b.read_state()
+    dt = profile.control.control_dt_s
+    tau = 0.5 + 10.0 * 0.01
+    np.testing.assert_allclose(s.tau_joint_nm, tau, rtol=1e-12)
+    np.testing.assert_allclose(s.dq_joint_rad_s, tau / JOINT_INERTIA_KGM2 * dt, rtol=1e-12)
+    np.testing.assert_allclose(s.q_joint_rad, tau / JOINT_INERTIA_KGM2 * dt * dt, rtol=1e-12)
+    assert s.t_s == dt
 
 
 @pytest.mark.parametrize("wheel_driver", ["odrive", "mit"])
@@ -188,58 +219,52 @@ def test_no_wheel_feedback_names_the_can_bus(hw_profile):
         robot.close()
 
 
-def test_pushes_need_a_simulator(hw_profile, emulator):
-    path = hw_profile()
-    em = emulator(path, "--start", "stand")
-    b = _hardware(path, ("127.0.0.1", em.port))
-    try:
-        with pytest.raises(InputError, match="pushes need a simulator"):
-            b.apply_wrench("trunk", np.zeros(3), np.zeros(3))
-    finally:
-        b.close()
+def test_pushes_need_a_simulator(hw_profile, tmp_path):
+    """A push on a backend that is not a Simulator is refused before the run starts, and the backend closed."""
+    pf = load_profile(hw_profile())
+    b = FakeBackend(pf.profile)
+    params = RunMpcParams(duration_s=2.0, push_n=50.0, push_at_s=1.5)
+    with pytest.raises(InputError, match="--push-n: pushes need a simulator"):
+        run_experiment(RunMpc(params), b, pf, params, tmp_path / "run", command_line="test")
+    assert b.closed and not (tmp_path / "run").exists()
 
 
-def test_lock_sends_the_lock_gains_after_the_soft_start(hw_profile):
-    """lock_joints(q) makes the legs a servo hold at q with the profile's lock gains (ramped in like any command)."""
-    robot = UdpRobotEndpoint("127.0.0.1", 0)
-    seen: list[LowCmd] = []
-    done = threading.Event()
+class _LockAndLetGo(Experiment):
+    """Locks the joints at q in setup and commands nothing on the legs (zero gains, zero torque)."""
 
-    def serve() -> None:  # a standing robot whose µs clock jumps by 1 s a command (within the 2 × 0.5 s watchdog
-        # the link allows): the soft start is soon over
-        while not done.is_set():
-            if (lc := robot.poll()) is not None:
-                seen.append(lc)
-                robot.reply(sensors_to_lowstate(standing, 1_000_000 * len(seen), lc.motor.mode[:N_JOINTS]).pack())
-            time.sleep(0.0002)
+    name = "lock"
+    max_duration_s = 0.01
 
-    path = hw_profile(base="a1")
-    standing = null_sensor_state(load_profile(path).profile)
-    thread = threading.Thread(target=serve, daemon=True)
-    thread.start()
-    gains = load_profile(path).profile.gains
-    q = np.tile(gains.stand_q_rad, 4)
-    try:
-        b = _hardware(path, robot.local_address)
-        b.lock_joints(q)
-        for _ in range(3):
-            b.read_state()
-            b.write_command(Command.zero(0))
-            b.advance()
-        time.sleep(0.01)
-        held = seen[-1]
-        b.lock_joints(None)
-        b.write_command(Command.zero(0))
-        time.sleep(0.01)
-        released = seen[-1]
-        b.close()
-    finally:
-        done.set()
-        thread.join()
-        robot.close()
-    m = held.motor
-    assert (m.mode[:N_JOINTS] == MODE_SERVO).all()
-    np.testing.assert_allclose(m.kp_nm_per_rad[:N_JOINTS], gains.lock_kp_nm_per_rad, rtol=1e-6)
-    np.testing.assert_allclose(m.kd_nm_s_per_rad[:N_JOINTS], gains.lock_kd_nm_s_per_rad, rtol=1e-6)
-    np.testing.assert_allclose(m.q_rad[:N_JOINTS], q, atol=1e-6)
-    np.testing.assert_array_equal(released.motor.kp_nm_per_rad[:N_JOINTS], 0.0)
+    def __init__(self, q):
+        self.q = q
+
+    def setup(self, ctx):
+        ctx.lock_joints(self.q)
+
+    def step(self, ctx, state):
+        return Command.zero(ctx.backend.n_wheels)
+
+
+class _Spy(FakeBackend):
+    def __init__(self, profile):
+        super().__init__(profile)
+        self.sent: list[Command] = []
+
+    def write_command(self, cmd):
+        self.sent.append(cmd)
+        super().write_command(cmd)
+
+
+def test_the_runner_holds_locked_joints_with_the_lock_gains(hw_profile, tmp_path):
+    """ctx.lock_joints(q): a command that leaves the legs free goes out as the hold at q with the profile's lock
+    gains (through the safety layer); the run's safe stop is still damping."""
+    pf = load_profile(hw_profile(base="a1"))
+    gains = pf.profile.gains
+    q = np.tile(gains.stand_q_rad, 4) + 0.01
+    b = _Spy(pf.profile)
+    run_experiment(_LockAndLetGo(q), b, pf, {"seed": 0}, tmp_path / "run", command_line="test")
+    held, last = b.sent[-2], b.sent[-1]
+    np.testing.assert_array_equal(held.kp_nm_per_rad, gains.lock_kp_nm_per_rad)
+    np.testing.assert_array_equal(held.kd_nm_s_per_rad, gains.lock_kd_nm_s_per_rad)
+    np.testing.assert_array_equal(held.q_des_rad, q)
+    assert last.damping_only and len(b.sent) == 10 + 1  # 10 ticks of 1 ms, then the safe stop

@@ -40,8 +40,8 @@ def _runfile(tmp_path: Path, text: str, name: str = "run.yaml") -> Path:
 
 
 DROP = "command: drop-test\nprofile: a1_rw\n"
-MPC = "command: run-mpc\nprofile: a1_rw\nparams: {duration: 6, impulse: 100}\n"
-CIMPC = "command: run-cimpc\nprofile: a1\nparams: {push_newtons: 20, duration: 3}\n"
+MPC = "command: run-mpc\nprofile: a1_rw\nparams: {duration: 6, push_n: 100}\n"
+CIMPC = "command: run-cimpc\nprofile: a1\nparams: {push_n: 20, duration: 3}\n"
 BEAM = "command: beam-walk\nprofile: a1_rw\n"
 
 
@@ -50,14 +50,15 @@ BEAM = "command: beam-walk\nprofile: a1_rw\n"
     (DROP, "pitch=.nan", "--pitch: expected |angle| ≤ 1.2 rad, got nan"),
     (DROP, "roll=.nan", "--roll: expected |angle| ≤ 1.2 rad, got nan"),
     (DROP, "seed=-1", "--seed: expected a whole number 0 to 2^63 - 1, got -1"),
-    (MPC, "impulse=.nan", "--impulse: expected at most 5000 N, got nan"),
+    (MPC, "push_n=.nan", "--push-n: expected at most 5000 N, got nan"),
     (MPC, "speed=[.nan, 0, 0]", "--speed: expected |v| ≤ 2 m/s (or rad/s), got nan 0 0"),
-    (MPC, "impulse_point=[0, .nan, 0]", "--impulse-point: expected each coordinate within ±0.5 m"),
+    (MPC, "push_point=[0, .nan, 0]", "--push-point: expected each coordinate within ±0.5 m"),
     (MPC, "mpc_rate=.nan", "--mpc-rate: expected a positive rate of at most 10000 Hz, got nan"),
-    (MPC, "impulse_time=-0.1", "--impulse-time: expected the impulse within the run, 0 to 5.95 s, got -0.1"),
-    (MPC, "impulse_time=5.96", "--impulse-time: expected the impulse within the run, 0 to 5.95 s, got 5.96"),
-    (CIMPC, "push_time=.nan", "--push-time: expected a time within the run"),
-    (CIMPC, "push_time=2.95", "--push-time: expected the 0.1 s push within the 3 s run, 0 to 2.9 s, got 2.95"),
+    (MPC, "push_at_s=-0.1", "--push-at-s: expected 0 to 600 s, got -0.1"),
+    (MPC, "push_at_s=5.96", "--push-at-s: expected the 0.05 s push within the 6 s run, 0 to 5.95 s, got 5.96"),
+    (MPC, "push_every_s=[2, 1]", "--push-every-s: expected 0 < MIN ≤ MAX ≤ 600 s, got 2 1"),
+    (CIMPC, "push_at_s=.nan", "--push-at-s: expected 0 to 600 s, got nan"),
+    (CIMPC, "push_at_s=2.95", "--push-at-s: expected the 0.1 s push within the 3 s run, 0 to 2.9 s, got 2.95"),
     (BEAM, "com_error_mm=.nan", "--com-error-mm: expected at most 50 mm, got nan"),
     (BEAM, "seed=-1", "--seed: expected a whole number 0 to 2^63 - 1, got -1"),
 ])
@@ -69,10 +70,10 @@ def test_run_check_runs_the_experiments_own_checks(tmp_path: Path, quadcal: Cli,
 
 
 def test_the_bounds_are_inclusive_and_good_values_check_out(tmp_path: Path, quadcal: Cli) -> None:
-    for name, text in (("mpc", MPC.replace("impulse: 100", "impulse: 100, impulse_time: 5.95, mpc_rate: 10000, "
-                                           "impulse_point: [0.5, -0.5, 0]")),
+    for name, text in (("mpc", MPC.replace("push_n: 100", "push_n: 100, push_at_s: 5.95, mpc_rate: 10000, "
+                                           "push_point: [0.5, -0.5, 0]")),
                        ("drop", DROP + "params: {pitch: 1.2, roll: -1.2, height: 3}\n"),
-                       ("cimpc", CIMPC.replace("duration: 3", "duration: 3, push_time: 2.9"))):
+                       ("cimpc", CIMPC.replace("duration: 3", "duration: 3, push_at_s: 2.9"))):
         code, out, err = quadcal("run", str(_runfile(tmp_path, text, f"{name}.yaml")), "--check")
         assert code == 0 and ": ok: quadcal " in out, err
 

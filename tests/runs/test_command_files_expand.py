@@ -17,18 +17,18 @@ from quadcal.runfile import check_args, command_args, load_runfile, with_overrid
 COMMANDS = Path(__file__).resolve().parents[2] / "commands"
 SIM = ["--profile", "a1_rw", "--backend", "mujoco"]
 TROT = SIM + ["--gait", "trot", "--speed", "0.3", "0.0", "0.0"]
-IMPULSE = TROT + ["--duration", "6.0", "--impulse-axis", "y", "--impulse-time", "3.6", "--impulse-duration", "0.05"]
+IMPULSE = TROT + ["--duration", "6.0", "--push-axis", "y", "--push-at-s", "3.6", "--push-duration-s", "0.05"]
 
 # (file, --set assignments, the equivalent command line after the command's name)
 EXPANSIONS = [
-    ("beam_walk_seeds.yaml", (), SIM + ["--speed", "0.2", "--push-newtons", "15"]),
+    ("beam_walk_seeds.yaml", (), SIM + ["--speed", "0.2", "--push-n", "15"]),
     ("beam_walk_seeds.yaml", ("no_wheels=false", "com_error_mm=10", "seed=3"),
-     SIM + ["--speed", "0.2", "--push-newtons", "15", "--com-error-mm", "10", "--seed", "3"]),
+     SIM + ["--speed", "0.2", "--push-n", "15", "--com-error-mm", "10", "--seed", "3"]),
     ("beam_walk_seeds.yaml", ("no_wheels=true", "com_error_mm=0", "seed=0"),
-     SIM + ["--speed", "0.2", "--push-newtons", "15", "--no-wheels", "--com-error-mm", "0", "--seed", "0"]),
+     SIM + ["--speed", "0.2", "--push-n", "15", "--no-wheels", "--com-error-mm", "0", "--seed", "0"]),
     ("beam_walk_width.yaml", (), SIM + ["--speed", "0.2"]),
-    ("beam_walk_width.yaml", ("beam_width=0.025", "push_newtons=15"),
-     SIM + ["--speed", "0.2", "--beam-width", "0.025", "--push-newtons", "15"]),
+    ("beam_walk_width.yaml", ("beam_width=0.025", "push_n=15"),
+     SIM + ["--speed", "0.2", "--beam-width", "0.025", "--push-n", "15"]),
     ("calibrate_com_montecarlo.yaml", (), SIM + ["--tolerance-mm", "1.0", "--t-thres", "0.4", "--tilt-deg", "10.0"]),
     ("calibrate_com_montecarlo.yaml", ("sim_payload=[1.5, 0.01, -0.02, 0.03]", "seed=7"),
      SIM + ["--tolerance-mm", "1.0", "--t-thres", "0.4", "--tilt-deg", "10.0",
@@ -42,8 +42,8 @@ EXPANSIONS = [
      SIM + ["--height", "0.3", "--horizon", "20", "--no-wheels"]),
     ("run_cimpc_trot.yaml", (), ["--profile", "a1", "--backend", "mujoco", "--policy", "trot", "--duration", "10"]),
     ("run_mpc_impulse_sweep.yaml", (), IMPULSE),
-    ("run_mpc_impulse_sweep.yaml", ("no_wheels=false", "impulse=300"), IMPULSE + ["--impulse", "300"]),
-    ("run_mpc_impulse_sweep.yaml", ("no_wheels=true", "impulse=700"), IMPULSE + ["--no-wheels", "--impulse", "700"]),
+    ("run_mpc_impulse_sweep.yaml", ("no_wheels=false", "push_n=300"), IMPULSE + ["--push-n", "300"]),
+    ("run_mpc_impulse_sweep.yaml", ("no_wheels=true", "push_n=700"), IMPULSE + ["--no-wheels", "--push-n", "700"]),
     ("run_mpc_trot.yaml", (), TROT + ["--duration", "10.0"]),
 ]
 # Points per shipped sweep, from each file's sweep section: grid sizes times seeds.

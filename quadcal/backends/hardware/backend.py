@@ -41,7 +41,8 @@ import time
 import can
 import numpy as np
 
-from quadcal.robot import Command, GroundTruth, SensorState, StartPose
+from quadcal.robot import Command, SensorState, StartPose
+from quadcal.backends.base import ClosingContext
 from quadcal.backends.hardware.can_bus import open_bus
 from quadcal.backends.hardware.can_mit import MitRanges, MitWheels
 from quadcal.backends.hardware.can_odrive import OdriveWheels
@@ -50,9 +51,9 @@ from quadcal.backends.hardware.udp_link import LinkStats, UdpLink, tick_ahead
 from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, TICK_S, LowState, \
     command_to_lowcmd, lowstate_to_sensors, sensors_to_lowstate
 from quadcal.backends.hardware.wheel_driver import WheelDriver, WheelFeedback
-from quadcal.errors import BackendError, InputError
+from quadcal.errors import BackendError
 from quadcal.profile import Hardware, Profile
-from quadcal.safety import SOFT_START_S, SafetyLayer, check_link_trust
+from quadcal.safety import SafetyLayer, check_link_trust
 from quadcal.constants import GRAVITY_M_S2
 
 OPEN_TIMEOUT_S = 1.0
@@ -98,11 +99,6 @@ def null_sensor_state(profile: Profile) -> SensorState:
 def period_ticks(control_dt_s: float) -> int:
     """A control period on the robot's clock, in LowState ticks."""
     return round(control_dt_s / TICK_S)
-
-
-def _leaves_legs_free(cmd: Command) -> bool:
-    """No gain and no torque on any leg joint."""
-    return not (cmd.kp_nm_per_rad.any() or cmd.kd_nm_s_per_rad.any() or cmd.tau_joint_nm.any())
 
 
 class _NullLink:
@@ -162,7 +158,7 @@ class _NullWheels:
         """Nothing to close."""
 
 
-class HardwareBackend:
+class HardwareBackend(ClosingContext):
     """The robot named by the profile's `hardware` section (see the module notes)."""
 
     def __init__(self, profile: Profile, *, start: StartPose = StartPose(), dry_run: bool = False) -> None:
@@ -177,8 +173,6 @@ class HardwareBackend:
         self._can = f"CAN {can_address(hw)} ({hw.wheel_driver} nodes {list(hw.wheel_node_ids[:self.n_wheels])})"
         self._safe_lowcmd = command_to_lowcmd(SafetyLayer(profile).safe_command()).pack()
         self._zero_wheel_nm = np.zeros(self.n_wheels)
-        self._lock: Command | None = None
-        self._lock_safety = SafetyLayer(profile, soft_start_s=SOFT_START_S)
         self._newest: LowState | None = None
         self._robot_ticks = 0
         self._wheel_feedback = WheelFeedback(np.zeros(self.n_wheels), math.inf, ())
@@ -323,22 +317,11 @@ class HardwareBackend:
 
     def write_command(self, cmd: Command) -> None:
         """Send the command: wheel torques on CAN first, then the legs' LowCmd (so a robot stepping on the
-        LowCmd has the torques). While joints are locked, a command that leaves the legs free (no gain, no torque)
-        gets the lock hold for them; one that drives the legs itself (the drop test sends the hold) goes as it is."""
-        if self._lock is not None and not cmd.damping_only and _leaves_legs_free(cmd):
-            cmd = self._with_lock(cmd)
+        LowCmd has the torques)."""
         if self._wheels is not None:
             self._wheels.set_torque(self._zero_wheel_nm if cmd.damping_only else cmd.tau_wheel_nm)
         self._link.send(command_to_lowcmd(cmd).pack(), MODE_DAMPING if cmd.damping_only else MODE_SERVO)
         self._awaiting_reply = True
-
-    def _with_lock(self, cmd: Command) -> Command:
-        """The command with its legs replaced by the lock hold, passed through the same limits and soft start."""
-        assert self._lock is not None and self._newest is not None
-        state = lowstate_to_sensors(self._newest, self._robot_time_s(), self._wheel_feedback.speed_rad_s)
-        hold = self._lock_safety.filter(self._lock, state)
-        return Command(hold.tau_joint_nm, hold.q_des_rad, hold.dq_des_rad_s, hold.kp_nm_per_rad,
-                       hold.kd_nm_s_per_rad, cmd.tau_wheel_nm)
 
     def advance(self) -> None:
         """Return at the next tick deadline (control_dt after the previous one)."""
@@ -380,19 +363,6 @@ class HardwareBackend:
                 self._scheduling.restore()
                 gc.unfreeze()
 
-    def truth(self) -> GroundTruth | None:
-        return None
-
-    def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
-        """Hold the joints at q with the profile's lock gains (servo mode, see write_command); None releases them."""
-        gains = self._profile.gains
-        self._lock = None if q_joint_rad is None else Command.joint_pd(
-            q_joint_rad, gains.lock_kp_nm_per_rad, gains.lock_kd_nm_s_per_rad, self.n_wheels)
-
-    def apply_wrench(self, body: str, force_world_n: np.ndarray, torque_world_nm: np.ndarray,
-                     point_in_body_m: np.ndarray | None = None) -> None:
-        raise InputError(f"pushes need a simulator: the hardware backend cannot apply a wrench to '{body}'")
-
     # --- link health ----------------------------------------------------------------------------------
     def link_status(self) -> dict[str, float | int | str]:
         """Packet counters and ages for /link and the safety layer's watchdog."""
@@ -404,7 +374,7 @@ class HardwareBackend:
             "link_fault": stats.fault,
             "behind_ticks": self._behind_ticks,
             "state_age_ms": 1e3 * self._link.age_s(), "crc_error_streak": self._crc_error_streak,
-            "overruns": self._overruns, "lock_active": int(self._lock is not None),
+            "overruns": self._overruns,
             "realtime_priority": self._scheduling.granted_priority, "realtime_refused": self._scheduling.refused}
         if self._wheels is not None:
             errors = self._wheel_feedback.errors

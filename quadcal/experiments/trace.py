@@ -1,0 +1,50 @@
+"""Typed per-tick traces: a dataclass whose fields are numpy columns, preallocated and filled one tick at a time.
+
+A subclass declares its columns as `np.ndarray` fields and their per-sample shapes in `SHAPES` (a name → shape
+of one sample, or a callable of the experiment's sizes); `allocate` makes the buffers, `append` writes one tick
+(doubling the buffers when a run outlasts its estimate), and `view()` is the same dataclass over the ticks
+written so far, which metrics and plots read.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+
+T = TypeVar("T", bound="Trace")
+
+
+@dataclasses.dataclass(kw_only=True)
+class Trace:
+    DTYPES: ClassVar[dict[str, Any]] = {}  # columns that are not float64
+    n: int = 0
+
+    @classmethod
+    def allocate(cls: type[T], capacity: int, shapes: dict[str, tuple[int, ...]]) -> T:
+        """Empty buffers for `capacity` ticks; `shapes` gives every column's per-sample shape."""
+        columns = {f.name for f in dataclasses.fields(cls)} - {"n"}
+        if set(shapes) != columns:
+            raise ValueError(f"{cls.__name__}: shapes for {sorted(shapes)}, columns {sorted(columns)}")
+        capacity = max(int(capacity), 1)
+        return cls(n=0, **{k: np.zeros((capacity, *shape), dtype=cls.DTYPES.get(k, float))
+                           for k, shape in shapes.items()})
+
+    def _columns(self) -> list[str]:
+        return [f.name for f in dataclasses.fields(self) if f.name != "n"]
+
+    def append(self, **values: Any) -> None:
+        """One tick: a value for every column."""
+        names = self._columns()
+        if self.n == len(getattr(self, names[0])):
+            for k in names:
+                buf = getattr(self, k)
+                setattr(self, k, np.concatenate([buf, np.zeros_like(buf)]))
+        for k in names:
+            getattr(self, k)[self.n] = values[k]
+        self.n += 1
+
+    def view(self: T) -> T:
+        """The ticks written so far (views, not copies)."""
+        return dataclasses.replace(self, **{k: getattr(self, k)[:self.n] for k in self._columns()})
