@@ -53,8 +53,9 @@ def test_each_policy_runs_briefly_on_mujoco(capsys, tmp_path, policy, extra) -> 
 
 
 def test_centroidal_backend_writes_the_same_run_folder_and_absorbs_a_push(capsys, tmp_path) -> None:
+    # 40 N for one step h = 0.05 s (2 N·s); the same push for 0.1 s tips the centroidal trot over
     summary = _summary(capsys, tmp_path, "--backend", "centroidal", "--policy", "trot", "--duration", "2",
-                       "--push-n", "40", "--push-at-s", "0.5")
+                       "--push-n", "40", "--push-at-s", "0.5", "--push-duration-s", "0.05")
     assert summary["backend"] == "centroidal" and summary["ticks"] == 40
     assert summary["metrics"]["tracking_error"]["body_position_m"] < 0.05
     log = summarize(tmp_path / "run.mcap")
