@@ -25,7 +25,7 @@ import numpy as np
 
 from quadcal.backends.base import Backend, Simulator
 from quadcal.experiments.disturbances import Disturbances
-from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
+from quadcal.robot import Command, GroundTruth, SceneSpec, StartPose
 from quadcal.errors import InputError
 from quadcal.model import standing
 from quadcal.profile import ProfileFile

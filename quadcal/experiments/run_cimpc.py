@@ -288,8 +288,8 @@ class RunCimpc(Experiment):
 
     def done(self, ctx: RunContext, state: SensorState | CentroidalState) -> bool:
         """Half a second after a fall seen in the estimate."""
-        fell_at = self.falls_estimated.fell_at_s if self._t0 is not None else None
-        return fell_at is not None and state.t_s - self._t0 > fell_at + 0.5
+        fell_at = self.falls_estimated.fell_at_s
+        return fell_at is not None and self._t0 is not None and state.t_s - self._t0 > fell_at + 0.5
 
     # --- results ------------------------------------------------------------------------------
     def metrics(self, ctx: RunContext) -> dict[str, Any]:

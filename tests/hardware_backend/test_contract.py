@@ -14,10 +14,9 @@ import pytest
 from quadcal.robot import N_JOINTS, Command, GroundTruth, SensorState, StartPose
 from quadcal.backends.base import Backend, RobotLink, Simulator
 from quadcal.backends.fake import JOINT_INERTIA_KGM2, FakeBackend
-from quadcal.backends.hardware.backend import OPEN_TIMEOUT_S, HardwareBackend, null_sensor_state
+from quadcal.backends.hardware.backend import OPEN_TIMEOUT_S, HardwareBackend
 from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
-from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState, \
-    sensors_to_lowstate
+from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.cli.common import HardwareOptions, with_hardware_addresses
 from quadcal.errors import BackendError, InputError
