@@ -24,15 +24,21 @@ class Trace:
     @classmethod
     def allocate(cls: type[T], capacity: int, shapes: dict[str, tuple[int, ...]]) -> T:
         """Empty buffers for `capacity` ticks; `shapes` gives every column's per-sample shape."""
-        columns = {f.name for f in dataclasses.fields(cls)} - {"n"}
+        columns = set(cls._columns())
         if set(shapes) != columns:
             raise ValueError(f"{cls.__name__}: shapes for {sorted(shapes)}, columns {sorted(columns)}")
         capacity = max(int(capacity), 1)
         return cls(n=0, **{k: np.zeros((capacity, *shape), dtype=cls.DTYPES.get(k, float))
                            for k, shape in shapes.items()})
 
-    def _columns(self) -> list[str]:
-        return [f.name for f in dataclasses.fields(self) if f.name != "n"]
+    @classmethod
+    def _columns(cls) -> tuple[str, ...]:
+        """The column names, looked up once per class (append runs every tick)."""
+        names = cls.__dict__.get("_column_names")
+        if names is None:
+            names = tuple(f.name for f in dataclasses.fields(cls) if f.name != "n")
+            setattr(cls, "_column_names", names)
+        return names
 
     def append(self, **values: Any) -> None:
         """One tick: a value for every column."""
