@@ -16,8 +16,7 @@ from collections.abc import Mapping
 from pathlib import Path, PurePath
 from typing import Any
 
-from quadcal import yaml_text
-from quadcal.errors import InputError, ProfileError
+from quadcal.errors import InputError
 from quadcal.profile import ProfileFile, inheritance_chain
 
 OUTPUT_KEYS = ("video", "write_profile", "out_reference")  # run-file keys whose value is a file to write

@@ -24,12 +24,12 @@ import click
 
 from quadcal import yaml_text
 from quadcal.errors import InputError, brief
+from quadcal.experiments.registry import EXPERIMENTS, ExperimentEntry
 
 TOP_KEYS = ("command", "description", "profile", "backend", "params", "sweep")
 # Options a run file may not set in `params`: where they belong instead.
 RESERVED = {"profile": "the top-level 'profile' key", "backend": "the top-level 'backend' key",
             "out": "quadcal run --out", "overwrite": "quadcal run --overwrite", "json": "quadcal run --json"}
-REQUIRED_OPTIONS = ("--profile", "--backend", "--out")
 CLICK_MESSAGE_CHARS = 200
 # click Context.meta key under which `quadcal run` leaves the LogExtras for the runner.
 LOG_EXTRAS_KEY = "quadcal.log_extras"
@@ -106,13 +106,18 @@ def with_overrides(runfile: RunFile, assignments: tuple[str, ...]) -> RunFile:
     return replace(runfile, params=params, overrides=runfile.overrides + tuple(assignments), **top)
 
 
+def experiment_of(runfile: RunFile) -> ExperimentEntry:
+    """The registered experiment the run file's `command` names (tools such as `profile` are not runs)."""
+    entry = EXPERIMENTS.get(runfile.command)
+    if entry is None:
+        raise InputError(f"{runfile.path}: command: unknown command '{runfile.command}'"
+                         f"{did_you_mean(runfile.command, list(EXPERIMENTS))}")
+    return entry
+
+
 def command_args(runfile: RunFile, command: click.Command) -> list[str]:
     """The argument list for `command` (without its name); unknown keys get a "did you mean"."""
     options = _options_by_key(command)
-    missing = [opt for opt in REQUIRED_OPTIONS if not any(opt in o.opts for o, _ in options.values())]
-    if missing:
-        raise InputError(f"{runfile.path}: command: '{runfile.command}' is not an experiment command "
-                         f"(it has no {missing[0]} option)")
     defaults = click.Context(command, info_name=runfile.command)  # for Option.get_default only; never invoked
     argv: list[str] = []
     for top in ("profile", "backend"):

@@ -110,10 +110,11 @@ def report_cmd(log_path: Path, out: Path | None) -> None:
     """Write report.md again from a log alone: parameters, metrics, targets (when the experiment offers
     them) and plots of the log's signals. Exit 3 if the log is truncated or damaged (the report covers what
     was read)."""
+    from quadcal.experiments.registry import recompute_targets
     from quadcal.record.report import report_from_log
 
     path = _log_path(log_path)
-    result = report_from_log(path, out or path.parent)
+    result = report_from_log(path, out or path.parent, recompute_targets)
     click.echo(f"{result.path}: {result.targets_note}")
     if result.lost:
         raise LossyLog(f"{path}: {result.lost}; the report covers what was read")

@@ -17,19 +17,18 @@ import click
 
 from quadcal import __version__
 from quadcal.errors import QuadcalError
+from quadcal.experiments.registry import EXPERIMENTS
 from quadcal.stop_signals import raising_handlers, signal_of
 
-# name -> (module:attribute, one-line help). Listed here so `--help` needs no heavy import.
+# name -> (module:attribute, one-line help): the experiments from their registry, then the tools. Listed by
+# name so `--help` needs no heavy import.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "drop-test": ("quadcal.cli.drop_test:drop_test", "Reorient in mid-air with the reaction wheels alone."),
-    "emulate": ("quadcal.cli.emulate:emulate", "Run the simulated robot behind the real robot's UDP and CAN protocols."),
-    "run-mpc": ("quadcal.cli.run_mpc:run_mpc", "Trot under the convex MPC, with or without wheels; take impulses."),
-    "run-cimpc": ("quadcal.cli.run_cimpc:run_cimpc", "Contact-implicit MPC: trot, box climb, wall lean (eq. 3.32 force tracking)."),
-    "beam-walk": ("quadcal.cli.beam_walk:beam_walk", "Walk a narrow beam, feet on its centre line, with wheel assistance."),
-    "calibrate-com": ("quadcal.cli.calibrate_com:calibrate_com", "Find the CoM by bisection on two feet; write a calibrated profile."),
-    "excite-inertia": ("quadcal.cli.excite_inertia:excite_inertia", "Identify body inertia by sinusoidal excitation; write a calibrated profile."),
+    **{name: (entry.cli, entry.help) for name, entry in EXPERIMENTS.items()},
+    "emulate": ("quadcal.cli.emulate:emulate",
+                "Run the simulated robot behind the real robot's UDP and CAN protocols."),
     "log": ("quadcal.cli.log:log", "Read the MCAP logs runs write (summarize, compare, report, video, recover)."),
-    "profile": ("quadcal.cli.profile:profile", "Show, validate, diff robot profiles; export their JSON Schema or a URDF."),
+    "profile": ("quadcal.cli.profile:profile",
+                "Show, validate, diff robot profiles; export their JSON Schema or a URDF."),
     "run": ("quadcal.cli.run:run", "Run a saved run file (commands/*.yaml); --check validates only."),
     "sweep": ("quadcal.cli.sweep:sweep", "Run a grid or Monte Carlo sweep of a run file, in parallel."),
 }

@@ -16,25 +16,20 @@ import click
 from quadcal.cli.common import CHECK_ONLY_KEY, CheckPassed
 from quadcal.errors import InputError
 from quadcal.output_paths import confined_outputs, output_option
-from quadcal.runfile import (LOG_EXTRAS_KEY, RunFile, check_args, command_args, did_you_mean, load_runfile,
+from quadcal.runfile import (LOG_EXTRAS_KEY, RunFile, check_args, command_args, experiment_of,
+                             load_runfile,
                              log_extras, with_overrides)
 
 if TYPE_CHECKING:
     from quadcal.sweep import RunTask, SweepSpec
 
-NOT_EXPERIMENTS = ("log", "run", "sweep")
-
 
 def resolve(runfile: RunFile, ctx: click.Context) -> tuple[click.Command, list[str]]:
     """The experiment command a run file names and its argument list (checked for unknown keys)."""
-    from quadcal.cli.main import COMMANDS, cli
+    from quadcal.cli.main import cli
 
-    names = [name for name in COMMANDS if name not in NOT_EXPERIMENTS]
-    if runfile.command not in names:
-        raise InputError(f"{runfile.path}: command: unknown command '{runfile.command}'"
-                         f"{did_you_mean(runfile.command, names)}")
-    command = cli.get_command(ctx, runfile.command)
-    assert command is not None  # listed in COMMANDS
+    command = cli.get_command(ctx, experiment_of(runfile).name)
+    assert command is not None  # every experiment has a CLI command (quadcal.cli.main.COMMANDS)
     return command, command_args(runfile, command)
 
 

@@ -84,9 +84,9 @@ class LegImuEstimator:
         omega_b = state.imu_gyro_rad_s
         feet_b, jac, com_b = self.kin.leg_state_base(state.q_joint_rad)
         feet_vel_b, feet_w = np.empty((4, 3)), np.empty((4, 3))
-        _kalman_step(self.x, self.p_cov, self._noise, rot, np.asarray(state.imu_acc_m_s2, float), np.asarray(omega_b, float),
-                     np.asarray(state.dq_joint_rad_s, float), feet_b, jac, np.asarray(stance, np.bool_),
-                     self.was_stance, self.foot_anchor_world, feet_vel_b, feet_w)
+        _kalman_step(self.x, self.p_cov, self._noise, rot, np.asarray(state.imu_acc_m_s2, float),
+                     np.asarray(omega_b, float), np.asarray(state.dq_joint_rad_s, float), feet_b, jac,
+                     np.asarray(stance, np.bool_), self.was_stance, self.foot_anchor_world, feet_vel_b, feet_w)
         return BodyEstimate(
             rot_base_to_world=rot, rpy_rad=quat_wxyz_to_rpy(state.imu_quat_wxyz),
             ang_vel_world_rad_s=rot @ omega_b, ang_vel_base_rad_s=omega_b.copy(),

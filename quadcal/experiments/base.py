@@ -21,6 +21,7 @@ from quadcal.robot import Command, SceneSpec, SensorState, StartPose
 from quadcal.errors import InputError
 from quadcal.model import standing
 from quadcal.profile import ProfileFile
+from quadcal.record.targets import Target
 
 SEED_MAX = 2**63 - 1
 
@@ -57,13 +58,6 @@ class RunContext:
         """Log an experiment-specific message (e.g. /mpc) on its own topic."""
         if self.recorder_hook is not None:
             self.recorder_hook(topic, t_s, msg)
-
-
-@dataclass(frozen=True)
-class Target:
-    name: str
-    passed: bool | None
-    detail: str
 
 
 class Experiment:

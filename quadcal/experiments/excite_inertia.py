@@ -77,7 +77,8 @@ class ExciteInertiaParams:
         if self.actuator not in ("legs", "wheels"):
             raise InputError(f"--actuator: expected legs or wheels, got {self.actuator}")
         if not 0.0 < self.wheel_torque_nm <= 20.0:
-            raise InputError(f"--wheel-torque-nm: expected more than 0 and at most 20 N·m, got {self.wheel_torque_nm:g}")
+            raise InputError("--wheel-torque-nm: expected more than 0 and at most 20 N·m, "
+                             f"got {self.wheel_torque_nm:g}")
         check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:

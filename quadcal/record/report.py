@@ -1,19 +1,21 @@
 """A run's report.md: parameters, metrics, pass/fail against the experiment's targets, and its plots.
 
 The runner writes it at the end of a run; `report_from_log` writes it again from a log alone, with
-generic plots of the log's signals and the targets recomputed when the log names an experiment
-(quadcal.experiments.<command>) whose class offers them.
+generic plots of the log's signals and the targets the caller recomputes from the logged command, parameters
+and metrics (the CLI passes quadcal.experiments.registry.recompute_targets: record sits below experiments).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
-from importlib import import_module
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any
 
-from quadcal.experiments.base import Experiment, Target
+from quadcal.record.targets import Target
+
+TargetsFor = Callable[[str, dict[str, Any], dict[str, Any]], tuple[list[Target], str]]
 
 
 def flatten(prefix: str, value: Any) -> list[tuple[str, Any]]:
@@ -97,8 +99,9 @@ class RegeneratedReport:
     lost: str | None  # how the log was lossy (truncated, damaged, messages that were not JSON objects), if it was
 
 
-def report_from_log(log_path: Path, out_dir: Path) -> RegeneratedReport:
-    """Write report.md (and signals.png) into out_dir from the log alone; PNGs already there are linked too."""
+def report_from_log(log_path: Path, out_dir: Path, targets_for: TargetsFor | None = None) -> RegeneratedReport:
+    """Write report.md (and signals.png) into out_dir from the log alone; PNGs already there are linked too.
+    `targets_for(command, params, metrics)` gives the targets and a note on how they were evaluated."""
     from quadcal.record.reader import describe_skipped
     from quadcal.record.signals import load_signals, plot_signals
     from quadcal.record.summarize import OUTCOME, PARAMS, RUN, parse_metrics, summarize
@@ -109,10 +112,12 @@ def report_from_log(log_path: Path, out_dir: Path) -> RegeneratedReport:
     summary = {"command": run.get("command", "unknown command"), "profile": run.get("profile", "unknown profile"),
                "backend": run.get("backend", "unknown backend"), "duration_s": log.duration_s,
                **outcome, "params": params, "metrics": log.metrics, "truncated": log.lost if log.lossy else None}
-    if log.metrics:
-        targets, note = recompute_targets(str(summary["command"]), params, log.metrics)
-    else:
+    if not log.metrics:
         targets, note = [], "Targets not re-evaluated: the log has no metrics (the run did not finish)."
+    elif targets_for is None:
+        targets, note = [], "Targets not re-evaluated: no experiment table given."
+    else:
+        targets, note = targets_for(str(summary["command"]), params, log.metrics)
     out_dir.mkdir(parents=True, exist_ok=True)
     signals = load_signals(log_path)
     generated = plot_signals([signals], out_dir / "signals.png")
@@ -122,21 +127,3 @@ def report_from_log(log_path: Path, out_dir: Path) -> RegeneratedReport:
     path = write_report(out_dir, summary, targets, plots, note)
     return RegeneratedReport(path=path, plots=plots, targets_note=note, lost=lost or None)
 
-
-def recompute_targets(command: str, params: dict[str, Any], metrics: dict[str, Any]) -> tuple[list[Target], str]:
-    """The experiment's targets for logged parameters and metrics, or none and the reason why not."""
-    module_name = "quadcal.experiments." + command.replace("-", "_")
-    try:
-        module = import_module(module_name)
-    except ImportError:
-        return [], f"Targets not re-evaluated: no experiment module {module_name}."
-    cls = next((c for c in vars(module).values() if isinstance(c, type) and issubclass(c, Experiment)
-                and c is not Experiment and c.name == command), None)
-    if cls is None or cls.targets is Experiment.targets:
-        return [], f"Targets not re-evaluated: {module_name} offers no targets for '{command}'."
-    try:
-        params_type = get_type_hints(cls.__init__)["params"]
-        targets = cls(params_type(**params)).targets(metrics)
-    except Exception as exc:  # any experiment's constructor or targets: say why, keep the report
-        return [], f"Targets not re-evaluated: {type(exc).__name__}: {exc}."
-    return targets, "Targets re-evaluated from the log's parameters and metrics."

@@ -84,7 +84,8 @@ def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float,
     model (its lever arms fixed at the start) plus the gravity torque −m g (y + e − y_line) of a true CoM e to the
     +y side of the model's, starting at rest with the true CoM over the line (no simulator). With
     `observe`, the line CoM observer's estimate corrects the CoM the MPC is given."""
-    narrow = dataclasses.replace(profile, mpc=dataclasses.replace(profile.mpc_narrow, k_phi_rad_per_nms=k_phi_rad_per_nms))
+    narrow = dataclasses.replace(profile, mpc=dataclasses.replace(profile.mpc_narrow,
+                                                                  k_phi_rad_per_nms=k_phi_rad_per_nms))
     kin = RobotKinematics(narrow)
     q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), narrow.mpc.body_height_m)
     cfg = mpc_config(narrow, kin, q, use_wheels=True)

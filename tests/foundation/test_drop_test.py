@@ -124,7 +124,8 @@ def test_roll_run_reaches_its_limit(roll_run):
     metrics = roll_run[1]["metrics"]
     assert metrics["initial_attitude_rad"]["roll"] == pytest.approx(0.6, abs=1e-6)
     assert metrics["fraction_of_limit"]["roll"] >= 0.9
-    assert abs(metrics["touchdown_attitude_error_rad"]["roll"]) < 0.6 - 0.9 * metrics["physical_limit_rad"]["roll"] + 1e-9
+    limit = metrics["physical_limit_rad"]["roll"]
+    assert abs(metrics["touchdown_attitude_error_rad"]["roll"]) < 0.6 - 0.9 * limit + 1e-9
 
 
 def test_no_wheels_baseline_keeps_its_error(baseline_run):

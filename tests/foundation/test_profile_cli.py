@@ -43,7 +43,7 @@ def test_show_names_the_file_that_set_each_key(capsys, write_yaml) -> None:
     assert keys["limits.hip_rad"] == ([-0.802851, 0.802851], "a1.yaml")
     assert keys["hardware.mit_kp_max"] == (500.0, "default")
     assert keys["gaits.narrow-trot.foot_lateral_m"] == (0.0, "default")
-    child = write_yaml("child.yaml", f"""
+    write_yaml("child.yaml", f"""
         inherits: {A1_RW}
         name: child
         gaits:

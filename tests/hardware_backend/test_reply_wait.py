@@ -10,8 +10,6 @@ import time
 from collections import deque
 from collections.abc import Callable
 
-import numpy as np
-import pytest
 
 from quadcal.robot import N_JOINTS, Command
 from quadcal.backends.hardware.backend import HardwareBackend

@@ -146,7 +146,7 @@ def test_report_is_honest_about_targets_it_cannot_evaluate(tmp_path: Path, run_l
     log = run_log(tmp_path / "x" / "run.mcap", params={"speed": 1}, metrics={"rmse_m": 0.1}, pitch0_rad=0.1,
                   command="hop")
     code, out, _ = quadcal("log", "report", str(log), "--out", str(tmp_path / "rep"))
-    assert code == 0 and "Targets not re-evaluated: no experiment module quadcal.experiments.hop" in out
+    assert code == 0 and "Targets not re-evaluated: 'hop' is not an experiment command" in out
     cut = _truncate(log)
     code, out, err = quadcal("log", "report", str(cut), "--out", str(tmp_path / "cut"))
     assert code == 3 and "the log has no metrics" in out

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from packaging.version import Version
 
-from quadcal.provenance import LIBRARIES, provenance
+from quadcal.provenance import provenance
 from quadcal.record.reader import read_log
 
 Cli = Callable[..., tuple[int, str, str]]
