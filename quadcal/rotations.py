@@ -5,6 +5,8 @@ matrix and a row-wise cross product."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -40,6 +42,8 @@ def rpy_to_quat_wxyz(roll: float, pitch: float, yaw: float) -> np.ndarray:
 def quat_wxyz_to_rpy(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (roll, pitch, yaw) of a unit quaternion (w, x, y, z), or of (4, T) quaternions → (3, T)."""
     q = np.asarray(q, float)
+    atan2: Callable[..., Any]  # math's on floats (one quaternion), numpy's on arrays
+    asin: Callable[..., Any]
     if q.ndim == 1:
         w, x, y, z = q.tolist()
         atan2, asin, sin_pitch = math.atan2, math.asin, min(max(2 * (w * y - z * x), -1.0), 1.0)

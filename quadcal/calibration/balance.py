@@ -18,7 +18,6 @@ the legs' whole reach buys about a millimetre of correction.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import numpy as np
 from quadcal.robot import Command, SensorState
 from quadcal.calibration.probe import balance_offset, com_beside_line, drop_toward_rad
 from quadcal.calibration.stance import StanceKinematics
+from quadcal.calibration.stance_control import StanceController
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile
 from quadcal.units import RAD_S_TO_RPM
@@ -35,7 +35,15 @@ from quadcal.constants import GRAVITY_M_S2
 FALLEN_RAD = 0.08            # |θ − θ_eq| beyond this: the balance is lost (the lifted feet catch the robot)
 LQR_SCALE = {"theta_rad": 0.01, "theta_rate_rad_s": 0.1, "momentum_nms": 0.2, "torque_nm": 3.0}
 
-HoldCommand = Callable[[np.ndarray, np.ndarray | None], Command]
+
+@dataclass(frozen=True)
+class BalanceInfo:
+    """One tick of the balance: the LQR's state (θ − θ_eq, θ̇, h_w) and its torque u about e_θ."""
+
+    theta_err_rad: float
+    theta_rate_rad_s: float
+    momentum_nms: float
+    torque_nm: float
 
 
 @dataclass
@@ -62,11 +70,15 @@ def _lqr(a: np.ndarray, b: np.ndarray, state_scale: list[float], input_scale: fl
 
 
 class WheelBalance:
-    """Reaction-wheel balance about a diagonal support line (profiles with a wheel module)."""
+    """Reaction-wheel balance about a diagonal support line (profiles with a wheel module). A Controller
+    (quadcal.control.controller): `set_line` fixes the line and the gains, `reset` starts the clocks, and
+    `compute` has the legs follow their controller's target (`legs.set_target`) while the wheels balance."""
 
-    def __init__(self, profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics):
+    def __init__(self, profile: Profile, kin_nominal: RobotKinematics, stance: StanceKinematics,
+                 legs: StanceController):
         self.kin = kin_nominal
         self.stance = stance
+        self.legs = legs
         self.axes = np.array([w.axis_in_base for w in profile.wheels])
         self.spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
         self.tau_max_nm = np.array([w.torque_max_nm for w in profile.wheels])
@@ -79,8 +91,8 @@ class WheelBalance:
         _, q_four, q_lift = balance_offset(self.stance, offset_m, support, lifted, lift_height_m)
         return q_four, q_lift
 
-    def start(self, state: SensorState, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
-        """Fix the line and the gains for the stance the robot is in (the lift is about to begin)."""
+    def set_line(self, offset_m: np.ndarray, support: tuple[int, int], q_lift: np.ndarray) -> None:
+        """Fix the line and the gains for the believed CoM offset and the lifted stance."""
         self.offset_m, self.support = offset_m, support
         _, h, self.normal = com_beside_line(self.kin, q_lift, offset_m, support)
         self.e_theta = np.array([-self.normal[1], self.normal[0], 0.0])  # ẑ × n
@@ -97,6 +109,9 @@ class WheelBalance:
         h_max = float(np.min(self.speed_max_rad_s[active] / np.abs(self.share[active]))
                       * (self.spin_kgm2 @ self.share ** 2))
         self.tolerance_m = h * h_max * self.gain[2] / self.gain[0]
+
+    def reset(self, state: SensorState) -> None:
+        """The balance acts from now (the lift is about to begin): clocks, fall and top speed start here."""
         self.t0_s = self.t_log0_s = state.t_s
         self.fallen_at_s: float | None = None
         self.speed_max_seen = 0.0
@@ -105,23 +120,22 @@ class WheelBalance:
         """Start the clock of the balance proper (the lift is over)."""
         self.t0_s = state.t_s
 
-    def command(self, state: SensorState, hold: HoldCommand, q_des: np.ndarray,
-                dq_des: np.ndarray | None = None) -> Command:
-        """The legs follow q_des; the wheels balance."""
+    def compute(self, state: SensorState, t_s: float) -> tuple[Command, BalanceInfo]:
+        """The legs follow their target; the wheels balance."""
         d, h, _ = com_beside_line(self.kin, state.q_joint_rad, self.offset_m, self.support)
         theta_err = drop_toward_rad(state.imu_quat_wxyz, self.normal) + float(np.arctan2(d, h))
         rate = float(state.imu_gyro_rad_s @ self.e_theta)
         momentum = float(self.spin_kgm2 * state.wheel_speed_rad_s @ self.share)
         u = -float(self.gain @ np.array([theta_err, rate, momentum]))
-        cmd = hold(q_des, dq_des)
+        cmd, _ = self.legs.compute(state, t_s)
         cmd.tau_wheel_nm = np.clip(-u * self.weights, -self.tau_max_nm, self.tau_max_nm)
         if abs(theta_err) > FALLEN_RAD and self.fallen_at_s is None:
-            self.fallen_at_s = state.t_s
+            self.fallen_at_s = t_s
         self.speed_max_seen = max(self.speed_max_seen, float(np.max(np.abs(state.wheel_speed_rad_s))))
-        for key, value in (("t", state.t_s - self.t_log0_s), ("theta_err", theta_err), ("momentum", momentum),
+        for key, value in (("t", t_s - self.t_log0_s), ("theta_err", theta_err), ("momentum", momentum),
                            ("torque", u)):
             self.log[key].append(value)
-        return cmd
+        return cmd, BalanceInfo(theta_err, rate, momentum, u)
 
     def finished(self, state: SensorState, duration_s: float) -> bool:
         return self.fallen_at_s is not None or state.t_s - self.t0_s >= duration_s

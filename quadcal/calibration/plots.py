@@ -13,6 +13,7 @@ from quadcal.record.plots import new_figure, save
 if TYPE_CHECKING:
     from quadcal.calibration.com_search import LineSearch
     from quadcal.calibration.com_height import PoseSample
+    from quadcal.calibration.probe import ProbeTrace
 
 
 def convergence_plot(searches: Sequence["LineSearch"], errors_m: dict[str, list[float]] | None,
@@ -41,14 +42,14 @@ def convergence_plot(searches: Sequence["LineSearch"], errors_m: dict[str, list[
     return save(fig, path)
 
 
-def tilt_plot(traces: Sequence[tuple[str, int, np.ndarray]], path: Path) -> Path:
+def tilt_plot(traces: Sequence["ProbeTrace"], path: Path) -> Path:
     """Tilt toward each probe's line normal against the time since lift-off began."""
     fig, (ax,) = new_figure(1, row_height_in=3.5)
     colours: dict[str, str] = {}
-    for name, _, trace in traces:
-        first = name not in colours
-        colour = colours.setdefault(name, f"C{len(colours)}")
-        ax.plot(trace[:, 0], np.degrees(trace[:, 1]), color=colour, lw=0.9, label=name if first else None)
+    for trace in traces:
+        first = trace.line not in colours
+        colour = colours.setdefault(trace.line, f"C{len(colours)}")
+        ax.plot(trace.t_s, np.degrees(trace.tilt_rad), color=colour, lw=0.9, label=trace.line if first else None)
     ax.set_xlabel("time since lift-off began (s)")
     ax.set_ylabel("tilt toward +n (deg)")
     ax.legend()

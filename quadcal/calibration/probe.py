@@ -38,6 +38,16 @@ from quadcal.constants import GRAVITY_M_S2
 
 
 @dataclass(frozen=True)
+class ProbeTrace:
+    """The tilt toward a probe's line normal (rad, (N,)) against the time since its lift began (s, (N,))."""
+
+    line: str
+    iteration: int
+    t_s: np.ndarray
+    tilt_rad: np.ndarray
+
+
+@dataclass(frozen=True)
 class ProbeState:
     """The sensors at the moment the capture point is judged."""
 

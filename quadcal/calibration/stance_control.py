@@ -1,7 +1,8 @@
 """The joint position controller the calibration procedures stand with (thesis Algorithm 1,
 jointPositionControl): PD on the joints, tau = tau_ff + kp (q_des − q) + kd (dq_des − dq), with the weight
 fed forward on the feet that carry it (quadcal.calibration.weight_support), and the wheels held still
-relative to the body (tau_wheel = −k ω_wheel) unless a caller sets their torque.
+relative to the body (tau_wheel = −k ω_wheel) unless a caller sets their torque. A Controller
+(quadcal.control.controller): the pose to hold is set with `set_target` before each `compute`.
 """
 
 from __future__ import annotations
@@ -37,6 +38,13 @@ class LoadShift:
         return JointMove(self.loads_from_n, self.loads_to_n, self.t_start_s, self.duration_s).at(t_s)[0]
 
 
+@dataclass(frozen=True)
+class StanceInfo:
+    """What one tick fed forward: the joint torques (12) that carry the weight on the loaded feet."""
+
+    tau_feedforward_nm: np.ndarray
+
+
 class StanceController:
     def __init__(self, profile: Profile, kin: RobotKinematics):
         self.kp = profile.gains.lock_kp_nm_per_rad
@@ -46,20 +54,32 @@ class StanceController:
         self.support = WeightSupport(kin, kin.mass_kg * GRAVITY_M_S2)
         self._loads: LoadShift | None = None
         self._tau_ff, self._t_ff_s = np.zeros(12), -np.inf
+        self._q_des_rad: np.ndarray | None = None
+        self._dq_des_rad_s: np.ndarray | None = None
 
-    def command(self, state: SensorState, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> Command:
-        """PD around q_des (dq_des) with the weight fed forward, wheels held."""
-        if self._loads is None:
-            self.shift_load(state, ALL_FEET, 0.0)
-        cmd = Command.joint_pd(q_des, self.kp, self.kd, self.n_wheels)
-        if dq_des is not None:
-            cmd.dq_des_rad_s = dq_des
-        if state.t_s >= self._t_ff_s + FEEDFORWARD_PERIOD_S:
-            self._tau_ff = self.support.torques(state.q_joint_rad, state.imu_quat_wxyz, self._loads.at(state.t_s))
-            self._t_ff_s = state.t_s
+    def reset(self, state: SensorState) -> None:
+        """The weight (the model's, until `set_weight`) shared over all four feet as they stand now."""
+        self._loads = None
+        self._tau_ff, self._t_ff_s = np.zeros(12), -np.inf
+        self.shift_load(state, ALL_FEET, 0.0)
+
+    def set_target(self, q_des_rad: np.ndarray, dq_des_rad_s: np.ndarray | None = None) -> None:
+        """The joint angles (12) to hold, and their rates (12; None: zero)."""
+        self._q_des_rad, self._dq_des_rad_s = q_des_rad, dq_des_rad_s
+
+    def compute(self, state: SensorState, t_s: float) -> tuple[Command, StanceInfo]:
+        """PD around the target with the weight fed forward, wheels held."""
+        if self._loads is None or self._q_des_rad is None:
+            raise RuntimeError("StanceController: reset(state) and set_target(q) come before compute")
+        cmd = Command.joint_pd(self._q_des_rad, self.kp, self.kd, self.n_wheels)
+        if self._dq_des_rad_s is not None:
+            cmd.dq_des_rad_s = self._dq_des_rad_s
+        if t_s >= self._t_ff_s + FEEDFORWARD_PERIOD_S:
+            self._tau_ff = self.support.torques(state.q_joint_rad, state.imu_quat_wxyz, self._loads.at(t_s))
+            self._t_ff_s = t_s
         cmd.tau_joint_nm = self._tau_ff.copy()
         cmd.tau_wheel_nm = -WHEEL_HOLD_NM_S_PER_RAD * state.wheel_speed_rad_s
-        return cmd
+        return cmd, StanceInfo(self._tau_ff)
 
     def shift_load(self, state: SensorState, feet: tuple[int, ...], duration_s: float,
                    delay_s: float = 0.0) -> None:

@@ -23,9 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from quadcal.robot import Command, SensorState
+from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.stop_signals import solve_passing_sigint
 
 _INTERRUPTED = "interrupted"  # OSQP's status text for a solve it stopped on SIGINT
+MIN_TIME_TO_GO_S = 0.02  # the horizon never shrinks below this: past the predicted touchdown, still plan ahead
 
 
 @dataclass(frozen=True)
@@ -113,11 +116,11 @@ class AttitudeMpc:
         dt = max(time_to_go_s, 1e-3) / n
         x0 = np.concatenate([attitude_error_rad, rate_rad_s, wheel_momentum_nms])
         phi, gamma = self._prediction(dt)
-        w = np.zeros((n, nx))
-        w[:, 0:2] = cfg.w_attitude
-        w[-1, 0:2] += cfg.w_terminal_attitude
-        w[-1, 2:4] += cfg.w_terminal_rate
-        w = w.ravel()
+        weights = np.zeros((n, nx))
+        weights[:, 0:2] = cfg.w_attitude
+        weights[-1, 0:2] += cfg.w_terminal_attitude
+        weights[-1, 2:4] += cfg.w_terminal_rate
+        w = weights.ravel()
         free = phi @ x0
         hess = gamma.T @ (w[:, None] * gamma) + cfg.w_torque * np.eye(self.n_u)
         rho_rows = (np.arange(n)[:, None] * nx + 4 + np.arange(n_w)).ravel()
@@ -136,3 +139,29 @@ class AttitudeMpc:
             self.failures += 1
             return AttitudeMpcResult(np.zeros(n_w), elapsed_ms, status)
         return AttitudeMpcResult(np.clip(u[:n_w], -cfg.torque_max_nm, cfg.torque_max_nm), elapsed_ms, status)
+
+
+class AttitudeController:
+    """A Controller (quadcal.control.controller) for the fall: the joints held by a fixed command, the wheels
+    by the MPC over the time left to the predicted touchdown. `reset` marks the release (free fall detected);
+    the touchdown is predicted `fall_time_s` after it. The error is roll and pitch from level (IMU)."""
+
+    def __init__(self, mpc: AttitudeMpc, hold: Command, fall_time_s: float):
+        self.mpc = mpc
+        self.hold = hold
+        self.fall_time_s = fall_time_s
+        self.spin_kgm2 = np.asarray(mpc.cfg.wheel_spin_inertia_kgm2, dtype=float)
+        self.t_release_s = 0.0
+
+    def reset(self, state: SensorState) -> None:
+        self.t_release_s = state.t_s
+
+    def compute(self, state: SensorState, t_s: float) -> tuple[Command, AttitudeMpcResult]:
+        rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
+        time_to_go_s = self.fall_time_s - (t_s - self.t_release_s)
+        res = self.mpc.solve(rpy[0:2], state.imu_gyro_rad_s[0:2], self.spin_kgm2 * state.wheel_speed_rad_s,
+                             max(time_to_go_s, MIN_TIME_TO_GO_S))
+        h = self.hold
+        cmd = Command(h.tau_joint_nm.copy(), h.q_des_rad, h.dq_des_rad_s, h.kp_nm_per_rad, h.kd_nm_s_per_rad,
+                      res.wheel_torque_nm)
+        return cmd, res

@@ -388,10 +388,11 @@ class ConvexMpc:
         roll_offset = (cfg.k_phi_rad_per_nms * float(self._roll_axis_components @ x0[srb.N_BASE_STATES :])
                        if cfg.wheel is not None else 0.0)
         origin, dynamic = self._origin, self._dynamic
+        e_idx, f_idx, g_idx = lay.dynamic_flat_idx
         finite = kernels.tick_values(
             x0, feet, contact, np.asarray(inp.ref_rpy_rad, float), np.asarray(inp.ref_com_world_m, float),
             np.asarray(inp.ref_ang_vel_world, float), np.asarray(inp.ref_lin_vel_world, float), roll_offset,
-            cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg, *lay.dynamic_flat_idx,
+            cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg, e_idx, f_idx, g_idx,
             self._gravity_step, self._force_l, self._force_u, lay.force_row0, self._momentum_max,
             self._momentum_drain, lay.momentum_row0, self._q_weights, self._x_ref, origin, dynamic, self._l,
             self._u, self._q)

@@ -114,7 +114,7 @@ class VelocityCommand:
 @dataclass
 class LocomotionInfo:
     estimate: BodyEstimate
-    mpc: MpcResult | None
+    mpc: MpcResult
     stance: np.ndarray
     foot_des_world_m: np.ndarray
     com_world_m: np.ndarray          # (3,) the CoM the MPC used (belief + com_correction_base_m)
@@ -123,7 +123,9 @@ class LocomotionInfo:
 
 
 class LocomotionController:
-    """compute(state, t) → Command; the MPC runs every `mpc_every` ticks (1 = every tick)."""
+    """A Controller (quadcal.control.controller): compute(state, t) → (Command, LocomotionInfo) toward the
+    velocity of `set_velocity`; the MPC runs every `mpc_every` ticks (1 = every tick). `reset` latches the
+    estimator at the base position of `set_start_position` (the sensors do not measure it)."""
 
     def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int = 1,
                  kin: RobotKinematics | None = None, contact_threshold_n: float | None = None,
@@ -156,6 +158,8 @@ class LocomotionController:
         self.line_k_momentum_m_per_nms = 0.0  # … stepping aside by this per unit roll-wheel momentum
         self.com_correction_base_m = np.zeros(3)  # added to the model's CoM (e.g. an online estimate of its error)
         self._tick = 0
+        self._velocity = VelocityCommand()
+        self._start_pos_world_m = np.zeros(3)
         self._last_mpc: MpcResult | None = None
         self._yaw_des = 0.0
         self._swing_start = np.zeros((4, 3))
@@ -173,8 +177,12 @@ class LocomotionController:
                     np.zeros((4, 3, 3)), legs, legs, legs, self.kp, self.kd, legs, np.empty(12), np.empty((4, 3)))
 
     # --- set-up --------------------------------------------------------------------------------
-    def reset(self, state: SensorState, base_pos_world_m: np.ndarray) -> None:
-        self.estimator.reset(state, base_pos_world_m)
+    def set_start_position(self, base_pos_world_m: np.ndarray) -> None:
+        """Where the base stands (world) at the next `reset`."""
+        self._start_pos_world_m = np.asarray(base_pos_world_m, float)
+
+    def reset(self, state: SensorState) -> None:
+        self.estimator.reset(state, self._start_pos_world_m)
         est = self.estimator.update(state, np.ones(4, dtype=bool))
         self._yaw_des = float(est.rpy_rad[2])
         self._swing_start = est.feet_world_m.copy()
@@ -193,8 +201,13 @@ class LocomotionController:
     def gait(self) -> Gait:
         return self.scheduler.gait
 
+    def set_velocity(self, cmd_vel: VelocityCommand) -> None:
+        """The body velocity `compute` tracks from now on."""
+        self._velocity = cmd_vel
+
     # --- one tick -------------------------------------------------------------------------------
-    def compute(self, state: SensorState, t_s: float, cmd_vel: VelocityCommand) -> tuple[Command, LocomotionInfo]:
+    def compute(self, state: SensorState, t_s: float) -> tuple[Command, LocomotionInfo]:
+        cmd_vel = self._velocity
         tg = t_s - self._gait_t0
         phase = self.scheduler.at(tg)
         est = self.estimator.update(state, self._odometry_feet(state, phase.stance))
@@ -219,9 +232,10 @@ class LocomotionController:
                                            self._roll_momentum(rho))
         swing = ~phase.stance
         self._foot_target[swing] = target[swing]
-        solve_now = self._last_mpc is None or self._tick % self.mpc_every == 0
+        last = self._last_mpc
+        solve_now = last is None or self._tick % self.mpc_every == 0
         mpc_res = (self._mpc_step(est, phase.stance, tg, com_world, com_vel_world, v_des_world, cmd_vel, rho,
-                                  float(com_base[2])) if solve_now else self._last_mpc)
+                                  float(com_base[2])) if last is None or solve_now else last)
         tau, foot_des = np.empty(12), np.empty((4, 3))
         leg_torques(phase.stance, self._swing_start, self._foot_target, self.gait.swing_height_m,
                     phase.swing_progress, phase.swing_duration_s, rot, est.pos_world_m, est.vel_world_m_s,

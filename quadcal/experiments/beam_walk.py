@@ -169,7 +169,8 @@ class BeamWalk(Experiment):
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:
-            self.ctrl.reset(state, self._start_pos_world_m)
+            self.ctrl.set_start_position(self._start_pos_world_m)
+            self.ctrl.reset(state)
             self._t0, self._started = state.t_s, True
         t = state.t_s - self._t0
         if not self._gait_on and t >= STAND_S:
@@ -178,7 +179,8 @@ class BeamWalk(Experiment):
         self._pushes(ctx, t)
         ramp = float(np.clip((t - STAND_S) / RAMP_S, 0.0, 1.0))
         vx = 0.0 if self.completed_at is not None else ramp * self.p.speed_m_s
-        cmd, info = self.ctrl.compute(state, state.t_s, VelocityCommand(vx, 0.0, 0.0))
+        self.ctrl.set_velocity(VelocityCommand(vx, 0.0, 0.0))
+        cmd, info = self.ctrl.compute(state, state.t_s)
         if info.mpc_solved:
             self.tick_ms.append(info.mpc.build_ms + info.mpc.solve_ms)
         self._observe_com_error(state, info)

@@ -27,19 +27,20 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.robot import Command, SensorState, StartPose
+from quadcal.robot import Command, StartPose
 from quadcal.calibration.balance import BalanceResult, WheelBalance
 from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import PoseSample, centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
 from quadcal.calibration.motion import JointMove
-from quadcal.calibration.probe import (ProbeState, balance_offset, capture_line, drop_rate_rad_s, drop_toward_rad,
-                                      support_line_base, tilt_rotation)
+from quadcal.calibration.probe import (ProbeState, ProbeTrace, balance_offset, capture_line, drop_rate_rad_s,
+                                      drop_toward_rad, support_line_base, tilt_rotation)
 from quadcal.calibration.stance import DIAGONALS, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError, SolverFailed
-from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
+from quadcal.experiments.base import RunContext, Target, check_seed, standing_start
+from quadcal.experiments.scripted import ScriptedExperiment
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
@@ -108,10 +109,11 @@ class CalibrateComParams:
         return int(np.ceil(np.log2((hi - lo) / self.tolerance_mm)))
 
 
-class CalibrateCom(Experiment):
+class CalibrateCom(ScriptedExperiment):
     name = "calibrate-com"
 
     def __init__(self, params: CalibrateComParams):
+        super().__init__()
         self.p = params
         n_probes = 2 * params.probes_per_line
         probe_s = (SHIFT_S + SETTLE_S + (POSITION_TRIES - 1) * (CORRECT_S + SETTLE_S) + LIFT_S + params.t_thres_s
@@ -122,14 +124,12 @@ class CalibrateCom(Experiment):
                                      + POSE_MOVE_S + verify_s) + 10.0
         self.searches: list[LineSearch] = []
         self.poses: list[PoseSample] = []
-        self.traces: list[tuple[str, int, np.ndarray]] = []
+        self.traces: list[ProbeTrace] = []
         self.falls = 0
         self.failure: str | None = None
         self.offset_m: np.ndarray | None = None
         self.uncertainty_m: dict[str, float] = {}
         self.balance: BalanceResult | None = None
-        self.finished = False
-        self._script: Iterator[Command] | None = None
 
     # --- set-up ------------------------------------------------------------------------------------
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
@@ -149,27 +149,11 @@ class CalibrateCom(Experiment):
                 self.stance.solve(self.stance.lifted(self._feet_at(x_m), lifted, LIFT_HEIGHT_M))
             self.searches.append(LineSearch(name, support, lifted,
                                             Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3), centre))
-        self.balance_ctrl = WheelBalance(profile, self.kin_nominal, self.stance) if self.p.verify else None
         self.control = StanceController(profile, self.kin_nominal)
-
-    # --- the runner's hooks ------------------------------------------------------------------------
-    def step(self, ctx: RunContext, state: SensorState) -> Command:
-        self.state = state
-        if self._script is None:
-            self._script = self._procedure(ctx)
-        try:
-            return next(self._script)
-        except StopIteration:
-            self.finished = True
-            return self._cmd(self.q_des)
-
-    def done(self, ctx: RunContext, state: SensorState) -> bool:
-        return self.finished
+        self.balance_ctrl = (WheelBalance(profile, self.kin_nominal, self.stance, self.control) if self.p.verify
+                             else None)
 
     # --- motion primitives -------------------------------------------------------------------------
-    def _cmd(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> Command:
-        return self.control.command(self.state, q_des, dq_des)
-
     def _shift_load(self, feet: tuple[int, ...], duration_s: float, delay_s: float = 0.0) -> None:
         self.control.shift_load(self.state, feet, duration_s, delay_s)
 
@@ -179,7 +163,7 @@ class CalibrateCom(Experiment):
         t_end = self.state.t_s + duration_s
         while self.state.t_s < t_end:
             weights.append(self.control.weight_sample_n(self.state))
-            yield self._cmd(self.q_des)
+            yield self.pd(self.q_des)
         self.control.set_weight(self.state, float(np.mean(weights)))
 
     def _go(self, q_to: np.ndarray, duration_s: float) -> Iterator[Command]:
@@ -187,21 +171,16 @@ class CalibrateCom(Experiment):
         while self.state.t_s < move.t_end_s:
             q, dq = move.at(self.state.t_s)
             self.q_des = q
-            yield self._cmd(q, dq)
+            yield self.pd(q, dq)
         self.q_des = q_to.copy()
-
-    def _hold(self, duration_s: float) -> Iterator[Command]:
-        t_end = self.state.t_s + duration_s
-        while self.state.t_s < t_end:
-            yield self._cmd(self.q_des)
 
     def _toppled(self) -> bool:
         roll, pitch, _ = quat_wxyz_to_rpy(self.state.imu_quat_wxyz)
         return max(abs(roll), abs(pitch)) > TOPPLED_RAD
 
     # --- the procedure -----------------------------------------------------------------------------
-    def _procedure(self, ctx: RunContext) -> Iterator[Command]:
-        yield from self._hold(STAND_S - WEIGH_S)
+    def procedure(self, ctx: RunContext) -> Iterator[Command]:
+        yield from self.hold(STAND_S - WEIGH_S)
         yield from self._weigh(WEIGH_S)
         weight = self.control.support.weight_n
         ctx.event(self.state.t_s, f"weight from the joint torques: {weight:.1f} N ({weight / GRAVITY_M_S2:.2f} kg; "
@@ -226,7 +205,7 @@ class CalibrateCom(Experiment):
             return
         if self.balance_ctrl is not None:
             yield from self._verify(ctx)
-        yield from self._hold(RESETTLE_S)
+        yield from self.hold(RESETTLE_S)
 
     def _probe(self, ctx: RunContext, search: LineSearch) -> Iterator[Command]:
         """One iteration of Algorithm 1 (lines 2–17)."""
@@ -239,12 +218,14 @@ class CalibrateCom(Experiment):
         lift = JointMove(q_probe, q_lift, t_lift, LIFT_S)
         self._shift_load(search.support, 0.5 * LIFT_S)
         at_liftoff: ProbeState | None = None
-        trace: list[tuple[float, float]] = []
+        times_s: list[float] = []
+        tilts_rad: list[float] = []
         rates: list[float] = []
         while True:
             s = self.state
             tilt = drop_toward_rad(s.imu_quat_wxyz, normal) - drop0
-            trace.append((s.t_s - t_lift, tilt))
+            times_s.append(s.t_s - t_lift)
+            tilts_rad.append(tilt)
             rates.append(drop_rate_rad_s(s.imu_quat_wxyz, s.imu_gyro_rad_s, normal))
             if at_liftoff is None and (s.t_s >= lift.t_end_s or abs(tilt) >= CAUGHT_TILT_RAD):
                 at_liftoff, tilt_liftoff, t_liftoff = ProbeState.of(s), tilt, s.t_s
@@ -253,7 +234,7 @@ class CalibrateCom(Experiment):
                                            or s.t_s >= lift.t_end_s + self.p.t_thres_s):
                 break
             self.q_des, dq = lift.at(s.t_s)
-            yield self._cmd(self.q_des, dq)
+            yield self.pd(self.q_des, dq)
         rate = float(np.mean(rates[-RATE_WINDOW_TICKS:]))
         tipped, waited = tilt - tilt_liftoff, self.state.t_s - t_liftoff
         tipping_positive = rate > 0 if abs(rate) > RATE_RESOLUTION_RAD_S else tipped > 0
@@ -263,13 +244,13 @@ class CalibrateCom(Experiment):
         while self.state.t_s < lower.t_end_s:
             max_tilt = max(max_tilt, abs(drop_toward_rad(self.state.imu_quat_wxyz, normal) - drop0))
             self.q_des, dq = lower.at(self.state.t_s)
-            yield self._cmd(self.q_des, dq)
+            yield self.pd(self.q_des, dq)
         self.q_des = q_probe
         caught = max_tilt > CAUGHT_TILT_RAD
         probe = Probe(x_m=x_m, com_positive=tipping_positive, rate_rad_s=rate, waited_s=round(waited, 6),
                       caught=caught, t_lift_s=t_lift, at_liftoff=at_liftoff)
         search.record(probe)
-        self.traces.append((search.name, len(search.probes), np.array(trace)))
+        self.traces.append(ProbeTrace(search.name, len(search.probes), np.array(times_s), np.array(tilts_rad)))
         if caught:
             self.falls += 1
             ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}: tilted {max_tilt:.2f} rad "
@@ -293,7 +274,7 @@ class CalibrateCom(Experiment):
             q_probe = self.stance.solve(feet, self.q_des)
             yield from self._go(q_probe, duration)
             self._shift_load(ALL_FEET, 0.5 * SETTLE_S)
-            yield from self._hold(SETTLE_S)
+            yield from self.hold(SETTLE_S)
             error = self._line_offset(self.state.q_joint_rad, search, self.state.imu_quat_wxyz) - target
             if abs(error) <= POSITION_TOL_FRACTION * self.p.tolerance_mm * 1e-3:
                 break
@@ -319,7 +300,7 @@ class CalibrateCom(Experiment):
                                   self.q_des)
             yield from self._go(q, POSE_MOVE_S)
             self._shift_load(ALL_FEET, 0.5 * (POSE_HOLD_S - POSE_AVERAGE_S))
-            yield from self._hold(POSE_HOLD_S - POSE_AVERAGE_S)
+            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S)
             cops, coms, rots = [], [], []
             t_end = self.state.t_s + POSE_AVERAGE_S
             while self.state.t_s < t_end:
@@ -329,7 +310,7 @@ class CalibrateCom(Experiment):
                                                s.foot_force_n))
                 coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
                 rots.append(r_t)
-                yield self._cmd(self.q_des)
+                yield self.pd(self.q_des)
             self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
                                          np.mean(rots, axis=0)))
 
@@ -354,24 +335,27 @@ class CalibrateCom(Experiment):
         support, lifted = DIAGONALS["FR-RL"]
         q_stance, q_lift = ctrl.stance_for(offset, support, lifted, LIFT_HEIGHT_M)
         yield from self._go(q_stance, SHIFT_S)
-        yield from self._hold(SETTLE_S)
+        yield from self.hold(SETTLE_S)
         ctx.event(self.state.t_s, f"verify: balancing on FR-RL with the {self.p.verify_com} CoM")
-        ctrl.start(self.state, offset, support, q_lift)  # the balance acts from the start of the lift
+        ctrl.set_line(offset, support, q_lift)
+        ctrl.reset(self.state)  # the balance acts from the start of the lift
         self._shift_load(support, 0.5 * LIFT_S)
         lift = JointMove(q_stance, q_lift, self.state.t_s, LIFT_S)
         while self.state.t_s < lift.t_end_s:
             self.q_des, dq = lift.at(self.state.t_s)
-            yield ctrl.command(self.state, self._cmd, self.q_des, dq)
+            self.control.set_target(self.q_des, dq)
+            yield ctrl.compute(self.state, self.state.t_s)[0]
         self.q_des = q_lift
         ctrl.begin_hold(self.state)
+        self.control.set_target(self.q_des)
         while not ctrl.finished(self.state, self.p.verify_s):
-            yield ctrl.command(self.state, self._cmd, self.q_des)
+            yield ctrl.compute(self.state, self.state.t_s)[0]
         self.balance = ctrl.result(self.state)
         ctx.event(self.state.t_s, f"verify: balance held {self.balance.held_s:.2f} s"
                                   + ("" if self.balance.held else " (fell: caught on the lifted feet)"))
         self._shift_load(ALL_FEET, 0.5 * LOWER_S, delay_s=0.5 * LOWER_S)
         yield from self._go(q_stance, LOWER_S)
-        yield from self._hold(RESETTLE_S)
+        yield from self.hold(RESETTLE_S)
         yield from self._go(self.stance.q_stand_rad, SHIFT_S)
 
     # --- results -----------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from quadcal.robot import Command, SensorState, StartPose
-from quadcal.control.attitude_mpc import AttitudeMpc, AttitudeMpcConfig
+from quadcal.control.attitude_mpc import AttitudeController, AttitudeMpc, AttitudeMpcConfig
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, check_seed, RunContext, Target, standing_start
@@ -112,15 +112,16 @@ class DropTest(Experiment):
         self.spin = np.array([w.spin_inertia_kgm2 for w in wheels])
         self.tau_max = np.array([w.torque_max_nm for w in wheels])
         self.h_max = np.array([w.momentum_max_nms for w in wheels])
-        self.mpc = None
-        if self.p.wheels:
-            self.mpc = AttitudeMpc(AttitudeMpcConfig(
-                inertia_base_kgm2=self.inertia, wheel_axes_in_base=np.array([w.axis_in_base for w in wheels]),
-                wheel_spin_inertia_kgm2=self.spin, torque_max_nm=self.tau_max, momentum_max_nms=self.h_max,
-                horizon=self.p.horizon))
         ctx.backend.lock_joints(self.q_stand)
         self.hold = Command.joint_pd(self.q_stand, profile.gains.lock_kp_nm_per_rad,
                                      profile.gains.lock_kd_nm_s_per_rad, len(wheels))
+        self.attitude: AttitudeController | None = None
+        if self.p.wheels:
+            mpc = AttitudeMpc(AttitudeMpcConfig(
+                inertia_base_kgm2=self.inertia, wheel_axes_in_base=np.array([w.axis_in_base for w in wheels]),
+                wheel_spin_inertia_kgm2=self.spin, torque_max_nm=self.tau_max, momentum_max_nms=self.h_max,
+                horizon=self.p.horizon))
+            self.attitude = AttitudeController(mpc, self.hold, self.fall_time_pred_s)
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
@@ -129,6 +130,8 @@ class DropTest(Experiment):
         if self.phase == "wait" and acc < FREE_FALL_ACC_M_S2:
             self.phase, self.t_release, self.e0 = "fall", t, rpy[0:2].copy()
             ctx.event(t, f"free fall detected: roll {rpy[0]:.3f} rad, pitch {rpy[1]:.3f} rad")
+            if self.attitude is not None:
+                self.attitude.reset(state)
         elif self.phase == "fall" and (state.foot_force_n.max() > TOUCHDOWN_FOOT_FORCE_N or acc > TOUCHDOWN_ACC_M_S2):
             self.phase, self.t_touchdown, self.e_touchdown = "landed", t, rpy[0:2].copy()
             self.rate_touchdown = state.imu_gyro_rad_s[0:2].copy()
@@ -136,12 +139,9 @@ class DropTest(Experiment):
         cmd = Command(self.hold.tau_joint_nm.copy(), self.hold.q_des_rad, self.hold.dq_des_rad_s,
                       self.hold.kp_nm_per_rad, self.hold.kd_nm_s_per_rad, np.zeros(len(self.spin)))
         if self.phase == "fall":
-            if self.mpc is not None:
-                time_to_go = self.fall_time_pred_s - (t - self.t_release)
-                res = self.mpc.solve(rpy[0:2], state.imu_gyro_rad_s[0:2], self.spin * state.wheel_speed_rad_s,
-                                     max(time_to_go, 0.02))
+            if self.attitude is not None:
+                cmd, res = self.attitude.compute(state, t)
                 self.solve_ms.append(res.solve_ms)
-                cmd.tau_wheel_nm = res.wheel_torque_nm
             else:
                 cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
         elif self.spin.size:
@@ -189,7 +189,7 @@ class DropTest(Experiment):
             out["wheel_speed_max_rpm"] = None
             out["wheel_torque_saturation_frac"] = None
         out["mpc_solve_ms"] = timing_stats(self.solve_ms)
-        out["qp_failures"] = 0 if self.mpc is None else self.mpc.failures
+        out["qp_failures"] = 0 if self.attitude is None else self.attitude.mpc.failures
         out["locked_inertia_kgm2"] = {"roll": float(self.inertia[0, 0]), "pitch": float(self.inertia[1, 1])}
         return out
 

@@ -37,7 +37,8 @@ from quadcal.calibration.stance_control import StanceController
 from quadcal.calibration.stance_wrench import StanceWrench
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
+from quadcal.experiments.base import RunContext, Target, check_seed, standing_start
+from quadcal.experiments.scripted import ScriptedExperiment
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile, ProfileFile
 
@@ -107,29 +108,34 @@ def _wheel_for(profile: Profile, axis: str) -> int | None:
 
 @dataclass
 class Recording:
-    """Samples of one excitation window (axis, frequency, actuator), one row per decimated tick:
-    (t, q, q̇, τ_joint, IMU quaternion, gyro, accelerometer, commanded wheel torques)."""
+    """One excitation window (axis, frequency, actuator): per decimated tick, what the robot measured and the
+    wheel torques it was commanded."""
 
     axis: str
     freq_hz: float
     actuator: str
-    rows: list[tuple[np.ndarray, ...]] = dataclasses.field(default_factory=list)
+    states: list[SensorState] = dataclasses.field(default_factory=list)
+    tau_wheel_nm: list[np.ndarray] = dataclasses.field(default_factory=list)
 
-    def array(self, k: int) -> np.ndarray:
-        return np.array([r[k] for r in self.rows])
+    def add(self, state: SensorState, tau_wheel_nm: np.ndarray) -> None:
+        self.states.append(state)
+        self.tau_wheel_nm.append(tau_wheel_nm.copy())
+
+    def q_joint_rad(self) -> np.ndarray:
+        """(N, 12)"""
+        return np.array([s.q_joint_rad for s in self.states])
 
 
-class ExciteInertia(Experiment):
+class ExciteInertia(ScriptedExperiment):
     name = "excite-inertia"
 
     def __init__(self, params: ExciteInertiaParams):
+        super().__init__()
         self.p = params
         segments = len(params.axes) * sum(params.cycles / f + RETURN_S for f in params.frequencies_hz)
         self.max_duration_s = 1.5 * (STAND_S + segments) + 10.0
         self.recordings: list[Recording] = []
         self.fits: dict[str, dict[str, Any]] = {}
-        self.finished = False
-        self._script: Iterator[Command] | None = None
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         return standing_start(profile_file, clearance_m=0.002)
@@ -144,27 +150,14 @@ class ExciteInertia(Experiment):
         self.wheel_axes = np.array([w.axis_in_base for w in profile.wheels]).reshape(-1, 3)
         self.wheel_spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
 
-    def step(self, ctx: RunContext, state: SensorState) -> Command:
-        self.state = state
-        if self._script is None:
-            self._script = self._procedure(ctx)
-        try:
-            return next(self._script)
-        except StopIteration:
-            self.finished = True
-            return self.control.command(state, self.q_des)
-
-    def done(self, ctx: RunContext, state: SensorState) -> bool:
-        return self.finished
-
     # --- the procedure -----------------------------------------------------------------------------
-    def _procedure(self, ctx: RunContext) -> Iterator[Command]:
+    def procedure(self, ctx: RunContext) -> Iterator[Command]:
         t_end = self.state.t_s + STAND_S
         weights = []
         while self.state.t_s < t_end:
             if self.state.t_s > t_end - WEIGH_S:
                 weights.append(self.control.weight_sample_n(self.state))
-            yield self.control.command(self.state, self.q_des)
+            yield self.pd(self.q_des)
         self.control.set_weight(self.state, float(np.mean(weights)))
         for axis in self.p.axes:
             wheel = _wheel_for(ctx.profile, axis) if self.p.actuator == "wheels" else None
@@ -176,7 +169,7 @@ class ExciteInertia(Experiment):
                 move = JointMove(self.q_des.copy(), self.stance.q_stand_rad, self.state.t_s, RETURN_S)
                 while self.state.t_s < move.t_end_s:
                     self.q_des, dq = move.at(self.state.t_s)
-                    yield self.control.command(self.state, self.q_des, dq)
+                    yield self.pd(self.q_des, dq)
 
     def _excite(self, rec: Recording, wheel: int | None) -> Iterator[Command]:
         j = AXES.index(rec.axis)
@@ -202,21 +195,27 @@ class ExciteInertia(Experiment):
                 e = np.eye(3)[j]
                 jac = self.kin.leg_jacobians_base(self.q_des)
                 dq = np.concatenate([np.linalg.solve(jac[i], -theta_dot * np.cross(e, feet[i])) for i in range(4)])
-                cmd = self.control.command(s, self.q_des, dq)
+                cmd = self.pd(self.q_des, dq)
             else:
-                cmd = self.control.command(s, self.q_des)
+                cmd = self.pd(self.q_des)
                 cmd.tau_wheel_nm[wheel] = self.p.wheel_torque_nm * ramp * np.cos(w * tau)
             if s.t_s >= t_fit and tick % DECIMATE == 0:
-                rec.rows.append((s.t_s, s.q_joint_rad, s.dq_joint_rad_s, s.tau_joint_nm, s.imu_quat_wxyz,
-                                 s.imu_gyro_rad_s, s.imu_acc_m_s2, cmd.tau_wheel_nm.copy()))
+                rec.add(s, cmd.tau_wheel_nm)
             tick += 1
             yield cmd
 
     # --- identification ----------------------------------------------------------------------------
     def _body_signals(self, rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, ω (N,3), body torque about the CoM (N,3), other angular momentum (N,3)) of one recording."""
-        t = rec.array(0)
-        q, dq, tau, quat, gyro, acc, tau_w = (rec.array(k) for k in range(1, 8))
+        states = rec.states
+        t = np.array([s.t_s for s in states])
+        q = rec.q_joint_rad()
+        dq = np.array([s.dq_joint_rad_s for s in states])
+        tau = np.array([s.tau_joint_nm for s in states])
+        quat = np.array([s.imu_quat_wxyz for s in states])
+        gyro = np.array([s.imu_gyro_rad_s for s in states])
+        acc = np.array([s.imu_acc_m_s2 for s in states])
+        tau_w = np.array(rec.tau_wheel_nm)
         omega_dot = np.column_stack([sinusoid_at(t, gyro[:, k], rec.freq_hz).derivative(t) for k in range(3)])
         ddq = np.column_stack([sinusoid_at(t, dq[:, k], rec.freq_hz).derivative(t) for k in range(12)])
         wrench = self.wrench
@@ -267,9 +266,9 @@ class ExciteInertia(Experiment):
         return out
 
     def _truth(self, ctx: RunContext) -> MassTruth | None:
-        if ctx.backend.name != "mujoco" or not self.recordings or not self.recordings[0].rows:
+        if ctx.backend.name != "mujoco" or not self.recordings or not self.recordings[0].states:
             return None
-        q_mean = np.mean(np.vstack([r.array(1) for r in self.recordings]), axis=0)
+        q_mean = np.mean(np.vstack([r.q_joint_rad() for r in self.recordings]), axis=0)
         return mass_truth(ctx.profile, q_mean)
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:

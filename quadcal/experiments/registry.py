@@ -8,9 +8,10 @@ recomputed targets all read this one table.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from quadcal.record.targets import Target
 
@@ -65,7 +66,8 @@ def recompute_targets(command: str, params: dict[str, Any], metrics: dict[str, A
     if experiment_class.targets is Experiment.targets:
         return [], f"Targets not re-evaluated: {entry.module} offers no targets for '{command}'."
     try:
-        targets = experiment_class(params_class(**params)).targets(metrics)
+        make = cast(Callable[[Any], Experiment], experiment_class)  # every experiment takes its Params
+        targets = make(params_class(**params)).targets(metrics)
     except Exception as exc:  # any experiment's constructor or targets: say why, keep the report
         return [], f"Targets not re-evaluated: {type(exc).__name__}: {exc}."
     return targets, "Targets re-evaluated from the log's parameters and metrics."

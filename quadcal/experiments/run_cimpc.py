@@ -24,12 +24,12 @@ from typing import Any
 import numpy as np
 
 from quadcal.robot import Command, SceneSpec, SensorState, StartPose
-from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains, tracking_torques
+from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains
+from quadcal.cimpc.tracking_control import ForceTrackingController
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
 from quadcal.cimpc.reference import Reference
 from quadcal.cimpc.state import configuration
-from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
@@ -144,7 +144,6 @@ class RunCimpc(Experiment):
         self._push_on = False
         self._t0: float | None = None
         self._tick = 0
-        self._targets: FootTargets | None = None
         self._q_reference = np.zeros((2, 0))
         self._tick_t_s = 0.0
 
@@ -186,8 +185,9 @@ class RunCimpc(Experiment):
         self._ticks_per_step = int(round(ratio))
         self.observer = CentroidalObserver(RobotKinematics(profile), ctx.backend.control_dt_s, self.reference.env,
                                            self.reference.dt_s)
-        self.gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
-                                        np.asarray(profile.gains.swing_kd_n_s_per_m))
+        gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
+                                   np.asarray(profile.gains.swing_kd_n_s_per_m))
+        self.tracking = ForceTrackingController(self.observer, gains, ctx.backend.n_wheels)
         self._start = self.start_pose(ctx.profile_file)
 
     def setup_policy(self, ctx: RunContext) -> None:
@@ -207,24 +207,20 @@ class RunCimpc(Experiment):
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if self._t0 is None:
             self.observer.reset(state, np.asarray(self._start.base_pos_world_m))
+            self.tracking.reset(state)
             self._t0 = state.t_s
         t = state.t_s - self._t0
-        view = self.observer.update(state)
-        est = view.estimate
+        view = self.tracking.observe(state)
         self._push(ctx, t)
         if self._tick % self._ticks_per_step == 0:
             out = self.plan(ctx, t, view.q_prev, view.q_now)
-            self._targets = FootTargets(state.t_s, self.reference.dt_s,
-                                        out.foot_position_target_m + view.offset_world_m,
-                                        out.foot_velocity_target_m_s, out.foot_force_world_n)
+            self.tracking.set_targets(FootTargets(state.t_s, self.reference.dt_s,
+                                                  out.foot_position_target_m + view.offset_world_m,
+                                                  out.foot_velocity_target_m_s, out.foot_force_world_n))
         self._tick += 1
         q_actual, contact = actual_configuration(ctx, view.q_now)
         self._observe(ctx, t, q_actual, contact, state.foot_force_n)
-        cmd = Command.zero(ctx.backend.n_wheels)
-        cmd.tau_joint_nm = tracking_torques(self._targets, self.gains, state.t_s, est.leg_jacobians_base,
-                                            est.rot_base_to_world, est.feet_world_m, view.feet_vel_world_m_s,
-                                            view.leg_bias_nm)
-        cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
+        cmd, _ = self.tracking.compute(state, state.t_s)
         return cmd
 
     def plan(self, ctx: RunContext, t_s: float, q_prev: np.ndarray, q_now: np.ndarray) -> PolicyOutput:

@@ -133,7 +133,8 @@ class RunMpc(Experiment):
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:
-            self.ctrl.reset(state, self._start_pos_world_m)
+            self.ctrl.set_start_position(self._start_pos_world_m)
+            self.ctrl.reset(state)
             self._t0 = state.t_s
             self._started = True
         t = state.t_s - self._t0
@@ -142,7 +143,8 @@ class RunMpc(Experiment):
             self._gait_on = True
             ctx.event(state.t_s, f"gait {self.p.gait} started")
         self._disturb(ctx, t)
-        cmd, info = self.ctrl.compute(state, state.t_s, self._velocity(t))
+        self.ctrl.set_velocity(self._velocity(t))
+        cmd, info = self.ctrl.compute(state, state.t_s)
         if info.mpc_solved:
             self.build_ms.append(info.mpc.build_ms)
             self.solve_ms.append(info.mpc.solve_ms)

@@ -51,11 +51,13 @@ def test_footholds_stay_on_the_line(a1_rw_profile_file: ProfileFile) -> None:
     ctrl.line_y_world_m = 0.0
     try:
         state = backend.read_state()
-        ctrl.reset(state, np.asarray(exp.start_pose(a1_rw_profile_file).base_pos_world_m))
+        ctrl.set_start_position(np.asarray(exp.start_pose(a1_rw_profile_file).base_pos_world_m))
+        ctrl.reset(state)
+        ctrl.set_velocity(VelocityCommand(0.2))
         ctrl.set_gait("narrow-trot", state.t_s)
         swung = np.zeros(4, dtype=bool)
         for _ in range(1000):
-            cmd, info = ctrl.compute(state, state.t_s, VelocityCommand(0.2))
+            cmd, info = ctrl.compute(state, state.t_s)
             swing = ~info.stance
             swung |= swing
             np.testing.assert_allclose(ctrl._foot_target[swing, 1], 0.0, atol=1e-12)
