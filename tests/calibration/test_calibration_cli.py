@@ -74,8 +74,11 @@ def test_excite_inertia_one_axis(capsys, tmp_path):
                                 str(robot / "calibrated" / "mine.yaml"), "--json")
     assert code == 0, stderr
     metrics = json.loads(stdout)["metrics"]
+    report = (out / "report.md").read_text()
     for method in ("fft", "time_domain"):
-        assert abs(metrics["inertia_error_pct"][method]["x"]) < 8.0
+        true_kgm2 = metrics["inertia_true_kgm2"]["x"]  # MuJoCo's bodies, not the identification's model
+        assert abs(metrics["inertia_estimate_kgm2"][method]["x"] - true_kgm2) <= 0.05 * true_kgm2  # its 5 % target
+        assert f"| I_x error ≤ 5 % ({method}) | pass |" in report
         assert metrics["fit_r2"][method]["x"] > 0.99
     assert metrics["actuator_by_axis"] == {"x": "legs"}
     assert (out / "excite_inertia_fit.png").is_file()

@@ -4,6 +4,7 @@ making a reference and running it, and the refusal of a reference made for anoth
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import pytest
@@ -23,8 +24,18 @@ def _run(capsys, *args: str) -> tuple[int, str, str]:
     return info.value.code, captured.out, captured.err
 
 
+def _policy_solve_s(log_path: Path) -> float:
+    """The policy's logged solve times, summed (read with the mcap library, not quadcal's reader)."""
+    from mcap.reader import make_reader
+
+    with open(log_path, "rb") as f:
+        return 1e-3 * sum(json.loads(m.data)["solve_ms"] for _, _, m in make_reader(f).iter_messages(["/cimpc"]))
+
+
 def _summary(capsys, out_dir: Path, *args: str) -> dict:
+    wall0_s = time.perf_counter()
     code, out, err = _run(capsys, *args, "--out", str(out_dir), "--json")
+    command_wall_s = time.perf_counter() - wall0_s
     assert code == 0, err
     summary = json.loads(out)
     for name in RUN_FILES:
@@ -35,7 +46,9 @@ def _summary(capsys, out_dir: Path, *args: str) -> dict:
         assert key in metrics, key
     assert set(metrics["tracking_error"]) == {"body_position_m", "orientation_rad", "feet_m"}
     assert set(metrics["solve_ms"]) == {"median", "p99", "max"}
-    assert summary["realtime_factor"] > 0
+    # simulated time over a loop that took less than the whole command and at least its policy solves
+    sim_s = summary["duration_s"]
+    assert sim_s / command_wall_s <= summary["realtime_factor"] <= sim_s / _policy_solve_s(out_dir / "run.mcap")
     assert not metrics["fell"] and metrics["ip_failures"] == 0
     return summary
 

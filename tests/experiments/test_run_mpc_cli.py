@@ -4,6 +4,8 @@ a report; the MPC rate option thins the solves; bad options end in one line and 
 from __future__ import annotations
 
 import json
+import math
+import time
 from pathlib import Path
 
 import pytest
@@ -17,6 +19,11 @@ METRICS = ("fell", "peak_roll_error_rad", "peak_pitch_error_rad", "rms_attitude_
            "wheel_torque_saturation_frac", "wheel_speed_max_rpm")
 
 
+def _roll_rad(quat_wxyz: list[float]) -> float:
+    w, x, y, z = quat_wxyz
+    return math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))  # ZYX Euler roll
+
+
 def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -24,17 +31,43 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return exc.value.code, out, err
 
 
+def _log_topics(path: Path, topics: list[str]) -> dict[str, list[dict]]:
+    """The JSON messages of some topics, read with the mcap library (not quadcal's reader)."""
+    from mcap.reader import make_reader
+
+    out: dict[str, list[dict]] = {topic: [] for topic in topics}
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=topics):
+            out[channel.topic].append(json.loads(message.data))
+    return out
+
+
 def test_short_trot_with_an_impulse_gives_a_complete_summary(tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
+    wall0_s = time.perf_counter()
     code, stdout, err = _run(["run-mpc", "--duration", "2.2", "--impulse", "250", "--impulse-time", "1.6",
                               "--out", str(out), "--json"], capsys)
+    command_wall_s = time.perf_counter() - wall0_s
     assert code == 0, err
     summary = json.loads(stdout)
     metrics = summary["metrics"]
-    assert all(k in metrics for k in METRICS) and summary["realtime_factor"] > 0
+    assert all(k in metrics for k in METRICS)
     assert metrics["fell"] is False and metrics["qp_failures"] == 0
     assert metrics["recovery_time_s"] is not None and 0.0 <= metrics["recovery_time_s"] < 0.6
-    assert 0.005 < metrics["peak_roll_error_rad"] < 0.05  # the push shows in the roll, and is taken
+    log = _log_topics(out / "run.mcap", ["/truth", "/mpc"])
+    # the real-time factor: the simulated time (one 1 ms tick each) over a loop that took less than the whole
+    # command and at least its logged MPC builds and solves
+    sim_s = summary["ticks"] * 1e-3
+    assert summary["duration_s"] == pytest.approx(sim_s, abs=1e-9) and 2.2 <= sim_s <= 2.202
+    mpc_s = 1e-3 * sum(m["build_ms"] + m["solve_ms"] for m in log["/mpc"])
+    assert sim_s / command_wall_s <= summary["realtime_factor"] <= sim_s / mpc_s
+    # peak roll once walking (after the 1 s stand), from the logged ground truth; the lateral push is taken by
+    # the roll wheel within the 0.05 rad the recovery target counts as recovered
+    truth = log["/truth"]
+    t0_s = truth[0]["t_s"]
+    rolls = [_roll_rad(m["base_quat_wxyz"]) for m in truth if m["t_s"] - t0_s >= 1.0]
+    assert metrics["peak_roll_error_rad"] == pytest.approx(max(abs(r) for r in rolls), abs=1e-12)
+    assert metrics["peak_roll_error_rad"] < 0.05
     assert 0.1 < metrics["distance_m"] < 0.5  # 1 s stand, 1 s ramp to 0.3 m/s, then 0.2 s at speed
     assert metrics["wheel_speed_max_rpm"] > 50.0  # the roll wheel worked against the push
     for timing in ("mpc_build_ms", "mpc_solve_ms", "mpc_tick_ms"):

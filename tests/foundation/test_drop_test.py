@@ -1,5 +1,6 @@
 """The drop test end to end: the physical-limit formula, CLI runs with and without wheels, the run folder,
-the metrics, input errors, and `quadcal log summarize` on the log it wrote."""
+the metrics (the limit against an optimal manoeuvre found by a linear program, the fraction and the saturation
+against the log read with the mcap library), input errors, and `quadcal log summarize` on the log it wrote."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -106,18 +108,94 @@ def test_metrics_complete_and_consistent(pitch_run):
     # fall time: the lowest foot of the pitched robot is a little below the drop height
     t_fall = metrics["fall_time_s"]
     assert 0.7 * math.sqrt(2 * 0.5 / GRAVITY_M_S2) < t_fall <= 1.02 * math.sqrt(2 * 0.5 / GRAVITY_M_S2)
-    # the limit is the formula with the pitch wheel's numbers, the locked inertia and the fall time
-    h_pitch = 5.28e-3 * 1900 * 2 * math.pi / 60
-    inertia = metrics["locked_inertia_kgm2"]["pitch"]
-    assert metrics["physical_limit_rad"]["pitch"] == pytest.approx(
-        physical_limit_rad(5.0, h_pitch, inertia, t_fall), rel=1e-9)
-    limit = metrics["physical_limit_rad"]["pitch"]
-    expected = (abs(e0["pitch"]) - abs(e_td["pitch"])) / min(abs(e0["pitch"]), limit)
-    assert metrics["fraction_of_limit"]["pitch"] == pytest.approx(expected, rel=1e-9)
     assert metrics["fraction_of_limit"]["pitch"] >= 0.9
     assert 0.0 < metrics["wheel_speed_max_rpm"] <= 1900.0 * 1.02
-    assert 0.0 <= metrics["wheel_torque_saturation_frac"] <= 1.0
     assert metrics["qp_failures"] == 0
+
+
+# --- the metrics against references the experiment does not share ------------------------------------
+PITCH_WHEEL = (5.0, 5.28e-3 * 1900 * 2 * math.pi / 60)  # a1_rw's pitch wheel: τ_max (N·m), h = J ω_max (N·m·s)
+ROLL_WHEEL = (5.0, 1.89e-3 * 1900 * 2 * math.pi / 60)
+SATURATED = 0.99  # a torque at 99 % of its limit counts as saturated (the metric's definition)
+
+
+def rest_to_rest_angle_lp(torque_nm: float, momentum_nms: float, inertia_kgm2: float, duration_s: float,
+                          steps: int = 400) -> float:
+    """The largest rotation a gyrostat at rest can make and end at rest in `duration_s`, by a linear program
+    over piecewise-constant torques: maximise θ(T) = ∫ L/I dt with |τ| ≤ τ_max, |L| ≤ h, L(0) = L(T) = 0
+    (L = ∫ τ dt the body's momentum). The optimiser finds the shape; nothing assumes bang-bang."""
+    from scipy.optimize import linprog
+
+    dt = duration_s / steps
+    lower = np.tril(np.ones((steps, steps))) * dt  # L_(k+1) = dt Σ_(j≤k) τ_j
+    # θ(T) = (dt / I) Σ_k (L_k + L_(k+1)) / 2, exact for L piecewise linear
+    weights = (dt / inertia_kgm2) * (lower.sum(axis=0) - 0.5 * lower[-1])
+    result = linprog(-weights, A_ub=np.vstack([lower, -lower]), b_ub=np.full(2 * steps, momentum_nms),
+                     A_eq=lower[-1:], b_eq=[0.0], bounds=[(-torque_nm, torque_nm)] * steps, method="highs")
+    assert result.status == 0, result.message
+    return float(-result.fun)
+
+
+def test_rest_to_rest_lp_against_hand_values():
+    """The reference itself: τ T² / (4 I) when the momentum limit is not reached, (h T − h²/τ) / I when it is
+    (here the switch at h/τ = 0.075 s falls on the 0.75 ms grid, so the program is exact)."""
+    assert rest_to_rest_angle_lp(5.0, 10.0, 0.4, 0.3) == pytest.approx(5.0 * 0.09 / 1.6, rel=1e-9)
+    assert rest_to_rest_angle_lp(5.0, 0.375, 0.4, 0.3) == pytest.approx((0.375 * 0.3 - 0.375 ** 2 / 5.0) / 0.4,
+                                                                         rel=1e-9)
+
+
+def _log_of_the_fall(out):
+    """(release s, touchdown s, {t: IMU quaternion}, {t: wheel torques}) read from run.mcap with the mcap
+    library and json, not quadcal's reader."""
+    from mcap.reader import make_reader
+
+    events, quats, torques = {}, {}, {}
+    with open(out / "run.mcap", "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/state", "/command", "/events"]):
+            data = json.loads(message.data)
+            t_ns = message.log_time
+            if channel.topic == "/events":
+                events.setdefault(data["message"].split(":")[0], t_ns)
+            elif channel.topic == "/state":
+                quats[t_ns] = np.array(data["imu_quat_wxyz"])
+            else:
+                torques.setdefault(t_ns, np.array(data["tau_wheel_nm"]))
+    return events["free fall detected"], events["touchdown"], quats, torques
+
+
+def _pitch_rad(q):
+    w, x, y, z = q
+    return math.asin(2 * (w * y - z * x))  # ZYX Euler pitch of a unit quaternion
+
+
+def _roll_rad(q):
+    w, x, y, z = q
+    return math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+
+
+@pytest.mark.parametrize("run, axis, wheel, angle", [("pitch_run", "pitch", PITCH_WHEEL, _pitch_rad),
+                                                     ("roll_run", "roll", ROLL_WHEEL, _roll_rad)])
+def test_limit_and_fraction_against_an_optimal_manoeuvre_and_the_log(request, run, axis, wheel, angle):
+    out, summary = request.getfixturevalue(run)
+    metrics = summary["metrics"]
+    t_release_ns, t_touchdown_ns, quats, torques = _log_of_the_fall(out)
+    fall_s = (t_touchdown_ns - t_release_ns) * 1e-9
+    assert metrics["fall_time_s"] == pytest.approx(fall_s, abs=1e-9)
+    # the bound: the best rest-to-rest turn in the fall time with the wheel's limits and the locked inertia
+    # (a switch between grid points costs the program up to ~1e-5 of it; the target is a fraction ≥ 0.9)
+    limit = rest_to_rest_angle_lp(*wheel, metrics["locked_inertia_kgm2"][axis], fall_s)
+    assert metrics["physical_limit_rad"][axis] == pytest.approx(limit, rel=1e-4)
+    # the fraction of it used, from the attitude the IMU logged at release and at touchdown
+    e0, e_td = angle(quats[t_release_ns]), angle(quats[t_touchdown_ns])
+    assert abs(e0) == pytest.approx(0.6, abs=1e-6)
+    assert metrics["touchdown_attitude_error_rad"][axis] == pytest.approx(e_td, abs=1e-9)
+    assert metrics["fraction_of_limit"][axis] == pytest.approx((abs(e0) - abs(e_td)) / min(abs(e0), limit),
+                                                               rel=1e-4)
+    # saturation: the fall's logged commands with a wheel at its torque limit
+    fall = [tau for t_ns, tau in torques.items() if t_release_ns <= t_ns < t_touchdown_ns]
+    saturated = sum(bool(np.any(np.abs(tau) >= SATURATED * wheel[0])) for tau in fall) / len(fall)
+    assert len(fall) == round(fall_s * 1000)  # one command a millisecond
+    assert metrics["wheel_torque_saturation_frac"] == pytest.approx(saturated, abs=1e-12)
 
 
 def test_roll_run_reaches_its_limit(roll_run):
