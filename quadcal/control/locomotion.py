@@ -125,7 +125,8 @@ class LocomotionInfo:
 class LocomotionController:
     """A Controller (quadcal.control.controller): compute(state, t) → (Command, LocomotionInfo) toward the
     velocity of `set_velocity`; the MPC runs every `mpc_every` ticks (1 = every tick). `reset` latches the
-    estimator at the base position of `set_start_position` (the sensors do not measure it)."""
+    estimator at the base position of `set_start_position` (the world origin until set; the sensors do not
+    measure it)."""
 
     def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int = 1,
                  kin: RobotKinematics | None = None, contact_threshold_n: float | None = None,
