@@ -207,14 +207,16 @@ class BeamWalk(Experiment):
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:
-            self.ctrl.reset(state, self._start_pos_world_m)
+            self.ctrl.set_start_position(self._start_pos_world_m)
+            self.ctrl.reset(state)
             self._t0, self._started = state.t_s, True
         t = self._t = state.t_s - self._t0
         if not self._gait_on and TIMELINE.gait_started(t):
             self.ctrl.set_gait("narrow-trot", state.t_s)
             self._gait_on = True
         vx = 0.0 if self.stopped_at is not None else TIMELINE.ramp(t) * self.p.speed_m_s
-        cmd, info = self.ctrl.compute(state, state.t_s, VelocityCommand(vx, 0.0, 0.0))
+        self.ctrl.set_velocity(VelocityCommand(vx, 0.0, 0.0))
+        cmd, info = self.ctrl.compute(state, state.t_s)
         if info.mpc_solved:
             self.tick_ms.append(info.mpc.build_ms + info.mpc.solve_ms)
         self._observe_com_error(state, info)

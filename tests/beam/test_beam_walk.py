@@ -51,11 +51,13 @@ def test_footholds_stay_on_the_line(a1_rw_profile_file: ProfileFile) -> None:
     ctrl.line_y_world_m = 0.0
     try:
         state = backend.read_state()
-        ctrl.reset(state, np.asarray(exp.start_pose(a1_rw_profile_file).base_pos_world_m))
+        ctrl.set_start_position(np.asarray(exp.start_pose(a1_rw_profile_file).base_pos_world_m))
+        ctrl.reset(state)
+        ctrl.set_velocity(VelocityCommand(0.2))
         ctrl.set_gait("narrow-trot", state.t_s)
         swung = np.zeros(4, dtype=bool)
         for _ in range(1000):
-            cmd, info = ctrl.compute(state, state.t_s, VelocityCommand(0.2))
+            cmd, info = ctrl.compute(state, state.t_s)
             swing = ~info.stance
             swung |= swing
             np.testing.assert_allclose(ctrl._foot_target[swing, 1], 0.0, atol=1e-12)
@@ -84,7 +86,8 @@ def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float,
     model (its lever arms fixed at the start) plus the gravity torque −m g (y + e − y_line) of a true CoM e to the
     +y side of the model's, starting at rest with the true CoM over the line (no simulator). With
     `observe`, the line CoM observer's estimate corrects the CoM the MPC is given."""
-    narrow = dataclasses.replace(profile, mpc=dataclasses.replace(profile.mpc_narrow, k_phi_rad_per_nms=k_phi_rad_per_nms))
+    narrow = dataclasses.replace(profile, mpc=dataclasses.replace(profile.mpc_narrow,
+                                                                  k_phi_rad_per_nms=k_phi_rad_per_nms))
     kin = RobotKinematics(narrow)
     q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), narrow.mpc.body_height_m)
     cfg = mpc_config(narrow, kin, q, use_wheels=True)
