@@ -51,7 +51,7 @@ def write_log(path: Path, duration_s: float, pitch_rad: float) -> Path:
                                        "com_world_m": np.zeros(3), "foot_contact": [0, 0, 0, 0],
                                        "non_foot_contact": 0})
             if i % 20 == 0:
-                rec.write_transform(t_ns, "world", "base", (0, 0, 0.5), (0, np.sin(pitch / 2), 0, np.cos(pitch / 2)))
+                rec.log_event(t_ns, f"pitch {pitch:.3f} rad")
             if i == RATE_HZ:
                 rec.log_event(t_ns, f"free fall detected: roll 0.000 rad, pitch {pitch_rad:.3f} rad")
         metrics = {"fraction_of_limit": {"pitch": 1.0 - pitch_rad}, "touchdown_attitude_error_rad": {"norm": 0.1}}

@@ -32,12 +32,13 @@ from quadcal.errors import SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile, profile_ref
 from quadcal.provenance import provenance
+from quadcal.model.urdf import robot_urdf
+from quadcal.record.foxglove import URDF_ATTACHMENT, RobotView
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
 from quadcal.stop_signals import DeferredStop, signal_of
 
 STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC, LINK_TOPIC = "/state", "/command", "/truth", "/link"
-TF_PERIOD_S = 0.02
 LINK_PERIOD_S = 0.01
 
 
@@ -97,13 +98,13 @@ def json_section(mapping: dict[str, Any]) -> dict[str, str]:
 class _Recording:
     """The runner's view of the recorder: fixed topics, plus free-form ones experiments add."""
 
-    def __init__(self, recorder: Recorder):
+    def __init__(self, recorder: Recorder, view: RobotView):
         self.recorder = recorder
+        self.view = view
         recorder.add_channel(STATE_TOPIC, "quadcal.SensorState", STATE_SCHEMA)
         recorder.add_channel(COMMAND_TOPIC, "quadcal.Command", COMMAND_SCHEMA)
         self._truth_added = False
         self._extra: set[str] = set()
-        self._next_tf_s = 0.0
         self._next_link_s = 0.0
         self.last_state: SensorState | None = None
 
@@ -131,6 +132,7 @@ class _Recording:
         t_ns = int(round(state.t_s * 1e9))
         self.state(state)
         self.command(state.t_s, cmd)
+        self.view.tick(state, truth)
         if truth is None:
             return
         if not self._truth_added:
@@ -141,10 +143,6 @@ class _Recording:
             "base_lin_vel_world_m_s": truth.base_lin_vel_world_m_s,
             "base_ang_vel_base_rad_s": truth.base_ang_vel_base_rad_s, "com_world_m": truth.com_world_m,
             "foot_contact": truth.foot_contact.astype(int), "non_foot_contact": int(truth.non_foot_contact)})
-        if state.t_s >= self._next_tf_s:
-            w, x, y, z = truth.base_quat_wxyz
-            self.recorder.write_transform(t_ns, "world", "base", truth.base_pos_world_m, (x, y, z, w))
-            self._next_tf_s = state.t_s + TF_PERIOD_S
 
     def extra(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
         if topic not in self._extra:
@@ -183,7 +181,9 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 "provenance": provenance()}
     metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
-    attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
+    urdf = robot_urdf(profile)
+    attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),
+                   (URDF_ATTACHMENT, urdf.encode(), "application/xml")) + extra_attachments
     link_status = getattr(backend, "link_status", None)  # hardware backends: () -> dict of counters
     link_final: dict[str, Any] | None = None  # the link's counters after the close, for the summary
     safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link_status is not None else 0.0)
@@ -197,12 +197,14 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     unrecorded: SensorState | None = None  # the newest state read, until it is recorded
     with DeferredStop() as signals:
         with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
-            rec = _Recording(recorder)
+            rec = _Recording(recorder, RobotView(urdf, [w.joint for w in profile.wheels], recorder,
+                                                 recorder.time_origin_ns))
             ctx.recorder_hook = rec.extra
             try:
                 experiment.setup(ctx)
                 state = unrecorded = backend.read_state()
                 t_first = state.t_s
+                rec.view.start(state.t_s, getattr(backend, "model", None))
                 while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
                     signals.check()
                     if link_status is not None:

@@ -33,13 +33,14 @@ from mcap.records import (Attachment, Channel, Chunk, ChunkIndex, McapRecord, Me
                           Schema)
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from mcap.summary import Summary
+from zstandard import ZstdError
 
 from quadcal.errors import LogError
 
 MAGIC = b"\x89MCAP0\r\n"
-# What a damaged record or chunk raises while being parsed or decompressed (lz4 raises RuntimeError; a
-# corrupted size field may ask for more memory than there is; the CRC check raises a ValueError).
-_BROKEN = (EndOfFile, McapError, struct.error, RuntimeError, ValueError, MemoryError, OverflowError)
+# What a damaged record or chunk raises while being parsed or decompressed (lz4 raises RuntimeError, zstd
+# ZstdError; a corrupted size field may ask for more memory than there is; the CRC check raises a ValueError).
+_BROKEN = (EndOfFile, McapError, struct.error, RuntimeError, ValueError, MemoryError, OverflowError, ZstdError)
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, summary CRC
 _DATA_END = struct.Struct("<BQI")  # opcode, length, data section CRC
@@ -190,14 +191,21 @@ def _check_magic(path: Path) -> None:
 
 def _read_indexed(path: Path, f: BinaryIO) -> tuple[LogContents | None, list[str]]:
     """Contents from the summary section once it and every chunk verify; else None and what failed in the
-    summary (a damaged chunk is left for the record-by-record read to find, skip and report)."""
+    summary (a damaged chunk is left for the record-by-record read to find, skip and report). A data section
+    that fails its CRC while every chunk and attachment passes its own is damaged in the records without a CRC
+    of their own (header, metadata): reported as such."""
     reader, summary, summary_start, damage = _verified_summary(f)
     if summary is None:
         return None, damage
     try:
-        if not _data_section_ok(f, summary_start) or not _chunks_ok(f, summary):
+        if not _chunks_ok(f, summary):
             return None, []
-        return _from_summary(path, f, reader, summary), []
+        contents = _from_summary(path, f, reader, summary)
+        if contents is not None and not contents.damage and not _data_section_ok(f, summary_start):
+            contents.damage.append("the data section fails its CRC outside its chunks and attachments "
+                                   "(the header or metadata may be damaged)")
+            contents.lost = f"read every message; {describe_damage(contents.damage)}"
+        return contents, []
     except (*_BROKEN, OSError):
         return None, []
 

@@ -22,13 +22,15 @@ from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import Writer
+from zstandard import ZstdError
 
 from quadcal.errors import InputError, LogError
 from quadcal.record.reader import MAGIC
-from quadcal.record.writer import pick_compression
+from quadcal.record.writer import COMPRESSION
 
-# What a record cut short or garbled raises while it is parsed or decompressed (lz4 raises RuntimeError).
-_BROKEN = (McapError, EOFError, struct.error, RuntimeError, ValueError)
+# What a record cut short or garbled raises while it is parsed or decompressed (lz4 raises RuntimeError,
+# zstd ZstdError).
+_BROKEN = (McapError, EOFError, struct.error, RuntimeError, ValueError, ZstdError)
 _CHUNK_BYTES = 1 << 20
 
 
@@ -118,7 +120,7 @@ def _copy(src: BinaryIO, dst: BinaryIO, output: Path) -> Recovery:
     records = iter(scan)
     first = next(records, None)
     library = first.library if isinstance(first, Header) and first.library else "quadcal log recover"
-    writer = Writer(dst, chunk_size=_CHUNK_BYTES, compression=pick_compression())
+    writer = Writer(dst, chunk_size=_CHUNK_BYTES, compression=COMPRESSION, enable_data_crcs=True)
     writer.start(library=library)
     schema_ids: dict[int, int] = {0: 0}  # input schema id -> output id (0: a channel without schema)
     channel_ids: dict[int, int] = {}

@@ -22,6 +22,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Chunk, Message
+from zstandard import ZstdError
 
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.errors import LogError
@@ -33,7 +34,7 @@ ALIGN_WORDS = ("impulse", "free fall")
 MAX_POINTS = 2000  # per topic: more than a plot's pixels across, few enough to decode fast
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD_BYTES = 9 + 22  # record head + channel id, sequence, log time, publish time
-_BROKEN_SUMMARY = (EndOfFile, McapError, struct.error, ValueError, RuntimeError, OSError)
+_BROKEN_SUMMARY = (EndOfFile, McapError, struct.error, ValueError, RuntimeError, OSError, ZstdError)
 
 
 @dataclass

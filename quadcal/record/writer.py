@@ -19,14 +19,16 @@ A killed control process therefore leaves a complete MCAP with everything it had
 batch (at most 16 KiB or 5 ms) is lost. Metadata and attachments given to the constructor are written by
 the caller before the fork and are on disk when the constructor returns.
 
-Channels are JSON-schema + JSON, so Foxglove opens them.
+Channels are JSON-schema + JSON, so Foxglove opens them. Log times are the wall-clock time at which the run
+started (`time_origin_ns`, ns since the Unix epoch) plus the run time the caller gives, so a viewer shows the
+date of the run; the attachments carry the origin as their times. Chunks are zstd-compressed and the data
+section carries its CRC.
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
-import importlib.util
 import json
 import multiprocessing
 import os
@@ -50,47 +52,23 @@ from quadcal import __version__
 from quadcal.errors import InputError
 
 EVENTS_TOPIC = "/events"
-TF_TOPIC = "/tf"
-
-_TIME_SCHEMA = {
-    "type": "object",
-    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
-}
-_VECTOR3_SCHEMA = {
-    "type": "object",
-    "properties": {axis: {"type": "number"} for axis in "xyz"},
-}
-_QUATERNION_SCHEMA = {
-    "type": "object",
-    "properties": {axis: {"type": "number"} for axis in "xyzw"},
-}
 
 LOG_SCHEMA_NAME = "foxglove.Log"
 LOG_SCHEMA: dict[str, Any] = {
     "title": LOG_SCHEMA_NAME,
     "type": "object",
     "properties": {
-        "timestamp": _TIME_SCHEMA,
-        "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5]},
-        "message": {"type": "string"},
-        "name": {"type": "string"},
-        "file": {"type": "string"},
-        "line": {"type": "integer"},
+        "timestamp": {"type": "object", "description": "time since the Unix epoch", "properties": {
+            "sec": {"type": "integer", "description": "s"}, "nsec": {"type": "integer", "description": "ns"}}},
+        "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5],
+                  "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
+        "message": {"type": "string", "description": "the event"},
+        "name": {"type": "string", "description": "who logged it"},
+        "file": {"type": "string", "description": "source file (empty)"},
+        "line": {"type": "integer", "description": "source line (0)"},
     },
 }
-
-FRAME_TRANSFORM_SCHEMA_NAME = "foxglove.FrameTransform"
-FRAME_TRANSFORM_SCHEMA: dict[str, Any] = {
-    "title": FRAME_TRANSFORM_SCHEMA_NAME,
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME_SCHEMA,
-        "parent_frame_id": {"type": "string"},
-        "child_frame_id": {"type": "string"},
-        "translation": _VECTOR3_SCHEMA,
-        "rotation": _QUATERNION_SCHEMA,
-    },
-}
+COMPRESSION = CompressionType.ZSTD  # about twice lz4's ratio on these JSON payloads, off the loop's process
 
 PERMISSIVE_SCHEMA: dict[str, Any] = {"type": "object"}
 
@@ -103,15 +81,6 @@ class LogLevel(IntEnum):
     WARNING = 3
     ERROR = 4
     FATAL = 5
-
-
-def pick_compression() -> CompressionType:
-    """The fastest chunk compression mcap can use here: lz4, else zstd, else none."""
-    if importlib.util.find_spec("lz4") is not None:
-        return CompressionType.LZ4
-    if importlib.util.find_spec("zstandard") is not None:
-        return CompressionType.ZSTD
-    return CompressionType.NONE
 
 
 def foxglove_time(t_ns: int) -> dict[str, int]:
@@ -163,16 +132,18 @@ class Recorder:
         attachments: Sequence[tuple[str, bytes, str]] = (),
         chunk_size_bytes: int = 64 * 1024,
         max_chunk_age_s: float = 1.0,
+        time_origin_ns: int | None = None,
     ) -> None:
         """Create `path` with `metadata` (name -> {key: value}) and `attachments` (name, data, media type) on disk,
         then fork the writer process.
 
         `max_chunk_age_s` bounds how long a message the writer process has received can sit in an unfinished
-        chunk on a quiet log.
+        chunk on a quiet log. `time_origin_ns` (ns since the Unix epoch, default now) is added to every log time.
         """
         self.path = Path(path)
+        self.time_origin_ns = time.time_ns() if time_origin_ns is None else int(time_origin_ns)
         sections = {name: _checked_metadata(name, data) for name, data in metadata.items()}
-        file, writer = _start_log(self.path, sections, attachments, chunk_size_bytes)
+        file, writer = _start_log(self.path, sections, attachments, chunk_size_bytes, self.time_origin_ns)
         with file:  # the writer process has its own copy; this one is closed once it is forked
             read_fd, self._fd = os.pipe()
             with contextlib.suppress(OSError):
@@ -219,7 +190,8 @@ class Recorder:
         self.message_counts[topic] = 0
 
     def write(self, topic: str, t_ns: int, msg: dict[str, Any]) -> None:
-        """Encode one message and batch it; it reaches the writer process with the next batch sent.
+        """Encode one message at run time `t_ns` (log time: time_origin_ns + t_ns) and batch it; it reaches the
+        writer process with the next batch sent.
 
         Values may hold numpy arrays and scalars; they are encoded here, so the caller may reuse its buffers.
         Raises TypeError for a message that cannot be encoded (nothing is recorded for it).
@@ -232,7 +204,7 @@ class Recorder:
         except (TypeError, ValueError) as exc:
             raise TypeError(f"{self.path}: {topic} message at t_ns={t_ns} is not JSON-encodable: {exc}") from exc
         count = self.message_counts[topic]
-        self._append(_MESSAGE, channel, t_ns, count % 2**32, payload)
+        self._append(_MESSAGE, channel, self.time_origin_ns + int(t_ns), count % 2**32, payload)
         self.message_counts[topic] = count + 1
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
@@ -241,11 +213,11 @@ class Recorder:
         self._append(_METADATA, 0, 0, 0, pickle.dumps((name, checked)))
 
     def log_event(self, t_ns: int, message: str, level: int = LogLevel.INFO, name: str = "quadcal") -> None:
-        """Write a foxglove.Log message on /events (level 1 DEBUG … 5 FATAL)."""
+        """Write a foxglove.Log message on /events at run time `t_ns` (level 1 DEBUG … 5 FATAL)."""
         if EVENTS_TOPIC not in self._channel_ids:
             self.add_channel(EVENTS_TOPIC, LOG_SCHEMA_NAME, LOG_SCHEMA)
         event = {
-            "timestamp": foxglove_time(t_ns),
+            "timestamp": foxglove_time(self.time_origin_ns + int(t_ns)),
             "level": int(level),
             "message": message,
             "name": name,
@@ -253,28 +225,6 @@ class Recorder:
             "line": 0,
         }
         self.write(EVENTS_TOPIC, t_ns, event)
-
-    def write_transform(
-        self,
-        t_ns: int,
-        parent: str,
-        child: str,
-        translation_m: Sequence[float],
-        rotation_xyzw: Sequence[float],
-    ) -> None:
-        """Write a foxglove.FrameTransform on /tf: `child` in `parent`, quaternion as (x, y, z, w)."""
-        if TF_TOPIC not in self._channel_ids:
-            self.add_channel(TF_TOPIC, FRAME_TRANSFORM_SCHEMA_NAME, FRAME_TRANSFORM_SCHEMA)
-        x, y, z = (float(v) for v in translation_m)
-        qx, qy, qz, qw = (float(v) for v in rotation_xyzw)
-        transform = {
-            "timestamp": foxglove_time(t_ns),
-            "parent_frame_id": parent,
-            "child_frame_id": child,
-            "translation": {"x": x, "y": y, "z": z},
-            "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
-        }
-        self.write(TF_TOPIC, t_ns, transform)
 
     def flush_batch(self) -> None:
         """Send the batch to the writer process now, e.g. before a pause in writing; raises its pending error."""
@@ -339,19 +289,18 @@ class Recorder:
 
 
 def _start_log(path: Path, sections: Mapping[str, dict[str, str]], attachments: Sequence[tuple[str, bytes, str]],
-               chunk_size_bytes: int) -> tuple[BinaryIO, Writer]:
+               chunk_size_bytes: int, time_origin_ns: int) -> tuple[BinaryIO, Writer]:
     """Create the file and write the header, metadata and attachments to disk."""
     try:
         file = open(path, "wb")
     except OSError as exc:
         raise InputError(f"{path}: cannot create log ({exc.strerror})") from exc
-    writer = Writer(file, chunk_size=chunk_size_bytes, compression=pick_compression())
+    writer = Writer(file, chunk_size=chunk_size_bytes, compression=COMPRESSION, enable_data_crcs=True)
     writer.start(library=f"quadcal {__version__}")
     for name, data in sections.items():
         writer.add_metadata(name, data)
-    now_ns = time.time_ns()
     for name, data, media_type in attachments:
-        writer.add_attachment(now_ns, now_ns, name, media_type, data)
+        writer.add_attachment(time_origin_ns, time_origin_ns, name, media_type, data)
     file.flush()
     return file, writer
 

@@ -27,7 +27,7 @@ def log_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("log") / "run.mcap"
     metadata = {"params": {"kp": "20"}, "run": {"seed": "1", "backend": "mujoco"}}
     attachments = [("a.yaml", b"a: 1", "text/yaml")]
-    with Recorder(path, metadata=metadata, attachments=attachments, chunk_size_bytes=2048) as rec:
+    with Recorder(path, metadata=metadata, attachments=attachments, chunk_size_bytes=2048, time_origin_ns=0) as rec:
         for topic in TOPICS:
             rec.add_channel(topic, "quadcal" + topic.replace("/", "."), PERMISSIVE_SCHEMA)
         for i in range(N):

@@ -39,7 +39,8 @@ def _expected(i: int) -> dict:
 
 
 def _open(path: Path, **kwargs) -> Recorder:
-    rec = Recorder(path, metadata=METADATA, **kwargs)
+    """A recorder with the test topics; log times are the run times given unless time_origin_ns says otherwise."""
+    rec = Recorder(path, metadata=METADATA, **{"time_origin_ns": 0, **kwargs})
     for topic in TOPICS:
         rec.add_channel(topic, f"quadcal{topic.replace('/', '.')}", PERMISSIVE_SCHEMA)
     return rec
@@ -48,7 +49,8 @@ def _open(path: Path, **kwargs) -> Recorder:
 def test_round_trip_messages_metadata_attachments(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     n = 200
-    with _open(path, attachments=[("profile.yaml", b"name: a1\n", "text/yaml")]) as rec:
+    origin_ns = 1_766_100_000_123_456_789  # 2025-12-18, as a run started then would log it
+    with _open(path, attachments=[("profile.yaml", b"name: a1\n", "text/yaml")], time_origin_ns=origin_ns) as rec:
         for i in range(n):
             for topic in TOPICS:
                 rec.write(topic, 1_000_000 * i, _message(i))
@@ -63,27 +65,49 @@ def test_round_trip_messages_metadata_attachments(tmp_path: Path) -> None:
     assert set(log.channels) == set(TOPICS)
     for topic in TOPICS:
         info = log.channels[topic]
-        assert (info.message_count, info.first_t_ns, info.last_t_ns) == (n, 0, 1_000_000 * (n - 1))
+        assert (info.message_count, info.first_t_ns, info.last_t_ns) == (n, origin_ns, origin_ns + 1_000_000 * (n - 1))
         assert (info.schema_name, info.message_encoding) == (f"quadcal{topic.replace('/', '.')}", "json")
-    assert (log.start_ns, log.end_ns) == (0, 1_000_000 * (n - 1))
+    assert (log.start_ns, log.end_ns) == (origin_ns, origin_ns + 1_000_000 * (n - 1))
     got = list(iter_messages(path, {"/mpc"}))
-    assert got == [("/mpc", 1_000_000 * i, _expected(i)) for i in range(n)]
+    assert got == [("/mpc", origin_ns + 1_000_000 * i, _expected(i)) for i in range(n)]
+    with open(path, "rb") as f:
+        (attachment,) = make_reader(f).iter_attachments()
+    assert (attachment.log_time, attachment.create_time) == (origin_ns, origin_ns)
 
 
-def test_foxglove_events_and_transforms(tmp_path: Path) -> None:
+def test_log_times_default_to_the_wall_clock_at_the_start(tmp_path: Path) -> None:
+    path = tmp_path / "now.mcap"
+    before_ns = time.time_ns()
+    with _open(path, time_origin_ns=None) as rec:
+        rec.write("/state", 2_000_000, _message(0))
+    after_ns = time.time_ns()
+    ((_, t_ns, _),) = list(iter_messages(path, {"/state"}))
+    assert before_ns + 2_000_000 <= t_ns <= after_ns + 2_000_000
+
+
+def test_chunks_are_zstd_with_a_data_section_crc(tmp_path: Path) -> None:
+    path = tmp_path / "z.mcap"
+    with _open(path, chunk_size_bytes=1024) as rec:
+        for i in range(100):
+            rec.write("/state", 1_000_000 * i, _message(i))
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    with open(path, "rb") as f:
+        records = list(StreamReader(f).records)
+    data_end = next(r for r in records if type(r).__name__ == "DataEnd")
+    assert data_end.data_section_crc != 0
+
+
+def test_foxglove_events(tmp_path: Path) -> None:
     path = tmp_path / "fox.mcap"
-    with Recorder(path, metadata={}) as rec:
+    with Recorder(path, metadata={}, time_origin_ns=10_000_000_000) as rec:
         rec.log_event(1_500_000_000, "impulse applied", level=writer.LogLevel.WARNING)
-        rec.write_transform(2_000_000_001, "world", "base", np.array([0.0, 0.1, 0.3]), (0.0, 0.0, 0.0, 1.0))
     log = read_log(path)
     assert log.channels["/events"].schema_name == "foxglove.Log"
-    assert log.channels["/tf"].schema_name == "foxglove.FrameTransform"
-    (_, _, event), (_, _, tf) = iter_messages(path)
-    assert event["timestamp"] == {"sec": 1, "nsec": 500_000_000}
+    ((_, t_ns, event),) = iter_messages(path)
+    assert t_ns == 11_500_000_000 and event["timestamp"] == {"sec": 11, "nsec": 500_000_000}
     assert (event["level"], event["message"], event["name"]) == (3, "impulse applied", "quadcal")
-    assert tf["timestamp"] == {"sec": 2, "nsec": 1}
-    assert tf["translation"] == {"x": 0.0, "y": 0.1, "z": 0.3}
-    assert tf["rotation"] == {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
 
 
 @pytest.mark.parametrize("error", [RuntimeError, KeyboardInterrupt])

@@ -170,8 +170,9 @@ def test_foreign_log_with_bad_payloads_is_lossy_not_a_traceback(tmp_path: Path, 
 
 def test_a_message_index_that_does_not_match_its_chunk_is_not_trusted(log_bytes: bytes, tmp_path: Path,
                                                                       quadcal: Cli) -> None:
-    """The indexes carry no CRC: an index entry pointing elsewhere in its chunk makes the sampler read that
-    chunk's records instead, so the signals are those of the healthy file."""
+    """An index record has no CRC of its own (the data section's CRC covers it, so the log reads as damaged):
+    an index entry pointing elsewhere in its chunk makes the sampler read that chunk's records instead, so the
+    signals are those of the healthy file."""
     healthy = _write(tmp_path, log_bytes)
     with open(healthy, "rb") as f:
         summary = SeekingReader(f).get_summary()
@@ -185,7 +186,7 @@ def test_a_message_index_that_does_not_match_its_chunk_is_not_trusted(log_bytes:
     path = tmp_path / "run.mcap"
     path.write_bytes(damaged)
     code, _, err = _timed(quadcal, "log", "report", str(path), "--out", str(tmp_path / "rep"))
-    assert code == 0, err
+    assert code == 3 and "the data section fails its CRC" in err, err
     good, bad = load_signals(healthy, max_points=TICKS), load_signals(path, max_points=TICKS)
     assert good.series.keys() == bad.series.keys() and good.series
     for name, (t_s, values) in good.series.items():

@@ -1,0 +1,348 @@
+"""What Foxglove's 3D panel draws from a run: the robot's URDF, a transform per link, feet, forces, CoM, scene.
+
+- `/robot_description` (std_msgs/String, JSON `{"data": urdf}`) once at the start, where the 3D panel's URDF
+  layer loads it from a topic; the same text is the log's `robot.urdf` attachment.
+- `/tf` (foxglove.FrameTransforms) every `TF_PERIOD_S` of run time: one FrameTransform per URDF joint
+  (parent link → child link at the logged joint angle; wheels at their integrated speed), plus the base pose
+  under its root: `world → trunk` from simulator truth; on a robot without truth `imu_world → trunk`, the IMU's
+  attitude at the origin (the A1 has no position estimate); with both, the IMU attitude also goes under its own
+  root as `imu_world → trunk_imu`.
+- `/scene/robot` (foxglove.SceneUpdate) at the same rate: a sphere per foot (green in contact, grey not),
+  the measured foot force as an arrow along world +z at the foot, the CoM (simulator truth) as a sphere.
+- `/scene/world` (foxglove.SceneUpdate) once: the scene MJCF's world geoms (ground, beam, box, wall).
+- `/attitude` at the same rate: the IMU's roll, pitch, yaw (rad, ZYX), i.e. the attitude error from level that
+  the shipped layout (foxglove/quadcal_layout.json) plots.
+
+Link poses come from the URDF text itself (the one the viewer draws), composed as
+T_child = T_parent · Trans(origin_xyz) · Rot(origin_rpy) · Rot(axis, q) for revolute/continuous joints
+(Trans(axis·q) for prismatic). Schemas follow Foxglove's published JSON schemas for these message types.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol, Sequence
+
+import numpy as np
+
+from quadcal.model.builder import MJCF_JOINT_NAMES
+from quadcal.robot import LEG_NAMES, GroundTruth, SensorState
+from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
+
+if TYPE_CHECKING:
+    import mujoco
+
+TF_TOPIC, ROBOT_DESCRIPTION_TOPIC = "/tf", "/robot_description"
+ROBOT_SCENE_TOPIC, WORLD_SCENE_TOPIC, ATTITUDE_TOPIC = "/scene/robot", "/scene/world", "/attitude"
+URDF_ATTACHMENT = "robot.urdf"
+TF_PERIOD_S = 0.02
+_TIME_TOLERANCE_S = 1e-6  # run times are sums of float ticks: 0.02 may come as 0.019999999
+WORLD_FRAME, IMU_WORLD_FRAME = "world", "imu_world"
+CONTACT_FORCE_N = 10.0  # display only: a foot without simulator truth counts as in contact above this force
+FORCE_ARROW_M_PER_N = 0.002  # 100 N draws as a 0.2 m arrow
+_FOOT_DIAMETER_M = 0.045
+_COM_DIAMETER_M = 0.05
+_GROUND_HALF_SIZE_M = 5.0  # a MuJoCo plane of size 0 is infinite; drawn as this square
+_IN_CONTACT, _IN_AIR = (0.1, 0.8, 0.2, 1.0), (0.6, 0.6, 0.6, 0.6)
+_FORCE_COLOUR, _COM_COLOUR = (0.9, 0.3, 0.1, 1.0), (0.9, 0.8, 0.1, 1.0)
+
+
+def _number(description: str) -> dict[str, Any]:
+    return {"type": "number", "description": description}
+
+
+def _object(description: str, **properties: dict[str, Any]) -> dict[str, Any]:
+    return {"type": "object", "description": description, "properties": properties}
+
+
+_TIME = _object("time since the Unix epoch", sec=_number("s"), nsec=_number("ns"))
+_VECTOR3 = _object("vector", x=_number("x"), y=_number("y"), z=_number("z"))
+_QUATERNION = _object("rotation quaternion", x=_number("x"), y=_number("y"), z=_number("z"), w=_number("w"))
+_POSE = _object("pose in the entity's frame", position=_VECTOR3, orientation=_QUATERNION)
+_COLOR = _object("RGBA colour, each in [0, 1]", r=_number("red"), g=_number("green"), b=_number("blue"),
+                 a=_number("alpha"))
+
+
+def _array(description: str, items: dict[str, Any]) -> dict[str, Any]:
+    return {"type": "array", "description": description, "items": items}
+
+
+FRAME_TRANSFORM_SCHEMA: dict[str, Any] = _object(
+    "child frame's pose in the parent frame",
+    timestamp=_TIME, parent_frame_id={"type": "string", "description": "parent frame"},
+    child_frame_id={"type": "string", "description": "child frame"},
+    translation=_object("child origin in the parent frame, m", x=_number("m"), y=_number("m"), z=_number("m")),
+    rotation=_QUATERNION)
+FRAME_TRANSFORMS_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.FrameTransforms", **_object("transforms of one instant",
+                                                   transforms=_array("one per link", FRAME_TRANSFORM_SCHEMA))}
+
+_SIZE = _object("extent along each axis, m", x=_number("m"), y=_number("m"), z=_number("m"))
+_SHAPE = _object("a cube, sphere or cylinder", pose=_POSE, size=_SIZE, color=_COLOR)
+_CYLINDER = _object("a cylinder along z", pose=_POSE, size=_SIZE, bottom_scale=_number("ratio"),
+                    top_scale=_number("ratio"), color=_COLOR)
+_ARROW = _object("an arrow along the pose's +x", pose=_POSE, shaft_length=_number("m"),
+                 shaft_diameter=_number("m"), head_length=_number("m"), head_diameter=_number("m"), color=_COLOR)
+_ENTITY = _object(
+    "a visual element", timestamp=_TIME, frame_id={"type": "string", "description": "frame of reference"},
+    id={"type": "string", "description": "replaces the earlier entity of this id on the topic"},
+    lifetime=_object("0: until replaced", sec=_number("s"), nsec=_number("ns")),
+    frame_locked={"type": "boolean", "description": "follows frame_id as it moves"},
+    metadata=_array("key/value pairs", _object("pair", key={"type": "string", "description": "key"},
+                                               value={"type": "string", "description": "value"})),
+    arrows=_array("arrows", _ARROW), cubes=_array("boxes", _SHAPE), spheres=_array("spheres", _SHAPE),
+    cylinders=_array("cylinders", _CYLINDER))
+SCENE_UPDATE_SCHEMA: dict[str, Any] = {"title": "foxglove.SceneUpdate", **_object(
+    "entities to add or replace",
+    deletions=_array("entities to delete", _object("deletion", timestamp=_TIME, type=_number("0 id, 1 all"),
+                                                   id={"type": "string", "description": "entity id"})),
+    entities=_array("entities to add or replace", _ENTITY))}
+ATTITUDE_SCHEMA: dict[str, Any] = {"title": "quadcal.Attitude", **_object(
+    "IMU attitude, ZYX Euler angles", roll_rad=_number("roll about x, rad"), pitch_rad=_number("pitch about y, rad"),
+    yaw_rad=_number("yaw about z, rad"))}
+STRING_SCHEMA: dict[str, Any] = {"title": "std_msgs/String",
+                                 **_object("text", data={"type": "string", "description": "the URDF (XML)"})}
+
+
+class _Sink(Protocol):
+    def add_channel(self, topic: str, schema_name: str, json_schema: dict[str, Any]) -> None: ...
+    def write(self, topic: str, t_ns: int, msg: dict[str, Any]) -> None: ...
+
+
+def _stamp(t_ns: int) -> dict[str, int]:
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+def _xyzw(q_wxyz: np.ndarray) -> dict[str, float]:
+    return {"x": float(q_wxyz[1]), "y": float(q_wxyz[2]), "z": float(q_wxyz[3]), "w": float(q_wxyz[0])}
+
+
+def _xyz(v: Sequence[float]) -> dict[str, float]:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _transform(t_ns: int, parent: str, child: str, xyz: Sequence[float], q_wxyz: np.ndarray) -> dict[str, Any]:
+    return {"timestamp": _stamp(t_ns), "parent_frame_id": parent, "child_frame_id": child,
+            "translation": _xyz(xyz), "rotation": _xyzw(q_wxyz)}
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One URDF joint: the child link's origin in the parent link at q = 0, and how q moves it."""
+
+    name: str
+    kind: str  # revolute, continuous, prismatic or fixed
+    parent: str
+    child: str
+    origin_xyz_m: np.ndarray
+    origin_quat_wxyz: np.ndarray
+    axis: np.ndarray
+
+
+class UrdfTree:
+    """The link tree of a URDF text, and the link poses it gives for joint positions."""
+
+    def __init__(self, urdf: str):
+        root = ET.fromstring(urdf)
+        self.links = [link.get("name", "") for link in root.findall("link")]
+        self.joints: list[UrdfJoint] = []
+        for joint in root.findall("joint"):
+            origin = joint.find("origin")
+            xyz = _floats(origin.get("xyz") if origin is not None else None)
+            rpy = _floats(origin.get("rpy") if origin is not None else None)
+            axis_element = joint.find("axis")
+            axis = _floats(axis_element.get("xyz") if axis_element is not None else "1 0 0")
+            self.joints.append(UrdfJoint(joint.get("name", ""), joint.get("type", "fixed"),
+                                         joint.find("parent").get("link", ""), joint.find("child").get("link", ""),
+                                         xyz, rpy_to_quat_wxyz(*rpy), axis / np.linalg.norm(axis)))
+        children = {j.child for j in self.joints}
+        roots = [link for link in self.links if link not in children]
+        if len(roots) != 1:
+            raise ValueError(f"URDF: expected one root link, got {roots}")
+        self.root = roots[0]
+        self._order = self._parent_first()
+
+    def _parent_first(self) -> list[UrdfJoint]:
+        placed, ordered, pending = {self.root}, [], list(self.joints)
+        while pending:
+            ready = [j for j in pending if j.parent in placed]
+            if not ready:
+                raise ValueError(f"URDF: links {[j.child for j in pending]} are not connected to {self.root}")
+            for joint in ready:
+                ordered.append(joint)
+                placed.add(joint.child)
+                pending.remove(joint)
+        return ordered
+
+    def joint_transforms(self, positions: dict[str, float]) -> list[tuple[UrdfJoint, np.ndarray, np.ndarray]]:
+        """(joint, child origin in parent m, child rotation in parent wxyz) for every joint, parents first;
+        a moving joint missing from `positions` sits at 0."""
+        out = []
+        for joint in self._order:
+            q = positions.get(joint.name, 0.0)
+            xyz, quat = joint.origin_xyz_m, joint.origin_quat_wxyz
+            if joint.kind in ("revolute", "continuous"):
+                half = 0.5 * q
+                quat = _quat_mul(quat, np.concatenate(([math.cos(half)], math.sin(half) * joint.axis)))
+            elif joint.kind == "prismatic":
+                xyz = xyz + quat_wxyz_to_matrix(quat) @ (joint.axis * q)
+            out.append((joint, xyz, quat))
+        return out
+
+    def link_poses(self, positions: dict[str, float]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Every link's (origin m, rotation matrix) in the root link's frame."""
+        poses = {self.root: (np.zeros(3), np.eye(3))}
+        for joint, xyz, quat in self.joint_transforms(positions):
+            p, r = poses[joint.parent]
+            poses[joint.child] = (p + r @ xyz, r @ quat_wxyz_to_matrix(quat))
+        return poses
+
+
+def _floats(text: str | None) -> np.ndarray:
+    return np.array([float(v) for v in text.split()]) if text else np.zeros(3)
+
+
+def _shape(xyz: Sequence[float], q_wxyz: np.ndarray, size_m: Sequence[float],
+           rgba: Sequence[float]) -> dict[str, Any]:
+    return {"pose": {"position": _xyz(xyz), "orientation": _xyzw(q_wxyz)}, "size": _xyz(size_m),
+            "color": dict(zip("rgba", (float(c) for c in rgba)))}
+
+
+def _entity(t_ns: int, frame: str, entity_id: str, *, frame_locked: bool = False, **primitives: list[Any]
+            ) -> dict[str, Any]:
+    entity = {"timestamp": _stamp(t_ns), "frame_id": frame, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
+              "frame_locked": frame_locked, "metadata": [], "arrows": [], "cubes": [], "spheres": [],
+              "cylinders": []}
+    entity.update(primitives)
+    return entity
+
+
+def world_entities(model: "mujoco.MjModel", t_ns: int) -> list[dict[str, Any]]:
+    """The world geoms of a MuJoCo model (those welded to the world) as SceneEntities in
+    `world`: planes as thin squares, boxes, spheres and cylinders as such, capsules as cylinders."""
+    import mujoco
+
+    model_data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, model_data)
+    entities = []
+    for geom in range(model.ngeom):
+        if model.body_weldid[model.geom_bodyid[geom]] != 0:
+            continue  # moves with a jointed body (the robot, which the URDF draws)
+        kind, size = int(model.geom_type[geom]), model.geom_size[geom]
+        pos = model_data.geom_xpos[geom]
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, model_data.geom_xmat[geom])
+        rgba = model.mat_rgba[model.geom_matid[geom]] if model.geom_matid[geom] >= 0 else model.geom_rgba[geom]
+        name = model.geom(geom).name or f"geom{geom}"
+        primitives: dict[str, list[Any]] = {}
+        if kind == mujoco.mjtGeom.mjGEOM_PLANE:
+            half = [s if s > 0 else _GROUND_HALF_SIZE_M for s in size[:2]]
+            primitives["cubes"] = [_shape(pos - quat_wxyz_to_matrix(quat)[:, 2] * 0.0005, quat,
+                                          (2 * half[0], 2 * half[1], 0.001), rgba)]
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            primitives["cubes"] = [_shape(pos, quat, 2.0 * size, rgba)]
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            primitives["spheres"] = [_shape(pos, quat, (2 * size[0],) * 3, rgba)]
+        elif kind in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
+            cylinder = _shape(pos, quat, (2 * size[0], 2 * size[0], 2 * size[1]), rgba)
+            primitives["cylinders"] = [{**cylinder, "bottom_scale": 1.0, "top_scale": 1.0}]
+        else:
+            continue
+        entities.append(_entity(t_ns, WORLD_FRAME, f"world/{name}", **primitives))
+    return entities
+
+
+class RobotView:
+    """Writes the Foxglove 3D channels of one run into a recorder (see the module docstring)."""
+
+    def __init__(self, urdf: str, wheel_joints: Sequence[str], sink: _Sink, time_origin_ns: int = 0):
+        self.tree = UrdfTree(urdf)
+        self._wheel_joints = list(wheel_joints)
+        self._wheel_angle_rad = np.zeros(len(self._wheel_joints))
+        self._sink = sink
+        self._urdf = urdf
+        self._origin_ns = time_origin_ns
+        self._next_s: float | None = None
+        self._last_t_s: float | None = None
+        self._feet = [f"{leg}_foot" for leg in LEG_NAMES]
+        sink.add_channel(ROBOT_DESCRIPTION_TOPIC, STRING_SCHEMA["title"], STRING_SCHEMA)
+        sink.add_channel(TF_TOPIC, FRAME_TRANSFORMS_SCHEMA["title"], FRAME_TRANSFORMS_SCHEMA)
+        sink.add_channel(ROBOT_SCENE_TOPIC, SCENE_UPDATE_SCHEMA["title"], SCENE_UPDATE_SCHEMA)
+        sink.add_channel(ATTITUDE_TOPIC, ATTITUDE_SCHEMA["title"], ATTITUDE_SCHEMA)
+
+    def start(self, t_s: float, world_model: "mujoco.MjModel | None" = None) -> None:
+        """The URDF and (given the simulator's model) the world geoms, at run time `t_s`."""
+        t_ns = int(round(t_s * 1e9))
+        self._sink.write(ROBOT_DESCRIPTION_TOPIC, t_ns, {"data": self._urdf})
+        if world_model is not None:
+            self._sink.add_channel(WORLD_SCENE_TOPIC, SCENE_UPDATE_SCHEMA["title"], SCENE_UPDATE_SCHEMA)
+            self._sink.write(WORLD_SCENE_TOPIC, t_ns, {
+                "deletions": [], "entities": world_entities(world_model, self._origin_ns + t_ns)})
+
+    def tick(self, state: SensorState, truth: GroundTruth | None) -> None:
+        """Integrate the wheel angles; every TF_PERIOD_S write /tf, /attitude and /scene/robot for this state."""
+        if self._last_t_s is not None and self._wheel_joints:
+            self._wheel_angle_rad += state.wheel_speed_rad_s[:len(self._wheel_joints)] * (state.t_s - self._last_t_s)
+        self._last_t_s = state.t_s
+        if self._next_s is not None and state.t_s < self._next_s - _TIME_TOLERANCE_S:
+            return
+        self._next_s = state.t_s + TF_PERIOD_S
+        t_ns = int(round(state.t_s * 1e9))
+        stamp_ns = self._origin_ns + t_ns
+        positions = dict(zip(MJCF_JOINT_NAMES, (float(q) for q in state.q_joint_rad)))
+        positions.update(zip(self._wheel_joints, (float(a) for a in self._wheel_angle_rad)))
+        transforms = [_transform(stamp_ns, joint.parent, joint.child, xyz, quat)
+                      for joint, xyz, quat in self.tree.joint_transforms(positions)]
+        imu_quat = np.asarray(state.imu_quat_wxyz, dtype=float)
+        if truth is not None:
+            base_xyz, base_quat = truth.base_pos_world_m, np.asarray(truth.base_quat_wxyz, dtype=float)
+            transforms.append(_transform(stamp_ns, WORLD_FRAME, self.tree.root, base_xyz, base_quat))
+            transforms.append(_transform(stamp_ns, IMU_WORLD_FRAME, f"{self.tree.root}_imu", (0, 0, 0), imu_quat))
+        else:
+            base_xyz, base_quat = np.zeros(3), imu_quat
+            transforms.append(_transform(stamp_ns, IMU_WORLD_FRAME, self.tree.root, base_xyz, base_quat))
+        self._sink.write(TF_TOPIC, t_ns, {"transforms": transforms})
+        roll, pitch, yaw = (float(a) for a in quat_wxyz_to_rpy(imu_quat))
+        self._sink.write(ATTITUDE_TOPIC, t_ns, {"roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})
+        self._sink.write(ROBOT_SCENE_TOPIC, t_ns, {
+            "deletions": [], "entities": self._robot_entities(stamp_ns, state, truth, positions, base_xyz,
+                                                              base_quat)})
+
+    def _robot_entities(self, stamp_ns: int, state: SensorState, truth: GroundTruth | None,
+                        positions: dict[str, float], base_xyz: np.ndarray, base_quat: np.ndarray
+                        ) -> list[dict[str, Any]]:
+        world = WORLD_FRAME if truth is not None else IMU_WORLD_FRAME
+        poses = self.tree.link_poses(positions)
+        r_base = quat_wxyz_to_matrix(base_quat)
+        identity = np.array([1.0, 0.0, 0.0, 0.0])
+        up = np.array([math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0])  # +x turned onto +z
+        forces = np.asarray(state.foot_force_n, dtype=float)
+        contact = truth.foot_contact if truth is not None else forces > CONTACT_FORCE_N
+        entities = []
+        for i, foot in enumerate(self._feet):
+            colour = _IN_CONTACT if contact[i] else _IN_AIR
+            entities.append(_entity(stamp_ns, foot, f"foot/{LEG_NAMES[i]}", frame_locked=True,
+                                    spheres=[_shape((0, 0, 0), identity, (_FOOT_DIAMETER_M,) * 3, colour)]))
+            if foot not in poses:
+                continue
+            foot_world = base_xyz + r_base @ poses[foot][0]
+            length_m = max(float(forces[i]), 0.0) * FORCE_ARROW_M_PER_N
+            arrow = {"pose": {"position": _xyz(foot_world), "orientation": _xyzw(up)}, "shaft_length": length_m,
+                     "shaft_diameter": 0.01, "head_length": 0.03 if length_m > 0 else 0.0, "head_diameter": 0.025,
+                     "color": dict(zip("rgba", _FORCE_COLOUR))}
+            entities.append(_entity(stamp_ns, world, f"force/{LEG_NAMES[i]}", arrows=[arrow]))
+        if truth is not None:
+            entities.append(_entity(stamp_ns, WORLD_FRAME, "com", spheres=[
+                _shape(truth.com_world_m, identity, (_COM_DIAMETER_M,) * 3, _COM_COLOUR)]))
+        return entities

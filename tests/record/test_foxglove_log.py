@@ -1,0 +1,171 @@
+"""The Foxglove 3D channels of real runs, read back two ways: Foxglove's TypeScript MCAP reader (@mcap/core,
+through tests/record/foxglove_check.mjs) and the Python mcap reader, against MuJoCo's own kinematics.
+
+@mcap/core, fzstd and @xmldom/xmldom are installed with npm into .cache/node/ (gitignored) when missing; the
+Node tests skip, naming the reason, only when npm cannot reach the registry.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from quadcal.model.builder import load_mujoco
+from quadcal.profile import load_profile
+from quadcal.record.foxglove import TF_PERIOD_S, WORLD_FRAME
+
+REPO = Path(__file__).resolve().parents[2]
+NODE_DIR = REPO / ".cache" / "node"
+NODE_PACKAGES = ("@mcap/core@2", "fzstd@0.1", "@xmldom/xmldom@0.9")
+CHECK_SCRIPT = Path(__file__).with_name("foxglove_check.mjs")
+DURATION_S = 1.5
+
+
+def _run(tmp: Path, *args: str) -> tuple[Path, int, int]:
+    """A run's folder and the wall clock (ns) just before and after it."""
+    before_ns = time.time_ns()
+    result = subprocess.run([sys.executable, "-m", "quadcal", *args, "--out", str(tmp)], capture_output=True,
+                            text=True)
+    assert result.returncode == 0, result.stderr
+    return tmp, before_ns, time.time_ns()
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, int]:
+    return _run(tmp_path_factory.mktemp("sim") / "run", "run-mpc", "--duration", str(DURATION_S))
+
+
+@pytest.fixture(scope="module")
+def dry_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, int]:
+    return _run(tmp_path_factory.mktemp("hw") / "run", "drop-test", "--no-wheels", "--profile", "a1", "--backend",
+                "hardware", "--dry-run", "--height", "0.05")
+
+
+@pytest.fixture(scope="module")
+def node_modules() -> Path:
+    modules = NODE_DIR / "node_modules"
+    if all((modules / name.rsplit("@", 1)[0]).is_dir() for name in NODE_PACKAGES):
+        return modules
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.skip("node and npm are not installed")
+    NODE_DIR.mkdir(parents=True, exist_ok=True)
+    result = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--prefix", str(NODE_DIR),
+                             *NODE_PACKAGES], capture_output=True, text=True, timeout=300)
+    if result.returncode != 0:
+        pytest.skip(f"npm cannot install {', '.join(NODE_PACKAGES)}: {result.stderr.strip().splitlines()[-1:]}")
+    return modules
+
+
+def _foxglove_view(modules: Path, log: Path) -> dict:
+    result = subprocess.run(["node", str(CHECK_SCRIPT), str(modules), str(log)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def _mjcf_joints() -> tuple[set[str], set[str]]:
+    """The robot's bodies and moving joints as MuJoCo compiles the profile's MJCF (the root's free joint out)."""
+    model = load_mujoco(load_profile("a1_rw").profile)
+    bodies = {model.body(b).name for b in range(1, model.nbody) if model.body_weldid[b] != 0}
+    joints = {model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE}
+    return bodies, joints
+
+
+def test_foxglove_reader_sees_the_urdf_every_link_and_the_scene(sim_run, node_modules):
+    log, before_ns, after_ns = sim_run
+    view = _foxglove_view(node_modules, log / "run.mcap")
+    bodies, joints = _mjcf_joints()
+    urdf = view["urdf"]
+    assert urdf["errors"] == [] and urdf["robot"] == "a1_rw"
+    assert set(urdf["links"]) == bodies
+    assert joints <= set(urdf["joints"]) and len(urdf["joints"]) == len(bodies) - 1
+    assert view["urdf_topic_matches_attachment"]
+    assert view["topics"]["/robot_description"] == {"schema": "std_msgs/String", "count": 1}
+    # a FrameTransform for every link but the root in every /tf message, and the root under world
+    children = bodies - {"trunk"}
+    for transforms in view["tf"]:
+        assert {child for _, child, _ in transforms} >= children
+        assert [WORLD_FRAME, "trunk"] in [[parent, child] for parent, child, _ in transforms]
+    assert len(view["tf"]) == int(DURATION_S / TF_PERIOD_S) + 1  # t = 0, 0.02, ..., 1.5 s
+    assert view["topics"]["/scene/robot"]["schema"] == "foxglove.SceneUpdate"
+    assert view["scene_ids"]["/scene/robot"] == sorted(
+        ["com"] + [f"{kind}/{leg}" for kind in ("foot", "force") for leg in ("FR", "FL", "RR", "RL")])
+    assert view["scene_ids"]["/scene/world"] == ["world/floor"]
+    # log times are wall-clock: the run's first message lies within the run's wall-clock span
+    assert before_ns <= int(view["first_log_time_ns"]) <= after_ns
+    assert before_ns // 10**9 <= view["tf"][0][0][2] <= after_ns // 10**9
+
+
+def test_foxglove_reader_sees_tf_on_a_hardware_dry_run(dry_run, node_modules):
+    log, _, _ = dry_run
+    view = _foxglove_view(node_modules, log / "run.mcap")
+    links = set(view["urdf"]["links"])
+    assert view["tf"] and all({c for _, c, _ in t} == links and ["imu_world", "trunk"] in [[p, c] for p, c, _ in t]
+                              for t in view["tf"])
+    assert "/scene/world" not in view["scene_ids"]  # a real robot's world is not modelled
+
+
+def _compose(transforms: list[dict], frame: str) -> tuple[np.ndarray, np.ndarray]:
+    """`frame`'s origin and rotation matrix in its tree's root, by walking the parent links of one /tf message."""
+    by_child = {t["child_frame_id"]: t for t in transforms}
+    p, r = np.zeros(3), np.eye(3)
+    while frame in by_child:
+        t = by_child[frame]
+        q = t["rotation"]
+        rt = np.empty(9)
+        mujoco.mju_quat2Mat(rt, np.array([q["w"], q["x"], q["y"], q["z"]]))
+        xyz = np.array([t["translation"][a] for a in "xyz"])
+        p, r = rt.reshape(3, 3) @ p + xyz, rt.reshape(3, 3) @ r
+        frame = t["parent_frame_id"]
+    return p, r
+
+
+def test_tf_places_every_body_where_mujoco_puts_it(sim_run):
+    """Each link of a logged /tf, composed up to world, against MuJoCo's mj_kinematics at the logged joint
+    angles and base pose (a URDF link sits at its body's joint anchor)."""
+    log, _, _ = sim_run
+    model = load_mujoco(load_profile("a1_rw").profile)
+    data = mujoco.MjData(model)
+    with open(log / "run.mcap", "rb") as f:
+        messages = {}
+        for _, channel, message in make_reader(f).iter_messages(topics=["/tf", "/state", "/truth"]):
+            messages.setdefault(message.log_time, {})[channel.topic] = json.loads(message.data)
+    checked = 0
+    for at in sorted(t for t, m in messages.items() if {"/tf", "/state", "/truth"} <= m.keys())[5::10]:
+        state, truth, tf = messages[at]["/state"], messages[at]["/truth"], messages[at]["/tf"]["transforms"]
+        data.qpos[:3], data.qpos[3:7] = truth["base_pos_world_m"], truth["base_quat_wxyz"]
+        for name, q in zip([model.joint(j).name for j in range(1, 13)], state["q_joint_rad"]):
+            data.qpos[model.joint(name).qposadr[0]] = q
+        mujoco.mj_kinematics(model, data)
+        for body in range(1, model.nbody):
+            if model.body_weldid[body] == 0 or model.body_jntnum[body] and model.jnt_type[
+                    model.body_jntadr[body]] == mujoco.mjtJoint.mjJNT_HINGE and "wheel" in model.body(body).name:
+                continue  # static scene geoms; wheels spin with their integrated speed, not a logged angle
+            anchor = model.jnt_pos[model.body_jntadr[body]] if model.body_jntnum[body] else np.zeros(3)
+            p, r = _compose(tf, model.body(body).name)
+            expected = data.xpos[body] + data.xmat[body].reshape(3, 3) @ anchor
+            np.testing.assert_allclose(p, expected, atol=1e-9)
+            np.testing.assert_allclose(r, data.xmat[body].reshape(3, 3), atol=1e-9)
+            checked += 1
+    assert checked > 50
+
+
+def test_shipped_layout_plots_topics_a_run_has(sim_run):
+    """Every message path of foxglove/quadcal_layout.json names a topic of a run-mpc log."""
+    log, _, _ = sim_run
+    layout = json.loads((REPO / "foxglove" / "quadcal_layout.json").read_text())
+    with open(log / "run.mcap", "rb") as f:
+        topics = {channel.topic for channel in make_reader(f).get_summary().channels.values()}
+    paths = [p["value"] for config in layout["configById"].values() for p in config.get("paths", [])]
+    assert paths and {path.split(".")[0] for path in paths} <= topics
+    panel = layout["configById"]["3D!quadcal"]
+    assert panel["layers"]["robot"]["topic"] in topics
+    assert set(panel["topics"]) <= topics and layout["configById"]["RosOut!events"]["topicToRender"] in topics
