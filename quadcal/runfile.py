@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import difflib
 import hashlib
-import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ import click
 
 from quadcal import yaml_text
 from quadcal.errors import InputError, brief
+from quadcal.record.metadata import metadata_section
 
 TOP_KEYS = ("command", "description", "profile", "backend", "params", "sweep")
 # Options a run file may not set in `params`: where they belong instead.
@@ -149,7 +149,7 @@ def log_extras(runfile: RunFile, argv: list[str]) -> LogExtras:
     """The "runfile" metadata section (path, sha256, text, overrides, argv) and the file as an attachment."""
     section = {"path": str(runfile.path), "sha256": runfile.sha256, "text": runfile.text,
                "overrides": list(runfile.overrides), "argv": [runfile.command, *argv]}
-    return LogExtras(metadata={"runfile": {k: json.dumps(v) for k, v in section.items()}},
+    return LogExtras(metadata={"runfile": metadata_section(section)},
                      attachments=((runfile.path.name, runfile.text.encode(), "application/yaml"),))
 
 

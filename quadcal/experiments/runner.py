@@ -34,6 +34,7 @@ from quadcal.profile import ProfileFile, profile_ref
 from quadcal.provenance import provenance
 from quadcal.model.urdf import robot_urdf
 from quadcal.record.foxglove import URDF_ATTACHMENT, RobotView
+from quadcal.record.metadata import metadata_section
 from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
 from quadcal.stop_signals import DeferredStop, signal_of
@@ -92,7 +93,7 @@ def plain(value: Any) -> Any:
 
 
 def json_section(mapping: dict[str, Any]) -> dict[str, str]:
-    return {k: json.dumps(plain(v)) for k, v in mapping.items()}
+    return metadata_section(plain(mapping))
 
 
 class _Recording:

@@ -7,11 +7,11 @@ quadcal cannot decode them, its metadata sections by name.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from quadcal.record.metadata import metadata_value
 from quadcal.record.reader import ChannelInfo, loss_line, read_log
 
 # Metadata sections a quadcal run writes, each value JSON-encoded.
@@ -85,14 +85,8 @@ def summarize(path: Path) -> LogSummary:
 
 
 def parse_metrics(section: dict[str, str]) -> dict[str, Any]:
-    """Metric values decoded from JSON; a value that is not JSON is kept as its string."""
-    metrics: dict[str, Any] = {}
-    for key, text in section.items():
-        try:
-            metrics[key] = json.loads(text)
-        except (ValueError, RecursionError):  # not JSON, a number past Python's digit limit, nesting too deep
-            metrics[key] = text
-    return metrics
+    """A metadata section's values decoded (record.metadata: JSON when it parses, else the string)."""
+    return {key: metadata_value(text) for key, text in section.items()}
 
 
 def _topic_summary(info: ChannelInfo) -> TopicSummary:

@@ -23,6 +23,7 @@ import numpy as np
 
 from quadcal.errors import BackendError, InputError, LogError
 from quadcal.profile import Profile
+from quadcal.record.metadata import metadata_value
 from quadcal.record.reader import iter_messages, read_log
 
 STATE, TRUTH = "/state", "/truth"
@@ -177,9 +178,9 @@ def _logged_profile(log_path: Path, section: dict[str, str], run: dict[str, str]
         raise LogError(f"{log_path}: no resolved profile in the log's metadata: not a quadcal run")
     try:
         resolved = json.loads(section["resolved"])
-        ref = json.loads(run.get("profile_ref", "null"))
     except (ValueError, RecursionError):
         raise LogError(f"{log_path}: the profile in the log's metadata is not JSON") from None
+    ref = metadata_value(run.get("profile_ref", "null"))
     profile = load_dataclass(Profile, resolved, f"{log_path}: profile")
     folders = ([Path(ref).parent] if isinstance(ref, str) and ref.endswith((".yaml", ".yml")) else []) + [data_root()]
     found = {}

@@ -175,7 +175,7 @@ def test_log_summarize_reports_state_rate_and_metrics(pitch_run):
     assert data["truncated"] is False
     assert data["metrics"]["fraction_of_limit"] == pytest.approx(summary["metrics"]["fraction_of_limit"])
     assert data["metrics"]["fall_time_s"] == pytest.approx(summary["metrics"]["fall_time_s"])
-    assert json.loads(data["metadata"]["run"]["profile"]) == "a1_rw"
+    assert data["metadata"]["run"]["profile"] == "a1_rw"  # a plain string, not JSON text
     # a run folder stands for its log
     again = CliRunner().invoke(cli, ["log", "summarize", str(out), "--json"])
     assert again.exit_code == 0 and json.loads(again.stdout)["topics"] == data["topics"]

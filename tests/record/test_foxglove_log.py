@@ -22,6 +22,7 @@ from mcap.reader import make_reader
 from quadcal.model.builder import load_mujoco
 from quadcal.profile import load_profile
 from quadcal.record.foxglove import TF_PERIOD_S, WORLD_FRAME
+from quadcal.record.reader import read_log
 
 REPO = Path(__file__).resolve().parents[2]
 NODE_DIR = REPO / ".cache" / "node"
@@ -99,6 +100,7 @@ def test_foxglove_reader_sees_the_urdf_every_link_and_the_scene(sim_run, node_mo
     assert view["scene_ids"]["/scene/robot"] == sorted(
         ["com"] + [f"{kind}/{leg}" for kind in ("foot", "force") for leg in ("FR", "FL", "RR", "RL")])
     assert view["scene_ids"]["/scene/world"] == ["world/floor"]
+    assert read_log(log / "run.mcap").metadata["run"]["command"] == "run-mpc"  # a plain string
     # log times are wall-clock: the run's first message lies within the run's wall-clock span
     assert before_ns <= int(view["first_log_time_ns"]) <= after_ns
     assert before_ns // 10**9 <= view["tf"][0][0][2] <= after_ns // 10**9

@@ -26,6 +26,6 @@ def test_a_run_folder_names_no_absolute_path(tmp_path: Path, monkeypatch: pytest
     log = read_log(tmp_path / "run" / "run.mcap")
     found = [(s, k) for s, section in log.metadata.items() for k, v in section.items() if any(m in v for m in machine)]
     assert found == []
-    assert json.loads(log.metadata["run"]["profile_ref"]) == "a1_rw"
+    assert log.metadata["run"]["profile_ref"] == "a1_rw"  # a plain string, not JSON text
     model = json.loads(log.metadata["profile"]["resolved"])["model"]
     assert model["robot_mjcf"] == "models/a1.xml" and (data_root() / model["robot_mjcf"]).is_file()

@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 import pytest
 
+from quadcal.record.metadata import metadata_value
 from quadcal.cli.main import main
 from quadcal.errors import InputError
 from quadcal.experiments.runner import run_experiment
@@ -140,7 +141,7 @@ def test_run_file_and_command_line_give_the_same_run(two_runs: tuple[Path, Path,
 def test_run_file_goes_into_the_log(two_runs: tuple[Path, Path, Path]) -> None:
     runfile, from_file, _ = two_runs
     log = read_log(from_file / "run.mcap")
-    section = {k: json.loads(v) for k, v in log.metadata["runfile"].items()}
+    section = {k: metadata_value(v) for k, v in log.metadata["runfile"].items()}
     assert section["text"] == runfile.read_text()
     assert section["sha256"] == load_runfile(runfile).sha256
     assert section["overrides"] == ["height=0.2"]

@@ -144,9 +144,9 @@ def test_point_logs_name_no_folder_of_this_machine(local_sweep: tuple[Path, Path
     for name in (row["run"] for row in report["rows"] if row["status"] == "ok"):
         metadata = read_log(out / "runs" / name / "run.mcap").metadata
         assert not [k for section in metadata.values() for k, v in section.items() if str(out.parent) in v]
-        runfile = json.loads(metadata["runfile"]["path"])
+        runfile = metadata["runfile"]["path"]
         assert (out / "runs" / name / runfile).resolve() == path.resolve()
-        assert json.loads(metadata["run"]["command_line"]).endswith(" --out . --overwrite --json")
+        assert metadata["run"]["command_line"].endswith(" --out . --overwrite --json")
 
 
 def test_a_point_a_killed_run_left_is_run_again_over_its_log(local_sweep: tuple[Path, Path, dict]) -> None:
