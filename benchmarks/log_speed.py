@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadcal.experiments.runner import COMMAND_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA
+from quadcal.record.schemas import COMMAND_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA
 from quadcal.record.writer import Recorder
 
 RATE_HZ = 1000

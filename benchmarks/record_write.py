@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quadcal.experiments.runner import COMMAND_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA
-from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
+from quadcal.record.schemas import COMMAND_SCHEMA, MPC_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA
+from quadcal.record.writer import Recorder
 
 
 def calibrated_step(step_us: float) -> tuple[bytes, float]:
@@ -71,7 +71,7 @@ def main() -> None:
             rec.add_channel("/state", "quadcal.SensorState", STATE_SCHEMA)
             rec.add_channel("/command", "quadcal.Command", COMMAND_SCHEMA)
             rec.add_channel("/truth", "quadcal.GroundTruth", TRUTH_SCHEMA)
-            rec.add_channel("/mpc", "quadcal.mpc", PERMISSIVE_SCHEMA)
+            rec.add_channel("/mpc", "quadcal.mpc", MPC_SCHEMA)
             next_s = time.perf_counter()
             for i in range(args.ticks):
                 t_s, t_ns = i * 1e-3, i * 1_000_000

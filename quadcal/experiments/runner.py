@@ -35,30 +35,13 @@ from quadcal.provenance import provenance
 from quadcal.model.urdf import robot_urdf
 from quadcal.record.foxglove import URDF_ATTACHMENT, RobotView
 from quadcal.record.metadata import metadata_section
-from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
+from quadcal.record.schemas import COMMAND_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA, extra_topic_schema
+from quadcal.record.writer import Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
 from quadcal.stop_signals import DeferredStop, signal_of
 
 STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC, LINK_TOPIC = "/state", "/command", "/truth", "/link"
 LINK_PERIOD_S = 0.01
-
-
-def _array_schema(title: str, fields: dict[str, str]) -> dict[str, Any]:
-    props = {name: ({"type": "array", "items": {"type": "number"}, "description": d} if d.endswith("[]")
-                    else {"type": "number", "description": d}) for name, d in fields.items()}
-    return {"title": title, "type": "object", "properties": props}
-
-
-STATE_SCHEMA = _array_schema("quadcal.SensorState", {
-    "t_s": "time s", "q_joint_rad": "joints FR,FL,RR,RL x hip,thigh,calf []", "dq_joint_rad_s": "[]",
-    "tau_joint_nm": "[]", "imu_quat_wxyz": "[]", "imu_gyro_rad_s": "[]", "imu_acc_m_s2": "[]",
-    "wheel_speed_rad_s": "[]", "foot_force_n": "[]"})
-COMMAND_SCHEMA = _array_schema("quadcal.Command", {
-    "tau_joint_nm": "[]", "q_des_rad": "[]", "dq_des_rad_s": "[]", "kp_nm_per_rad": "[]",
-    "kd_nm_s_per_rad": "[]", "tau_wheel_nm": "[]", "damping_only": "0 or 1"})
-TRUTH_SCHEMA = _array_schema("quadcal.GroundTruth", {
-    "t_s": "time s", "base_pos_world_m": "[]", "base_quat_wxyz": "[]", "base_lin_vel_world_m_s": "[]",
-    "base_ang_vel_base_rad_s": "[]", "com_world_m": "[]", "foot_contact": "[]", "non_foot_contact": "0 or 1"})
 
 
 @dataclass
@@ -147,7 +130,7 @@ class _Recording:
 
     def extra(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
         if topic not in self._extra:
-            self.recorder.add_channel(topic, f"quadcal{topic.replace('/', '.')}", PERMISSIVE_SCHEMA)
+            self.recorder.add_channel(topic, *extra_topic_schema(topic))
             self._extra.add(topic)
         self.recorder.write(topic, int(round(t_s * 1e9)), msg)
 

@@ -171,3 +171,39 @@ def test_shipped_layout_plots_topics_a_run_has(sim_run):
     panel = layout["configById"]["3D!quadcal"]
     assert panel["layers"]["robot"]["topic"] in topics
     assert set(panel["topics"]) <= topics and layout["configById"]["RosOut!events"]["topicToRender"] in topics
+
+
+def _undeclared(log: Path) -> dict[str, set[str]]:
+    """Per topic, the message fields (nested ones as a.b) its schema does not declare with a description."""
+    with open(log, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        schemas = {cid: json.loads(summary.schemas[ch.schema_id].data) for cid, ch in summary.channels.items()}
+        bad: dict[str, set[str]] = {}
+
+        def walk(topic: str, prefix: str, msg: dict, schema: dict) -> None:
+            properties = schema.get("properties", {})
+            for key, value in msg.items():
+                declared = properties.get(key)
+                description = (declared or {}).get("description", "")
+                if not description or description == "[]":
+                    bad.setdefault(topic, set()).add(prefix + key)
+                elif isinstance(value, dict):
+                    walk(topic, f"{prefix}{key}.", value, declared)
+                elif isinstance(value, list) and value and isinstance(value[0], dict):
+                    walk(topic, f"{prefix}{key}[].", value[0], declared.get("items", {}))
+
+        seen: set[int] = set()
+        for _, channel, message in reader.iter_messages():
+            if channel.id not in seen:  # the first message of each topic
+                seen.add(channel.id)
+                walk(channel.topic, "", json.loads(message.data), schemas[channel.id])
+    return bad
+
+
+def test_every_field_of_every_channel_is_declared_with_a_description(sim_run, dry_run):
+    assert _undeclared(sim_run[0] / "run.mcap") == {}
+    assert _undeclared(dry_run[0] / "run.mcap") == {}
+    with open(dry_run[0] / "run.mcap", "rb") as f:
+        topics = {ch.topic for ch in make_reader(f).get_summary().channels.values()}
+    assert "/link" in topics

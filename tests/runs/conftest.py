@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from quadcal.cli.main import main
-from quadcal.experiments.runner import COMMAND_SCHEMA, STATE_SCHEMA
+from quadcal.record.schemas import COMMAND_SCHEMA, STATE_SCHEMA
 from quadcal.record.writer import Recorder
 
 CliResult = tuple[int, str, str]

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from mcap.reader import SeekingReader
 from mcap.writer import Writer
 
-from quadcal.experiments.runner import STATE_SCHEMA, TRUTH_SCHEMA
+from quadcal.record.schemas import STATE_SCHEMA, TRUTH_SCHEMA
 from quadcal.record.reader import iter_messages, read_log
 from quadcal.record.report import report_from_log
 from quadcal.record.signals import load_signals
