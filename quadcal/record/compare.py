@@ -104,12 +104,13 @@ def compare_logs(paths: list[Path], all_rows: bool = False) -> Comparison:
     metrics = [{k: v for (section, k), v in column.items() if section == METRICS} for column in columns]
     return Comparison(labels=_labels([Path(p) for p in paths]), paths=[s.path for s in summaries],
                       truncated=[s.lossy for s in summaries], rows=rows, all_rows=all_rows,
-                      commands=[column.get((RUN, "command")) for column in columns], metrics=metrics)
+                      commands=[column.get((RUN, "command")) if s.metadata_verified else None
+                                for column, s in zip(columns, summaries)], metrics=metrics)
 
 
 def command_mismatch(comparison: Comparison) -> str | None:
     """A warning when the runs ran different commands (a drop test against a trot), else None; a run whose
-    command is unknown (a damaged or foreign log) is not counted as different."""
+    command is unknown (a foreign log, or metadata that may be damaged) is not counted as different."""
     if len({json.dumps(c) for c in comparison.commands if c is not None}) < 2:
         return None
     runs = ", ".join(f"{label}: {command}" for label, command in zip(comparison.labels, comparison.commands))

@@ -74,6 +74,7 @@ class LogContents:
     truncated: bool = False
     damage: list[str] = field(default_factory=list)
     lost: str | None = None
+    metadata_verified: bool = True  # False when the data section fails its CRC outside chunks and attachments
 
     @property
     def lossy(self) -> bool:
@@ -202,6 +203,7 @@ def _read_indexed(path: Path, f: BinaryIO) -> tuple[LogContents | None, list[str
             return None, []
         contents = _from_summary(path, f, reader, summary)
         if contents is not None and not contents.damage and not _data_section_ok(f, summary_start):
+            contents.metadata_verified = False
             contents.damage.append("the data section fails its CRC outside its chunks and attachments "
                                    "(the header or metadata may be damaged)")
             contents.lost = f"read every message; {describe_damage(contents.damage)}"

@@ -50,6 +50,7 @@ class LogSummary:
     truncated: bool = False
     damage: list[str] = field(default_factory=list)
     lost: str | None = None
+    metadata_verified: bool = True  # False: the metadata may be damaged (the data section fails its CRC)
 
     @property
     def lossy(self) -> bool:
@@ -81,6 +82,7 @@ def summarize(path: Path) -> LogSummary:
         truncated=contents.truncated,
         damage=contents.damage,
         lost=contents.lost,
+        metadata_verified=contents.metadata_verified,
     )
 
 
