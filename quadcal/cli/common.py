@@ -19,6 +19,7 @@ import click
 from quadcal.backends import BACKENDS
 from quadcal.errors import InputError, QuadcalError
 from quadcal.profile import ProfileFile
+from quadcal.record.progress import ProgressLine
 from quadcal.runfile import LOG_EXTRAS_KEY, LogExtras
 from quadcal.stop_signals import DeferredStop, StopSignal
 
@@ -27,6 +28,7 @@ HARDWARE_OPTIONS_KEY = "quadcal.hardware_options"
 CHECK_ONLY_KEY = "quadcal.check_only"
 VIDEO_KEY = "quadcal.video"
 OVERWRITE_KEY = "quadcal.overwrite"
+QUIET_KEY = "quadcal.quiet"
 CAN_INTERFACE_HINT = "socketcan, udp_multicast, virtual, pcan, …"
 
 
@@ -116,9 +118,15 @@ def _keep_overwrite(ctx: click.Context, param: click.Parameter, value: bool) -> 
     ctx.meta[OVERWRITE_KEY] = value
 
 
+def _keep_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    ctx.meta[QUIET_KEY] = value
+
+
 def experiment_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--profile, --backend, --out, --overwrite, --json, --seed, --video, and the hardware options (kept in the
-    context)."""
+    """--profile, --backend, --out, --overwrite, --json, --seed, --video, --quiet, and the hardware options (kept
+    in the context)."""
+    f = click.option("--quiet", is_flag=True, expose_value=False, callback=_keep_quiet,
+                     help="No progress line on stderr.")(f)
     f = click.option("--video", type=click.Path(path_type=Path, dir_okay=False), expose_value=False,
                      callback=_keep_video, help="Also render the run as an MP4 (MuJoCo; quadcal[video]).")(f)
     f = click.option("--yes", is_flag=True, expose_value=False, callback=_keep,
@@ -167,6 +175,9 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         confirm_hardware_run(profile_file)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
     meta = click.get_current_context().meta
+    progress = None if meta.get(QUIET_KEY) else ProgressLine(sys.stderr)
+    if progress is not None:
+        progress.phase(f"{experiment.name}: opening the {backend_name} backend")
     with claimed_run_folder(out_dir, profile_file), stdout_for_json(as_json):
         options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
         if backend_name == "mujoco" and experiment.scene() is not None:
@@ -175,9 +186,13 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
         with DeferredStop() as signals:  # a signal while the backend opens stops the run at its first tick
             backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
-            outcome = run_experiment(experiment, backend, profile_file, params, out_dir,
-                                     command_line=command_line, extra_metadata=extras.metadata,
-                                     extra_attachments=extras.attachments)
+            try:
+                outcome = run_experiment(experiment, backend, profile_file, params, out_dir,
+                                         command_line=command_line, extra_metadata=extras.metadata,
+                                         extra_attachments=extras.attachments, progress=progress)
+            finally:
+                if progress is not None:
+                    progress.close()
         if outcome.report_error:
             click.echo(f"quadcal: warning: report.md not written: {outcome.report_error}", err=True)
         if meta.get(VIDEO_KEY) is not None and signals.signum is None:

@@ -10,6 +10,7 @@ import click
 
 from quadcal.cli.run import checked_sweep
 from quadcal.errors import QuadcalError
+from quadcal.record.progress import ProgressLine, SweepTally
 from quadcal.runfile import load_runfile
 
 
@@ -37,12 +38,19 @@ def sweep(ctx: click.Context, file: Path, workers: int, scheduler: str | None, o
         click.echo(f"{file}: ok: sweep of {len(tasks)} runs")
         return
     results = {}
-    for done, result in enumerate(execute(tasks, workers, scheduler), start=1):
+    progress, tally = ProgressLine(sys.stderr), SweepTally(len(tasks), workers)
+    progress.phase(f"sweep: {len(tasks)} runs, {workers} at a time")
+    for result in execute(tasks, workers, scheduler):
         results[result.name] = result
-        if sys.stderr.isatty():
-            note = "kept" if not result.ran else result.status
-            click.echo(f"[{done}/{len(tasks)}] {result.name}: {note}" + (f" ({result.error})" if result.error else ""),
-                       err=True)
+        tally.add(result.name, result.status, result.ran, result.error)
+        if result.status != "ok":  # a failure shows at once, and stays on its own line on a terminal
+            progress.phase(tally.line())
+            progress.close()
+        else:
+            progress(tally)
+    if tasks:
+        progress.phase(tally.line())
+    progress.close()
     table = build_table([(t.name, t.values) for t in tasks], results, spec.metrics)
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = write_csv(table, out_dir / "sweep.csv")

@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from quadcal.provenance import provenance
 from quadcal.model.urdf import robot_urdf
 from quadcal.record.foxglove import URDF_ATTACHMENT, RobotView
 from quadcal.record.metadata import metadata_section
+from quadcal.record.progress import RunStatus, RunTicker
 from quadcal.record.schemas import COMMAND_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA, extra_topic_schema
 from quadcal.record.writer import Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
@@ -154,9 +155,11 @@ def _safe_stop(backend: Backend, safety: SafetyLayer, rec: _Recording, unrecorde
 
 def run_experiment(experiment: Experiment, backend: Backend, profile_file: ProfileFile, params: Any,
                    out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = (),
-                   extra_metadata: Mapping[str, Mapping[str, str]] | None = None) -> RunOutcome:
+                   extra_metadata: Mapping[str, Mapping[str, str]] | None = None,
+                   progress: Callable[[RunStatus], None] | None = None) -> RunOutcome:
     """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir.
-    `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own."""
+    `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own;
+    `progress` receives a RunStatus a few times a second."""
     out_dir.mkdir(parents=True, exist_ok=True)
     profile = profile_file.profile
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
@@ -181,6 +184,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     unrecorded: SensorState | None = None  # the newest state read, until it is recorded
     with DeferredStop() as signals:
         with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
+            ticker = RunTicker(experiment.name, experiment.max_duration_s, progress) if progress else None
             rec = _Recording(recorder, RobotView(urdf, [w.joint for w in profile.wheels], recorder,
                                                  recorder.time_origin_ns))
             ctx.recorder_hook = rec.extra
@@ -199,6 +203,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                     backend.write_command(cmd)
                     rec.tick(state, cmd, backend.truth())
                     unrecorded = None
+                    if ticker is not None:
+                        ticker.tick(state.t_s, state.wheel_speed_rad_s, ctx.events)
                     rec.flush_events(ctx)
                     backend.advance()
                     ticks += 1
