@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Protocol, Sequence
 
 import numpy as np
 
+from quadcal.jit import njit
 from quadcal.model.builder import MJCF_JOINT_NAMES
 from quadcal.robot import LEG_NAMES, GroundTruth, SensorState
 from quadcal.rotations import quat_wxyz_to_matrix, quat_wxyz_to_rpy, rpy_to_quat_wxyz
@@ -116,14 +117,6 @@ def _stamp(t_ns: int) -> dict[str, int]:
     return {"sec": sec, "nsec": nsec}
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (w, x, y, z) quaternions."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
-
-
 def _xyzw(q_wxyz: np.ndarray) -> dict[str, float]:
     return {"x": float(q_wxyz[1]), "y": float(q_wxyz[2]), "z": float(q_wxyz[3]), "w": float(q_wxyz[0])}
 
@@ -185,28 +178,88 @@ class UrdfTree:
                 pending.remove(joint)
         return ordered
 
-    def joint_transforms(self, positions: dict[str, float]) -> list[tuple[UrdfJoint, np.ndarray, np.ndarray]]:
-        """(joint, child origin in parent m, child rotation in parent wxyz) for every joint, parents first;
-        a moving joint missing from `positions` sits at 0."""
-        out = []
-        for joint in self._order:
-            q = positions.get(joint.name, 0.0)
-            xyz, quat = joint.origin_xyz_m, joint.origin_quat_wxyz
-            if joint.kind in ("revolute", "continuous"):
-                half = 0.5 * q
-                quat = _quat_mul(quat, np.concatenate(([math.cos(half)], math.sin(half) * joint.axis)))
-            elif joint.kind == "prismatic":
-                xyz = xyz + quat_wxyz_to_matrix(quat) @ (joint.axis * q)
-            out.append((joint, xyz, quat))
-        return out
+    def bind(self, joint_names: Sequence[str]) -> None:
+        """Fix the order of the position vectors `joint_transforms` and `link_poses` take: `joint_names`
+        (joints of the URDF not named there sit at 0). Precomputes the per-joint constants."""
+        index = {name: i for i, name in enumerate(joint_names)}
+        order = self._order
+        self._source = np.array([index.get(j.name, -1) if j.kind != "fixed" else -1 for j in order], dtype=np.intp)
+        self._revolute = np.array([j.kind in ("revolute", "continuous") for j in order], dtype=bool)
+        self._prismatic = np.array([j.kind == "prismatic" for j in order], dtype=bool)
+        self._origin_xyz = np.array([j.origin_xyz_m for j in order])
+        self._origin_quat = np.array([j.origin_quat_wxyz for j in order])
+        self._axis = np.array([j.axis for j in order])
+        self._slide_dir = np.array([quat_wxyz_to_matrix(j.origin_quat_wxyz) @ j.axis for j in order])
+        links = [self.root] + [j.child for j in order]
+        self._parent_row = np.array([links.index(j.parent) for j in order], dtype=np.intp)  # row 0: the root
 
-    def link_poses(self, positions: dict[str, float]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Every link's (origin m, rotation matrix) in the root link's frame."""
-        poses = {self.root: (np.zeros(3), np.eye(3))}
-        for joint, xyz, quat in self.joint_transforms(positions):
-            p, r = poses[joint.parent]
-            poses[joint.child] = (p + r @ xyz, r @ quat_wxyz_to_matrix(quat))
-        return poses
+    def joint_transforms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every joint's child origin in its parent (J, 3) m and rotation (J, 4) wxyz, rows in `joints_in_order`,
+        for positions `q` in the bound order: origin · Rot(axis, q) (revolute) or origin + R_origin·axis·q
+        (prismatic)."""
+        return self.kinematics(q)[:2]
+
+    @property
+    def joints_in_order(self) -> list[UrdfJoint]:
+        """The joints, parents before children (the rows of `joint_transforms`)."""
+        return list(self._order)
+
+    def link_poses(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Every link's (origin m, rotation matrix) in the root link's frame, for positions `q` in the bound
+        order: T_child = T_parent · T_joint, parents first."""
+        _, _, p, r = self.kinematics(q)
+        names = [self.root] + [j.child for j in self._order]
+        return {name: (p[i], r[i]) for i, name in enumerate(names)}
+
+    def kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(joint xyz, joint quat wxyz) as `joint_transforms`, and the link origins (J + 1, 3) and rotations
+        (J + 1, 3, 3) in the root link, row 0 the root and row j + 1 the child of joint row j."""
+        n = len(self._order)
+        xyz, quat = np.empty((n, 3)), np.empty((n, 4))
+        p, r = np.empty((n + 1, 3)), np.empty((n + 1, 3, 3))
+        _tree_kinematics(np.ascontiguousarray(q, dtype=float), self._source, self._revolute, self._prismatic,
+                         self._origin_xyz, self._origin_quat, self._axis, self._slide_dir, self._parent_row,
+                         xyz, quat, p, r)
+        return xyz, quat, p, r
+
+
+@njit
+def _tree_kinematics(q: np.ndarray, source: np.ndarray, revolute: np.ndarray, prismatic: np.ndarray,
+                     origin_xyz: np.ndarray, origin_quat: np.ndarray, axis: np.ndarray, slide_dir: np.ndarray,
+                     parent_row: np.ndarray, xyz: np.ndarray, quat: np.ndarray, p: np.ndarray,
+                     r: np.ndarray) -> None:
+    """Fill the joint transforms (xyz, quat wxyz) and link poses (p, r; row 0 the root) of a URDF tree."""
+    p[0, :] = 0.0
+    r[0, :, :] = 0.0
+    for k in range(3):
+        r[0, k, k] = 1.0
+    for j in range(xyz.shape[0]):
+        qj = q[source[j]] if source[j] >= 0 else 0.0
+        aw, ax, ay, az = origin_quat[j, 0], origin_quat[j, 1], origin_quat[j, 2], origin_quat[j, 3]
+        bw, bx, by, bz = 1.0, 0.0, 0.0, 0.0
+        if revolute[j]:
+            s = np.sin(0.5 * qj)
+            bw, bx, by, bz = np.cos(0.5 * qj), s * axis[j, 0], s * axis[j, 1], s * axis[j, 2]
+        w = aw * bw - ax * bx - ay * by - az * bz
+        x = aw * bx + ax * bw + ay * bz - az * by
+        y = aw * by - ax * bz + ay * bw + az * bx
+        z = aw * bz + ax * by - ay * bx + az * bw
+        quat[j, 0], quat[j, 1], quat[j, 2], quat[j, 3] = w, x, y, z
+        for k in range(3):
+            xyz[j, k] = origin_xyz[j, k] + (slide_dir[j, k] * qj if prismatic[j] else 0.0)
+        rj = np.empty((3, 3))
+        rj[0, 0], rj[0, 1], rj[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+        rj[1, 0], rj[1, 1], rj[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+        rj[2, 0], rj[2, 1], rj[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        parent, row = parent_row[j], j + 1
+        for a in range(3):
+            p[row, a] = p[parent, a]
+            for b in range(3):
+                p[row, a] += r[parent, a, b] * xyz[j, b]
+                total = 0.0
+                for c in range(3):
+                    total += r[parent, a, c] * rj[c, b]
+                r[row, a, b] = total
 
 
 def _floats(text: str | None) -> np.ndarray:
@@ -276,6 +329,11 @@ class RobotView:
         self._next_s: float | None = None
         self._last_t_s: float | None = None
         self._feet = [f"{leg}_foot" for leg in LEG_NAMES]
+        self.tree.bind(list(MJCF_JOINT_NAMES) + self._wheel_joints)
+        self._edges = [(j.parent, j.child) for j in self.tree.joints_in_order]
+        rows = {j.child: row for row, j in enumerate(self.tree.joints_in_order, start=1)}
+        self._foot_rows = np.array([rows[foot] for foot in self._feet], dtype=np.intp)
+        self.tree.kinematics(np.zeros(len(MJCF_JOINT_NAMES) + len(self._wheel_joints)))  # load the kernel now
         sink.add_channel(ROBOT_DESCRIPTION_TOPIC, STRING_SCHEMA["title"], STRING_SCHEMA)
         sink.add_channel(TF_TOPIC, FRAME_TRANSFORMS_SCHEMA["title"], FRAME_TRANSFORMS_SCHEMA)
         sink.add_channel(ROBOT_SCENE_TOPIC, SCENE_UPDATE_SCHEMA["title"], SCENE_UPDATE_SCHEMA)
@@ -300,10 +358,12 @@ class RobotView:
         self._next_s = state.t_s + TF_PERIOD_S
         t_ns = int(round(state.t_s * 1e9))
         stamp_ns = self._origin_ns + t_ns
-        positions = dict(zip(MJCF_JOINT_NAMES, (float(q) for q in state.q_joint_rad)))
-        positions.update(zip(self._wheel_joints, (float(a) for a in self._wheel_angle_rad)))
-        transforms = [_transform(stamp_ns, joint.parent, joint.child, xyz, quat)
-                      for joint, xyz, quat in self.tree.joint_transforms(positions)]
+        xyz, quat, p, r = self.tree.kinematics(np.concatenate((state.q_joint_rad, self._wheel_angle_rad)))
+        stamp = _stamp(stamp_ns)
+        transforms = [{"timestamp": stamp, "parent_frame_id": parent, "child_frame_id": child,
+                       "translation": {"x": p[0], "y": p[1], "z": p[2]},
+                       "rotation": {"x": r[1], "y": r[2], "z": r[3], "w": r[0]}}
+                      for (parent, child), p, r in zip(self._edges, xyz.tolist(), quat.tolist())]
         imu_quat = np.asarray(state.imu_quat_wxyz, dtype=float)
         if truth is not None:
             base_xyz, base_quat = truth.base_pos_world_m, np.asarray(truth.base_quat_wxyz, dtype=float)
@@ -316,14 +376,14 @@ class RobotView:
         roll, pitch, yaw = (float(a) for a in quat_wxyz_to_rpy(imu_quat))
         self._sink.write(ATTITUDE_TOPIC, t_ns, {"roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})
         self._sink.write(ROBOT_SCENE_TOPIC, t_ns, {
-            "deletions": [], "entities": self._robot_entities(stamp_ns, state, truth, positions, base_xyz,
-                                                              base_quat)})
+            "deletions": [], "entities": self._robot_entities(stamp_ns, state, truth, p[self._foot_rows],
+                                                              base_xyz, base_quat)})
 
     def _robot_entities(self, stamp_ns: int, state: SensorState, truth: GroundTruth | None,
-                        positions: dict[str, float], base_xyz: np.ndarray, base_quat: np.ndarray
+                        feet_m: np.ndarray, base_xyz: np.ndarray, base_quat: np.ndarray
                         ) -> list[dict[str, Any]]:
+        """Feet (coloured by contact), force arrows, CoM; `feet_m` the (4, 3) foot origins in the root link."""
         world = WORLD_FRAME if truth is not None else IMU_WORLD_FRAME
-        poses = self.tree.link_poses(positions)
         r_base = quat_wxyz_to_matrix(base_quat)
         identity = np.array([1.0, 0.0, 0.0, 0.0])
         up = np.array([math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0])  # +x turned onto +z
@@ -334,9 +394,7 @@ class RobotView:
             colour = _IN_CONTACT if contact[i] else _IN_AIR
             entities.append(_entity(stamp_ns, foot, f"foot/{LEG_NAMES[i]}", frame_locked=True,
                                     spheres=[_shape((0, 0, 0), identity, (_FOOT_DIAMETER_M,) * 3, colour)]))
-            if foot not in poses:
-                continue
-            foot_world = base_xyz + r_base @ poses[foot][0]
+            foot_world = base_xyz + r_base @ feet_m[i]
             length_m = max(float(forces[i]), 0.0) * FORCE_ARROW_M_PER_N
             arrow = {"pose": {"position": _xyz(foot_world), "orientation": _xyzw(up)}, "shaft_length": length_m,
                      "shaft_diameter": 0.01, "head_length": 0.03 if length_m > 0 else 0.0, "head_diameter": 0.025,

@@ -84,7 +84,7 @@ def test_a_stop_signal_ends_in_the_safe_stop_with_summary_log_and_exit_code(tmp_
     assert commands[-1]["damping_only"] == 1 and not any(c["damping_only"] for c in commands[:-1])
     assert len(commands) == summary["ticks"] + 1  # every tick's command, then the safe stop
     outcome = _stock_metadata(out / "run.mcap")["outcome"]
-    assert json.loads(outcome["stop_signal"]) == name and json.loads(outcome["interrupted"]) is True
+    assert outcome["stop_signal"] == name and json.loads(outcome["interrupted"]) is True  # strings plain
 
 
 DRIVER = textwrap.dedent("""
