@@ -179,7 +179,7 @@ class UrdfTree:
         return ordered
 
     def bind(self, joint_names: Sequence[str]) -> None:
-        """Fix the order of the position vectors `joint_transforms` and `link_poses` take: `joint_names`
+        """Fix the order of the position vectors `kinematics` takes: `joint_names`
         (joints of the URDF not named there sit at 0). Precomputes the per-joint constants."""
         index = {name: i for i, name in enumerate(joint_names)}
         order = self._order
@@ -193,27 +193,16 @@ class UrdfTree:
         links = [self.root] + [j.child for j in order]
         self._parent_row = np.array([links.index(j.parent) for j in order], dtype=np.intp)  # row 0: the root
 
-    def joint_transforms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Every joint's child origin in its parent (J, 3) m and rotation (J, 4) wxyz, rows in `joints_in_order`,
-        for positions `q` in the bound order: origin · Rot(axis, q) (revolute) or origin + R_origin·axis·q
-        (prismatic)."""
-        return self.kinematics(q)[:2]
-
     @property
     def joints_in_order(self) -> list[UrdfJoint]:
-        """The joints, parents before children (the rows of `joint_transforms`)."""
+        """The joints, parents before children (the rows of `kinematics`)."""
         return list(self._order)
 
-    def link_poses(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Every link's (origin m, rotation matrix) in the root link's frame, for positions `q` in the bound
-        order: T_child = T_parent · T_joint, parents first."""
-        _, _, p, r = self.kinematics(q)
-        names = [self.root] + [j.child for j in self._order]
-        return {name: (p[i], r[i]) for i, name in enumerate(names)}
-
     def kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(joint xyz, joint quat wxyz) as `joint_transforms`, and the link origins (J + 1, 3) and rotations
-        (J + 1, 3, 3) in the root link, row 0 the root and row j + 1 the child of joint row j."""
+        """For positions `q` in the bound order: every joint's child origin in its parent (J, 3) m and rotation
+        (J, 4) wxyz, origin · Rot(axis, q) (revolute) or origin + R_origin·axis·q (prismatic), rows in
+        `joints_in_order`; and the link origins (J + 1, 3) m and rotations (J + 1, 3, 3) in the root link,
+        T_child = T_parent · T_joint, row 0 the root and row j + 1 the child of joint row j."""
         n = len(self._order)
         xyz, quat = np.empty((n, 3)), np.empty((n, 4))
         p, r = np.empty((n + 1, 3)), np.empty((n + 1, 3, 3))
