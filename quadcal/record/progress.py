@@ -2,9 +2,10 @@
 command shows either (ProgressLine).
 
 Library code builds statuses and hands them to a sink (any callable); only the CLI's sink writes to stderr.
-ProgressLine redraws one line in place at most `TTY_PERIOD_S` apart on a terminal, and prints a plain line at
-most `PLAIN_PERIOD_S` apart otherwise (a log file or a CI console should not fill with redraws); a phase
-change (`phase()`) prints at once either way.
+ProgressLine redraws one line in place at most `TTY_PERIOD_S` apart on a terminal, from the start (a phase
+change, `phase()`, at once). Otherwise (a log file, a CI console) it prints a plain status line every
+`PLAIN_PERIOD_S`, the first one `PLAIN_PERIOD_S` after the start and no phase lines: a command that fails
+early still writes its one error line alone, as scripts reading stderr expect.
 """
 
 from __future__ import annotations
@@ -119,12 +120,13 @@ class ProgressLine:
         self._stream = stream
         self._tty = stream.isatty()
         self._period_s = TTY_PERIOD_S if self._tty else PLAIN_PERIOD_S
-        self._last_s: float | None = None
+        self._last_s: float | None = None if self._tty else time.monotonic()
         self._width = 0
 
     def phase(self, text: str) -> None:
-        """Show `text` now (e.g. "opening the backend"); the run's first status follows it at once."""
-        self._show(text)
+        """On a terminal, show `text` now (e.g. "opening the backend"); the run's first status follows at once."""
+        if self._tty:
+            self._show(text)
 
     def __call__(self, status: _Status) -> None:
         now_s = time.monotonic()

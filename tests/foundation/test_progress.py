@@ -16,39 +16,35 @@ import numpy as np
 from quadcal.record.progress import RunStatus, RunTicker, SweepTally
 
 RUN = ["run-mpc", "--duration", "1.5"]
+STATUS_6 = re.compile(r"run-mpc: .+ · +[0-9.]+/6\.0 s · real-time ([0-9.]+x|-) · wheels [0-9]+ rpm")
 STATUS = re.compile(r"run-mpc: .+ · +[0-9.]+/1\.5 s · real-time ([0-9.]+x|-) · wheels [0-9]+ rpm")
 
 
-def _run_piped(tmp_path: Path, *extra: str) -> tuple[str, float]:
-    """stderr of a run through a pipe, and the seconds from the start to its first line."""
+def _run_piped(tmp_path: Path, run: list[str], *extra: str) -> tuple[str, float]:
+    """stderr of a run through a pipe, and the wall time it took."""
     start = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "quadcal", *RUN, "--out", str(tmp_path / "run"), *extra],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    first = proc.stderr.readline()
-    first_s = time.monotonic() - start
-    rest = proc.stderr.read()
-    assert proc.wait() == 0, first + rest
-    return first + rest, first_s
+    proc = subprocess.run([sys.executable, "-m", "quadcal", *run, "--out", str(tmp_path / "run"), *extra],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stderr, time.monotonic() - start
 
 
 def test_plain_lines_without_a_terminal(tmp_path: Path) -> None:
-    err, first_s = _run_piped(tmp_path)
-    assert err.startswith("run-mpc: opening the mujoco backend\n") and first_s < 1.0 + _import_s()
-    assert "\r" not in err
-    assert any(STATUS.fullmatch(line) for line in err.splitlines()), err
+    """A status line every PLAIN_PERIOD_S (5 s), the first 5 s in; no redraws, no phase lines."""
+    err, wall_s = _run_piped(tmp_path, ["run-mpc", "--duration", "6"])
+    lines = err.splitlines()
+    assert "\r" not in err and lines and all(STATUS_6.fullmatch(line) for line in lines), err
+    assert len(lines) <= wall_s // 5  # (the start-up before the first status counts too)
 
 
-def test_quiet_prints_no_progress(tmp_path: Path) -> None:
-    err, _ = _run_piped(tmp_path, "--quiet")
-    assert "opening" not in err and "real-time" not in err, err
-
-
-def test_redrawn_line_on_a_terminal(tmp_path: Path) -> None:
+def _run_pty(tmp_path: Path, *extra: str) -> tuple[str, float]:
+    """What a run writes to stderr when stderr is a terminal (a pty), and the seconds to its first byte."""
     leader, follower = pty.openpty()
-    proc = subprocess.Popen([sys.executable, "-m", "quadcal", *RUN, "--out", str(tmp_path / "run")],
+    start = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "quadcal", *RUN, "--out", str(tmp_path / "run"), *extra],
                             stdout=subprocess.DEVNULL, stderr=follower)
     os.close(follower)
-    chunks = []
+    chunks, first_s = [], float("inf")
     while True:
         try:
             data = os.read(leader, 4096)
@@ -56,11 +52,25 @@ def test_redrawn_line_on_a_terminal(tmp_path: Path) -> None:
             break
         if not data:
             break
+        if not chunks:
+            first_s = time.monotonic() - start
         chunks.append(data)
     assert proc.wait() == 0
     os.close(leader)
-    text = b"".join(chunks).decode()
+    return b"".join(chunks).decode(), first_s
+
+
+def test_quiet_prints_no_progress_even_on_a_terminal(tmp_path: Path) -> None:
+    text, _ = _run_pty(tmp_path, "--quiet")
+    assert "opening" not in text and "real-time" not in text, text
+
+
+def test_redrawn_line_on_a_terminal(tmp_path: Path) -> None:
+    """On a terminal: the phase line within 1 s of the command starting (its imports aside), then redraws."""
+    import_s = _import_s()
+    text, first_s = _run_pty(tmp_path)
     redraws = [part.strip() for part in text.split("\r")[1:]]
+    assert redraws[0] == "run-mpc: opening the mujoco backend" and first_s < import_s + 1.0
     assert sum(bool(STATUS.fullmatch(part)) for part in redraws) >= 2, text
 
 
