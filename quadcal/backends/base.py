@@ -78,6 +78,13 @@ class RobotLink(Protocol):
         ...
 
 
+@runtime_checkable
+class MujocoWorld(Protocol):
+    """A simulator whose world is a MuJoCo model: the log's 3D view draws its scene geoms."""
+
+    model: Any  # mujoco.MjModel (kept untyped so this module does not import MuJoCo)
+
+
 class ClosingContext:
     """`with backend:` closes it on the way out (mixin for backends)."""
 

@@ -27,42 +27,29 @@ import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from quadcal import __version__
-from quadcal.backends.base import Backend, RobotLink, Simulator
+from quadcal.backends.base import Backend, MujocoWorld, RobotLink, Simulator
 from quadcal.robot import Command, GroundTruth, SensorState
 from quadcal.errors import InputError, SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile, profile_ref
 from quadcal.provenance import provenance
-from quadcal.record.writer import PERMISSIVE_SCHEMA, Recorder
+from quadcal.model.urdf import robot_urdf
+from quadcal.record.foxglove import URDF_ATTACHMENT, RobotView
+from quadcal.record.metadata import metadata_section
+from quadcal.record.progress import RunStatus, RunTicker
+from quadcal.record.schemas import COMMAND_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA, extra_topic_schema
+from quadcal.record.writer import Recorder
 from quadcal.safety import SOFT_START_S, SafetyLayer
 from quadcal.stop_signals import DeferredStop, signal_of
 
 STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC, LINK_TOPIC = "/state", "/command", "/truth", "/link"
-TF_PERIOD_S = 0.02
+NO_WHEELS = np.zeros(0)  # what a model backend (no robot) shows the progress line
 LINK_PERIOD_S = 0.01
-
-
-def _array_schema(title: str, fields: dict[str, str]) -> dict[str, Any]:
-    props = {name: ({"type": "array", "items": {"type": "number"}, "description": d} if d.endswith("[]")
-                    else {"type": "number", "description": d}) for name, d in fields.items()}
-    return {"title": title, "type": "object", "properties": props}
-
-
-STATE_SCHEMA = _array_schema("quadcal.SensorState", {
-    "t_s": "time s", "q_joint_rad": "joints FR,FL,RR,RL x hip,thigh,calf []", "dq_joint_rad_s": "[]",
-    "tau_joint_nm": "[]", "imu_quat_wxyz": "[]", "imu_gyro_rad_s": "[]", "imu_acc_m_s2": "[]",
-    "wheel_speed_rad_s": "[]", "foot_force_n": "[]"})
-COMMAND_SCHEMA = _array_schema("quadcal.Command", {
-    "tau_joint_nm": "[]", "q_des_rad": "[]", "dq_des_rad_s": "[]", "kp_nm_per_rad": "[]",
-    "kd_nm_s_per_rad": "[]", "tau_wheel_nm": "[]", "damping_only": "0 or 1"})
-TRUTH_SCHEMA = _array_schema("quadcal.GroundTruth", {
-    "t_s": "time s", "base_pos_world_m": "[]", "base_quat_wxyz": "[]", "base_lin_vel_world_m_s": "[]",
-    "base_ang_vel_base_rad_s": "[]", "com_world_m": "[]", "foot_contact": "[]", "non_foot_contact": "0 or 1"})
 
 
 @dataclass
@@ -97,19 +84,19 @@ def plain(value: Any) -> Any:
 
 
 def json_section(mapping: dict[str, Any]) -> dict[str, str]:
-    return {k: json.dumps(plain(v)) for k, v in mapping.items()}
+    return metadata_section(plain(mapping))
 
 
 class _Recording:
     """The runner's view of the recorder: fixed topics, plus free-form ones experiments add."""
 
-    def __init__(self, recorder: Recorder):
+    def __init__(self, recorder: Recorder, view: RobotView):
         self.recorder = recorder
+        self.view = view
         recorder.add_channel(STATE_TOPIC, "quadcal.SensorState", STATE_SCHEMA)
         recorder.add_channel(COMMAND_TOPIC, "quadcal.Command", COMMAND_SCHEMA)
         self._truth_added = False
         self._extra: set[str] = set()
-        self._next_tf_s = 0.0
         self._next_link_s = 0.0
         self.last_state: SensorState | None = None
 
@@ -138,6 +125,7 @@ class _Recording:
         if isinstance(state, SensorState):
             self.state(state)
             self.command(state.t_s, cmd)
+            self.view.tick(state, truth)
         else:  # a model backend: its state and input, one message on the model's topic
             self.last_state = state
             self.extra(type(state).TOPIC, state.t_s, {**state.message(), **cmd.message()})
@@ -151,14 +139,10 @@ class _Recording:
             "base_lin_vel_world_m_s": truth.base_lin_vel_world_m_s,
             "base_ang_vel_base_rad_s": truth.base_ang_vel_base_rad_s, "com_world_m": truth.com_world_m,
             "foot_contact": truth.foot_contact.astype(int), "non_foot_contact": int(truth.non_foot_contact)})
-        if state.t_s >= self._next_tf_s:
-            w, x, y, z = truth.base_quat_wxyz
-            self.recorder.write_transform(t_ns, "world", "base", truth.base_pos_world_m, (x, y, z, w))
-            self._next_tf_s = state.t_s + TF_PERIOD_S
 
     def extra(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
         if topic not in self._extra:
-            self.recorder.add_channel(topic, f"quadcal{topic.replace('/', '.')}", PERMISSIVE_SCHEMA)
+            self.recorder.add_channel(topic, *extra_topic_schema(topic))
             self._extra.add(topic)
         self.recorder.write(topic, int(round(t_s * 1e9)), msg)
 
@@ -205,9 +189,11 @@ def _filtered(cmd: Any, state: Any, hold: Command | None, safety: SafetyLayer) -
 
 def run_experiment(experiment: Experiment, backend: Backend, profile_file: ProfileFile, params: Any,
                    out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = (),
-                   extra_metadata: Mapping[str, Mapping[str, str]] | None = None) -> RunOutcome:
+                   extra_metadata: Mapping[str, Mapping[str, str]] | None = None,
+                   progress: Callable[[RunStatus], None] | None = None) -> RunOutcome:
     """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir.
-    `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own."""
+    `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own;
+    `progress` receives a RunStatus a few times a second."""
     sim = backend if isinstance(backend, Simulator) else None
     disturbances = experiment.disturbances()
     if disturbances is not None and disturbances.active and sim is None:
@@ -221,7 +207,9 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 "provenance": provenance()}
     metadata = {"run": json_section(run_meta), "params": json_section(plain(params)),
                 "profile": {"resolved": json.dumps(profile_file.resolved_dict())}, **(extra_metadata or {})}
-    attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),) + extra_attachments
+    urdf = robot_urdf(profile)
+    attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),
+                   (URDF_ATTACHMENT, urdf.encode(), "application/xml")) + extra_attachments
     link = backend if isinstance(backend, RobotLink) else None
     link_final: dict[str, Any] | None = None  # the link's counters after the close, for the summary
     safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link is not None else 0.0)
@@ -235,12 +223,15 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     unrecorded: Any = None  # the newest state read, until it is recorded
     with DeferredStop() as signals:
         with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
-            rec = _Recording(recorder)
+            ticker = RunTicker(experiment.name, experiment.max_duration_s, progress) if progress else None
+            rec = _Recording(recorder, RobotView(urdf, [w.joint for w in profile.wheels], recorder,
+                                                 recorder.time_origin_ns))
             ctx.recorder_hook = rec.extra
             try:
                 experiment.setup(ctx)
                 state = unrecorded = backend.read_state()
                 t_first = state.t_s
+                rec.view.start(state.t_s, backend.model if isinstance(backend, MujocoWorld) else None)
                 while state.t_s - t_first < experiment.max_duration_s and not experiment.done(ctx, state):
                     signals.check()
                     if link is not None:
@@ -257,6 +248,9 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                     experiment.observe(ctx, state, cmd, truth)
                     rec.tick(state, cmd, truth)
                     unrecorded = None
+                    if ticker is not None:
+                        wheels = state.wheel_speed_rad_s if isinstance(state, SensorState) else NO_WHEELS
+                        ticker.tick(state.t_s, wheels, ctx.events)
                     rec.flush_events(ctx)
                     backend.advance()
                     ticks += 1
