@@ -58,3 +58,13 @@ def test_every_declared_dependency_is_pinned_inside_its_range() -> None:
             assert requirement.specifier.contains(version), f"{requirement.name}=={version} outside {requirement}"
         upper = [s for s in requirement.specifier if s.operator == "<"]
         assert upper, f"{requirement} has no upper bound"
+
+
+def test_ci_fetches_the_node_packages_the_foxglove_test_reads_with() -> None:
+    """The suite runs without a registry: CI installs the test's npm packages beforehand, the same ones."""
+    test = (ROOT / "tests" / "record" / "test_foxglove_log.py").read_text()
+    packages = re.search(r"^NODE_PACKAGES = \((.*?)\)$", test, flags=re.M)
+    assert packages is not None
+    names = re.findall(r'"([^"]+)"', packages.group(1))
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert f"npm install --no-audit --no-fund --prefix .cache/node {' '.join(names)}" in ci
