@@ -67,4 +67,4 @@ def test_ci_fetches_the_node_packages_the_foxglove_test_reads_with() -> None:
     assert packages is not None
     names = re.findall(r'"([^"]+)"', packages.group(1))
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
-    assert f"npm install --no-audit --no-fund --prefix .cache/node {' '.join(names)}" in ci
+    assert f"timeout 300 npm install --no-audit --no-fund --prefix .cache/node {' '.join(names)} \\" in ci

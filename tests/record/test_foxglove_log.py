@@ -59,8 +59,11 @@ def node_modules() -> Path:
     if shutil.which("node") is None or shutil.which("npm") is None:
         pytest.skip("node and npm are not installed")
     NODE_DIR.mkdir(parents=True, exist_ok=True)
-    result = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--prefix", str(NODE_DIR),
-                             *NODE_PACKAGES], capture_output=True, text=True, timeout=300)
+    try:
+        result = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--prefix", str(NODE_DIR),
+                                 *NODE_PACKAGES], capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        pytest.skip(f"npm did not install {', '.join(NODE_PACKAGES)} within 120 s (no registry reachable?)")
     if result.returncode != 0:
         pytest.skip(f"npm cannot install {', '.join(NODE_PACKAGES)}: {result.stderr.strip().splitlines()[-1:]}")
     return modules
