@@ -176,8 +176,6 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
     meta = click.get_current_context().meta
     progress = None if meta.get(QUIET_KEY) else ProgressLine(sys.stderr)
-    if progress is not None:
-        progress.phase(f"{experiment.name}: opening the {backend_name} backend")
     with claimed_run_folder(out_dir, profile_file), stdout_for_json(as_json):
         options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
         if backend_name == "mujoco" and experiment.scene() is not None:
@@ -185,8 +183,10 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         command_line = shlex.join(["quadcal"] + sys.argv[1:])
         extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
         with DeferredStop() as signals:  # a signal while the backend opens stops the run at its first tick
-            backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
-            try:
+            try:  # the progress line is ended before anything else is written, an error included
+                if progress is not None:
+                    progress.phase(f"{experiment.name}: opening the {backend_name} backend")
+                backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
                 outcome = run_experiment(experiment, backend, profile_file, params, out_dir,
                                          command_line=command_line, extra_metadata=extras.metadata,
                                          extra_attachments=extras.attachments, progress=progress)

@@ -3,6 +3,7 @@ with --quiet; and the status line's contents."""
 
 from __future__ import annotations
 
+import io
 import os
 import pty
 import re
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadcal.record.progress import RunStatus, RunTicker, SweepTally
+from quadcal.record.progress import ProgressLine, RunStatus, RunTicker, SweepTally
 
 RUN = ["run-mpc", "--duration", "1.5"]
 STATUS_6 = re.compile(r"run-mpc: .+ · +[0-9.]+/6\.0 s · real-time ([0-9.]+x|-) · wheels [0-9]+ rpm")
@@ -30,11 +31,30 @@ def _run_piped(tmp_path: Path, run: list[str], *extra: str) -> tuple[str, float]
 
 
 def test_plain_lines_without_a_terminal(tmp_path: Path) -> None:
-    """A status line every PLAIN_PERIOD_S (5 s), the first 5 s in; no redraws, no phase lines."""
+    """Through a pipe: status lines, at most one per PLAIN_PERIOD_S (5 s) of the command's wall time; no
+    redraws, no phase lines."""
     err, wall_s = _run_piped(tmp_path, ["run-mpc", "--duration", "6"])
-    lines = err.splitlines()
-    assert "\r" not in err and lines and all(STATUS_6.fullmatch(line) for line in lines), err
-    assert len(lines) <= wall_s // 5  # (the start-up before the first status counts too)
+    status = [line for line in err.splitlines() if line.startswith("run-mpc: ")]
+    assert "\r" not in err and "opening" not in err and all(STATUS_6.fullmatch(line) for line in status), err
+    assert len(status) <= wall_s // 5
+
+
+class _Pipe(io.StringIO):
+    def isatty(self) -> bool:
+        return False
+
+
+def test_plain_line_period_without_a_terminal(monkeypatch) -> None:
+    clock = iter([0.0, 1.0, 4.9, 5.0, 7.0, 10.1, 10.2])
+    monkeypatch.setattr("quadcal.record.progress.time.monotonic", lambda: next(clock))
+    stream = _Pipe()
+    line = ProgressLine(stream)  # created at 0 s
+    line.phase("opening")  # not shown without a terminal
+    status = RunStatus("run-mpc", "running", 1.0, 6.0, 1.0, "")
+    for _ in range(6):  # at 1.0, 4.9, 5.0, 7.0, 10.1, 10.2 s
+        line(status)
+    line.close()
+    assert stream.getvalue().splitlines() == [status.line()] * 2  # at 5.0 and 10.1 s
 
 
 def _run_pty(tmp_path: Path, *extra: str) -> tuple[str, float]:
