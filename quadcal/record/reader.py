@@ -204,7 +204,7 @@ def _read_indexed(path: Path, f: BinaryIO) -> tuple[LogContents | None, list[str
         contents = _from_summary(path, f, reader, summary)
         if contents is not None and not contents.damage and not _data_section_ok(f, summary_start):
             contents.metadata_verified = False
-            contents.damage.append("the data section fails its CRC outside its chunks and attachments "
+            contents.damage.append("the data section fails its CRC though every chunk and attachment verifies "
                                    "(the header or metadata may be damaged)")
             contents.lost = f"read every message; {describe_damage(contents.damage)}"
         return contents, []

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import numpy as np
 import pytest
 
 from quadcal.cli.main import main
+from quadcal.record.metadata import metadata_section
 from quadcal.record.schemas import COMMAND_SCHEMA, STATE_SCHEMA
 from quadcal.record.writer import Recorder
 
@@ -44,14 +44,15 @@ def write_run_log(path: Path, *, params: dict, metrics: dict, pitch0_rad: float,
     path.parent.mkdir(parents=True, exist_ok=True)
 
     def section(values: dict) -> dict[str, str]:
-        return {k: json.dumps(v) for k, v in values.items()}
+        return metadata_section(values)
 
     run = {"command": command, "profile": "a1_rw", "backend": "mujoco", "seed": 0}
     if provenance is not None:
         run["provenance"] = provenance
     metadata = {"run": section(run),
                 "params": section(params), "profile": {"resolved": "{}"}}
-    with Recorder(path, metadata=metadata, chunk_size_bytes=4096) as rec:
+    # a fixed time origin: the same bytes every session, so a byte the fault tests flip is the same byte
+    with Recorder(path, metadata=metadata, chunk_size_bytes=4096, time_origin_ns=1_766_000_000_000_000_000) as rec:
         rec.add_channel("/state", "quadcal.SensorState", STATE_SCHEMA)
         rec.add_channel("/command", "quadcal.Command", COMMAND_SCHEMA)
         if mpc:

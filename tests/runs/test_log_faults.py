@@ -106,7 +106,10 @@ def test_bit_flips_never_end_in_a_traceback(log_bytes: bytes, chunk_payloads: li
         assert codes == [3, 3]
         log = read_log(path)
         survived = sum(info.message_count for info in log.channels.values())
-        assert 0 < survived < TOPIC_MESSAGES and len(log.damage) == 1
+        # zstd leaves a few bits of a frame unread (padding): a flip there changes no record, and only the
+        # data section's CRC tells; anywhere else the chunk fails and its messages are lost
+        harmless = "every chunk and attachment verifies" in log.damage[0]
+        assert 0 < survived <= TOPIC_MESSAGES and len(log.damage) == 1 and (survived < TOPIC_MESSAGES or harmless)
         assert survived == sum(1 for _ in iter_messages(path))  # the bad chunk's messages are never yielded
 
 
