@@ -60,21 +60,16 @@ class ChannelInfo:
     last_t_ns: int | None
 
 
-@dataclass
-class LogContents:
-    """Everything but the messages. `truncated`: no footer (the file ends early); `damage`: parts that failed
-    verification (each a phrase); `lost` says in one line what could not be read when either is set."""
+@dataclass(kw_only=True)
+class LogLoss:
+    """How complete a log read is. `truncated`: no footer (the file ends early); `damage`: parts that failed
+    verification (each a phrase); `lost` says in one line what could not be read when either is set;
+    `metadata_verified` is False when the data section fails its CRC outside chunks and attachments."""
 
-    path: Path
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    attachments: dict[str, bytes] = field(default_factory=dict)
-    channels: dict[str, ChannelInfo] = field(default_factory=dict)
-    start_ns: int | None = None
-    end_ns: int | None = None
     truncated: bool = False
     damage: list[str] = field(default_factory=list)
     lost: str | None = None
-    metadata_verified: bool = True  # False when the data section fails its CRC outside chunks and attachments
+    metadata_verified: bool = True
 
     @property
     def lossy(self) -> bool:
@@ -84,11 +79,19 @@ class LogContents:
     @property
     def loss_line(self) -> str:
         """One line for the exit-3 message: how the log is lossy and what was lost."""
-        return loss_line(self.truncated, self.lost)
+        return f"log is {'truncated' if self.truncated else 'damaged'}: {self.lost}"
 
 
-def loss_line(truncated: bool, lost: str | None) -> str:
-    return f"log is {'truncated' if truncated else 'damaged'}: {lost}"
+@dataclass
+class LogContents(LogLoss):
+    """Everything but the messages, and how complete the read was (LogLoss)."""
+
+    path: Path
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    channels: dict[str, ChannelInfo] = field(default_factory=dict)
+    start_ns: int | None = None
+    end_ns: int | None = None
 
 
 def describe_damage(damage: list[str]) -> str:

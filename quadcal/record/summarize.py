@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from quadcal.record.metadata import metadata_value
-from quadcal.record.reader import ChannelInfo, loss_line, read_log
+from quadcal.record.reader import ChannelInfo, LogLoss, read_log
 
 # Metadata sections a quadcal run writes, each value JSON-encoded.
 PARAMS, PROFILE, RUN, METRICS, OUTCOME, RUNFILE = "params", "profile", "run", "metrics", "outcome", "runfile"
@@ -35,8 +35,8 @@ class TopicSummary:
 
 
 @dataclass
-class LogSummary:
-    """What `quadcal log summarize` reports."""
+class LogSummary(LogLoss):
+    """What `quadcal log summarize` reports, and how complete the read was (reader.LogLoss)."""
 
     path: Path
     duration_s: float
@@ -47,20 +47,6 @@ class LogSummary:
     params: dict[str, Any] = field(default_factory=dict)
     outcome: dict[str, Any] = field(default_factory=dict)
     attachments: list[str] = field(default_factory=list)
-    truncated: bool = False
-    damage: list[str] = field(default_factory=list)
-    lost: str | None = None
-    metadata_verified: bool = True  # False: the metadata may be damaged (the data section fails its CRC)
-
-    @property
-    def lossy(self) -> bool:
-        """Truncated, or a part failed verification (reader.LogContents.lossy)."""
-        return self.truncated or bool(self.damage)
-
-    @property
-    def loss_line(self) -> str:
-        """One line for the exit-3 message: how the log is lossy and what was lost."""
-        return loss_line(self.truncated, self.lost)
 
 
 def summarize(path: Path) -> LogSummary:
