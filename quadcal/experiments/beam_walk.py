@@ -34,7 +34,7 @@ from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
-from quadcal.experiments.disturbances import Disturbances, Push
+from quadcal.experiments.disturbances import Disturbances, PushParams
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.experiments.timeline import Timeline
 from quadcal.experiments.trace import Trace
@@ -56,7 +56,7 @@ OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_
 
 
 @dataclass(frozen=True)
-class BeamWalkParams:
+class BeamWalkParams(PushParams):
     speed_m_s: float = 0.2
     duration_s: float | None = None
     wheels: bool = True
@@ -88,11 +88,6 @@ class BeamWalkParams:
         if self.duration_s is not None and not 1.0 <= self.duration_s <= 600.0:
             raise InputError(f"--duration: expected 1 to 600 s, got {self.duration_s:g}")
         check_seed(self.seed)
-
-    @property
-    def push(self) -> Push:
-        return Push(self.push_n, self.push_axis, self.push_frame, self.push_point_m, self.push_duration_s,
-                    self.push_at_s, self.push_every_s)
 
     @property
     def run_duration_s(self) -> float:

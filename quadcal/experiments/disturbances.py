@@ -78,6 +78,24 @@ class Push:
                 + (f" at ({', '.join(f'{v:g}' for v in self.point_m)}) m" if any(self.point_m) else ""))
 
 
+class PushParams:
+    """For a command's Params dataclass that holds the push options as fields push_n … push_every_s (each command
+    with its own defaults): `push` is the one Push they describe."""
+
+    push_n: float
+    push_axis: str
+    push_frame: str
+    push_point_m: tuple[float, float, float]
+    push_duration_s: float
+    push_at_s: float | None
+    push_every_s: tuple[float, float] | None
+
+    @property
+    def push(self) -> Push:
+        return Push(self.push_n, self.push_axis, self.push_frame, self.push_point_m, self.push_duration_s,
+                    self.push_at_s, self.push_every_s)
+
+
 class Disturbances:
     """The push schedule of one run, applied through a Simulator's `apply_wrench`."""
 

@@ -35,7 +35,7 @@ from quadcal.cimpc.reference import Reference
 from quadcal.cimpc.state import configuration
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
-from quadcal.experiments.disturbances import Disturbances, Push
+from quadcal.experiments.disturbances import Disturbances, PushParams
 from quadcal.experiments.falls import FallDetector
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
 from quadcal.cimpc.observer import CentroidalObserver
@@ -53,7 +53,7 @@ START_IK_ROUNDS = 5
 
 
 @dataclass(frozen=True)
-class RunCimpcParams:
+class RunCimpcParams(PushParams):
     policy: str = "trot"
     speed_m_s: float = 0.0
     horizon: int = 2
@@ -87,11 +87,6 @@ class RunCimpcParams:
         if duration_s is not None:
             self._check_push_within(duration_s)
         check_seed(self.seed)
-
-    @property
-    def push(self) -> Push:
-        return Push(self.push_n, self.push_axis, self.push_frame, self.push_point_m, self.push_duration_s,
-                    self.push_at_s, self.push_every_s)
 
     def _check_push_within(self, duration_s: float) -> None:
         self.push.check_within(duration_s)

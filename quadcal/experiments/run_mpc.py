@@ -20,7 +20,7 @@ from quadcal.robot import Command, GroundTruth, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
-from quadcal.experiments.disturbances import Disturbances, Push
+from quadcal.experiments.disturbances import Disturbances, PushParams
 from quadcal.experiments.falls import FallDetector
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.experiments.timeline import Timeline
@@ -35,7 +35,7 @@ MPC_RATE_MAX_HZ = 10_000.0  # the fastest control tick a profile allows (control
 
 
 @dataclass(frozen=True)
-class RunMpcParams:
+class RunMpcParams(PushParams):
     gait: str = "trot"
     speed: tuple[float, float, float] = (0.3, 0.0, 0.0)
     duration_s: float = 10.0
@@ -61,11 +61,6 @@ class RunMpcParams:
         if not all(-2.0 <= v <= 2.0 for v in self.speed):
             raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {' '.join(f'{v:g}' for v in self.speed)}")
         check_seed(self.seed)
-
-    @property
-    def push(self) -> Push:
-        return Push(self.push_n, self.push_axis, self.push_frame, self.push_point_m, self.push_duration_s,
-                    self.push_at_s, self.push_every_s)
 
     def validate(self, profile: Profile) -> None:
         if self.gait not in profile.gaits:
