@@ -237,8 +237,9 @@ def find_profile(ref: str | Path) -> Path:
 def load_profile(ref: str | Path) -> ProfileFile:
     """Read, merge (`inherits`), validate and resolve a profile; raises ProfileError with the key path."""
     path = find_profile(ref)
-    text = yaml_text.read_file(path, "profile", ProfileError)
-    data = _merged_mapping(path)
+    chain = _file_chain(path)
+    text = chain[-1][1]  # the file as read for the merge: one read, so the log's copy is what was loaded
+    data = _merged_mapping([mapping for _, _, mapping in chain])
     source = str(path)
     data.pop("inherits", None)
     try:
@@ -254,13 +255,17 @@ def load_profile(ref: str | Path) -> ProfileFile:
 def inheritance_chain(ref: str | Path) -> list[tuple[Path, dict[str, Any]]]:
     """The profile file and the files it inherits from, root first, each with its own mapping as written
     (model paths anchored; see _anchor_model_paths). Raises ProfileError on a cycle or an unreadable file."""
-    chain: list[tuple[Path, dict[str, Any]]] = []
-    path = find_profile(ref)
+    return [(path, mapping) for path, _, mapping in _file_chain(find_profile(ref))]
+
+
+def _file_chain(path: Path) -> list[tuple[Path, str, dict[str, Any]]]:
+    """inheritance_chain with each file's text as read."""
+    chain: list[tuple[Path, str, dict[str, Any]]] = []
     while True:
-        if path.resolve() in [p.resolve() for p, _ in chain]:
+        if path.resolve() in [p.resolve() for p, _, _ in chain]:
             raise ProfileError(f"{chain[-1][0]}: inherits: profile inherits from itself")
-        data = _read_mapping(path)
-        chain.append((path, data))
+        text, data = _read_mapping(path)
+        chain.append((path, text, data))
         parent_ref = data.get("inherits")
         if parent_ref is None:
             return chain[::-1]
@@ -269,7 +274,8 @@ def inheritance_chain(ref: str | Path) -> list[tuple[Path, dict[str, Any]]]:
         path = _inherited_path(path, parent_ref)
 
 
-def _read_mapping(path: Path) -> dict[str, Any]:
+def _read_mapping(path: Path) -> tuple[str, dict[str, Any]]:
+    """The file's text and its mapping (model paths anchored)."""
     text = yaml_text.read_file(path, "profile", ProfileError)
     data = yaml_text.load(text, str(path), ProfileError)
     if data is None:
@@ -277,14 +283,14 @@ def _read_mapping(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ProfileError(f"{path}: expected a mapping at the top, got {type(data).__name__}")
     _anchor_model_paths(data, path)
-    return data
+    return text, data
 
 
-def _merged_mapping(path: Path) -> dict[str, Any]:
-    """The chain's mappings deep-merged, each file over its ancestors (without their `inherits` and
+def _merged_mapping(mappings: list[dict[str, Any]]) -> dict[str, Any]:
+    """A chain's mappings (root first) deep-merged, each file over its ancestors (without their `inherits` and
     `provenance`: provenance describes one file, not its descendants)."""
     merged: dict[str, Any] = {}
-    for _, data in inheritance_chain(path):
+    for data in mappings:
         merged.pop("inherits", None)
         merged.pop("provenance", None)
         merged = _deep_merge(merged, data)
