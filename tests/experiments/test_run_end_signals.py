@@ -140,12 +140,18 @@ def _wait_gone(pid: int, timeout_s: float = 20.0) -> None:
         time.sleep(0.05)
 
 
-def test_sigkill_of_the_whole_process_group_leaves_the_writer_to_finish_the_log(tmp_path):
-    out = tmp_path / "run"
+def _a_second_into_a_long_run(out: Path) -> tuple[subprocess.Popen, int]:
+    """A long run-mpc writing into `out`, one second after its log appeared, and its writer process's pid."""
     proc = _start(_quadcal(*LONG_RUN, "--out", str(out)))
     _wait_for(out / "run.mcap", proc)
     time.sleep(1.0)
     (writer,) = _children(proc.pid)
+    return proc, writer
+
+
+def test_sigkill_of_the_whole_process_group_leaves_the_writer_to_finish_the_log(tmp_path):
+    out = tmp_path / "run"
+    proc, writer = _a_second_into_a_long_run(out)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=10)
     assert proc.returncode == -signal.SIGKILL
@@ -159,10 +165,7 @@ def test_sigkill_of_the_whole_process_group_leaves_the_writer_to_finish_the_log(
 
 def test_log_recover_rebuilds_what_a_killed_writer_left_into_a_file_the_stock_reader_opens(tmp_path):
     out = tmp_path / "run"
-    proc = _start(_quadcal(*LONG_RUN, "--out", str(out)))
-    _wait_for(out / "run.mcap", proc)
-    time.sleep(1.0)
-    (writer,) = _children(proc.pid)
+    proc, writer = _a_second_into_a_long_run(out)
     os.kill(writer, signal.SIGKILL)  # the writer first, so nothing finishes the file
     os.killpg(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=10)
