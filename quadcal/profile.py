@@ -20,6 +20,8 @@ from typing import Any
 from quadcal import yaml_text
 from quadcal.errors import ProfileError
 from quadcal.resources import data_root, known_profiles
+from quadcal.robot_model.config import ContactConfig, EncoderConfig, FootSensorConfig, ImuConfig, \
+    JointActuatorConfig, RobotModelConfig, TimingConfig, WheelMotorConfig
 from quadcal.schema import SchemaError, load_dataclass, rng
 from quadcal.units import RPM_TO_RAD_S
 
@@ -114,10 +116,40 @@ class Payload:
 
 @dataclass(frozen=True)
 class Simulation:
-    """Ground truth only MuJoCo applies; never read by controllers."""
+    """Ground truth only MuJoCo applies; never read by controllers. The sub-sections after `payloads` are the
+    realistic robot model (quadcal.robot_model.config), applied under `--sim realistic`."""
 
     physics_dt_s: float = field(default=0.0005, metadata=rng(1e-5, 0.001))
     payloads: tuple[Payload, ...] = ()
+    imu: ImuConfig = ImuConfig()
+    encoders: EncoderConfig = EncoderConfig()
+    foot_sensors: FootSensorConfig = FootSensorConfig()
+    joint_actuators: JointActuatorConfig = JointActuatorConfig()
+    wheel_motors: WheelMotorConfig = WheelMotorConfig()
+    timing: TimingConfig = TimingConfig()
+    contact: ContactConfig = ContactConfig()
+
+    def robot_model(self) -> RobotModelConfig:
+        """The realistic model's parameters as one value."""
+        return RobotModelConfig(self.imu, self.encoders, self.foot_sensors, self.joint_actuators, self.wheel_motors,
+                                self.timing, self.contact)
+
+
+@dataclass(frozen=True)
+class FootForceCalibration:
+    """The controller's map from raw foot-sensor readings to newtons, per foot (FR, FL, RR, RL):
+    F_z = (raw − offset_raw) / scale_raw_per_n. scale_raw_per_n None: not calibrated, so consumers estimate the
+    contact force from joint torques instead (quadcal.control.contact_force)."""
+
+    scale_raw_per_n: tuple[float, ...] | None = field(default=None, metadata=rng(1e-6, 1000.0, length=4))
+    offset_raw: tuple[float, ...] = field(default=(0.0, 0.0, 0.0, 0.0), metadata=rng(-32768.0, 32767.0, length=4))
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """What the controller believes about its sensors (calibration writes it)."""
+
+    foot_force: FootForceCalibration = FootForceCalibration()
 
 
 @dataclass(frozen=True)
@@ -186,6 +218,7 @@ class Profile:
     hardware: Hardware = Hardware()
     control: Control = Control()
     simulation: Simulation = Simulation()
+    sensors: Sensors = Sensors()
     gaits: dict[str, Gait] = field(default_factory=_default_gaits)
     mpc: MpcSettings = MpcSettings()
     falls: FallThresholds = FallThresholds()
