@@ -3,6 +3,7 @@
     Backend     every robot, simulated or real: read_state, write_command, advance, close; a context manager
     Simulator   a simulated world besides: ground truth, external wrenches, a rigid joint lock
     RobotLink   a link to real hardware: its health counters (for /link and the safety layer's watchdog)
+    TimedPlant  a simulated robot that charges the controller's compute time to its commands (--sim realistic)
 
 Code that needs a capability asks `isinstance(backend, Simulator)` (or RobotLink), never a backend's name.
 """
@@ -75,6 +76,21 @@ class RobotLink(Protocol):
 
     def link_status(self) -> dict[str, float | int | str]:
         """Packet counters and ages (the safety layer's watchdog reads state_age_ms, crc_error_streak, …)."""
+        ...
+
+
+@runtime_checkable
+class TimedPlant(Protocol):
+    """A simulated robot with a realism setting (`--sim realistic|ideal`), whose commands may carry the time the
+    controller took to compute them."""
+
+    def charge_compute(self, compute_s: float) -> float | None:
+        """Charge the next `write_command` with the step's measured compute time: returns the delay it will carry
+        (by the profile's timing mode), or None when this plant waits for the controller (ideal)."""
+        ...
+
+    def sim_summary(self) -> dict[str, Any]:
+        """The realism setting and, when realistic, the run's drawn values and timing (for the log and summary)."""
         ...
 
 

@@ -12,6 +12,9 @@ period: the client sends them before the LowCmd, but on two sockets a LowCmd may
 a 5 s trot here), so the emulator waits up to WHEEL_SETPOINT_WAIT_S for each armed wheel's setpoint
 (`late_wheel_setpoints` counts the periods it gave up). The ODrive's encoder estimates go out after the step. Legs
 in damping mode zero the wheel torque too (the MuJoCo backend's damping command).
+The robot behind the wire is the MuJoCo backend's, `sim` ideal or realistic (the same robot model: noisy IMU and
+its filter, quantized encoders, raw int16 foot sensors, actuator envelope, latency; the client's compute time is
+its own, spent in real time, so none is charged here).
 Set-up, as a technician does it by hand: `stand` (on the ground) or `drop` (held in the air at a height and
 attitude by a stiff hold on the trunk, let go after release_after_s of robot time).
 Faults, on the replies: each is dropped with probability drop_rate, else corrupted (one byte flipped, so its
@@ -132,13 +135,13 @@ class Emulator:
 
     def __init__(self, profile: Profile, *, bind: tuple[str, int] = ("127.0.0.1", 8007),
                  can_address: tuple[str, str | None] = ("udp_multicast", None), world: WorldSetup = WorldSetup(),
-                 faults: Faults = Faults()) -> None:
+                 faults: Faults = Faults(), sim: str = "ideal", seed: int = 0) -> None:
         faults.validate()
         world.validate()
         self._profile = profile
         self._world = world
         self._faults = faults
-        self._sim = MujocoBackend(profile, scene=world.scene)
+        self._sim = MujocoBackend(profile, scene=world.scene, sim=sim, seed=seed)
         self._start = start_pose(profile, world)
         self._sim.reset(self._start)
         self._quat0_wxyz = rpy_to_quat_wxyz(*self._start.base_rpy_rad)
@@ -171,9 +174,12 @@ class Emulator:
         nodes = hw.wheel_node_ids[:len(self._profile.wheels)]
         if hw.wheel_driver == "mit":
             return MitMotorSim(self._bus, nodes, self._wheel_speeds_rad_s, mit_ranges(hw))
-        # encoder estimates every half period: the call after each step is always due, the one before never
-        return OdriveSim(self._bus, nodes, self._wheel_speeds_rad_s,
-                         encoder_period_s=0.5 * self._profile.control.control_dt_s)
+        # encoder estimates every half period (the call after each step is always due, the one before never), or
+        # at the realistic robot's CAN feedback period when that is longer
+        period_s = 0.5 * self._profile.control.control_dt_s
+        if self._sim.robot_model is not None:
+            period_s = max(period_s, self._profile.simulation.wheel_motors.feedback_period_s)
+        return OdriveSim(self._bus, nodes, self._wheel_speeds_rad_s, encoder_period_s=period_s)
 
     def _wheel_speeds_rad_s(self) -> np.ndarray:
         """The simulated wheel speeds (n,), for the wheel driver simulators (read twice a command: the joint

@@ -3,24 +3,37 @@
 Physics runs at the MJCF/profile step (`simulation.physics_dt_s`, 1 kHz or finer); one `advance()` is
 control_dt / physics_dt physics steps (a whole number, checked). The joint servo law
 tau = tau_ff + kp (q_des − q) + kd (dq_des − dq) is evaluated at every physics step, as the A1's motor
-drivers do, then clamped to the actuator range. Sensors are what the robot has: encoders, the IMU
-(orientation, gyro, accelerometer at the `imu` site), foot-contact force and wheel speeds.
+drivers do (their 10–20 kHz loop is approximated by the physics rate), then clamped to the actuator range.
+Sensors are what the robot has: encoders, the IMU (orientation, gyro, accelerometer at the `imu` site), foot
+sensors and wheel speeds.
+
+`sim="ideal"` is that and nothing more: exact sensors (the IMU quaternion is the true orientation, foot sensors
+read round(F_z) in raw units), instant commands, the MJCF's joints and contacts. `sim="realistic"` puts the
+profile's robot model (quadcal.robot_model) in between, drawn from `seed`: noisy, biased, quantized sensors and an
+onboard attitude filter, latency, compute time, the motors' torque–speed envelope, strength and friction, the wheel
+drivers' current loop, the ground's friction, foot compliance and self-collision.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from typing import Any
+
 from quadcal.robot import LEG_NAMES, Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.backends.base import ClosingContext
 from quadcal.errors import BackendError, InputError
 from quadcal.jit import njit
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco
+from quadcal.model.contact import apply_contact_model
+from quadcal.robot_model.robot_model import RobotModel, TrueReadings
 from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
 from quadcal.resources import resolve_model_file
 
 DAMPING_MODE_KD_NM_S_PER_RAD = 3.0  # passive damping of the motors in Unitree's damping mode
+SIM_MODES = ("realistic", "ideal")
+INT16_MIN, INT16_MAX = -32768.0, 32767.0
 
 
 class MujocoBackend(ClosingContext):
@@ -28,8 +41,13 @@ class MujocoBackend(ClosingContext):
 
     name = "mujoco"
 
-    def __init__(self, profile: Profile, *, start: StartPose = StartPose(), scene: SceneSpec | None = None):
+    def __init__(self, profile: Profile, *, start: StartPose = StartPose(), scene: SceneSpec | None = None,
+                 sim: str = "ideal", seed: int = 0):
         import mujoco
+
+        if sim not in SIM_MODES:
+            raise InputError(f"--sim: expected one of {', '.join(SIM_MODES)}, got {sim!r}")
+        self.sim = sim
 
         self._mj = mujoco
         if scene is None:
@@ -75,15 +93,45 @@ class MujocoBackend(ClosingContext):
             self._foot_of_geom[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot_geom")] = i
         robot_bodies = self._subtree(self._trunk)
         self._robot_geom = np.isin(m.geom_bodyid, list(robot_bodies))
+        self.robot_model: RobotModel | None = None
+        self._envelope_peak_nm, self._envelope_no_load_rad_s = 0.0, 0.0  # 0: a flat clamp at the actuator range
+        if sim == "realistic":
+            self._apply_robot_model(profile, seed, legs)
+        self._step = 0  # physics steps since reset
+        self._state: SensorState | None = None  # this tick's report (read_state is the same until advance)
         self._cmd = c = Command.zero(self.n_wheels)
         # Load the compiled kernels (`quadcal.jit`) now, not in the first tick.
         _servo_ctrl(self.data.qpos, self.data.qvel, self._qadr, self._vadr, self._leg_act, self._wheel_act,
                     self._leg_ctrl_max, self._wheel_ctrl_max, c.tau_joint_nm, c.q_des_rad, c.dq_des_rad_s,
-                    c.kp_nm_per_rad, c.kd_nm_s_per_rad, c.tau_wheel_nm, False, self.data.ctrl.copy())
+                    c.kp_nm_per_rad, c.kd_nm_s_per_rad, c.tau_wheel_nm, False, 0.0, 0.0, self.data.ctrl.copy())
         _robot_contacts(np.zeros((0, 2), np.int32), 0, self._robot_geom, self._foot_of_geom, np.zeros(4, bool))
         self.reset(start)
 
     # --- set-up -------------------------------------------------------------------------------
+    def _apply_robot_model(self, profile: Profile, seed: int, leg_joints: list[int]) -> None:
+        """The realistic plant: contact model, joint friction and rotor inertia, motor strength (as the actuator's
+        gear, so the envelope and range clamp the commanded torque and the motor delivers strength × that),
+        and the robot model for sensors, timing and wheels."""
+        cfg = profile.simulation.robot_model()
+        self.robot_model = rm = RobotModel(
+            cfg, seed=seed, physics_dt_s=self.physics_dt_s, control_dt_s=self.control_dt_s,
+            wheel_torque_max_nm=np.array([w.torque_max_nm for w in profile.wheels]),
+            can_bitrate_bps=float(profile.hardware.can_bitrate))
+        m, act = self.model, cfg.joint_actuators
+        apply_contact_model(m, ground_friction=rm.draw.ground_friction,
+                            foot_solref_timeconst_s=cfg.contact.foot_solref_timeconst_s,
+                            self_collision=cfg.contact.self_collision)
+        dofs = m.jnt_dofadr[leg_joints]
+        m.dof_frictionloss[dofs] = act.coulomb_friction_nm
+        if act.viscous_friction_nm_s_per_rad is not None:
+            m.dof_damping[dofs] = act.viscous_friction_nm_s_per_rad
+        if act.armature_kgm2 is not None:
+            m.dof_armature[dofs] = act.armature_kgm2
+        m.actuator_gear[self._leg_act, 0] = rm.draw.joint_strength_scale
+        self._leg_ctrl_max = np.minimum(self._leg_ctrl_max, act.peak_torque_nm)
+        if act.no_load_speed_rad_s is not None:
+            self._envelope_peak_nm, self._envelope_no_load_rad_s = act.peak_torque_nm, act.no_load_speed_rad_s
+
     def _actuator_for(self, joint_id: int) -> int:
         m = self.model
         hits = np.flatnonzero((m.actuator_trnid[:, 0] == joint_id) &
@@ -122,35 +170,71 @@ class MujocoBackend(ClosingContext):
         d.eq_active[self._lock_eq] = 0
         self._cmd = Command.zero(self.n_wheels)
         self._truth: GroundTruth | None = None
+        self._state = None
+        self._step = 0
         mj.mj_forward(self.model, d)
+        if self.robot_model is not None:
+            self.robot_model.reset(self._true_readings(), self._cmd)
 
     # --- Backend protocol ---------------------------------------------------------------------
-    def read_state(self) -> SensorState:
+    def _true_readings(self) -> TrueReadings:
         d, s = self.data, self._sensor
-        return SensorState(
-            t_s=float(d.time),
+        return TrueReadings(
             q_joint_rad=d.qpos[self._qadr].copy(),
             dq_joint_rad_s=d.qvel[self._vadr].copy(),
             tau_joint_nm=d.actuator_force[self._leg_act].copy(),
-            imu_quat_wxyz=d.sensordata[s["imu_quat"]].copy(),
-            imu_gyro_rad_s=d.sensordata[s["imu_gyro"]].copy(),
-            imu_acc_m_s2=d.sensordata[s["imu_acc"]].copy(),
-            wheel_speed_rad_s=d.qvel[self._wheel_vadr].copy(),
+            quat_wxyz=d.sensordata[s["imu_quat"]].copy(),
+            gyro_rad_s=d.sensordata[s["imu_gyro"]].copy(),
+            acc_m_s2=d.sensordata[s["imu_acc"]].copy(),
             foot_force_n=np.array([d.sensordata[s[f"{leg}_foot_touch"]][0] for leg in LEG_NAMES]),
+            wheel_speed_rad_s=d.qvel[self._wheel_vadr].copy(),
         )
 
+    def read_state(self) -> SensorState:
+        """This tick's sensor report (the same object until the next advance or reset)."""
+        if self._state is None:
+            t_s, r = float(self.data.time), self._true_readings()
+            if self.robot_model is not None:
+                self._state = self.robot_model.sense(t_s, r)
+            else:
+                self._state = SensorState(
+                    t_s=t_s, q_joint_rad=r.q_joint_rad, dq_joint_rad_s=r.dq_joint_rad_s, tau_joint_nm=r.tau_joint_nm,
+                    imu_quat_wxyz=r.quat_wxyz, imu_gyro_rad_s=r.gyro_rad_s, imu_acc_m_s2=r.acc_m_s2,
+                    wheel_speed_rad_s=r.wheel_speed_rad_s,
+                    foot_force_raw=np.clip(np.rint(r.foot_force_n), INT16_MIN, INT16_MAX))
+        return self._state
+
     def write_command(self, cmd: Command) -> None:
+        if self.robot_model is not None:
+            self.robot_model.send(cmd, self._step)
         self._cmd = cmd
 
+    def charge_compute(self, compute_s: float) -> float | None:
+        """The delay the next command carries for the controller's compute time (None: ideal, no delay)."""
+        return None if self.robot_model is None else self.robot_model.charge_compute(compute_s)
+
+    def sim_summary(self) -> dict[str, Any]:
+        """`{"sim": "ideal"}`, or the realistic run's seed, drawn values and timing."""
+        return {"sim": self.sim} if self.robot_model is None else {"sim": self.sim, **self.robot_model.summary()}
+
     def advance(self) -> None:
-        mj, m, d, c = self._mj, self.model, self.data, self._cmd
+        mj, m, d, rm = self._mj, self.model, self.data, self.robot_model
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        peak, no_load = self._envelope_peak_nm, self._envelope_no_load_rad_s
         for _ in range(self.substeps):
+            c = self._cmd if rm is None else rm.leg_command(self._step)
             _servo_ctrl(qpos, qvel, self._qadr, self._vadr, self._leg_act, self._wheel_act, self._leg_ctrl_max,
                         self._wheel_ctrl_max, c.tau_joint_nm, c.q_des_rad, c.dq_des_rad_s, c.kp_nm_per_rad,
-                        c.kd_nm_s_per_rad, c.tau_wheel_nm, c.damping_only, ctrl)
+                        c.kd_nm_s_per_rad, c.tau_wheel_nm, c.damping_only, peak, no_load, ctrl)
+            if rm is not None and self.n_wheels:
+                ctrl[self._wheel_act] = np.clip(rm.wheel_torque_nm(self._step, qvel[self._wheel_vadr]),
+                                                -self._wheel_ctrl_max, self._wheel_ctrl_max)
             mj.mj_step(m, d)
+            self._step += 1
+            if rm is not None and rm.needs_every_step:
+                rm.record(self._true_readings())
         self._truth = None
+        self._state = None
         if not np.isfinite(qpos).all():
             raise BackendError("MuJoCo simulation diverged (non-finite state)")
 
@@ -212,16 +296,22 @@ class MujocoBackend(ClosingContext):
 def _servo_ctrl(qpos: np.ndarray, qvel: np.ndarray, qadr: np.ndarray, vadr: np.ndarray, leg_act: np.ndarray,
                 wheel_act: np.ndarray, leg_ctrl_max: np.ndarray, wheel_ctrl_max: np.ndarray, tau_ff: np.ndarray,
                 q_des: np.ndarray, dq_des: np.ndarray, kp: np.ndarray, kd: np.ndarray, tau_wheel: np.ndarray,
-                damping_only: bool, ctrl: np.ndarray) -> None:
+                damping_only: bool, peak_nm: float, no_load_rad_s: float, ctrl: np.ndarray) -> None:
     """Actuator controls for one physics step: the servo law τ = τ_ff + kp (q_des − q) + kd (dq_des − dq)
-    (damping mode: τ = −kd_damping dq, wheels 0), each clamped to its actuator's range."""
+    (damping mode: τ = −kd_damping dq, wheels 0), each clamped to its actuator's range and, when no_load_rad_s > 0,
+    to the torque–speed envelope τ ≤ peak·clip(1 − ω/ω₀, 0, 1), τ ≥ −peak·clip(1 + ω/ω₀, 0, 1) (the driving
+    direction loses torque with speed, braking keeps up to the peak)."""
     for j in range(qadr.shape[0]):
         q, dq = qpos[qadr[j]], qvel[vadr[j]]
         if damping_only:
             tau = -DAMPING_MODE_KD_NM_S_PER_RAD * dq
         else:
             tau = tau_ff[j] + kp[j] * (q_des[j] - q) + kd[j] * (dq_des[j] - dq)
-        ctrl[leg_act[j]] = min(max(tau, -leg_ctrl_max[j]), leg_ctrl_max[j])
+        hi, lo = leg_ctrl_max[j], -leg_ctrl_max[j]
+        if no_load_rad_s > 0.0:
+            hi = min(hi, peak_nm * min(max(1.0 - dq / no_load_rad_s, 0.0), 1.0))
+            lo = max(lo, -peak_nm * min(max(1.0 + dq / no_load_rad_s, 0.0), 1.0))
+        ctrl[leg_act[j]] = min(max(tau, lo), hi)
     for w in range(wheel_act.shape[0]):
         tau = 0.0 if damping_only else tau_wheel[w]
         ctrl[wheel_act[w]] = min(max(tau, -wheel_ctrl_max[w]), wheel_ctrl_max[w])

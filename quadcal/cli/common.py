@@ -29,6 +29,8 @@ CHECK_ONLY_KEY = "quadcal.check_only"
 VIDEO_KEY = "quadcal.video"
 OVERWRITE_KEY = "quadcal.overwrite"
 QUIET_KEY = "quadcal.quiet"
+SIM_KEY = "quadcal.sim"
+SIM_BACKEND = "mujoco"  # the backend --sim applies to
 CAN_INTERFACE_HINT = "socketcan, udp_multicast, virtual, pcan, …"
 
 
@@ -122,6 +124,22 @@ def _keep_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> None
     ctx.meta[QUIET_KEY] = value
 
 
+def _keep_sim(ctx: click.Context, param: click.Parameter, value: str | None) -> None:
+    if value is not None:
+        ctx.meta[SIM_KEY] = value
+
+
+def sim_options(backend_name: str, seed: int) -> dict[str, Any]:
+    """What opening the backend takes from --sim: the MuJoCo backend the realism (default realistic) and the seed
+    its robot model draws from; --sim with another backend is an InputError."""
+    sim = click.get_current_context().meta.get(SIM_KEY)
+    if backend_name == SIM_BACKEND:
+        return {"sim": sim or "realistic", "seed": seed}
+    if sim is not None:
+        raise InputError(f"--sim: only --backend {SIM_BACKEND} simulates the robot (got --backend {backend_name})")
+    return {}
+
+
 ROBOT_BACKENDS = ("hardware", "mujoco")
 BACKEND_HELP = {"mujoco": "the MuJoCo simulation", "hardware": "the real robot",
                 "centroidal": "the centroidal model of the reference"}
@@ -130,7 +148,7 @@ MODEL_BACKENDS = ("centroidal",)  # no robot: nothing to render, no hardware opt
 
 def experiment_options(f: Callable[..., Any] | None = None, *, default_profile: str = "a1_rw",
                        backends: tuple[str, ...] = ROBOT_BACKENDS) -> Any:
-    """--profile, --backend, --out, --overwrite, --json, --seed, --video, --quiet, and the hardware options (kept
+    """--profile, --backend, --sim, --out, --overwrite, --json, --seed, --video, --quiet, and the hardware options (kept
     in the context). Bare (`@experiment_options`) for the robot commands; called with the command's default profile
     and backends otherwise (`@experiment_options(default_profile="a1", backends=(...))`)."""
     if f is None:
@@ -160,6 +178,11 @@ def experiment_options(f: Callable[..., Any] | None = None, *, default_profile: 
                           "first; other files stay).")(f)
     f = click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=None,
                      help="Run folder (default logs/<utc>_<command>_<profile>/).")(f)
+    if SIM_BACKEND in names:
+        f = click.option("--sim", type=click.Choice(["realistic", "ideal"]), default=None, expose_value=False,
+                         callback=_keep_sim,
+                         help="MuJoCo: the realistic robot (sensor, actuator, timing and contact models from the "
+                              "profile's simulation section; the default) or the ideal plant, for comparison.")(f)
     f = click.option("--backend", type=click.Choice(names), default="mujoco", show_default=True,
                      help=f"What to drive: {what}.")(f)
     f = click.option("--profile", "profile_ref", default=default_profile, show_default=True,
@@ -188,6 +211,7 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         profile_file = with_hardware_addresses(profile_file, hardware)
     if hasattr(params, "validate"):
         params.validate(profile_file.profile)
+    sim = sim_options(backend_name, getattr(params, "seed", 0))
     stop_if_checking()
     if backend_name == "hardware" and not hardware.dry_run and not hardware.yes:
         confirm_hardware_run(profile_file)
@@ -196,6 +220,7 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     with claimed_run_folder(out_dir, profile_file), stdout_for_json(as_json):
         options: dict[str, Any] = {"dry_run": True} if hardware.dry_run else {}
         options.update(experiment.backend_options(backend_name))
+        options.update(sim)
         command_line = shlex.join(["quadcal"] + sys.argv[1:])
         extras = meta.get(LOG_EXTRAS_KEY, LogExtras())
         with DeferredStop() as signals:  # a signal while the backend opens stops the run at its first tick

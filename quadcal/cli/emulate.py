@@ -49,10 +49,13 @@ def _can(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, s
               help="Fraction of replies with a flipped byte (bad CRC).")
 @click.option("--stop-after", "stop_after_s", type=float, default=None,
               help="Stop answering after this much robot time (s).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault injection.")
+@click.option("--sim", type=click.Choice(["realistic", "ideal"]), default="realistic", show_default=True,
+              help="The robot behind the wire: the profile's realistic robot model, or the ideal plant.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault injection and the robot model.")
 def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str | None], start: str,
             height_m: float, roll_rad: float, pitch_rad: float, release_after_s: float, scene: str | None,
-            drop_rate: float, delay_ms: float, corrupt_rate: float, stop_after_s: float | None, seed: int) -> None:
+            drop_rate: float, delay_ms: float, corrupt_rate: float, stop_after_s: float | None, sim: str,
+            seed: int) -> None:
     """Run the simulated robot behind the robot's protocols until SIGINT or SIGTERM; prints one line when ready
     and one with what it saw when it stops."""
     from quadcal.robot import SceneSpec
@@ -68,7 +71,7 @@ def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str
     stop = threading.Event()
     for signum in STOP_SIGNALS:
         signal.signal(signum, lambda *_: stop.set())
-    emulator = Emulator(profile, bind=bind, can_address=can_address, world=world, faults=faults)
+    emulator = Emulator(profile, bind=bind, can_address=can_address, world=world, faults=faults, sim=sim, seed=seed)
     try:
         host, port = emulator.local_address
         click.echo(f"emulator ready: {profile.name} on udp {host}:{port}, {_describe(profile, can_address, world)}")

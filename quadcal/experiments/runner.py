@@ -2,6 +2,9 @@
 
     read state → step → (joint hold) → safety → write → pushes → observe(truth) → record → advance
 
+Each step is timed against the control period (StepTiming): deadline misses are counted on every backend, and a
+TimedPlant (the realistic simulator) delays the command by that time, or drops it while the controller is busy.
+
 The runner owns timing (the backend's `advance()` paces the loop at control_dt), the safety layer and the
 recorder. Whatever ends the loop — done(), the time limit, a safety stop, a stop signal (Ctrl-C, SIGTERM,
 SIGHUP) or an exception — the same safe stop is sent and recorded on /command (after the newest state, if that
@@ -32,7 +35,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from quadcal import __version__
-from quadcal.backends.base import Backend, MujocoWorld, RobotLink, Simulator
+from quadcal.backends.base import Backend, MujocoWorld, RobotLink, Simulator, TimedPlant
 from quadcal.robot import Command, GroundTruth, SensorState
 from quadcal.errors import InputError, SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
@@ -50,6 +53,43 @@ from quadcal.stop_signals import DeferredStop, signal_of
 STATE_TOPIC, COMMAND_TOPIC, TRUTH_TOPIC, LINK_TOPIC = "/state", "/command", "/truth", "/link"
 NO_WHEELS = np.zeros(0)  # what a model backend (no robot) shows the progress line
 LINK_PERIOD_S = 0.01
+
+
+class StepTiming:
+    """The controller's compute time per tick, against the control period.
+
+    Each step is timed (the experiment's step and the safety filter). The charged time is that, or what the
+    plant's timing mode makes of it (TimedPlant: fixed, or none); a charged time over the period is a deadline
+    miss. On a TimedPlant that delays commands, the controller is busy for the charged time: a tick that starts
+    while it is still busy sends nothing (the previous command stays in force), counted as a dropped command.
+    """
+
+    def __init__(self, control_dt_s: float, plant: TimedPlant | None):
+        self.control_dt_s = control_dt_s
+        self.plant = plant
+        self.compute_s: list[float] = []
+        self.deadline_misses = 0
+        self.commands_dropped = 0
+        self._busy_until_s = -np.inf
+
+    def charge(self, t_s: float, measured_s: float) -> bool:
+        """Account one step computed at tick time t_s; returns whether its command is sent."""
+        self.compute_s.append(measured_s)
+        charged = self.plant.charge_compute(measured_s) if self.plant is not None else None
+        if charged is not None and t_s < self._busy_until_s - 1e-12:
+            self.commands_dropped += 1
+            return False
+        if (measured_s if charged is None else charged) > self.control_dt_s:
+            self.deadline_misses += 1
+        if charged is not None:
+            self._busy_until_s = t_s + charged
+        return True
+
+    def summary(self) -> dict[str, Any]:
+        ms = np.asarray(self.compute_s) * 1e3
+        stats = {} if not len(ms) else {"compute_ms_median": float(np.median(ms)),
+                                        "compute_ms_p99": float(np.percentile(ms, 99)), "compute_ms_max": float(ms.max())}
+        return {"deadline_misses": self.deadline_misses, "commands_dropped": self.commands_dropped, **stats}
 
 
 @dataclass
@@ -211,6 +251,12 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     attachments = ((profile_file.path.name, profile_file.text.encode(), "application/yaml"),
                    (URDF_ATTACHMENT, urdf.encode(), "application/xml")) + extra_attachments
     link = backend if isinstance(backend, RobotLink) else None
+    timed = backend if isinstance(backend, TimedPlant) else None
+    sim_summary = timed.sim_summary() if timed is not None else None
+    if sim_summary is not None:
+        metadata["sim"] = json_section(sim_summary)
+    timing = StepTiming(backend.control_dt_s, timed)
+    sent: Any = None  # the newest command that left the controller (what is in force on a dropped tick)
     link_final: dict[str, Any] | None = None  # the link's counters after the close, for the summary
     safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link is not None else 0.0)
     ctx = RunContext(profile_file=profile_file, backend=backend, params=params)
@@ -238,8 +284,13 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                         status = link.link_status()
                         rec.link(state.t_s, status)
                         safety.check_link(status)
+                    t0 = time.perf_counter()
                     cmd = _filtered(experiment.step(ctx, state), state, ctx.joint_hold, safety)
-                    backend.write_command(cmd)
+                    if timing.charge(state.t_s, time.perf_counter() - t0) or sent is None:
+                        backend.write_command(cmd)
+                        sent = cmd
+                    else:
+                        cmd = sent
                     truth = sim.truth() if sim is not None else None
                     if disturbances is not None and sim is not None and truth is not None:
                         pushed = disturbances.update(sim, state.t_s - t_first, truth)
@@ -285,6 +336,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 "interrupted": interrupted, "stop_signal": signal_name(stop_signal), "ticks": ticks,
                 "duration_s": sim_s, "wall_time_s": wall_s,
                 "realtime_factor": (sim_s / wall_s) if wall_s > 0 else None,
+                "timing": timing.summary(), "sim": plain(sim_summary),
                 "safety_counters": plain(safety.counters), "link": plain(link_final), "version": __version__,
                 "provenance": provenance(), "log": "run.mcap",
             }
@@ -303,7 +355,7 @@ def record_outcome(recorder: Recorder, summary: dict[str, Any]) -> None:
     """The run's metrics and outcome as the log's closing metadata."""
     recorder.add_metadata("metrics", json_section(summary["metrics"]))
     outcome = {k: summary[k] for k in ("safety_stop", "interrupted", "stop_signal", "ticks", "duration_s",
-                                        "wall_time_s", "realtime_factor")}
+                                        "wall_time_s", "realtime_factor", "timing")}
     if summary.get("link") is not None:  # a hardware run: its link health at the end
         outcome["link"] = summary["link"]
     recorder.add_metadata("outcome", json_section(outcome))
