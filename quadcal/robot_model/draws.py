@@ -43,11 +43,11 @@ class ModelDraw:
 
 
 def _uniform(rng: np.random.Generator, lo_hi: tuple[float, float], n: int) -> np.ndarray:
-    """n uniform draws in [lo, hi]; a degenerate range gives exactly lo (no rounding from lo + 0·u)."""
+    """n uniform draws lo + (hi − lo)·u; a degenerate range gives exactly lo. The n draws are always taken, so
+    the values drawn after these do not depend on this range."""
     lo, hi = lo_hi
-    if lo == hi:
-        return np.full(n, float(lo))
-    return rng.uniform(lo, hi, n)
+    u = rng.random(n)
+    return np.full(n, float(lo)) if lo == hi else lo + (hi - lo) * u
 
 
 def model_streams(seed: int) -> dict[str, np.random.Generator]:
@@ -57,11 +57,13 @@ def model_streams(seed: int) -> dict[str, np.random.Generator]:
 
 
 def draw_model(cfg: RobotModelConfig, rng: np.random.Generator) -> ModelDraw:
-    """Draw a run's constants: biases ~ N(0, σ²) per axis, ranges uniform, in a fixed order."""
+    """Draw a run's constants: biases ~ N(0, σ²) per axis, ranges uniform, always the same number of draws in a
+    fixed order (so a changed parameter changes only its own values)."""
     imu, enc, feet = cfg.imu, cfg.encoders, cfg.foot_sensors
-    gyro_bias = rng.normal(0.0, imu.gyro_bias_std_rad_s, 3) if imu.gyro_bias_std_rad_s > 0 else np.zeros(3)
-    acc_bias = rng.normal(0.0, imu.acc_bias_std_m_s2, 3) if imu.acc_bias_std_m_s2 > 0 else np.zeros(3)
+    gyro_bias = imu.gyro_bias_std_rad_s * rng.standard_normal(3)
+    acc_bias = imu.acc_bias_std_m_s2 * rng.standard_normal(3)
     friction = cfg.contact.ground_friction_range
+    ground = _uniform(rng, friction if friction is not None else (0.0, 0.0), 1)
     return ModelDraw(
         gyro_bias_rad_s=gyro_bias,
         acc_bias_m_s2=acc_bias,
@@ -69,5 +71,5 @@ def draw_model(cfg: RobotModelConfig, rng: np.random.Generator) -> ModelDraw:
         foot_offset_raw=np.round(_uniform(rng, feet.offset_raw, 4)),
         joint_strength_scale=_uniform(rng, cfg.joint_actuators.strength_scale_range, N_JOINTS),
         joint_torque_constant_error=_uniform(rng, enc.torque_constant_error_range, N_JOINTS),
-        ground_friction=None if friction is None else float(_uniform(rng, friction, 1)[0]),
+        ground_friction=None if friction is None else float(ground[0]),
     )
