@@ -24,12 +24,12 @@ from typing import Any
 
 from quadcal.errors import InputError
 from quadcal.record.report import flatten, format_value
-from quadcal.record.summarize import METRICS, PARAMS, RUN, parse_metrics, summarize
+from quadcal.record.summarize import METRICS, OUTCOME, PARAMS, RUN, SIM, parse_metrics, summarize
 
 RUN_KEYS = ("command", "profile", "backend")  # what of the "run" section is compared (not times or paths)
 NEAR_ZERO_RATIO = 0.1
 LOWER_IS_BETTER_WORDS = frozenset({"error", "errors", "uncertainty", "failures", "falls", "overruns", "lost",
-                                   "stale", "ms"})
+                                   "stale", "ms", "misses", "dropped"})
 LOWER_IS_BETTER_NAMES = frozenset({"wall_time_s", "recovery_time_s", "max_tilt_rad"})
 HIGHER_IS_BETTER_WORDS = frozenset({"distance"})
 HIGHER_IS_BETTER_NAMES = frozenset({"balance_held_s"})
@@ -179,11 +179,15 @@ def _metric(comparison: Comparison, i: int, threshold: Threshold) -> float:
 
 
 def _columns(metadata: dict[str, dict[str, str]]) -> dict[tuple[str, str], Any]:
-    """(section, dotted key) -> value for one log."""
+    """(section, dotted key) -> value for one log: the run's identity, parameters, the simulator's realism and
+    drawn values, metrics, and the step timing (deadline misses, dropped commands) under `outcome.timing`."""
     run = parse_metrics(metadata.get(RUN, {}))
     out: dict[tuple[str, str], Any] = {(RUN, k): run[k] for k in RUN_KEYS if k in run}
-    for section in (PARAMS, METRICS):
+    for section in (PARAMS, SIM, METRICS):
         out.update({(section, k): v for k, v in flatten("", parse_metrics(metadata.get(section, {})))})
+    timing = parse_metrics(metadata.get(OUTCOME, {})).get("timing")
+    if isinstance(timing, dict):
+        out.update({(OUTCOME, k): v for k, v in flatten("timing", timing)})
     return out
 
 

@@ -16,6 +16,7 @@ from quadcal.record.reader import ChannelInfo, LogLoss, read_log
 
 # Metadata sections a quadcal run writes, each value JSON-encoded.
 PARAMS, PROFILE, RUN, METRICS, OUTCOME, RUNFILE = "params", "profile", "run", "metrics", "outcome", "runfile"
+SIM = "sim"  # a simulated run's realism and, when realistic, its drawn values and timing
 DECODED_ENCODINGS = ("json",)  # message encodings quadcal reads; others are listed, not decoded
 
 
