@@ -3,7 +3,7 @@
 Per foot i, each call with time step dt and n, n' ~ N(0, 1) drawn fresh:
 
     d_i   ← d_i + σ_d √dt n          (drift: a random walk, d_i = 0 at reset, so Var d_i(t) = σ_d² t)
-    raw_i = clip(rint(k_i F_i + o_i + d_i + σ_n n'), −S, S) ∩ int16
+    raw_i = clip(rint(k_i F_i + o_i + d_i + σ_n n'), max(−S, −32768), min(S, 32767))    (int16 range)
 
 k_i (raw/N) and o_i (raw) are the per-run scale and offset (draws.py), σ_d, σ_n and S the config's drift walk,
 noise and saturation (S rounded down to a whole count, so a clipped reading is still an integer). rint rounds
