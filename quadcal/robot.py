@@ -83,6 +83,7 @@ class GroundTruth:
     foot_contact: np.ndarray
     non_foot_contact: bool
     foot_pos_world_m: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))
+    foot_force_n: np.ndarray = field(default_factory=lambda: np.zeros(4))  # true normal contact force per foot
 
 
 @dataclass(frozen=True)

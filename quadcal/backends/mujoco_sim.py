@@ -33,7 +33,7 @@ from quadcal.resources import resolve_model_file
 
 DAMPING_MODE_KD_NM_S_PER_RAD = 3.0  # passive damping of the motors in Unitree's damping mode
 SIM_MODES = ("realistic", "ideal")
-INT16_MIN, INT16_MAX = -32768.0, 32767.0
+INT16_MAX = 32767.0  # the ideal foot sensor reads round(F_z), clipped as the zero foot model clips
 
 
 class MujocoBackend(ClosingContext):
@@ -201,7 +201,7 @@ class MujocoBackend(ClosingContext):
                     t_s=t_s, q_joint_rad=r.q_joint_rad, dq_joint_rad_s=r.dq_joint_rad_s, tau_joint_nm=r.tau_joint_nm,
                     imu_quat_wxyz=r.quat_wxyz, imu_gyro_rad_s=r.gyro_rad_s, imu_acc_m_s2=r.acc_m_s2,
                     wheel_speed_rad_s=r.wheel_speed_rad_s,
-                    foot_force_raw=np.clip(np.rint(r.foot_force_n), INT16_MIN, INT16_MAX))
+                    foot_force_raw=np.clip(np.rint(r.foot_force_n), -INT16_MAX, INT16_MAX) + 0.0)
         return self._state
 
     def write_command(self, cmd: Command) -> None:
@@ -263,6 +263,7 @@ class MujocoBackend(ClosingContext):
             foot_contact=contact,
             non_foot_contact=non_foot,
             foot_pos_world_m=d.xpos[self._foot_bodies].copy(),
+            foot_force_n=np.array([d.sensordata[self._sensor[f"{leg}_foot_touch"]][0] for leg in LEG_NAMES]),
         )
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:

@@ -178,7 +178,8 @@ class _Recording:
             "t_s": truth.t_s, "base_pos_world_m": truth.base_pos_world_m, "base_quat_wxyz": truth.base_quat_wxyz,
             "base_lin_vel_world_m_s": truth.base_lin_vel_world_m_s,
             "base_ang_vel_base_rad_s": truth.base_ang_vel_base_rad_s, "com_world_m": truth.com_world_m,
-            "foot_contact": truth.foot_contact.astype(int), "non_foot_contact": int(truth.non_foot_contact)})
+            "foot_contact": truth.foot_contact.astype(int), "non_foot_contact": int(truth.non_foot_contact),
+            "foot_force_n": truth.foot_force_n})
 
     def extra(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
         if topic not in self._extra:

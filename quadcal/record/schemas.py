@@ -54,7 +54,8 @@ TRUTH_SCHEMA = schema("quadcal.GroundTruth", {
     "base_ang_vel_base_rad_s": ("array", "base angular velocity, rad/s, base frame"),
     "com_world_m": ("array", "whole-robot centre of mass, m, world frame"),
     "foot_contact": ("array", f"1 where the foot touches anything, else 0; {FEET}"),
-    "non_foot_contact": ("integer", "1 when a part other than a foot touches the world")})
+    "non_foot_contact": ("integer", "1 when a part other than a foot touches the world"),
+    "foot_force_n": ("array", f"true normal contact force on each foot, N; {FEET}")})
 MPC_SCHEMA = schema("quadcal.mpc", {
     "status": ("string", "the QP solver's status"),
     "build_ms": ("number", "time to build the QP, ms"),
