@@ -33,3 +33,24 @@ def write_yaml(tmp_path: Path) -> Callable[[str, str], Path]:
         return path
 
     return write
+
+
+@pytest.fixture
+def zero_model_profile(tmp_path: Path) -> Callable[..., ProfileFile]:
+    """zero_model_profile(base="a1", **section_overrides) -> a profile inheriting `base` whose realistic robot model
+    is RobotModelConfig.zero() (nothing to add), with keys of its sections overridden, e.g.
+    timing={"compute": "fixed_ms", "compute_fixed_ms": 3}. Written as JSON, which is YAML."""
+    import dataclasses
+    import json
+
+    from quadcal.robot_model.config import RobotModelConfig
+
+    def make(base: str = "a1", **overrides: dict[str, object]) -> ProfileFile:
+        sections = json.loads(json.dumps(dataclasses.asdict(RobotModelConfig.zero())))
+        for section, values in overrides.items():
+            sections[section].update(values)
+        path = tmp_path / f"{base}_zero_model.yaml"
+        path.write_text(json.dumps({"inherits": base, "name": f"{base}_zero_model", "simulation": sections}))
+        return load_profile(str(path))
+
+    return make

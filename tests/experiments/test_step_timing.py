@@ -18,34 +18,12 @@ from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.experiments.base import Experiment
 from quadcal.experiments.runner import run_experiment
 from quadcal.model.standing import standing_start
-from quadcal.profile import ProfileFile, load_profile
+from quadcal.profile import ProfileFile
 from quadcal.robot import Command
 
 PHYSICS_DT_S, CONTROL_DT_S = 0.0005, 0.001
 STEP_TICK = 5  # the tick whose command raises the feed-forward torque
 TAU_STEP_NM = 2.0
-
-
-def zero_model_profile(write_yaml: Any, timing: str) -> ProfileFile:
-    """The A1 with every realistic-model parameter zero except the timing given (a YAML mapping's body)."""
-    path = write_yaml("zero.yaml", f"""
-        inherits: a1
-        name: a1_zero_model
-        simulation:
-          imu: {{gyro_noise_std_rad_s: 0, gyro_bias_std_rad_s: 0, gyro_bias_walk_rad_s_per_sqrt_s: 0,
-                 acc_noise_std_m_s2: 0, acc_bias_std_m_s2: 0, acc_bias_walk_m_s2_per_sqrt_s: 0, filter_gain_per_s: 0}}
-          encoders: {{position_quantum_rad: 0, velocity_quantum_rad_s: 0, velocity_noise_std_rad_s: 0,
-                      torque_quantum_nm: 0, torque_noise_std_nm: 0, torque_constant_error_range: [0, 0]}}
-          foot_sensors: {{scale_raw_per_n: [1, 1], offset_raw: [0, 0], drift_walk_raw_per_sqrt_s: 0, noise_std_raw: 0,
-                          saturation_raw: 32767}}
-          joint_actuators: {{no_load_speed_rad_s: null, coulomb_friction_nm: 0, viscous_friction_nm_s_per_rad: null,
-                             armature_kgm2: null, strength_scale_range: [1, 1]}}
-          wheel_motors: {{current_bandwidth_rad_s: null, no_load_speed_rad_s: null, bearing_friction_nm: 0,
-                          feedback_period_s: 0}}
-          contact: {{ground_friction_range: null, foot_solref_timeconst_s: null, self_collision: false}}
-          timing: {timing}
-        """)
-    return load_profile(str(path))
 
 
 @dataclass(frozen=True)
@@ -92,19 +70,18 @@ def _first_tick_with_step(tau_seen: list[float]) -> int:
     return next(k for k, tau in enumerate(tau_seen) if abs(tau - TAU_STEP_NM) < 1e-9)
 
 
-def test_ideal_applies_a_command_in_the_next_physics_step(write_yaml: Any, tmp_path: Path) -> None:
+def test_ideal_applies_a_command_in_the_next_physics_step(zero_model_profile: Any, tmp_path: Path) -> None:
     exp = TorqueStep(12)
-    summary = _run(zero_model_profile(write_yaml, "{compute: none}"), exp, tmp_path, "ideal")
+    summary = _run(zero_model_profile(), exp, tmp_path, "ideal")
     assert _first_tick_with_step(exp.tau_seen) == STEP_TICK + 1
     assert summary["sim"] == {"sim": "ideal"}
 
 
-def test_fixed_compute_delays_the_command_and_drops_ticks_while_busy(write_yaml: Any, tmp_path: Path) -> None:
+def test_fixed_compute_delays_the_command_and_drops_ticks_while_busy(zero_model_profile: Any, tmp_path: Path) -> None:
     """3 ms per step at 1 ms ticks: the tick-5 command is due 6 physics steps after step 10, i.e. in force from the
     advance of tick 8, so the state of tick 9 is the first to show it. The controller is busy 3 ms after each
     command it sends: ticks 0, 3, 6, … send, the two between are dropped."""
-    profile = zero_model_profile(write_yaml, "{state_latency_s: 0, command_latency_s: 0, compute: fixed_ms, "
-                                             "compute_fixed_ms: 3}")
+    profile = zero_model_profile(timing={"compute": "fixed_ms", "compute_fixed_ms": 3.0})
     n = 30
     exp = TorqueStep(n)
     exp_step_tick = 6  # tick 5 is dropped (busy since tick 3): the first command with the step leaves at tick 6
@@ -115,8 +92,8 @@ def test_fixed_compute_delays_the_command_and_drops_ticks_while_busy(write_yaml:
     assert summary["sim"]["timing"]["compute_fixed_ms"] == 3.0
 
 
-def test_measured_compute_delays_by_the_time_the_step_took(write_yaml: Any, tmp_path: Path) -> None:
-    profile = zero_model_profile(write_yaml, "{state_latency_s: 0, command_latency_s: 0, compute: measured}")
+def test_measured_compute_delays_by_the_time_the_step_took(zero_model_profile: Any, tmp_path: Path) -> None:
+    profile = zero_model_profile(timing={"compute": "measured"})
     exp = TorqueStep(20, slow_tick=STEP_TICK, slow_s=0.0032)
     summary = _run(profile, exp, tmp_path, "realistic")
     # The runner's time also covers the safety filter (tens of µs): the slow step's own time, rounded up to
@@ -131,11 +108,11 @@ def test_measured_compute_delays_by_the_time_the_step_took(write_yaml: Any, tmp_
 
 
 @pytest.mark.parametrize("latency_s, extra_ticks", [(0.0005, 1), (0.002, 3)])
-def test_command_latency_adds_to_the_arrival(write_yaml: Any, tmp_path: Path, latency_s: float,
+def test_command_latency_adds_to_the_arrival(zero_model_profile: Any, tmp_path: Path, latency_s: float,
                                              extra_ticks: int) -> None:
     """Sent at physics step 10 (tick 5 runs steps 10 and 11). 0.5 ms: due at step 11, still in tick 5's advance,
     so the state of tick 6 shows it, as without latency. 2 ms: due at step 14, tick 7's advance, seen at tick 8."""
-    profile = zero_model_profile(write_yaml, f"{{state_latency_s: 0, command_latency_s: {latency_s}, compute: none}}")
+    profile = zero_model_profile(timing={"command_latency_s": latency_s})
     exp = TorqueStep(14)
     _run(profile, exp, tmp_path, "realistic")
     assert _first_tick_with_step(exp.tau_seen) == STEP_TICK + extra_ticks
