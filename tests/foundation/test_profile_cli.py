@@ -78,6 +78,12 @@ BROKEN = {
                     "axis_in_base: [1, 0, 0], spin_inertia_kgm2: 0.002}\n",
                     "wheels[0].joint: no joint 'rol_wheel_joint' in the robot model"),
     "cycle": ("inherits: broken_cycle.yaml\nname: x\n", "inherits: profile inherits from itself"),
+    "simulation_key": ("name: x\nsimulation: {imu: {gyro_noise_std: 0.1}}\n",
+                       "simulation.imu.gyro_noise_std: unknown key (did you mean 'gyro_noise_std_rad_s'?)"),
+    "simulation_choice": ("name: x\nsimulation: {timing: {compute: fast}}\n",
+                          "simulation.timing.compute: expected one of measured, fixed_ms, none, got 'fast'"),
+    "simulation_range": ("name: x\nsimulation: {contact: {ground_friction_range: [0.6, 9]}}\n",
+                         "simulation.contact.ground_friction_range[1]: expected a number in [0, 5], got 9"),
 }
 
 
