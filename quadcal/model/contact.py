@@ -13,8 +13,8 @@ set neither its contact's friction nor its compliance. Hence:
   its hip body) or the attached parts (every other body on the trunk: the wheel module), and gets its group's bit
   in contype and the bits of the groups it may touch in conaffinity. MuJoCo collides geoms a and b when
   contype_a & conaffinity_b or contype_b & conaffinity_a, so leg–other leg, leg–trunk and leg–attached collide;
-  one leg with itself never (its own chain is kept apart by its joint limits) and the attached parts never with
-  the trunk they sit on. The bits the robot had for the world stay, and every robot geom (the wheels too) gets
+  one leg with itself never (within its joint limits no two of its geoms touch) and the attached parts never
+  with the trunk they sit on. The bits the robot had for the world stay, and every robot geom (the wheels too) gets
   them, so it touches the world as the trunk does. MuJoCo drops parent–child body pairs by itself.
 """
 
