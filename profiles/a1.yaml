@@ -79,5 +79,5 @@ simulation:            # ground truth only MuJoCo applies; controllers never rea
     compute_fixed_ms: 0.0                    # with compute: fixed_ms
   contact:
     ground_friction_range: [0.6, 0.85]       # [handbook] rubber on dry concrete, kinetic (§7); drawn per run
-    foot_solref_timeconst_s: 0.005           # [NONE] a compliant foot pad (MuJoCo solref time constant)
+    foot_solref_timeconst_s: 0.02            # [NONE] pad compliance: about 1.6 mm sink at the standing load
     self_collision: true                     # legs with legs and with the trunk (§8)

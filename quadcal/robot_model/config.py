@@ -102,7 +102,7 @@ class ContactConfig:
 
     # None keeps the scene's and the MJCF's values
     ground_friction_range: Range | None = field(default=(0.6, 0.85), metadata=rng(0.0, 5.0))  # [handbook] (§7)
-    foot_solref_timeconst_s: float | None = field(default=0.005, metadata=rng(0.001, 1.0))  # [NONE] soft pad
+    foot_solref_timeconst_s: float | None = field(default=0.02, metadata=rng(0.001, 1.0))  # [NONE] pad, ~1.6 mm at stand
     self_collision: bool = True  # legs with legs and with the trunk (§8)
 
 
