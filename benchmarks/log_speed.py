@@ -42,7 +42,7 @@ def write_log(path: Path, duration_s: float, pitch_rad: float) -> Path:
             rec.write("/state", t_ns, {"t_s": t_s, "q_joint_rad": zeros12, "dq_joint_rad_s": zeros12,
                                        "tau_joint_nm": zeros12, "imu_quat_wxyz": quat, "imu_gyro_rad_s": np.zeros(3),
                                        "imu_acc_m_s2": np.array([0, 0, 9.81]), "wheel_speed_rad_s": np.zeros(2),
-                                       "foot_force_n": zeros4})
+                                       "foot_force_raw": zeros4})
             rec.write("/command", t_ns, {"tau_joint_nm": zeros12, "q_des_rad": zeros12, "dq_des_rad_s": zeros12,
                                          "kp_nm_per_rad": zeros12, "kd_nm_s_per_rad": zeros12,
                                          "tau_wheel_nm": np.array([0.0, -pitch]), "damping_only": 0})

@@ -54,7 +54,7 @@ def main() -> None:
     state = {"q_joint_rad": rng.normal(size=12), "dq_joint_rad_s": rng.normal(size=12),
              "tau_joint_nm": rng.normal(size=12), "imu_quat_wxyz": rng.normal(size=4),
              "imu_gyro_rad_s": rng.normal(size=3), "imu_acc_m_s2": rng.normal(size=3),
-             "wheel_speed_rad_s": rng.normal(size=4), "foot_force_n": rng.normal(size=4),
+             "wheel_speed_rad_s": rng.normal(size=4), "foot_force_raw": rng.normal(size=4),
              "base_rpy_rad": rng.normal(size=3)}
     command = {name: rng.normal(size=12) for name in ("tau_joint_nm", "q_des_rad", "dq_des_rad_s",
                                                        "kp_nm_per_rad", "kd_nm_s_per_rad")}

@@ -25,6 +25,9 @@ class SensorState:
 
     Shapes: joints (12,), IMU quaternion (4,) as (w, x, y, z) of base in world, gyro and accelerometer (3,)
     in the IMU (= base) frame, the accelerometer giving specific force (reads +g upward at rest, 0 in free fall).
+    `foot_force_raw` (4,): the foot contact sensors as the A1 reports them (`footForce`, int16 pressure units,
+    held as float64 integers), not newtons: raw = k F_z + offset, offsets drifting and possibly negative,
+    saturating at the int16 range. Newtons come from quadcal.control.contact_force.
     """
 
     t_s: float
@@ -35,7 +38,7 @@ class SensorState:
     imu_gyro_rad_s: np.ndarray
     imu_acc_m_s2: np.ndarray
     wheel_speed_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    foot_force_n: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    foot_force_raw: np.ndarray = field(default_factory=lambda: np.zeros(4))
 
 
 @dataclass

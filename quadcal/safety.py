@@ -35,7 +35,7 @@ SOFT_START_S = 1.0  # the ramp a hardware run starts with
 CRC_ERROR_STREAK_MAX = 10  # state packets in a row failing their checksum: 10 ms of garbage at 1 kHz
 
 _STATE_FIELDS = ("q_joint_rad", "dq_joint_rad_s", "tau_joint_nm", "imu_quat_wxyz", "imu_gyro_rad_s",
-                 "imu_acc_m_s2", "wheel_speed_rad_s", "foot_force_n")
+                 "imu_acc_m_s2", "wheel_speed_rad_s", "foot_force_raw")
 _COMMAND_FIELDS = ("tau_joint_nm", "q_des_rad", "dq_des_rad_s", "kp_nm_per_rad", "kd_nm_s_per_rad", "tau_wheel_nm")
 
 
@@ -79,7 +79,7 @@ class SafetyLayer:
         """Raise SafetyStop on non-finite sensors or joints beyond their position/velocity limits."""
         code = _state_violation(state.q_joint_rad, state.dq_joint_rad_s, state.tau_joint_nm, state.imu_quat_wxyz,
                                 state.imu_gyro_rad_s, state.imu_acc_m_s2, state.wheel_speed_rad_s,
-                                state.foot_force_n, self.q_min_rad, self.q_max_rad, self.dq_max_rad_s)
+                                state.foot_force_raw, self.q_min_rad, self.q_max_rad, self.dq_max_rad_s)
         if code == _OK:
             return
         kind, i = divmod(code, _CODE_BASE)

@@ -46,7 +46,7 @@ class FakeBackend(ClosingContext):
             dq_joint_rad_s=self.dq_joint_rad_s.copy(), tau_joint_nm=self.tau_joint_nm.copy(),
             imu_quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), imu_gyro_rad_s=np.zeros(3),
             imu_acc_m_s2=np.array([0.0, 0.0, GRAVITY_M_S2]), wheel_speed_rad_s=self.wheel_speed_rad_s.copy(),
-            foot_force_n=np.zeros(4))
+            foot_force_raw=np.zeros(4))
 
     def write_command(self, cmd: Command) -> None:
         self._cmd = cmd

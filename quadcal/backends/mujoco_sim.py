@@ -136,7 +136,8 @@ class MujocoBackend(ClosingContext):
             imu_gyro_rad_s=d.sensordata[s["imu_gyro"]].copy(),
             imu_acc_m_s2=d.sensordata[s["imu_acc"]].copy(),
             wheel_speed_rad_s=d.qvel[self._wheel_vadr].copy(),
-            foot_force_n=np.array([d.sensordata[s[f"{leg}_foot_touch"]][0] for leg in LEG_NAMES]),
+            foot_force_raw=np.clip(np.rint([d.sensordata[s[f"{leg}_foot_touch"]][0] for leg in LEG_NAMES]),
+                                   -32768.0, 32767.0),  # 1 raw unit per N of the touch sensor
         )
 
     def write_command(self, cmd: Command) -> None:

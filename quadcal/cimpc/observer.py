@@ -1,6 +1,7 @@
 """What CI-MPC sees of the full robot: centroidal configurations from the robot's own sensors.
 
-The leg + IMU estimator gives the base pose and velocity (world) and the feet. The centroidal body is the
+The leg + IMU estimator gives the base pose and velocity (world) and the feet, odometry from the loaded feet:
+those whose vertical contact force (quadcal.control.contact_force) exceeds a threshold. The centroidal body is the
 whole robot's CoM c = p + R c_b(q_joint) with ċ ≈ v + ω × R c_b (the joint-motion part of ċ is left out),
 oriented as the base; its feet are the foot-sphere centres, with ṗ_i = v + R (ω_b × p_i,b + J_i q̇_i).
 
@@ -10,7 +11,7 @@ p_world = p_centroidal + o with o = (0, 0, r + d).
 
 Terrain-referenced height d: leg odometry drifts in z (each touchdown latches a foot where the drifting
 estimate puts it), while contact-implicit MPC needs heights relative to its contact surfaces. The loaded
-feet (foot force above a threshold) that are within 3 cm of a floor-like surface of the reference's
+feet that are within 3 cm of a floor-like surface of the reference's
 environment (normal within 25° of vertical) measure the drift as their mean signed distance
 d = mean_i φ_floor(p_i − r e_z); the estimate is shifted by −d (d held while no foot qualifies). The
 planar position is left to the estimator.
@@ -33,6 +34,7 @@ from quadcal.cimpc.force_tracking import foot_velocities_world
 from quadcal.cimpc.model import N_FEET
 from quadcal.cimpc.state import configuration, previous_configuration
 from quadcal.cimpc.surfaces import Environment
+from quadcal.control.contact_force import ContactForces
 from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.model.kinematics import RobotKinematics
@@ -58,10 +60,12 @@ class CentroidalView:
 
 
 class CentroidalObserver:
-    """Sensors → centroidal configurations, for a reference's environment and time step h."""
+    """Sensors → centroidal configurations, for a reference's environment and time step h; the feet's contact
+    forces in newtons from `contact_forces`."""
 
     def __init__(self, kin: RobotKinematics, control_dt_s: float, env: Environment, step_s: float,
-                 foot_radius_m: float = FOOT_RADIUS_M, loaded_force_n: float = LOADED_FOOT_FORCE_N) -> None:
+                 contact_forces: ContactForces, foot_radius_m: float = FOOT_RADIUS_M,
+                 loaded_force_n: float = LOADED_FOOT_FORCE_N) -> None:
         import pinocchio
 
         self._pin = pinocchio
@@ -71,6 +75,7 @@ class CentroidalObserver:
         self.step_s = step_s
         self.foot_radius_m = foot_radius_m
         self.loaded_force_n = loaded_force_n
+        self.contact_forces = contact_forces
         self._floors = [[c.surface for c in env.contacts
                          if c.foot == i and c.surface.frame()[2, 2] >= FLOOR_NORMAL_MIN_Z] for i in range(N_FEET)]
         self.height_drift_m = 0.0
@@ -86,7 +91,7 @@ class CentroidalObserver:
                          for floors, p in zip(self._floors, feet_centroidal_m)])
 
     def update(self, state: SensorState) -> CentroidalView:
-        loaded = state.foot_force_n > self.loaded_force_n
+        loaded = self.contact_forces.vertical_n(state) > self.loaded_force_n
         est = self.estimator.update(state, loaded)
         rot = est.rot_base_to_world
         feet_vel = foot_velocities_world(rot, est.vel_world_m_s, est.ang_vel_base_rad_s, est.feet_base_m,

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadcal.robot import Command, SensorState
+from quadcal.control.contact_force import ContactForces
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, MpcResult, WheelModel
 from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
@@ -132,8 +133,8 @@ class LocomotionController:
                  kin: RobotKinematics | None = None, contact_threshold_n: float | None = None,
                  contact_settle_s: float = 0.0):
         """contact_threshold_n: when set, the estimator counts a scheduled stance foot as standing only once its
-        foot force sensor has read more than this for contact_settle_s (so a late touchdown and the slide of its
-        impact are not taken as leg odometry)."""
+        vertical contact force (`contact_forces`, quadcal.control.contact_force) has exceeded this for
+        contact_settle_s (so a late touchdown and the slide of its impact are not taken as leg odometry)."""
         self.profile = profile
         self.kin = kin or RobotKinematics(profile)
         self.dt = control_dt_s
@@ -144,6 +145,7 @@ class LocomotionController:
         self.mpc_every = max(1, int(mpc_every))
         self.estimator = LegImuEstimator(self.kin, control_dt_s)
         self.contact_threshold_n = contact_threshold_n
+        self.contact_forces = ContactForces(profile, self.kin) if contact_threshold_n is not None else None
         self.contact_settle_s = contact_settle_s
         self._loaded_s = np.zeros(4)
         self.kp = np.asarray(profile.gains.swing_kp_n_per_m, float)
@@ -257,9 +259,9 @@ class LocomotionController:
     def _odometry_feet(self, state: SensorState, stance: np.ndarray) -> np.ndarray:
         """The feet the estimator treats as fixed on the ground: scheduled stance, and (with a contact threshold)
         loaded above it for at least contact_settle_s."""
-        if self.contact_threshold_n is None:
+        if self.contact_threshold_n is None or self.contact_forces is None:
             return stance
-        loaded = stance & (state.foot_force_n > self.contact_threshold_n)
+        loaded = stance & (self.contact_forces.vertical_n(state) > self.contact_threshold_n)
         self._loaded_s = np.where(loaded, self._loaded_s + self.dt, 0.0)
         return loaded & (self._loaded_s >= self.contact_settle_s)
 

@@ -305,6 +305,7 @@ class BeamWalk(Experiment):
             "com_error_estimate_mm": -1e3 * self.observer.bias_y_m,  # model − true, as --com-error-mm
             "wheels_used": self.p.wheels, "mpc_tick_ms": timing_stats(self.tick_ms),
             "qp_failures": self.ctrl.mpc.failures,
+            "contact_force_source": self.ctrl.contact_forces.source.value if self.ctrl.contact_forces else None,
         }
         if ctx.profile.wheels and t.size:
             out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(tr.wheel_speed_rad_s)

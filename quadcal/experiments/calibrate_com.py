@@ -1,16 +1,16 @@
 """CoM calibration: the bisection search of thesis §4.2 (Algorithms 1 and 2), the CoM height by tilting
 (§4.5, future work) and, with --verify, a balance on two diagonal feet that relies on the estimate (§4.4.2).
 
-The procedure is one script of robot motions driven tick by tick (a generator: each `yield` is one control
-tick) that uses only SensorState: joint encoders for the stance, joint torques for the weight, the IMU for
-tilt, foot forces for the centre of pressure. The joint position controller feeds the measured weight forward
-(quadcal.calibration.stance_control). For each diagonal pair, for each probe x_m (the bounds are centred on
-the model's balance point): shift the body over the planted feet until the measured support line sits where
-the model puts it for x_m, lift the other pair, note the capture state at the end of the lift, read which way
-the robot tips (the IMU's tipping rate) after t_thres or as soon as it has tipped clearly, set the feet down
-gently, narrow [x_l, x_u] (quadcal.calibration.com_search turns the probes into the line). A probe that tips
-past a threshold is caught by its own lowered feet and still tells the side; a robot that ends up toppled
-stops the search. The run always ends on four feet in the standing pose.
+The procedure is one script of robot motions driven tick by tick (a generator: each `yield` is one control tick)
+that uses only SensorState: joint encoders for the stance, joint torques for the weight, the IMU for tilt, the
+feet's vertical contact forces (quadcal.control.contact_force) for the centre of pressure. The joint position
+controller feeds the measured weight forward (quadcal.calibration.stance_control). For each diagonal pair, for
+each probe x_m (the bounds are centred on the model's balance point): shift the body over the planted feet until
+the measured support line sits where the model puts it for x_m, lift the other pair, note the capture state at
+the end of the lift, read which way the robot tips (the IMU's tipping rate) after t_thres or as soon as it has
+tipped clearly, set the feet down gently, narrow [x_l, x_u] (quadcal.calibration.com_search turns the probes into
+the line). A probe that tips past a threshold is caught by its own lowered feet and still tells the side; a robot
+that ends up toppled stops the search. The run always ends on four feet in the standing pose.
 
 Ground truth (MuJoCo only, in metrics): the CoM of the simulated robot (MJCF + simulation.payloads) with the
 base at identity and the joints at the standing pose, base frame (quadcal.calibration.truth).
@@ -39,6 +39,7 @@ from quadcal.calibration.probe import (ProbeState, ProbeTrace, balance_offset, c
 from quadcal.calibration.stance import DIAGONALS, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
+from quadcal.control.contact_force import ContactForces
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import RunContext, Target, check_seed, standing_start
 from quadcal.experiments.scripted import ScriptedExperiment
@@ -151,6 +152,7 @@ class CalibrateCom(ScriptedExperiment):
             self.searches.append(LineSearch(name, support, lifted,
                                             Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3), centre))
         self.control = StanceController(profile, self.kin_nominal)
+        self.contact_forces = ContactForces(profile, self.kin_nominal)
         self.balance_ctrl = (WheelBalance(profile, self.kin_nominal, self.stance, self.control) if self.p.verify
                              else None)
 
@@ -308,7 +310,7 @@ class CalibrateCom(ScriptedExperiment):
                 s = self.state
                 r_t = tilt_rotation(s.imu_quat_wxyz)
                 cops.append(centre_of_pressure(self.kin_nominal.foot_positions_base(s.q_joint_rad) @ r_t.T,
-                                               s.foot_force_n))
+                                               self.contact_forces.vertical_n(s)))
                 coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
                 rots.append(r_t)
                 yield self.pd(self.q_des)
@@ -381,6 +383,7 @@ class CalibrateCom(ScriptedExperiment):
             "wall_time_s": time.perf_counter() - self.wall0,
             "balance_held_s": None if self.balance is None else self.balance.held_s,
             "balance_com": self.p.verify_com if self.p.verify else None,
+            "contact_force_source": self.contact_forces.source.value,
         }
         if self.balance is not None:
             out["balance_tolerance_mm"] = self.balance.tolerance_m * 1e3

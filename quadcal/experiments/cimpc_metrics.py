@@ -45,7 +45,8 @@ def wall_x_of(env: Environment) -> float | None:
 
 @dataclass
 class CimpcLog:
-    """Rows kept during a run: one per policy tick and one per control period."""
+    """Rows kept during a run: one per policy tick and one per control period; `measured_force_source` names
+    where the measured foot forces come from (quadcal.control.contact_force)."""
 
     tick_t_s: list[float] = field(default_factory=list)
     q_actual: list[np.ndarray] = field(default_factory=list)
@@ -61,6 +62,7 @@ class CimpcLog:
     reference_feet_m: list[np.ndarray] = field(default_factory=list)
     contact: list[np.ndarray] = field(default_factory=list)
     measured_force_n: list[np.ndarray] = field(default_factory=list)
+    measured_force_source: str = "foot sensor"
 
     def add_tick(self, t_s: float, out: PolicyOutput, cpu_ms: float, q_actual: np.ndarray, q_reference: np.ndarray,
                  reference_forces_n: np.ndarray) -> None:
@@ -155,7 +157,7 @@ class CimpcLog:
                 ax.plot(t, planned[:, i], lw=1.0, label="planned")
                 ax.plot(t, ref[:, i], lw=0.8, ls="--", label="reference")
                 if np.isfinite(measured[:, i]).any():
-                    ax.plot(self.sample_t_s, measured[:, i], lw=0.5, alpha=0.6, label="foot sensor")
+                    ax.plot(self.sample_t_s, measured[:, i], lw=0.5, alpha=0.6, label=self.measured_force_source)
                 ax.set_ylabel(f"{name} f_z (N)")
             axes[0].legend(ncol=3, fontsize=8)
             axes[-1].set_xlabel("time (s)")

@@ -3,8 +3,10 @@ attitude offset and turns itself upright in mid-air with the reaction wheels alo
 
 The controller acts on sensors only, the same on a simulator and a robot: it starts when the
 accelerometer shows free fall (|specific force| < 2 m/s²), plans wheel torques with the gyrostat
-attitude MPC over the predicted fall time T = sqrt(2 h / g), and stops at touchdown (a foot force
-above 10 N, or |specific force| above 3 g).
+attitude MPC over the predicted fall time T = sqrt(2 h / g), and stops at touchdown (a foot's vertical
+contact force above 10 N (quadcal.control.contact_force), or |specific force| above 3 g). In simulation the
+locked joints are held rigidly, so the joint torques, and with them the joint-torque estimate of the contact
+force, hardly see the landing: there the accelerometer criterion decides.
 
 The physical limit of mid-air reorientation with wheel torque limit τ, wheel momentum limit h and body
 inertia I, starting and ending at rest within T: τT²/(4I) when h ≥ τT/2 (bang-bang), else (hT − h²/τ)/I
@@ -22,6 +24,7 @@ import numpy as np
 
 from quadcal.robot import Command, SensorState, StartPose
 from quadcal.control.attitude_mpc import AttitudeController, AttitudeMpc, AttitudeMpcConfig
+from quadcal.control.contact_force import ContactForces
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, check_seed, RunContext, Target, standing_start
@@ -107,6 +110,7 @@ class DropTest(Experiment):
         profile = ctx.profile
         self.q_stand = np.tile(profile.gains.stand_q_rad, 4)
         kin = RobotKinematics(profile)
+        self.contact_forces = ContactForces(profile, kin)
         self.inertia = kin.composite_inertia_base(self.q_stand)
         wheels = profile.wheels
         self.spin = np.array([w.spin_inertia_kgm2 for w in wheels])
@@ -132,7 +136,8 @@ class DropTest(Experiment):
             ctx.event(t, f"free fall detected: roll {rpy[0]:.3f} rad, pitch {rpy[1]:.3f} rad")
             if self.attitude is not None:
                 self.attitude.reset(state)
-        elif self.phase == "fall" and (state.foot_force_n.max() > TOUCHDOWN_FOOT_FORCE_N or acc > TOUCHDOWN_ACC_M_S2):
+        elif self.phase == "fall" and (acc > TOUCHDOWN_ACC_M_S2
+                                       or self.contact_forces.vertical_n(state).max() > TOUCHDOWN_FOOT_FORCE_N):
             self.phase, self.t_touchdown, self.e_touchdown = "landed", t, rpy[0:2].copy()
             self.rate_touchdown = state.imu_gyro_rad_s[0:2].copy()
             ctx.event(t, f"touchdown: roll {rpy[0]:.3f} rad, pitch {rpy[1]:.3f} rad")
@@ -191,6 +196,7 @@ class DropTest(Experiment):
         out["mpc_solve_ms"] = timing_stats(self.solve_ms)
         out["qp_failures"] = 0 if self.attitude is None else self.attitude.mpc.failures
         out["locked_inertia_kgm2"] = {"roll": float(self.inertia[0, 0]), "pitch": float(self.inertia[1, 1])}
+        out["contact_force_source"] = self.contact_forces.source.value
         return out
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from quadcal.backends.base import Simulator
-from quadcal.cimpc.centroidal_backend import CentroidalInput, CentroidalState
+from quadcal.cimpc.centroidal_backend import CentroidalBackend, CentroidalInput, CentroidalState
 from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains
 from quadcal.cimpc.tracking_control import ForceTrackingController
@@ -39,6 +39,7 @@ from quadcal.experiments.disturbances import Disturbances, PushParams
 from quadcal.experiments.falls import FallDetector
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
 from quadcal.cimpc.observer import CentroidalObserver
+from quadcal.control.contact_force import ContactForces
 from quadcal.cimpc.reference_library import POLICIES, check_params, load_reference, reference_name
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M
@@ -194,8 +195,10 @@ class RunCimpc(Experiment):
             raise InputError(f"the reference's step {self.reference.dt_s:g} s is not a whole number of control "
                              f"periods ({ctx.backend.control_dt_s:g} s)")
         self._ticks_per_step = int(round(ratio))
-        self.observer = CentroidalObserver(RobotKinematics(profile), ctx.backend.control_dt_s, self.reference.env,
-                                           self.reference.dt_s)
+        kin = RobotKinematics(profile)
+        self.observer = CentroidalObserver(kin, ctx.backend.control_dt_s, self.reference.env, self.reference.dt_s,
+                                           ContactForces(profile, kin))
+        self.log.measured_force_source = self.observer.contact_forces.source.value
         gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
                                    np.asarray(profile.gains.swing_kd_n_s_per_m))
         self.tracking = ForceTrackingController(self.observer, gains, ctx.backend.n_wheels)
@@ -266,7 +269,7 @@ class RunCimpc(Experiment):
             self.log.add_tick(tick_t_s, out, cpu_ms, q, self._q_reference[0], reference_forces_n)
             self._planned = None
         s = min((t - self._tick_t_s) / self.reference.dt_s, 1.0)  # the reference between its knots
-        foot_force_n = state.foot_force_n if isinstance(state, SensorState) else None
+        foot_force_n = self.observer.contact_forces.vertical_n(state) if isinstance(state, SensorState) else None
         self.log.add_sample(t, q, (1.0 - s) * self._q_reference[0] + s * self._q_reference[1], contact, foot_force_n)
         if truth is not None and truth.non_foot_contact and self.non_foot_contact_at is None:
             self.non_foot_contact_at = t
@@ -286,7 +289,9 @@ class RunCimpc(Experiment):
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
         log = self.log
         q = np.asarray(log.q_actual)
-        policy = getattr(self, "policy", None)
+        policy, observer = getattr(self, "policy", None), getattr(self, "observer", None)
+        if isinstance(ctx.backend, CentroidalBackend):
+            observer = None  # the model reports no sensors: no contact forces used
         out: dict[str, Any] = {
             "reference": self.reference.name, "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s,
             "fell_reason": self.falls.reason or None, "non_foot_contact_at_s": self.non_foot_contact_at,
@@ -296,6 +301,7 @@ class RunCimpc(Experiment):
             "ip_failures": policy.lcp_failures if policy is not None else None,
             "policy_ticks": len(log.solve_ms), "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
             "machine_load_1min": os.getloadavg()[0],
+            "contact_force_source": observer.contact_forces.source.value if observer is not None else None,
         }
         out.update(log.task(self.reference.env))
         return out

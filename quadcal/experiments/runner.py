@@ -34,6 +34,7 @@ import numpy as np
 from quadcal import __version__
 from quadcal.backends.base import Backend, MujocoWorld, RobotLink, Simulator
 from quadcal.robot import Command, GroundTruth, SensorState
+from quadcal.control.contact_force import ContactForces
 from quadcal.errors import InputError, SafetyStop
 from quadcal.experiments.base import Experiment, RunContext
 from quadcal.profile import ProfileFile, profile_ref
@@ -88,11 +89,13 @@ def json_section(mapping: dict[str, Any]) -> dict[str, str]:
 
 
 class _Recording:
-    """The runner's view of the recorder: fixed topics, plus free-form ones experiments add."""
+    """The runner's view of the recorder: fixed topics, plus free-form ones experiments add; the Foxglove view
+    draws the contact forces of `contact_forces`."""
 
-    def __init__(self, recorder: Recorder, view: RobotView):
+    def __init__(self, recorder: Recorder, view: RobotView, contact_forces: ContactForces):
         self.recorder = recorder
         self.view = view
+        self.contact_forces = contact_forces
         recorder.add_channel(STATE_TOPIC, "quadcal.SensorState", STATE_SCHEMA)
         recorder.add_channel(COMMAND_TOPIC, "quadcal.Command", COMMAND_SCHEMA)
         self._truth_added = False
@@ -112,7 +115,7 @@ class _Recording:
             "t_s": state.t_s, "q_joint_rad": state.q_joint_rad, "dq_joint_rad_s": state.dq_joint_rad_s,
             "tau_joint_nm": state.tau_joint_nm, "imu_quat_wxyz": state.imu_quat_wxyz,
             "imu_gyro_rad_s": state.imu_gyro_rad_s, "imu_acc_m_s2": state.imu_acc_m_s2,
-            "wheel_speed_rad_s": state.wheel_speed_rad_s, "foot_force_n": state.foot_force_n})
+            "wheel_speed_rad_s": state.wheel_speed_rad_s, "foot_force_raw": state.foot_force_raw})
 
     def command(self, t_s: float, cmd: Command) -> None:
         self.recorder.write(COMMAND_TOPIC, int(round(t_s * 1e9)), {
@@ -125,7 +128,7 @@ class _Recording:
         if isinstance(state, SensorState):
             self.state(state)
             self.command(state.t_s, cmd)
-            self.view.tick(state, truth)
+            self.view.tick(state, truth, self.contact_forces.vertical_n)
         else:  # a model backend: its state and input, one message on the model's topic
             self.last_state = state
             self.extra(type(state).TOPIC, state.t_s, {**state.message(), **cmd.message()})
@@ -225,7 +228,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
         with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
             ticker = RunTicker(experiment.name, experiment.max_duration_s, progress) if progress else None
             rec = _Recording(recorder, RobotView(urdf, [w.joint for w in profile.wheels], recorder,
-                                                 recorder.time_origin_ns))
+                                                 recorder.time_origin_ns), ContactForces(profile))
             ctx.recorder_hook = rec.extra
             try:
                 experiment.setup(ctx)

@@ -8,7 +8,8 @@
   attitude at the origin (the A1 has no position estimate); with both, the IMU attitude also goes under its own
   root as `imu_world → trunk_imu`.
 - `/scene/robot` (foxglove.SceneUpdate) at the same rate: a sphere per foot (green in contact, grey not),
-  the measured foot force as an arrow along world +z at the foot, the CoM (simulator truth) as a sphere.
+  the foot's vertical contact force in newtons (from the caller's function of the state: the runner's is
+  quadcal.control.contact_force) as an arrow along world +z at the foot, the CoM (simulator truth) as a sphere.
 - `/scene/world` (foxglove.SceneUpdate) once: the scene MJCF's world geoms (ground, beam, box, wall).
 - `/attitude` at the same rate: the IMU's roll, pitch, yaw (rad, ZYX), i.e. the attitude error from level that
   the shipped layout (foxglove/quadcal_layout.json) plots.
@@ -23,7 +24,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -337,8 +338,10 @@ class RobotView:
             self._sink.write(WORLD_SCENE_TOPIC, t_ns, {
                 "deletions": [], "entities": world_entities(world_model, self._origin_ns + t_ns)})
 
-    def tick(self, state: SensorState, truth: GroundTruth | None) -> None:
-        """Integrate the wheel angles; every TF_PERIOD_S write /tf, /attitude and /scene/robot for this state."""
+    def tick(self, state: SensorState, truth: GroundTruth | None,
+             foot_force_n: Callable[[SensorState], np.ndarray]) -> None:
+        """Integrate the wheel angles; every TF_PERIOD_S write /tf, /attitude and /scene/robot for this state,
+        with the feet's vertical contact forces (4,) in N that `foot_force_n` gives for it."""
         if self._last_t_s is not None and self._wheel_joints:
             self._wheel_angle_rad += state.wheel_speed_rad_s[:len(self._wheel_joints)] * (state.t_s - self._last_t_s)
         self._last_t_s = state.t_s
@@ -365,18 +368,19 @@ class RobotView:
         roll, pitch, yaw = (float(a) for a in quat_wxyz_to_rpy(imu_quat))
         self._sink.write(ATTITUDE_TOPIC, t_ns, {"roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})
         self._sink.write(ROBOT_SCENE_TOPIC, t_ns, {
-            "deletions": [], "entities": self._robot_entities(stamp_ns, state, truth, p[self._foot_rows],
-                                                              base_xyz, base_quat)})
+            "deletions": [], "entities": self._robot_entities(stamp_ns, foot_force_n(state), truth,
+                                                              p[self._foot_rows], base_xyz, base_quat)})
 
-    def _robot_entities(self, stamp_ns: int, state: SensorState, truth: GroundTruth | None,
+    def _robot_entities(self, stamp_ns: int, foot_force_n: np.ndarray, truth: GroundTruth | None,
                         feet_m: np.ndarray, base_xyz: np.ndarray, base_quat: np.ndarray
                         ) -> list[dict[str, Any]]:
-        """Feet (coloured by contact), force arrows, CoM; `feet_m` the (4, 3) foot origins in the root link."""
+        """Feet (coloured by contact), force arrows (`foot_force_n`, (4,) N), CoM; `feet_m` the (4, 3) foot
+        origins in the root link."""
         world = WORLD_FRAME if truth is not None else IMU_WORLD_FRAME
         r_base = quat_wxyz_to_matrix(base_quat)
         identity = np.array([1.0, 0.0, 0.0, 0.0])
         up = np.array([math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0])  # +x turned onto +z
-        forces = np.asarray(state.foot_force_n, dtype=float)
+        forces = np.asarray(foot_force_n, dtype=float)
         contact = truth.foot_contact if truth is not None else forces > CONTACT_FORCE_N
         entities = []
         for i, foot in enumerate(self._feet):

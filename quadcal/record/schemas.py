@@ -37,7 +37,8 @@ STATE_SCHEMA = schema("quadcal.SensorState", {
     "imu_gyro_rad_s": ("array", "IMU angular velocity, rad/s, base frame (x, y, z)"),
     "imu_acc_m_s2": ("array", "IMU specific force, m/s², base frame (x, y, z)"),
     "wheel_speed_rad_s": ("array", "reaction wheel speeds, rad/s; one per profile wheel"),
-    "foot_force_n": ("array", f"foot contact force sensors, N; {FEET}")})
+    "foot_force_raw": ("array", "foot contact sensors, raw int16 pressure units (not N; the profile's "
+                                f"sensors.foot_force maps them to N); {FEET}")})
 COMMAND_SCHEMA = schema("quadcal.Command", {
     "tau_joint_nm": ("array", f"feed-forward joint torques, N m; {LEGS}"),
     "q_des_rad": ("array", f"joint angle targets, rad; {LEGS}"),

@@ -22,7 +22,7 @@ def _state(rng: np.random.Generator, q: np.ndarray) -> SensorState:
     return SensorState(t_s=0.0, q_joint_rad=q, dq_joint_rad_s=rng.normal(0, 1.0, 12), tau_joint_nm=np.zeros(12),
                        imu_quat_wxyz=rpy_to_quat_wxyz(*rng.normal(0, 0.1, 3)), imu_gyro_rad_s=rng.normal(0, 0.5, 3),
                        imu_acc_m_s2=np.array([0.0, 0.0, 9.81]) + rng.normal(0, 1.0, 3),
-                       wheel_speed_rad_s=np.zeros(2), foot_force_n=np.zeros(4))
+                       wheel_speed_rad_s=np.zeros(2), foot_force_raw=np.zeros(4))
 
 
 class _Reference6x6:
@@ -85,7 +85,7 @@ def test_leg_odometry_recovers_a_known_base_velocity(kin: RobotKinematics) -> No
     still = SensorState(t_s=0.0, q_joint_rad=q, dq_joint_rad_s=np.zeros(12), tau_joint_nm=np.zeros(12),
                         imu_quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), imu_gyro_rad_s=np.zeros(3),
                         imu_acc_m_s2=np.array([0.0, 0.0, 9.81]), wheel_speed_rad_s=np.zeros(2),
-                        foot_force_n=np.zeros(4))
+                        foot_force_raw=np.zeros(4))
     est.reset(still, np.zeros(3))
     for _ in range(300):
         # feet fixed in the world while the base moves at v: J dq = −v per leg (base frame = world frame here)

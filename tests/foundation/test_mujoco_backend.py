@@ -91,8 +91,8 @@ def test_accelerometer_reads_plus_g_standing(standing):
     s = standing.read_state()
     np.testing.assert_allclose(s.imu_acc_m_s2, [0.0, 0.0, G], atol=0.05)
     np.testing.assert_allclose(s.imu_gyro_rad_s, 0.0, atol=1e-2)
-    assert s.foot_force_n.min() > 10.0
-    assert s.foot_force_n.sum() == pytest.approx(standing.model.body_subtreemass[1] * G, rel=0.02)
+    assert s.foot_force_raw.min() > 10.0  # the ideal sim's raw unit: the touch sensor's newton, rounded
+    assert s.foot_force_raw.sum() == pytest.approx(standing.model.body_subtreemass[1] * G, rel=0.02)
 
 
 def test_accelerometer_reads_zero_in_free_fall(rw):

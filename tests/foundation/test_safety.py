@@ -32,7 +32,7 @@ def _state(profile, **over):
     fields = dict(t_s=1.0, q_joint_rad=q, dq_joint_rad_s=np.zeros(12), tau_joint_nm=np.zeros(12),
                   imu_quat_wxyz=np.array([1.0, 0, 0, 0]), imu_gyro_rad_s=np.zeros(3),
                   imu_acc_m_s2=np.array([0.0, 0.0, 9.81]), wheel_speed_rad_s=np.zeros(len(profile.wheels)),
-                  foot_force_n=np.full(4, 40.0))
+                  foot_force_raw=np.full(4, 40.0))
     fields.update(over)
     return SensorState(**fields)
 
@@ -108,7 +108,7 @@ def test_total_servo_torque_always_within_limit(rw, tau_ff, kp, err, kd, derr):
 # --- stops --------------------------------------------------------------------------------------------
 COMMAND_FIELDS = ("tau_joint_nm", "q_des_rad", "dq_des_rad_s", "kp_nm_per_rad", "kd_nm_s_per_rad", "tau_wheel_nm")
 STATE_FIELDS = ("q_joint_rad", "dq_joint_rad_s", "tau_joint_nm", "imu_quat_wxyz", "imu_gyro_rad_s",
-                "imu_acc_m_s2", "wheel_speed_rad_s", "foot_force_n")
+                "imu_acc_m_s2", "wheel_speed_rad_s", "foot_force_raw")
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])

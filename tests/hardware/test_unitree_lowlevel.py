@@ -198,7 +198,7 @@ def test_sensors_round_trip_and_rpy():
     s = SensorState(t_s=1.5, q_joint_rad=np.linspace(-1, 1, 12), dq_joint_rad_s=np.linspace(2, 3, 12),
                     tau_joint_nm=np.linspace(-5, 5, 12), imu_quat_wxyz=quat, imu_gyro_rad_s=np.array([0.1, 0.2, 0.3]),
                     imu_acc_m_s2=np.array([0.0, 0.0, 9.81]), wheel_speed_rad_s=np.array([10.0, -20.0]),
-                    foot_force_n=np.array([10.4, 0.0, 99999.0, -3.6]))
+                    foot_force_raw=np.array([12.0, -7.0, 32767.0, -32768.0]))
     ls = LowState.unpack(sensors_to_lowstate(s, tick=77, joint_mode=MODE_SERVO).pack())
     assert ls.tick == 77 and (ls.motor.mode[:12] == MODE_SERVO).all() and (ls.motor.mode[12:] == 0).all()
     assert np.allclose(ls.imu.rpy_rad, [0.0, pitch, 0.0], atol=1e-6)
@@ -207,4 +207,4 @@ def test_sensors_round_trip_and_rpy():
                  "wheel_speed_rad_s"):
         assert np.allclose(getattr(back, name), getattr(s, name), atol=1e-5), name
     assert back.q_joint_rad.dtype == np.float64
-    assert list(back.foot_force_n) == [10.0, 0.0, 32767.0, -4.0]
+    assert list(back.foot_force_raw) == [12.0, -7.0, 32767.0, -32768.0]  # raw int16 through the wire unchanged

@@ -179,3 +179,39 @@ def test_truncated_summary_says_what_was_lost(log_bytes: bytes, tmp_path: Path) 
     summary = summarize(_cut(tmp_path, log_bytes, len(log_bytes) // 2))
     assert summary.truncated and summary.lost
     assert "TRUNCATED" in format_summary(summary)
+
+
+def _state_log(path: Path, foot_key: str, schema: dict) -> Path:
+    """A run-like log: /state at 1 kHz with the foot sensors under `foot_key`, pitch ramping 0 → 0.1 rad."""
+    with Recorder(path, metadata={"run": {"command": "run-mpc"}}, time_origin_ns=0) as rec:
+        rec.add_channel("/state", "quadcal.SensorState", schema)
+        for i in range(50):
+            half = 0.05 * i / 49
+            rec.write("/state", 1_000_000 * i, {"t_s": i * 1e-3, "q_joint_rad": np.zeros(12),
+                                                "imu_quat_wxyz": [np.cos(half), 0.0, np.sin(half), 0.0],
+                                                foot_key: np.full(4, 40.0 + i)})
+        rec.add_metadata("metrics", {"distance_m": "1.5"})
+    return path
+
+
+def test_a_log_with_the_old_foot_force_key_still_reads(tmp_path: Path) -> None:
+    """Logs from before the rename carry /state foot_force_n (and its schema); summary, arrays, signals and
+    compare read them as they read a new log (foot_force_raw)."""
+    from quadcal.record.compare import compare_logs
+    from quadcal.record.schemas import STATE_SCHEMA
+    from quadcal.record.signals import load_signals
+
+    old_schema = json.loads(json.dumps(STATE_SCHEMA))
+    props = old_schema["properties"]
+    props["foot_force_n"] = props.pop("foot_force_raw") | {"description": "foot contact force sensors, N"}
+    old = _state_log(tmp_path / "old.mcap", "foot_force_n", old_schema)
+    new = _state_log(tmp_path / "new.mcap", "foot_force_raw", STATE_SCHEMA)
+    for path, key in ((old, "foot_force_n"), (new, "foot_force_raw")):
+        summary = summarize(path)
+        assert [(t.name, t.count, t.decoded) for t in summary.topics] == [("/state", 50, True)]
+        arrays = topic_arrays(path, "/state", [key])
+        np.testing.assert_allclose(arrays[key][:, 0], 40.0 + np.arange(50))
+        pitch_t, pitch = load_signals(path).series["pitch_rad"]
+        assert pitch_t.size == 50 and pitch[-1] == pytest.approx(0.1)
+    comparison = compare_logs([old, new], all_rows=True)
+    assert any(row.key == "distance_m" and row.values == [1.5, 1.5] for row in comparison.rows)

@@ -276,7 +276,7 @@ def lowstate_to_sensors(ls: LowState, t_s: float, wheel_speed_rad_s: np.ndarray)
         imu_gyro_rad_s=ls.imu.gyro_rad_s.astype(float),
         imu_acc_m_s2=ls.imu.acc_m_s2.astype(float),
         wheel_speed_rad_s=np.asarray(wheel_speed_rad_s, dtype=float).copy(),
-        foot_force_n=ls.foot_force.astype(float),
+        foot_force_raw=ls.foot_force.astype(float),
     )
 
 
@@ -291,8 +291,8 @@ def _rpy_from_quat_wxyz(q: np.ndarray) -> np.ndarray:
 
 def sensors_to_lowstate(s: SensorState, tick: int, joint_mode: int | np.ndarray) -> LowState:
     """Inverse of `lowstate_to_sensors` (for an emulator): joint motors in `joint_mode` (one mode, or one per
-    joint in model order: the modes the robot was commanded), raw = filtered values, foot forces rounded into
-    int16, roll-pitch-yaw computed from the quaternion."""
+    joint in model order: the modes the robot was commanded), raw = filtered values, the foot sensors' raw int16
+    readings as they are (saturated at the int16 range), roll-pitch-yaw computed from the quaternion."""
     j = MOTOR_OF_JOINT
     m = MotorState()
     m.mode[j] = joint_mode
@@ -303,5 +303,5 @@ def sensors_to_lowstate(s: SensorState, tick: int, joint_mode: int | np.ndarray)
               acc_m_s2=np.asarray(s.imu_acc_m_s2, dtype="f4"),
               rpy_rad=_rpy_from_quat_wxyz(s.imu_quat_wxyz).astype("f4"))
     info = np.iinfo(np.int16)
-    foot = np.clip(np.rint(s.foot_force_n), info.min, info.max).astype("<i2")
+    foot = np.clip(s.foot_force_raw, info.min, info.max).astype("<i2")
     return LowState(imu=imu, motor=m, foot_force=foot, tick=tick & 0xFFFFFFFF)
