@@ -82,12 +82,16 @@ def _before_the_robot() -> None:
 
 @pytest.fixture
 def emulator() -> Iterator[Callable[..., RunningEmulator]]:
-    """emulator(profile, *options) starts `quadcal emulate` and waits for its ready line."""
+    """emulator(profile, *options) starts `quadcal emulate` and waits for its ready line. The robot behind it is
+    the ideal plant unless the options say `--sim realistic`: these tests are about the hardware path (link, safety,
+    protocols), and compare it with the MuJoCo backend's ideal plant (tests/hardware/test_emulator_robot_model.py
+    checks the realistic model on the wire)."""
     procs: list[subprocess.Popen] = []
 
     def start(profile: Path, *options: str) -> RunningEmulator:
+        sim = () if "--sim" in options else ("--sim", "ideal")
         proc = subprocess.Popen([sys.executable, "-m", "quadcal", "emulate", "--profile", str(profile),
-                                 "--bind", "127.0.0.1:0", *options], preexec_fn=_before_the_robot,
+                                 "--bind", "127.0.0.1:0", *sim, *options], preexec_fn=_before_the_robot,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs.append(proc)
         ready, _, _ = select.select([proc.stdout], [], [], START_TIMEOUT_S)
@@ -123,7 +127,7 @@ class Helpers:
     @staticmethod
     def hardware_args(profile: Path, em: RunningEmulator, out: Path) -> list[str]:
         return ["--profile", str(profile), "--backend", "hardware", "--robot", em.robot, "--can", "udp_multicast",
-                "--yes", "--out", str(out)]
+                "--yes", "--quiet", "--out", str(out)]
 
     @staticmethod
     def messages(run_dir: Path, topic: str) -> list[dict[str, Any]]:

@@ -11,7 +11,8 @@ REL_TOL = 0.05
 
 def test_drop_test_over_the_emulator_agrees_with_mujoco(cli, hw, hw_profile, emulator, tmp_path):
     path = hw_profile(reply_wait_ms=10.0)  # every answer waited for: the emulator takes about a period here
-    code, out, err = cli(["drop-test", "--profile", str(path), "--json", "--out", str(tmp_path / "mujoco")])
+    code, out, err = cli(["drop-test", "--profile", str(path), "--sim", "ideal", "--json", "--out",
+                          str(tmp_path / "mujoco")])
     assert code == 0, err
     sim = json.loads(out)["metrics"]
     em = emulator(path, "--start", "drop", "--height", "0.5", "--pitch", "0.6", "--release-after", "1.2")

@@ -18,7 +18,7 @@ AGREE = ("peak_roll_error_rad", "peak_pitch_error_rad", "rms_attitude_error_rad"
 
 def test_trot_over_the_emulator_agrees_with_mujoco(cli, hw, hw_profile, emulator, tmp_path):
     path = hw_profile(reply_wait_ms=10.0)
-    code, out, err = cli([*TROT, "--profile", str(path), "--out", str(tmp_path / "mujoco")])
+    code, out, err = cli([*TROT, "--profile", str(path), "--sim", "ideal", "--out", str(tmp_path / "mujoco")])
     assert code == 0, err
     sim_summary = json.loads(out)
     sim = sim_summary["metrics"]
