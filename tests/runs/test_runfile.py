@@ -117,9 +117,14 @@ def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path
     """The same short drop test from a run file (with a --set) and from the equivalent command line."""
     root = tmp_path_factory.mktemp("equivalent")
     runfile = root / "short_drop.yaml"
-    runfile.write_text("command: drop-test\nprofile: a1_rw\nparams:\n  height: 0.3\n  pitch: 0.4\n  roll: 0.1\n")
+    # the realistic robot, its compute time charged as none: the same seed gives the same run
+    (root / "reproducible.yaml").write_text("inherits: a1_rw\nname: a1_rw_reproducible\n"
+                                            "simulation:\n  timing: {compute: none}\n")
+    runfile.write_text("command: drop-test\nprofile: reproducible.yaml\nparams:\n  height: 0.3\n  pitch: 0.4\n"
+                       "  roll: 0.1\n")
     for argv in (["run", str(runfile), "--set", "height=0.2", "--out", str(root / "from_file"), "--json"],
-                 ["drop-test", "--profile", "a1_rw", "--height", "0.2", "--pitch", "0.4", "--roll", "0.1",
+                 ["drop-test", "--profile", str(root / "reproducible.yaml"), "--height", "0.2", "--pitch", "0.4",
+                  "--roll", "0.1",
                   "--out", str(root / "from_cli"), "--json"]):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)

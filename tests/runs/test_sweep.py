@@ -16,10 +16,12 @@ from quadcal.runfile import load_runfile
 from quadcal.sweep import draw, execute, parse_sweep, plan
 
 Cli = Callable[..., tuple[int, str, str]]
-# Two short drops (0.2 m) and two points the drop test refuses (5 m): 4 runs, 2 of them failing fast.
+# Two short drops (0.2 m) and two points the drop test refuses (5 m): 4 runs, 2 of them failing fast. On the
+# realistic robot with the compute time charged as none, so that the same point gives the same run anywhere.
+REPRODUCIBLE_PROFILE = "inherits: a1_rw\nname: a1_rw_reproducible\nsimulation:\n  timing: {compute: none}\n"
 SWEEP = """\
 command: drop-test
-profile: a1_rw
+profile: reproducible.yaml
 params: {height: 0.2, horizon: 10}
 sweep:
   grid: {height: [0.2, 5.0]}
@@ -32,6 +34,7 @@ sweep:
 def _runfile(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "sweep.yaml"
     path.write_text(text)
+    (tmp_path / "reproducible.yaml").write_text(REPRODUCIBLE_PROFILE)
     return path
 
 
