@@ -57,7 +57,8 @@ def _summary(capsys, out_dir: Path, *args: str) -> dict:
     ("trot", ()), ("stand", ()), ("box-climb", ("front_feet_on_box", "com_forward_m")),
     ("wall-lean", ("feet_on_wall", "com_shift_m"))])
 def test_each_policy_runs_briefly_on_mujoco(capsys, tmp_path, policy, extra) -> None:
-    summary = _summary(capsys, tmp_path, "--policy", policy, "--duration", "1")
+    # the ideal plant: this checks the command end to end; CI-MPC on the realistic robot is issue 17's
+    summary = _summary(capsys, tmp_path, "--policy", policy, "--duration", "1", "--sim", "ideal")
     assert summary["backend"] == "mujoco" and summary["profile"] == "a1"
     assert summary["ticks"] in (1000, 1001) and summary["metrics"]["policy_ticks"] in (20, 21)  # 1 s at 1 kHz, 20 Hz
     for key in extra:
