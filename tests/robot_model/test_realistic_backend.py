@@ -77,3 +77,24 @@ def test_motor_torque_stays_inside_the_speed_envelope(zero_model_profile: Any) -
             assert abs(tau) <= bound + 1e-9, (k, omega, tau)
             at_envelope += abs(omega) > 5.0 and abs(abs(tau) - bound) < 1e-9
     assert at_envelope >= 5
+
+
+def test_wheel_speed_arrives_at_the_can_feedback_rate(a1_rw_profile_file: Any) -> None:
+    """ODrive encoder estimates every 10 ms (simulation.wheel_motors.feedback_period_s): under a wheel torque the
+    reported speed is a staircase with a new value every 10 ticks, while the true speed changes every tick."""
+    profile = a1_rw_profile_file.profile
+    backend = MujocoBackend(profile, start=standing_start(profile), sim="realistic", seed=0)
+    period_ticks = round(profile.simulation.wheel_motors.feedback_period_s / profile.control.control_dt_s)
+    reported, true = [], []
+    for _ in range(6 * period_ticks):
+        state = backend.read_state()
+        reported.append(state.wheel_speed_rad_s.copy())
+        true.append(backend.data.qvel[backend._wheel_vadr].copy())
+        cmd = Command.joint_pd(np.tile(profile.gains.stand_q_rad, 4), 60.0, 2.0, backend.n_wheels)
+        cmd.tau_wheel_nm[:] = 1.0
+        backend.write_command(cmd)
+        backend.advance()
+    reported_roll = np.array(reported)[:, 0]
+    changes = np.flatnonzero(np.diff(reported_roll) != 0) + 1
+    assert len(changes) >= 4 and np.all(np.diff(changes) == period_ticks), changes
+    assert len(np.unique(np.array(true)[:, 0])) > 5 * period_ticks
