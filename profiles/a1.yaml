@@ -34,7 +34,7 @@ control:
 simulation:            # ground truth only MuJoCo applies; controllers never read it
   physics_dt_s: 0.0005
   payloads: []
-  # The realistic robot (`--sim realistic`, the default; `--sim ideal` ignores all below). Sources: shared/REALISM.md
+  # The realistic robot (`--sim realistic`, the default; `--sim ideal` ignores all below). Sources: docs/REALISM.md
   # section §n; [DS] vendor spec, [SDK] vendor code, [MEAS] measured by someone, [SIM] another simulator's choice,
   # [DER] derived, [NONE] assumed (measure it on your robot). A pair [lo, hi] is drawn uniformly once per run from --seed.
   imu:

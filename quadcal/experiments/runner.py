@@ -89,7 +89,8 @@ class StepTiming:
     def summary(self) -> dict[str, Any]:
         ms = np.asarray(self.compute_s) * 1e3
         stats = {} if not len(ms) else {"compute_ms_median": float(np.median(ms)),
-                                        "compute_ms_p99": float(np.percentile(ms, 99)), "compute_ms_max": float(ms.max())}
+                                        "compute_ms_p99": float(np.percentile(ms, 99)),
+                                        "compute_ms_max": float(ms.max())}
         return {"deadline_misses": self.deadline_misses, "commands_dropped": self.commands_dropped, **stats}
 
 

@@ -2,10 +2,11 @@
 joint_actuators, wheel_motors, timing and contact.
 
 Every value is ground truth of the simulated robot, never read by a controller. Each default cites its source in
-shared/REALISM.md (section §n, tag [DS] vendor spec, [SDK] vendor code, [MEAS] measured by someone, [SIM] another
+docs/REALISM.md (section §n, tag [DS] vendor spec, [SDK] vendor code, [MEAS] measured by someone, [SIM] another
 simulator's choice, [DER] derived, [NONE] an assumption to be measured on the robot). A range (lo, hi) is drawn
 uniformly once per run from the run's seed; a *_std value is the standard deviation of a per-run draw or of
-white noise per sample, as its name says. `--sim ideal` ignores all of it; `RobotModelConfig.zero()` is the model that adds nothing.
+white noise per sample, as its name says. `--sim ideal` ignores all of it; `RobotModelConfig.zero()` is the model
+that adds nothing.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ Range = tuple[float, float]
 class ImuConfig:
     """6-axis IMU and the onboard attitude filter that turns its readings into the reported quaternion."""
 
-    gyro_noise_std_rad_s: float = field(default=0.01, metadata=rng(0.0, 1.0))  # [NONE] between MEMS class and EKF tunings (§3)
+    # [NONE] between MEMS datasheet class and EKF tunings (§3)
+    gyro_noise_std_rad_s: float = field(default=0.01, metadata=rng(0.0, 1.0))
     gyro_bias_std_rad_s: float = field(default=0.005, metadata=rng(0.0, 0.5))  # [NONE] per-run turn-on bias
     gyro_bias_walk_rad_s_per_sqrt_s: float = field(default=2e-4, metadata=rng(0.0, 0.1))  # [SIM] Cerberus gyr_w (§3)
     acc_noise_std_m_s2: float = field(default=0.1, metadata=rng(0.0, 5.0))  # [NONE] MEMS class at 1 kHz (§3)
@@ -50,7 +52,7 @@ class FootSensorConfig:
 
     scale_raw_per_n: Range = field(default=(4.0, 6.0), metadata=rng(0.0, 1000.0))  # [NONE] drawn per foot
     offset_raw: Range = field(default=(-22.0, -1.0), metadata=rng(-32768.0, 32767.0))  # [MEAS] unloaded −1 to −22
-    drift_walk_raw_per_sqrt_s: float = field(default=0.5, metadata=rng(0.0, 1000.0))  # [MEAS] "drift a lot", size [NONE]
+    drift_walk_raw_per_sqrt_s: float = field(default=0.5, metadata=rng(0.0, 1000.0))  # [MEAS] drifts; size [NONE]
     noise_std_raw: float = field(default=2.0, metadata=rng(0.0, 1000.0))  # [NONE]
     saturation_raw: float = field(default=1500.0, metadata=rng(1.0, 32767.0))  # [NONE] pad pressure range
 
@@ -102,7 +104,7 @@ class ContactConfig:
 
     # None keeps the scene's and the MJCF's values
     ground_friction_range: Range | None = field(default=(0.6, 0.85), metadata=rng(0.0, 5.0))  # [handbook] (§7)
-    foot_solref_timeconst_s: float | None = field(default=0.02, metadata=rng(0.001, 1.0))  # [NONE] pad, ~1.6 mm at stand
+    foot_solref_timeconst_s: float | None = field(default=0.02, metadata=rng(0.001, 1.0))  # [NONE] ~1.6 mm sink
     self_collision: bool = True  # legs with legs and with the trunk (§8)
 
 

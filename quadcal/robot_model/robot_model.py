@@ -127,4 +127,5 @@ class RobotModel:
         return {"seed": self.seed, "draw": self.draw.as_dict(),
                 "timing": {"compute": t.compute, "compute_fixed_ms": t.compute_fixed_ms,
                            "state_latency_s": self.state_delay_steps * self.physics_dt_s,
-                           "leg_command_latency_s": self.leg_latency_s, "wheel_command_latency_s": self.wheel_latency_s}}
+                           "leg_command_latency_s": self.leg_latency_s,
+                           "wheel_command_latency_s": self.wheel_latency_s}}

@@ -184,7 +184,8 @@ class Proxy:
 
 def _run_client(profile: Path, proxy: Proxy, out: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "quadcal", "drop-test", "--profile", str(profile), "--backend",
-                           "hardware", "--robot", proxy.robot, "--can", "udp_multicast", "--yes", "--quiet", "--out", str(out)],
+                           "hardware", "--robot", proxy.robot, "--can", "udp_multicast", "--yes", "--quiet",
+                           "--out", str(out)],
                           capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
 
 
