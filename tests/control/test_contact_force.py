@@ -1,5 +1,6 @@
 """Contact forces in newtons (quadcal.control.contact_force): the joint-torque estimate against MuJoCo's contact
-forces on a standing robot, the calibration's affine map against hand-computed values, a straight leg."""
+forces on a standing robot and on legs pushing in mid-air, the calibration's affine map against hand-computed
+values, a straight leg."""
 
 from __future__ import annotations
 
@@ -10,8 +11,7 @@ import numpy as np
 import pytest
 
 from quadcal.backends.mujoco_sim import MujocoBackend
-from quadcal.control.contact_force import (LEG_DAMPING_M, ContactForces, ContactForceSource,
-                                           vertical_force_from_torques_n)
+from quadcal.control.contact_force import LEG_DAMPING_M, ContactForces, ContactForceSource, vertical_forces_n
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import FootForceCalibration
 from quadcal.robot import LEG_NAMES, Command, SensorState, StartPose
@@ -70,19 +70,40 @@ def standing(rw, kin):
     return be.read_state(), contact_n, share_n, leg_below_hip_n, float(m.body_subtreemass[1]) * G
 
 
-def test_torque_estimate_reads_the_standing_contact_force_less_the_legs_weight_share(rw, kin, standing):
-    """Each foot's estimate sits below MuJoCo's contact force by the part of the leg's weight its joints hold:
-    between 0 and the weight of everything below the hip (thigh, calf, foot: 12.2 N) — the estimate leaves the
-    leg's weight out; and, tighter, equal to contact force − MuJoCo's own J⁻ᵀ g share within 0.25 N, the
-    moment of the ≈ 1 N friction forces at the sole, a foot radius (2 cm) below the centre the Jacobian is
-    taken at, over the ≈ 0.2 m calf."""
+def test_torque_estimate_reads_the_standing_contact_force(rw, kin, standing):
+    """Each foot's estimate equals MuJoCo's contact force within 0.25 N: the moment of the ≈ 1 N friction forces
+    at the sole, a foot radius (2 cm) below the centre the Jacobian is taken at, over the ≈ 0.2 m calf. Torques
+    alone (−J⁻ᵀ τ) would miss the leg's weight share, MuJoCo's own J_w⁻ᵀ g (2.5 N a foot, well outside that)."""
     state, contact_n, share_n, leg_below_hip_n, weight_n = standing
     forces = ContactForces(rw, kin)
     assert forces.source is ContactForceSource.JOINT_TORQUE
     est = forces.vertical_n(state)
     assert contact_n.sum() == pytest.approx(weight_n, rel=1e-3)  # the contact forces read back carry the robot
-    assert np.all(contact_n - est > 0.0) and np.all(contact_n - est < leg_below_hip_n)
-    np.testing.assert_allclose(est, contact_n - share_n, atol=0.25)
+    assert np.all(share_n > 1.0) and np.all(share_n < leg_below_hip_n)
+    np.testing.assert_allclose(est, contact_n, atol=0.25)
+
+
+def test_legs_pushing_in_mid_air_read_no_contact(rw, kin):
+    """Free fall, each leg driven by the torques of a 40 N stance push τ = −Jᵀ Rᵀ (0, 0, 40) and no PD: nothing
+    touches (MuJoCo has no contact), −J⁻ᵀ τ reads the 40 N commanded, the estimate (leg inertia from the
+    differenced encoder rates) reads within 2 N of 0 — what a touchdown test can tell from 10 N — from the
+    second tick on (the first has no rates to difference)."""
+    q = np.tile(rw.gains.stand_q_rad, 4)
+    be = MujocoBackend(rw, start=StartPose((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), tuple(q)))
+    forces = ContactForces(rw, kin)
+    for tick in range(30):
+        s = be.read_state()
+        _, jac, _ = kin.leg_state_base(s.q_joint_rad)
+        rot = quat_wxyz_to_matrix(s.imu_quat_wxyz)
+        cmd = Command.zero(be.n_wheels)
+        cmd.tau_joint_nm = np.concatenate([-jac[i].T @ (rot.T @ [0.0, 0.0, 40.0]) for i in range(4)])
+        est = forces.vertical_n(s)
+        if tick >= 2:  # the torque read is the one applied over the last period
+            assert be.data.ncon == 0
+            np.testing.assert_allclose(vertical_forces_n(jac, -s.tau_joint_nm, rot), 40.0, rtol=0.02)
+            np.testing.assert_allclose(est, 0.0, atol=2.0)
+        be.write_command(cmd)
+        be.advance()
 
 
 def test_torque_estimate_inverts_joint_torques_of_a_known_world_force(kin):
@@ -94,7 +115,7 @@ def test_torque_estimate_inverts_joint_torques_of_a_known_world_force(kin):
     force_world_n = np.array([[5.0, -3.0, 60.0], [0.0, 2.0, 35.0], [-4.0, 0.0, 80.0], [1.0, 1.0, -10.0]])
     _, jac, _ = kin.leg_state_base(q)
     tau = np.concatenate([-jac[i].T @ (rot.T @ force_world_n[i]) for i in range(4)])
-    est = vertical_force_from_torques_n(jac, tau, rot)
+    est = vertical_forces_n(jac, -tau, rot)
     np.testing.assert_allclose(est, force_world_n[:, 2], rtol=1e-4, atol=1e-6)
 
 
@@ -108,7 +129,7 @@ def test_straight_leg_returns_a_finite_bounded_force(kin):
     rng = np.random.default_rng(3)
     for _ in range(20):
         tau = rng.uniform(-33.5, 33.5, 12)
-        est = vertical_force_from_torques_n(jac, tau, np.eye(3))
+        est = vertical_forces_n(jac, -tau, np.eye(3))
         assert np.isfinite(est).all()
         assert abs(est[0]) <= np.linalg.norm(tau[0:3]) / (2.0 * LEG_DAMPING_M)
         bent = np.array([np.linalg.solve(jac[i].T, -tau[3 * i:3 * i + 3])[2] for i in range(1, 4)])
