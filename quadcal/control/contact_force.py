@@ -123,7 +123,8 @@ class ContactForces:
     """Per-foot vertical contact force in newtons from a SensorState, from one source fixed at construction
     (the module docstring). `kin` (the belief robot's kinematics) is used by the joint-torque estimate; pass the
     consumer's own to share it, else one is built when needed. The estimate differentiates rates between calls:
-    one instance per consumer, called once per control tick."""
+    one instance per consumer, called once per control tick (a second call for the same tick returns the first's
+    forces)."""
 
     def __init__(self, profile: Profile, kin: RobotKinematics | None = None):
         cal = profile.sensors.foot_force
@@ -136,12 +137,17 @@ class ContactForces:
             self.source = ContactForceSource.JOINT_TORQUE
             self._kin = kin or RobotKinematics(profile)
             self._dynamics = _LegDynamics(self._kin)
+            self._newest: tuple[float, np.ndarray] | None = None  # (t_s, forces) of the newest tick
             vertical_forces_n(np.zeros((4, 3, 3)), np.zeros(N_JOINTS), np.eye(3))  # load the kernel now
 
     def vertical_n(self, state: SensorState) -> np.ndarray:
         """(4,) F_z per foot (FR, FL, RR, RL), N, world z: positive when the ground pushes the foot up."""
         if self._kin is None:
             return (np.asarray(state.foot_force_raw, dtype=float) - self._offset_raw) / self._scale_raw_per_n
+        if self._newest is not None and self._newest[0] == state.t_s:
+            return self._newest[1].copy()
         _, jac, _ = self._kin.leg_state_base(state.q_joint_rad)
         unbalanced = self._dynamics.bias_nm(state) - state.tau_joint_nm
-        return vertical_forces_n(jac, unbalanced, quat_wxyz_to_matrix(state.imu_quat_wxyz))
+        forces = vertical_forces_n(jac, unbalanced, quat_wxyz_to_matrix(state.imu_quat_wxyz))
+        self._newest = (state.t_s, forces)
+        return forces.copy()

@@ -5,8 +5,8 @@ The controller acts on sensors only, the same on a simulator and a robot: it sta
 accelerometer shows free fall (|specific force| < 2 m/s²), plans wheel torques with the gyrostat
 attitude MPC over the predicted fall time T = sqrt(2 h / g), and stops at touchdown (a foot's vertical
 contact force above 10 N (quadcal.control.contact_force), or |specific force| above 3 g). In simulation the
-locked joints are held rigidly, so the joint torques, and with them the joint-torque estimate of the contact
-force, hardly see the landing: there the accelerometer criterion decides.
+locked joints are held by rigid constraints whose torques no sensor reports, so there the joint-torque estimate
+sees the landing only through the impact's acceleration of the legs, not as the ground's force.
 
 The physical limit of mid-air reorientation with wheel torque limit τ, wheel momentum limit h and body
 inertia I, starting and ending at rest within T: τT²/(4I) when h ≥ τT/2 (bang-bang), else (hT − h²/τ)/I

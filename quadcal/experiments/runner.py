@@ -90,7 +90,8 @@ def json_section(mapping: dict[str, Any]) -> dict[str, str]:
 
 class _Recording:
     """The runner's view of the recorder: fixed topics, plus free-form ones experiments add; the Foxglove view
-    draws the contact forces of `contact_forces`."""
+    draws the contact forces of `contact_forces` (its own instance: called at the view's rate, its estimate's
+    accelerations are differences over that period)."""
 
     def __init__(self, recorder: Recorder, view: RobotView, contact_forces: ContactForces):
         self.recorder = recorder
