@@ -11,8 +11,10 @@ The source is chosen once per run from the profile's `sensors.foot_force` (FootF
   included); those rows involve only the leg's links, so the trunk's payload does not enter them. Base frame,
   base at the identity: gravity is folded into the base's acceleration, which is the accelerometer's specific
   force (so a foot in free fall reads 0), ω is the gyro's, and ω̇ and q̈ are backward differences of the gyro
-  and encoder rates between consecutive calls (0 at the first call, or when `t_s` has not advanced: call once
-  per control tick). J_i = ∂p_foot,i/∂q_i is the 3×3 Jacobian of the foot centre w.r.t. the leg's own joints
+  and encoder rates between consecutive calls (0 at the first call and when `t_s` goes back; call once per
+  control tick: their noise is the rates' noise × √2 / dt; 0.02 rad/s on the encoders at 1 kHz gives the
+  force ≈ 3 N standard deviation per foot).
+  J_i = ∂p_foot,i/∂q_i is the 3×3 Jacobian of the foot centre w.r.t. the leg's own joints
   (`RobotKinematics.leg_state_base`); F_z = [R f_i]_z with R the IMU's base-to-world rotation.
   Why the dynamics: without them (f = −J⁻ᵀ τ alone) a stance leg reads back the force it is commanded to push
   with whether or not its foot touches anything, which no contact test can use; and standing, the leg's weight
