@@ -103,20 +103,19 @@ class _LegDynamics:
         self._last: SensorState | None = None
 
     def bias_nm(self, state: SensorState) -> np.ndarray:
+        """(12,) the leg joints' [M a + h] + b q̇ at this state, accelerations differenced from the previous."""
         joints = slice(6, 6 + N_JOINTS)
         self._q[7:7 + N_JOINTS] = state.q_joint_rad
         self._v[3:6], self._v[joints] = state.imu_gyro_rad_s, state.dq_joint_rad_s
         self._a[0:3] = state.imu_acc_m_s2
         last = self._last
-        if last is None or state.t_s < last.t_s:  # a first (or restarted) run: no rates to difference yet
+        if last is None or state.t_s <= last.t_s:  # a first (or restarted) run: no earlier rates to difference
             self._a[3:6], self._a[joints] = 0.0, 0.0
-            self._last = state
-        elif state.t_s > last.t_s:
+        else:
             dt_s = state.t_s - last.t_s
             self._a[3:6] = (state.imu_gyro_rad_s - last.imu_gyro_rad_s) / dt_s
             self._a[joints] = (state.dq_joint_rad_s - last.dq_joint_rad_s) / dt_s
-            self._last = state
-        # (the same tick again: the accelerations found for it)
+        self._last = state
         tau = self._pin.rnea(self._model, self._data, self._q, self._v, self._a)[joints]
         return tau + self._damping * state.dq_joint_rad_s
 
