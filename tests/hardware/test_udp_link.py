@@ -280,7 +280,10 @@ class _RawRobot:
         self.sock.close()
 
 
-_flip_at = st.integers(0, LOWSTATE_SIZE * 8 - 1)
+# Unitree's CRC covers bytes 0-883 and sits at 887-890 (FACTS §3): bytes 884-886, the rest of the reserve word,
+# are outside it, so a flip there changes nothing the robot reports and no check can see it. Flip elsewhere.
+CRC_GAP_BYTES = range(884, 887)
+_flip_at = st.integers(0, LOWSTATE_SIZE * 8 - 1).filter(lambda bit: bit // 8 not in CRC_GAP_BYTES)
 
 
 @settings(max_examples=150, deadline=None)
