@@ -193,10 +193,11 @@ class MujocoBackend(ClosingContext):
     def read_state(self) -> SensorState:
         """This tick's sensor report (the same object until the next advance or reset)."""
         if self._state is None:
-            t_s, r = float(self.data.time), self._true_readings()
-            if self.robot_model is not None:
-                self._state = self.robot_model.sense(t_s, r)
+            t_s, rm = float(self.data.time), self.robot_model
+            if rm is not None:
+                self._state = rm.sense(t_s, rm.delayed() if rm.needs_every_step else self._true_readings())
             else:
+                r = self._true_readings()
                 self._state = SensorState(
                     t_s=t_s, q_joint_rad=r.q_joint_rad, dq_joint_rad_s=r.dq_joint_rad_s, tau_joint_nm=r.tau_joint_nm,
                     imu_quat_wxyz=r.quat_wxyz, imu_gyro_rad_s=r.gyro_rad_s, imu_acc_m_s2=r.acc_m_s2,

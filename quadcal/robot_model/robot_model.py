@@ -90,9 +90,14 @@ class RobotModel:
         assert self._history is not None
         self._history.push(readings)
 
-    def sense(self, t_s: float, now: TrueReadings) -> SensorState:
-        """What the robot reports to the controller at this control tick (call once per tick)."""
-        r = now if self._history is None or not self.needs_every_step else self._history.delayed()
+    def delayed(self) -> TrueReadings:
+        """The recorded readings `state_latency` old (while `needs_every_step`)."""
+        assert self._history is not None
+        return self._history.delayed()
+
+    def sense(self, t_s: float, r: TrueReadings) -> SensorState:
+        """What the robot reports at this control tick from the readings it took (`delayed()` under a state
+        latency, else the readings now); call once per tick."""
         q, dq, tau = self.encoders.measure(r.q_joint_rad, r.dq_joint_rad_s, r.tau_joint_nm)
         quat, gyro, acc = self.imu.measure(r.gyro_rad_s, r.acc_m_s2, self.control_dt_s, r.quat_wxyz)
         return SensorState(t_s=t_s, q_joint_rad=q, dq_joint_rad_s=dq, tau_joint_nm=tau, imu_quat_wxyz=quat,
