@@ -29,3 +29,9 @@ mpc:
   # back what the wheel absorbed before it saturates (with the 350 N impulse: peak roll 0.017 rad
   # against 0.023 at -0.03, 0.026 at -0.1, 0.062 at -0.2, 0.032 without it).
   k_phi_rad_per_nms: -0.05
+simulation:
+  wheel_motors:
+    # The wheel loop needs the drivers' speed faster than ODrive's 10 ms default (docs/REALISM.md §5), and
+    # hardware.watchdog_ms (20) stops a run on wheel feedback older than that: set the ODrive's CAN encoder
+    # message period to 2 ms (config.can.encoder_rate_ms in firmware 0.5.x), which this simulates.
+    feedback_period_s: 0.002
