@@ -6,7 +6,9 @@ every grid point without the seed, each reported value is the single run's value
 {min, median, max} over them (booleans: how many of the seeds were true). Values are read from each run's
 summary.json: `metrics.*`, `timing.*` (deadline misses, dropped commands, compute time) and `realtime_factor`.
 
-    python benchmarks/sim_realism.py [--cases drop,trot,...] [--seeds N] [--workers 2] [--out DIR]
+    python benchmarks/sim_realism.py [--cases drop,trot,...] [--seeds N] [--workers 2] [--out DIR] [--markdown]
+
+--markdown prints the same as tables, ideal and realistic side by side, instead of JSON.
 
 --seeds caps the seeds of cases that sweep seeds (the beam walk, the CoM Monte Carlo, the impulse sweep).
 """
@@ -119,12 +121,45 @@ def run_case(case: str, out: Path, workers: int, seeds_cap: int | None) -> dict[
                        for key, bucket in groups.items()]}
 
 
+def _cell(value: Any) -> str:
+    if isinstance(value, dict) and "of" in value:
+        return f"{value['true']}/{value['of']}"
+    if isinstance(value, dict) and "median" in value:
+        return f"{_cell(value['median'])} ({_cell(value['min'])}–{_cell(value['max'])})"
+    if isinstance(value, bool) or value is None:
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value)
+
+
+def markdown(results: dict[str, Any]) -> str:
+    """Per case, one row per grid point (without sim) and value: ideal | realistic."""
+    lines = []
+    for case, result in results.items():
+        lines += [f"### {case} (sweep exit {result['sweep_exit_code']}, {result['wall_s']} s)", "",
+                  "| point | value | ideal | realistic |", "|---|---|---|---|"]
+        by_point: dict[str, dict[str, dict[str, Any]]] = {}
+        for point in result["points"]:
+            values = dict(point["values"])
+            sim = values.pop("sim")
+            label = ", ".join(f"{k}={v}" for k, v in values.items()) or "-"
+            by_point.setdefault(label, {})[sim] = {k: v for k, v in point.items() if k != "values"}
+        for label, sims in by_point.items():
+            for name in CASES[case][2]:
+                lines.append(f"| {label} | {name} | {_cell(sims.get('ideal', {}).get(name))} | "
+                             f"{_cell(sims.get('realistic', {}).get(name))} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of: {', '.join(CASES)}")
     parser.add_argument("--seeds", type=int, default=None, help="cap on the seeds of seeded sweeps")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("logs/sim_realism"))
+    parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args()
     cases = [c for c in args.cases.split(",") if c]
     unknown = set(cases) - set(CASES)
@@ -132,6 +167,9 @@ def main() -> None:
         parser.error(f"unknown cases: {', '.join(sorted(unknown))}")
     args.out.mkdir(parents=True, exist_ok=True)
     results = {case: run_case(case, args.out, args.workers, args.seeds) for case in cases}
+    if args.markdown:
+        print(f"load {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs\n\n{markdown(results)}")
+        return
     print(json.dumps({"machine": {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)},
                       "cases": results}, indent=2))
 
