@@ -114,8 +114,9 @@ class RobotModel:
     def send(self, cmd: Command, step: int) -> None:
         """A command leaves the controller at physics step `step` (after the compute time it was charged)."""
         dt = self.physics_dt_s
+        wheels = np.zeros_like(cmd.tau_wheel_nm) if cmd.damping_only else cmd.tau_wheel_nm  # damping: wheels off
         self._legs.send(cmd, step, delay_steps(self._compute_s + self.leg_latency_s, dt))
-        self._wheels.send(cmd.tau_wheel_nm, step, delay_steps(self._compute_s + self.wheel_latency_s, dt))
+        self._wheels.send(wheels, step, delay_steps(self._compute_s + self.wheel_latency_s, dt))
         self._compute_s = 0.0
 
     def leg_command(self, step: int) -> Command:

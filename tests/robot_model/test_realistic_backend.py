@@ -98,3 +98,16 @@ def test_wheel_speed_arrives_at_the_can_feedback_rate(a1_rw_profile_file: Any) -
     changes = np.flatnonzero(np.diff(reported_roll) != 0) + 1
     assert len(changes) >= 4 and np.all(np.diff(changes) == period_ticks), changes
     assert len(np.unique(np.array(true)[:, 0])) > 5 * period_ticks
+
+
+def test_damping_mode_turns_the_wheels_off_on_the_realistic_robot(a1_rw_profile_file: Any) -> None:
+    """The safe stop (damping mode) zeroes the wheel torque whatever the command carries, as on the ideal plant."""
+    profile = a1_rw_profile_file.profile
+    backend = MujocoBackend(profile, start=standing_start(profile), sim="realistic", seed=0)
+    cmd = Command.zero(backend.n_wheels)
+    cmd.tau_wheel_nm[:] = 2.0
+    cmd.damping_only = True
+    for _ in range(5):
+        backend.write_command(cmd)
+        backend.advance()
+    assert np.all(backend.data.ctrl[backend._wheel_act] == 0.0)
