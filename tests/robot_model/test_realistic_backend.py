@@ -101,7 +101,8 @@ def test_wheel_speed_arrives_at_the_can_feedback_rate(a1_rw_profile_file: Any) -
 
 
 def test_damping_mode_turns_the_wheels_off_on_the_realistic_robot(a1_rw_profile_file: Any) -> None:
-    """The safe stop (damping mode) zeroes the wheel torque whatever the command carries, as on the ideal plant."""
+    """The safe stop (damping mode) turns the wheel drivers off whatever torque the command carries, as on the
+    ideal plant: what acts on a wheel is its bearing friction alone."""
     profile = a1_rw_profile_file.profile
     backend = MujocoBackend(profile, start=standing_start(profile), sim="realistic", seed=0)
     cmd = Command.zero(backend.n_wheels)
@@ -110,4 +111,5 @@ def test_damping_mode_turns_the_wheels_off_on_the_realistic_robot(a1_rw_profile_
     for _ in range(5):
         backend.write_command(cmd)
         backend.advance()
-    assert np.all(backend.data.ctrl[backend._wheel_act] == 0.0)
+    friction = profile.simulation.wheel_motors.bearing_friction_nm
+    assert np.all(np.abs(backend.data.ctrl[backend._wheel_act]) <= friction + 1e-12)
