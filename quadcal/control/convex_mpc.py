@@ -30,6 +30,7 @@ import osqp
 import scipy.sparse as sp
 
 from quadcal.control import mpc_kernels as kernels
+from quadcal.control import riccati_admm
 from quadcal.control import srb_model as srb
 from quadcal.errors import InputError
 from quadcal.stop_signals import solve_passing_sigint
@@ -49,6 +50,7 @@ _OSQP_SETTINGS = dict(
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INTERRUPTED = osqp.SolverStatus.OSQP_SIGINT
 _INF = osqp.constant("OSQP_INFTY")  # OSQP's stand-in for an absent bound
+SOLVERS = ("osqp", "riccati_admm")
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,7 @@ class MpcConfig:
     r_wheel_torque: float
     wheel: WheelModel | None = None
     k_phi_rad_per_nms: float = 0.0  # eq. 2.19 gain
+    solver: str = "osqp"  # or "riccati_admm" (`riccati_admm`; OSQP then its fallback)
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.dt_s <= 0.0 or self.mass_kg <= 0.0:
@@ -89,6 +92,8 @@ class MpcConfig:
         if self.wheel is not None and (np.shape(self.wheel.momentum_max_nms) != (self.n_wheels,)
                                        or self.wheel.torque_max_nm <= 0.0):
             raise InputError("MPC wheels need a positive torque limit and one momentum limit per axis")
+        if self.solver not in SOLVERS:
+            raise InputError(f"MPC solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
 
     @property
     def wheel_axes(self) -> np.ndarray:
@@ -268,6 +273,7 @@ class _ScaledQp:
         """var_unit: typical magnitude of each variable; row_unit: unit of each row's tolerance (NaN: free)."""
         d, e, cost_scale = _equilibrate(p_diag, a, var_unit, row_unit)
         self._col, self._row, self._cost_col = d, e, cost_scale * d
+        self.var_scale, self.row_scale, self.cost_scale = d, e, cost_scale
         csc_cols = np.repeat(np.arange(a.shape[1]), np.diff(a.indptr))
         self._dynamic_scale = (e[a.indices] * d[csc_cols])[dynamic_pos]
         self._dynamic_idx = dynamic_pos.astype(np.int32)
@@ -356,8 +362,25 @@ class ConvexMpc:
         if cfg.wheel is not None:
             row_unit[lay.momentum_row0 :] = np.tile(self._momentum_max, n)
         self._qp = _ScaledQp(p_diag, lay.matrix, lay.dynamic_pos, self._l, self._u, var_unit, row_unit)
+        self._structured = None if cfg.solver == "osqp" else self._structured_solver(r_diag)
+        self.osqp_fallbacks = 0  # ticks the structured solver failed and OSQP solved instead
         self._warm_up()
         self.reset()
+
+    def _structured_solver(self, r_diag: np.ndarray) -> riccati_admm.RiccatiAdmm:
+        """The Riccati ADMM on this QP, with OSQP's equilibration of it (so that eps means the same)."""
+        cfg, lay, qp = self.cfg, self._layout, self._qp
+        n, nx, n_w = cfg.horizon, cfg.nx, cfg.n_wheels
+        d, e = qp.var_scale, qp.row_scale
+        return riccati_admm.RiccatiAdmm(
+            horizon=n, dt_s=cfg.dt_s, mass_kg=cfg.mass_kg, inertia_base_kgm2=cfg.inertia_base_kgm2,
+            wheel_axes_in_base=cfg.wheel_axes, gravity_m_s2=-srb.GRAVITY_WORLD_M_S2[2], q_weights=self._q_weights,
+            r_diag=r_diag, mu=cfg.mu, force_lo=np.where(self._force_l <= -_INF, -np.inf, self._force_l),
+            force_hi=np.where(self._force_u >= _INF, np.inf, self._force_u), torque_max_nm=self._torque_max,
+            d_x=d[: lay.n_state_vars].reshape(n, nx), d_u=d[lay.n_state_vars :].reshape(n, cfg.nu),
+            e_f=e[lay.force_row0 : lay.torque_row0].reshape(n, srb.N_LEGS, kernels.ROWS_PER_FOOT),
+            e_t=e[lay.torque_row0 : lay.momentum_row0].reshape(n, n_w), e_m=e[lay.momentum_row0 :].reshape(n, n_w),
+            cost_scale=qp.cost_scale)
 
     def _warm_up(self) -> None:
         """Load the compiled kernels (`quadcal.jit`) and run OSQP once, on a standing robot, so that the first
@@ -372,8 +395,11 @@ class ConvexMpc:
     def reset(self) -> None:
         """Forget the previous plan, the warm start and the failure count."""
         self.failures = 0
+        self.osqp_fallbacks = 0
         self._plan: _Plan | None = None
         self._qp.reset()
+        if self._structured is not None:
+            self._structured.reset()
 
     def solve(self, inp: MpcInput) -> MpcResult:
         """One MPC tick: update the QP values, warm-start, solve; fall back on failure."""
@@ -398,9 +424,8 @@ class ConvexMpc:
             self._u, self._q)
         if not finite:
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
-        accepted = self._qp.update(self._q, self._l, self._u, dynamic)
         t1 = time.perf_counter()
-        status, z = self._qp.solve() if accepted else ("update rejected", None)
+        status, z = self._solve_osqp() if self._structured is None else self._solve_structured(x0, feet, contact)
         t2 = time.perf_counter()
         build_ms, solve_ms = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
         if z is None:
@@ -413,6 +438,27 @@ class ConvexMpc:
                                    plan.forces, plan.wheel_torque, plan.states)
         self._plan = plan
         return _result(plan, contact[0], status, False, build_ms, solve_ms)
+
+    def _solve_osqp(self) -> tuple[str, np.ndarray | None]:
+        """This tick's values into OSQP, then its solve: (status, z or None)."""
+        if not self._qp.update(self._q, self._l, self._u, self._dynamic):
+            return "update rejected", None
+        return self._qp.solve()
+
+    def _solve_structured(self, x0: np.ndarray, feet: np.ndarray, contact: np.ndarray) -> tuple[str, np.ndarray | None]:
+        """The Riccati ADMM on this tick's QP (linearized as `kernels.tick_values` did); OSQP if it fails."""
+        n, nx, lay = self.cfg.horizon, self.cfg.nx, self._layout
+        yaw = np.empty(n)
+        yaw[0], yaw[1:] = x0[2], self._x_ref[:-1, 2]
+        momentum_lo = self._l[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
+        momentum_hi = self._u[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
+        code, z = self._structured.solve(yaw, feet, x0 - self._origin, self._q[: n * nx].reshape(n, nx), contact,
+                                         momentum_lo, momentum_hi)
+        if code == riccati_admm.SOLVED:
+            return "solved", z.copy()
+        self.osqp_fallbacks += 1
+        status, z = self._solve_osqp()
+        return f"{status} (osqp after riccati_admm: {riccati_admm.STATUS_TEXT[code]})", z
 
     def _clip_to_cone(self, forces_n: np.ndarray, contact: np.ndarray) -> np.ndarray:
         """Forces within the friction pyramid and the normal-force box (0 on swing feet)."""
