@@ -3,11 +3,13 @@
 The sequence is recorded first: `quadcal run-mpc`'s experiment trots at 0.3 m/s on MuJoCo with the profile
 (default a1_rw), and every MPC input of its steady trot (after the standing start and the speed ramp) is
 kept. `--save-states FILE.npz` writes it, `--states FILE.npz` replays one (one array per `MpcInput` field,
-leading tick axis). The profile's own MPC, with and without the wheels (the base MPC gets the same states,
-its wheel momenta dropped), is timed as `run-mpc` runs it, and side by side a naive version that rebuilds
-the sparse QP with scipy and sets OSQP up from scratch every tick. A tick is one whole `solve()` call;
-build and solve are its two timed parts. The fast version runs `--passes` times and the pass with the
-lowest median is reported (other processes share this machine), with every pass's median.
+leading tick axis). The profile's MPC, with and without the wheels (the base MPC gets the same states, its
+wheel momenta dropped), is solved on every tick by each of: the structured solver (`riccati_admm`), today's
+OSQP path at its settings and at eps 1e-3, and a tight OSQP reference (eps 1e-8, untimed); a naive version
+that rebuilds the sparse QP with scipy and sets OSQP up from scratch runs on every n-th tick. The solvers
+take turns within each tick, in a rotating order, so that other processes' load falls on all of them alike;
+the load average is reported before and after. A tick is one whole `solve()` call (build and solve are its
+two timed parts); force error is the largest first-step force difference from the reference, in newtons.
 """
 
 import argparse
@@ -15,13 +17,15 @@ import json
 import os
 import tempfile
 import time
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
+from unittest.mock import patch
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from quadcal.control import convex_mpc
 from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput
 from quadcal.control.locomotion import mpc_config
@@ -134,43 +138,61 @@ class NaiveMpc:
         return 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1)
 
 
-def _stats(ms: np.ndarray) -> dict[str, float]:
-    return {"median": round(float(np.median(ms)), 4), "p99": round(float(np.percentile(ms, 99)), 4),
-            "max": round(float(np.max(ms)), 4)}
+def _stats(values: np.ndarray) -> dict[str, float]:
+    return {"median": round(float(np.median(values)), 4), "p99": round(float(np.percentile(values, 99)), 4),
+            "max": round(float(np.max(values)), 4)}
 
 
-def _time_fast(cfg: MpcConfig, inputs: list[MpcInput]) -> tuple[np.ndarray, int]:
-    """One pass of a fresh ConvexMpc: (ticks × [build, solve, whole call] ms, fallbacks)."""
-    mpc = ConvexMpc(cfg)
-    times = []
-    for inp in inputs:
-        t0 = time.perf_counter()
-        res = mpc.solve(inp)
-        times.append((res.build_ms, res.solve_ms, 1e3 * (time.perf_counter() - t0)))
-    return np.array(times), mpc.failures
+def solvers(cfg: MpcConfig) -> dict[str, ConvexMpc]:
+    """The MPCs compared: the structured solver, today's OSQP path at its own and at eps 1e-3 settings, and
+    the tight reference (OSQP at eps 1e-8, as many iterations as it takes; not timed)."""
+    def osqp_mpc(**settings) -> ConvexMpc:
+        with patch.dict(convex_mpc._OSQP_SETTINGS, settings):
+            return ConvexMpc(cfg)
+
+    return {"riccati_admm": ConvexMpc(replace(cfg, solver="riccati_admm")), "osqp": osqp_mpc(),
+            "osqp_eps1e-3": osqp_mpc(eps_abs=1e-3, eps_rel=1e-3),
+            "reference": osqp_mpc(eps_abs=1e-8, eps_rel=1e-8, max_iter=200000)}
 
 
-def _report(cfg: MpcConfig, inputs: list[MpcInput], runs: list[tuple[np.ndarray, int]], naive_every: int) -> dict:
-    """Statistics of the best fast pass (by median tick) next to NaiveMpc over every naive_every-th tick."""
-    fast_ms, fallbacks = min(runs, key=lambda r: np.median(r[0][:, 2]))
+def compare(cfg: MpcConfig, inputs: list[MpcInput], naive_every: int) -> dict:
+    """Every tick, each solver in turn (the order rotating, so that other processes' load falls on all alike):
+    whole-call tick time, its build and solve parts, fallbacks, first-step force error against the reference;
+    the naive rebuild on every naive_every-th tick, in the same rotation."""
+    mpcs = solvers(cfg)
+    timed = [name for name in mpcs if name != "reference"] + ["naive"]
     naive = NaiveMpc(cfg)
-    slow = []
-    for inp in inputs[::naive_every]:
-        t0 = time.perf_counter()
-        build_ms, solve_ms = naive.solve(inp)
-        slow.append((build_ms, solve_ms, 1e3 * (time.perf_counter() - t0)))
-    slow_ms = np.array(slow)
-    return {
-        "ticks": len(inputs),
-        "fallbacks": fallbacks,
-        "tick_ms_median_per_pass": [round(float(np.median(r[0][:, 2])), 4) for r in runs],
-        "build_ms": _stats(fast_ms[:, 0]),
-        "solve_ms": _stats(fast_ms[:, 1]),
-        "tick_ms": _stats(fast_ms[:, 2]),
-        "naive": {"ticks": len(slow), "build_ms": _stats(slow_ms[:, 0]), "solve_ms": _stats(slow_ms[:, 1]),
-                  "tick_ms": _stats(slow_ms[:, 2])},
-        "speedup_median": round(float(np.median(slow_ms[:, 2]) / np.median(fast_ms[:, 2])), 1),
-    }
+    times: dict[str, list[tuple[float, float, float]]] = {name: [] for name in timed}
+    first_forces: dict[str, list[np.ndarray]] = {name: [] for name in mpcs}
+    for i, inp in enumerate(inputs):
+        shift = i % len(timed)
+        for name in timed[shift:] + timed[:shift]:
+            if name == "naive":
+                if i % naive_every == 0:
+                    t0 = time.perf_counter()
+                    build_ms, solve_ms = naive.solve(inp)
+                    times[name].append((build_ms, solve_ms, 1e3 * (time.perf_counter() - t0)))
+                continue
+            t0 = time.perf_counter()
+            res = mpcs[name].solve(inp)
+            times[name].append((res.build_ms, res.solve_ms, 1e3 * (time.perf_counter() - t0)))
+            first_forces[name].append(res.forces_world_n)
+        first_forces["reference"].append(mpcs["reference"].solve(inp).forces_world_n)
+    reference = np.array(first_forces["reference"])
+    out: dict = {"ticks": len(inputs), "reference_fallbacks": mpcs["reference"].failures}
+    for name in timed:
+        ms = np.array(times[name])
+        entry = {"ticks": len(ms), "tick_ms": _stats(ms[:, 2]), "build_ms": _stats(ms[:, 0]),
+                 "solve_ms": _stats(ms[:, 1])}
+        if name != "naive":
+            error_n = np.abs(np.array(first_forces[name]) - reference).max(axis=(1, 2))
+            entry.update(fallbacks=mpcs[name].failures, force_error_n=_stats(error_n))
+        out[name] = entry
+    base = out["osqp"]["tick_ms"]
+    out["riccati_admm"]["osqp_fallbacks"] = mpcs["riccati_admm"].osqp_fallbacks
+    out["riccati_admm"]["ratio_to_osqp"] = {k: round(out["riccati_admm"]["tick_ms"][k] / base[k], 3)
+                                            for k in ("median", "p99", "max")}
+    return out
 
 
 def profile_configs(profile_ref: str) -> dict[str, MpcConfig]:
@@ -190,7 +212,6 @@ def main() -> None:
     parser.add_argument("--states", help="replay this recorded sequence (.npz) instead of recording one")
     parser.add_argument("--save-states", help="write the recorded sequence to this .npz")
     parser.add_argument("--naive-every", type=int, default=10, help="time the naive version on every n-th tick")
-    parser.add_argument("--passes", type=int, default=3, help="passes of the fast MPC; the best median is reported")
     args = parser.parse_args()
     if args.states:
         with np.load(args.states) as data:
@@ -203,17 +224,14 @@ def main() -> None:
     if seq["contact_schedule"].shape[1] != configs["wheels"].horizon:
         raise SystemExit(f"the sequence has horizon {seq['contact_schedule'].shape[1]}, "
                          f"the profile's MPC {configs['wheels'].horizon}")
-    inputs = {name: [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
-              for name, cfg in configs.items()}
-    runs: dict[str, list] = {name: [] for name in configs}
-    for _ in range(args.passes):  # interleaved, so that both see the same share of other processes' load
-        for name, cfg in configs.items():
-            runs[name].append(_time_fast(cfg, inputs[name]))
-    report = {"machine": {"cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)},
-              "sequence": {"source": args.states or f"run-mpc trot 0.3 m/s on MuJoCo, {args.profile}",
-                           "ticks": len(seq["rpy_rad"]), "horizon": configs["wheels"].horizon}}
+    load_before = os.getloadavg()
+    report: dict = {"sequence": {"source": args.states or f"run-mpc trot 0.3 m/s on MuJoCo, {args.profile}",
+                                 "ticks": len(seq["rpy_rad"]), "horizon": configs["wheels"].horizon}}
     for name, cfg in configs.items():
-        report[name] = _report(cfg, inputs[name], runs[name], args.naive_every)
+        inputs = [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
+        report[name] = compare(cfg, inputs, args.naive_every)
+    report["machine"] = {"cpus": os.cpu_count(), "load_avg_1_5_15min_before": [round(v, 2) for v in load_before],
+                         "load_avg_1_5_15min_after": [round(v, 2) for v in os.getloadavg()]}
     print(json.dumps(report, indent=2))
 
 

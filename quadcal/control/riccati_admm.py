@@ -39,6 +39,7 @@ N_BASE = 12
 # A_d − I of the SRB model (`srb_model.SrbModel.discrete`): Θ ← ω (dt R_zᵀ, its 5 non-zeros), r ← v (dt I).
 A_OFF_ROWS = np.array([0, 0, 1, 1, 2, 3, 4, 5], dtype=np.intp)
 A_OFF_COLS = np.array([6, 7, 6, 7, 8, 9, 10, 11], dtype=np.intp)
+G_PER_COLUMN = 4  # non-zeros of each input's column of G = B dt: three ω rows and one v (or ρ) row
 
 SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, NUMERICAL_FAILURE = 1, 2, 3, 4
 STATUS_TEXT = {SOLVED: "solved", MAX_ITER: "maximum iterations reached",
@@ -76,27 +77,35 @@ def iterate_size(n: int, nx: int, nu: int, n_w: int) -> int:
     return n * nx + n * nu + 2 * n * N_LEGS * ROWS_PER_FOOT + 4 * n * n_w + n * nx + 1
 
 
+def input_rows(n_w: int) -> np.ndarray:
+    """(nu, 4) rows of G's non-zeros per input column: f_i,a acts on ω (6, 7, 8) and v_a (9 + a), τ_w on ω and ρ_w."""
+    rows = np.empty((N_FORCES + n_w, G_PER_COLUMN), dtype=np.intp)
+    rows[:, :3] = [6, 7, 8]
+    rows[:N_FORCES, 3] = 9 + np.arange(N_FORCES) % 3
+    rows[N_FORCES:, 3] = N_BASE + np.arange(n_w)
+    return rows
+
+
 @njit
 def stage_dynamics(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: float, inertia_inv_base: np.ndarray,
                    wheel_axes_in_base: np.ndarray, mass_kg: float, gravity_m_s2: float, x0_local: np.ndarray,
-                   a_off: np.ndarray, b: np.ndarray, c: np.ndarray) -> None:
-    """The explicit zero-order-hold step X_k = A_k X_{k−1} + B_k U_k + c_k at yaw ψ_k and feet p_i:
-    a_off (N, 8) = values of A_k − I at (A_OFF_ROWS, A_OFF_COLS), b (N, nx, nu), c (N, nx) with c_0 += A_0 x_0.
+                   a_off: np.ndarray, g_vals: np.ndarray, c: np.ndarray) -> None:
+    """The explicit zero-order-hold step X_k = A_k X_{k−1} + B_k U_k + c_k at yaw ψ_k and feet p_i, with
+    A_k = I + N_k and B_k = (I + N_k/2) G_k: a_off (N, 8) = N_k at (A_OFF_ROWS, A_OFF_COLS), g_vals (N, nu, 4)
+    = G_k at `input_rows`, c (N, nx) with c_0 += A_0 x_0.
 
-    A_d = I + A dt, B_d = B dt + A B dt²/2, c_d = g dt + A g dt²/2 (`SrbModel.discrete`), with
-    B[ω, f_i] = R_z I_B⁻¹ R_zᵀ [p_i]×, B[ω, τ_w] = −R_z I_B⁻¹ Wᵀ, B[v, f_i] = I/m, B[ρ, τ_w] = I, and
-    A B keeping the rows Θ (R_zᵀ B[ω]) and r (B[v]).
+    `SrbModel.discrete`: A_d = I + A dt, B_d = B dt + A B dt²/2 = (I + A dt/2) B dt, c_d = (I + A dt/2) g dt,
+    with G = B dt: G[ω, f_i] = dt R_z I_B⁻¹ R_zᵀ [p_i]×, G[ω, τ_w] = −dt R_z I_B⁻¹ Wᵀ, G[v, f_i] = dt I/m,
+    G[ρ, τ_w] = dt I.
     """
     n, nx = c.shape
     n_w = wheel_axes_in_base.shape[0]
     half_dt2 = 0.5 * dt_s * dt_s
-    b[:, :, :] = 0.0
     c[:, :] = 0.0
     rz = np.zeros((3, 3))
     rz[2, 2] = 1.0
     m_inv = np.empty((3, 3))  # R_z I_B⁻¹ R_zᵀ
-    tmp = np.empty((3, 3))
-    b_omega = np.empty((3, N_FORCES + n_w))
+    tmp = np.empty((3, 3))  # R_z I_B⁻¹
     for k in range(n):
         cs, sn = math.cos(yaw_rad[k]), math.sin(yaw_rad[k])
         rz[0, 0], rz[0, 1], rz[1, 0], rz[1, 1] = cs, -sn, sn, cs
@@ -112,21 +121,17 @@ def stage_dynamics(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: 
         for leg in range(N_LEGS):
             px, py, pz = feet_rel_com_world_m[k, leg, 0], feet_rel_com_world_m[k, leg, 1], feet_rel_com_world_m[k, leg, 2]
             for i in range(3):  # row i of M [p]×, [p]× = [[0, −pz, py], [pz, 0, −px], [−py, px, 0]]
-                b_omega[i, 3 * leg] = m_inv[i, 1] * pz - m_inv[i, 2] * py
-                b_omega[i, 3 * leg + 1] = -m_inv[i, 0] * pz + m_inv[i, 2] * px
-                b_omega[i, 3 * leg + 2] = m_inv[i, 0] * py - m_inv[i, 1] * px
+                g_vals[k, 3 * leg, i] = dt_s * (m_inv[i, 1] * pz - m_inv[i, 2] * py)
+                g_vals[k, 3 * leg + 1, i] = dt_s * (-m_inv[i, 0] * pz + m_inv[i, 2] * px)
+                g_vals[k, 3 * leg + 2, i] = dt_s * (m_inv[i, 0] * py - m_inv[i, 1] * px)
             for a in range(3):
-                b[k, 9 + a, 3 * leg + a] = dt_s / mass_kg
-                b[k, 3 + a, 3 * leg + a] = half_dt2 / mass_kg
+                g_vals[k, 3 * leg + a, 3] = dt_s / mass_kg
         for w in range(n_w):
             for i in range(3):
-                b_omega[i, N_FORCES + w] = -(tmp[i, 0] * wheel_axes_in_base[w, 0] + tmp[i, 1] * wheel_axes_in_base[w, 1]
-                                            + tmp[i, 2] * wheel_axes_in_base[w, 2])
-            b[k, N_BASE + w, N_FORCES + w] = dt_s
-        for j in range(N_FORCES + n_w):
-            for i in range(3):
-                b[k, 6 + i, j] = dt_s * b_omega[i, j]
-                b[k, i, j] = half_dt2 * (rz[0, i] * b_omega[0, j] + rz[1, i] * b_omega[1, j] + rz[2, i] * b_omega[2, j])
+                g_vals[k, N_FORCES + w, i] = -dt_s * (tmp[i, 0] * wheel_axes_in_base[w, 0]
+                                                      + tmp[i, 1] * wheel_axes_in_base[w, 1]
+                                                      + tmp[i, 2] * wheel_axes_in_base[w, 2])
+            g_vals[k, N_FORCES + w, 3] = dt_s
         c[k, 11] = -gravity_m_s2 * dt_s
         c[k, 5] = -gravity_m_s2 * half_dt2
     for i in range(nx):
@@ -136,22 +141,38 @@ def stage_dynamics(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: 
 
 
 @njit
-def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, b: np.ndarray, c: np.ndarray,
-              q_diag: np.ndarray, r_mat: np.ndarray, active: np.ndarray, chol: np.ndarray, gain: np.ndarray,
-              pc: np.ndarray, b_red: np.ndarray, idx: np.ndarray, n_in: np.ndarray) -> bool:
+def _bt(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, k: int,
+        v: np.ndarray, j: int, half: np.ndarray, fresh: bool) -> float:
+    """(B_kᵀ v)_j = G_k[:, j]ᵀ (I + N_k/2)ᵀ v; half holds (I + N_k/2)ᵀ v, recomputed if fresh."""
+    if fresh:
+        half[:] = v
+        for e in range(a_rows.shape[0]):
+            half[a_cols[e]] += 0.5 * a_off[k, e] * v[a_rows[e]]
+    acc = 0.0
+    for t in range(g_rows.shape[1]):
+        acc += g_vals[k, j, t] * half[g_rows[j, t]]
+    return acc
+
+
+@njit
+def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray,
+              c: np.ndarray, q_diag: np.ndarray, r_mat: np.ndarray, active: np.ndarray, chol: np.ndarray,
+              gain: np.ndarray, pc: np.ndarray, idx: np.ndarray, n_in: np.ndarray) -> bool:
     """Backward Riccati recursion of  min Σ ½ X_kᵀ diag(q_diag_k) X_k + ½ U_kᵀ r_mat_k U_k  s.t. the dynamics,
     U_k restricted to its active entries; False if some H_k is not positive definite.
 
     P_{N−1} = Q_{N−1};  H_k = R_k + B_kᵀ P_k B_k = L_k L_kᵀ,  Y_k = L_k⁻¹ B_kᵀ P_k A_k,
-    P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − Y_kᵀ Y_k.  A_k = I + N_k enters through N_k's non-zeros only.
-    Out: chol (L_k), gain (Y_k, k ≥ 1), pc (P_k c_k), b_red (B_k's active columns), idx/n_in (which, how many).
+    P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − Y_kᵀ Y_k.  A_k = I + N_k and B_k = (I + N_k/2) G_k enter through their
+    non-zeros only (P B = (P + P N/2) G, G with 4 non-zeros per column).
+    Out: chol (L_k), gain (Y_kᵀ, k ≥ 1, (nx, nu) per step), pc (P_k c_k), idx/n_in (which inputs are active, how many).
     """
     n, nx = c.shape
-    nu = b.shape[2]
-    n_off = a_rows.shape[0]
+    nu = g_vals.shape[1]
+    n_off, n_g = a_rows.shape[0], g_rows.shape[1]
     p = np.zeros((nx, nx))
     pa = np.empty((nx, nx))
     pb = np.empty((nx, nu))
+    bpb = np.empty((nx, nu))
     g = np.empty((nu, nx))
     for i in range(nx):
         p[i, i] = q_diag[n - 1, i]
@@ -162,26 +183,35 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, b: np.n
                 idx[k, m] = j
                 m += 1
         n_in[k] = m
-        br = b_red[k]
         for i in range(nx):
-            for a in range(m):
-                br[i, a] = b[k, i, idx[k, a]]
             acc = 0.0
             for j in range(nx):
                 acc += p[i, j] * c[k, j]
             pc[k, i] = acc
-        for i in range(nx):
-            for a in range(m):
+        pa[:, :] = p  # P (I + N/2)
+        for e in range(n_off):
+            r, col, v = a_rows[e], a_cols[e], 0.5 * a_off[k, e]
+            for i in range(nx):
+                pa[i, col] += v * p[i, r]
+        for a in range(m):  # P B
+            j = idx[k, a]
+            for i in range(nx):
                 acc = 0.0
-                for j in range(nx):
-                    acc += p[i, j] * br[j, a]
+                for t in range(n_g):
+                    acc += pa[i, g_rows[j, t]] * g_vals[k, j, t]
                 pb[i, a] = acc
+        bpb[:, :m] = pb[:, :m]  # (I + N/2)ᵀ P B
+        for e in range(n_off):
+            r, col, v = a_rows[e], a_cols[e], 0.5 * a_off[k, e]
+            for a in range(m):
+                bpb[col, a] += v * pb[r, a]
         lk = chol[k]
         for a in range(m):
+            j = idx[k, a]
             for e in range(a + 1):
-                acc = r_mat[k, idx[k, a], idx[k, e]]
-                for j in range(nx):
-                    acc += br[j, a] * pb[j, e]
+                acc = r_mat[k, j, idx[k, e]]
+                for t in range(n_g):
+                    acc += g_vals[k, j, t] * bpb[g_rows[j, t], e]
                 lk[a, e] = acc
         for j in range(m):  # Cholesky, in place (lower triangle)
             d = lk[j, j]
@@ -198,7 +228,7 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, b: np.n
                 lk[i, j] = s / d
         if k == 0:
             break
-        for a in range(m):  # G = (P B)ᵀ A
+        for a in range(m):  # (P B)ᵀ A
             for j in range(nx):
                 g[a, j] = pb[j, a]
             for e in range(n_off):
@@ -208,8 +238,8 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, b: np.n
             for a in range(m):
                 s = g[a, j]
                 for e in range(a):
-                    s -= lk[a, e] * yk[e, j]
-                yk[a, j] = s / lk[a, a]
+                    s -= lk[a, e] * yk[j, e]
+                yk[j, a] = s / lk[a, a]
         pa[:, :] = p  # P A
         for e in range(n_off):
             r, col, v = a_rows[e], a_cols[e], a_off[k, e]
@@ -224,7 +254,7 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, b: np.n
             for j in range(i + 1):
                 acc = 0.5 * (p[i, j] + p[j, i])
                 for a in range(m):
-                    acc -= yk[a, i] * yk[a, j]
+                    acc -= yk[i, a] * yk[j, a]
                 p[i, j] = acc
                 p[j, i] = acc
             p[i, i] += q_diag[k - 1, i]
@@ -232,10 +262,10 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, b: np.n
 
 
 @njit
-def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, c: np.ndarray, q_diag: np.ndarray,
-                  q_lin: np.ndarray, r_lin: np.ndarray, chol: np.ndarray, gain: np.ndarray, pc: np.ndarray,
-                  b_red: np.ndarray, idx: np.ndarray, n_in: np.ndarray, w: np.ndarray, x_out: np.ndarray,
-                  u_out: np.ndarray, costate_out: np.ndarray) -> None:
+def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray,
+                  c: np.ndarray, q_diag: np.ndarray, q_lin: np.ndarray, r_lin: np.ndarray, chol: np.ndarray,
+                  gain: np.ndarray, pc: np.ndarray, idx: np.ndarray, n_in: np.ndarray, w: np.ndarray,
+                  x_out: np.ndarray, u_out: np.ndarray, costate_out: np.ndarray) -> None:
     """The LQR of `factorize` with linear terms q_lin (N, nx) and r_lin (N, nu): X, U (inactive entries 0) and
     the costates ν_k (multipliers of step k's dynamics: ν_{N−1} = Q X_{N−1} + q, ν_{k−1} = Q X_{k−1} + q + A_kᵀ ν_k).
 
@@ -243,21 +273,21 @@ def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, c: 
     Forward: U_k = −L_k⁻ᵀ (Y_k X_{k−1} + w_k), X_k = A_k X_{k−1} + B_k U_k + c_k.
     """
     n, nx = c.shape
-    n_off = a_rows.shape[0]
+    n_off, n_g = a_rows.shape[0], g_rows.shape[1]
     p = np.empty(nx)
     s = np.empty(nx)
+    half = np.empty(nx)
+    gu = np.empty(nx)
     v = np.empty(u_out.shape[1])
     for i in range(nx):
         p[i] = q_lin[n - 1, i]
     for k in range(n - 1, -1, -1):
         m = n_in[k]
-        lk, br = chol[k], b_red[k]
+        lk = chol[k]
         for i in range(nx):
             s[i] = pc[k, i] + p[i]
         for a in range(m):
-            acc = r_lin[k, idx[k, a]]
-            for i in range(nx):
-                acc += br[i, a] * s[i]
+            acc = r_lin[k, idx[k, a]] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, s, idx[k, a], half, a == 0)
             for e in range(a):
                 acc -= lk[a, e] * w[k, e]
             w[k, a] = acc / lk[a, a]
@@ -266,18 +296,18 @@ def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, c: 
             for i in range(nx):
                 acc = q_lin[k - 1, i] + s[i]
                 for a in range(m):
-                    acc -= yk[a, i] * w[k, a]
+                    acc -= yk[i, a] * w[k, a]
                 p[i] = acc
             for e in range(n_off):
                 p[a_cols[e]] += a_off[k, e] * s[a_rows[e]]
     for k in range(n):
         m = n_in[k]
-        lk, br = chol[k], b_red[k]
+        lk = chol[k]
         for a in range(m):
             acc = w[k, a]
             if k > 0:
                 for i in range(nx):
-                    acc += gain[k, a, i] * x_out[k - 1, i]
+                    acc += gain[k, i, a] * x_out[k - 1, i]
             v[a] = acc
         for a in range(m - 1, -1, -1):
             acc = v[a]
@@ -285,15 +315,16 @@ def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, c: 
                 acc -= lk[e, a] * v[e]
             v[a] = acc / lk[a, a]  # now −U_k (active entries)
         u_out[k, :] = 0.0
+        gu[:] = 0.0
         for a in range(m):
-            u_out[k, idx[k, a]] = -v[a]
+            j = idx[k, a]
+            u_out[k, j] = -v[a]
+            for t in range(n_g):
+                gu[g_rows[j, t]] -= g_vals[k, j, t] * v[a]
+        for e in range(n_off):  # B U = (I + N/2) G U
+            gu[a_rows[e]] += 0.5 * a_off[k, e] * gu[a_cols[e]]
         for i in range(nx):
-            acc = c[k, i]
-            if k > 0:
-                acc += x_out[k - 1, i]
-            for a in range(m):
-                acc -= br[i, a] * v[a]
-            x_out[k, i] = acc
+            x_out[k, i] = c[k, i] + gu[i] + (x_out[k - 1, i] if k > 0 else 0.0)
         if k > 0:
             for e in range(n_off):
                 x_out[k, a_rows[e]] += a_off[k, e] * x_out[k - 1, a_cols[e]]
@@ -373,38 +404,36 @@ def _foot_rows(f: np.ndarray, k: int, leg: int, mu: float, out: np.ndarray) -> N
 
 
 @njit
-def _dual_product(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, b: np.ndarray, contact: np.ndarray,
-                  mu: float, y_f: np.ndarray, y_t: np.ndarray, y_m: np.ndarray, costate: np.ndarray,
-                  out_x: np.ndarray, out_u: np.ndarray) -> None:
+def _dual_product(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray,
+                  contact: np.ndarray, mu: float, y_f: np.ndarray, y_t: np.ndarray, y_m: np.ndarray,
+                  costate: np.ndarray, out_x: np.ndarray, out_u: np.ndarray) -> None:
     """Cᵀ y + Dᵀ y_D with y_D = −ν (D w = X_k − A_k X_{k−1} − B_k U_k): on X_k, C_xᵀ y − ν_k + A_{k+1}ᵀ ν_{k+1};
     on U_k, C_uᵀ y + B_kᵀ ν_k (swing feet's entries 0: not variables)."""
     n, nx = out_x.shape
     n_w = y_t.shape[1]
+    half = np.empty(nx)
     for k in range(n):
         for i in range(nx):
             out_x[k, i] = -costate[k, i] + (costate[k + 1, i] if k + 1 < n else 0.0)
         if k + 1 < n:
             for e in range(a_rows.shape[0]):
                 out_x[k, a_cols[e]] += a_off[k + 1, e] * costate[k + 1, a_rows[e]]
+        ck = costate[k]
+        _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, 0, half, True)  # fills half
         for wh in range(n_w):
             out_x[k, N_BASE + wh] += y_m[k, wh]
             j = N_FORCES + wh
-            acc = y_t[k, wh]
-            for i in range(nx):
-                acc += b[k, i, j] * costate[k, i]
-            out_u[k, j] = acc
+            out_u[k, j] = y_t[k, wh] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, j, half, False)
         for leg in range(N_LEGS):
+            ix = 3 * leg
             if not contact[k, leg]:
-                out_u[k, 3 * leg] = out_u[k, 3 * leg + 1] = out_u[k, 3 * leg + 2] = 0.0
+                out_u[k, ix] = out_u[k, ix + 1] = out_u[k, ix + 2] = 0.0
                 continue
             yf = y_f[k, leg]
-            fx, fy, fz = yf[1] + yf[2], yf[3] + yf[4], yf[0] + mu * (yf[2] - yf[1] + yf[4] - yf[3])
-            for i in range(nx):
-                ci = costate[k, i]
-                fx += b[k, i, 3 * leg] * ci
-                fy += b[k, i, 3 * leg + 1] * ci
-                fz += b[k, i, 3 * leg + 2] * ci
-            out_u[k, 3 * leg], out_u[k, 3 * leg + 1], out_u[k, 3 * leg + 2] = fx, fy, fz
+            out_u[k, ix] = yf[1] + yf[2] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, ix, half, False)
+            out_u[k, ix + 1] = yf[3] + yf[4] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, ix + 1, half, False)
+            out_u[k, ix + 2] = (yf[0] + mu * (yf[2] - yf[1] + yf[4] - yf[3])
+                                + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, ix + 2, half, False))
 
 
 @njit
@@ -430,7 +459,7 @@ def _support(dy: float, lo: float, hi: float) -> float:
 
 
 @njit
-def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray, q_weights: np.ndarray,
+def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray, q_x: np.ndarray, q_weights: np.ndarray,
                r_diag: np.ndarray, contact: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray, mu: float,
                tau_max: float, mom_lo: np.ndarray, mom_hi: np.ndarray, d_x: np.ndarray, d_u: np.ndarray,
                e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, cost_scale: float, settings_f: np.ndarray,
@@ -441,7 +470,7 @@ def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray,
     info = [iterations, primal residual, dual residual, ρ] (residuals of the equilibrated QP, ∞-norm).
     """
     n, nx = c.shape
-    nu = b.shape[2]
+    nu = g_vals.shape[1]
     n_w = mom_lo.shape[1]
     eps_abs, eps_rel, eps_pinf, sigma, alpha = settings_f[0], settings_f[1], settings_f[2], settings_f[3], settings_f[4]
     rho_min, rho_max, rho_eq_scale, adapt_tol = settings_f[5], settings_f[6], settings_f[7], settings_f[8]
@@ -486,9 +515,8 @@ def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray,
     q_diag = np.empty((n, nx))
     r_mat = np.empty((n, nu, nu))
     chol = np.empty((n, nu, nu))
-    gain = np.empty((n, nu, nx))
+    gain = np.empty((n, nx, nu))
     pc = np.empty((n, nx))
-    b_red = np.empty((n, nx, nu))
     idx = np.zeros((n, nu), dtype=np.intp)
     n_in = np.zeros(n, dtype=np.intp)
     w = np.empty((n, nu))
@@ -515,8 +543,8 @@ def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray,
             _set_rho(rho, contact, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t, e_m, cost_scale,
                      rho_min, rho_eq_scale, rho_f, rho_t, rho_m)
             _kkt_matrices(q_weights, r_diag, sig_x, sig_u, mu, contact, rho_f, rho_t, rho_m, q_diag, r_mat)
-            if not factorize(A_OFF_ROWS, A_OFF_COLS, a_off, b, c, q_diag, r_mat, active, chol, gain, pc, b_red,
-                             idx, n_in):
+            if not factorize(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, c, q_diag, r_mat, active, chol, gain,
+                             pc, idx, n_in):
                 status = NUMERICAL_FAILURE
                 break
             refactor = False
@@ -541,8 +569,8 @@ def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray,
                     r_lin[k, ix] -= t[1] + t[2]
                     r_lin[k, ix + 1] -= t[3] + t[4]
                     r_lin[k, ix + 2] -= t[0] + mu * (t[2] - t[1] + t[4] - t[3])
-        riccati_solve(A_OFF_ROWS, A_OFF_COLS, a_off, c, q_diag, q_lin, r_lin, chol, gain, pc, b_red, idx, n_in,
-                      w, xt, ut, nut)
+        riccati_solve(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, c, q_diag, q_lin, r_lin, chol, gain, pc, idx,
+                      n_in, w, xt, ut, nut)
         # Relaxation, projection, dual update.
         for k in range(n):
             for i in range(nx):
@@ -602,7 +630,7 @@ def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray,
                 prim_res = max(prim_res, e * abs(x[k, N_BASE + wh] - z_m[k, wh]))
                 cw_norm = max(cw_norm, e * abs(x[k, N_BASE + wh]))
                 z_norm = max(z_norm, e * abs(z_m[k, wh]))
-        _dual_product(A_OFF_ROWS, A_OFF_COLS, a_off, b, contact, mu, y_f, y_t, y_m, costate, at_x, at_u)
+        _dual_product(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, contact, mu, y_f, y_t, y_m, costate, at_x, at_u)
         dual_res = pw_norm = aty_norm = q_norm = 0.0
         for k in range(n):
             for i in range(nx):
@@ -627,7 +655,7 @@ def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray,
                     and dual_res <= eps_abs + eps_rel * max(pw_norm, aty_norm, q_norm)):
                 status = SOLVED
                 break
-            if _primal_infeasible(a_off, b, c, contact, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t,
+            if _primal_infeasible(a_off, g_rows, g_vals, c, contact, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t,
                                   e_m, d_x, d_u, active, dy_f, dy_t, dy_m, d_costate, eps_pinf, at_x, at_u):
                 status = PRIMAL_INFEASIBLE
                 break
@@ -648,7 +676,7 @@ def admm_solve(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, q_x: np.ndarray,
 
 
 @njit
-def _primal_infeasible(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, contact: np.ndarray, mu: float,
+def _primal_infeasible(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray, contact: np.ndarray, mu: float,
                        force_lo: np.ndarray, force_hi: np.ndarray, tau_max: float, mom_lo: np.ndarray,
                        mom_hi: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, d_x: np.ndarray,
                        d_u: np.ndarray, active: np.ndarray, dy_f: np.ndarray, dy_t: np.ndarray, dy_m: np.ndarray,
@@ -675,7 +703,8 @@ def _primal_infeasible(a_off: np.ndarray, b: np.ndarray, c: np.ndarray, contact:
             support -= c[k, i] * d_costate[k, i]
     if norm_dy < 1e-30 or support >= -eps_pinf * norm_dy:
         return False
-    _dual_product(A_OFF_ROWS, A_OFF_COLS, a_off, b, contact, mu, dy_f, dy_t, dy_m, d_costate, at_x, at_u)
+    _dual_product(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, contact, mu, dy_f, dy_t, dy_m, d_costate, at_x,
+                  at_u)
     for k in range(n):
         for i in range(nx):
             if d_x[k, i] * abs(at_x[k, i]) > eps_pinf * norm_dy:
@@ -707,7 +736,8 @@ class RiccatiAdmm:
         self._limits = (np.asarray(force_lo, float), np.asarray(force_hi, float), float(mu), float(torque_max_nm))
         self._scaling = tuple(np.ascontiguousarray(a, float) for a in (d_x, d_u, e_f, e_t, e_m)) + (float(cost_scale),)
         self._settings_f, self._settings_i = settings.packed()
-        self._a_off, self._b, self._c = np.empty((n, len(A_OFF_ROWS))), np.empty((n, nx, nu)), np.empty((n, nx))
+        self._a_off, self._c = np.empty((n, len(A_OFF_ROWS))), np.empty((n, nx))
+        self._g_rows, self._g_vals = input_rows(n_w), np.empty((n, nu, G_PER_COLUMN))
         self._it, self._good = np.empty(iterate_size(n, nx, nu, n_w)), np.empty(iterate_size(n, nx, nu, n_w))
         self._n_z = n * (nx + nu)
         self.info = np.zeros(4)  # iterations, primal and dual residual, ρ
@@ -724,8 +754,8 @@ class RiccatiAdmm:
         """Linearize at yaw_rad (N,) and feet (N, 4, 3), solve from the warm start: (status, z) with
         z = [X (N·nx), U (N·nu)] a view of the iterate (valid until the next solve; the last accepted one
         if the status is not SOLVED). q_x (N, nx): linear state cost; momentum bounds (N, n_w)."""
-        stage_dynamics(yaw_rad, feet_rel_com_world_m, *self._model, x0_local, self._a_off, self._b, self._c)
-        status = admm_solve(self._a_off, self._b, self._c, q_x, *self._weights, contact, *self._limits[:3],
+        stage_dynamics(yaw_rad, feet_rel_com_world_m, *self._model, x0_local, self._a_off, self._g_vals, self._c)
+        status = admm_solve(self._a_off, self._g_rows, self._g_vals, self._c, q_x, *self._weights, contact, *self._limits[:3],
                             self._limits[3], momentum_lo, momentum_hi, *self._scaling, self._settings_f,
                             self._settings_i, self._it, self._good, self.info)
         return status, self._it[: self._n_z]
