@@ -18,8 +18,8 @@ row scaling E, cost scale c, written in unscaled variables: σ_i = σ / (c D_i²
 The dynamics are equality rows kept exact in the x-update (OSQP's equality rows with ρ → ∞, whose dual update
 is then exactly the relaxation of ν); ν are their multipliers (the costates). The x-update is a stage LQR
 solved by a backward Riccati recursion (`factorize`, once per ρ) and a backward/forward sweep (`riccati_solve`,
-once per iteration). Stopping tests, ρ adaptation and the primal-infeasibility certificate are OSQP's, on the
-equilibrated QP (the dynamics rows with unit scaling). The QP is never unbounded (every input is boxed and
+once per iteration). Stopping tests (primal and dual residuals, duality gap), ρ adaptation and the primal-infeasibility
+certificate are OSQP's, on the equilibrated QP (the dynamics rows with unit scaling). The QP is never unbounded (every input is boxed and
 x_0 fixed), so there is no dual-infeasibility test.
 """
 
@@ -48,17 +48,23 @@ STATUS_TEXT = {SOLVED: "solved", MAX_ITER: "maximum iterations reached",
 
 @dataclass(frozen=True)
 class AdmmSettings:
-    """OSQP's settings of the same names (`check_termination`: iterations between stopping tests)."""
+    """OSQP's settings of the same names (`check_termination`: iterations between stopping tests).
 
-    eps_abs: float = 2e-2
-    eps_rel: float = 1e-2
+    eps: exact dynamics let the residual tests pass one iteration after a warm start while the forces are still
+    about 0.2 N off; a small relative part keeps the first-step force error within OSQP's at eps 1e-3 (measured
+    by benchmarks/mpc_tick.py). adaptive_rho_interval: OSQP 1.x's default (25 moved ρ at contact changes to
+    values that slowed the following ticks).
+    """
+
+    eps_abs: float = 1e-3
+    eps_rel: float = 1e-5
     eps_prim_inf: float = 1e-4
     rho: float = 0.07
     sigma: float = 1e-6
     alpha: float = 1.6
     max_iter: int = 250
     check_termination: int = 1
-    adaptive_rho_interval: int = 25
+    adaptive_rho_interval: int = 50
     adaptive_rho_tolerance: float = 5.0
     rho_min: float = 1e-6
     rho_max: float = 1e6
@@ -652,7 +658,9 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
             break
         if check:
             if (prim_res <= eps_abs + eps_rel * max(cw_norm, z_norm)
-                    and dual_res <= eps_abs + eps_rel * max(pw_norm, aty_norm, q_norm)):
+                    and dual_res <= eps_abs + eps_rel * max(pw_norm, aty_norm, q_norm)
+                    and _gap_small(x, u, q_x, q_weights, r_diag, active, contact, force_lo, force_hi, tau_max, mom_lo,
+                                   mom_hi, y_f, y_t, y_m, costate, c, cost_scale, eps_abs, eps_rel)):
                 status = SOLVED
                 break
             if _primal_infeasible(a_off, g_rows, g_vals, c, contact, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t,
@@ -673,6 +681,33 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
     else:
         it[:] = good
     return status
+
+
+@njit
+def _gap_small(x: np.ndarray, u: np.ndarray, q_x: np.ndarray, q_weights: np.ndarray, r_diag: np.ndarray,
+               active: np.ndarray, contact: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray, tau_max: float,
+               mom_lo: np.ndarray, mom_hi: np.ndarray, y_f: np.ndarray, y_t: np.ndarray, y_m: np.ndarray,
+               costate: np.ndarray, c: np.ndarray, cost_scale: float, eps_abs: float, eps_rel: float) -> bool:
+    """OSQP's duality-gap test, equilibrated: c |wᵀPw + qᵀw + S(y)| ≤ eps_abs + eps_rel c max(|wᵀPw|, |qᵀw|,
+    |S(y)|), S the support function of the bounds (the dynamics rows contribute b_Dᵀ y_D = −Σ c_kᵀ ν_k)."""
+    n, nx = x.shape
+    n_w = y_t.shape[1]
+    wpw = qw = sup = 0.0
+    for k in range(n):
+        for i in range(nx):
+            wpw += q_weights[i] * x[k, i] * x[k, i]
+            qw += q_x[k, i] * x[k, i]
+            sup -= c[k, i] * costate[k, i]
+        for j in range(u.shape[1]):
+            if active[k, j]:
+                wpw += r_diag[j] * u[k, j] * u[k, j]
+        for leg in range(N_LEGS):
+            if contact[k, leg]:
+                for j in range(ROWS_PER_FOOT):
+                    sup += _support(y_f[k, leg, j], force_lo[j], force_hi[j])
+        for wh in range(n_w):
+            sup += _support(y_t[k, wh], -tau_max, tau_max) + _support(y_m[k, wh], mom_lo[k, wh], mom_hi[k, wh])
+    return cost_scale * abs(wpw + qw + sup) <= eps_abs + eps_rel * cost_scale * max(abs(wpw), abs(qw), abs(sup))
 
 
 @njit
