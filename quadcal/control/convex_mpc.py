@@ -321,7 +321,8 @@ class ConvexMpc:
 
     failures: int
 
-    def __init__(self, cfg: MpcConfig) -> None:
+    def __init__(self, cfg: MpcConfig, admm_settings: riccati_admm.AdmmSettings = riccati_admm.AdmmSettings()) -> None:
+        """admm_settings: the structured solver's (cfg.solver == "riccati_admm")."""
         self.cfg = cfg
         n, nx = cfg.horizon, cfg.nx
         self._roll_axis_components = cfg.wheel_axes[:, 0]  # ρ_x = Σ_j W_jx ρ_j
@@ -362,12 +363,12 @@ class ConvexMpc:
         if cfg.wheel is not None:
             row_unit[lay.momentum_row0 :] = np.tile(self._momentum_max, n)
         self._qp = _ScaledQp(p_diag, lay.matrix, lay.dynamic_pos, self._l, self._u, var_unit, row_unit)
-        self._structured = None if cfg.solver == "osqp" else self._structured_solver(r_diag)
+        self._structured = None if cfg.solver == "osqp" else self._structured_solver(r_diag, admm_settings)
         self.osqp_fallbacks = 0  # ticks the structured solver failed and OSQP solved instead
         self._warm_up()
         self.reset()
 
-    def _structured_solver(self, r_diag: np.ndarray) -> riccati_admm.RiccatiAdmm:
+    def _structured_solver(self, r_diag: np.ndarray, settings: riccati_admm.AdmmSettings) -> riccati_admm.RiccatiAdmm:
         """The Riccati ADMM on this QP, with OSQP's equilibration of it (so that eps means the same)."""
         cfg, lay, qp = self.cfg, self._layout, self._qp
         n, nx, n_w = cfg.horizon, cfg.nx, cfg.n_wheels
@@ -380,7 +381,7 @@ class ConvexMpc:
             d_x=d[: lay.n_state_vars].reshape(n, nx), d_u=d[lay.n_state_vars :].reshape(n, cfg.nu),
             e_f=e[lay.force_row0 : lay.torque_row0].reshape(n, srb.N_LEGS, kernels.ROWS_PER_FOOT),
             e_t=e[lay.torque_row0 : lay.momentum_row0].reshape(n, n_w), e_m=e[lay.momentum_row0 :].reshape(n, n_w),
-            cost_scale=qp.cost_scale)
+            cost_scale=qp.cost_scale, settings=settings)
 
     def _warm_up(self) -> None:
         """Load the compiled kernels (`quadcal.jit`) and run OSQP once, on a standing robot, so that the first
@@ -424,8 +425,13 @@ class ConvexMpc:
             self._u, self._q)
         if not finite:
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
-        t1 = time.perf_counter()
-        status, z = self._solve_osqp() if self._structured is None else self._solve_structured(x0, feet, contact)
+        if self._structured is None:
+            accepted = self._qp.update(self._q, self._l, self._u, dynamic)
+            t1 = time.perf_counter()
+            status, z = self._qp.solve() if accepted else ("update rejected", None)
+        else:
+            t1 = time.perf_counter()
+            status, z = self._solve_structured(x0, feet, contact)
         t2 = time.perf_counter()
         build_ms, solve_ms = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
         if z is None:
