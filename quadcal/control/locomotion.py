@@ -44,7 +44,7 @@ def mpc_config(profile: Profile, kin: RobotKinematics, q_stand: np.ndarray, use_
                      fz_min_n=s.fz_min_n, fz_max_n=s.fz_max_n,
                      q_weights=np.r_[s.q_rpy, s.q_com_m, s.q_ang_vel, s.q_lin_vel, q_w],
                      r_force=s.r_force, r_wheel_torque=s.r_wheel_torque, wheel=wheel,
-                     k_phi_rad_per_nms=s.k_phi_rad_per_nms if wheel is not None else 0.0)
+                     k_phi_rad_per_nms=s.k_phi_rad_per_nms if wheel is not None else 0.0, solver=s.solver)
 
 
 def line_com_reference_y(line_y_m: float, com_height_m: float, k_phi_rad_per_nms: float, rho_x_nms: float) -> float:

@@ -256,3 +256,21 @@ def test_three_wheels_match_tight_osqp(monkeypatch):
     assert res.status == "solved"
     np.testing.assert_allclose(res.plan_forces, ref.plan_forces, rtol=0, atol=1e-3)
     np.testing.assert_allclose(res.plan_wheel_torque, ref.plan_wheel_torque, rtol=0, atol=1e-5)
+
+
+def test_profile_selects_the_solver(write_yaml):
+    """`mpc.solver` in a profile reaches the locomotion controller's MPC; a misspelt one is a ProfileError
+    naming the key."""
+    from quadcal.control.locomotion import mpc_config
+    from quadcal.errors import ProfileError
+    from quadcal.model.kinematics import RobotKinematics
+    from quadcal.profile import load_profile
+
+    path = write_yaml("rw.yaml", "inherits: a1_rw\nname: rw\nmpc:\n  solver: riccati_admm\n")
+    profile = load_profile(path).profile
+    kin = RobotKinematics(profile)
+    cfg = mpc_config(profile, kin, np.tile(profile.gains.stand_q_rad, 4), use_wheels=True)
+    assert profile.mpc.solver == cfg.solver == "riccati_admm"
+    assert load_profile("a1_rw").profile.mpc.solver == "osqp"
+    with pytest.raises(ProfileError, match=r"mpc\.solver.*osqp, riccati_admm"):
+        load_profile(write_yaml("bad.yaml", "inherits: a1_rw\nname: bad\nmpc:\n  solver: riccati\n"))
