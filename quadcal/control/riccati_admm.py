@@ -310,11 +310,12 @@ def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_r
         m = n_in[k]
         lk = chol[k]
         for a in range(m):
-            acc = w[k, a]
-            if k > 0:
-                for i in range(nx):
-                    acc += gain[k, i, a] * x_out[k - 1, i]
-            v[a] = acc
+            v[a] = w[k, a]
+        if k > 0:
+            for i in range(nx):  # v += Y_k X_{k−1}, over the rows of Y_kᵀ (contiguous)
+                xi = x_out[k - 1, i]
+                for a in range(m):
+                    v[a] += gain[k, i, a] * xi
         for a in range(m - 1, -1, -1):
             acc = v[a]
             for e in range(a + 1, m):
