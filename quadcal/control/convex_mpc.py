@@ -20,6 +20,10 @@ matrix and new bounds (all of them computed in one compiled kernel, `mpc_kernels
 warm-starts from the previous solution. The solution is projected onto the friction pyramid and the torque
 limit (removing violations within the solver tolerance). A failed or non-finite solve falls back to the
 previous plan's next step.
+
+`MpcConfig.solver = "riccati_admm"` solves the same QP (same values, same equilibration) with
+`riccati_admm` instead: OSQP's iteration on the stage form, dynamics exact, KKT solves by a Riccati
+recursion; a tick it does not solve goes to OSQP, and only if OSQP fails too to the previous plan.
 """
 
 import time
@@ -317,9 +321,15 @@ class _ScaledQp:
 
 
 class ConvexMpc:
-    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick."""
+    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick (or the
+    structured solver on the same QP, OSQP its fallback).
+
+    build_ms: the QP's values (and, for OSQP, their update and refactorization); solve_ms: the solve (for
+    riccati_admm its factorization too).
+    """
 
     failures: int
+    osqp_fallbacks: int
 
     def __init__(self, cfg: MpcConfig, admm_settings: riccati_admm.AdmmSettings = riccati_admm.AdmmSettings()) -> None:
         """admm_settings: the structured solver's (cfg.solver == "riccati_admm")."""
@@ -431,7 +441,7 @@ class ConvexMpc:
             status, z = self._qp.solve() if accepted else ("update rejected", None)
         else:
             t1 = time.perf_counter()
-            status, z = self._solve_structured(x0, feet, contact)
+            status, z = self._solve_structured(self._structured, x0, feet, contact)
         t2 = time.perf_counter()
         build_ms, solve_ms = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
         if z is None:
@@ -451,17 +461,18 @@ class ConvexMpc:
             return "update rejected", None
         return self._qp.solve()
 
-    def _solve_structured(self, x0: np.ndarray, feet: np.ndarray, contact: np.ndarray) -> tuple[str, np.ndarray | None]:
+    def _solve_structured(self, solver: riccati_admm.RiccatiAdmm, x0: np.ndarray, feet: np.ndarray,
+                          contact: np.ndarray) -> tuple[str, np.ndarray | None]:
         """The Riccati ADMM on this tick's QP (linearized as `kernels.tick_values` did); OSQP if it fails."""
         n, nx, lay = self.cfg.horizon, self.cfg.nx, self._layout
         yaw = np.empty(n)
         yaw[0], yaw[1:] = x0[2], self._x_ref[:-1, 2]
         momentum_lo = self._l[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
         momentum_hi = self._u[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
-        code, z = self._structured.solve(yaw, feet, x0 - self._origin, self._q[: n * nx].reshape(n, nx), contact,
-                                         momentum_lo, momentum_hi)
+        code, iterate = solver.solve(yaw, feet, x0 - self._origin, self._q[: n * nx].reshape(n, nx), contact,
+                                     momentum_lo, momentum_hi)
         if code == riccati_admm.SOLVED:
-            return "solved", z.copy()
+            return "solved", iterate.copy()
         self.osqp_fallbacks += 1
         status, z = self._solve_osqp()
         return f"{status} (osqp after riccati_admm: {riccati_admm.STATUS_TEXT[code]})", z

@@ -18,9 +18,10 @@ row scaling E, cost scale c, written in unscaled variables: σ_i = σ / (c D_i²
 The dynamics are equality rows kept exact in the x-update (OSQP's equality rows with ρ → ∞, whose dual update
 is then exactly the relaxation of ν); ν are their multipliers (the costates). The x-update is a stage LQR
 solved by a backward Riccati recursion (`factorize`, once per ρ) and a backward/forward sweep (`riccati_solve`,
-once per iteration). Stopping tests (primal and dual residuals, duality gap), ρ adaptation and the primal-infeasibility
-certificate are OSQP's, on the equilibrated QP (the dynamics rows with unit scaling). The QP is never unbounded (every input is boxed and
-x_0 fixed), so there is no dual-infeasibility test.
+once per iteration). Stopping tests (primal and dual residuals, duality gap), ρ adaptation and the
+primal-infeasibility certificate are OSQP's, on the equilibrated QP (the dynamics rows with unit scaling).
+The QP is never unbounded (every input is boxed and x_0 fixed), so there is no dual-infeasibility test.
+A tick costs one factorization (more only if ρ adapts) and one sweep per iteration.
 """
 
 from __future__ import annotations
@@ -115,7 +116,8 @@ def stage_dynamics(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: 
     for k in range(n):
         cs, sn = math.cos(yaw_rad[k]), math.sin(yaw_rad[k])
         rz[0, 0], rz[0, 1], rz[1, 0], rz[1, 1] = cs, -sn, sn, cs
-        a_off[k, 0], a_off[k, 1], a_off[k, 2], a_off[k, 3], a_off[k, 4] = cs * dt_s, sn * dt_s, -sn * dt_s, cs * dt_s, dt_s
+        a_off[k, 0], a_off[k, 1], a_off[k, 2], a_off[k, 3] = cs * dt_s, sn * dt_s, -sn * dt_s, cs * dt_s
+        a_off[k, 4] = dt_s
         a_off[k, 5] = a_off[k, 6] = a_off[k, 7] = dt_s
         for i in range(3):
             for j in range(3):
@@ -125,7 +127,8 @@ def stage_dynamics(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: 
             for j in range(3):
                 m_inv[i, j] = tmp[i, 0] * rz[j, 0] + tmp[i, 1] * rz[j, 1] + tmp[i, 2] * rz[j, 2]
         for leg in range(N_LEGS):
-            px, py, pz = feet_rel_com_world_m[k, leg, 0], feet_rel_com_world_m[k, leg, 1], feet_rel_com_world_m[k, leg, 2]
+            px, py, pz = feet_rel_com_world_m[k, leg, 0], feet_rel_com_world_m[k, leg, 1], \
+                feet_rel_com_world_m[k, leg, 2]
             for i in range(3):  # row i of M [p]×, [p]× = [[0, −pz, py], [pz, 0, −px], [−py, px, 0]]
                 g_vals[k, 3 * leg, i] = dt_s * (m_inv[i, 1] * pz - m_inv[i, 2] * py)
                 g_vals[k, 3 * leg + 1, i] = dt_s * (-m_inv[i, 0] * pz + m_inv[i, 2] * px)
@@ -466,7 +469,8 @@ def _support(dy: float, lo: float, hi: float) -> float:
 
 
 @njit
-def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray, q_x: np.ndarray, q_weights: np.ndarray,
+def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray, q_x: np.ndarray,
+               q_weights: np.ndarray,
                r_diag: np.ndarray, contact: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray, mu: float,
                tau_max: float, mom_lo: np.ndarray, mom_hi: np.ndarray, d_x: np.ndarray, d_u: np.ndarray,
                e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, cost_scale: float, settings_f: np.ndarray,
@@ -664,7 +668,8 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
                                    mom_hi, y_f, y_t, y_m, costate, c, cost_scale, eps_abs, eps_rel)):
                 status = SOLVED
                 break
-            if _primal_infeasible(a_off, g_rows, g_vals, c, contact, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t,
+            if _primal_infeasible(a_off, g_rows, g_vals, c, contact, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi,
+                                  e_f, e_t,
                                   e_m, d_x, d_u, active, dy_f, dy_t, dy_m, d_costate, eps_pinf, at_x, at_u):
                 status = PRIMAL_INFEASIBLE
                 break
@@ -712,7 +717,8 @@ def _gap_small(x: np.ndarray, u: np.ndarray, q_x: np.ndarray, q_weights: np.ndar
 
 
 @njit
-def _primal_infeasible(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray, contact: np.ndarray, mu: float,
+def _primal_infeasible(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray,
+                       contact: np.ndarray, mu: float,
                        force_lo: np.ndarray, force_hi: np.ndarray, tau_max: float, mom_lo: np.ndarray,
                        mom_hi: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, d_x: np.ndarray,
                        d_u: np.ndarray, active: np.ndarray, dy_f: np.ndarray, dy_t: np.ndarray, dy_m: np.ndarray,
@@ -766,11 +772,15 @@ class RiccatiAdmm:
         n, n_w = horizon, len(wheel_axes_in_base)
         nx, nu = N_BASE + n_w, N_FORCES + n_w
         self.settings = settings
-        self._model = (dt_s, np.linalg.inv(inertia_base_kgm2), np.ascontiguousarray(wheel_axes_in_base, float),
-                       mass_kg, gravity_m_s2)
-        self._weights = (np.asarray(q_weights, float), np.asarray(r_diag, float))
-        self._limits = (np.asarray(force_lo, float), np.asarray(force_hi, float), float(mu), float(torque_max_nm))
-        self._scaling = tuple(np.ascontiguousarray(a, float) for a in (d_x, d_u, e_f, e_t, e_m)) + (float(cost_scale),)
+        self._dt_s, self._mass_kg, self._gravity_m_s2 = float(dt_s), float(mass_kg), float(gravity_m_s2)
+        self._inertia_inv = np.linalg.inv(inertia_base_kgm2)
+        self._axes = np.ascontiguousarray(wheel_axes_in_base, float).reshape(n_w, 3)
+        self._q_weights, self._r_diag = np.asarray(q_weights, float), np.asarray(r_diag, float)
+        self._force_lo, self._force_hi = np.asarray(force_lo, float), np.asarray(force_hi, float)
+        self._mu, self._torque_max = float(mu), float(torque_max_nm)
+        self._d_x, self._d_u = np.ascontiguousarray(d_x, float), np.ascontiguousarray(d_u, float)
+        self._e_f, self._e_t, self._e_m = (np.ascontiguousarray(a, float) for a in (e_f, e_t, e_m))
+        self._cost_scale = float(cost_scale)
         self._settings_f, self._settings_i = settings.packed()
         self._a_off, self._c = np.empty((n, len(A_OFF_ROWS))), np.empty((n, nx))
         self._g_rows, self._g_vals = input_rows(n_w), np.empty((n, nu, G_PER_COLUMN))
@@ -790,8 +800,10 @@ class RiccatiAdmm:
         """Linearize at yaw_rad (N,) and feet (N, 4, 3), solve from the warm start: (status, z) with
         z = [X (N·nx), U (N·nu)] a view of the iterate (valid until the next solve; the last accepted one
         if the status is not SOLVED). q_x (N, nx): linear state cost; momentum bounds (N, n_w)."""
-        stage_dynamics(yaw_rad, feet_rel_com_world_m, *self._model, x0_local, self._a_off, self._g_vals, self._c)
-        status = admm_solve(self._a_off, self._g_rows, self._g_vals, self._c, q_x, *self._weights, contact, *self._limits[:3],
-                            self._limits[3], momentum_lo, momentum_hi, *self._scaling, self._settings_f,
+        stage_dynamics(yaw_rad, feet_rel_com_world_m, self._dt_s, self._inertia_inv, self._axes, self._mass_kg,
+                       self._gravity_m_s2, x0_local, self._a_off, self._g_vals, self._c)
+        status = admm_solve(self._a_off, self._g_rows, self._g_vals, self._c, q_x, self._q_weights, self._r_diag,
+                            contact, self._force_lo, self._force_hi, self._mu, self._torque_max, momentum_lo, momentum_hi,
+                            self._d_x, self._d_u, self._e_f, self._e_t, self._e_m, self._cost_scale, self._settings_f,
                             self._settings_i, self._it, self._good, self.info)
         return status, self._it[: self._n_z]
