@@ -803,7 +803,7 @@ class RiccatiAdmm:
         stage_dynamics(yaw_rad, feet_rel_com_world_m, self._dt_s, self._inertia_inv, self._axes, self._mass_kg,
                        self._gravity_m_s2, x0_local, self._a_off, self._g_vals, self._c)
         status = admm_solve(self._a_off, self._g_rows, self._g_vals, self._c, q_x, self._q_weights, self._r_diag,
-                            contact, self._force_lo, self._force_hi, self._mu, self._torque_max, momentum_lo, momentum_hi,
-                            self._d_x, self._d_u, self._e_f, self._e_t, self._e_m, self._cost_scale, self._settings_f,
-                            self._settings_i, self._it, self._good, self.info)
+                            contact, self._force_lo, self._force_hi, self._mu, self._torque_max, momentum_lo,
+                            momentum_hi, self._d_x, self._d_u, self._e_f, self._e_t, self._e_m, self._cost_scale,
+                            self._settings_f, self._settings_i, self._it, self._good, self.info)
         return status, self._it[: self._n_z]
