@@ -28,6 +28,7 @@ import scipy.sparse as sp
 from quadcal.control import convex_mpc
 from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput
+from quadcal.control.riccati_admm import AdmmSettings
 from quadcal.control.locomotion import mpc_config
 from quadcal.experiments.run_mpc import TIMELINE
 from quadcal.profile import load_profile
@@ -144,13 +145,17 @@ def _stats(values: np.ndarray) -> dict[str, float]:
 
 
 def solvers(cfg: MpcConfig) -> dict[str, ConvexMpc]:
-    """The MPCs compared: the structured solver, today's OSQP path at its own and at eps 1e-3 settings, and
-    the tight reference (OSQP at eps 1e-8, as many iterations as it takes; not timed)."""
+    """The MPCs compared: the structured solver at its settings and at the OSQP path's eps, today's OSQP path at
+    its own and at eps 1e-3 settings, and the tight reference (OSQP at eps 1e-8, as many iterations as it takes;
+    not timed)."""
     def osqp_mpc(**settings) -> ConvexMpc:
         with patch.dict(convex_mpc._OSQP_SETTINGS, settings):
             return ConvexMpc(cfg)
 
-    return {"riccati_admm": ConvexMpc(replace(cfg, solver="riccati_admm")), "osqp": osqp_mpc(),
+    structured = replace(cfg, solver="riccati_admm")
+    return {"riccati_admm": ConvexMpc(structured),
+            "riccati_admm_eps2e-2": ConvexMpc(structured, AdmmSettings(eps_abs=2e-2, eps_rel=1e-2)),
+            "osqp": osqp_mpc(),
             "osqp_eps1e-3": osqp_mpc(eps_abs=1e-3, eps_rel=1e-3),
             "reference": osqp_mpc(eps_abs=1e-8, eps_rel=1e-8, max_iter=200000)}
 
@@ -189,9 +194,9 @@ def compare(cfg: MpcConfig, inputs: list[MpcInput], naive_every: int) -> dict:
             entry.update(fallbacks=mpcs[name].failures, force_error_n=_stats(error_n))
         out[name] = entry
     base = out["osqp"]["tick_ms"]
-    out["riccati_admm"]["osqp_fallbacks"] = mpcs["riccati_admm"].osqp_fallbacks
-    out["riccati_admm"]["ratio_to_osqp"] = {k: round(out["riccati_admm"]["tick_ms"][k] / base[k], 3)
-                                            for k in ("median", "p99", "max")}
+    for name in ("riccati_admm", "riccati_admm_eps2e-2"):
+        out[name]["osqp_fallbacks"] = mpcs[name].osqp_fallbacks
+        out[name]["ratio_to_osqp"] = {k: round(out[name]["tick_ms"][k] / base[k], 3) for k in ("median", "p99", "max")}
     return out
 
 
