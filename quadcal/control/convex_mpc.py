@@ -20,6 +20,10 @@ matrix and new bounds (all of them computed in one compiled kernel, `mpc_kernels
 warm-starts from the previous solution. The solution is projected onto the friction pyramid and the torque
 limit (removing violations within the solver tolerance). A failed or non-finite solve falls back to the
 previous plan's next step.
+
+`MpcConfig.solver = "riccati_admm"` solves the same QP (same values, same equilibration) with
+`riccati_admm` instead: OSQP's iteration on the stage form, dynamics exact, KKT solves by a Riccati
+recursion; a tick it does not solve goes to OSQP, and only if OSQP fails too to the previous plan.
 """
 
 import time
@@ -30,6 +34,7 @@ import osqp
 import scipy.sparse as sp
 
 from quadcal.control import mpc_kernels as kernels
+from quadcal.control import riccati_admm
 from quadcal.control import srb_model as srb
 from quadcal.errors import InputError
 from quadcal.stop_signals import solve_passing_sigint
@@ -49,6 +54,7 @@ _OSQP_SETTINGS = dict(
 _ACCEPTED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INTERRUPTED = osqp.SolverStatus.OSQP_SIGINT
 _INF = osqp.constant("OSQP_INFTY")  # OSQP's stand-in for an absent bound
+SOLVERS = ("osqp", "riccati_admm")
 
 
 @dataclass(frozen=True)
@@ -76,6 +82,7 @@ class MpcConfig:
     r_wheel_torque: float
     wheel: WheelModel | None = None
     k_phi_rad_per_nms: float = 0.0  # eq. 2.19 gain
+    solver: str = "osqp"  # or "riccati_admm" (`riccati_admm`; OSQP then its fallback)
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.dt_s <= 0.0 or self.mass_kg <= 0.0:
@@ -89,6 +96,8 @@ class MpcConfig:
         if self.wheel is not None and (np.shape(self.wheel.momentum_max_nms) != (self.n_wheels,)
                                        or self.wheel.torque_max_nm <= 0.0):
             raise InputError("MPC wheels need a positive torque limit and one momentum limit per axis")
+        if self.solver not in SOLVERS:
+            raise InputError(f"MPC solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
 
     @property
     def wheel_axes(self) -> np.ndarray:
@@ -268,6 +277,7 @@ class _ScaledQp:
         """var_unit: typical magnitude of each variable; row_unit: unit of each row's tolerance (NaN: free)."""
         d, e, cost_scale = _equilibrate(p_diag, a, var_unit, row_unit)
         self._col, self._row, self._cost_col = d, e, cost_scale * d
+        self.var_scale, self.row_scale, self.cost_scale = d, e, cost_scale
         csc_cols = np.repeat(np.arange(a.shape[1]), np.diff(a.indptr))
         self._dynamic_scale = (e[a.indices] * d[csc_cols])[dynamic_pos]
         self._dynamic_idx = dynamic_pos.astype(np.int32)
@@ -311,11 +321,18 @@ class _ScaledQp:
 
 
 class ConvexMpc:
-    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick."""
+    """Convex MPC with one OSQP problem of fixed sparsity, updated in place and warm-started every tick (or the
+    structured solver on the same QP, OSQP its fallback).
+
+    build_ms: the QP's values (and, for OSQP, their update and refactorization); solve_ms: the solve (for
+    riccati_admm its factorization too).
+    """
 
     failures: int
+    osqp_fallbacks: int
 
-    def __init__(self, cfg: MpcConfig) -> None:
+    def __init__(self, cfg: MpcConfig, admm_settings: riccati_admm.AdmmSettings = riccati_admm.AdmmSettings()) -> None:
+        """admm_settings: the structured solver's (cfg.solver == "riccati_admm")."""
         self.cfg = cfg
         n, nx = cfg.horizon, cfg.nx
         self._roll_axis_components = cfg.wheel_axes[:, 0]  # ρ_x = Σ_j W_jx ρ_j
@@ -356,8 +373,25 @@ class ConvexMpc:
         if cfg.wheel is not None:
             row_unit[lay.momentum_row0 :] = np.tile(self._momentum_max, n)
         self._qp = _ScaledQp(p_diag, lay.matrix, lay.dynamic_pos, self._l, self._u, var_unit, row_unit)
+        self._structured = None if cfg.solver == "osqp" else self._structured_solver(r_diag, admm_settings)
+        self.osqp_fallbacks = 0  # ticks the structured solver failed and OSQP solved instead
         self._warm_up()
         self.reset()
+
+    def _structured_solver(self, r_diag: np.ndarray, settings: riccati_admm.AdmmSettings) -> riccati_admm.RiccatiAdmm:
+        """The Riccati ADMM on this QP, with OSQP's equilibration of it (so that eps means the same)."""
+        cfg, lay, qp = self.cfg, self._layout, self._qp
+        n, nx, n_w = cfg.horizon, cfg.nx, cfg.n_wheels
+        d, e = qp.var_scale, qp.row_scale
+        return riccati_admm.RiccatiAdmm(
+            horizon=n, dt_s=cfg.dt_s, mass_kg=cfg.mass_kg, inertia_base_kgm2=cfg.inertia_base_kgm2,
+            wheel_axes_in_base=cfg.wheel_axes, gravity_m_s2=-srb.GRAVITY_WORLD_M_S2[2], q_weights=self._q_weights,
+            r_diag=r_diag, mu=cfg.mu, force_lo=np.where(self._force_l <= -_INF, -np.inf, self._force_l),
+            force_hi=np.where(self._force_u >= _INF, np.inf, self._force_u), torque_max_nm=self._torque_max,
+            d_x=d[: lay.n_state_vars].reshape(n, nx), d_u=d[lay.n_state_vars :].reshape(n, cfg.nu),
+            e_f=e[lay.force_row0 : lay.torque_row0].reshape(n, srb.N_LEGS, kernels.ROWS_PER_FOOT),
+            e_t=e[lay.torque_row0 : lay.momentum_row0].reshape(n, n_w), e_m=e[lay.momentum_row0 :].reshape(n, n_w),
+            cost_scale=qp.cost_scale, settings=settings)
 
     def _warm_up(self) -> None:
         """Load the compiled kernels (`quadcal.jit`) and run OSQP once, on a standing robot, so that the first
@@ -372,8 +406,11 @@ class ConvexMpc:
     def reset(self) -> None:
         """Forget the previous plan, the warm start and the failure count."""
         self.failures = 0
+        self.osqp_fallbacks = 0
         self._plan: _Plan | None = None
         self._qp.reset()
+        if self._structured is not None:
+            self._structured.reset()
 
     def solve(self, inp: MpcInput) -> MpcResult:
         """One MPC tick: update the QP values, warm-start, solve; fall back on failure."""
@@ -398,9 +435,13 @@ class ConvexMpc:
             self._u, self._q)
         if not finite:
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
-        accepted = self._qp.update(self._q, self._l, self._u, dynamic)
-        t1 = time.perf_counter()
-        status, z = self._qp.solve() if accepted else ("update rejected", None)
+        if self._structured is None:
+            accepted = self._qp.update(self._q, self._l, self._u, dynamic)
+            t1 = time.perf_counter()
+            status, z = self._qp.solve() if accepted else ("update rejected", None)
+        else:
+            t1 = time.perf_counter()
+            status, z = self._solve_structured(self._structured, x0, feet, contact)
         t2 = time.perf_counter()
         build_ms, solve_ms = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
         if z is None:
@@ -413,6 +454,28 @@ class ConvexMpc:
                                    plan.forces, plan.wheel_torque, plan.states)
         self._plan = plan
         return _result(plan, contact[0], status, False, build_ms, solve_ms)
+
+    def _solve_osqp(self) -> tuple[str, np.ndarray | None]:
+        """This tick's values into OSQP, then its solve: (status, z or None)."""
+        if not self._qp.update(self._q, self._l, self._u, self._dynamic):
+            return "update rejected", None
+        return self._qp.solve()
+
+    def _solve_structured(self, solver: riccati_admm.RiccatiAdmm, x0: np.ndarray, feet: np.ndarray,
+                          contact: np.ndarray) -> tuple[str, np.ndarray | None]:
+        """The Riccati ADMM on this tick's QP (linearized as `kernels.tick_values` did); OSQP if it fails."""
+        n, nx, lay = self.cfg.horizon, self.cfg.nx, self._layout
+        yaw = np.empty(n)
+        yaw[0], yaw[1:] = x0[2], self._x_ref[:-1, 2]
+        momentum_lo = self._l[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
+        momentum_hi = self._u[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
+        code, iterate = solver.solve(yaw, feet, x0 - self._origin, self._q[: n * nx].reshape(n, nx), contact,
+                                     momentum_lo, momentum_hi)
+        if code == riccati_admm.SOLVED:
+            return "solved", iterate.copy()
+        self.osqp_fallbacks += 1
+        status, z = self._solve_osqp()
+        return f"{status} (osqp after riccati_admm: {riccati_admm.STATUS_TEXT[code]})", z
 
     def _clip_to_cone(self, forces_n: np.ndarray, contact: np.ndarray) -> np.ndarray:
         """Forces within the friction pyramid and the normal-force box (0 on swing feet)."""
