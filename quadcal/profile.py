@@ -139,10 +139,12 @@ class Simulation:
 class FootForceCalibration:
     """The controller's map from raw foot-sensor readings to newtons, per foot (FR, FL, RR, RL):
     F_z = (raw − offset_raw) / scale_raw_per_n. scale_raw_per_n None: not calibrated, so consumers estimate the
-    contact force from joint torques instead (quadcal.control.contact_force)."""
+    contact force from joint torques instead (quadcal.control.contact_force). valid_max_n: the largest load each
+    foot was calibrated at (quadcal calibrate-feet); above it the line is an extrapolation (None: not stated)."""
 
     scale_raw_per_n: tuple[float, ...] | None = field(default=None, metadata=rng(1e-6, 1000.0, length=4))
     offset_raw: tuple[float, ...] = field(default=(0.0, 0.0, 0.0, 0.0), metadata=rng(-32768.0, 32767.0, length=4))
+    valid_max_n: tuple[float, ...] | None = field(default=None, metadata=rng(0.0, 1e5, length=4))
 
 
 @dataclass(frozen=True)

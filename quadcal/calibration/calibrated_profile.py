@@ -4,6 +4,7 @@
                                             # any other by its path relative to this file
     name: <input>_calibrated
     mass_properties: {com_offset_in_base_m: [...], inertia_kgm2: [...]}   # only the identified keys
+    sensors: {foot_force: {scale_raw_per_n: [...], offset_raw: [...], valid_max_n: [...]}}   # calibrate-feet
     provenance: {command, command_line, run_folder, date_utc, input_profile, identified, uncertainty}
 
 The file names no absolute path of the machine (run_folder too is relative to it), so a folder holding the
@@ -46,18 +47,24 @@ def inherits_ref(source_path: Path, profile_path: Path) -> str:
 
 
 def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: dict[str, list[float]],
-                             provenance_strings: dict[str, str]) -> ProfileFile:
-    """Write the calibrated profile to `path` (refusing to overwrite the input) and load it back."""
+                             provenance_strings: dict[str, str],
+                             foot_force: dict[str, list[float]] | None = None) -> ProfileFile:
+    """Write the calibrated profile to `path` (refusing to overwrite the input) and load it back: the identified
+    mass_properties keys, and sensors.foot_force's keys when given."""
     path = Path(path)
     if path.exists() and path.resolve() == source.path.resolve():
         raise InputError(f"--write-profile {path}: refusing to overwrite the input profile")
     doc: dict[str, Any] = {
         "inherits": inherits_ref(source.path, path),
         "name": f"{source.profile.name}_calibrated",
-        "description": f"{source.profile.name} with mass properties from quadcal {provenance_strings['command']}",
-        "mass_properties": {k: [float(f"{x:.9g}") for x in v] for k, v in mass_properties.items()},
-        "provenance": dict(provenance_strings),
+        "description": f"{source.profile.name} with {'foot sensors' if foot_force else 'mass properties'} "
+                       f"from quadcal {provenance_strings['command']}",
     }
+    if mass_properties:
+        doc["mass_properties"] = {k: _rounded(v) for k, v in mass_properties.items()}
+    if foot_force:
+        doc["sensors"] = {"foot_force": {k: _rounded(v) for k, v in foot_force.items()}}
+    doc["provenance"] = dict(provenance_strings)
     _dump(path, doc, provenance_strings)
     try:
         written: ProfileFile | None = load_profile(path)
@@ -72,6 +79,11 @@ def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: d
         _dump(path, doc, provenance_strings)
         written = load_profile(path)
     return written
+
+
+def _rounded(values: list[float]) -> list[float]:
+    """Nine significant digits: exact enough for any calibration, short enough to read."""
+    return [float(f"{x:.9g}") for x in values]
 
 
 def _relative_to_file(target: Path, file: Path) -> str:

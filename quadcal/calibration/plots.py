@@ -9,10 +9,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from quadcal.record.plots import new_figure, save
+from quadcal.robot import LEG_NAMES
 
 if TYPE_CHECKING:
     from quadcal.calibration.com_search import LineSearch
     from quadcal.calibration.com_height import PoseSample
+    from quadcal.calibration.foot_fit import FootFit
     from quadcal.calibration.probe import ProbeTrace
 
 
@@ -102,4 +104,19 @@ def excitation_plot(fits: dict[str, dict], path: Path) -> Path:
         ax.set_ylabel(f"τ_{axis} (N·m)")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("time from the first fitted sample (s)")
+    return save(fig, path)
+
+
+def foot_fit_plot(fit: "FootFit", path: Path) -> Path:
+    """Each foot's raw reading against its load from the statics, and its fitted line."""
+    fig, axes = new_figure(1)
+    ax = axes[0]
+    for name, (loads, reads), o, k in zip(LEG_NAMES, fit.points, fit.offset_raw,
+                                          fit.scale_raw_per_n):
+        line = ax.plot(loads, reads, "o", label=f"{name}: {k:.3f} raw/N, offset {o:+.1f}")[0]
+        f = np.linspace(0.0, loads.max(), 2)
+        ax.plot(f, o + k * f, "-", color=line.get_color(), lw=0.8)
+    ax.set_xlabel("load from the stance's statics (N)")
+    ax.set_ylabel("raw reading")
+    ax.legend()
     return save(fig, path)

@@ -50,6 +50,8 @@ EXPERIMENTS: dict[str, ExperimentEntry] = {e.name: e for e in (
            "Walk a narrow beam, feet on its centre line, with wheel assistance."),
     _entry("calibrate-com", "calibrate_com", "CalibrateCom",
            "Find the CoM by bisection on two feet; write a calibrated profile."),
+    _entry("calibrate-feet", "calibrate_feet", "CalibrateFeet",
+           "Calibrate the raw foot sensors (offset, scale) on three and four feet; write a calibrated profile."),
     _entry("excite-inertia", "excite_inertia", "ExciteInertia",
            "Identify body inertia by sinusoidal excitation; write a calibrated profile."),
 )}
