@@ -25,7 +25,8 @@ from quadcal.model.kinematics import RobotKinematics
 class Probe:
     """One two-leg probe: where the line was, which way the robot tipped (and how fast, `rate_rad_s`, after
     `waited_s` from the end of the lift), and the sensors at the end of the lift, from which its capture point
-    is judged."""
+    is judged. `tilt_rad` ± `tilt_sigma_rad` is the evidence the side was decided on (all `tries` at this x_m
+    together: quadcal.calibration.probe.GyroAtRest); `ambiguous` when even that stayed within the noise."""
 
     x_m: float
     com_positive: bool
@@ -34,6 +35,40 @@ class Probe:
     caught: bool
     t_lift_s: float
     at_liftoff: ProbeState
+    tilt_rad: float = 0.0
+    tilt_sigma_rad: float = 0.0
+    tries: int = 1
+    ambiguous: bool = False
+
+
+Z_DECISIVE = 3.0  # a side ≥ 3 σ from zero: wrong with p < 0.0014 under the noise model
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A probe's side from its tries' tilts θ_k ± σ_k at one x_m (quadcal.calibration.probe.GyroAtRest): the
+    tries are independent, so together they say Σθ_k ± √Σσ_k²; decisive when that is ≥ Z_DECISIVE σ from 0."""
+
+    tilt_rad: float
+    sigma_rad: float
+
+    @staticmethod
+    def of(tries: list[tuple[float, float]]) -> "Verdict":
+        """From (θ_k, σ_k) of each try."""
+        return Verdict(float(sum(t for t, _ in tries)), float(np.sqrt(sum(s * s for _, s in tries))))
+
+    @property
+    def com_positive(self) -> bool:
+        return self.tilt_rad > 0.0
+
+    @property
+    def decisive(self) -> bool:
+        return abs(self.tilt_rad) >= Z_DECISIVE * self.sigma_rad
+
+
+def try_again(tries: list[tuple[float, float]], max_repeats: int) -> bool:
+    """The repeat rule: another try at the same x_m while the verdict is not decisive and repeats are left."""
+    return not Verdict.of(tries).decisive and len(tries) <= max_repeats
 
 
 @dataclass
@@ -112,6 +147,14 @@ def planar_offset(a: LineEstimate, b: LineEstimate) -> tuple[np.ndarray, float]:
                               b.line.shifted(sb * b.half_width_m * b.line.normal))
             worst = max(worst, float(np.linalg.norm(moved - centre)))
     return centre, worst
+
+
+def planar_box(a: LineEstimate, b: LineEstimate) -> tuple[np.ndarray, np.ndarray]:
+    """(low (2,), high (2,)): the x-y box around the offsets the two lines' brackets allow (their four corners)."""
+    corners = np.array([intersect(a.line.shifted(sa * a.half_width_m * a.line.normal),
+                                  b.line.shifted(sb * b.half_width_m * b.line.normal))
+                        for sa in (-1.0, 1.0) for sb in (-1.0, 1.0)])
+    return corners.min(axis=0), corners.max(axis=0)
 
 
 def solve_planar(searches: list[LineSearch], kin_nominal: RobotKinematics, com_offset_z_m: float = 0.0,

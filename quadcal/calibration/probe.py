@@ -61,6 +61,42 @@ class ProbeState:
         return ProbeState(state.q_joint_rad.copy(), state.dq_joint_rad_s.copy(), state.imu_quat_wxyz.copy(),
                           state.imu_gyro_rad_s.copy())
 
+    @staticmethod
+    def mean_of(states: list["ProbeState"], gyro_bias_rad_s: np.ndarray) -> "ProbeState":
+        """The mean over a few ticks (the encoders' velocities and the gyro are noisy), gyro bias removed; the
+        quaternion is the normalized mean (the ticks are milliseconds apart)."""
+        quat = np.mean([s.quat_wxyz for s in states], axis=0)
+        return ProbeState(np.mean([s.q_joint_rad for s in states], axis=0),
+                          np.mean([s.dq_joint_rad_s for s in states], axis=0), quat / np.linalg.norm(quat),
+                          np.mean([s.gyro_rad_s for s in states], axis=0) - gyro_bias_rad_s)
+
+
+@dataclass(frozen=True)
+class GyroAtRest:
+    """The noise model of a probe's tilt, from the gyro on four still feet just before the lift.
+
+    Model: each reading is ω + b + σ n (white n, σ per axis); over one probe b is constant (its walk, ~2e-4
+    rad/s/√s on the A1's class of IMU, moves it far less than its estimate's error). b̂ is the window's mean, σ
+    the pooled sample standard deviation of the x and y axes (any residual body motion only inflates it). The
+    tilt integrated from the bias-corrected rate over T s at time step dt then has the standard deviation
+        σ_θ = σ √(dt · T + T² / N),
+    the white noise's random walk and the bias estimate's error (N readings) carried over T."""
+
+    bias_rad_s: np.ndarray
+    noise_std_rad_s: float
+    samples: int
+
+    @staticmethod
+    def of(gyro_rad_s: np.ndarray) -> "GyroAtRest":
+        g = np.asarray(gyro_rad_s, dtype=float)
+        if g.shape[0] < 2:
+            raise ValueError("GyroAtRest: needs two readings at least")
+        return GyroAtRest(g.mean(axis=0), float(np.sqrt(np.mean(g[:, 0:2].var(axis=0, ddof=1)))), g.shape[0])
+
+    def tilt_sigma_rad(self, duration_s: float, dt_s: float) -> float:
+        """σ_θ of the class docstring after duration_s."""
+        return self.noise_std_rad_s * float(np.sqrt(dt_s * duration_s + duration_s ** 2 / self.samples))
+
 
 def tilt_rotation(quat_wxyz: np.ndarray) -> np.ndarray:
     """R_t (3, 3): the IMU orientation without its yaw (base → heading frame)."""

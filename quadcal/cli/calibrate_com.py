@@ -105,6 +105,9 @@ def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: boo
         path, source, {"com_offset_in_base_m": offset},
         provenance("calibrate-com", outcome.out_dir, source,
                    "mass_properties.com_offset_in_base_m",
-                   f"CoM planar ±{sigma['planar']:.2f} mm (worst case of the two lines' brackets), z {z_text}",
+                   f"CoM planar ±{sigma['planar']:.2f} mm (worst case of the two lines' brackets), z {z_text}; "
+                   "95 % intervals (m, base frame, standing pose): " + ", ".join(
+                       f"{a} [{iv[0]:.5f}, {iv[1]:.5f}]" for a, iv in metrics["com_interval95_m"].items()
+                       if iv is not None),
                    path))
     echo_result(f"calibrated profile: {written.path}", as_json)

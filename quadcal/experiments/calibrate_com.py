@@ -7,10 +7,17 @@ feet's vertical contact forces (quadcal.control.contact_force) for the centre of
 controller feeds the measured weight forward (quadcal.calibration.stance_control). For each diagonal pair, for
 each probe x_m (the bounds are centred on the model's balance point): shift the body over the planted feet until
 the measured support line sits where the model puts it for x_m, lift the other pair, note the capture state at
-the end of the lift, read which way the robot tips (the IMU's tipping rate) after t_thres or as soon as it has
-tipped clearly, set the feet down gently, narrow [x_l, x_u] (quadcal.calibration.com_search turns the probes into
-the line). A probe that tips past a threshold is caught by its own lowered feet and still tells the side; a robot
-that ends up toppled stops the search. The run always ends on four feet in the standing pose.
+the end of the lift, read which way the robot tips after t_thres or as soon as it has tipped clearly, set the
+feet down gently, narrow [x_l, x_u] (quadcal.calibration.com_search turns the probes into the line). A probe that
+tips past a threshold is caught by its own lowered feet and still tells the side; a robot that ends up toppled
+stops the search. The run always ends on four feet in the standing pose.
+
+Noise (a real IMU and encoders): the still end of each four-foot settle measures the gyro's bias and noise
+(quadcal.calibration.probe.GyroAtRest) and the IMU's tilt error against the feet on the level floor
+(quadcal.calibration.leveling), both taken out of what follows; the capture state is averaged over the lift's
+last ticks; the side is the bias-corrected tilt over the wait's last RATE_WINDOW_TICKS against its σ, and an
+ambiguous probe is tried again (com_search.Verdict, try_again). Intervals (95 %): planar the box the two lines'
+brackets allow, height the tilt fit's t-interval.
 
 Ground truth (MuJoCo only, in metrics): the CoM of the simulated robot (MJCF + simulation.payloads) with the
 base at identity and the joints at the standing pose, base frame (quadcal.calibration.truth).
@@ -20,22 +27,26 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 from quadcal.backends.base import Simulator
-from quadcal.robot import Command, StartPose
+from quadcal.robot import Command, SensorState, StartPose
 from quadcal.calibration.balance import BalanceResult, WheelBalance
 from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import PoseSample, centre_of_pressure, fit_com_height
-from quadcal.calibration.com_search import LineSearch, Probe, convergence_errors, solve_planar
+from quadcal.calibration.com_search import (LineSearch, Probe, Verdict, convergence_errors, planar_box,
+                                           solve_planar, try_again)
+from quadcal.calibration.leveling import TiltCorrection
 from quadcal.calibration.motion import JointMove
-from quadcal.calibration.probe import (ProbeState, ProbeTrace, balance_offset, capture_line, drop_rate_rad_s,
-                                      drop_toward_rad, support_line_base, tilt_rotation)
+from quadcal.calibration.probe import (GyroAtRest, ProbeState, ProbeTrace, balance_offset, capture_line,
+                                      drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation)
 from quadcal.calibration.stance import DIAGONALS, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
@@ -60,15 +71,35 @@ POSITION_TRIES = 3
 POSITION_TOL_FRACTION = 0.3   # place the support line to within this fraction of the tolerance
 SLOPE_STEP_M = 0.002
 DECIDE_TILT_RAD = 0.01      # tipped this far since the lift: its direction is beyond doubt, stop waiting
-RATE_RESOLUTION_RAD_S = 1e-3  # below this the tipping rate is no evidence: the tilt change decides
-RATE_WINDOW_TICKS = 40        # the tipping rate is the gyro's mean over the last ticks before the read
+RATE_WINDOW_TICKS = 100       # the side and the tipping rate from the gyro over the last ticks before the read
+CAPTURE_TICKS = 20            # the capture state is the mean of the lift's last ticks (noisy joint velocities)
+STILL_FRACTION = 0.5          # the gyro's bias and noise from the last half of the settle on four feet
+MAX_REPEATS = 1               # an ambiguous probe is tried again at most this often
 CAUGHT_TILT_RAD = 0.10      # beyond this the probe counts as a (caught) fall
 TOPPLED_RAD = 0.5           # roll or pitch this large after restoring the stance: the robot fell over
 POSE_MOVE_S = 0.5
 POSE_HOLD_S = 0.5           # the CoP settles onto the CoM within ~0.3 s of a move
 POSE_AVERAGE_S = 0.15
+POSE_LEVEL_S = 0.1          # the IMU's tilt error against the feet, just before a pose is averaged
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
                 "whole-robot CoM in the base frame")
+
+
+@dataclass(frozen=True)
+class _Try:
+    """One lift at a probe's x_m: the bias-corrected tilt since the end of the lift and its σ, the tipping rate
+    at the read, the capture state, and the trace."""
+
+    tilt_rad: float
+    sigma_rad: float
+    rate_rad_s: float
+    waited_s: float
+    caught: bool
+    max_tilt_rad: float
+    t_lift_s: float
+    at_liftoff: ProbeState
+    times_s: np.ndarray
+    tilts_rad: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -118,7 +149,7 @@ class CalibrateCom(ScriptedExperiment):
         super().__init__()
         self.p = params
         n_probes = 2 * params.probes_per_line
-        probe_s = (SHIFT_S + SETTLE_S + (POSITION_TRIES - 1) * (CORRECT_S + SETTLE_S) + LIFT_S + params.t_thres_s
+        probe_s = (1 + MAX_REPEATS) * (SHIFT_S + SETTLE_S + (POSITION_TRIES - 1) * (CORRECT_S + SETTLE_S) + LIFT_S + params.t_thres_s
                    + LOWER_S)
         verify_s = params.verify_s + 2 * SHIFT_S + SETTLE_S + LIFT_S + LOWER_S + RESETTLE_S if params.verify else 0.0
         # The procedure ends itself (done()); this limit only guards against a bug, with a wide margin.
@@ -131,6 +162,7 @@ class CalibrateCom(ScriptedExperiment):
         self.failure: str | None = None
         self.offset_m: np.ndarray | None = None
         self.uncertainty_m: dict[str, float] = {}
+        self.offset_interval95_m: dict[str, tuple[float, float] | None] = {}
         self.balance: BalanceResult | None = None
 
     # --- set-up ------------------------------------------------------------------------------------
@@ -151,6 +183,8 @@ class CalibrateCom(ScriptedExperiment):
                 self.stance.solve(self.stance.lifted(self._feet_at(x_m), lifted, LIFT_HEIGHT_M))
             self.searches.append(LineSearch(name, support, lifted,
                                             Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3), centre))
+        self.dt_s = profile.control.control_dt_s
+        self.leveling = TiltCorrection(np.array([1.0, 0.0, 0.0, 0.0]), 0.0)  # until measured
         self.control = StanceController(profile, self.kin_nominal)
         self.contact_forces = ContactForces(profile, self.kin_nominal)
         self.balance_ctrl = (WheelBalance(profile, self.kin_nominal, self.stance, self.control) if self.p.verify
@@ -168,6 +202,24 @@ class CalibrateCom(ScriptedExperiment):
             weights.append(self.control.weight_sample_n(self.state))
             yield self.pd(self.q_des)
         self.control.set_weight(self.state, float(np.mean(weights)))
+
+    def _still(self, duration_s: float) -> Iterator[Command]:
+        """Hold still on four feet for duration_s: the gyro's bias and noise (GyroAtRest), and the IMU's tilt error
+        against the feet on the level floor (quadcal.calibration.leveling), which `_level` takes out from then on
+        (the onboard filter's error settles over seconds, so each still window measures it again)."""
+        gyro, quats, feet = [], [], []
+        t_end = self.state.t_s + duration_s
+        while self.state.t_s < t_end:
+            gyro.append(self.state.imu_gyro_rad_s.copy())
+            quats.append(self.state.imu_quat_wxyz.copy())
+            feet.append(self.kin_nominal.foot_positions_base(self.state.q_joint_rad))
+            yield self.pd(self.q_des)
+        self.leveling = TiltCorrection.of(np.mean(quats, axis=0), np.mean(feet, axis=0))
+        return GyroAtRest.of(np.array(gyro))
+
+    def _level(self, state: SensorState) -> np.ndarray:
+        """The IMU's quaternion with the tilt error of the last still window taken out."""
+        return self.leveling.apply(state.imu_quat_wxyz)
 
     def _go(self, q_to: np.ndarray, duration_s: float) -> Iterator[Command]:
         move = JointMove(self.q_des.copy(), q_to, self.state.t_s, duration_s)
@@ -211,37 +263,78 @@ class CalibrateCom(ScriptedExperiment):
         yield from self.hold(RESETTLE_S)
 
     def _probe(self, ctx: RunContext, search: LineSearch) -> Iterator[Command]:
-        """One iteration of Algorithm 1 (lines 2–17)."""
+        """One iteration of Algorithm 1 (lines 2–17) with the repeat rule (quadcal.calibration.com_search.Verdict):
+        a try whose tilt is not decisive is tried again at the same x_m, at most MAX_REPEATS times; the side is
+        then the sign of all tries' tilts together. A caught probe decides at once."""
         x_m = search.bisection.midpoint_m
-        feet, q_probe = yield from self._position(search, x_m)
+        tries: list[_Try] = []
+        while True:
+            tries.append((yield from self._try(search, x_m)))
+            evidence = [(t.tilt_rad, t.sigma_rad) for t in tries]
+            if tries[-1].caught or not try_again(evidence, MAX_REPEATS):
+                break
+            v = Verdict.of(evidence)
+            ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes) + 1}: tilt "
+                                      f"{v.tilt_rad * 1e3:+.2f} ± {v.sigma_rad * 1e3:.2f} mrad (1 σ) is ambiguous; "
+                                      "trying x_m again")
+        last, verdict = tries[-1], Verdict.of(evidence)
+        tilt, sigma = verdict.tilt_rad, verdict.sigma_rad
+        probe = Probe(x_m=x_m, com_positive=verdict.com_positive, rate_rad_s=last.rate_rad_s,
+                      waited_s=round(last.waited_s, 6), caught=last.caught, t_lift_s=last.t_lift_s,
+                      at_liftoff=last.at_liftoff, tilt_rad=tilt, tilt_sigma_rad=sigma, tries=len(tries),
+                      ambiguous=not verdict.decisive and not last.caught)
+        search.record(probe)
+        self.traces.append(ProbeTrace(search.name, len(search.probes), last.times_s, last.tilts_rad))
+        if last.caught:
+            self.falls += 1
+            ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}: tilted {last.max_tilt_rad:.2f} "
+                                      "rad before the feet were down (caught); stance restored, search narrowed")
+        ctx.record("/calibration/probe", last.t_lift_s, {
+            "line": search.name, "iteration": len(search.probes), "x_m": x_m, "tipped_rad": tilt,
+            "tilt_sigma_rad": sigma, "tries": len(tries), "ambiguous": int(probe.ambiguous),
+            "rate_rad_s": last.rate_rad_s, "waited_s": last.waited_s, "com_positive": int(probe.com_positive),
+            "caught": int(last.caught), "max_tilt_rad": last.max_tilt_rad,
+            "x_low_m": search.bisection.lower_m, "x_high_m": search.bisection.upper_m})
+
+    def _try(self, search: LineSearch, x_m: float) -> Iterator[Command]:
+        """Place the line at x_m, lift the other pair, wait for the tipping, set the feet down: a _Try.
+
+        The tilt is the bias-corrected gyro's rate toward the line normal, integrated (the IMU's quaternion
+        integrates the same gyro with its bias in it); the capture state is the mean of the last CAPTURE_TICKS
+        of the lift."""
+        feet, q_probe, still = yield from self._position(search, x_m)
         normal = support_line_base(feet, search.support).normal
         drop0 = drop_toward_rad(self.state.imu_quat_wxyz, normal)
         q_lift = self.stance.solve(self.stance.lifted(feet, search.lifted, LIFT_HEIGHT_M), q_probe)
         t_lift = self.state.t_s
         lift = JointMove(q_probe, q_lift, t_lift, LIFT_S)
         self._shift_load(search.support, 0.5 * LIFT_S)
+        recent: deque[ProbeState] = deque(maxlen=CAPTURE_TICKS)
         at_liftoff: ProbeState | None = None
         times_s: list[float] = []
         tilts_rad: list[float] = []
-        rates: list[float] = []
+        tilt, t_prev, tilt_liftoff, t_liftoff = 0.0, self.state.t_s, 0.0, 0.0
         while True:
             s = self.state
-            tilt = drop_toward_rad(s.imu_quat_wxyz, normal) - drop0
+            rate = drop_rate_rad_s(s.imu_quat_wxyz, s.imu_gyro_rad_s - still.bias_rad_s, normal)
+            tilt += rate * (s.t_s - t_prev)
+            t_prev = s.t_s
             times_s.append(s.t_s - t_lift)
             tilts_rad.append(tilt)
-            rates.append(drop_rate_rad_s(s.imu_quat_wxyz, s.imu_gyro_rad_s, normal))
-            if at_liftoff is None and (s.t_s >= lift.t_end_s or abs(tilt) >= CAUGHT_TILT_RAD):
-                at_liftoff, tilt_liftoff, t_liftoff = ProbeState.of(s), tilt, s.t_s
-            if at_liftoff is not None and (abs(tilt - tilt_liftoff) >= DECIDE_TILT_RAD
-                                           or abs(tilt) >= CAUGHT_TILT_RAD
+            dropped = abs(drop_toward_rad(s.imu_quat_wxyz, normal) - drop0)
+            if at_liftoff is None:
+                recent.append(ProbeState(s.q_joint_rad.copy(), s.dq_joint_rad_s.copy(), self._level(s),
+                                         s.imu_gyro_rad_s.copy()))
+                if s.t_s >= lift.t_end_s or dropped >= CAUGHT_TILT_RAD:
+                    at_liftoff = ProbeState.mean_of(list(recent), still.bias_rad_s)
+                    tilt_liftoff, t_liftoff = tilt, s.t_s
+            if at_liftoff is not None and (abs(tilt - tilt_liftoff) >= DECIDE_TILT_RAD or dropped >= CAUGHT_TILT_RAD
                                            or s.t_s >= lift.t_end_s + self.p.t_thres_s):
                 break
             self.q_des, dq = lift.at(s.t_s)
             yield self.pd(self.q_des, dq)
-        rate = float(np.mean(rates[-RATE_WINDOW_TICKS:]))
-        tipped, waited = tilt - tilt_liftoff, self.state.t_s - t_liftoff
-        tipping_positive = rate > 0 if abs(rate) > RATE_RESOLUTION_RAD_S else tipped > 0
-        max_tilt = abs(tilt)
+        waited = self.state.t_s - t_liftoff
+        max_tilt = abs(drop_toward_rad(self.state.imu_quat_wxyz, normal) - drop0)
         lower = JointMove(self.q_des.copy(), q_probe, self.state.t_s, LOWER_S)
         self._shift_load(ALL_FEET, 0.5 * LOWER_S, delay_s=0.5 * LOWER_S)
         while self.state.t_s < lower.t_end_s:
@@ -249,25 +342,20 @@ class CalibrateCom(ScriptedExperiment):
             self.q_des, dq = lower.at(self.state.t_s)
             yield self.pd(self.q_des, dq)
         self.q_des = q_probe
-        caught = max_tilt > CAUGHT_TILT_RAD
-        probe = Probe(x_m=x_m, com_positive=tipping_positive, rate_rad_s=rate, waited_s=round(waited, 6),
-                      caught=caught, t_lift_s=t_lift, at_liftoff=at_liftoff)
-        search.record(probe)
-        self.traces.append(ProbeTrace(search.name, len(search.probes), np.array(times_s), np.array(tilts_rad)))
-        if caught:
-            self.falls += 1
-            ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}: tilted {max_tilt:.2f} rad "
-                                      "before the feet were down (caught); stance restored, search narrowed")
-        ctx.record("/calibration/probe", t_lift, {
-            "line": search.name, "iteration": len(search.probes), "x_m": x_m, "tipped_rad": tipped,
-            "rate_rad_s": rate, "waited_s": waited, "com_positive": int(probe.com_positive), "caught": int(caught),
-            "max_tilt_rad": max_tilt,
-            "x_low_m": search.bisection.lower_m, "x_high_m": search.bisection.upper_m})
+        # The evidence is the tilt over the wait's last ticks, where the divergent mode dominates: just after the
+        # lift the body still rocks from the jolt, and early tilts can point the other way.
+        n = min(RATE_WINDOW_TICKS, len(tilts_rad) - 1, max(1, int(round(waited / self.dt_s))))
+        evidence = tilts_rad[-1] - tilts_rad[-1 - n]
+        window_s = times_s[-1] - times_s[-1 - n]
+        return _Try(tilt_rad=evidence, sigma_rad=still.tilt_sigma_rad(window_s, self.dt_s),
+                    rate_rad_s=evidence / window_s, waited_s=waited,
+                    caught=max_tilt > CAUGHT_TILT_RAD, max_tilt_rad=max_tilt, t_lift_s=t_lift, at_liftoff=at_liftoff,
+                    times_s=np.array(times_s), tilts_rad=np.array(tilts_rad))
 
     def _position(self, search: LineSearch, x_m: float) -> Iterator[Command]:
         """Shift the body over the planted feet until the measured support line sits where the model puts it
         for the offset x_m (feet that slipped in earlier probes would otherwise shift it by millimetres);
-        returns (feet targets, joint targets)."""
+        returns (feet targets, joint targets, the gyro at rest at the end)."""
         target = self._line_offset(self.stance.solve(self._feet_at(x_m)), search)
         slope = (self._line_offset(self.stance.solve(self._feet_at(x_m + SLOPE_STEP_M)), search) - target) \
             / SLOPE_STEP_M
@@ -277,13 +365,14 @@ class CalibrateCom(ScriptedExperiment):
             q_probe = self.stance.solve(feet, self.q_des)
             yield from self._go(q_probe, duration)
             self._shift_load(ALL_FEET, 0.5 * SETTLE_S)
-            yield from self.hold(SETTLE_S)
-            error = self._line_offset(self.state.q_joint_rad, search, self.state.imu_quat_wxyz) - target
+            yield from self.hold((1.0 - STILL_FRACTION) * SETTLE_S)
+            still = yield from self._still(STILL_FRACTION * SETTLE_S)
+            error = self._line_offset(self.state.q_joint_rad, search, self._level(self.state)) - target
             if abs(error) <= POSITION_TOL_FRACTION * self.p.tolerance_mm * 1e-3:
                 break
             x_cmd -= error / slope
             duration = CORRECT_S
-        return feet, q_probe
+        return feet, q_probe, still
 
     def _feet_at(self, x_m: float) -> np.ndarray:
         return self.stance.feet_for_body_pose(np.array([-x_m, 0.0, 0.0]))
@@ -303,12 +392,13 @@ class CalibrateCom(ScriptedExperiment):
                                   self.q_des)
             yield from self._go(q, POSE_MOVE_S)
             self._shift_load(ALL_FEET, 0.5 * (POSE_HOLD_S - POSE_AVERAGE_S))
-            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S)
+            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S - POSE_LEVEL_S)
+            yield from self._still(POSE_LEVEL_S)
             cops, coms, rots = [], [], []
             t_end = self.state.t_s + POSE_AVERAGE_S
             while self.state.t_s < t_end:
                 s = self.state
-                r_t = tilt_rotation(s.imu_quat_wxyz)
+                r_t = tilt_rotation(self._level(s))
                 cops.append(centre_of_pressure(self.kin_nominal.foot_positions_base(s.q_joint_rad) @ r_t.T,
                                                self.contact_forces.vertical_n(s)))
                 coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
@@ -318,8 +408,11 @@ class CalibrateCom(ScriptedExperiment):
                                          np.mean(rots, axis=0)))
 
     def _estimate(self) -> None:
-        """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling."""
-        dz, dz_sigma = 0.0, None
+        """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling. 95 % intervals:
+        x and y the box of the offsets the two lines' brackets allow (each probe's side is wrong with p < 0.0014
+        under the probe noise model, quadcal.calibration.probe.GyroAtRest), z the height fit's
+        t₀.₉₇₅(2K − 3) standard errors over K poses."""
+        dz, dz_sigma, dz_half95 = 0.0, None, None
         for _ in range(2):
             dxy, planar_sigma, self.lines = solve_planar(self.searches, self.kin_nominal, dz)
             if not self.poses:
@@ -328,8 +421,12 @@ class CalibrateCom(ScriptedExperiment):
             lever = np.array([p.r_tilt[0:2, 2] for p in self.poses])
             fit = fit_com_height(shift, lever)
             dz, dz_sigma = fit.com_offset_z_m, fit.std_error_m
+            dz_half95 = float(stats.t.ppf(0.975, 2 * len(self.poses) - 3)) * fit.std_error_m
         self.offset_m = np.array([dxy[0], dxy[1], dz])
         self.uncertainty_m = {"planar": planar_sigma, "z": dz_sigma}
+        lo, hi = planar_box(self.lines[0], self.lines[1])
+        self.offset_interval95_m = {"x": (float(lo[0]), float(hi[0])), "y": (float(lo[1]), float(hi[1])),
+                                    "z": None if dz_half95 is None else (dz - dz_half95, dz + dz_half95)}
 
     def _verify(self, ctx: RunContext) -> Iterator[Command]:
         """Balance on FR–RL for verify_s with the estimated (or nominal) CoM; always back on four feet."""
@@ -376,6 +473,9 @@ class CalibrateCom(ScriptedExperiment):
             "com_estimate_m": None if com is None else dict(zip("xyz", com.tolist())),
             "com_offset_in_base_m": None if self.offset_m is None else dict(zip("xyz", self.offset_m.tolist())),
             "com_uncertainty_mm": {k: None if v is None else v * 1e3 for k, v in self.uncertainty_m.items()},
+            "com_interval95_m": None if com is None else self._com_interval95(),
+            "ambiguous_probes": sum(p.ambiguous for s in self.searches for p in s.probes),
+            "repeated_tries": sum(p.tries - 1 for s in self.searches for p in s.probes),
             "mass_estimate_kg": self.control.support.weight_n / GRAVITY_M_S2,
             "iterations": {s.name: len(s.probes) for s in self.searches},
             "probes": sum(len(s.probes) for s in self.searches),
@@ -384,6 +484,7 @@ class CalibrateCom(ScriptedExperiment):
             "balance_held_s": None if self.balance is None else self.balance.held_s,
             "balance_com": self.p.verify_com if self.p.verify else None,
             "contact_force_source": self.contact_forces.source.value,
+            "imu_tilt_error_mrad": self.leveling.angle_rad * 1e3,
         }
         if self.balance is not None:
             out["balance_tolerance_mm"] = self.balance.tolerance_m * 1e3
@@ -394,10 +495,18 @@ class CalibrateCom(ScriptedExperiment):
             out["com_true_m"] = dict(zip("xyz", truth.com_base_m.tolist()))
             out["mass_true_kg"] = truth.mass_kg
             if com is not None:
+                out["com_true_in_interval"] = {a: None if iv is None else bool(iv[0] <= out["com_true_m"][a] <= iv[1])
+                                               for a, iv in out["com_interval95_m"].items()}
                 err = com - truth.com_base_m
                 out["com_error_mm"] = {"planar": float(np.hypot(err[0], err[1]) * 1e3),
                                        "z": float(abs(err[2]) * 1e3) if self.poses else None}
         return out
+
+    def _com_interval95(self) -> dict[str, list[float] | None]:
+        """The 95 % intervals of the CoM at the standing pose (base frame): c_nom(q_stand) + δ's intervals."""
+        nominal = dict(zip("xyz", self.kin_nominal.com_base(self.stance.q_stand_rad).tolist()))
+        return {a: None if iv is None else [nominal[a] + iv[0], nominal[a] + iv[1]]
+                for a, iv in self.offset_interval95_m.items()}
 
     def _truth(self, ctx: RunContext) -> MassTruth | None:
         if not isinstance(ctx.backend, Simulator):

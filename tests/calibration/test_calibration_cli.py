@@ -1,6 +1,8 @@
 """`quadcal calibrate-com` and `quadcal excite-inertia` end to end on MuJoCo, short: a known payload is found
 within the (coarse) tolerance, a short balance check runs, the calibrated profiles load; a CoM beyond the
-search bounds ends in one clear line and exit 1."""
+search bounds ends in one clear line and exit 1. The first and last use the ideal plant (`--sim ideal`): they
+check the procedures' mechanics against exact figures; the realistic robot is graded in test_com_noise.py and
+test_calibrate_feet_cli.py."""
 
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ def _run(capsys, *args: str) -> tuple[int, str, str]:
 
 def test_calibrate_com_finds_a_known_payload(capsys, tmp_path):
     out = tmp_path / "run"
-    code, stdout, stderr = _run(capsys, "calibrate-com", "--sim-payload", "2", "0.04", "-0.03", "0.03",
+    code, stdout, stderr = _run(capsys, "calibrate-com", "--sim", "ideal", "--sim-payload", "2", "0.04", "-0.03", "0.03",
                                 "--tolerance-mm", "6", "--bounds-mm", "-24", "24", "--t-thres", "0.3",
                                 "--tilt-deg", "8", "--verify", "--verify-s", "1.5", "--out", str(out), "--json")
     assert code == 0, stderr
@@ -69,7 +71,8 @@ def test_excite_inertia_one_axis(capsys, tmp_path):
     robot = tmp_path / "robot"
     robot.mkdir()
     (robot / "base.yaml").write_text("inherits: a1_rw\nname: base\n")
-    code, stdout, stderr = _run(capsys, "excite-inertia", "--profile", str(robot / "base.yaml"), "--axis", "x",
+    code, stdout, stderr = _run(capsys, "excite-inertia", "--sim", "ideal", "--profile", str(robot / "base.yaml"),
+                                "--axis", "x",
                                 "--cycles", "4", "--out", str(out), "--write-profile",
                                 str(robot / "calibrated" / "mine.yaml"), "--json")
     assert code == 0, stderr
