@@ -8,7 +8,11 @@ least squares over all samples (eq. 4.5, with a constant b for a static torque o
 sinusoid, reported side by side:
 - "fft": frequency, amplitude and phase from the FFT of ω (eq. 4.3, the thesis' variant);
 - "time_domain": least squares at the commanded frequency.
-Several excitation segments of one axis are stacked into one regression. With two or more distinct
+Several excitation segments of one axis are stacked into one regression.
+The 95 % interval of I_j is a block bootstrap over whole periods: the regression's rows are grouped by
+(segment, period), BOOTSTRAP_DRAWS resamples draw as many periods with replacement and refit, and the interval is
+their 2.5th to 97.5th percentile. Periods are the blocks because the noise that matters (the feet's contact, the
+torque estimate's errors) is correlated within a period and far less across periods. With two or more distinct
 frequencies a stiffness K_j is fitted too, I_j ω̇ + C_j ω + K_j θ = τ_j with θ = −ω̇/Ω² (the angle's sinusoid):
 a torque in phase with the angle (feet twisting against the ground, which the joint torques cannot tell from
 foot forces) is indistinguishable from inertia at one frequency, and separates from it across frequencies.
@@ -86,6 +90,24 @@ def fit_axis(segments: Sequence[Segment], method: str) -> AxisFit:
     ss_tot = float(centred @ centred)
     r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else 0.0
     return AxisFit(float(sol[0]), float(sol[1]), float(sol[2]) if n_model == 3 else None, r2, tuple(freqs))
+
+
+BOOTSTRAP_DRAWS = 400
+
+
+def inertia_interval95(segments: Sequence[Segment], method: str, rng: np.random.Generator) -> tuple[float, float]:
+    """(low, high) of I_j (module docstring); the regressors are the full fit's (the sinusoids of ω)."""
+    a, y, freqs = _regression(segments, method)
+    blocks = np.concatenate([np.floor((seg.t_s - seg.t_s[0]) * f).astype(int) + 10_000 * k
+                             for k, (seg, f) in enumerate(zip(segments, freqs))])
+    labels, index = np.unique(blocks, return_inverse=True)
+    rows_of = [np.flatnonzero(index == b) for b in range(labels.size)]
+    draws = np.empty(BOOTSTRAP_DRAWS)
+    for n in range(BOOTSTRAP_DRAWS):
+        rows = np.concatenate([rows_of[b] for b in rng.integers(0, labels.size, labels.size)])
+        draws[n] = np.linalg.lstsq(a[rows], y[rows], rcond=None)[0][0]
+    low, high = np.percentile(draws, [2.5, 97.5])
+    return float(low), float(high)
 
 
 def _with_stiffness(segments: Sequence[Segment]) -> bool:

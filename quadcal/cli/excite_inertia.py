@@ -12,8 +12,6 @@ from quadcal.cli.calibrate_com import (Payload4, check_write_profile, echo_resul
 from quadcal.cli.common import experiment_options, run_and_report
 from quadcal.errors import QuadcalError
 
-PROFILE_METHOD = "time_domain"  # which fit goes into the calibrated profile
-
 
 @click.command("excite-inertia")
 @experiment_options
@@ -50,13 +48,16 @@ def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bo
     if metrics["failure"]:
         raise QuadcalError(f"inertia identification failed: {metrics['failure']} (log kept in {outcome.out_dir})")
     source = load_profile(profile_ref)
-    estimate = metrics["inertia_estimate_kgm2"][PROFILE_METHOD]
+    estimate, method = metrics["inertia_estimate_kgm2"], metrics["estimate_method"]
     inertia = [estimate.get(a, metrics["inertia_believed_kgm2"][a]) for a in "xyz"]  # axes not excited: kept
-    r2 = metrics["fit_r2"][PROFILE_METHOD]
+    r2 = metrics["fit_r2"][method]
+    interval = metrics["inertia_interval95_kgm2"]
     path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
     check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     written = write_calibrated_profile(
         path, source, {"inertia_kgm2": inertia},
         provenance("excite-inertia", outcome.out_dir, source, "mass_properties.inertia_kgm2",
-                   f"{PROFILE_METHOD} fit, R² " + ", ".join(f"{a} {v:.3f}" for a, v in r2.items()), path))
+                   f"{method} fit, R² " + ", ".join(f"{a} {v:.3f}" for a, v in r2.items())
+                   + "; 95 % intervals (kg·m², bootstrap over periods): "
+                   + ", ".join(f"{a} [{lo:.5g}, {hi:.5g}]" for a, (lo, hi) in interval.items()), path))
     echo_result(f"calibrated profile: {written.path}", as_json)

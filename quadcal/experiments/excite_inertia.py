@@ -30,7 +30,7 @@ import numpy as np
 
 from quadcal.backends.base import Simulator
 from quadcal.robot import Command, SensorState, StartPose
-from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis
+from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis, inertia_interval95
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.sinusoid import sinusoid_at
 from quadcal.calibration.stance import StanceKinematics
@@ -51,6 +51,7 @@ SETTLE_CYCLES = 1.0        # after the ramp-in, periods left out of the fit
 RAMP_CYCLES = 1.0
 DECIMATE = 5               # fit at 200 Hz: plenty for a few Hz, five times less work
 WHEEL_SPEED_MARGIN = 0.8   # wheel torque amplitude keeps the wheel below this fraction of its speed limit
+ESTIMATE_METHOD = "time_domain"  # the fit reported as the estimate (with its interval) and written to the profile
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads): composite inertia of the whole robot about its CoM, "
                 "joints locked at the mean excitation stance, base axes")
 
@@ -241,6 +242,8 @@ class ExciteInertia(ScriptedExperiment):
             for method in METHODS:
                 fit = fit_axis(segments, method)
                 self.fits[axis][method] = dataclasses.replace(fit, inertia_kgm2=fit.inertia_kgm2 + float(spin[j]))
+            low, high = inertia_interval95(segments, ESTIMATE_METHOD, np.random.default_rng([self.p.seed, j]))
+            self.fits[axis]["interval95"] = (low + float(spin[j]), high + float(spin[j]))
 
     # --- results -----------------------------------------------------------------------------------
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
@@ -253,7 +256,11 @@ class ExciteInertia(ScriptedExperiment):
         believed = np.diag(self.kin.composite_inertia_base(self.stance.q_stand_rad))
         out["inertia_believed_kgm2"] = dict(zip(AXES, believed.tolist()))
         out["actuator_by_axis"] = {a: self.fits[a]["actuator"] for a in axes}
-        out["inertia_estimate_kgm2"] = {m: {a: self.fits[a][m].inertia_kgm2 for a in axes} for m in METHODS}
+        out["inertia_estimate_kgm2"] = {a: self.fits[a][ESTIMATE_METHOD].inertia_kgm2 for a in axes}
+        out["inertia_interval95_kgm2"] = {a: list(self.fits[a]["interval95"]) for a in axes}
+        out["estimate_method"] = ESTIMATE_METHOD
+        out["inertia_estimate_by_method_kgm2"] = {m: {a: self.fits[a][m].inertia_kgm2 for a in axes}
+                                                  for m in METHODS}
         out["damping"] = {m: {a: self.fits[a][m].damping_nms_per_rad for a in axes} for m in METHODS}
         out["fit_r2"] = {m: {a: self.fits[a][m].r2 for a in axes} for m in METHODS}
         out["frequency_hz"] = {m: {a: list(self.fits[a][m].freqs_hz) for a in axes} for m in METHODS}
@@ -264,6 +271,8 @@ class ExciteInertia(ScriptedExperiment):
             out["inertia_true_kgm2"] = {a: float(true_diag[AXES.index(a)]) for a in axes}
             out["inertia_error_pct"] = {m: {a: 100.0 * (self.fits[a][m].inertia_kgm2 / true_diag[AXES.index(a)] - 1.0)
                                             for a in axes} for m in METHODS}
+            out["inertia_true_in_interval"] = {a: bool(self.fits[a]["interval95"][0] <= out["inertia_true_kgm2"][a]
+                                                       <= self.fits[a]["interval95"][1]) for a in axes}
         return out
 
     def _truth(self, ctx: RunContext) -> MassTruth | None:

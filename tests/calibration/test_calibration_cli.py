@@ -80,7 +80,7 @@ def test_excite_inertia_one_axis(capsys, tmp_path):
     report = (out / "report.md").read_text()
     for method in ("fft", "time_domain"):
         true_kgm2 = metrics["inertia_true_kgm2"]["x"]  # MuJoCo's bodies, not the identification's model
-        assert abs(metrics["inertia_estimate_kgm2"][method]["x"] - true_kgm2) <= 0.05 * true_kgm2  # its 5 % target
+        assert abs(metrics["inertia_estimate_by_method_kgm2"][method]["x"] - true_kgm2) <= 0.05 * true_kgm2  # 5 %
         assert f"| I_x error ≤ 5 % ({method}) | pass |" in report
         assert metrics["fit_r2"][method]["x"] > 0.99
     assert metrics["actuator_by_axis"] == {"x": "legs"}
@@ -92,4 +92,8 @@ def test_excite_inertia_one_axis(capsys, tmp_path):
     calibrated = load_profile(moved / "calibrated" / "mine.yaml").profile
     assert calibrated.name == "base_calibrated"
     assert calibrated.mass_properties.inertia_kgm2[0] == pytest.approx(
-        metrics["inertia_estimate_kgm2"]["time_domain"]["x"])
+        metrics["inertia_estimate_kgm2"]["x"])
+    assert metrics["estimate_method"] == "time_domain"
+    assert metrics["inertia_estimate_kgm2"]["x"] == metrics["inertia_estimate_by_method_kgm2"]["time_domain"]["x"]
+    low, high = metrics["inertia_interval95_kgm2"]["x"]
+    assert low < metrics["inertia_estimate_kgm2"]["x"] < high
