@@ -9,9 +9,10 @@ sinusoid, reported side by side:
 - "fft": frequency, amplitude and phase from the FFT of ω (eq. 4.3, the thesis' variant);
 - "time_domain": least squares at the commanded frequency.
 Several excitation segments of one axis are stacked into one regression.
-The 95 % interval of I_j is a block bootstrap over whole periods: the regression's rows are grouped by
-(segment, period), BOOTSTRAP_DRAWS resamples draw as many periods with replacement and refit, and the interval is
-their 2.5th to 97.5th percentile. Periods are the blocks because the noise that matters (the feet's contact, the
+The 95 % interval of I_j is a block bootstrap over whole periods: BOOTSTRAP_DRAWS resamples draw each
+segment's periods with replacement and refit; with n periods in all (a handful), the interval is the fit's
+I_j ± t₀.₉₇₅(n − 1) · s_boot · √(n / (n − 1)), s_boot the draws' standard deviation (the bootstrap's variance is
+(n − 1)/n of the true one, and its percentiles are too narrow for so few blocks). Periods are the blocks because the noise that matters (the feet's contact, the
 torque estimate's errors) is correlated within a period and far less across periods. With two or more distinct
 frequencies a stiffness K_j is fitted too, I_j ω̇ + C_j ω + K_j θ = τ_j with θ = −ω̇/Ω² (the angle's sinusoid):
 a torque in phase with the angle (feet twisting against the ground, which the joint torques cannot tell from
@@ -24,6 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 from quadcal.calibration.sinusoid import Sinusoid, dominant_sinusoid, sinusoid_at
 
@@ -95,19 +97,26 @@ def fit_axis(segments: Sequence[Segment], method: str) -> AxisFit:
 BOOTSTRAP_DRAWS = 400
 
 
-def inertia_interval95(segments: Sequence[Segment], method: str, rng: np.random.Generator) -> tuple[float, float]:
-    """(low, high) of I_j (module docstring); the regressors are the full fit's (the sinusoids of ω)."""
-    a, y, freqs = _regression(segments, method)
-    blocks = np.concatenate([np.floor((seg.t_s - seg.t_s[0]) * f).astype(int) + 10_000 * k
-                             for k, (seg, f) in enumerate(zip(segments, freqs))])
-    labels, index = np.unique(blocks, return_inverse=True)
-    rows_of = [np.flatnonzero(index == b) for b in range(labels.size)]
+def inertia_interval95(segments: Sequence[Segment], rng: np.random.Generator) -> tuple[float, float]:
+    """(low, high) of I_j by the time-domain fit (module docstring). Each draw resamples every segment's periods
+    and refits everything, the sinusoid of ω included (its error is part of the estimate's; the FFT variant
+    needs contiguous samples, so the interval is the time-domain fit's)."""
+    periods = [np.floor((seg.t_s - seg.t_s[0]) * seg.freq_hz).astype(int) for seg in segments]
+    rows_of = [[np.flatnonzero(p == k) for k in np.unique(p)] for p in periods]
     draws = np.empty(BOOTSTRAP_DRAWS)
     for n in range(BOOTSTRAP_DRAWS):
-        rows = np.concatenate([rows_of[b] for b in rng.integers(0, labels.size, labels.size)])
-        draws[n] = np.linalg.lstsq(a[rows], y[rows], rcond=None)[0][0]
-    low, high = np.percentile(draws, [2.5, 97.5])
-    return float(low), float(high)
+        resampled = []
+        for seg, blocks in zip(segments, rows_of):
+            rows = np.concatenate([blocks[b] for b in rng.integers(0, len(blocks), len(blocks))])
+            other = None if seg.momentum_other_nms is None else seg.momentum_other_nms[rows]
+            resampled.append(Segment(seg.t_s[rows], seg.omega_rad_s[rows], seg.torque_nm[rows], seg.freq_hz, other))
+        a, y, _ = _regression(resampled, "time_domain")
+        draws[n] = np.linalg.lstsq(a, y, rcond=None)[0][0]
+    n_blocks = sum(len(blocks) for blocks in rows_of)
+    half = (float(stats.t.ppf(0.975, n_blocks - 1)) * float(draws.std(ddof=1))
+            * np.sqrt(n_blocks / (n_blocks - 1)))
+    centre = fit_axis(segments, "time_domain").inertia_kgm2
+    return centre - half, centre + half
 
 
 def _with_stiffness(segments: Sequence[Segment]) -> bool:

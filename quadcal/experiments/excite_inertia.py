@@ -51,7 +51,7 @@ SETTLE_CYCLES = 1.0        # after the ramp-in, periods left out of the fit
 RAMP_CYCLES = 1.0
 DECIMATE = 5               # fit at 200 Hz: plenty for a few Hz, five times less work
 WHEEL_SPEED_MARGIN = 0.8   # wheel torque amplitude keeps the wheel below this fraction of its speed limit
-ESTIMATE_METHOD = "time_domain"  # the fit reported as the estimate (with its interval) and written to the profile
+ESTIMATE_METHOD = "time_domain"  # the estimate (its interval is this fit's) written to the profile
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads): composite inertia of the whole robot about its CoM, "
                 "joints locked at the mean excitation stance, base axes")
 
@@ -242,7 +242,7 @@ class ExciteInertia(ScriptedExperiment):
             for method in METHODS:
                 fit = fit_axis(segments, method)
                 self.fits[axis][method] = dataclasses.replace(fit, inertia_kgm2=fit.inertia_kgm2 + float(spin[j]))
-            low, high = inertia_interval95(segments, ESTIMATE_METHOD, np.random.default_rng([self.p.seed, j]))
+            low, high = inertia_interval95(segments, np.random.default_rng([self.p.seed, j]))
             self.fits[axis]["interval95"] = (low + float(spin[j]), high + float(spin[j]))
 
     # --- results -----------------------------------------------------------------------------------

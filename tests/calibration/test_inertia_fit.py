@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis
+from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis, inertia_interval95
 from quadcal.calibration.sinusoid import dominant_sinusoid, sinusoid_at
 
 I_TRUE, C_TRUE = 0.43, 0.8
@@ -65,3 +65,23 @@ def test_two_frequencies_separate_stiffness_from_inertia():
     assert fit.inertia_kgm2 == pytest.approx(I_TRUE, rel=0.03)
     assert fit.stiffness_nm_per_rad == pytest.approx(5.0, rel=0.05)
     assert fit.freqs_hz == (1.5, 3.0)
+
+
+def test_bootstrap_interval_covers_and_matches_the_least_squares_interval():
+    """White torque noise: the period bootstrap's 95 % interval must hold the true I in most of 20 noisy runs and
+    be about as wide as ordinary least squares' analytic one (2 · 1.96 · σ / √Σ ω̇_c² for the ω̇ column after the
+    other columns are projected out, σ the known torque noise): 0.6 to 1.6 times."""
+    rng = np.random.default_rng(11)
+    hits, ratios = 0, []
+    for _ in range(20):
+        seg = _segment(rng, 4.0, cycles=8.0, noise=0.05)
+        lo, hi = inertia_interval95([seg], rng)
+        hits += lo <= I_TRUE <= hi
+        w = 2 * np.pi * 4.0
+        t = seg.t_s
+        torque_scale = np.abs(I_TRUE * 0.5 * w * np.cos(w * t + 0.4) + C_TRUE * 0.5 * np.sin(w * t + 0.4)).max()
+        sigma = 0.05 * torque_scale
+        omega_dot = 0.5 * w * np.cos(w * t + 0.4)  # orthogonal to the ω and constant columns over whole periods
+        ratios.append((hi - lo) / (2 * 1.96 * sigma / np.sqrt(omega_dot @ omega_dot)))
+    assert hits >= 17
+    assert 0.6 <= np.median(ratios) <= 1.6
