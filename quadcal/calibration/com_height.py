@@ -28,6 +28,7 @@ class PoseSample:
     cop_m: np.ndarray
     com_nominal_m: np.ndarray
     r_tilt: np.ndarray
+    from_beyond: bool = False  # arrived moving toward level (back from a larger tilt), not away from it
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from quadcal.backends.base import Simulator
 from quadcal.robot import Command, SensorState, StartPose
 from quadcal.calibration.balance import BalanceResult, WheelBalance
 from quadcal.calibration.bisection import Bisection
-from quadcal.calibration.com_height import PoseSample, centre_of_pressure, fit_com_height
+from quadcal.calibration.com_height import HeightFit, PoseSample, centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import (LineSearch, Probe, Verdict, convergence_errors, planar_box,
                                            solve_planar, try_again)
 from quadcal.calibration.leveling import TiltCorrection
@@ -80,7 +80,8 @@ TOPPLED_RAD = 0.5           # roll or pitch this large after restoring the stanc
 POSE_MOVE_S = 0.5
 POSE_HOLD_S = 0.5           # the CoP settles onto the CoM within ~0.3 s of a move
 POSE_AVERAGE_S = 0.15
-POSE_LEVEL_S = 0.1          # the IMU's tilt error against the feet, just before a pose is averaged
+OVERSHOOT = 1.25           # the second visit of a tilted pose comes back from this multiple of the tilt
+POSE_LEVEL_S = 0.1          # the IMU's tilt error against the feet, before the level pose is averaged
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
                 "whole-robot CoM in the base frame")
 
@@ -153,7 +154,7 @@ class CalibrateCom(ScriptedExperiment):
                    + LOWER_S)
         verify_s = params.verify_s + 2 * SHIFT_S + SETTLE_S + LIFT_S + LOWER_S + RESETTLE_S if params.verify else 0.0
         # The procedure ends itself (done()); this limit only guards against a bug, with a wide margin.
-        self.max_duration_s = 1.5 * (STAND_S + n_probes * probe_s + 5 * (POSE_MOVE_S + POSE_HOLD_S)
+        self.max_duration_s = 1.5 * (STAND_S + n_probes * probe_s + 9 * (POSE_MOVE_S + POSE_HOLD_S)
                                      + POSE_MOVE_S + verify_s) + 10.0
         self.searches: list[LineSearch] = []
         self.poses: list[PoseSample] = []
@@ -183,6 +184,9 @@ class CalibrateCom(ScriptedExperiment):
                 self.stance.solve(self.stance.lifted(self._feet_at(x_m), lifted, LIFT_HEIGHT_M))
             self.searches.append(LineSearch(name, support, lifted,
                                             Bisection(centre + lo, centre + hi, self.p.tolerance_mm * 1e-3), centre))
+        th = np.radians(self.p.tilt_deg)
+        for rpy in ((0.0, th, 0.0), (0.0, -th, 0.0), (th, 0.0, 0.0), (-th, 0.0, 0.0)):  # reachable, or an error now
+            self.stance.solve(self.stance.feet_for_body_pose(np.zeros(3), OVERSHOOT * np.array(rpy)))
         self.dt_s = profile.control.control_dt_s
         self.leveling = TiltCorrection(np.array([1.0, 0.0, 0.0, 0.0]), 0.0)  # until measured
         self.control = StanceController(profile, self.kin_nominal)
@@ -385,48 +389,75 @@ class CalibrateCom(ScriptedExperiment):
         return -capture_line(self.kin_nominal, state, search.support).signed_distance_m(np.zeros(2))
 
     def _height_poses(self) -> Iterator[Command]:
-        """Four-foot poses tilted by ±tilt in pitch and roll (and level), each averaged once static."""
+        """Four-foot poses tilted by ±tilt in pitch and roll (and level), each averaged once static. Each tilted
+        pose is taken twice: moving away from level, and back from OVERSHOOT times the tilt. The feet's pads hold
+        a moment that opposes the last motion (rolling friction), which shifts the centre of pressure like a CoM
+        height would (it changes sign with the tilt); arriving from both sides cancels it in the fit."""
         th = np.radians(self.p.tilt_deg)
-        for roll, pitch in ((0.0, 0.0), (0.0, th), (0.0, -th), (th, 0.0), (-th, 0.0)):
-            q = self.stance.solve(self.stance.feet_for_body_pose(np.zeros(3), np.array([roll, pitch, 0.0])),
-                                  self.q_des)
-            yield from self._go(q, POSE_MOVE_S)
-            self._shift_load(ALL_FEET, 0.5 * (POSE_HOLD_S - POSE_AVERAGE_S))
+        yield from self._pose_sample(0.0, 0.0)
+        for roll, pitch in ((0.0, th), (0.0, -th), (th, 0.0), (-th, 0.0)):
+            yield from self._pose_sample(roll, pitch)
+            yield from self._go(self._tilted(OVERSHOOT * roll, OVERSHOOT * pitch), 0.5 * POSE_MOVE_S)
+            yield from self._pose_sample(roll, pitch, 0.5 * POSE_MOVE_S, from_beyond=True)
+
+    def _tilted(self, roll: float, pitch: float) -> np.ndarray:
+        return self.stance.solve(self.stance.feet_for_body_pose(np.zeros(3), np.array([roll, pitch, 0.0])),
+                                 self.q_des)
+
+    def _pose_sample(self, roll: float, pitch: float, move_s: float = POSE_MOVE_S,
+                     from_beyond: bool = False) -> Iterator[Command]:
+        """Move to the pose, settle, and keep its means as a PoseSample."""
+        yield from self._go(self._tilted(roll, pitch), move_s)
+        self._shift_load(ALL_FEET, 0.5 * (POSE_HOLD_S - POSE_AVERAGE_S))
+        if roll == pitch == 0.0:  # level: the feet load alike, so their plane is the floor's
             yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S - POSE_LEVEL_S)
             yield from self._still(POSE_LEVEL_S)
-            cops, coms, rots = [], [], []
-            t_end = self.state.t_s + POSE_AVERAGE_S
-            while self.state.t_s < t_end:
-                s = self.state
-                r_t = tilt_rotation(self._level(s))
-                cops.append(centre_of_pressure(self.kin_nominal.foot_positions_base(s.q_joint_rad) @ r_t.T,
-                                               self.contact_forces.vertical_n(s)))
-                coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
-                rots.append(r_t)
-                yield self.pd(self.q_des)
-            self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
-                                         np.mean(rots, axis=0)))
+        else:  # tilted: the more loaded pads sink further and tilt the feet's plane; keep the level pose's value
+            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S)
+        cops, coms, rots = [], [], []
+        t_end = self.state.t_s + POSE_AVERAGE_S
+        while self.state.t_s < t_end:
+            s = self.state
+            r_t = tilt_rotation(self._level(s))
+            cops.append(centre_of_pressure(self.kin_nominal.foot_positions_base(s.q_joint_rad) @ r_t.T,
+                                           self.contact_forces.vertical_n(s)))
+            coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
+            rots.append(r_t)
+            yield self.pd(self.q_des)
+        self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
+                                     np.mean(rots, axis=0), from_beyond))
 
     def _estimate(self) -> None:
         """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling. 95 % intervals:
         x and y the box of the offsets the two lines' brackets allow (each probe's side is wrong with p < 0.0014
         under the probe noise model, quadcal.calibration.probe.GyroAtRest), z the height fit's
-        t₀.₉₇₅(2K − 3) standard errors over K poses."""
+        t₀.₉₇₅(2K − 3) standard errors over K poses ⊕ half the difference between the heights of the poses
+        reached moving away from level and of those reached moving back."""
         dz, dz_sigma, dz_half95 = 0.0, None, None
         for _ in range(2):
             dxy, planar_sigma, self.lines = solve_planar(self.searches, self.kin_nominal, dz)
             if not self.poses:
                 break
-            shift = np.array([p.cop_m - p.com_nominal_m - p.r_tilt[0:2, 0:2] @ dxy for p in self.poses])
-            lever = np.array([p.r_tilt[0:2, 2] for p in self.poses])
-            fit = fit_com_height(shift, lever)
+            fit = self._height_fit(self.poses, dxy)
             dz, dz_sigma = fit.com_offset_z_m, fit.std_error_m
-            dz_half95 = float(stats.t.ppf(0.975, 2 * len(self.poses) - 3)) * fit.std_error_m
+            # The two approach directions' heights differ by what the pads' hysteresis adds; the run's own
+            # measure of the residual it may leave, added in quadrature to the fit's noise.
+            level = [p for p in self.poses if p.rpy_rad == (0.0, 0.0)]
+            away = self._height_fit(level + [p for p in self.poses if p.rpy_rad != (0.0, 0.0) and not p.from_beyond],
+                                    dxy).com_offset_z_m
+            back = self._height_fit(level + [p for p in self.poses if p.from_beyond], dxy).com_offset_z_m
+            dz_half95 = float(np.hypot(stats.t.ppf(0.975, 2 * len(self.poses) - 3) * fit.std_error_m,
+                                       0.5 * (away - back)))
         self.offset_m = np.array([dxy[0], dxy[1], dz])
         self.uncertainty_m = {"planar": planar_sigma, "z": dz_sigma}
         lo, hi = planar_box(self.lines[0], self.lines[1])
         self.offset_interval95_m = {"x": (float(lo[0]), float(hi[0])), "y": (float(lo[1]), float(hi[1])),
                                     "z": None if dz_half95 is None else (dz - dz_half95, dz + dz_half95)}
+
+    @staticmethod
+    def _height_fit(poses: list[PoseSample], dxy: np.ndarray) -> HeightFit:
+        shift = np.array([p.cop_m - p.com_nominal_m - p.r_tilt[0:2, 0:2] @ dxy for p in poses])
+        return fit_com_height(shift, np.array([p.r_tilt[0:2, 2] for p in poses]))
 
     def _verify(self, ctx: RunContext) -> Iterator[Command]:
         """Balance on FR–RL for verify_s with the estimated (or nominal) CoM; always back on four feet."""
