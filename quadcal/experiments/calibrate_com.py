@@ -552,6 +552,12 @@ class CalibrateCom(ScriptedExperiment):
                               f"{err['planar']:.2f} mm vs ground truth: {GROUND_TRUTH}"))
             if err["z"] is not None:
                 out.append(Target("CoM height error ≤ 5 mm", err["z"] <= 5.0, f"{err['z']:.2f} mm"))
+        for axis, inside in (metrics.get("com_true_in_interval") or {}).items():
+            if inside is not None:
+                iv = metrics["com_interval95_m"][axis]
+                out.append(Target(f"true CoM {axis} inside the 95 % interval", inside,
+                                  f"{metrics['com_true_m'][axis] * 1e3:+.2f} mm in [{iv[0] * 1e3:+.2f}, "
+                                  f"{iv[1] * 1e3:+.2f}] mm"))
         out.append(Target("wall time < 60 s", metrics["wall_time_s"] < 60.0, f"{metrics['wall_time_s']:.1f} s"))
         if metrics["balance_held_s"] is not None:
             held = metrics["balance_held_s"] >= self.p.verify_s - 1e-6
