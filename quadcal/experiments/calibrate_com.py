@@ -150,8 +150,8 @@ class CalibrateCom(ScriptedExperiment):
         super().__init__()
         self.p = params
         n_probes = 2 * params.probes_per_line
-        probe_s = (1 + MAX_REPEATS) * (SHIFT_S + SETTLE_S + (POSITION_TRIES - 1) * (CORRECT_S + SETTLE_S) + LIFT_S + params.t_thres_s
-                   + LOWER_S)
+        probe_s = (1 + MAX_REPEATS) * (SHIFT_S + SETTLE_S + (POSITION_TRIES - 1) * (CORRECT_S + SETTLE_S) + LIFT_S
+                                       + params.t_thres_s + LOWER_S)
         verify_s = params.verify_s + 2 * SHIFT_S + SETTLE_S + LIFT_S + LOWER_S + RESETTLE_S if params.verify else 0.0
         # The procedure ends itself (done()); this limit only guards against a bug, with a wide margin.
         self.max_duration_s = 1.5 * (STAND_S + n_probes * probe_s + 9 * (POSE_MOVE_S + POSE_HOLD_S)

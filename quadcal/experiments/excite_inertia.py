@@ -271,8 +271,8 @@ class ExciteInertia(ScriptedExperiment):
             out["inertia_true_kgm2"] = {a: float(true_diag[AXES.index(a)]) for a in axes}
             out["inertia_error_pct"] = {m: {a: 100.0 * (self.fits[a][m].inertia_kgm2 / true_diag[AXES.index(a)] - 1.0)
                                             for a in axes} for m in METHODS}
-            out["inertia_believed_error_pct"] = {a: 100.0 * (out["inertia_believed_kgm2"][a] / out["inertia_true_kgm2"][a]
-                                                             - 1.0) for a in axes}
+            believed, true = out["inertia_believed_kgm2"], out["inertia_true_kgm2"]
+            out["inertia_believed_error_pct"] = {a: 100.0 * (believed[a] / true[a] - 1.0) for a in axes}
             out["inertia_true_in_interval"] = {a: bool(self.fits[a]["interval95"][0] <= out["inertia_true_kgm2"][a]
                                                        <= self.fits[a]["interval95"][1]) for a in axes}
         return out
@@ -294,8 +294,8 @@ class ExciteInertia(ScriptedExperiment):
             for axis, believed in metrics.get("inertia_believed_error_pct", {}).items():
                 err = errors[ESTIMATE_METHOD][axis]
                 out.append(Target(f"I_{axis} closer to the truth than the profile's", abs(err) < abs(believed),
-                                  f"estimate {err:+.1f} %, profile {believed:+.1f} % (by {abs(believed) - abs(err):+.1f}"
-                                  " points)"))
+                                  f"estimate {err:+.1f} %, profile {believed:+.1f} % "
+                                  f"(by {abs(believed) - abs(err):+.1f} points)"))
         return out
 
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:

@@ -29,8 +29,8 @@ def _run(capsys, *args: str) -> tuple[int, str, str]:
 
 def test_calibrate_com_finds_a_known_payload(capsys, tmp_path):
     out = tmp_path / "run"
-    code, stdout, stderr = _run(capsys, "calibrate-com", "--sim", "ideal", "--sim-payload", "2", "0.04", "-0.03", "0.03",
-                                "--tolerance-mm", "6", "--bounds-mm", "-24", "24", "--t-thres", "0.3",
+    code, stdout, stderr = _run(capsys, "calibrate-com", "--sim", "ideal", "--sim-payload", "2", "0.04", "-0.03",
+                                "0.03", "--tolerance-mm", "6", "--bounds-mm", "-24", "24", "--t-thres", "0.3",
                                 "--tilt-deg", "8", "--verify", "--verify-s", "1.5", "--out", str(out), "--json")
     assert code == 0, stderr
     metrics = json.loads(stdout)["metrics"]

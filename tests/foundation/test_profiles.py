@@ -3,6 +3,8 @@ whose one-line message names the file, the dotted key path and what was expected
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import subprocess
 import sys
@@ -47,7 +49,10 @@ def test_a1_rw_inherits_a1_sections(a1_profile_file, a1_rw_profile_file):
     a1, rw = a1_profile_file.profile, a1_rw_profile_file.profile
     assert rw.limits == a1.limits
     assert rw.limits.torque_nm == 33.5 and rw.limits.calf_rad == (-2.696534, -0.916298)
-    assert rw.gains == a1.gains and rw.control == a1.control and rw.simulation == a1.simulation
+    assert rw.gains == a1.gains and rw.control == a1.control
+    # a1_rw sets only its wheel drivers' feedback period in `simulation`; the rest is a1's, deep-merged
+    assert rw.simulation == dataclasses.replace(
+        a1.simulation, wheel_motors=dataclasses.replace(a1.simulation.wheel_motors, feedback_period_s=0.002))
     assert rw.model.robot_mjcf == a1.model.robot_mjcf
     assert rw.hardware.robot_host == a1.hardware.robot_host  # a1's key kept under a1_rw's own hardware keys
     assert rw.hardware.wheel_driver == "odrive"
