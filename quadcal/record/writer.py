@@ -19,10 +19,14 @@ A killed control process therefore leaves a complete MCAP with everything it had
 batch (at most 16 KiB or 5 ms) is lost. Metadata and attachments given to the constructor are written by
 the caller before the fork and are on disk when the constructor returns.
 
-Channels are JSON-schema + JSON, so Foxglove opens them. Log times are the wall-clock time at which the run
-started (`time_origin_ns`, ns since the Unix epoch) plus the run time the caller gives, so a viewer shows the
-date of the run; the attachments carry the origin as their times. Chunks are zstd-compressed and the data
-section carries its CRC.
+Channels are JSON-schema + JSON, so Foxglove opens them. The writer process stores every array of floats at
+float32 precision (the shortest decimal that reads back as the same float32; NaN and ±inf as null): that is
+what the robot's own wire carries (LowState is float32), a relative 6e-8, and against float64 digits, which no
+compressor shrinks, it takes the log to 0.44 of the old lz4 logs (0.60 with float64), for about 15 µs of the
+writer process per message. Scalars (times, metrics) keep float64. Log times are the wall-clock time at which
+the run started (`time_origin_ns`, ns since the Unix epoch) plus the run time the caller gives, so a viewer
+shows the date of the run; the attachments carry the origin as their times. Chunks are zstd-compressed and the
+data section carries its CRC.
 """
 
 from __future__ import annotations
@@ -68,7 +72,7 @@ LOG_SCHEMA: dict[str, Any] = {
         "line": {"type": "integer", "description": "source line (0)"},
     },
 }
-COMPRESSION = CompressionType.ZSTD  # about twice lz4's ratio on these JSON payloads, off the loop's process
+COMPRESSION = CompressionType.ZSTD  # 0.6 of lz4's size on these JSON payloads (float64), in the writer process
 
 PERMISSIVE_SCHEMA: dict[str, Any] = {"type": "object"}
 
@@ -87,6 +91,26 @@ def foxglove_time(t_ns: int) -> dict[str, int]:
     """A nanosecond time as Foxglove's JSON {sec, nsec}."""
     sec, nsec = divmod(int(t_ns), 1_000_000_000)
     return {"sec": sec, "nsec": nsec}
+
+
+def float32_arrays(value: Any) -> Any:
+    """`value` (decoded JSON) with every list of floats (nulls allowed, at least one float) as a float32 array,
+    at any depth; other values unchanged."""
+    if type(value) is list:
+        if value and _FLOAT_OR_NULL.issuperset(map(type, value)) and any(type(x) is float for x in value):
+            return np.array(value, dtype=np.float32)  # None -> NaN, written back as null
+        return [float32_arrays(x) for x in value]
+    if type(value) is dict:
+        return {key: float32_arrays(x) for key, x in value.items()}
+    return value
+
+
+_FLOAT_OR_NULL = frozenset((float, type(None)))
+
+
+def _stored(payload: bytes) -> bytes:
+    """A caller's JSON payload as the log stores it: arrays of floats at float32 precision."""
+    return orjson.dumps(float32_arrays(orjson.loads(payload)), option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 def _to_builtin(value: Any) -> Any:
@@ -339,7 +363,7 @@ def _write(batches: Iterator[list[_Record]], writer: Writer, file: BinaryIO, max
     for batch in batches:
         for kind, channel, t_ns, sequence, payload in batch:
             if kind == _MESSAGE:
-                writer.add_message(channel_ids[channel], t_ns, payload, t_ns, sequence)
+                writer.add_message(channel_ids[channel], t_ns, _stored(payload), t_ns, sequence)
             elif kind == _CHANNEL:
                 topic, schema_name, schema = pickle.loads(payload)
                 schema_id = writer.register_schema(schema_name, "jsonschema", schema)

@@ -29,6 +29,10 @@ NODE_DIR = REPO / ".cache" / "node"
 NODE_PACKAGES = ("@mcap/core@2", "fzstd@0.1", "@xmldom/xmldom@0.9")
 CHECK_SCRIPT = Path(__file__).with_name("foxglove_check.mjs")
 DURATION_S = 1.5
+# /tf is composed from float64 angles in the loop, the check from the logged float32 ones: each of the 3 joints
+# and the base attitude above a link is off by at most 2.5 rad * 2**-24 = 1.5e-7 rad, each over a lever under
+# 0.5 m, so a link is off by under 4 * 1.5e-7 * 0.5 = 3e-7 m (and its rotation entries by under 6e-7).
+TF_ATOL = 1e-6
 
 
 def _run(tmp: Path, *args: str) -> tuple[Path, int, int]:
@@ -157,8 +161,8 @@ def test_tf_places_every_body_where_mujoco_puts_it(sim_run):
             anchor = model.jnt_pos[model.body_jntadr[body]] if model.body_jntnum[body] else np.zeros(3)
             p, r = _compose(tf, model.body(body).name)
             expected = data.xpos[body] + data.xmat[body].reshape(3, 3) @ anchor
-            np.testing.assert_allclose(p, expected, atol=1e-9)
-            np.testing.assert_allclose(r, data.xmat[body].reshape(3, 3), atol=1e-9)
+            np.testing.assert_allclose(p, expected, atol=TF_ATOL)
+            np.testing.assert_allclose(r, data.xmat[body].reshape(3, 3), atol=TF_ATOL)
             checked += 1
     assert checked > 50
 

@@ -307,3 +307,23 @@ def test_sigint_to_the_process_group_does_not_stop_the_writer_process(tmp_path: 
     assert proc.returncode == 0, out
     log = read_log(path)
     assert not log.truncated and log.channels["/state"].message_count == 200
+
+
+def test_float_arrays_are_stored_at_float32_precision(tmp_path: Path) -> None:
+    """Lists of floats (at any depth, NaN as null) read back as the nearest float32; scalars, ints, bools and
+    mixed lists unchanged."""
+    path = tmp_path / "f32.mcap"
+    x = 0.1234567890123456789
+    # x is in [1/16, 1/8), where float32 steps by 2**-27: x * 2**27 = 16570089.73, so its float32 is
+    # 16570090 * 2**-27. The log holds the shortest decimal that rounds to that: 0.12345679 (* 2**27 =
+    # 16570089.9), while 0.1234568 (* 2**27 = 16570100.5) is another float32.
+    nearest_f32 = 0.12345679
+    assert np.float32(nearest_f32) == np.float32(16570090 * 2.0**-27) != np.float32(0.1234568)
+    msg = {"t_s": x, "q": np.array([x, np.nan, -x]), "rows": [[x, 1.0], [2.0, x]], "contact": np.array([1, 0]),
+           "flags": [True, False], "mixed": [1, x], "nested": {"v": [x]}, "empty": []}
+    with _open(path) as rec:
+        rec.write("/state", 0, msg)
+    ((_, _, got),) = iter_messages(path)
+    assert got == {"t_s": x, "q": [nearest_f32, None, -nearest_f32], "rows": [[nearest_f32, 1.0], [2.0, nearest_f32]],
+                   "contact": [1, 0], "flags": [True, False], "mixed": [1, x], "nested": {"v": [nearest_f32]},
+                   "empty": []}
