@@ -189,6 +189,7 @@ class _Recording:
             self.recorder.add_channel(topic, *extra_topic_schema(topic))
             self._extra.add(topic)
         self.recorder.write(topic, int(round(t_s * 1e9)), msg)
+        self.view.observe(topic, msg)
 
     def flush_events(self, ctx: RunContext, level: int = 2) -> None:
         for t_s, message in ctx.events:

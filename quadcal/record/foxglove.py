@@ -9,7 +9,11 @@
   root as `imu_world → trunk_imu`.
 - `/scene/robot` (foxglove.SceneUpdate) at the same rate: a sphere per foot (green in contact, grey not),
   the foot's vertical contact force in newtons (from the caller's function of the state: the runner's is
-  quadcal.control.contact_force) as an arrow along world +z at the foot, the CoM (simulator truth) as a sphere.
+  quadcal.control.contact_force) as an arrow along world +z at the foot, the CoM (simulator truth) as a sphere;
+  each foot's foothold (where it last touched down) as a disc; the support polygon (the convex hull of the feet
+  in contact) as a line loop, with the CoM dropped onto it (green inside, red outside); the MPC's planned contact
+  forces (the latest `forces_world_n` on /mpc, `observe`) as arrows from the feet; each wheel's angular momentum
+  I·ω (I about its axis from the URDF) as an arrow along its axis at the wheel (right-hand rule).
 - `/scene/world` (foxglove.SceneUpdate) once: the scene MJCF's world geoms (ground, beam, box, wall).
 - `/attitude` at the same rate: the IMU's roll, pitch, yaw (rad, ZYX), i.e. the attitude error from level that
   the shipped layout (foxglove/quadcal_layout.json) plots.
@@ -44,11 +48,19 @@ _TIME_TOLERANCE_S = 1e-6  # run times are sums of float ticks: 0.02 may come as 
 WORLD_FRAME, IMU_WORLD_FRAME = "world", "imu_world"
 CONTACT_FORCE_N = 10.0  # display only: a foot without simulator truth counts as in contact above this force
 FORCE_ARROW_M_PER_N = 0.002  # 100 N draws as a 0.2 m arrow
+MOMENTUM_ARROW_M_PER_NMS = 1.0  # a wheel at 0.2 N m s (about 1000 rpm) draws as a 0.2 m arrow
+PLAN_TOPIC = "/mpc"  # where the MPC's plan (quadcal.mpc, forces_world_n) is recorded
+LINE_LOOP = 1  # foxglove.LinePrimitive type
 _FOOT_DIAMETER_M = 0.045
 _COM_DIAMETER_M = 0.05
 _GROUND_HALF_SIZE_M = 5.0  # a MuJoCo plane of size 0 is infinite; drawn as this square
 _IN_CONTACT, _IN_AIR = (0.1, 0.8, 0.2, 1.0), (0.6, 0.6, 0.6, 0.6)
 _FORCE_COLOUR, _COM_COLOUR = (0.9, 0.3, 0.1, 1.0), (0.9, 0.8, 0.1, 1.0)
+_PLANNED_COLOUR, _MOMENTUM_COLOUR = (0.2, 0.4, 1.0, 0.8), (0.7, 0.2, 0.9, 1.0)
+_FOOTHOLD_COLOUR, _POLYGON_COLOUR = (0.3, 0.3, 0.3, 0.8), (0.1, 0.7, 0.9, 1.0)
+_INSIDE_COLOUR, _OUTSIDE_COLOUR = (0.1, 0.8, 0.2, 1.0), (0.9, 0.1, 0.1, 1.0)
+_FOOTHOLD_SIZE_M = (0.06, 0.06, 0.002)
+_POLYGON_LINE_M = 0.006
 
 
 def _number(description: str) -> dict[str, Any]:
@@ -87,6 +99,12 @@ _CYLINDER = _object("a cylinder along z", pose=_POSE, size=_SIZE, bottom_scale=_
                     top_scale=_number("ratio"), color=_COLOR)
 _ARROW = _object("an arrow along the pose's +x", pose=_POSE, shaft_length=_number("m"),
                  shaft_diameter=_number("m"), head_length=_number("m"), head_diameter=_number("m"), color=_COLOR)
+_LINE = _object("a line strip, loop or list", type=_number("0 strip, 1 loop, 2 list"), pose=_POSE,
+                thickness=_number("m, or px when scale_invariant"),
+                scale_invariant={"type": "boolean", "description": "thickness in screen pixels"},
+                points=_array("vertices in the pose's frame, m", _VECTOR3),
+                color=_COLOR, colors=_array("per-vertex colours (empty: color)", _COLOR),
+                indices=_array("vertex order (empty: all, in order)", {"type": "integer", "description": "index"}))
 _ENTITY = _object(
     "a visual element", timestamp=_TIME, frame_id={"type": "string", "description": "frame of reference"},
     id={"type": "string", "description": "replaces the earlier entity of this id on the topic"},
@@ -95,7 +113,7 @@ _ENTITY = _object(
     metadata=_array("key/value pairs", _object("pair", key={"type": "string", "description": "key"},
                                                value={"type": "string", "description": "value"})),
     arrows=_array("arrows", _ARROW), cubes=_array("boxes", _SHAPE), spheres=_array("spheres", _SHAPE),
-    cylinders=_array("cylinders", _CYLINDER))
+    cylinders=_array("cylinders", _CYLINDER), lines=_array("lines", _LINE))
 SCENE_UPDATE_SCHEMA: dict[str, Any] = {"title": "foxglove.SceneUpdate", **_object(
     "entities to add or replace",
     deletions=_array("entities to delete", _object("deletion", timestamp=_TIME, type=_number("0 id, 1 all"),
@@ -160,6 +178,15 @@ class UrdfTree:
             self.joints.append(UrdfJoint(joint.get("name", ""), joint.get("type", "fixed"),
                                          joint.find("parent").get("link", ""), joint.find("child").get("link", ""),
                                          xyz, rpy_to_quat_wxyz(*rpy), axis / np.linalg.norm(axis)))
+        self.inertia_kg_m2: dict[str, np.ndarray] = {}  # per link: about its centre of mass, in the link's axes
+        for link in root.findall("link"):
+            inertia, origin = link.find("inertial/inertia"), link.find("inertial/origin")
+            if inertia is None:
+                continue
+            xx, xy, xz, yy, yz, zz = (float(inertia.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+            rot = quat_wxyz_to_matrix(rpy_to_quat_wxyz(*_floats(origin.get("rpy") if origin is not None else None)))
+            inertia_com = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+            self.inertia_kg_m2[link.get("name", "")] = rot @ inertia_com @ rot.T
         children = {j.child for j in self.joints}
         roots = [link for link in self.links if link not in children]
         if len(roots) != 1:
@@ -266,7 +293,7 @@ def _entity(t_ns: int, frame: str, entity_id: str, *, frame_locked: bool = False
             ) -> dict[str, Any]:
     entity = {"timestamp": _stamp(t_ns), "frame_id": frame, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
               "frame_locked": frame_locked, "metadata": [], "arrows": [], "cubes": [], "spheres": [],
-              "cylinders": []}
+              "cylinders": [], "lines": []}
     entity.update(primitives)
     return entity
 
@@ -306,6 +333,43 @@ def world_entities(model: "mujoco.MjModel", t_ns: int) -> list[dict[str, Any]]:
     return entities
 
 
+def x_onto(direction: np.ndarray) -> np.ndarray:
+    """The quaternion (wxyz) of the shortest rotation taking +x onto the unit vector `direction`
+    (for -x: a half turn about z): w = 1 + d·x, (x, y, z) = x × d, normalised."""
+    d = np.asarray(direction, dtype=float)
+    q = np.array([1.0 + d[0], 0.0, -d[2], d[1]])
+    norm = np.linalg.norm(q)
+    return q / norm if norm > 1e-9 else np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def convex_hull_xy(points: np.ndarray) -> list[int]:
+    """Indices of the convex hull of `points` (N, ≥2) in the xy plane, counter-clockwise (Andrew's monotone
+    chain; collinear points dropped); one or two indices for fewer than three distinct corners."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    if len(order) < 3:
+        return order
+
+    def half(indices: list[int]) -> list[int]:
+        chain: list[int] = []
+        for i in indices:
+            while len(chain) >= 2 and _cross(points[chain[-2]], points[chain[-1]], points[i]) <= 0:
+                chain.pop()
+            chain.append(i)
+        return chain[:-1]
+
+    return half(order) + half(order[::-1])
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """z of (a - o) × (b - o): > 0 when o → a → b turns counter-clockwise."""
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def inside_xy(point: np.ndarray, polygon: np.ndarray) -> bool:
+    """Whether `point` lies in the counter-clockwise convex `polygon` (K ≥ 3, 2), xy only (edges inside)."""
+    return len(polygon) >= 3 and all(_cross(polygon[k - 1], polygon[k], point) >= 0 for k in range(len(polygon)))
+
+
 class RobotView:
     """Writes the Foxglove 3D channels of one run into a recorder (see the module docstring)."""
 
@@ -319,6 +383,14 @@ class RobotView:
         self._next_s: float | None = None
         self._last_t_s: float | None = None
         self._feet = [f"{leg}_foot" for leg in LEG_NAMES]
+        self._footholds_m: list[np.ndarray | None] = [None] * len(self._feet)
+        self._was_in_contact = np.zeros(len(self._feet), dtype=bool)
+        self._planned_forces_world_n: np.ndarray | None = None
+        wheel_joints_by_name = {j.name: j for j in self.tree.joints}
+        self._wheel_links = [wheel_joints_by_name[name].child for name in self._wheel_joints]
+        self._wheel_axes = [wheel_joints_by_name[name].axis for name in self._wheel_joints]
+        self._wheel_inertia_kg_m2 = np.array([axis @ self.tree.inertia_kg_m2[link] @ axis
+                                              for link, axis in zip(self._wheel_links, self._wheel_axes)])
         self.tree.bind(list(MJCF_JOINT_NAMES) + self._wheel_joints)
         self._edges = [(j.parent, j.child) for j in self.tree.joints_in_order]
         rows = {j.child: row for row, j in enumerate(self.tree.joints_in_order, start=1)}
@@ -337,6 +409,12 @@ class RobotView:
             self._sink.add_channel(WORLD_SCENE_TOPIC, SCENE_UPDATE_SCHEMA["title"], SCENE_UPDATE_SCHEMA)
             self._sink.write(WORLD_SCENE_TOPIC, t_ns, {
                 "deletions": [], "entities": world_entities(world_model, self._origin_ns + t_ns)})
+
+    def observe(self, topic: str, msg: dict[str, Any]) -> None:
+        """Take the planned contact forces (`forces_world_n`, 4 × (x, y, z) N, world) of a /mpc message; other
+        topics are not drawn."""
+        if topic == PLAN_TOPIC and "forces_world_n" in msg:
+            self._planned_forces_world_n = np.asarray(msg["forces_world_n"], dtype=float).reshape(len(self._feet), 3)
 
     def tick(self, state: SensorState, truth: GroundTruth | None,
              foot_force_n: Callable[[SensorState], np.ndarray]) -> None:
@@ -369,31 +447,84 @@ class RobotView:
         self._sink.write(ATTITUDE_TOPIC, t_ns, {"roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})
         self._sink.write(ROBOT_SCENE_TOPIC, t_ns, {
             "deletions": [], "entities": self._robot_entities(stamp_ns, foot_force_n(state), truth,
-                                                              p[self._foot_rows], base_xyz, base_quat)})
+                                                              p[self._foot_rows], base_xyz, base_quat,
+                                                              state.wheel_speed_rad_s[:len(self._wheel_joints)])})
 
     def _robot_entities(self, stamp_ns: int, foot_force_n: np.ndarray, truth: GroundTruth | None,
-                        feet_m: np.ndarray, base_xyz: np.ndarray, base_quat: np.ndarray
-                        ) -> list[dict[str, Any]]:
-        """Feet (coloured by contact), force arrows (`foot_force_n`, (4,) N), CoM; `feet_m` the (4, 3) foot
-        origins in the root link."""
+                        feet_m: np.ndarray, base_xyz: np.ndarray, base_quat: np.ndarray,
+                        wheel_speed_rad_s: np.ndarray) -> list[dict[str, Any]]:
+        """Feet (coloured by contact), force arrows (`foot_force_n`, (4,) N), CoM, footholds, support polygon,
+        planned forces, wheel momenta; `feet_m` the (4, 3) foot origins in the root link."""
         world = WORLD_FRAME if truth is not None else IMU_WORLD_FRAME
         r_base = quat_wxyz_to_matrix(base_quat)
         identity = np.array([1.0, 0.0, 0.0, 0.0])
         up = np.array([math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0])  # +x turned onto +z
         forces = np.asarray(foot_force_n, dtype=float)
         contact = truth.foot_contact if truth is not None else forces > CONTACT_FORCE_N
+        feet_world = base_xyz + feet_m @ r_base.T
         entities = []
         for i, foot in enumerate(self._feet):
             colour = _IN_CONTACT if contact[i] else _IN_AIR
             entities.append(_entity(stamp_ns, foot, f"foot/{LEG_NAMES[i]}", frame_locked=True,
                                     spheres=[_shape((0, 0, 0), identity, (_FOOT_DIAMETER_M,) * 3, colour)]))
-            foot_world = base_xyz + r_base @ feet_m[i]
             length_m = max(float(forces[i]), 0.0) * FORCE_ARROW_M_PER_N
-            arrow = {"pose": {"position": _xyz(foot_world), "orientation": _xyzw(up)}, "shaft_length": length_m,
+            arrow = {"pose": {"position": _xyz(feet_world[i]), "orientation": _xyzw(up)}, "shaft_length": length_m,
                      "shaft_diameter": 0.01, "head_length": 0.03 if length_m > 0 else 0.0, "head_diameter": 0.025,
                      "color": dict(zip("rgba", _FORCE_COLOUR))}
             entities.append(_entity(stamp_ns, world, f"force/{LEG_NAMES[i]}", arrows=[arrow]))
         if truth is not None:
             entities.append(_entity(stamp_ns, WORLD_FRAME, "com", spheres=[
                 _shape(truth.com_world_m, identity, (_COM_DIAMETER_M,) * 3, _COM_COLOUR)]))
+        entities += self._footholds(stamp_ns, world, feet_world, np.asarray(contact, dtype=bool))
+        entities += self._support(stamp_ns, world, feet_world[np.asarray(contact, dtype=bool)], truth)
+        if self._planned_forces_world_n is not None:
+            entities += [self._arrow(stamp_ns, world, f"planned_force/{leg}", foot, force, FORCE_ARROW_M_PER_N,
+                                     _PLANNED_COLOUR)
+                         for leg, foot, force in zip(LEG_NAMES, feet_world, self._planned_forces_world_n)]
+        for link, axis, inertia, speed in zip(self._wheel_links, self._wheel_axes, self._wheel_inertia_kg_m2,
+                                              wheel_speed_rad_s):
+            entities.append(self._arrow(stamp_ns, link, f"wheel_momentum/{link}", np.zeros(3),
+                                        inertia * float(speed) * axis, MOMENTUM_ARROW_M_PER_NMS, _MOMENTUM_COLOUR,
+                                        frame_locked=True))
         return entities
+
+    def _footholds(self, stamp_ns: int, world: str, feet_world: np.ndarray, contact: np.ndarray
+                   ) -> list[dict[str, Any]]:
+        """A disc where each foot last touched down (latched on the first drawn frame of each contact)."""
+        identity = np.array([1.0, 0.0, 0.0, 0.0])
+        for i in np.flatnonzero(contact & ~self._was_in_contact):
+            self._footholds_m[i] = feet_world[i].copy()
+        self._was_in_contact = contact.copy()
+        return [_entity(stamp_ns, world, f"foothold/{leg}", cylinders=[
+                    {**_shape(hold, identity, _FOOTHOLD_SIZE_M, _FOOTHOLD_COLOUR), "bottom_scale": 1.0,
+                     "top_scale": 1.0}])
+                for leg, hold in zip(LEG_NAMES, self._footholds_m) if hold is not None]
+
+    def _support(self, stamp_ns: int, world: str, stance_world: np.ndarray, truth: GroundTruth | None
+                 ) -> list[dict[str, Any]]:
+        """The support polygon (hull of the feet in contact, at their heights) and, with the CoM known, the CoM
+        dropped vertically to the stance feet's mean height, green when inside the polygon."""
+        identity = np.array([1.0, 0.0, 0.0, 0.0])
+        hull = stance_world[convex_hull_xy(stance_world)] if len(stance_world) else stance_world
+        line = {"type": LINE_LOOP, "pose": {"position": _xyz((0, 0, 0)), "orientation": _xyzw(identity)},
+                "thickness": _POLYGON_LINE_M, "scale_invariant": False, "points": [_xyz(v) for v in hull],
+                "color": dict(zip("rgba", _POLYGON_COLOUR)), "colors": [], "indices": []}
+        entities = [_entity(stamp_ns, world, "support_polygon", lines=[line])]
+        if truth is not None and len(stance_world):
+            com = np.array([truth.com_world_m[0], truth.com_world_m[1], float(stance_world[:, 2].mean())])
+            colour = _INSIDE_COLOUR if inside_xy(com, hull) else _OUTSIDE_COLOUR
+            entities.append(_entity(stamp_ns, world, "com_support", spheres=[
+                _shape(com, identity, (_COM_DIAMETER_M / 2,) * 3, colour)]))
+        return entities
+
+    @staticmethod
+    def _arrow(stamp_ns: int, frame: str, entity_id: str, origin: np.ndarray, vector: np.ndarray,
+               m_per_unit: float, rgba: Sequence[float], frame_locked: bool = False) -> dict[str, Any]:
+        """An arrow from `origin` along `vector`, |vector| · m_per_unit long (none for a zero vector)."""
+        length = float(np.linalg.norm(vector))
+        direction = vector / length if length > 0 else np.array([1.0, 0.0, 0.0])
+        arrow = {"pose": {"position": _xyz(origin), "orientation": _xyzw(x_onto(direction))},
+                 "shaft_length": length * m_per_unit, "shaft_diameter": 0.008,
+                 "head_length": 0.025 if length > 0 else 0.0, "head_diameter": 0.02,
+                 "color": dict(zip("rgba", rgba))}
+        return _entity(stamp_ns, frame, entity_id, frame_locked=frame_locked, arrows=[arrow])

@@ -66,7 +66,8 @@ def test_short_trot_with_a_push_gives_a_complete_summary(tmp_path: Path, capsys)
     truth = log["/truth"]
     t0_s = truth[0]["t_s"]
     rolls = [_roll_rad(m["base_quat_wxyz"]) for m in truth if m["t_s"] - t0_s >= 1.0]
-    assert metrics["peak_roll_error_rad"] == pytest.approx(max(abs(r) for r in rolls), abs=1e-12)
+    # (the log holds the quaternion at float32: each component off by under 2**-24, the roll by under 5e-7)
+    assert metrics["peak_roll_error_rad"] == pytest.approx(max(abs(r) for r in rolls), abs=1e-6)
     assert metrics["peak_roll_error_rad"] < 0.05
     assert 0.1 < metrics["distance_m"] < 0.5  # 1 s stand, 1 s ramp to 0.3 m/s, then 0.2 s at speed
     assert metrics["wheel_speed_max_rpm"] > 50.0  # the roll wheel worked against the push

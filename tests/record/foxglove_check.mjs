@@ -1,6 +1,7 @@
 // Reads an MCAP log with Foxglove's own TypeScript reader (@mcap/core, CRCs validated) and prints, as JSON,
 // what Foxglove's 3D panel would get: the URDF (attachment and /robot_description, parsed as XML), the child
-// frames of every /tf message, and the SceneUpdate topics with their entity ids.
+// frames of every /tf message, and the SceneUpdate topics with their entity ids and the primitive kinds each
+// entity was drawn with.
 // Usage: node foxglove_check.mjs NODE_MODULES_DIR LOG.mcap
 import { createRequire } from "node:module";
 import { readFileSync } from "node:fs";
@@ -23,6 +24,8 @@ const attachments = {};
 const topics = {};
 const tfFrames = [];
 const sceneIds = {};
+const sceneKinds = {};
+const PRIMITIVES = ["arrows", "cubes", "spheres", "cylinders", "lines"];
 let firstLogTimeNs = null;
 let urdfMessage = null;
 const decoder = new TextDecoder();
@@ -42,7 +45,12 @@ for (let record; (record = reader.nextRecord()); ) {
     }
     if (channel.schema === "foxglove.SceneUpdate") {
       sceneIds[channel.topic] ??= new Set();
-      for (const entity of msg.entities) sceneIds[channel.topic].add(entity.id);
+      sceneKinds[channel.topic] ??= {};
+      for (const entity of msg.entities) {
+        sceneIds[channel.topic].add(entity.id);
+        sceneKinds[channel.topic][entity.id] ??= new Set();
+        for (const kind of PRIMITIVES) if (entity[kind]?.length) sceneKinds[channel.topic][entity.id].add(kind);
+      }
     }
   }
 }
@@ -64,4 +72,6 @@ console.log(JSON.stringify({
   first_log_time_ns: firstLogTimeNs === null ? null : firstLogTimeNs.toString(),
   tf: tfFrames,
   scene_ids: Object.fromEntries(Object.entries(sceneIds).map(([topic, ids]) => [topic, [...ids].sort()])),
+  scene_kinds: Object.fromEntries(Object.entries(sceneKinds).map(([topic, byId]) => [topic,
+    Object.fromEntries(Object.entries(byId).map(([id, kinds]) => [id, [...kinds].sort()]))])),
 }));

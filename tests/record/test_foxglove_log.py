@@ -104,8 +104,15 @@ def test_foxglove_reader_sees_the_urdf_every_link_and_the_scene(sim_run, node_mo
         assert [WORLD_FRAME, "trunk"] in [[parent, child] for parent, child, _ in transforms]
     assert len(view["tf"]) == int(DURATION_S / TF_PERIOD_S) + 1  # t = 0, 0.02, ..., 1.5 s
     assert view["topics"]["/scene/robot"]["schema"] == "foxglove.SceneUpdate"
+    legs = ("FR", "FL", "RR", "RL")
     assert view["scene_ids"]["/scene/robot"] == sorted(
-        ["com"] + [f"{kind}/{leg}" for kind in ("foot", "force") for leg in ("FR", "FL", "RR", "RL")])
+        ["com", "com_support", "support_polygon", "wheel_momentum/pitch_wheel", "wheel_momentum/roll_wheel"]
+        + [f"{kind}/{leg}" for kind in ("foot", "force", "foothold", "planned_force") for leg in legs])
+    kinds = view["scene_kinds"]["/scene/robot"]
+    assert kinds["support_polygon"] == ["lines"] and kinds["com_support"] == ["spheres"]
+    assert all(kinds[f"foothold/{leg}"] == ["cylinders"] and kinds[f"planned_force/{leg}"] == ["arrows"]
+               for leg in legs)
+    assert kinds["wheel_momentum/pitch_wheel"] == kinds["wheel_momentum/roll_wheel"] == ["arrows"]
     assert view["scene_ids"]["/scene/world"] == ["world/floor"]
     assert read_log(log / "run.mcap").metadata["run"]["command"] == "run-mpc"  # a plain string
     # log times are wall-clock: the run's first message lies within the run's wall-clock span
@@ -214,3 +221,91 @@ def test_every_field_of_every_channel_is_declared_with_a_description(sim_run, dr
     with open(dry_run[0] / "run.mcap", "rb") as f:
         topics = {ch.topic for ch in make_reader(f).get_summary().channels.values()}
     assert "/link" in topics
+
+
+def _quat_matrix(q: dict) -> np.ndarray:
+    """A Foxglove quaternion {x, y, z, w} as a rotation matrix (MuJoCo's conversion)."""
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, np.array([q["w"], q["x"], q["y"], q["z"]]))
+    return mat.reshape(3, 3)
+
+
+def _scene_frames(log: Path) -> list[tuple[dict, dict, dict, dict, dict]]:
+    """Per /scene/robot message: its entities by id, and the latest /tf, /truth, /state and /mpc written before
+    it (file order, the order the runner wrote them in)."""
+    latest: dict[str, dict] = {}
+    frames = []
+    with open(log, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            msg = json.loads(message.data)
+            if channel.topic == "/scene/robot" and {"/tf", "/truth", "/state", "/mpc"} <= latest.keys():
+                entities = {e["id"]: e for e in msg["entities"]}
+                frames.append((entities, latest["/tf"], latest["/truth"], latest["/state"], latest["/mpc"]))
+            latest[channel.topic] = msg
+    return frames
+
+
+def test_scene_draws_the_plan_the_support_polygon_and_the_wheel_momenta(sim_run):
+    """/scene/robot against the values logged beside it: planned-force arrows from the feet along /mpc's
+    forces_world_n, the support polygon through the feet /truth has in contact with the CoM marked inside or
+    outside it (matplotlib's point-in-polygon), footholds where each foot's contact began, and wheel momenta
+    I·ω along the wheel axes (I from MuJoCo's compiled model)."""
+    from matplotlib.path import Path as PolygonPath
+
+    from quadcal.record.foxglove import FORCE_ARROW_M_PER_N, MOMENTUM_ARROW_M_PER_NMS
+
+    log, _, _ = sim_run
+    profile = load_profile("a1_rw").profile
+    model = load_mujoco(profile)
+    wheel_joints = [w.joint for w in profile.wheels]
+    legs = ("FR", "FL", "RR", "RL")
+    frames = _scene_frames(log / "run.mcap")
+    assert len(frames) > 50
+    footholds: dict[str, np.ndarray] = {}
+    in_contact_before = dict.fromkeys(legs, False)
+    inside_seen = set()
+    for entities, tf, truth, state, mpc in frames:
+        feet = {leg: _compose(tf["transforms"], f"{leg}_foot")[0] for leg in legs}
+        forces = np.reshape(mpc["forces_world_n"], (4, 3))
+        for leg, force in zip(legs, forces):
+            (arrow,) = entities[f"planned_force/{leg}"]["arrows"]
+            assert arrow["shaft_length"] == pytest.approx(np.linalg.norm(force) * FORCE_ARROW_M_PER_N, rel=1e-6)
+            np.testing.assert_allclose([arrow["pose"]["position"][a] for a in "xyz"], feet[leg], atol=1e-9)
+            if np.linalg.norm(force) > 1.0:
+                np.testing.assert_allclose(_quat_matrix(arrow["pose"]["orientation"])[:, 0],
+                                           force / np.linalg.norm(force), atol=1e-6)
+        stance = [leg for leg, c in zip(legs, truth["foot_contact"]) if c]
+        (line,) = entities["support_polygon"]["lines"]
+        corners = np.array([[p[a] for a in "xyz"] for p in line["points"]])
+        assert line["type"] == 1 and len(corners) == len(stance)  # a loop; A1 stance feet are never collinear
+        for leg in stance:
+            assert np.min(np.linalg.norm(corners - feet[leg], axis=1)) < 1e-9
+            if not in_contact_before[leg]:
+                footholds[leg] = feet[leg]
+        in_contact_before = {leg: leg in stance for leg in legs}
+        for leg, hold in footholds.items():
+            (disc,) = entities[f"foothold/{leg}"]["cylinders"]
+            np.testing.assert_allclose([disc["pose"]["position"][a] for a in "xyz"], hold, atol=1e-9)
+        if len(stance) >= 3:
+            inside = PolygonPath(corners[:, :2]).contains_point(truth["com_world_m"][:2])
+            (marker,) = entities["com_support"]["spheres"]
+            green = marker["color"]["g"] > marker["color"]["r"]
+            assert green == inside
+            inside_seen.add(bool(inside))
+        for wheel_joint, speed in zip(wheel_joints, state["wheel_speed_rad_s"]):
+            joint = model.joint(wheel_joint).id
+            body = model.jnt_bodyid[joint]
+            wheel = model.body(body).name
+            inertia_frame = np.empty(9)
+            mujoco.mju_quat2Mat(inertia_frame, model.body_iquat[body])
+            r = inertia_frame.reshape(3, 3)
+            axis = model.jnt_axis[joint]
+            inertia = axis @ r @ np.diag(model.body_inertia[body]) @ r.T @ axis
+            (arrow,) = entities[f"wheel_momentum/{wheel}"]["arrows"]
+            assert entities[f"wheel_momentum/{wheel}"]["frame_id"] == wheel
+            assert arrow["shaft_length"] == pytest.approx(inertia * abs(speed) * MOMENTUM_ARROW_M_PER_NMS,
+                                                          rel=1e-6, abs=1e-12)
+            if abs(speed) > 1.0:
+                np.testing.assert_allclose(_quat_matrix(arrow["pose"]["orientation"])[:, 0],
+                                           np.sign(speed) * axis, atol=1e-12)
+    assert True in inside_seen
