@@ -96,9 +96,10 @@ class TimedPlant(Protocol):
 
 @runtime_checkable
 class MujocoWorld(Protocol):
-    """A simulator whose world is a MuJoCo model: the log's 3D view draws its scene geoms."""
+    """A simulator whose world is a MuJoCo model: the log's 3D view draws its scene geoms, --view its data."""
 
     model: Any  # mujoco.MjModel (kept untyped so this module does not import MuJoCo)
+    data: Any  # its mujoco.MjData, the simulation's state
 
 
 class ClosingContext:

@@ -29,6 +29,8 @@ CHECK_ONLY_KEY = "quadcal.check_only"
 VIDEO_KEY = "quadcal.video"
 OVERWRITE_KEY = "quadcal.overwrite"
 QUIET_KEY = "quadcal.quiet"
+LIVE_KEY = "quadcal.live"
+VIEW_KEY = "quadcal.view"
 SIM_KEY = "quadcal.sim"
 SIM_BACKEND = "mujoco"  # the backend --sim applies to
 CAN_INTERFACE_HINT = "socketcan, udp_multicast, virtual, pcan, …"
@@ -124,6 +126,19 @@ def _keep_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> None
     ctx.meta[QUIET_KEY] = value
 
 
+def _keep_live(ctx: click.Context, param: click.Parameter, value: str | None) -> None:
+    """Remember --live [HOST:]PORT, parsed, once foxglove-sdk is known to import."""
+    if value is not None:
+        from quadcal.record.live import foxglove_sdk, parse_live_address
+
+        ctx.meta[LIVE_KEY] = parse_live_address(value)
+        foxglove_sdk()
+
+
+def _keep_view(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    ctx.meta[VIEW_KEY] = value
+
+
 def _keep_sim(ctx: click.Context, param: click.Parameter, value: str | None) -> None:
     if value is not None:
         ctx.meta[SIM_KEY] = value
@@ -148,7 +163,8 @@ MODEL_BACKENDS = ("centroidal",)  # no robot: nothing to render, no hardware opt
 
 def experiment_options(f: Callable[..., Any] | None = None, *, default_profile: str = "a1_rw",
                        backends: tuple[str, ...] = ROBOT_BACKENDS) -> Any:
-    """--profile, --backend, --sim, --out, --overwrite, --json, --seed, --video, --quiet, and the hardware options (kept
+    """--profile, --backend, --sim, --out, --overwrite, --json, --seed, --video, --quiet, --live, --view, and the
+    hardware options (kept
     in the context). Bare (`@experiment_options`) for the robot commands; called with the command's default profile
     and backends otherwise (`@experiment_options(default_profile="a1", backends=(...))`)."""
     if f is None:
@@ -158,6 +174,11 @@ def experiment_options(f: Callable[..., Any] | None = None, *, default_profile: 
         raise ValueError(f"experiment_options: unknown backends {sorted(unknown)}")
     names = sorted(backends)
     what = ", ".join(BACKEND_HELP[n] for n in names[:-1]) + f" or {BACKEND_HELP[names[-1]]}"
+    f = click.option("--view", is_flag=True, expose_value=False, callback=_keep_view,
+                     help="MuJoCo: watch the run in MuJoCo's viewer (needs a display).")(f)
+    f = click.option("--live", metavar="[HOST:]PORT", expose_value=False, callback=_keep_live,
+                     help="Serve the log's channels live over the Foxglove WebSocket protocol (host default "
+                          "127.0.0.1; quadcal[live]).")(f)
     f = click.option("--quiet", is_flag=True, expose_value=False, callback=_keep_quiet,
                      help="No progress line on stderr.")(f)
     f = click.option("--video", type=click.Path(path_type=Path, dir_okay=False), expose_value=False,
@@ -215,6 +236,19 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     stop_if_checking()
     if backend_name == "hardware" and not hardware.dry_run and not hardware.yes:
         confirm_hardware_run(profile_file)
+    if meta.get(VIEW_KEY):
+        if backend_name != SIM_BACKEND:
+            raise InputError(f"--view: only --backend {SIM_BACKEND} has a simulation to watch "
+                             f"(got --backend {backend_name}; --live serves any run)")
+        from quadcal.record.mujoco_view import require_display
+
+        require_display()
+    live = meta.get(LIVE_KEY)
+    if live is not None:
+        from quadcal.record.live import check_listenable
+
+        check_listenable(live)  # before the backend opens: a taken port is a usage error, the robot untouched
+        click.echo(f"live: {live.url} (in Foxglove: Open connection, Foxglove WebSocket)", err=True)
     out_dir = out or default_out_dir(experiment.name, profile_file.profile.name)
     progress = None if meta.get(QUIET_KEY) else ProgressLine(sys.stderr)
     with claimed_run_folder(out_dir, profile_file), stdout_for_json(as_json):
@@ -228,9 +262,15 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
                 if progress is not None:
                     progress.phase(f"{experiment.name}: opening the {backend_name} backend")
                 backend = open_backend(backend_name, profile_file, experiment.start_pose(profile_file), **options)
-                outcome = run_experiment(experiment, backend, profile_file, params, out_dir,
-                                         command_line=command_line, extra_metadata=extras.metadata,
-                                         extra_attachments=extras.attachments, progress=progress)
+                view = _open_view(backend) if meta.get(VIEW_KEY) else None
+                try:
+                    outcome = run_experiment(experiment, backend, profile_file, params, out_dir,
+                                             command_line=command_line, extra_metadata=extras.metadata,
+                                             extra_attachments=extras.attachments, progress=progress,
+                                             live=live, watch=view.tick if view is not None else None)
+                finally:
+                    if view is not None:
+                        view.close()
             finally:
                 if progress is not None:
                     progress.close()
@@ -253,6 +293,15 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     if outcome.safety_stop:
         raise QuadcalError(f"safety stop: {outcome.safety_stop} (log kept in {outcome.out_dir})")
     return outcome
+
+
+def _open_view(backend: Any) -> Any:
+    """MuJoCo's viewer on the backend's simulation (the MuJoCo backend, checked by run_and_report)."""
+    from quadcal.backends.base import MujocoWorld
+    from quadcal.record.mujoco_view import MujocoView
+
+    assert isinstance(backend, MujocoWorld)
+    return MujocoView(backend.model, backend.data)
 
 
 def claimed_run_folder(out_dir: Path, profile_file: ProfileFile) -> contextlib.AbstractContextManager[Path]:

@@ -44,6 +44,7 @@ from quadcal.profile import ProfileFile, profile_ref
 from quadcal.provenance import provenance
 from quadcal.model.urdf import robot_urdf
 from quadcal.record.foxglove import URDF_ATTACHMENT, RobotView
+from quadcal.record.live import LiveAddress
 from quadcal.record.metadata import metadata_section
 from quadcal.record.progress import RunStatus, RunTicker
 from quadcal.record.schemas import COMMAND_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA, extra_topic_schema
@@ -235,10 +236,13 @@ def _filtered(cmd: Any, state: Any, hold: Command | None, safety: SafetyLayer) -
 def run_experiment(experiment: Experiment, backend: Backend, profile_file: ProfileFile, params: Any,
                    out_dir: Path, *, command_line: str, extra_attachments: tuple[tuple[str, bytes, str], ...] = (),
                    extra_metadata: Mapping[str, Mapping[str, str]] | None = None,
-                   progress: Callable[[RunStatus], None] | None = None) -> RunOutcome:
+                   progress: Callable[[RunStatus], None] | None = None,
+                   live: LiveAddress | None = None, watch: Callable[[], None] | None = None) -> RunOutcome:
     """Run the loop to completion and write run.mcap, summary.json, report.md and plots into out_dir.
     `extra_metadata` sections (e.g. "runfile") and `extra_attachments` go into the log beside the run's own;
-    `progress` receives a RunStatus a few times a second."""
+    `progress` receives a RunStatus a few times a second; with `live` the log's channels are also served there
+    while the run goes (the summary's `live` has the counts); `watch` is called every tick, after the advance
+    (a viewer's sync)."""
     sim = backend if isinstance(backend, Simulator) else None
     disturbances = experiment.disturbances()
     if disturbances is not None and disturbances.active and sim is None:
@@ -273,7 +277,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     t_first = t_last = 0.0
     unrecorded: Any = None  # the newest state read, until it is recorded
     with DeferredStop() as signals:
-        with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments) as recorder:
+        with Recorder(out_dir / "run.mcap", metadata=metadata, attachments=attachments, live=live) as recorder:
             ticker = RunTicker(experiment.name, experiment.max_duration_s, progress) if progress else None
             rec = _Recording(recorder, RobotView(urdf, [w.joint for w in profile.wheels], recorder,
                                                  recorder.time_origin_ns), ContactForces(profile))
@@ -309,6 +313,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                         ticker.tick(state.t_s, wheels, ctx.events)
                     rec.flush_events(ctx)
                     backend.advance()
+                    if watch is not None:
+                        watch()
                     ticks += 1
                     t_last = state.t_s
                     state = unrecorded = backend.read_state()
@@ -346,6 +352,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                 "provenance": provenance(), "log": "run.mcap",
             }
             record_outcome(recorder, summary)
+        if recorder.live_stats is not None:
+            summary["live"] = dataclasses.asdict(recorder.live_stats)
         report_error = write_summary_and_report(out_dir, summary, experiment, ctx)
     return RunOutcome(out_dir, summary, safety_stop, interrupted, report_error,
                       stop_signal=stop_signal if stop_signal is not None else signals.signum)

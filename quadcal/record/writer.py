@@ -19,6 +19,10 @@ A killed control process therefore leaves a complete MCAP with everything it had
 batch (at most 16 KiB or 5 ms) is lost. Metadata and attachments given to the constructor are written by
 the caller before the fork and are on disk when the constructor returns.
 
+With a `live` address the writer process also serves the log's channels over the Foxglove WebSocket protocol
+(quadcal.record.live): the stored messages go on a bounded queue to a sender thread there, dropped and counted
+when it is full, so the live view adds nothing to the caller's process; the counts come back as `live_stats`.
+
 Channels are JSON-schema + JSON, so Foxglove opens them. The writer process stores every array of floats at
 float32 precision (the shortest decimal that reads back as the same float32; NaN and ±inf as null): that is
 what the robot's own wire carries (LowState is float32), a relative 6e-8, and against float64 digits, which no
@@ -54,6 +58,7 @@ from mcap.writer import CompressionType, Writer
 
 from quadcal import __version__
 from quadcal.errors import InputError
+from quadcal.record.live import LiveAddress, LiveReady, LiveSender, LiveStats
 
 EVENTS_TOPIC = "/events"
 
@@ -137,6 +142,7 @@ _BATCH_AGE_NS = 5_000_000  # ... or when the last send is this long ago
 _PIPE_BYTES = 1 << 20  # the pipe absorbs a writer process that falls behind (~0.3 s of a 1 kHz run)
 _READ_BYTES = 64 * 1024
 _JOIN_TIMEOUT_S = 30.0
+_LIVE_START_TIMEOUT_S = 10.0
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
@@ -157,12 +163,15 @@ class Recorder:
         chunk_size_bytes: int = 64 * 1024,
         max_chunk_age_s: float = 1.0,
         time_origin_ns: int | None = None,
+        live: LiveAddress | None = None,
     ) -> None:
         """Create `path` with `metadata` (name -> {key: value}) and `attachments` (name, data, media type) on disk,
         then fork the writer process.
 
         `max_chunk_age_s` bounds how long a message the writer process has received can sit in an unfinished
         chunk on a quiet log. `time_origin_ns` (ns since the Unix epoch, default now) is added to every log time.
+        With `live`, the writer process serves the log live there; an InputError when it cannot listen (the
+        log is then finished, empty).
         """
         self.path = Path(path)
         self.time_origin_ns = time.time_ns() if time_origin_ns is None else int(time_origin_ns)
@@ -175,7 +184,7 @@ class Recorder:
             context = multiprocessing.get_context("fork")
             self._errors, errors_out = context.Pipe(duplex=False)
             self._process = context.Process(
-                target=_serve, args=(read_fd, self._fd, errors_out, writer, file, max_chunk_age_s),
+                target=_serve, args=(read_fd, self._fd, errors_out, writer, file, max_chunk_age_s, live),
                 name="quadcal-recorder", daemon=True)
             mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)  # the child starts with them blocked
             try:
@@ -191,6 +200,20 @@ class Recorder:
         self.message_counts: dict[str, int] = {}
         self.blocked_s = 0.0
         self._closed = False
+        self.live_stats: LiveStats | None = None  # after close(), when served live
+        if live is not None:
+            self._await_live(live)
+
+    def _await_live(self, live: LiveAddress) -> None:
+        """Wait for the writer process's server to listen; if it cannot, finish the log and raise InputError."""
+        ready = self._errors.recv() if self._errors.poll(_LIVE_START_TIMEOUT_S) else None
+        if isinstance(ready, LiveReady):
+            return
+        self._closed = True
+        os.close(self._fd)
+        self._process.join(_JOIN_TIMEOUT_S)
+        reason = f"{ready}" if ready is not None else f"no answer within {_LIVE_START_TIMEOUT_S:.0f} s"
+        raise InputError(f"--live {live.host}:{live.port}: cannot serve the live view: {reason}")
 
     def __enter__(self) -> Recorder:
         return self
@@ -302,14 +325,18 @@ class Recorder:
         self.blocked_s += time.perf_counter() - start_s
 
     def _raise_pending(self) -> None:
-        """Raise the error the writer process reported, if any (it reports its first one only)."""
-        if self._errors.poll():
+        """Raise the error the writer process reported, if any (it reports its first one only); keep the live
+        view's counts it sends when it finishes the file."""
+        while self._errors.poll():
             try:
-                error = self._errors.recv()
+                report = self._errors.recv()
             except EOFError:  # the writer process has exited without one
                 return
-            error.add_note(f"{self.path}: in the recorder's writer process")
-            raise error
+            if isinstance(report, LiveStats):
+                self.live_stats = report
+                continue
+            report.add_note(f"{self.path}: in the recorder's writer process")
+            raise report
 
 
 def _start_log(path: Path, sections: Mapping[str, dict[str, str]], attachments: Sequence[tuple[str, bytes, str]],
@@ -330,8 +357,9 @@ def _start_log(path: Path, sections: Mapping[str, dict[str, str]], attachments: 
 
 
 def _serve(read_fd: int, write_fd: int, errors: Connection, writer: Writer, file: BinaryIO,
-           max_chunk_age_s: float) -> None:
-    """The writer process: write the records from `read_fd` in order, then finish the file.
+           max_chunk_age_s: float, live: LiveAddress | None) -> None:
+    """The writer process: start the live server (reporting LiveReady or why not), write the records from
+    `read_fd` in order, then finish the file and report the live counts.
 
     After an error it reports the error and stops writing, but reads on to the stop record or end-of-file,
     so the caller never blocks on a full pipe.
@@ -342,9 +370,19 @@ def _serve(read_fd: int, write_fd: int, errors: Connection, writer: Writer, file
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # blocked by the caller around the fork
     os.close(write_fd)  # so the pipe reaches end-of-file when the caller's process dies
     os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))  # waking up, it never preempts the control loop
+    sender = None
+    if live is not None:
+        try:
+            sender = LiveSender(live)
+        except (OSError, InputError) as exc:
+            errors.send(exc)
+        else:
+            errors.send(LiveReady(sender.url))
     batches = _batches(read_fd, max_chunk_age_s)
     try:
-        _write(batches, writer, file, max_chunk_age_s)
+        _write(batches, writer, file, max_chunk_age_s, sender)
+        if sender is not None:
+            errors.send(sender.close())
     except Exception as exc:
         try:
             errors.send(exc)
@@ -356,18 +394,26 @@ def _serve(read_fd: int, write_fd: int, errors: Connection, writer: Writer, file
             file.close()
 
 
-def _write(batches: Iterator[list[_Record]], writer: Writer, file: BinaryIO, max_chunk_age_s: float) -> None:
-    """Write the records, pushing completed chunks to the file as they come, then finish and close the file."""
+def _write(batches: Iterator[list[_Record]], writer: Writer, file: BinaryIO, max_chunk_age_s: float,
+           sender: LiveSender | None) -> None:
+    """Write the records (and offer the messages to `sender`), pushing completed chunks to the file as they
+    come, then finish and close the file."""
     channel_ids: list[int] = []  # the mcap channel id of each of the caller's channel ids
+    live_channels: list[Any] = []  # and its live channel
     last_flush_s = time.monotonic()
     for batch in batches:
         for kind, channel, t_ns, sequence, payload in batch:
             if kind == _MESSAGE:
-                writer.add_message(channel_ids[channel], t_ns, _stored(payload), t_ns, sequence)
+                stored = _stored(payload)
+                writer.add_message(channel_ids[channel], t_ns, stored, t_ns, sequence)
+                if sender is not None:
+                    sender.offer(live_channels[channel], t_ns, stored)
             elif kind == _CHANNEL:
                 topic, schema_name, schema = pickle.loads(payload)
                 schema_id = writer.register_schema(schema_name, "jsonschema", schema)
                 channel_ids.append(writer.register_channel(topic, "json", schema_id))
+                if sender is not None:
+                    live_channels.append(sender.add_channel(topic, schema_name, schema))
             else:
                 writer.flush()  # metadata: end the open chunk first, so the file keeps the order of the calls
                 writer.add_metadata(*pickle.loads(payload))
