@@ -5,7 +5,8 @@ for `mujoco.mj_step` with a call that releases the GIL for a fixed CPU time (sha
 --step-us), then sleeps to the next 1 ms tick. Reported: the caller's CPU time per `write()` (its thread's CPU
 clock), the wall time per tick's writes, the step's wall time against its calibrated CPU time (the gap is what
 other work holding the GIL costs the loop), the whole process's CPU per tick (the caller plus any recorder thread)
-and the CPU of child processes (a writer process) per tick.
+and the CPU of child processes (a writer process) per tick. With --live [HOST:]PORT the writer process also
+serves the channels live, to a client (tests/record/ws_client.py) subscribed to all four; its counts are printed.
 """
 
 from __future__ import annotations
@@ -15,14 +16,19 @@ import hashlib
 import json
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from quadcal.record.live import parse_live_address
 from quadcal.record.schemas import COMMAND_SCHEMA, MPC_SCHEMA, STATE_SCHEMA, TRUTH_SCHEMA
 from quadcal.record.writer import Recorder
+
+CLIENT = Path(__file__).resolve().parents[1] / "tests" / "record" / "ws_client.py"
 
 
 def calibrated_step(step_us: float) -> tuple[bytes, float]:
@@ -48,7 +54,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=3000)
     parser.add_argument("--step-us", type=float, default=77.0, help="CPU time of the stand-in for mj_step")
+    parser.add_argument("--live", metavar="[HOST:]PORT", help="also serve the channels live, to a client")
     args = parser.parse_args()
+    live = parse_live_address(args.live) if args.live else None
+    client = subprocess.Popen([sys.executable, str(CLIENT), live.host, str(live.port), "60", "/state", "/command",
+                               "/truth", "/mpc"], stdout=subprocess.PIPE, text=True) if live else None
     step_data, step_cpu_us = calibrated_step(args.step_us)
     rng = np.random.default_rng(0)
     state = {"q_joint_rad": rng.normal(size=12), "dq_joint_rad_s": rng.normal(size=12),
@@ -67,7 +77,7 @@ def main() -> None:
     children0_s = children_cpu_s()
     with tempfile.TemporaryDirectory() as out:
         process0_s = time.process_time()
-        with Recorder(Path(out) / "bench.mcap", metadata={"run": {"command": "record_write"}}) as rec:
+        with Recorder(Path(out) / "bench.mcap", metadata={"run": {"command": "record_write"}}, live=live) as rec:
             rec.add_channel("/state", "quadcal.SensorState", STATE_SCHEMA)
             rec.add_channel("/command", "quadcal.Command", COMMAND_SCHEMA)
             rec.add_channel("/truth", "quadcal.GroundTruth", TRUTH_SCHEMA)
@@ -93,8 +103,14 @@ def main() -> None:
                 next_s += 1e-3
                 time.sleep(max(0.0, next_s - time.perf_counter()))
         process_s = time.process_time() - process0_s
+        child_s = children_cpu_s() - children0_s  # the writer process, reaped by close(); not the client
         size_kib = (Path(out) / "bench.mcap").stat().st_size / 1024
     writes = 4 * args.ticks
+    live_figures = {}
+    if client is not None:
+        seen = json.loads(client.communicate(timeout=60)[0])
+        live_figures = {"live": rec.live_stats.__dict__ if rec.live_stats else None,
+                        "client_received": {topic: len(m) for topic, m in seen["messages"].items()}}
     print(json.dumps({
         "load_avg_1min": round(os.getloadavg()[0], 2), "ticks": args.ticks, "log_kib": round(size_kib),
         "caller_cpu_us_per_write": round(1e6 * sum(write_cpu_s) / writes, 2),
@@ -104,7 +120,7 @@ def main() -> None:
         "step_wall_us": {"median": round(float(np.median(step_wall_us)), 1),
                          "p99": round(float(np.percentile(step_wall_us, 99)), 1)},
         "process_cpu_us_per_tick": round(1e6 * process_s / args.ticks, 1),
-        "child_cpu_us_per_tick": round(1e6 * (children_cpu_s() - children0_s) / args.ticks, 1),
+        "child_cpu_us_per_tick": round(1e6 * child_s / args.ticks, 1), **live_figures,
     }, indent=2))
 
 

@@ -385,7 +385,7 @@ class RobotView:
         self._feet = [f"{leg}_foot" for leg in LEG_NAMES]
         self._footholds_m: list[np.ndarray | None] = [None] * len(self._feet)
         self._was_in_contact = np.zeros(len(self._feet), dtype=bool)
-        self._planned_forces_world_n: np.ndarray | None = None
+        self._planned_forces_world_n: Any = None  # the latest /mpc forces_world_n, as recorded
         wheel_joints_by_name = {j.name: j for j in self.tree.joints}
         self._wheel_links = [wheel_joints_by_name[name].child for name in self._wheel_joints]
         self._wheel_axes = [wheel_joints_by_name[name].axis for name in self._wheel_joints]
@@ -411,10 +411,10 @@ class RobotView:
                 "deletions": [], "entities": world_entities(world_model, self._origin_ns + t_ns)})
 
     def observe(self, topic: str, msg: dict[str, Any]) -> None:
-        """Take the planned contact forces (`forces_world_n`, 4 × (x, y, z) N, world) of a /mpc message; other
-        topics are not drawn."""
-        if topic == PLAN_TOPIC and "forces_world_n" in msg:
-            self._planned_forces_world_n = np.asarray(msg["forces_world_n"], dtype=float).reshape(len(self._feet), 3)
+        """Keep the planned contact forces (`forces_world_n`, 4 × (x, y, z) N, world) of a /mpc message for the
+        next drawn frame (read then: a 1 kHz plan costs the loop one dict lookup); other topics are not drawn."""
+        if topic == PLAN_TOPIC:
+            self._planned_forces_world_n = msg.get("forces_world_n")
 
     def tick(self, state: SensorState, truth: GroundTruth | None,
              foot_force_n: Callable[[SensorState], np.ndarray]) -> None:
@@ -478,9 +478,10 @@ class RobotView:
         entities += self._footholds(stamp_ns, world, feet_world, np.asarray(contact, dtype=bool))
         entities += self._support(stamp_ns, world, feet_world[np.asarray(contact, dtype=bool)], truth)
         if self._planned_forces_world_n is not None:
+            planned = np.asarray(self._planned_forces_world_n, dtype=float).reshape(len(self._feet), 3)
             entities += [self._arrow(stamp_ns, world, f"planned_force/{leg}", foot, force, FORCE_ARROW_M_PER_N,
                                      _PLANNED_COLOUR)
-                         for leg, foot, force in zip(LEG_NAMES, feet_world, self._planned_forces_world_n)]
+                         for leg, foot, force in zip(LEG_NAMES, feet_world, planned)]
         for link, axis, inertia, speed in zip(self._wheel_links, self._wheel_axes, self._wheel_inertia_kg_m2,
                                               wheel_speed_rad_s):
             entities.append(self._arrow(stamp_ns, link, f"wheel_momentum/{link}", np.zeros(3),
