@@ -83,7 +83,9 @@ def foxglove_sdk(option: str = "--live") -> ModuleType:
     try:
         import foxglove
     except ImportError:
-        raise InputError(f"{option}: the live view needs foxglove-sdk (pip install 'quadcal[live]')") from None
+        foxglove = None
+    if not hasattr(foxglove, "start_server"):  # (the repo's foxglove/ layout folder imports as a namespace)
+        raise InputError(f"{option}: the live view needs foxglove-sdk (pip install 'quadcal[live]')")
     return foxglove
 
 

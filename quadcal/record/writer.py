@@ -206,7 +206,10 @@ class Recorder:
 
     def _await_live(self, live: LiveAddress) -> None:
         """Wait for the writer process's server to listen; if it cannot, finish the log and raise InputError."""
-        ready = self._errors.recv() if self._errors.poll(_LIVE_START_TIMEOUT_S) else None
+        try:
+            ready = self._errors.recv() if self._errors.poll(_LIVE_START_TIMEOUT_S) else None
+        except EOFError:
+            ready = f"the writer process exited (code {self._process.exitcode})"
         if isinstance(ready, LiveReady):
             return
         self._closed = True
@@ -374,8 +377,8 @@ def _serve(read_fd: int, write_fd: int, errors: Connection, writer: Writer, file
     if live is not None:
         try:
             sender = LiveSender(live)
-        except (OSError, InputError) as exc:
-            errors.send(exc)
+        except Exception as exc:  # reported by the caller in one line; the log goes on without a live view
+            errors.send(RuntimeError(f"{type(exc).__name__}: {exc}") if not isinstance(exc, OSError) else exc)
         else:
             errors.send(LiveReady(sender.url))
     batches = _batches(read_fd, max_chunk_age_s)

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import socket
 import subprocess
@@ -16,15 +15,25 @@ import numpy as np
 import pytest
 
 from quadcal.errors import InputError
-from quadcal.record.live import LiveAddress, parse_live_address
+from quadcal.record.live import LiveAddress, foxglove_sdk, parse_live_address
 from quadcal.record.reader import iter_messages
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from ws_client import watch  # noqa: E402  (the test's own client, beside this file)
 
-needs_sdk = pytest.mark.skipif(importlib.util.find_spec("foxglove") is None,
-                               reason="foxglove-sdk is not installed (the optional extra quadcal[live])")
+
+
+def _sdk_missing() -> bool:
+    try:
+        foxglove_sdk()
+    except InputError:
+        return True
+    return False
+
+
+SDK_MISSING = _sdk_missing()
+needs_sdk = pytest.mark.skipif(SDK_MISSING, reason="foxglove-sdk is not installed (the optional extra quadcal[live])")
 
 
 def _free_port() -> int:
@@ -133,4 +142,13 @@ def test_a_taken_port_is_a_usage_error_before_the_backend_opens(tmp_path):
     assert result.returncode == 2 and time.monotonic() - start < 10
     assert result.stderr.strip().splitlines() == [
         f"quadcal: error: --live 127.0.0.1:{port}: cannot listen there (Address already in use)"]
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.skipif(not SDK_MISSING, reason="foxglove-sdk is installed here")
+def test_live_without_the_sdk_is_a_usage_error(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "quadcal", "run-mpc", "--live", "8765", "--out",
+                             str(tmp_path / "run")], capture_output=True, text=True, timeout=60)
+    assert (result.returncode, result.stderr.strip().splitlines()) == (
+        2, ["quadcal: error: --live: the live view needs foxglove-sdk (pip install 'quadcal[live]')"])
     assert not (tmp_path / "run").exists()
