@@ -14,7 +14,8 @@ segment's periods with replacement and refit; with n periods in all (a handful),
 I_j ± t₀.₉₇₅(n − 1) · s_boot · √(n / (n − 1)), s_boot the draws' standard deviation (the bootstrap's variance is
 (n − 1)/n of the true one, and its percentiles are too narrow for so few blocks). Periods are the blocks
 because the noise that matters (the feet's contact, the torque estimate's errors) is correlated within a period
-and far less across periods. With two or more distinct frequencies a stiffness K_j is fitted too, I_j ω̇ + C_j ω + K_j θ = τ_j with θ = −ω̇/Ω² (the angle's sinusoid):
+and far less across periods. With two or more distinct frequencies a stiffness K_j is fitted too,
+I_j ω̇ + C_j ω + K_j θ = τ_j with θ = −ω̇/Ω² (the angle's sinusoid):
 a torque in phase with the angle (feet twisting against the ground, which the joint torques cannot tell from
 foot forces) is indistinguishable from inertia at one frequency, and separates from it across frequencies.
 """
