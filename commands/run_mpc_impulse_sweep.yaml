@@ -7,7 +7,7 @@ profile: a1_rw
 backend: mujoco
 params:
   gait: trot
-  speed: [0.3, 0.0, 0.0]
+  speed: 0.3
   duration: 6.0
   push_axis: y
   push_at_s: 3.6

@@ -5,5 +5,5 @@ profile: a1_rw
 backend: mujoco
 params:
   gait: trot
-  speed: [0.3, 0.0, 0.0]
+  speed: 0.3
   duration: 10.0

@@ -1,9 +1,14 @@
 """Typed loading of nested YAML mappings into frozen dataclasses, validated once.
 
-Each dataclass field may carry `metadata={"range": (lo, hi)}` (inclusive) or `{"choices": (...)}`.
-Errors name the file and the dotted key path and say what was expected:
+Each dataclass field may carry `metadata={"range": (lo, hi)}` (inclusive; with `"open_low": True` the low end is
+excluded) or `{"choices": (...)}`. Errors name the file and the dotted key path and say what was expected:
     profiles/a1.yaml: limits.joint_torque_nm: expected a number in [0, 100], got -3
 Unknown keys get a "did you mean" from the known ones.
+
+An experiment's Params fields are declared with `param(...)`: the default, the command-line option that sets it,
+its help text, unit, range or choices, all in one place. The CLI builds its options from this metadata
+(quadcal.cli.params_options) and `check_fields` range-checks an instance, the error naming the option:
+    --height: expected a number in [0.05, 3] m, got -1
 
 `json_schema(cls)` exports the same schema as JSON Schema (draft 2020-12) for editors: ranges as
 minimum/maximum, choices as enum, defaults, and the unit that a field name's suffix states (UNIT_SUFFIXES).
@@ -113,14 +118,24 @@ def _convert(tp: Any, value: Any, source: str, key: str, meta: typing.Mapping[st
 
 
 def _check_range(value: float, source: str, key: str, meta: typing.Mapping[str, Any]) -> None:
-    rng = meta.get("range")
-    if rng is not None and not (rng[0] <= value <= rng[1]):
+    if not _in_range(value, meta):
         raise SchemaError(source, key, f"expected a number{_range_text(meta)}, got {brief(value)}")
+
+
+def _in_range(value: float, meta: typing.Mapping[str, Any]) -> bool:
+    """Within the field's range (False for NaN); True without one."""
+    rng = meta.get("range")
+    if rng is None:
+        return True
+    above = rng[0] < value if meta.get("open_low") else rng[0] <= value
+    return above and value <= rng[1]
 
 
 def _range_text(meta: typing.Mapping[str, Any]) -> str:
     rng = meta.get("range")
-    return f" in [{rng[0]:g}, {rng[1]:g}]" if rng is not None else ""
+    if rng is None:
+        return ""
+    return f" in {'(' if meta.get('open_low') else '['}{rng[0]:g}, {rng[1]:g}]"
 
 
 def _describe(value: Any) -> str:
@@ -137,8 +152,8 @@ def _join(prefix: str, name: str) -> str:
 UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
     ("_nm_s_per_rad", "N·m·s/rad"), ("_rad_per_nms", "rad/(N·m·s)"), ("_nm_per_rad", "N·m/rad"),
     ("_n_s_per_m", "N·s/m"), ("_n_per_m", "N/m"), ("_rad_s", "rad/s"), ("_kgm2", "kg·m²"), ("_nms", "N·m·s"),
-    ("_nm", "N·m"), ("_rpm", "rpm"), ("_rad", "rad"), ("_kg", "kg"), ("_ms", "ms"), ("_m", "m"), ("_s", "s"),
-    ("_n", "N"),
+    ("_m_s", "m/s"), ("_nm", "N·m"), ("_rpm", "rpm"), ("_rad", "rad"), ("_kg", "kg"), ("_ms", "ms"), ("_mm", "mm"),
+    ("_deg", "deg"), ("_hz", "Hz"), ("_m", "m"), ("_s", "s"), ("_n", "N"),
 )
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
@@ -209,7 +224,8 @@ def _value_schema(tp: Any, meta: typing.Mapping[str, Any], defs: dict[str, Any])
     if tp in (float, int):
         out = {"type": "number" if tp is float else "integer"}
         if meta.get("range") is not None:
-            out.update(minimum=meta["range"][0], maximum=meta["range"][1])
+            low = "exclusiveMinimum" if meta.get("open_low") else "minimum"
+            out.update({low: meta["range"][0], "maximum": meta["range"][1]})
         return out
     if tp is bool:
         return {"type": "boolean"}
@@ -221,8 +237,7 @@ def _value_schema(tp: Any, meta: typing.Mapping[str, Any], defs: dict[str, Any])
 
 
 def _range_note(meta: typing.Mapping[str, Any]) -> str | None:
-    rng = meta.get("range")
-    return f"in [{rng[0]:g}, {rng[1]:g}]" if rng is not None else None
+    return _range_text(meta).strip() or None
 
 
 def _json_value(value: Any) -> Any:
@@ -240,3 +255,66 @@ def _json_value(value: Any) -> Any:
 def rng(lo: float, hi: float, **extra: Any) -> dict[str, Any]:
     """Field metadata for an inclusive numeric range."""
     return {"range": (lo, hi), **extra}
+
+
+def param(default: Any, option: str | None = None, help: str = "", *, range: tuple[float, float] | None = None,
+          open_low: bool = False, choices: tuple[str, ...] | None = None, unit: str | None = None,
+          metavar: str | None = None, one_of: str | None = None) -> Any:
+    """A Params field: its default and the metadata the CLI, `check_fields` and json_schema read.
+
+    `option` is the command-line flag that sets it (None: not on the command line); a bool field's flag sets the
+    opposite of its default (`wheels = param(True, "--no-wheels", ...)`). `range` bounds a number or each number
+    of a tuple; `unit` defaults to what the field name's suffix states. Fields sharing a `one_of` group are
+    alternatives: setting one on the command line clears the others' defaults."""
+    meta: dict[str, Any] = {"help": help}
+    for key, value in (("option", option), ("range", range), ("choices", choices), ("unit", unit),
+                       ("metavar", metavar), ("one_of", one_of)):
+        if value is not None:
+            meta[key] = value
+    if open_low:
+        meta["open_low"] = True
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def field_unit(f: dataclasses.Field[Any]) -> str | None:
+    """A field's unit: its metadata's, else its name's suffix's."""
+    return f.metadata.get("unit") or unit_of(f.name)
+
+
+def option_name(f: dataclasses.Field[Any]) -> str:
+    """How errors name a field: its command-line option, else the field name."""
+    return str(f.metadata.get("option", f.name))
+
+
+def check_fields(obj: Any) -> None:
+    """Range and choice checks of a dataclass instance from its fields' metadata; None values are not checked.
+    An InputError names the option: `--height: expected a number in [0.05, 3] m, got -1`."""
+    hints = get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if value is None:
+            continue
+        many = isinstance(value, tuple)
+        items = value if many else (value,)
+        got = " ".join(_word(v) for v in items) or "none"
+        if "range" in f.metadata and not all(_in_range(v, f.metadata) for v in items):
+            whole = _base_type(hints[f.name]) is int
+            what = ("each value" if many else "a whole number" if whole else "a number") + _range_text(f.metadata)
+            unit = field_unit(f)
+            raise InputError(f"{option_name(f)}: expected {what}{' ' + unit if unit else ''}, got {got}")
+        choices = f.metadata.get("choices")
+        if choices and not all(v in choices for v in items):
+            raise InputError(f"{option_name(f)}: expected {'each one of' if many else 'one of'} "
+                             f"{', '.join(choices)}, got {got}")
+
+
+def _base_type(tp: Any) -> Any:
+    """int for `int`, `int | None` and `tuple[int, ...]`; the type itself otherwise."""
+    if get_origin(tp) in (Union, types.UnionType, tuple):
+        args = [a for a in get_args(tp) if a is not type(None) and a is not Ellipsis]
+        return _base_type(args[0]) if args else tp
+    return tp
+
+
+def _word(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else brief(value)

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import click
 
 from quadcal.cli.common import experiment_options, run_and_report
+from quadcal.cli.params_options import params_from_options, params_options
 from quadcal.errors import InputError, QuadcalError
+from quadcal.experiments.calibrate_com import CalibrateComParams
 from quadcal.profile import ProfileFile
 
 Payload4 = tuple[float, float, float, float]
@@ -61,31 +64,17 @@ def echo_result(line: str, as_json: bool) -> None:
 
 @click.command("calibrate-com")
 @experiment_options
-@click.option("--bounds-mm", type=float, nargs=2, default=(-25.0, 25.0), show_default=True, metavar="LOW HIGH",
-              help="Search range of the support-line offset x_m along body x (mm), around the model's balance point.")
-@click.option("--t-thres", "t_thres_s", type=float, default=0.4, show_default=True,
-              help="Longest wait on two feet before reading the tilt (s).")
-@click.option("--tolerance-mm", type=float, default=1.0, show_default=True, help="Stop when x_u − x_l ≤ this (mm).")
-@click.option("--tilt-deg", type=float, default=10.0, show_default=True,
-              help="Body tilt for the CoM height (deg); 0 skips the height.")
+@params_options(CalibrateComParams)
 @sim_payload_option
-@click.option("--verify", is_flag=True, help="Afterwards, balance on two diagonal feet using the CoM found.")
-@click.option("--verify-com", type=click.Choice(["estimate", "nominal"]), default="estimate", show_default=True,
-              help="Which CoM the --verify balance believes (nominal: the uncalibrated model).")
-@click.option("--verify-s", type=float, default=10.0, show_default=True, help="How long --verify balances (s).")
 @write_profile_option
 def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
-                  bounds_mm: tuple[float, float], t_thres_s: float, tolerance_mm: float, tilt_deg: float,
-                  sim_payload: Payload4 | None, verify: bool, verify_com: str, verify_s: float,
-                  write_profile: Path | None, force: bool) -> None:
+                  sim_payload: Payload4 | None, write_profile: Path | None, force: bool, **options: Any) -> None:
     """Find the CoM by standing on diagonal feet (bisection), tilt for its height, write a calibrated profile."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
-    from quadcal.experiments.calibrate_com import CalibrateCom, CalibrateComParams
+    from quadcal.experiments.calibrate_com import CalibrateCom
     from quadcal.profile import load_profile
 
-    params = CalibrateComParams(bounds_mm=tuple(bounds_mm), t_thres_s=t_thres_s, tolerance_mm=tolerance_mm,
-                                tilt_deg=tilt_deg, verify=verify, verify_com=verify_com, verify_s=verify_s,
-                                sim_payload=sim_payload, seed=seed)
+    params = params_from_options(CalibrateComParams, options, sim_payload=sim_payload, seed=seed)
     experiment = CalibrateCom(params)
     check_write_profile(write_profile, profile_ref, force)
     outcome = run_and_report(experiment, params, profile_ref, backend, out, as_json,

@@ -22,43 +22,31 @@ from typing import Any  # noqa: E402
 import click  # noqa: E402
 
 from quadcal.cli.common import experiment_options, load_profile_for, run_and_report, stop_if_checking  # noqa: E402
-from quadcal.cli.push_options import push_options, push_params  # noqa: E402
+from quadcal.cli.params_options import params_from_options, params_options  # noqa: E402
 from quadcal.errors import InputError  # noqa: E402
 from quadcal.cimpc.reference_library import POLICIES  # noqa: E402
+from quadcal.experiments.walking_params import RunCimpcParams  # noqa: E402
 
 
 @click.command("run-cimpc")
 @experiment_options(default_profile="a1", backends=("centroidal", "hardware", "mujoco"))
-@click.option("--policy", type=click.Choice(POLICIES), default="trot", show_default=True,
-              help="The reference to track.")
-@click.option("--speed", "speed_m_s", type=float, default=0.0, show_default=True,
-              help="Trot speed (m/s); a reference for it must exist (shipped: 0 and 0.2).")
-@click.option("--horizon", type=int, default=2, show_default=True, help="Policy horizon (knots of 0.05 s).")
-@click.option("--duration", "duration_s", type=float, default=None,
-              help="Run length (s); default 10 s for trot, 5 s for stand, the reference + 2 s otherwise.")
-@push_options(frame="world", duration_s=0.1, at_s=2.0)
-@click.option("--reference", default=None, metavar="NAME|PATH",
-              help="A stored reference (models/references) or a path to .npz + .json; default: the policy's.")
-@click.option("--time-budget-ms", type=float, default=10.0, show_default=True,
-              help="Policy time budget; enforced on a robot, counted (budget_overruns) in simulation.")
+@params_options(RunCimpcParams)
 @click.option("--make-reference", "make_policy", type=click.Choice(POLICIES), default=None,
               help="Make and store this policy's reference for --profile (and --speed); do not run.")
 @click.option("--out-reference", type=click.Path(path_type=Path, dir_okay=False), default=None,
               help="Where --make-reference writes (.npz + .json); default models/references/<name>.")
-def run_cimpc(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int, policy: str,
-              speed_m_s: float, horizon: int, duration_s: float | None, reference: str | None, time_budget_ms: float,
-              make_policy: str | None, out_reference: Path | None, **push: Any) -> None:
+def run_cimpc(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int, make_policy: str | None,
+              out_reference: Path | None, **options: Any) -> None:
     """Contact-implicit MPC: trot, box climb, wall lean or stand, with the eq. 3.32 force tracking."""
     if make_policy is not None:
+        speed_m_s = params_from_options(RunCimpcParams, {"speed_m_s": options["speed_m_s"]}).speed_m_s
         _make_reference(make_policy, speed_m_s, profile_ref, out_reference, as_json)
         return
     if out_reference is not None:
         raise InputError("--out-reference goes with --make-reference")
-    from quadcal.experiments.run_cimpc import RunCimpc, RunCimpcParams
+    from quadcal.experiments.run_cimpc import RunCimpc
 
-    params = RunCimpcParams(policy=policy, speed_m_s=speed_m_s, horizon=horizon, duration_s=duration_s,
-                            reference=reference, **push_params(**push),
-                            time_budget_ms=time_budget_ms, seed=seed)
+    params = params_from_options(RunCimpcParams, options, seed=seed)
     run_and_report(RunCimpc(params), params, profile_ref, backend, out, as_json)
 
 

@@ -32,20 +32,17 @@ import numpy as np
 from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
-from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
-from quadcal.experiments.disturbances import Disturbances, PushParams
+from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.disturbances import Disturbances
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
-from quadcal.experiments.timeline import Timeline
 from quadcal.experiments.trace import Trace
+from quadcal.experiments.walking_params import (BEAM_END_MARGIN_M as END_MARGIN_M, BEAM_START_X_M as START_X_M,
+                                              TIMELINE, BeamWalkParams)
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M, base_height_m
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
 
-TIMELINE = Timeline()
-START_X_M = 0.3
-END_MARGIN_M = 0.25
 OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
 TIPPED_RAD = 0.8
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
@@ -53,54 +50,6 @@ CONTACT_SETTLE_S = 0.03     # … for this long (the touchdown slide is not odom
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
 FOOT_MOMENTUM_STEP_M_PER_NMS = 0.04  # footholds step 15 mm aside at 0.38 N·m·s of roll-wheel momentum
 OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
-
-
-@dataclass(frozen=True)
-class BeamWalkParams(PushParams):
-    speed_m_s: float = 0.2
-    duration_s: float | None = None
-    wheels: bool = True
-    beam_width_m: float = 0.06
-    beam_length_m: float = 3.0
-    beam_height_m: float = 0.3
-    push_n: float = 0.0
-    push_axis: str = "y"
-    push_frame: str = "body"
-    push_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    push_duration_s: float = 0.1
-    push_at_s: float | None = None
-    push_every_s: tuple[float, float] | None = (1.0, 2.0)
-    com_error_mm: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.speed_m_s <= 1.0:
-            raise InputError(f"--speed: expected 0 to 1 m/s, got {self.speed_m_s:g}")
-        if not 0.01 <= self.beam_width_m <= 1.0:
-            raise InputError(f"--beam-width: expected 0.01 to 1 m, got {self.beam_width_m:g}")
-        if not 1.0 <= self.beam_length_m <= 20.0:
-            raise InputError(f"--beam-length: expected 1 to 20 m, got {self.beam_length_m:g}")
-        if not 0.05 <= self.beam_height_m <= 2.0:
-            raise InputError(f"--beam-height: expected 0.05 to 2 m, got {self.beam_height_m:g}")
-        self.push.check_within(self.run_duration_s)
-        if not -50.0 <= self.com_error_mm <= 50.0:
-            raise InputError(f"--com-error-mm: expected at most 50 mm, got {self.com_error_mm:g}")
-        if self.duration_s is not None and not 1.0 <= self.duration_s <= 600.0:
-            raise InputError(f"--duration: expected 1 to 600 s, got {self.duration_s:g}")
-        check_seed(self.seed)
-
-    @property
-    def run_duration_s(self) -> float:
-        """Default: long enough to cross at the commanded speed, plus the start and a margin."""
-        if self.duration_s is not None:
-            return self.duration_s
-        return TIMELINE.walk_start_s + (self.beam_length_m - START_X_M - END_MARGIN_M) / self.speed_m_s + 2.0
-
-    def validate(self, profile: Profile) -> None:
-        if self.wheels and not profile.has_wheels:
-            raise InputError(f"profile '{profile.name}' has no wheel module: use --no-wheels or a1_rw")
-        if "narrow-trot" not in profile.gaits:
-            raise InputError(f"profile '{profile.name}' has no 'narrow-trot' gait")
 
 
 def with_com_error(profile: Profile, error_mm: float) -> Profile:

@@ -46,6 +46,7 @@ from quadcal.experiments.scripted import ScriptedExperiment
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import MassProperties, Profile, ProfileFile
+from quadcal.schema import check_fields, param
 
 STAND_S = 1.0
 WEIGH_S = 0.3
@@ -73,30 +74,30 @@ GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, jo
 
 @dataclass(frozen=True)
 class CalibrateComParams:
-    bounds_mm: tuple[float, float] = (-25.0, 25.0)
-    t_thres_s: float = 0.4
-    tolerance_mm: float = 1.0
-    tilt_deg: float = 10.0
-    verify: bool = False
-    verify_com: str = "estimate"
-    verify_s: float = 10.0
-    sim_payload: tuple[float, float, float, float] | None = None
-    seed: int = 0
+    bounds_mm: tuple[float, float] = param((-25.0, 25.0), "--bounds-mm", "Search range of the support-line offset "
+                                           "x_m along body x, around the model's balance point; LOW < HIGH",
+                                           range=(-100.0, 100.0), metavar="LOW HIGH")
+    t_thres_s: float = param(0.4, "--t-thres", "Longest wait on two feet before reading the tilt",
+                             range=(0.05, 3.0))
+    tolerance_mm: float = param(1.0, "--tolerance-mm", "Stop when x_u − x_l ≤ this; less than the bounds' width",
+                                range=(0.05, 200.0))
+    tilt_deg: float = param(10.0, "--tilt-deg", "Body tilt for the CoM height; 0 skips the height",
+                            range=(0.0, 15.0))
+    verify: bool = param(False, "--verify", "Afterwards, balance on two diagonal feet using the CoM found")
+    verify_com: str = param("estimate", "--verify-com", "Which CoM the --verify balance believes (nominal: the "
+                            "uncalibrated model)", choices=("estimate", "nominal"))
+    verify_s: float = param(10.0, "--verify-s", "How long --verify balances", range=(1.0, 60.0))
+    sim_payload: tuple[float, float, float, float] | None = None  # --sim-payload (quadcal.cli.calibrate_com)
+    seed: int = 0  # --seed is every experiment's option (quadcal.cli.common)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         lo, hi = self.bounds_mm
-        if not -100.0 <= lo < hi <= 100.0:
-            raise InputError(f"--bounds-mm: expected LOW < HIGH within ±100 mm, got {lo:g} {hi:g}")
-        if not 0.05 <= self.tolerance_mm < hi - lo:
-            raise InputError(f"--tolerance-mm: expected 0.05 mm to the bounds' width, got {self.tolerance_mm:g}")
-        if not 0.05 <= self.t_thres_s <= 3.0:
-            raise InputError(f"--t-thres: expected 0.05 to 3 s, got {self.t_thres_s:g}")
-        if not 0.0 <= self.tilt_deg <= 15.0:
-            raise InputError(f"--tilt-deg: expected 0 (no height) to 15 degrees, got {self.tilt_deg:g}")
-        if self.verify_com not in ("estimate", "nominal"):
-            raise InputError(f"--verify-com: expected estimate or nominal, got {self.verify_com}")
-        if not 1.0 <= self.verify_s <= 60.0:
-            raise InputError(f"--verify-s: expected 1 to 60 s, got {self.verify_s:g}")
+        if not lo < hi:
+            raise InputError(f"--bounds-mm: expected LOW < HIGH, got {lo:g} {hi:g}")
+        if not self.tolerance_mm < hi - lo:
+            raise InputError(f"--tolerance-mm: expected less than the bounds' width {hi - lo:g} mm, "
+                             f"got {self.tolerance_mm:g}")
         check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:

@@ -13,7 +13,8 @@ controller sees it), on Simulator backends only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from quadcal.backends.base import Simulator
 from quadcal.errors import InputError
 from quadcal.robot import GroundTruth
 from quadcal.rotations import quat_wxyz_to_matrix
+from quadcal.schema import check_fields, param
 
 AXES = {"x": 0, "y": 1, "z": 2}
 FRAMES = ("body", "world")
@@ -29,37 +31,35 @@ PUSH_POINT_MAX_M = 0.5  # the trunk is 0.27 × 0.19 × 0.11 m
 PUSH_BODY = "trunk"
 
 
+SCHEDULE = "push schedule"  # the one_of group of at_s and every_s
+
+
 @dataclass(frozen=True)
 class Push:
-    """One push model (see the module notes): one schedule, `at_s` or `every_s`."""
+    """One push model (see the module notes): one schedule, `at_s` or `every_s`. The fields' metadata is the
+    push options' (PushParams), so errors name the option."""
 
-    force_n: float = 0.0
-    axis: str = "y"
-    frame: str = "body"
-    point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    duration_s: float = 0.1
-    at_s: float | None = None
-    every_s: tuple[float, float] | None = None
+    force_n: float = param(0.0, "--push-n", "Push force on the trunk; 0: no push. Simulators only",
+                           range=(-PUSH_FORCE_MAX_N, PUSH_FORCE_MAX_N))
+    axis: str = param("y", "--push-axis", "Axis the push acts along (a negative --push-n pushes the other way)",
+                      choices=tuple(AXES))
+    frame: str = param("body", "--push-frame", "Frame of --push-axis: the trunk's at the push's start, or the world's",
+                       choices=FRAMES)
+    point_m: tuple[float, float, float] = param((0.0, 0.0, 0.0), "--push-point", "Where on the trunk, trunk frame",
+                                                range=(-PUSH_POINT_MAX_M, PUSH_POINT_MAX_M), metavar="X Y Z")
+    duration_s: float = param(0.1, "--push-duration-s", "How long each push lasts", range=(0.0, 1.0), open_low=True)
+    at_s: float | None = param(None, "--push-at-s", "One push, starting at this run time", range=(0.0, 600.0),
+                               one_of=SCHEDULE)
+    every_s: tuple[float, float] | None = param(None, "--push-every-s", "Random pushes instead, each of random sign, "
+                                                "MIN to MAX apart", range=(0.0, 600.0), open_low=True,
+                                                metavar="MIN MAX", one_of=SCHEDULE)
 
     def __post_init__(self) -> None:
-        if not -PUSH_FORCE_MAX_N <= self.force_n <= PUSH_FORCE_MAX_N:
-            raise InputError(f"--push-n: expected at most {PUSH_FORCE_MAX_N:g} N, got {self.force_n:g}")
-        if self.axis not in AXES:
-            raise InputError(f"--push-axis: expected x, y or z, got {self.axis!r}")
-        if self.frame not in FRAMES:
-            raise InputError(f"--push-frame: expected body or world, got {self.frame!r}")
-        if not all(-PUSH_POINT_MAX_M <= v <= PUSH_POINT_MAX_M for v in self.point_m):
-            raise InputError(f"--push-point: expected each coordinate within ±{PUSH_POINT_MAX_M:g} m of the "
-                             f"trunk's origin, got {' '.join(f'{v:g}' for v in self.point_m)}")
-        if not 0 < self.duration_s <= 1.0:
-            raise InputError(f"--push-duration-s: expected 0 to 1 s, got {self.duration_s:g}")
+        check_fields(self)
         if self.at_s is not None and self.every_s is not None:
             raise InputError("--push-at-s and --push-every-s: expected one schedule, got both")
-        if self.at_s is not None and not 0.0 <= self.at_s <= 600.0:
-            raise InputError(f"--push-at-s: expected 0 to 600 s, got {self.at_s:g}")
-        if self.every_s is not None and not 0.0 < self.every_s[0] <= self.every_s[1] <= 600.0:
-            raise InputError(f"--push-every-s: expected 0 < MIN ≤ MAX ≤ 600 s, got "
-                             f"{self.every_s[0]:g} {self.every_s[1]:g}")
+        if self.every_s is not None and not self.every_s[0] <= self.every_s[1]:
+            raise InputError(f"--push-every-s: expected MIN ≤ MAX, got {self.every_s[0]:g} {self.every_s[1]:g}")
 
     @property
     def active(self) -> bool:
@@ -68,8 +68,7 @@ class Push:
 
     def check_within(self, duration_s: float) -> None:
         """A one-time push must end within a run of `duration_s`."""
-        one_push = self.force_n != 0 and self.at_s is not None
-        if one_push and not self.at_s + self.duration_s <= duration_s:  # type: ignore[operator]
+        if self.force_n != 0 and self.at_s is not None and not self.at_s + self.duration_s <= duration_s:
             raise InputError(f"--push-at-s: expected the {self.duration_s:g} s push within the {duration_s:g} s "
                              f"run, 0 to {duration_s - self.duration_s:g} s, got {self.at_s:g}")
 
@@ -78,17 +77,27 @@ class Push:
                 + (f" at ({', '.join(f'{v:g}' for v in self.point_m)}) m" if any(self.point_m) else ""))
 
 
-class PushParams:
-    """For a command's Params dataclass that holds the push options as fields push_n … push_every_s (each command
-    with its own defaults): `push` is the one Push they describe."""
+_PUSH_FIELDS = {f.name: f for f in fields(Push)}
 
-    push_n: float
-    push_axis: str
-    push_frame: str
-    push_point_m: tuple[float, float, float]
-    push_duration_s: float
-    push_at_s: float | None
-    push_every_s: tuple[float, float] | None
+
+def push_param(name: str, default: Any = MISSING) -> Any:
+    """A PushParams field: the Push field `name`'s option, help and checks, with its default or a command's own."""
+    f = _PUSH_FIELDS[name]
+    return field(default=f.default if default is MISSING else default, metadata=f.metadata)
+
+
+@dataclass(frozen=True)
+class PushParams:
+    """The push options as fields of a command's Params (push_n … push_every_s); a command with other defaults
+    redeclares those fields with `push_param(name, default)`. `push` is the one Push they describe."""
+
+    push_n: float = push_param("force_n")
+    push_axis: str = push_param("axis")
+    push_frame: str = push_param("frame")
+    push_point_m: tuple[float, float, float] = push_param("point_m")
+    push_duration_s: float = push_param("duration_s")
+    push_at_s: float | None = push_param("at_s")
+    push_every_s: tuple[float, float] | None = push_param("every_s")
 
     @property
     def push(self) -> Push:

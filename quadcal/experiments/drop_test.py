@@ -33,6 +33,7 @@ from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
 from quadcal.constants import GRAVITY_M_S2
+from quadcal.schema import check_fields, param
 
 FREE_FALL_ACC_M_S2 = 2.0
 TOUCHDOWN_FOOT_FORCE_N = 10.0
@@ -41,24 +42,16 @@ TOUCHDOWN_ACC_M_S2 = 3.0 * GRAVITY_M_S2
 
 @dataclass(frozen=True)
 class DropTestParams:
-    height_m: float = 0.5
-    roll_rad: float = 0.0
-    pitch_rad: float = 0.6
-    wheels: bool = True
-    horizon: int = 20
-    settle_s: float = 0.2
-    seed: int = 0
+    height_m: float = param(0.5, "--height", "Fall height", range=(0.05, 3.0))
+    roll_rad: float = param(0.0, "--roll", "Initial roll offset", range=(-1.2, 1.2))
+    pitch_rad: float = param(0.6, "--pitch", "Initial pitch offset", range=(-1.2, 1.2))
+    wheels: bool = param(True, "--no-wheels", "Hold the wheels still: the baseline")
+    horizon: int = param(20, "--horizon", "Attitude-MPC steps to touchdown", range=(2, 100), unit="steps")
+    settle_s: float = param(0.2, None, "Time on the ground after touchdown", range=(0.0, 5.0))
+    seed: int = 0  # --seed is every experiment's option (quadcal.cli.common)
 
     def __post_init__(self) -> None:
-        if not 0.05 <= self.height_m <= 3.0:
-            raise InputError(f"--height: expected 0.05 to 3 m, got {self.height_m:g}")
-        for name, value in (("--roll", self.roll_rad), ("--pitch", self.pitch_rad)):
-            if not -1.2 <= value <= 1.2:
-                raise InputError(f"{name}: expected |angle| ≤ 1.2 rad, got {value:g}")
-        if not 2 <= self.horizon <= 100:
-            raise InputError(f"--horizon: expected 2 to 100 steps, got {self.horizon}")
-        if not 0.0 <= self.settle_s <= 5.0:
-            raise InputError(f"settle_s: expected 0 to 5 s, got {self.settle_s:g}")
+        check_fields(self)
         check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:

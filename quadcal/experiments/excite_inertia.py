@@ -42,6 +42,7 @@ from quadcal.experiments.base import RunContext, Target, check_seed, standing_st
 from quadcal.experiments.scripted import ScriptedExperiment
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile, ProfileFile
+from quadcal.schema import check_fields, param
 
 AXES = ("x", "y", "z")
 STAND_S = 1.0
@@ -57,30 +58,24 @@ GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads): composite inertia of
 
 @dataclass(frozen=True)
 class ExciteInertiaParams:
-    axes: tuple[str, ...] = AXES
-    amplitude_deg: float = 5.0
-    frequencies_hz: tuple[float, ...] = (4.0,)
-    cycles: int = 8
-    actuator: str = "legs"
-    wheel_torque_nm: float = 2.0
-    sim_payload: tuple[float, float, float, float] | None = None
-    seed: int = 0
+    axes: tuple[str, ...] = param(AXES, "--axis", "Body axis to excite; repeatable", choices=AXES)
+    amplitude_deg: float = param(5.0, "--amplitude-deg", "Body rotation amplitude on the legs", range=(0.5, 8.0))
+    frequencies_hz: tuple[float, ...] = param((4.0,), "--frequency-hz", "Excitation frequency; repeatable, each one "
+                                              "a segment per axis (default 4 Hz: the feet's twisting friction, which "
+                                              "joint torques cannot see, matters less against a larger inertial "
+                                              "torque)", range=(0.2, 5.0))
+    cycles: int = param(8, "--cycles", "Periods per segment (the first two settle)", range=(3, 50))
+    actuator: str = param("legs", "--actuator", "Rotate the body with the legs, or drive the reaction wheels with "
+                          "known torques (x, y)", choices=("legs", "wheels"))
+    wheel_torque_nm: float = param(2.0, "--wheel-torque-nm", "Wheel torque amplitude for --actuator wheels",
+                                   range=(0.0, 20.0), open_low=True)
+    sim_payload: tuple[float, float, float, float] | None = None  # --sim-payload (quadcal.cli.calibrate_com)
+    seed: int = 0  # --seed is every experiment's option (quadcal.cli.common)
 
     def __post_init__(self) -> None:
-        if not self.axes or any(a not in AXES for a in self.axes):
-            raise InputError(f"--axis: expected x, y or z, got {', '.join(self.axes) or 'none'}")
-        if not 0.5 <= self.amplitude_deg <= 8.0:
-            raise InputError(f"--amplitude-deg: expected 0.5 to 8 degrees, got {self.amplitude_deg:g}")
-        for f in self.frequencies_hz:
-            if not 0.2 <= f <= 5.0:
-                raise InputError(f"--frequency-hz: expected 0.2 to 5 Hz, got {f:g}")
-        if not 3 <= self.cycles <= 50:
-            raise InputError(f"--cycles: expected 3 to 50 periods per segment, got {self.cycles}")
-        if self.actuator not in ("legs", "wheels"):
-            raise InputError(f"--actuator: expected legs or wheels, got {self.actuator}")
-        if not 0.0 < self.wheel_torque_nm <= 20.0:
-            raise InputError("--wheel-torque-nm: expected more than 0 and at most 20 N·m, "
-                             f"got {self.wheel_torque_nm:g}")
+        check_fields(self)
+        if not self.axes:
+            raise InputError("--axis: expected at least one of x, y, z, got none")
         check_seed(self.seed)
 
     def validate(self, profile: Profile) -> None:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -34,75 +33,23 @@ from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
 from quadcal.cimpc.reference import Reference
 from quadcal.cimpc.state import configuration
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
-from quadcal.experiments.disturbances import Disturbances, PushParams
+from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.disturbances import Disturbances
+from quadcal.experiments.walking_params import (CIMPC_DEFAULT_DURATION_S, CIMPC_HOLD_AFTER_REFERENCE_S,
+                                              RunCimpcParams)
 from quadcal.experiments.falls import FallDetector
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
 from quadcal.cimpc.observer import CentroidalObserver
 from quadcal.control.contact_force import ContactForces
-from quadcal.cimpc.reference_library import POLICIES, check_params, load_reference, reference_name
+from quadcal.cimpc.reference_library import load_reference
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M
-from quadcal.profile import FallThresholds, Profile, ProfileFile
+from quadcal.profile import FallThresholds, ProfileFile
 from quadcal.rotations import rpy_matrix_and_derivatives
 
-HOLD_AFTER_REFERENCE_S = 2.0
-DEFAULT_DURATION_S = {"trot": 10.0, "stand": 5.0}
 BOX_LENGTH_M, BOX_WIDTH_M = 1.0, 1.2
 WALL_THICKNESS_M, WALL_HEIGHT_M, WALL_WIDTH_M = 0.1, 1.0, 2.0
 START_IK_ROUNDS = 5
-
-
-@dataclass(frozen=True)
-class RunCimpcParams(PushParams):
-    policy: str = "trot"
-    speed_m_s: float = 0.0
-    horizon: int = 2
-    duration_s: float | None = None
-    push_n: float = 0.0
-    push_axis: str = "y"
-    push_frame: str = "world"
-    push_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    push_duration_s: float = 0.1
-    push_at_s: float | None = 2.0
-    push_every_s: tuple[float, float] | None = None
-    reference: str | None = None
-    time_budget_ms: float = 10.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.policy not in POLICIES:
-            raise InputError(f"--policy: expected one of {', '.join(POLICIES)}, got {self.policy!r}")
-        if self.speed_m_s != 0.0 and self.policy != "trot":
-            raise InputError(f"--speed: only the trot has a speed, got {self.speed_m_s:g} m/s for {self.policy}")
-        if not -0.5 <= self.speed_m_s <= 0.5:
-            raise InputError(f"--speed: expected |v| ≤ 0.5 m/s, got {self.speed_m_s:g}")
-        if not 1 <= self.horizon <= 20:
-            raise InputError(f"--horizon: expected 1 to 20 knots, got {self.horizon}")
-        if self.duration_s is not None and not 0.1 <= self.duration_s <= 600.0:
-            raise InputError(f"--duration: expected 0.1 to 600 s, got {self.duration_s:g}")
-        if not 0.0 < self.time_budget_ms <= 1000.0:
-            raise InputError(f"--time-budget-ms: expected 0 to 1000 ms, got {self.time_budget_ms:g}")
-        _ = self.push  # checks the push options
-        duration_s = self.duration_s or DEFAULT_DURATION_S.get(self.policy)
-        if duration_s is not None:
-            self._check_push_within(duration_s)
-        check_seed(self.seed)
-
-    def _check_push_within(self, duration_s: float) -> None:
-        self.push.check_within(duration_s)
-
-    @property
-    def reference_ref(self) -> str:
-        """The reference to load: --reference, else the policy's (and speed's) stored reference."""
-        return self.reference or reference_name(self.policy, self.speed_m_s)
-
-    def validate(self, profile: Profile) -> None:
-        """The reference exists and was made for the profile's robot; a push falls within a run as long as it."""
-        ref = load_reference(self.reference_ref)
-        check_params(ref, profile)
-        if self.duration_s is None and not ref.periodic:
-            self._check_push_within(ref.n_knots * ref.dt_s + HOLD_AFTER_REFERENCE_S)
 
 
 def scene_for(ref: Reference) -> SceneSpec | None:
@@ -137,7 +84,7 @@ class RunCimpc(Experiment):
 
     def __init__(self, params: RunCimpcParams):
         self.p = params
-        self.max_duration_s = params.duration_s or DEFAULT_DURATION_S.get(params.policy, 10.0)
+        self.max_duration_s = params.duration_s or CIMPC_DEFAULT_DURATION_S.get(params.policy, 10.0)
         self.log = CimpcLog()
         self.knot = 0
         self.non_foot_contact_at: float | None = None
@@ -212,7 +159,7 @@ class RunCimpc(Experiment):
         self.policy = CIMPCPolicy(self.reference, PolicyOptions(horizon=self.p.horizon, time_budget_s=budget_s))
         self._reference_forces = self.reference.dynamics().residual.contact_forces_world
         if self.p.duration_s is None and not self.reference.periodic:
-            self.max_duration_s = self.reference.n_knots * self.reference.dt_s + HOLD_AFTER_REFERENCE_S
+            self.max_duration_s = self.reference.n_knots * self.reference.dt_s + CIMPC_HOLD_AFTER_REFERENCE_S
         ctx.event(0.0, f"CI-MPC on reference {self.reference.name!r}: {self.reference.n_knots} knots of "
                        f"{self.reference.dt_s:g} s, horizon {self.p.horizon}")
 

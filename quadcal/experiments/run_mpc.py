@@ -18,56 +18,17 @@ import numpy as np
 from quadcal.backends.base import Simulator
 from quadcal.robot import Command, GroundTruth, SensorState, StartPose
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
-from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, check_seed, standing_start
-from quadcal.experiments.disturbances import Disturbances, PushParams
+from quadcal.experiments.base import Experiment, RunContext, Target, standing_start
+from quadcal.experiments.disturbances import Disturbances
 from quadcal.experiments.falls import FallDetector
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
-from quadcal.experiments.timeline import Timeline
 from quadcal.experiments.trace import Trace
+from quadcal.experiments.walking_params import TIMELINE, RunMpcParams
 from quadcal.rotations import quat_wxyz_to_rpy
-from quadcal.profile import FallThresholds, Profile, ProfileFile
+from quadcal.profile import FallThresholds, ProfileFile
 from quadcal.units import RAD_S_TO_RPM
 
-TIMELINE = Timeline()
 RECOVERED_RAD = 0.05
-MPC_RATE_MAX_HZ = 10_000.0  # the fastest control tick a profile allows (control_dt_s ≥ 1e-4 s)
-
-
-@dataclass(frozen=True)
-class RunMpcParams(PushParams):
-    gait: str = "trot"
-    speed: tuple[float, float, float] = (0.3, 0.0, 0.0)
-    duration_s: float = 10.0
-    wheels: bool = True
-    mpc_rate_hz: float | None = None
-    push_n: float = 0.0
-    push_axis: str = "y"
-    push_frame: str = "body"
-    push_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    push_duration_s: float = 0.05
-    push_at_s: float | None = 3.6
-    push_every_s: tuple[float, float] | None = None
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if not TIMELINE.stand_s < self.duration_s <= 600:
-            raise InputError(f"--duration: expected more than the {TIMELINE.stand_s:g} s stand and at most 600 s, "
-                             f"got {self.duration_s:g}")
-        self.push.check_within(self.duration_s)
-        if self.mpc_rate_hz is not None and not 0 < self.mpc_rate_hz <= MPC_RATE_MAX_HZ:
-            raise InputError(f"--mpc-rate: expected a positive rate of at most {MPC_RATE_MAX_HZ:g} Hz, "
-                             f"got {self.mpc_rate_hz:g}")
-        if not all(-2.0 <= v <= 2.0 for v in self.speed):
-            raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {' '.join(f'{v:g}' for v in self.speed)}")
-        check_seed(self.seed)
-
-    def validate(self, profile: Profile) -> None:
-        if self.gait not in profile.gaits:
-            raise InputError(f"--gait: '{self.gait}' is not in profile '{profile.name}' "
-                             f"(known: {', '.join(sorted(profile.gaits))})")
-        if self.wheels and not profile.has_wheels:
-            raise InputError(f"profile '{profile.name}' has no wheel module: use --no-wheels or a1_rw")
 
 
 def _tracking(vel_world_m_s: np.ndarray, yaw_rad: np.ndarray, ramped: np.ndarray,
@@ -150,7 +111,7 @@ class RunMpc(Experiment):
     def _velocity(self, t: float) -> VelocityCommand:
         """The commanded speed, ramped up after the stand."""
         ramp = TIMELINE.ramp(t)
-        vx, vy, wz = self.p.speed
+        vx, vy, wz = self.p.velocity
         return VelocityCommand(ramp * vx, ramp * vy, ramp * wz)
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
@@ -220,8 +181,8 @@ class RunMpc(Experiment):
                                                           if outside[-1] < len(t) - 1 else None)
         ramped = TIMELINE.ramped(t)
         dt = ctx.backend.control_dt_s
-        speed_err, distance = _tracking(tr.vel_world_m_s, tr.yaw_rad, ramped, self.p.speed, dt)
-        est_speed_err, est_distance = _tracking(tr.est_vel_world_m_s, tr.est_yaw_rad, ramped, self.p.speed, dt)
+        speed_err, distance = _tracking(tr.vel_world_m_s, tr.yaw_rad, ramped, self.p.velocity, dt)
+        est_speed_err, est_distance = _tracking(tr.est_vel_world_m_s, tr.est_yaw_rad, ramped, self.p.velocity, dt)
         out: dict[str, Any] = {
             "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s, "fell_reason": self.falls.reason or None,
             "wheels_used": self.p.wheels,

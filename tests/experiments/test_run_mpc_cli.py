@@ -93,8 +93,8 @@ def test_base_mpc_on_the_bare_a1_at_a_lower_mpc_rate(tmp_path: Path, capsys) -> 
 @pytest.mark.parametrize("argv, words", [
     (["--profile", "a1"], "has no wheel module"),
     (["--push-axis", "q"], "'q' is not one of"),
-    (["--duration", "0.1"], "--duration: expected more than the 1 s stand"),
-    (["--mpc-rate", "0"], "--mpc-rate: expected a positive rate"),
+    (["--duration", "0.1"], "--duration: expected a number in (1, 600] s, got 0.1"),
+    (["--mpc-rate", "0"], "--mpc-rate: expected a number in (0, 10000] Hz, got 0"),
     (["--gait", "gallop"], "--gait: 'gallop' is not in profile"),
 ])
 def test_bad_options_end_in_one_line_and_exit_2(argv: list[str], words: str, tmp_path: Path, capsys) -> None:

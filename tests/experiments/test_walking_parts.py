@@ -92,11 +92,11 @@ def test_random_pushes_keep_their_gaps_length_and_seed():
 
 @pytest.mark.parametrize("kwargs, needle", [
     ({"at_s": 1.0, "every_s": (1.0, 2.0)}, "--push-at-s and --push-every-s: expected one schedule, got both"),
-    ({"every_s": (2.0, 1.0)}, "--push-every-s: expected 0 < MIN ≤ MAX ≤ 600 s, got 2 1"),
-    ({"axis": "w"}, "--push-axis: expected x, y or z"),
-    ({"frame": "base"}, "--push-frame: expected body or world"),
-    ({"duration_s": 0.0}, "--push-duration-s: expected 0 to 1 s, got 0"),
-    ({"force_n": float("nan")}, "--push-n: expected at most 5000 N, got nan"),
+    ({"every_s": (2.0, 1.0)}, "--push-every-s: expected MIN ≤ MAX, got 2 1"),
+    ({"axis": "w"}, "--push-axis: expected one of x, y, z, got 'w'"),
+    ({"frame": "base"}, "--push-frame: expected one of body, world, got 'base'"),
+    ({"duration_s": 0.0}, "--push-duration-s: expected a number in (0, 1] s, got 0"),
+    ({"force_n": float("nan")}, "--push-n: expected a number in [-5000, 5000] N, got nan"),
 ])
 def test_bad_pushes_are_input_errors_naming_the_option(kwargs, needle):
     with pytest.raises(InputError) as exc:

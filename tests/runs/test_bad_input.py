@@ -46,20 +46,21 @@ BEAM = "command: beam-walk\nprofile: a1_rw\n"
 
 
 @pytest.mark.parametrize("text, assignment, needle", [
-    (DROP, "height=5", "--height: expected 0.05 to 3 m, got 5"),
-    (DROP, "pitch=.nan", "--pitch: expected |angle| ≤ 1.2 rad, got nan"),
-    (DROP, "roll=.nan", "--roll: expected |angle| ≤ 1.2 rad, got nan"),
+    (DROP, "height=5", "--height: expected a number in [0.05, 3] m, got 5"),
+    (DROP, "pitch=.nan", "--pitch: expected a number in [-1.2, 1.2] rad, got nan"),
+    (DROP, "roll=.nan", "--roll: expected a number in [-1.2, 1.2] rad, got nan"),
     (DROP, "seed=-1", "--seed: expected a whole number 0 to 2^63 - 1, got -1"),
-    (MPC, "push_n=.nan", "--push-n: expected at most 5000 N, got nan"),
-    (MPC, "speed=[.nan, 0, 0]", "--speed: expected |v| ≤ 2 m/s (or rad/s), got nan 0 0"),
-    (MPC, "push_point=[0, .nan, 0]", "--push-point: expected each coordinate within ±0.5 m"),
-    (MPC, "mpc_rate=.nan", "--mpc-rate: expected a positive rate of at most 10000 Hz, got nan"),
-    (MPC, "push_at_s=-0.1", "--push-at-s: expected 0 to 600 s, got -0.1"),
+    (MPC, "push_n=.nan", "--push-n: expected a number in [-5000, 5000] N, got nan"),
+    (MPC, "speed=.nan", "--speed: expected a number in [-2, 2] m/s, got nan"),
+    (MPC, "yaw_rate=-2.5", "--yaw-rate: expected a number in [-2, 2] rad/s, got -2.5"),
+    (MPC, "push_point=[0, .nan, 0]", "--push-point: expected each value in [-0.5, 0.5] m, got 0 nan 0"),
+    (MPC, "mpc_rate=.nan", "--mpc-rate: expected a number in (0, 10000] Hz, got nan"),
+    (MPC, "push_at_s=-0.1", "--push-at-s: expected a number in [0, 600] s, got -0.1"),
     (MPC, "push_at_s=5.96", "--push-at-s: expected the 0.05 s push within the 6 s run, 0 to 5.95 s, got 5.96"),
-    (MPC, "push_every_s=[2, 1]", "--push-every-s: expected 0 < MIN ≤ MAX ≤ 600 s, got 2 1"),
-    (CIMPC, "push_at_s=.nan", "--push-at-s: expected 0 to 600 s, got nan"),
+    (MPC, "push_every_s=[2, 1]", "--push-every-s: expected MIN ≤ MAX, got 2 1"),
+    (CIMPC, "push_at_s=.nan", "--push-at-s: expected a number in [0, 600] s, got nan"),
     (CIMPC, "push_at_s=2.95", "--push-at-s: expected the 0.1 s push within the 3 s run, 0 to 2.9 s, got 2.95"),
-    (BEAM, "com_error_mm=.nan", "--com-error-mm: expected at most 50 mm, got nan"),
+    (BEAM, "com_error_mm=.nan", "--com-error-mm: expected a number in [-50, 50] mm, got nan"),
     (BEAM, "seed=-1", "--seed: expected a whole number 0 to 2^63 - 1, got -1"),
 ])
 def test_run_check_runs_the_experiments_own_checks(tmp_path: Path, quadcal: Cli, text: str, assignment: str,
@@ -81,7 +82,7 @@ def test_the_bounds_are_inclusive_and_good_values_check_out(tmp_path: Path, quad
 def test_sweep_check_checks_every_point(tmp_path: Path, quadcal: Cli) -> None:
     path = _runfile(tmp_path, DROP + "sweep:\n  grid: {pitch: [0.1, 5, 0.2]}\n")
     err = _bad(quadcal, "sweep", str(path), "--check", "--out", str(tmp_path / "out"))
-    assert f"{path}: sweep point pitch-5_" in err and "--pitch: expected |angle| ≤ 1.2 rad, got 5" in err
+    assert f"{path}: sweep point pitch-5_" in err and "--pitch: expected a number in [-1.2, 1.2] rad, got 5" in err
     assert not (tmp_path / "out").exists()
     path.write_text(DROP + "sweep:\n  grid: {pitch: [0.1, 0.2]}\n  seeds: 2\n")
     code, out, err = quadcal("sweep", str(path), "--check", "--out", str(tmp_path / "out"))

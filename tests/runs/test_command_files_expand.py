@@ -16,7 +16,7 @@ from quadcal.runfile import check_args, command_args, load_runfile, with_overrid
 
 COMMANDS = Path(__file__).resolve().parents[2] / "commands"
 SIM = ["--profile", "a1_rw", "--backend", "mujoco"]
-TROT = SIM + ["--gait", "trot", "--speed", "0.3", "0.0", "0.0"]
+TROT = SIM + ["--gait", "trot", "--speed", "0.3"]
 IMPULSE = TROT + ["--duration", "6.0", "--push-axis", "y", "--push-at-s", "3.6", "--push-duration-s", "0.05"]
 
 # (file, --set assignments, the equivalent command line after the command's name)

@@ -117,10 +117,12 @@ def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path
     """The same short drop test from a run file (with a --set) and from the equivalent command line."""
     root = tmp_path_factory.mktemp("equivalent")
     runfile = root / "short_drop.yaml"
-    runfile.write_text("command: drop-test\nprofile: a1_rw\nparams:\n  height: 0.3\n  pitch: 0.4\n  roll: 0.1\n")
+    # the ideal plant: under the realistic one measured compute time makes two runs differ
+    runfile.write_text("command: drop-test\nprofile: a1_rw\nparams:\n  height: 0.3\n  pitch: 0.4\n  roll: 0.1\n"
+                       "  sim: ideal\n")
     for argv in (["run", str(runfile), "--set", "height=0.2", "--out", str(root / "from_file"), "--json"],
-                 ["drop-test", "--profile", "a1_rw", "--height", "0.2", "--pitch", "0.4", "--roll", "0.1",
-                  "--out", str(root / "from_cli"), "--json"]):
+                 ["drop-test", "--profile", "a1_rw", "--sim", "ideal", "--height", "0.2", "--pitch", "0.4",
+                  "--roll", "0.1", "--out", str(root / "from_cli"), "--json"]):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 0

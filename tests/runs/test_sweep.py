@@ -16,11 +16,12 @@ from quadcal.runfile import load_runfile
 from quadcal.sweep import draw, execute, parse_sweep, plan
 
 Cli = Callable[..., tuple[int, str, str]]
-# Two short drops (0.2 m) and two points the drop test refuses (5 m): 4 runs, 2 of them failing fast.
+# Two short drops (0.2 m) and two points the drop test refuses (5 m): 4 runs, 2 of them failing fast. The ideal
+# plant: the realistic one's measured compute time makes two runs of a point differ.
 SWEEP = """\
 command: drop-test
 profile: a1_rw
-params: {height: 0.2, horizon: 10}
+params: {height: 0.2, horizon: 10, sim: ideal}
 sweep:
   grid: {height: [0.2, 5.0]}
   seeds: 2
@@ -99,7 +100,7 @@ def test_failed_runs_are_recorded_and_the_sweep_goes_on(local_sweep: tuple[Path,
     rows = {row["run"]: row for row in report["rows"]}
     for row in rows.values():
         if row["height"] == 5.0:
-            assert row["status"] == "failed" and "--height: expected 0.05 to 3 m" in row["error"]
+            assert row["status"] == "failed" and "--height: expected a number in [0.05, 3] m" in row["error"]
         else:
             assert row["status"] == "ok" and row["fall_time_s"] > 0
             assert (out / "runs" / row["run"] / "run.mcap").is_file()
