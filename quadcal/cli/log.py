@@ -108,14 +108,24 @@ def _warn_if_made_differently(labels: list[str], paths: list[Path]) -> None:
               help="Folder for report.md and signals.png (default: the log's folder).")
 def report_cmd(log_path: Path, out: Path | None) -> None:
     """Write report.md again from a log alone: parameters, metrics, targets (when the experiment offers
-    them) and plots of the log's signals. Exit 3 if the log is truncated or damaged (the report covers what
-    was read)."""
-    from quadcal.experiments.registry import recompute_targets
+    them), the metrics recomputed from the log's trace (each against the logged value) and plots of the log's
+    signals. Exit 3 if the log is truncated or damaged (the report covers what was read)."""
+    from quadcal.experiments.registry import recompute_metrics, recompute_targets
     from quadcal.record.report import report_from_log
 
     path = _log_path(log_path)
-    result = report_from_log(path, out or path.parent, recompute_targets)
+    result = report_from_log(path, out or path.parent, recompute_targets, recompute_metrics)
     click.echo(f"{result.path}: {result.targets_note}")
+    check = result.metrics_check
+    if check is not None:
+        rows = check.compare(result.metrics)
+        verdicts = [verdict for *_, verdict in rows]
+        differ = [key for key, *_, verdict in rows if verdict == "differs"]
+        skipped = sum(v.startswith("not") for v in verdicts)
+        counts = (f": {verdicts.count('same')} the same, {len(differ)} different"
+                  f"{' (' + ', '.join(differ) + ')' if differ else ''}, {skipped} not recomputed"
+                  if check.recomputed is not None else "")
+        click.echo(f"{result.path}: {check.note.rstrip('.')}{counts}")
     if result.lost:
         raise LossyLog(f"{path}: {result.lost}; the report covers what was read")
 

@@ -28,7 +28,7 @@ from quadcal.experiments.disturbances import Disturbances
 from quadcal.robot import Command, GroundTruth, SceneSpec, StartPose
 from quadcal.errors import InputError
 from quadcal.model import standing
-from quadcal.profile import ProfileFile
+from quadcal.profile import Profile, ProfileFile
 from quadcal.record.targets import Target
 
 SEED_MAX = 2**63 - 1
@@ -79,6 +79,15 @@ class RunContext:
             self.recorder_hook(topic, t_s, msg)
 
 
+@dataclass(frozen=True)
+class RecomputedMetrics:
+    """Metrics computed again from a log (`Experiment.metrics_from_log`), and the summary's metrics that cannot be,
+    each with the reason."""
+
+    metrics: dict[str, Any]
+    not_recomputed: dict[str, str] = field(default_factory=dict)
+
+
 class Experiment:
     """Base class: override the hooks you need."""
 
@@ -117,6 +126,12 @@ class Experiment:
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
         return {}
+
+    @classmethod
+    def metrics_from_log(cls, log_path: Path, params: Any, profile: Profile) -> RecomputedMetrics | None:
+        """The metrics of a finished run computed again from its log (its trace topics), with the run's `params`
+        and `profile`; None where the experiment does not rebuild its trace from a log."""
+        return None
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         return []

@@ -11,8 +11,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import import_module
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
+from quadcal.errors import QuadcalError
+from quadcal.profile import Profile
+from quadcal.schema import load_dataclass
+
+from quadcal.record.report import MetricsCheck
 from quadcal.record.targets import Target
 
 if TYPE_CHECKING:
@@ -24,30 +30,37 @@ class ExperimentEntry:
     """One experiment command: where its classes and its click command live, and its one-line help."""
 
     name: str
-    module: str          # quadcal.experiments.<module>, holding both classes
+    module: str          # quadcal.experiments.<module>, holding the experiment class
     experiment_class: str
+    params_module: str   # the module of the Params class (its fields make the command's options)
     params_class: str
     cli: str             # "module:attribute" of the click command
     help: str
 
     def load(self) -> tuple[type[Experiment], type]:
         """(experiment class, Params class), imported now."""
-        module = import_module(self.module)
-        return getattr(module, self.experiment_class), getattr(module, self.params_class)
+        return (getattr(import_module(self.module), self.experiment_class),
+                getattr(import_module(self.params_module), self.params_class))
 
 
-def _entry(name: str, stem: str, experiment_class: str, help_text: str) -> ExperimentEntry:
-    return ExperimentEntry(name, f"quadcal.experiments.{stem}", experiment_class, f"{experiment_class}Params",
+WALKING_PARAMS = "quadcal.experiments.walking_params"  # imports no solver: the walking commands' --help stays light
+
+
+def _entry(name: str, stem: str, experiment_class: str, help_text: str,
+           params_module: str | None = None) -> ExperimentEntry:
+    module = f"quadcal.experiments.{stem}"
+    return ExperimentEntry(name, module, experiment_class, params_module or module, f"{experiment_class}Params",
                            f"quadcal.cli.{stem}:{stem}", help_text)
 
 
 EXPERIMENTS: dict[str, ExperimentEntry] = {e.name: e for e in (
     _entry("drop-test", "drop_test", "DropTest", "Reorient in mid-air with the reaction wheels alone."),
-    _entry("run-mpc", "run_mpc", "RunMpc", "Trot under the convex MPC, with or without wheels; take impulses."),
+    _entry("run-mpc", "run_mpc", "RunMpc", "Trot under the convex MPC, with or without wheels; take impulses.",
+           WALKING_PARAMS),
     _entry("run-cimpc", "run_cimpc", "RunCimpc",
-           "Contact-implicit MPC: trot, box climb, wall lean (eq. 3.32 force tracking)."),
+           "Contact-implicit MPC: trot, box climb, wall lean (eq. 3.32 force tracking).", WALKING_PARAMS),
     _entry("beam-walk", "beam_walk", "BeamWalk",
-           "Walk a narrow beam, feet on its centre line, with wheel assistance."),
+           "Walk a narrow beam, feet on its centre line, with wheel assistance.", WALKING_PARAMS),
     _entry("calibrate-com", "calibrate_com", "CalibrateCom",
            "Find the CoM by bisection on two feet; write a calibrated profile."),
     _entry("excite-inertia", "excite_inertia", "ExciteInertia",
@@ -67,7 +80,26 @@ def recompute_targets(command: str, params: dict[str, Any], metrics: dict[str, A
         return [], f"Targets not re-evaluated: {entry.module} offers no targets for '{command}'."
     try:
         make = cast(Callable[[Any], Experiment], experiment_class)  # every experiment takes its Params
-        targets = make(params_class(**params)).targets(metrics)
+        targets = make(load_dataclass(params_class, params, "the log's params")).targets(metrics)
     except Exception as exc:  # any experiment's constructor or targets: say why, keep the report
         return [], f"Targets not re-evaluated: {type(exc).__name__}: {exc}."
     return targets, "Targets re-evaluated from the log's parameters and metrics."
+
+
+def recompute_metrics(command: str, log_path: Path, params: dict[str, Any], profile: dict[str, Any]) -> MetricsCheck:
+    """The experiment's metrics computed again from its log's trace topics, with the logged parameters and
+    resolved profile (`Experiment.metrics_from_log`), or none and the reason why not."""
+    entry = EXPERIMENTS.get(command)
+    if entry is None:
+        return MetricsCheck(None, {}, f"Metrics not recomputed: '{command}' is not an experiment command.")
+    experiment_class, params_class = entry.load()
+    try:
+        run_params = load_dataclass(params_class, params, "the log's params")
+        recomputed = experiment_class.metrics_from_log(log_path, run_params,
+                                                       load_dataclass(Profile, profile, "the log's profile"))
+    except QuadcalError as exc:  # a log without the trace topics, or parameters this version refuses
+        return MetricsCheck(None, {}, f"Metrics not recomputed: {exc}.")
+    if recomputed is None:
+        return MetricsCheck(None, {}, f"Metrics not recomputed: {entry.module} does not rebuild its trace from a log.")
+    return MetricsCheck(recomputed.metrics, recomputed.not_recomputed,
+                        f"Metrics recomputed from the log's trace topics by {entry.module}.")

@@ -33,18 +33,19 @@ from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
 from quadcal.cimpc.reference import Reference
 from quadcal.cimpc.state import configuration
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RecomputedMetrics, RunContext, Target
 from quadcal.experiments.disturbances import Disturbances
 from quadcal.experiments.walking_params import (CIMPC_DEFAULT_DURATION_S, CIMPC_HOLD_AFTER_REFERENCE_S,
                                               RunCimpcParams)
 from quadcal.experiments.falls import FallDetector
-from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
+from quadcal.experiments.cimpc_metrics import (SAMPLES_TOPIC, SOLVE_TARGET_MEDIAN_MS, TICKS_TOPIC, CimpcSamples,
+                                              CimpcTicks, box_of, plots, run_metrics, wall_x_of)
 from quadcal.cimpc.observer import CentroidalObserver
 from quadcal.control.contact_force import ContactForces
 from quadcal.cimpc.reference_library import load_reference
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M
-from quadcal.profile import FallThresholds, ProfileFile
+from quadcal.profile import FallThresholds, Profile, ProfileFile
 from quadcal.rotations import rpy_matrix_and_derivatives
 
 BOX_LENGTH_M, BOX_WIDTH_M = 1.0, 1.2
@@ -85,7 +86,9 @@ class RunCimpc(Experiment):
     def __init__(self, params: RunCimpcParams):
         self.p = params
         self.max_duration_s = params.duration_s or CIMPC_DEFAULT_DURATION_S.get(params.policy, 10.0)
-        self.log = CimpcLog()
+        self.ticks = CimpcTicks.allocate(1, CimpcTicks.SHAPES)  # sized in setup
+        self.samples = CimpcSamples.allocate(1, CimpcSamples.SHAPES)
+        self.measured_force_source = ""
         self.knot = 0
         self.non_foot_contact_at: float | None = None
         self._planned: tuple[float, PolicyOutput, float, np.ndarray] | None = None  # for observe to log
@@ -145,7 +148,10 @@ class RunCimpc(Experiment):
         kin = RobotKinematics(profile)
         self.observer = CentroidalObserver(kin, ctx.backend.control_dt_s, self.reference.env, self.reference.dt_s,
                                            ContactForces(profile, kin))
-        self.log.measured_force_source = self.observer.contact_forces.source.value
+        self.measured_force_source = self.observer.contact_forces.source.value
+        control_dt_s = ctx.backend.control_dt_s
+        self.ticks = CimpcTicks.allocate(int(self.max_duration_s / self.reference.dt_s) + 2, CimpcTicks.SHAPES)
+        self.samples = CimpcSamples.allocate(int(self.max_duration_s / control_dt_s) + 2, CimpcSamples.SHAPES)
         gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
                                    np.asarray(profile.gains.swing_kd_n_s_per_m))
         self.tracking = ForceTrackingController(self.observer, gains, ctx.backend.n_wheels)
@@ -213,12 +219,18 @@ class RunCimpc(Experiment):
         q, contact = actual_configuration(truth, self._q_estimate)
         if self._planned is not None:
             tick_t_s, out, cpu_ms, reference_forces_n = self._planned
-            self.log.add_tick(tick_t_s, out, cpu_ms, q, self._q_reference[0], reference_forces_n)
+            self.ticks.add(tick_t_s, out, cpu_ms, self.policy.lcp_failures, q, self._q_reference[0],
+                           reference_forces_n)
+            ctx.record(TICKS_TOPIC, state.t_s, self.ticks.row())
             self._planned = None
         s = min((t - self._tick_t_s) / self.reference.dt_s, 1.0)  # the reference between its knots
-        foot_force_n = self.observer.contact_forces.vertical_n(state) if isinstance(state, SensorState) else None
-        self.log.add_sample(t, q, (1.0 - s) * self._q_reference[0] + s * self._q_reference[1], contact, foot_force_n)
-        if truth is not None and truth.non_foot_contact and self.non_foot_contact_at is None:
+        foot_force_n = (self.observer.contact_forces.vertical_n(state) if isinstance(state, SensorState)
+                        else np.full(N_FEET, np.nan))
+        non_foot_contact = truth is not None and truth.non_foot_contact
+        self.samples.append(t_s=t, q_actual=q, q_reference=(1.0 - s) * self._q_reference[0] + s * self._q_reference[1],
+                            contact=contact, non_foot_contact=non_foot_contact, measured_force_n=foot_force_n)
+        ctx.record(SAMPLES_TOPIC, state.t_s, self.samples.row())
+        if non_foot_contact and self.non_foot_contact_at is None:
             self.non_foot_contact_at = t
             ctx.event(t, "a body other than a foot touched the world")
         q_est = self._q_estimate
@@ -234,24 +246,32 @@ class RunCimpc(Experiment):
 
     # --- results ------------------------------------------------------------------------------
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
-        log = self.log
-        q = np.asarray(log.q_actual)
-        policy, observer = getattr(self, "policy", None), getattr(self, "observer", None)
+        """The traces' metrics (cimpc_metrics.run_metrics) and the run's set-up: reference, BLAS threads, machine
+        load and where measured foot forces came from."""
+        observer = getattr(self, "observer", None)
         if isinstance(ctx.backend, CentroidalBackend):
             observer = None  # the model reports no sensors: no contact forces used
-        out: dict[str, Any] = {
-            "reference": self.reference.name, "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s,
-            "fell_reason": self.falls.reason or None, "non_foot_contact_at_s": self.non_foot_contact_at,
-            "distance_m": float(q[-1, 0] - q[0, 0]) if q.size else 0.0,
-            "tracking_error": log.tracking_errors(),
-            **log.solver(self.p.time_budget_ms),
-            "ip_failures": policy.lcp_failures if policy is not None else None,
-            "policy_ticks": len(log.solve_ms), "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
-            "machine_load_1min": os.getloadavg()[0],
-            "contact_force_source": observer.contact_forces.source.value if observer is not None else None,
-        }
-        out.update(log.task(self.reference.env))
-        return out
+        return {"reference": self.reference.name,
+                **run_metrics(self.ticks.view(), self.samples.view(), self.reference.env, ctx.profile.falls,
+                              self.p.time_budget_ms),
+                **self.setup_metrics(observer)}
+
+    @staticmethod
+    def setup_metrics(observer: CentroidalObserver | None) -> dict[str, Any]:
+        return {"blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "machine_load_1min": os.getloadavg()[0],
+                "contact_force_source": observer.contact_forces.source.value if observer is not None else None}
+
+    @classmethod
+    def metrics_from_log(cls, log_path: Path, params: RunCimpcParams, profile: Profile) -> RecomputedMetrics:
+        """The traces' metrics from the log's trace topics; the set-up's are facts of the machine and the
+        controller at run time, which the log's traces do not hold."""
+        ticks = CimpcTicks.from_log(log_path, TICKS_TOPIC, CimpcTicks.SHAPES)
+        samples = CimpcSamples.from_log(log_path, SAMPLES_TOPIC, CimpcSamples.SHAPES)
+        env = load_reference(params.reference_ref).env
+        metrics = run_metrics(ticks, samples, env, profile.falls, params.time_budget_ms)
+        return RecomputedMetrics(metrics, {k: "a fact of the run's set-up, not of its trace"
+                                           for k in ("reference", "blas_threads", "machine_load_1min",
+                                                     "contact_force_source")})
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or ""),
@@ -273,4 +293,4 @@ class RunCimpc(Experiment):
         return out
 
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
-        return self.log.plots(out_dir, self.p.time_budget_ms)
+        return plots(self.ticks.view(), self.samples.view(), out_dir, self.p.time_budget_ms, self.measured_force_source)

@@ -3,13 +3,17 @@
 A subclass declares its columns as `np.ndarray` fields and their per-sample shapes in `SHAPES` (a name → shape
 of one sample, or a callable of the experiment's sizes); `allocate` makes the buffers, `append` writes one tick
 (doubling the buffers when a run outlasts its estimate), and `view()` is the same dataclass over the ticks
-written so far, which metrics and plots read.
+written so far, which metrics and plots read. `row()` is the newest tick as one log message, and `from_log` reads
+those messages back into the same trace, value for value (JSON keeps every float64; NaN is written as null and read
+back as NaN), so that metrics computed from a trace can be computed again from a log.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from typing import Any, ClassVar, TypeVar
+
+from pathlib import Path
 
 import numpy as np
 
@@ -54,3 +58,20 @@ class Trace:
     def view(self: T) -> T:
         """The ticks written so far (views, not copies)."""
         return dataclasses.replace(self, **{k: getattr(self, k)[:self.n] for k in self._columns()})
+
+    def row(self) -> dict[str, Any]:
+        """The newest tick, one value per column (what a log's trace topic holds per message)."""
+        return {k: getattr(self, k)[self.n - 1] for k in self._columns()}
+
+    @classmethod
+    def from_log(cls: type[T], path: Path, topic: str, shapes: dict[str, tuple[int, ...]]) -> T:
+        """The trace a log's `topic` holds, one message per tick (see `row`); a LogError if a column is missing."""
+        from quadcal.record.reader import topic_arrays
+
+        arrays = topic_arrays(path, topic, list(cls._columns()))
+        n = len(arrays["t_ns"])
+        trace = cls.allocate(n, shapes)
+        for k in cls._columns():
+            getattr(trace, k)[:n] = arrays[k].reshape((n, *shapes[k]))
+        trace.n = n
+        return trace.view()

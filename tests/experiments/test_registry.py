@@ -27,7 +27,7 @@ def test_entry_names_its_own_classes_and_command(name: str) -> None:
     assert issubclass(experiment_class, Experiment) and experiment_class.name == name
     # the Params class, read a second way: the type the constructor's signature names
     assert get_type_hints(experiment_class.__init__)["params"] is params_class
-    assert inspect.isclass(params_class) and params_class.__module__ == entry.module
+    assert inspect.isclass(params_class) and params_class.__module__ == entry.params_module
     command = cli.get_command(click.Context(cli), name)
     assert isinstance(command, click.Command) and command.name == name
 
@@ -53,4 +53,4 @@ def test_targets_from_logged_params_and_metrics() -> None:
     assert note == "Targets re-evaluated from the log's parameters and metrics."
     assert [t.passed for t in targets if "pitch fraction" in t.name] == [False]
     assert recompute_targets("drop-test", {"no_such_param": 1}, {})[1].startswith(
-        "Targets not re-evaluated: TypeError")
+        "Targets not re-evaluated: SchemaError: the log's params: no_such_param: unknown key")
