@@ -10,7 +10,7 @@ Kernels take and fill float64/bool/intp arrays only; callers keep objects and va
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TypeVar
+from typing import TypeVar, cast
 
 from numba import njit as _numba_njit
 
@@ -19,4 +19,4 @@ F = TypeVar("F", bound=Callable)
 
 def njit(fn: F) -> F:
     """Compile `fn` in nopython mode, cached on disk."""
-    return _numba_njit(cache=True)(fn)
+    return cast(F, _numba_njit(cache=True)(fn))  # the Dispatcher is called with fn's arguments, returns its result

@@ -103,7 +103,8 @@ def with_overrides(runfile: RunFile, assignments: tuple[str, ...]) -> RunFile:
             top[key] = None if value is None else str(value)
         else:
             params[key] = value
-    return replace(runfile, params=params, overrides=runfile.overrides + tuple(assignments), **top)
+    return replace(runfile, params=params, overrides=runfile.overrides + tuple(assignments),
+                   profile=top.get("profile", runfile.profile), backend=top.get("backend", runfile.backend))
 
 
 def experiment_of(runfile: RunFile) -> ExperimentEntry:

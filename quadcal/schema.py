@@ -21,7 +21,7 @@ import difflib
 import types
 import typing
 from pathlib import Path
-from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
+from typing import Any, TypeVar, Union, cast, get_args, get_origin, get_type_hints
 
 from quadcal.errors import InputError, brief
 
@@ -41,7 +41,7 @@ def load_dataclass(cls: type[T], data: Any, source: str, key: str = "") -> T:
     if not isinstance(data, dict):
         raise SchemaError(source, key, f"expected a mapping, got {_describe(data)}")
     hints = get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cast(Any, cls)) if f.init}
     for name in data:
         if name not in fields:
             text = str(name) if len(str(name)) <= 60 else brief(str(name))
@@ -67,20 +67,20 @@ def _convert(tp: Any, value: Any, source: str, key: str, meta: typing.Mapping[st
                 return None
             raise SchemaError(source, key, "must not be null")
         return _convert(args[0], value, source, key, meta)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return load_dataclass(tp, value, source, key)
     if origin is tuple:
-        args = get_args(tp)
+        items = get_args(tp)
         if not isinstance(value, (list, tuple)):
             raise SchemaError(source, key, f"expected a list, got {_describe(value)}")
-        if len(args) == 2 and args[1] is Ellipsis:
+        if len(items) == 2 and items[1] is Ellipsis:
             n = meta.get("length")
             if n is not None and len(value) != n:
                 raise SchemaError(source, key, f"expected a list of {n} values, got {len(value)}")
-            return tuple(_convert(args[0], v, source, f"{key}[{i}]", meta) for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise SchemaError(source, key, f"expected a list of {len(args)} values, got {len(value)}")
-        return tuple(_convert(a, v, source, f"{key}[{i}]", meta) for i, (a, v) in enumerate(zip(args, value)))
+            return tuple(_convert(items[0], v, source, f"{key}[{i}]", meta) for i, v in enumerate(value))
+        if len(value) != len(items):
+            raise SchemaError(source, key, f"expected a list of {len(items)} values, got {len(value)}")
+        return tuple(_convert(a, v, source, f"{key}[{i}]", meta) for i, (a, v) in enumerate(zip(items, value)))
     if origin is dict:
         if not isinstance(value, dict):
             raise SchemaError(source, key, f"expected a mapping, got {_describe(value)}")
@@ -205,20 +205,20 @@ def _value_schema(tp: Any, meta: typing.Mapping[str, Any], defs: dict[str, Any])
         args = [a for a in get_args(tp) if a is not type(None)]
         inner = _value_schema(args[0], meta, defs)
         return {"anyOf": [inner, {"type": "null"}]} if type(None) in get_args(tp) else inner
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if tp.__name__ not in defs:
             defs[tp.__name__] = {}  # reserve the name first: a dataclass may refer to itself
             defs[tp.__name__] = _object_schema(tp, defs)
         return {"$ref": f"#/$defs/{tp.__name__}"}
     if origin is tuple:
-        args = get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            out = {"type": "array", "items": _value_schema(args[0], meta, defs)}
+        items = get_args(tp)
+        if len(items) == 2 and items[1] is Ellipsis:
+            out = {"type": "array", "items": _value_schema(items[0], meta, defs)}
             if meta.get("length") is not None:
                 out.update(minItems=meta["length"], maxItems=meta["length"])
             return out
-        return {"type": "array", "prefixItems": [_value_schema(a, meta, defs) for a in args], "items": False,
-                "minItems": len(args), "maxItems": len(args)}
+        return {"type": "array", "prefixItems": [_value_schema(a, meta, defs) for a in items], "items": False,
+                "minItems": len(items), "maxItems": len(items)}
     if origin is dict:
         return {"type": "object", "additionalProperties": _value_schema(get_args(tp)[1], meta, defs)}
     if tp in (float, int):
@@ -241,7 +241,7 @@ def _range_note(meta: typing.Mapping[str, Any]) -> str | None:
 
 
 def _json_value(value: Any) -> Any:
-    if dataclasses.is_dataclass(value):
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return _json_value(dataclasses.asdict(value))
     if isinstance(value, dict):
         return {str(k): _json_value(v) for k, v in value.items()}

@@ -166,20 +166,20 @@ class Emulator:
             except BaseException:
                 self._endpoint.close()
                 raise
-            self._wheels = self._wheel_sim()
+            self._wheels = self._wheel_sim(self._bus)
 
-    def _wheel_sim(self) -> OdriveSim | MitMotorSim:
+    def _wheel_sim(self, bus: BusABC) -> OdriveSim | MitMotorSim:
         """The profile's wheel drivers, simulated on the bus, reading the simulated wheel speeds."""
         hw = self._profile.hardware
         nodes = hw.wheel_node_ids[:len(self._profile.wheels)]
         if hw.wheel_driver == "mit":
-            return MitMotorSim(self._bus, nodes, self._wheel_speeds_rad_s, mit_ranges(hw))
+            return MitMotorSim(bus, nodes, self._wheel_speeds_rad_s, mit_ranges(hw))
         # encoder estimates every half period (the call after each step is always due, the one before never), or
         # at the realistic robot's CAN feedback period when that is longer
         period_s = 0.5 * self._profile.control.control_dt_s
         if self._sim.robot_model is not None:
             period_s = max(period_s, self._profile.simulation.wheel_motors.feedback_period_s)
-        return OdriveSim(self._bus, nodes, self._wheel_speeds_rad_s, encoder_period_s=period_s)
+        return OdriveSim(bus, nodes, self._wheel_speeds_rad_s, encoder_period_s=period_s)
 
     def _wheel_speeds_rad_s(self) -> np.ndarray:
         """The simulated wheel speeds (n,), for the wheel driver simulators (read twice a command: the joint
@@ -252,9 +252,9 @@ class Emulator:
             self._sim.apply_wrench(TRUNK, np.zeros(3), np.zeros(3))
             return
         truth = self._sim.truth()
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, truth.base_quat_wxyz)
-        rot = rot.reshape(3, 3)
+        rot_flat = np.zeros(9)
+        mujoco.mju_quat2Mat(rot_flat, truth.base_quat_wxyz)
+        rot = rot_flat.reshape(3, 3)
         err_base = np.zeros(3)
         mujoco.mju_subQuat(err_base, self._quat0_wxyz, truth.base_quat_wxyz)
         pos0 = np.asarray(self._start.base_pos_world_m)

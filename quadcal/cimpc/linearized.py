@@ -212,6 +212,7 @@ class LinearizedTrajectory:
 
     def predict(self, knots: np.ndarray, central: BatchSolution, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Starts for knots[k] at data theta[k] by `tangent_start` from their `central_path` solutions."""
+        assert central.dx_dtheta is not None  # central_path solves with sensitivities
         return tangent_start(self.s[knots], self.k_theta[knots], central.x[knots], central.z[knots],
                              central.dx_dtheta[knots], theta - self.theta_ref[knots])
 

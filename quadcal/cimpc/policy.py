@@ -250,6 +250,7 @@ class CIMPCPolicy:
                 scale = 1.0
             else:
                 scale *= 0.5
+            assert best is not None  # set on the first iteration, which always improves on none
             point = best[1]
             trial = _Plan(knot, point.q + scale * step[0], point.u + scale * step[1], point.x, point.z,
                           point.tangent)
@@ -292,6 +293,8 @@ class CIMPCPolicy:
         opt = self.options
         h = opt.horizon
         nu_all = h * N_U
+        # solved with sensitivities: every iteration but the last, and the last takes no step
+        assert sol.dq2_dtheta is not None and sol.dslacks_dtheta is not None
         step_pair = sol.dq2_dtheta[:, :, :2 * N_Q]  # [A0_j A1_j]: ∂q_{j+2}/∂(q_j, q_{j+1})
         gamma = np.zeros((h + 2, N_Q, nu_all))
         xi = np.zeros((h + 2, N_Q))

@@ -50,12 +50,13 @@ def payload_adjuster(payload: Payload4 | None, backend: str) -> Callable[[Profil
         raise InputError("--sim-payload: only the MuJoCo backend simulates a payload")
     from quadcal.profile import Payload
 
-    mass, *pos = payload
+    mass, x, y, z = payload
+    pos = (x, y, z)
     if not 0.0 <= mass <= 20.0:
         raise InputError(f"--sim-payload: mass expected 0 to 20 kg, got {mass:g}")
     if not all(-0.5 <= v <= 0.5 for v in pos):
-        raise InputError(f"--sim-payload: position expected within ±0.5 m of the base, got {pos}")
-    return lambda pf: pf.with_payloads((Payload(mass_kg=mass, pos_in_base_m=tuple(pos)),))
+        raise InputError(f"--sim-payload: position expected within ±0.5 m of the base, got {list(pos)}")
+    return lambda pf: pf.with_payloads((Payload(mass_kg=mass, pos_in_base_m=pos),))
 
 
 def echo_result(line: str, as_json: bool) -> None:

@@ -6,7 +6,7 @@ import dataclasses
 import json
 import signal
 import threading
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import click
 
@@ -52,7 +52,8 @@ def _can(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, s
 @click.option("--sim", type=click.Choice(["realistic", "ideal"]), default="realistic", show_default=True,
               help="The robot behind the wire: the profile's realistic robot model, or the ideal plant.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the fault injection and the robot model.")
-def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str | None], start: str,
+def emulate(profile_ref: str, bind: tuple[str, int], can_address: tuple[str, str | None],
+            start: Literal["stand", "drop"],  # click.Choice keeps it to these
             height_m: float, roll_rad: float, pitch_rad: float, release_after_s: float, scene: str | None,
             drop_rate: float, delay_ms: float, corrupt_rate: float, stop_after_s: float | None, sim: str,
             seed: int) -> None:

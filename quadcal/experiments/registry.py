@@ -94,7 +94,7 @@ def recompute_metrics(command: str, log_path: Path, params: dict[str, Any], prof
         return MetricsCheck(None, {}, f"Metrics not recomputed: '{command}' is not an experiment command.")
     experiment_class, params_class = entry.load()
     try:
-        run_params = load_dataclass(params_class, params, "the log's params")
+        run_params: Any = load_dataclass(params_class, params, "the log's params")
         recomputed = experiment_class.metrics_from_log(log_path, run_params,
                                                        load_dataclass(Profile, profile, "the log's profile"))
     except QuadcalError as exc:  # a log without the trace topics, or parameters this version refuses

@@ -83,7 +83,10 @@ def _shift_trunk_com(root: ET.Element, trunk: ET.Element, offset_m: np.ndarray) 
         return
     masses = [float(e.get("mass", "0")) for e in root.iter("inertial")]
     inertial = trunk.find("inertial")
-    m_trunk = float(inertial.get("mass"))
+    mass = None if inertial is None else inertial.get("mass")
+    if inertial is None or mass is None:
+        raise ProfileError("model: the trunk has no <inertial mass=...>, so its CoM cannot be shifted")
+    m_trunk = float(mass)
     pos = np.array([float(v) for v in inertial.get("pos", "0 0 0").split()])
     inertial.set("pos", _fmt(pos + offset_m * sum(masses) / m_trunk))
 

@@ -97,8 +97,8 @@ def _add_inertial(link: ET.Element, model: "mujoco.MjModel", body: int, anchor: 
     ET.SubElement(inertial, "mass", value=f"{float(model.body_mass[body]):.12g}")
     rot = quat_wxyz_to_matrix(model.body_iquat[body])
     tensor = rot @ np.diag(model.body_inertia[body]) @ rot.T
-    ET.SubElement(inertial, "inertia", **{f"i{'xyz'[i]}{'xyz'[j]}": f"{tensor[i, j]:.10g}"
-                                          for i in range(3) for j in range(i, 3)})
+    ET.SubElement(inertial, "inertia", {f"i{'xyz'[i]}{'xyz'[j]}": f"{tensor[i, j]:.10g}"
+                                        for i in range(3) for j in range(i, 3)})
 
 
 def _add_visuals(link: ET.Element, model: "mujoco.MjModel", geom: int, anchor: np.ndarray) -> None:
@@ -121,7 +121,7 @@ def _add_visuals(link: ET.Element, model: "mujoco.MjModel", geom: int, anchor: n
     for i, (shape, attributes, centre) in enumerate(shapes):
         visual = ET.SubElement(link, "visual", name=name if i == 0 else f"{name}_{i}")
         _origin(visual, centre, quat)
-        ET.SubElement(ET.SubElement(visual, "geometry"), shape, **attributes)
+        ET.SubElement(ET.SubElement(visual, "geometry"), shape, attributes)
         material = ET.SubElement(visual, "material", name=f"{name}_colour")
         ET.SubElement(material, "color", rgba=" ".join(f"{float(c):.6g}" for c in rgba))  # float32 in MuJoCo
 
@@ -153,7 +153,7 @@ def _add_joint(robot: ET.Element, model: "mujoco.MjModel", body: int, joint: int
     limit = {"effort": f"{_effort_limit(model, joint):.12g}", "velocity": f"{velocity_rad_s[name]:.12g}"}
     if model.jnt_limited[joint]:
         limit.update(lower=f"{model.jnt_range[joint][0]:.12g}", upper=f"{model.jnt_range[joint][1]:.12g}")
-    ET.SubElement(element, "limit", **limit)
+    ET.SubElement(element, "limit", limit)
     dof = model.jnt_dofadr[joint]
     ET.SubElement(element, "dynamics", damping=f"{model.dof_damping[dof]:.12g}")
 

@@ -20,7 +20,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from quadcal.errors import InputError
 from quadcal.record.report import flatten, format_value
@@ -206,7 +206,7 @@ def _changes(values: list[Any]) -> tuple[list[float | None], list[float | None]]
     return delta, percent
 
 
-def _is_number(value: Any) -> bool:
+def _is_number(value: Any) -> TypeGuard[float]:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 

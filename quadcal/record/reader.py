@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 from functools import reduce
 from io import BytesIO
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import IO, Any, BinaryIO, cast
 
 import numpy as np
 import orjson
@@ -421,7 +421,8 @@ class _Scan:
                 self.channels.update(summary.channels)
             size = f.seek(0, 2)
             f.seek(0)
-            reader = StreamReader(_ExactFile(f, size), emit_chunks=True, record_size_limit=size)
+            exact = cast(IO[bytes], _ExactFile(f, size))  # StreamReader calls read() only
+            reader = StreamReader(exact, emit_chunks=True, record_size_limit=size)
             try:
                 for record in reader.records:
                     inner = self._open_chunk(record, f.tell()) if isinstance(record, Chunk) else [record]

@@ -151,6 +151,7 @@ def report_from_log(log_path: Path, out_dir: Path, targets_for: TargetsFor | Non
     summary = {"command": run.get("command", "unknown command"), "profile": run.get("profile", "unknown profile"),
                "backend": run.get("backend", "unknown backend"), "duration_s": log.duration_s,
                **outcome, "params": params, "metrics": log.metrics, "truncated": log.lost if log.lossy else None}
+    targets: list[Target]
     if not log.metrics:
         targets, note = [], "Targets not re-evaluated: the log has no metrics (the run did not finish)."
     elif targets_for is None:

@@ -167,7 +167,7 @@ def _chunk_messages(raw: bytes, index: Any, present: list[int], data: bytes
         by_channel: dict[int, list[tuple[int, Callable[[], bytes]]]] = {cid: [] for cid in present}
         for record in chunk_records(data):
             if isinstance(record, Message) and record.channel_id in by_channel:
-                by_channel[record.channel_id].append((record.log_time, lambda d=record.data: d))
+                by_channel[record.channel_id].append((record.log_time, _constant(record.data)))
         return by_channel
 
 
@@ -222,3 +222,8 @@ def plot_signals(runs: list[Signals], path: Path) -> Path | None:
     axes[-1].set_xlabel({frozenset({True}): "time from disturbance (s)", frozenset({False}): "time from start (s)"}
                         .get(frozenset(aligned), "time from disturbance, or start (s)"))
     return save(fig, path)
+
+
+def _constant(data: bytes) -> Callable[[], bytes]:
+    """A loader of bytes already in memory (the scan path's counterpart of a lazy chunk read)."""
+    return lambda: data

@@ -297,8 +297,8 @@ def _start_log(path: Path, sections: Mapping[str, dict[str, str]], attachments: 
         raise InputError(f"{path}: cannot create log ({exc.strerror})") from exc
     writer = Writer(file, chunk_size=chunk_size_bytes, compression=COMPRESSION, enable_data_crcs=True)
     writer.start(library=f"quadcal {__version__}")
-    for name, data in sections.items():
-        writer.add_metadata(name, data)
+    for name, section in sections.items():
+        writer.add_metadata(name, section)
     for name, data, media_type in attachments:
         writer.add_attachment(time_origin_ns, time_origin_ns, name, media_type, data)
     file.flush()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import can
 
@@ -17,7 +18,7 @@ def open_bus(interface: str, channel: str | None, bitrate: int | None = 1_000_00
              udp_hop_limit: int = 0) -> can.BusABC:
     """Open a python-can bus; any failure becomes one BackendError line naming the interface. `udp_hop_limit`
     is for udp_multicast only (0: frames stay on this computer; hardware.can_udp_hop_limit)."""
-    kwargs = {} if bitrate is None else {"bitrate": bitrate}
+    kwargs: dict[str, Any] = {} if bitrate is None else {"bitrate": bitrate}
     try:
         if interface == can_udp.INTERFACE:
             return can_udp.UdpMulticastCanBus(channel, hop_limit=udp_hop_limit)

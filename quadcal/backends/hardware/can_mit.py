@@ -109,7 +109,7 @@ def pack_reply(reply: MitReply, r: MitRanges) -> bytes:
     return bytes([reply.node_id, p >> 8, p & 0xFF, v >> 4, (v & 0xF) << 4 | t >> 8, t & 0xFF])
 
 
-def unpack_reply(data: bytes, r: MitRanges) -> MitReply:
+def unpack_reply(data: bytes | bytearray, r: MitRanges) -> MitReply:
     """Decode a 6-byte reply payload."""
     p = data[1] << 8 | data[2]
     v = data[3] << 4 | data[4] >> 4

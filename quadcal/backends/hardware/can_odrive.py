@@ -130,29 +130,29 @@ class Heartbeat:
     axis_state: int
 
 
-def decode_heartbeat(data: bytes) -> Heartbeat:
+def decode_heartbeat(data: bytes | bytearray) -> Heartbeat:
     """Decode a heartbeat payload (axis_error u32, axis_state u8, then version-specific bytes)."""
     axis_error, axis_state = _HEARTBEAT.unpack_from(data)
     return Heartbeat(axis_error, axis_state)
 
 
-def decode_encoder_estimates(data: bytes) -> tuple[float, float]:
+def decode_encoder_estimates(data: bytes | bytearray) -> tuple[float, float]:
     """(position rad, velocity rad/s) from an encoder-estimates payload (f32 turns, f32 turns/s)."""
     pos_turns, vel_turns_s = _TWO_F32.unpack_from(data)
     return turns_to_rad(pos_turns), turns_to_rad(vel_turns_s)
 
 
-def decode_f32(data: bytes) -> float:
+def decode_f32(data: bytes | bytearray) -> float:
     """The single f32 of a payload such as set-input-torque."""
     return _F32.unpack_from(data)[0]
 
 
-def decode_u32_pair(data: bytes) -> tuple[int, int]:
+def decode_u32_pair(data: bytes | bytearray) -> tuple[int, int]:
     """Two u32 of a payload such as set-controller-mode."""
     return _TWO_U32.unpack_from(data)
 
 
-def decode_u32(data: bytes) -> int:
+def decode_u32(data: bytes | bytearray) -> int:
     """The first u32 of a payload such as set-axis-state."""
     return _U32.unpack_from(data)[0]
 
@@ -171,7 +171,8 @@ class OdriveWheels:
         self._nodes = tuple(node_ids)
         self._slot = {node: i for i, node in enumerate(self._nodes)}
         self._request_encoder = request_encoder
-        self._limits = None if vel_limit_rad_s is None else (vel_limit_rad_s, current_limit_a)
+        self._limits = (None if vel_limit_rad_s is None or current_limit_a is None
+                        else (vel_limit_rad_s, current_limit_a))
         n = len(self._nodes)
         self._speed_rad_s = np.zeros(n)
         self._speed_at_s = np.full(n, -np.inf)

@@ -16,6 +16,7 @@ import ipaddress
 import select
 import socket
 import time
+from typing import Any
 
 import can
 from can.interfaces.udp_multicast.utils import pack_message, unpack_message
@@ -67,7 +68,7 @@ def _open_socket(group: str, hop_limit: int) -> socket.socket:
 class UdpMulticastCanBus(can.BusABC):
     """A python-can bus on an IPv4 multicast group (see the module notes)."""
 
-    def __init__(self, channel: str | None = None, hop_limit: int = 0, **kwargs: object) -> None:
+    def __init__(self, channel: str | None = None, hop_limit: int = 0, **kwargs: Any) -> None:
         if not 0 <= hop_limit <= 255:
             raise InputError(f"CAN {INTERFACE} hop limit: expected 0 to 255, got {hop_limit}")
         self._group = multicast_group(channel)
