@@ -43,7 +43,7 @@ class StanceKinematics:
         return (self.p_feet_stand_base_m - np.asarray(shift_m, dtype=float)) @ rot
 
     @staticmethod
-    def lifted(p_feet_base_m: np.ndarray, legs: tuple[int, int], height_m: float) -> np.ndarray:
+    def lifted(p_feet_base_m: np.ndarray, legs: tuple[int, ...], height_m: float) -> np.ndarray:
         """The same feet with `legs` raised by height (base z)."""
         out = np.array(p_feet_base_m, dtype=float)
         out[list(legs), 2] += height_m

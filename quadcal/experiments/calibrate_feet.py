@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Simulator
+from quadcal.backends.base import TimedPlant
 from quadcal.calibration.foot_fit import FootFit, StanceReading, fit_feet, three_foot_loads_n
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.probe import tilt_rotation
@@ -211,12 +211,12 @@ class CalibrateFeet(ScriptedExperiment):
             forces = fit.forces_n(self.check_raw)
             out["check_forces_n"] = _per_foot(forces)
             out["check_sum_n"] = float(forces.sum())
-        if isinstance(ctx.backend, Simulator):
-            out.update(self._truth_metrics(ctx, out))
+        if isinstance(ctx.backend, TimedPlant):
+            out.update(self._truth_metrics(ctx.backend, ctx, out))
         return out
 
-    def _truth_metrics(self, ctx: RunContext, out: dict[str, Any]) -> dict[str, Any]:
-        draw = ctx.backend.sim_summary().get("draw")
+    def _truth_metrics(self, plant: TimedPlant, ctx: RunContext, out: dict[str, Any]) -> dict[str, Any]:
+        draw = plant.sim_summary().get("draw")
         if draw is not None:
             scale_true = np.array(draw["foot_scale_raw_per_n"])
             offset_true = np.array(draw["foot_offset_raw"])

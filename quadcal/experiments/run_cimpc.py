@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -34,75 +33,24 @@ from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
 from quadcal.cimpc.reference import Reference
 from quadcal.cimpc.state import configuration
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
-from quadcal.experiments.disturbances import Disturbances, PushParams
+from quadcal.experiments.base import Experiment, RecomputedMetrics, RunContext, Target
+from quadcal.experiments.disturbances import Disturbances
+from quadcal.experiments.walking_params import (CIMPC_DEFAULT_DURATION_S, CIMPC_HOLD_AFTER_REFERENCE_S,
+                                              RunCimpcParams)
 from quadcal.experiments.falls import FallDetector
-from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
+from quadcal.experiments.cimpc_metrics import (SAMPLES_TOPIC, SOLVE_TARGET_MEDIAN_MS, TICKS_TOPIC, CimpcSamples,
+                                              CimpcTicks, box_of, plots, run_metrics, wall_x_of)
 from quadcal.cimpc.observer import CentroidalObserver
 from quadcal.control.contact_force import ContactForces
-from quadcal.cimpc.reference_library import POLICIES, check_params, load_reference, reference_name
+from quadcal.cimpc.reference_library import load_reference
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.profile import FallThresholds, Profile, ProfileFile
 from quadcal.rotations import rpy_matrix_and_derivatives
 
-HOLD_AFTER_REFERENCE_S = 2.0
-DEFAULT_DURATION_S = {"trot": 10.0, "stand": 5.0}
 BOX_LENGTH_M, BOX_WIDTH_M = 1.0, 1.2
 WALL_THICKNESS_M, WALL_HEIGHT_M, WALL_WIDTH_M = 0.1, 1.0, 2.0
 START_IK_ROUNDS = 5
-
-
-@dataclass(frozen=True)
-class RunCimpcParams(PushParams):
-    policy: str = "trot"
-    speed_m_s: float = 0.0
-    horizon: int = 2
-    duration_s: float | None = None
-    push_n: float = 0.0
-    push_axis: str = "y"
-    push_frame: str = "world"
-    push_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    push_duration_s: float = 0.1
-    push_at_s: float | None = 2.0
-    push_every_s: tuple[float, float] | None = None
-    reference: str | None = None
-    time_budget_ms: float = 10.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.policy not in POLICIES:
-            raise InputError(f"--policy: expected one of {', '.join(POLICIES)}, got {self.policy!r}")
-        if self.speed_m_s != 0.0 and self.policy != "trot":
-            raise InputError(f"--speed: only the trot has a speed, got {self.speed_m_s:g} m/s for {self.policy}")
-        if not -0.5 <= self.speed_m_s <= 0.5:
-            raise InputError(f"--speed: expected |v| ≤ 0.5 m/s, got {self.speed_m_s:g}")
-        if not 1 <= self.horizon <= 20:
-            raise InputError(f"--horizon: expected 1 to 20 knots, got {self.horizon}")
-        if self.duration_s is not None and not 0.1 <= self.duration_s <= 600.0:
-            raise InputError(f"--duration: expected 0.1 to 600 s, got {self.duration_s:g}")
-        if not 0.0 < self.time_budget_ms <= 1000.0:
-            raise InputError(f"--time-budget-ms: expected 0 to 1000 ms, got {self.time_budget_ms:g}")
-        _ = self.push  # checks the push options
-        duration_s = self.duration_s or DEFAULT_DURATION_S.get(self.policy)
-        if duration_s is not None:
-            self._check_push_within(duration_s)
-        check_seed(self.seed)
-
-    def _check_push_within(self, duration_s: float) -> None:
-        self.push.check_within(duration_s)
-
-    @property
-    def reference_ref(self) -> str:
-        """The reference to load: --reference, else the policy's (and speed's) stored reference."""
-        return self.reference or reference_name(self.policy, self.speed_m_s)
-
-    def validate(self, profile: Profile) -> None:
-        """The reference exists and was made for the profile's robot; a push falls within a run as long as it."""
-        ref = load_reference(self.reference_ref)
-        check_params(ref, profile)
-        if self.duration_s is None and not ref.periodic:
-            self._check_push_within(ref.n_knots * ref.dt_s + HOLD_AFTER_REFERENCE_S)
 
 
 def scene_for(ref: Reference) -> SceneSpec | None:
@@ -137,8 +85,10 @@ class RunCimpc(Experiment):
 
     def __init__(self, params: RunCimpcParams):
         self.p = params
-        self.max_duration_s = params.duration_s or DEFAULT_DURATION_S.get(params.policy, 10.0)
-        self.log = CimpcLog()
+        self.max_duration_s = params.duration_s or CIMPC_DEFAULT_DURATION_S.get(params.policy, 10.0)
+        self.ticks = CimpcTicks.allocate(1, CimpcTicks.SHAPES)  # sized in setup
+        self.samples = CimpcSamples.allocate(1, CimpcSamples.SHAPES)
+        self.measured_force_source = ""
         self.knot = 0
         self.non_foot_contact_at: float | None = None
         self._planned: tuple[float, PolicyOutput, float, np.ndarray] | None = None  # for observe to log
@@ -198,7 +148,10 @@ class RunCimpc(Experiment):
         kin = RobotKinematics(profile)
         self.observer = CentroidalObserver(kin, ctx.backend.control_dt_s, self.reference.env, self.reference.dt_s,
                                            ContactForces(profile, kin))
-        self.log.measured_force_source = self.observer.contact_forces.source.value
+        self.measured_force_source = self.observer.contact_forces.source.value
+        control_dt_s = ctx.backend.control_dt_s
+        self.ticks = CimpcTicks.allocate(int(self.max_duration_s / self.reference.dt_s) + 2, CimpcTicks.SHAPES)
+        self.samples = CimpcSamples.allocate(int(self.max_duration_s / control_dt_s) + 2, CimpcSamples.SHAPES)
         gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
                                    np.asarray(profile.gains.swing_kd_n_s_per_m))
         self.tracking = ForceTrackingController(self.observer, gains, ctx.backend.n_wheels)
@@ -212,7 +165,7 @@ class RunCimpc(Experiment):
         self.policy = CIMPCPolicy(self.reference, PolicyOptions(horizon=self.p.horizon, time_budget_s=budget_s))
         self._reference_forces = self.reference.dynamics().residual.contact_forces_world
         if self.p.duration_s is None and not self.reference.periodic:
-            self.max_duration_s = self.reference.n_knots * self.reference.dt_s + HOLD_AFTER_REFERENCE_S
+            self.max_duration_s = self.reference.n_knots * self.reference.dt_s + CIMPC_HOLD_AFTER_REFERENCE_S
         ctx.event(0.0, f"CI-MPC on reference {self.reference.name!r}: {self.reference.n_knots} knots of "
                        f"{self.reference.dt_s:g} s, horizon {self.p.horizon}")
 
@@ -266,12 +219,18 @@ class RunCimpc(Experiment):
         q, contact = actual_configuration(truth, self._q_estimate)
         if self._planned is not None:
             tick_t_s, out, cpu_ms, reference_forces_n = self._planned
-            self.log.add_tick(tick_t_s, out, cpu_ms, q, self._q_reference[0], reference_forces_n)
+            self.ticks.add(tick_t_s, out, cpu_ms, self.policy.lcp_failures, q, self._q_reference[0],
+                           reference_forces_n)
+            ctx.record(TICKS_TOPIC, state.t_s, self.ticks.row())
             self._planned = None
         s = min((t - self._tick_t_s) / self.reference.dt_s, 1.0)  # the reference between its knots
-        foot_force_n = self.observer.contact_forces.vertical_n(state) if isinstance(state, SensorState) else None
-        self.log.add_sample(t, q, (1.0 - s) * self._q_reference[0] + s * self._q_reference[1], contact, foot_force_n)
-        if truth is not None and truth.non_foot_contact and self.non_foot_contact_at is None:
+        foot_force_n = (self.observer.contact_forces.vertical_n(state) if isinstance(state, SensorState)
+                        else np.full(N_FEET, np.nan))
+        non_foot_contact = truth is not None and truth.non_foot_contact
+        self.samples.append(t_s=t, q_actual=q, q_reference=(1.0 - s) * self._q_reference[0] + s * self._q_reference[1],
+                            contact=contact, non_foot_contact=non_foot_contact, measured_force_n=foot_force_n)
+        ctx.record(SAMPLES_TOPIC, state.t_s, self.samples.row())
+        if non_foot_contact and self.non_foot_contact_at is None:
             self.non_foot_contact_at = t
             ctx.event(t, "a body other than a foot touched the world")
         q_est = self._q_estimate
@@ -287,24 +246,32 @@ class RunCimpc(Experiment):
 
     # --- results ------------------------------------------------------------------------------
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
-        log = self.log
-        q = np.asarray(log.q_actual)
-        policy, observer = getattr(self, "policy", None), getattr(self, "observer", None)
+        """The traces' metrics (cimpc_metrics.run_metrics) and the run's set-up: reference, BLAS threads, machine
+        load and where measured foot forces came from."""
+        observer = getattr(self, "observer", None)
         if isinstance(ctx.backend, CentroidalBackend):
             observer = None  # the model reports no sensors: no contact forces used
-        out: dict[str, Any] = {
-            "reference": self.reference.name, "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s,
-            "fell_reason": self.falls.reason or None, "non_foot_contact_at_s": self.non_foot_contact_at,
-            "distance_m": float(q[-1, 0] - q[0, 0]) if q.size else 0.0,
-            "tracking_error": log.tracking_errors(),
-            **log.solver(self.p.time_budget_ms),
-            "ip_failures": policy.lcp_failures if policy is not None else None,
-            "policy_ticks": len(log.solve_ms), "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
-            "machine_load_1min": os.getloadavg()[0],
-            "contact_force_source": observer.contact_forces.source.value if observer is not None else None,
-        }
-        out.update(log.task(self.reference.env))
-        return out
+        return {"reference": self.reference.name,
+                **run_metrics(self.ticks.view(), self.samples.view(), self.reference.env, ctx.profile.falls,
+                              self.p.time_budget_ms),
+                **self.setup_metrics(observer)}
+
+    @staticmethod
+    def setup_metrics(observer: CentroidalObserver | None) -> dict[str, Any]:
+        return {"blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "machine_load_1min": os.getloadavg()[0],
+                "contact_force_source": observer.contact_forces.source.value if observer is not None else None}
+
+    @classmethod
+    def metrics_from_log(cls, log_path: Path, params: RunCimpcParams, profile: Profile) -> RecomputedMetrics:
+        """The traces' metrics from the log's trace topics; the set-up's are facts of the machine and the
+        controller at run time, which the log's traces do not hold."""
+        ticks = CimpcTicks.from_log(log_path, TICKS_TOPIC, CimpcTicks.SHAPES)
+        samples = CimpcSamples.from_log(log_path, SAMPLES_TOPIC, CimpcSamples.SHAPES)
+        env = load_reference(params.reference_ref).env
+        metrics = run_metrics(ticks, samples, env, profile.falls, params.time_budget_ms)
+        return RecomputedMetrics(metrics, {k: "a fact of the run's set-up, not of its trace"
+                                           for k in ("reference", "blas_threads", "machine_load_1min",
+                                                     "contact_force_source")})
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or ""),
@@ -326,4 +293,4 @@ class RunCimpc(Experiment):
         return out
 
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
-        return self.log.plots(out_dir, self.p.time_budget_ms)
+        return plots(self.ticks.view(), self.samples.view(), out_dir, self.p.time_budget_ms, self.measured_force_source)

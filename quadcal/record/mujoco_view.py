@@ -35,7 +35,8 @@ def require_display(option: str = "--view") -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the glfw package also warns what the callback collects
         ok = glfw.init()
-    glfw.set_error_callback(previous)
+    if previous is not None:
+        glfw.set_error_callback(previous)
     if not ok:
         raise InputError(f"{option}: MuJoCo's viewer cannot open a window (GLFW: "
                          f"{'; '.join(errors) or 'initialisation failed'})")

@@ -102,7 +102,7 @@ def test_failed_runs_are_recorded_and_the_sweep_goes_on(local_sweep: tuple[Path,
     rows = {row["run"]: row for row in report["rows"]}
     for row in rows.values():
         if row["height"] == 5.0:
-            assert row["status"] == "failed" and "--height: expected 0.05 to 3 m" in row["error"]
+            assert row["status"] == "failed" and "--height: expected a number in [0.05, 3] m" in row["error"]
         else:
             assert row["status"] == "ok" and row["fall_time_s"] > 0
             assert (out / "runs" / row["run"] / "run.mcap").is_file()
