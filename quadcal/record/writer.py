@@ -27,7 +27,8 @@ Channels are JSON-schema + JSON, so Foxglove opens them. The writer process stor
 float32 precision (the shortest decimal that reads back as the same float32; NaN and ±inf as null): that is
 what the robot's own wire carries (LowState is float32), a relative 6e-8, and against float64 digits, which no
 compressor shrinks, it takes the log to 0.44 of the old lz4 logs (0.60 with float64), for about 15 µs of the
-writer process per message. Scalars (times, metrics) keep float64. Log times are the wall-clock time at which
+writer process per message. Scalars (times, metrics) keep float64, and so do topics whose name holds
+EXACT_TOPIC_MARK (an experiment's trace, from which `quadcal log report` recomputes the metrics to the digit). Log times are the wall-clock time at which
 the run started (`time_origin_ns`, ns since the Unix epoch) plus the run time the caller gives, so a viewer
 shows the date of the run; the attachments carry the origin as their times. Chunks are zstd-compressed and the
 data section carries its CRC.
@@ -111,6 +112,7 @@ def float32_arrays(value: Any) -> Any:
 
 
 _FLOAT_OR_NULL = frozenset((float, type(None)))
+EXACT_TOPIC_MARK = "/trace/"
 
 
 def _stored(payload: bytes) -> bytes:
@@ -402,12 +404,13 @@ def _write(batches: Iterator[list[_Record]], writer: Writer, file: BinaryIO, max
     """Write the records (and offer the messages to `sender`), pushing completed chunks to the file as they
     come, then finish and close the file."""
     channel_ids: list[int] = []  # the mcap channel id of each of the caller's channel ids
+    exact: list[bool] = []  # whether a channel keeps float64 arrays
     live_channels: list[Any] = []  # and its live channel
     last_flush_s = time.monotonic()
     for batch in batches:
         for kind, channel, t_ns, sequence, payload in batch:
             if kind == _MESSAGE:
-                stored = _stored(payload)
+                stored = payload if exact[channel] else _stored(payload)
                 writer.add_message(channel_ids[channel], t_ns, stored, t_ns, sequence)
                 if sender is not None:
                     sender.offer(live_channels[channel], t_ns, stored)
@@ -415,6 +418,7 @@ def _write(batches: Iterator[list[_Record]], writer: Writer, file: BinaryIO, max
                 topic, schema_name, schema = pickle.loads(payload)
                 schema_id = writer.register_schema(schema_name, "jsonschema", schema)
                 channel_ids.append(writer.register_channel(topic, "json", schema_id))
+                exact.append(EXACT_TOPIC_MARK in topic)
                 if sender is not None:
                     live_channels.append(sender.add_channel(topic, schema_name, schema))
             else:
