@@ -173,6 +173,10 @@ class Gait:
 
     foot_lateral_m: where feet land across the body, from the base's centre line (None: under the hips;
     0: on the centre line, the narrow gait of beam walking).
+    foot_stagger_m: the right feet land this far ahead of their hips and the left feet as far behind, so the
+    two feet of one end do not meet on a narrow gait's line (quadcal.control.line_support).
+    touchdown_depth_m: swings end this far below the estimated ground, so that a foot that lags its swing still
+    lands by the time its stance starts instead of being swung down onto the surface by the stance forces.
     """
 
     period_s: float = field(default=0.3, metadata=rng(0.05, 5.0))
@@ -180,11 +184,14 @@ class Gait:
     offsets: tuple[float, float, float, float] = field(default=(0.0, 0.5, 0.5, 0.0), metadata=rng(0.0, 1.0))
     swing_height_m: float = field(default=0.08, metadata=rng(0.0, 0.3))
     foot_lateral_m: float | None = field(default=None, metadata=rng(0.0, 0.3))
+    foot_stagger_m: float = field(default=0.0, metadata=rng(0.0, 0.1))
+    touchdown_depth_m: float = field(default=0.0, metadata=rng(0.0, 0.05))
 
 
 def _default_gaits() -> dict[str, Gait]:
     return {"trot": Gait(), "stand": Gait(duty=1.0, offsets=(0.0, 0.0, 0.0, 0.0)),
-            "narrow-trot": Gait(foot_lateral_m=0.0)}
+            "narrow-trot": Gait(swing_height_m=0.05, foot_lateral_m=0.0, foot_stagger_m=0.045,
+                                touchdown_depth_m=0.01)}
 
 
 @dataclass(frozen=True)

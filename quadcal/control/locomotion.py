@@ -19,12 +19,14 @@ from quadcal.control.estimator import BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.control.leg_torques import leg_torques
+from quadcal.control.line_support import LineSupport, keep_feet_apart, line_com_reference_y, line_foothold_y
 from quadcal.control.swing import foothold_world
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.jit import njit
 from quadcal.profile import Gait, Profile
 from quadcal.rotations import cross
 
+HIP_OFFSET_X_M = 0.1805  # hip joints ahead of (behind) the base origin
 HIP_OFFSET_Y_M = 0.047 + 0.0838  # hip joint + thigh offset: where a foot sits under its hip
 SWING_JOINT_KD_NM_S_PER_RAD = 0.5
 
@@ -47,38 +49,17 @@ def mpc_config(profile: Profile, kin: RobotKinematics, q_stand: np.ndarray, use_
                      k_phi_rad_per_nms=s.k_phi_rad_per_nms if wheel is not None else 0.0)
 
 
-def line_com_reference_y(line_y_m: float, com_height_m: float, k_phi_rad_per_nms: float, rho_x_nms: float) -> float:
-    """CoM reference across a line support: y = y_line − h sin(K_φ ρ_x).
-
-    The eq. 2.19 roll offset K_φ ρ_x tilts the body about the line, which moves the CoM sideways by
-    −h sin(K_φ ρ_x) (h: CoM height above the feet); the CoM reference moves with it so the two agree.
-    """
-    return line_y_m - com_height_m * float(np.sin(k_phi_rad_per_nms * rho_x_nms))
-
-
-def line_foothold_y(foothold_y_m: np.ndarray, hip_y_m: np.ndarray, line_y_m: float, half_width_m: float,
-                    k_momentum_m_per_nms: float, rho_x_nms: float) -> np.ndarray:
-    """Footholds on a line support: y = y_line + clip(p_d,y − p_hip,y − K_ρ ρ_x, ±half_width).
-
-    p_d − p_hip is the velocity step of eq. 2.20, taken from the line instead of the hip, so footholds sit on
-    the line at rest (0 half-width: always). −K_ρ ρ_x moves the support line to the side where gravity on the
-    CoM unloads the roll wheel (L̇ = −m g (y_CoM − y_support) about the line), without first having to roll
-    the body the other way.
-    """
-    step = foothold_y_m - hip_y_m - k_momentum_m_per_nms * rho_x_nms
-    return line_y_m + np.clip(step, -half_width_m, half_width_m)
-
-
 @njit
 def _swing_targets(stance: np.ndarray, swing_progress: np.ndarray, swing_duration_s: float, stance_duration_s: float,
                    dt_s: float, feet_world_m: np.ndarray, base_pos_world_m: np.ndarray, hips_yaw_frame_m: np.ndarray,
                    rot_yaw: np.ndarray, com_vel_world_m_s: np.ndarray, v_des_world_m_s: np.ndarray, ground_z_m: float,
-                   swing_start_world_m: np.ndarray, hips_world_out: np.ndarray, target_out: np.ndarray) -> float:
+                   touchdown_depth_m: float, swing_start_world_m: np.ndarray, hips_world_out: np.ndarray,
+                   target_out: np.ndarray) -> float:
     """One tick of the swing bookkeeping; returns the new ground height.
 
     Ground height: low-pass (1 % per tick) toward the mean stance-foot height. A foot lifting off (within 1.5
     ticks of its swing start) starts its swing where it is. Hips on the ground: p + R_z h_i (h_i from
-    `_hips_on_ground_yaw_frame`); footholds by eq. 2.20 (`foothold_world`) at the ground height.
+    `_hips_on_ground_yaw_frame`); footholds by eq. 2.20 (`foothold_world`) touchdown_depth_m below the ground.
     """
     n_stance, z_sum = 0, 0.0
     for leg in range(4):
@@ -91,16 +72,18 @@ def _swing_targets(stance: np.ndarray, swing_progress: np.ndarray, swing_duratio
     if n_stance:
         ground_z_m += 0.01 * (z_sum / n_stance - ground_z_m)
     target_out[:, :] = foothold_world(hips_world_out, com_vel_world_m_s, v_des_world_m_s, stance_duration_s)
-    target_out[:, 2] = ground_z_m
+    target_out[:, 2] = ground_z_m - touchdown_depth_m
     return ground_z_m
 
 
 def _hips_on_ground_yaw_frame(gait: Gait) -> np.ndarray:
     """(4, 3) offsets from the base origin, in the yaw frame, of where each foot would sit under its hip
-    (height 0: the foothold's height comes from the ground estimate; narrow gaits: at foot_lateral_m)."""
+    (height 0: the foothold's height comes from the ground estimate; narrow gaits: at foot_lateral_m), the
+    right feet foot_stagger_m ahead of their hips and the left feet as far behind."""
     lateral = HIP_OFFSET_Y_M if gait.foot_lateral_m is None else gait.foot_lateral_m
-    return np.array([[0.1805, -lateral, 0.0], [0.1805, lateral, 0.0], [-0.1805, -lateral, 0.0],
-                     [-0.1805, lateral, 0.0]])
+    front, rear, st = HIP_OFFSET_X_M, -HIP_OFFSET_X_M, gait.foot_stagger_m
+    return np.array([[front + st, -lateral, 0.0], [front - st, lateral, 0.0], [rear + st, -lateral, 0.0],
+                     [rear - st, lateral, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -156,9 +139,7 @@ class LocomotionController:
         self.scheduler = GaitScheduler(profile.gaits["stand"])
         self._hips_yaw_frame = _hips_on_ground_yaw_frame(self.gait)
         self._gait_t0 = 0.0
-        self.line_y_world_m: float | None = None  # narrow gaits on a beam: footholds and CoM on y = line
-        self.line_half_width_m = 0.0  # footholds within y_line ± this (0: on the line) …
-        self.line_k_momentum_m_per_nms = 0.0  # … stepping aside by this per unit roll-wheel momentum
+        self.line: LineSupport | None = None  # narrow gaits on a beam: footholds and CoM on its line
         self.com_correction_base_m = np.zeros(3)  # added to the model's CoM (e.g. an online estimate of its error)
         self._tick = 0
         self._velocity = VelocityCommand()
@@ -175,7 +156,7 @@ class LocomotionController:
         """Load the compiled kernels (`quadcal.jit`) so the first tick costs what every tick costs."""
         legs, three = np.zeros((4, 3)), np.zeros(3)
         _swing_targets(np.ones(4, bool), np.zeros(4), 0.1, 0.1, self.dt, legs, three, legs, np.eye(3), three, three,
-                       0.0, legs.copy(), legs.copy(), legs.copy())
+                       0.0, 0.0, legs.copy(), legs.copy(), legs.copy())
         leg_torques(np.ones(4, bool), legs, legs, 0.0, np.zeros(4), 1.0, np.eye(3), three, three, three,
                     np.zeros((4, 3, 3)), legs, legs, legs, self.kp, self.kd, legs, np.empty(12), np.empty((4, 3)))
 
@@ -227,12 +208,15 @@ class LocomotionController:
         self._ground_z = _swing_targets(phase.stance, phase.swing_progress, phase.swing_duration_s,
                                         phase.stance_duration_s, self.dt, est.feet_world_m, est.pos_world_m,
                                         self._hips_yaw_frame, rz, com_vel_world, v_des_world, self._ground_z,
-                                        self._swing_start, hips_world, target)
+                                        self.gait.touchdown_depth_m, self._swing_start, hips_world, target)
         rho = self.spin * state.wheel_speed_rad_s if self.use_wheels else np.zeros(0)
-        if self.line_y_world_m is not None:
-            target[:, 1] = line_foothold_y(target[:, 1], hips_world[:, 1], self.line_y_world_m,
-                                           self.line_half_width_m, self.line_k_momentum_m_per_nms,
-                                           self._roll_momentum(rho))
+        line = self.line
+        if line is not None:
+            target[:, 1] = line_foothold_y(target[:, 1], hips_world[:, 1], line.y_world_m, line.half_width_m,
+                                           line.k_momentum_m_per_nms, self._roll_momentum(rho))
+            if line.min_gap_m > 0.0:
+                along = np.array([1.0 if c >= 0.0 else -1.0, 0.0, 0.0])  # the line (world x), facing the heading
+                target = keep_feet_apart(target, est.feet_world_m, phase.stance, along, line.min_gap_m)
         swing = ~phase.stance
         self._foot_target[swing] = target[swing]
         last = self._last_mpc
@@ -281,9 +265,9 @@ class LocomotionController:
         com_path = com_world + steps_dt * v_des_world  # at x_1 … x_N
         ref_com = com_path.copy()
         ref_com[:, 2] = self._ground_z + s.body_height_m + com_base_z_m
-        if self.line_y_world_m is not None:
+        if self.line is not None:
             height = float(com_world[2] - np.mean(est.feet_world_m[:, 2]))
-            ref_com[:, 1] = line_com_reference_y(self.line_y_world_m, height, s.k_phi_rad_per_nms,
+            ref_com[:, 1] = line_com_reference_y(self.line.y_world_m, height, s.k_phi_rad_per_nms,
                                                  self._roll_momentum(wheel_momentum_nms))
         ref_rpy = np.zeros((n, 3))
         ref_rpy[:, 2] = self._yaw_des + steps_dt[:, 0] * cmd_vel.wz_rad_s

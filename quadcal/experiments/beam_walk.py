@@ -2,7 +2,11 @@
 
 All four footholds lie on the beam's centre line at rest, so the support polygon is a line and roll about it is
 underactuated by the legs: the roll wheel, through the wheel-assisted convex MPC and the eq. 2.19 momentum
-feedback, keeps the robot upright. Two additions make that hold under pushes and a wrong CoM in the model:
+feedback, keeps the robot upright. The feet of one end cannot share a spot (their spheres are FOOT_RADIUS_M, and
+leg self-collision is on in the realistic simulator): the narrow trot staggers them along the beam, right feet
+ahead of their hips and left feet behind (the gait's foot_stagger_m), and every swing target keeps FOOT_GAP_M
+from its end partner along the beam (quadcal.control.line_support). Two additions make the walk hold under
+pushes and a wrong CoM in the model:
 
 - footholds step aside within the beam (its width less FOOTHOLD_EDGE_MARGIN_M each side) by the eq. 2.20
   velocity step and by −K_ρ ρ_x, moving the support line to where gravity unloads the roll wheel: a 15 N ×
@@ -11,11 +15,14 @@ feedback, keeps the robot upright. Two additions make that hold under pushes and
 
 `--no-wheels` runs the base MPC with the same gait, observer and footholds as the baseline.
 
-The walk stops where the robot believes the far end is: once the estimated base x passes the beam's length
-− END_MARGIN_M (the beam starts at x = 0) the speed command goes to zero, and the run ends half a second later;
-an estimated roll or pitch beyond TIPPED_RAD ends it 0.1 s later. The truth grades the run: it fails when a
-foot leaves the beam top (its centre drops below the top surface), the trunk touches anything, or the robot
-tips over; it completes when the true base passes the far end − END_MARGIN_M with no failure before.
+The walk stops where the robot believes the far end is: once the estimated base x passes the beam's length (a
+parameter: what the technician measured) − END_MARGIN_M (the beam starts at x = 0) the speed command goes to
+zero, and the run ends half a second later; an estimated roll or pitch beyond TIPPED_RAD ends it 0.1 s later.
+The truth only grades the run: it fails when a foot leaves the beam top (its centre drops below the top
+surface), the trunk touches anything, or the robot tips over; it completes when the true base passes the far
+end − END_MARGIN_M with no failure before. It also measures the closest two foot centres came
+(`min_foot_distance_m`) and how long any foot centre was outside the beam's top face in the plane
+(`foot_outside_top_s`).
 Pushes (quadcal.experiments.disturbances): by default random, along body y with a random sign, 0.1 s each,
 1–2 s apart from the end of the speed ramp.
 """
@@ -31,6 +38,7 @@ import numpy as np
 
 from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
+from quadcal.control.line_support import LineSupport
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
@@ -45,12 +53,15 @@ from quadcal.profile import MassProperties, Profile, ProfileFile
 
 TIMELINE = Timeline()
 START_X_M = 0.3
-END_MARGIN_M = 0.25
+END_MARGIN_M = 0.35  # the leading front foot stands ≈ 0.24 m ahead of the base
 OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
 TIPPED_RAD = 0.8
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
-CONTACT_SETTLE_S = 0.03     # … for this long (the touchdown slide is not odometry)
+CONTACT_SETTLE_S = 0.06     # … for this long (the touchdown slide, up to ≈ 30 ms on the beam, is not odometry)
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
+FOOT_DISTANCE_TARGET_M = 0.05  # issue 17: a foot diameter plus 1 cm between any two foot centres …
+OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face for longer than this
+FOOT_GAP_M = 0.06  # swing targets this far from their end partner: 2 r_foot + 1 cm, + 1 cm for tracking error
 FOOT_MOMENTUM_STEP_M_PER_NMS = 0.04  # footholds step 15 mm aside at 0.38 N·m·s of roll-wheel momentum
 OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
 
@@ -111,11 +122,28 @@ def with_com_error(profile: Profile, error_mm: float) -> Profile:
     return dataclasses.replace(profile, mass_properties=shifted)
 
 
-def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float) -> np.ndarray:
-    """Joint angles with all four feet under the base's centre line at the given base height."""
+def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float) -> np.ndarray:
+    """Joint angles with all four feet under the base's centre line at the given base height, the right feet
+    stagger_m ahead of where q_stand puts them and the left feet as far behind."""
     feet = kin.foot_positions_base(q_stand)
-    target = np.column_stack([feet[:, 0], np.zeros(4), np.full(4, -(height_m - FOOT_RADIUS_M))])
+    along = feet[:, 0] + stagger_m * np.array([1.0, -1.0, 1.0, -1.0])  # FR, FL, RR, RL
+    target = np.column_stack([along, np.zeros(4), np.full(4, -(height_m - FOOT_RADIUS_M))])
     return kin.leg_ik(target, q_stand)
+
+
+def min_foot_distance_m(feet_world_m: np.ndarray) -> float | None:
+    """The least distance between two foot centres, over (T, 4, 3) samples (None without finite ones)."""
+    i, j = np.triu_indices(4, 1)
+    d = np.linalg.norm(feet_world_m[:, i] - feet_world_m[:, j], axis=-1)
+    return float(np.nanmin(d)) if np.isfinite(d).any() else None
+
+
+def outside_top_face(feet_world_m: np.ndarray, beam_width_m: float, beam_length_m: float) -> np.ndarray:
+    """(T,) whether any foot centre of (T, 4, 3) samples lies, in the plane, outside the beam's top face
+    0 ≤ x ≤ length, |y| ≤ width / 2 (False for samples without truth)."""
+    x, y = feet_world_m[..., 0], feet_world_m[..., 1]
+    outside = (x < 0.0) | (x > beam_length_m) | (np.abs(y) > beam_width_m / 2)
+    return outside.any(axis=1)
 
 
 def foothold_half_width_m(beam_width_m: float) -> float:
@@ -127,7 +155,7 @@ def foothold_half_width_m(beam_width_m: float) -> float:
 class BeamWalkTrace(Trace):
     """One row a tick: base x and roll from the truth where there is one, else the estimate; the estimated x;
     the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer) and the wheel
-    speeds; the true foot y (NaN on a robot); the lateral CoM-error estimate."""
+    speeds; the true foot centres (world; NaN on a robot); the lateral CoM-error estimate."""
 
     t_s: np.ndarray
     x_m: np.ndarray
@@ -136,14 +164,14 @@ class BeamWalkTrace(Trace):
     rho_x_nms: np.ndarray
     wheel_torque_nm: np.ndarray
     wheel_speed_rad_s: np.ndarray
-    feet_y_m: np.ndarray
+    feet_world_m: np.ndarray
     com_bias_y_m: np.ndarray
 
     @classmethod
     def for_run(cls, duration_s: float, dt_s: float, n_wheels: int) -> "BeamWalkTrace":
         return cls.allocate(int(np.ceil(duration_s / dt_s)) + 2, {
             "t_s": (), "x_m": (), "est_x_m": (), "roll_rad": (), "rho_x_nms": (), "wheel_torque_nm": (n_wheels,),
-            "wheel_speed_rad_s": (n_wheels,), "feet_y_m": (4,), "com_bias_y_m": ()})
+            "wheel_speed_rad_s": (n_wheels,), "feet_world_m": (4, 3), "com_bias_y_m": ()})
 
 
 class BeamWalk(Experiment):
@@ -176,7 +204,8 @@ class BeamWalk(Experiment):
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         profile = profile_file.profile
         kin = RobotKinematics(profile)
-        q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m)
+        q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m,
+                           profile.gaits["narrow-trot"].foot_stagger_m)
         height = self.p.beam_height_m + base_height_m(kin, q)
         return StartPose(base_pos_world_m=(START_X_M, 0.0, height), q_joint_rad=tuple(q))
 
@@ -186,9 +215,8 @@ class BeamWalk(Experiment):
         narrow = dataclasses.replace(belief, mpc=profile.mpc_narrow)  # weights for a line support
         self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels,
                                          contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S)
-        self.ctrl.line_y_world_m = 0.0
-        self.ctrl.line_half_width_m = foothold_half_width_m(self.p.beam_width_m)
-        self.ctrl.line_k_momentum_m_per_nms = FOOT_MOMENTUM_STEP_M_PER_NMS
+        self.ctrl.line = LineSupport(0.0, foothold_half_width_m(self.p.beam_width_m), FOOT_MOMENTUM_STEP_M_PER_NMS,
+                                     FOOT_GAP_M)
         cfg = self.ctrl.mpc.cfg
         self.observer = LineComObserver(cfg.mass_kg, float(cfg.inertia_base_kgm2[0, 0]), 0.0, FOOT_RADIUS_M,
                                         OBSERVER_BANDWIDTH_RAD_S)
@@ -254,14 +282,14 @@ class BeamWalk(Experiment):
         est_x = float(self.ctrl.estimator.x[0])
         if truth is None:
             rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
-            x, feet_y = est_x, np.full(4, np.nan)
+            x, feet = est_x, np.full((4, 3), np.nan)
         else:
             rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
-            x, feet_y = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m[:, 1]
+            x, feet = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m
             self._check(ctx, state, t, truth, rpy)
         self.trace.append(t_s=t, x_m=x, est_x_m=est_x, roll_rad=rpy[0], rho_x_nms=self._roll_momentum_nms(state),
                           wheel_torque_nm=self._wheel_cmd_nm, wheel_speed_rad_s=state.wheel_speed_rad_s,
-                          feet_y_m=feet_y, com_bias_y_m=self.observer.bias_y_m)
+                          feet_world_m=feet, com_bias_y_m=self.observer.bias_y_m)
 
     def _check(self, ctx: RunContext, state: SensorState, t: float, truth: GroundTruth, rpy: np.ndarray) -> None:
         if self.failed_at is not None:
@@ -292,6 +320,7 @@ class BeamWalk(Experiment):
         walking = TIMELINE.walking(t)
         upto = t <= (self.failed_at if self.failed_at is not None else np.inf)
         sel = walking & upto
+        feet_y = tr.feet_world_m[:, :, 1]
         out: dict[str, Any] = {
             "completed": self.completed_at is not None and self.failed_at is None,
             "fell": self.failed_at is not None, "fail_reason": self.fail_reason or None,
@@ -300,8 +329,12 @@ class BeamWalk(Experiment):
             "estimated_distance_m": float(tr.est_x_m.max() - START_X_M) if t.size else 0.0,
             "max_roll_error_rad": float(np.abs(tr.roll_rad[sel]).max()) if sel.any() else None,
             "rms_roll_error_rad": float(np.sqrt(np.mean(tr.roll_rad[sel] ** 2))) if sel.any() else None,
-            "foot_lateral_error_max_m": (float(np.nanmax(np.abs(tr.feet_y_m[sel])))
-                                         if sel.any() and np.isfinite(tr.feet_y_m).any() else None),
+            "foot_lateral_error_max_m": (float(np.nanmax(np.abs(feet_y[sel])))
+                                         if sel.any() and np.isfinite(feet_y).any() else None),
+            "min_foot_distance_m": min_foot_distance_m(tr.feet_world_m[upto]),
+            "foot_outside_top_s": (float(outside_top_face(tr.feet_world_m[upto], self.p.beam_width_m,
+                                                          self.p.beam_length_m).sum() * ctx.backend.control_dt_s)
+                                   if np.isfinite(tr.feet_world_m).any() else None),
             "com_error_estimate_mm": -1e3 * self.observer.bias_y_m,  # model − true, as --com-error-mm
             "wheels_used": self.p.wheels, "mpc_tick_ms": timing_stats(self.tick_ms),
             "qp_failures": self.ctrl.mpc.failures,
@@ -315,8 +348,16 @@ class BeamWalk(Experiment):
         return out
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
-        return [Target("completed the beam", metrics["completed"], metrics.get("fail_reason") or
-                       f"{metrics['distance_m']:.2f} m in {metrics['time_s']:.1f} s")]
+        out = [Target("completed the beam", metrics["completed"], metrics.get("fail_reason") or
+                      f"{metrics['distance_m']:.2f} m in {metrics['time_s']:.1f} s")]
+        gap, outside = metrics.get("min_foot_distance_m"), metrics.get("foot_outside_top_s")
+        if gap is not None:
+            out.append(Target(f"foot centres ≥ {FOOT_DISTANCE_TARGET_M * 100:g} cm apart",
+                              gap >= FOOT_DISTANCE_TARGET_M, f"closest {gap * 100:.1f} cm"))
+        if outside is not None:
+            out.append(Target(f"foot centres off the top face ≤ {OUTSIDE_TOP_TARGET_S * 1e3:g} ms",
+                              outside <= OUTSIDE_TOP_TARGET_S, f"{outside * 1e3:.0f} ms"))
+        return out
 
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
         from quadcal.record.plots import new_figure, save
@@ -331,7 +372,7 @@ class BeamWalk(Experiment):
         axes[2].plot(t, -1e3 * tr.com_bias_y_m)
         axes[2].axhline(self.p.com_error_mm, color="0.5", ls="--", lw=0.8)
         axes[2].set_ylabel("CoM error estimate (mm)")
-        feet = tr.feet_y_m
+        feet = tr.feet_world_m[:, :, 1]
         for k, leg in enumerate(("FR", "FL", "RR", "RL")):
             axes[3].plot(t, feet[:, k] * 1e3, label=leg, lw=0.8)
         half = self.p.beam_width_m / 2 * 1e3

@@ -14,8 +14,8 @@ from quadcal.backends import open_backend
 from quadcal.cli.main import main
 from quadcal.control import srb_model as srb
 from quadcal.control.convex_mpc import ConvexMpc, MpcInput
-from quadcal.control.locomotion import (LocomotionController, VelocityCommand, line_com_reference_y,
-                                        line_foothold_y, mpc_config)
+from quadcal.control.locomotion import LocomotionController, VelocityCommand, mpc_config
+from quadcal.control.line_support import LineSupport, line_com_reference_y, line_foothold_y
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.experiments.beam_walk import (OBSERVER_BANDWIDTH_RAD_S, BeamWalk, BeamWalkParams, foothold_half_width_m,
@@ -25,7 +25,7 @@ from quadcal.profile import ProfileFile
 
 METRICS = ("completed", "distance_m", "fell", "time_s", "max_roll_error_rad", "rms_roll_error_rad",
            "foot_lateral_error_max_m", "wheel_speed_max_rpm", "wheel_torque_saturation_frac", "mpc_tick_ms",
-           "com_error_estimate_mm")
+           "com_error_estimate_mm", "min_foot_distance_m", "foot_outside_top_s")
 
 
 def test_beam_scene_geometry_matches_parameters(a1_rw_profile_file: ProfileFile) -> None:
@@ -48,7 +48,7 @@ def test_footholds_stay_on_the_line(a1_rw_profile_file: ProfileFile) -> None:
     backend = open_backend("mujoco", a1_rw_profile_file, exp.start_pose(a1_rw_profile_file), scene=exp.scene())
     ctrl = LocomotionController(dataclasses.replace(profile, mpc=profile.mpc_narrow), backend.control_dt_s,
                                 use_wheels=True, mpc_every=5)
-    ctrl.line_y_world_m = 0.0
+    ctrl.line = LineSupport(0.0)
     try:
         state = backend.read_state()
         ctrl.set_start_position(np.asarray(exp.start_pose(a1_rw_profile_file).base_pos_world_m))
@@ -89,7 +89,7 @@ def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float,
     narrow = dataclasses.replace(profile, mpc=dataclasses.replace(profile.mpc_narrow,
                                                                   k_phi_rad_per_nms=k_phi_rad_per_nms))
     kin = RobotKinematics(narrow)
-    q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), narrow.mpc.body_height_m)
+    q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), narrow.mpc.body_height_m, 0.0)
     cfg = mpc_config(narrow, kin, q, use_wheels=True)
     mpc, model = ConvexMpc(cfg), srb.SrbModel(cfg.mass_kg, cfg.inertia_base_kgm2, cfg.wheel_axes)
     observer = LineComObserver(cfg.mass_kg, float(cfg.inertia_base_kgm2[0, 0]), 0.0, FOOT_RADIUS_M,
@@ -157,7 +157,7 @@ def test_com_observer_empties_the_roll_wheel_under_a_10_mm_error(a1_rw_profile_f
 def test_short_cli_run_gives_a_complete_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
     with pytest.raises(SystemExit) as exc:
-        main(["beam-walk", "--duration", "2", "--com-error-mm", "10", "--out", str(out), "--json"])
+        main(["beam-walk", "--sim", "ideal", "--duration", "2", "--com-error-mm", "10", "--out", str(out), "--json"])
     assert exc.value.code == 0
     summary = json.loads(capsys.readouterr().out)
     metrics = summary["metrics"]
@@ -165,4 +165,6 @@ def test_short_cli_run_gives_a_complete_summary(tmp_path: Path, capsys: pytest.C
     assert metrics["fell"] is False and metrics["completed"] is False  # 2 s is too short to cross
     assert metrics["com_error_estimate_mm"] == pytest.approx(10.0, abs=1.5)  # the observer found the model's error
     assert set(metrics["mpc_tick_ms"]) >= {"median", "p99", "max"}
+    assert metrics["min_foot_distance_m"] >= 0.05  # staggered feet, self-collision or not
+    assert metrics["foot_outside_top_s"] == 0.0
     assert (out / "beam_walk.png").is_file() and (out / "summary.json").is_file()
