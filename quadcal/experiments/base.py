@@ -54,6 +54,7 @@ class RunContext:
     events: list[tuple[float, str]] = field(default_factory=list)
     recorder_hook: Callable[[str, float, dict[str, Any]], None] | None = None
     joint_hold: Command | None = None  # set by lock_joints; the runner applies it
+    beside_loop_s: float = 0.0  # this step's compute that runs beside the control loop (`ran_beside_loop`)
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
         """Hold the legs at q (None releases them): the runner gives every command that leaves the legs free
@@ -68,6 +69,16 @@ class RunContext:
     @property
     def profile(self):
         return self.profile_file.profile
+
+    def ran_beside_loop(self, seconds: float) -> None:
+        """Part of this step stands for work a robot does on another thread beside the control loop (a planner
+        whose result arrives late): the runner does not charge it to the step's compute time."""
+        self.beside_loop_s += seconds
+
+    def take_beside_loop_s(self) -> float:
+        """This step's time beside the loop, reset for the next step (the runner's)."""
+        seconds, self.beside_loop_s = self.beside_loop_s, 0.0
+        return seconds
 
     def event(self, t_s: float, message: str) -> None:
         """Note something that happened (recorded on /events by the runner)."""

@@ -8,9 +8,13 @@ is the simulator's: by default along world +y, for 0.1 s from 2 s. A fall seen i
 half a second later; the truth (where there is one) grades it.
 
 The policy's time budget is enforced on a real robot only: in simulation the world waits for the solve,
-so every solve runs to its iteration count and a run does not depend on the machine's load; solves
-longer than the budget are still counted (budget_overruns). With `--backend centroidal` the same policy
-drives the centroidal model itself (quadcal.cimpc.centroidal_backend), through the same runner.
+so every solve runs to its iteration count; solves longer than the budget are still counted (budget_overruns).
+In simulation the solve stands for a planner beside the 1 kHz loop, as on a robot: it is not charged to the
+control tick, and its plan reaches the tracking controller as late as the plant's compute-time mode says
+(PlanLatency: `measured`, the solve's measured time, so a realistic run then depends on the machine's load;
+ideal: at once); until then the tracking controller keeps tracking the plan before (`plan_delay_ms`). With
+`--backend centroidal` the same policy drives the centroidal model itself (quadcal.cimpc.centroidal_backend),
+through the same runner.
 """
 
 from __future__ import annotations
@@ -24,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.backends.base import Simulator
+from quadcal.backends.base import Simulator, TimedPlant
 from quadcal.cimpc.centroidal_backend import CentroidalBackend, CentroidalInput, CentroidalState
 from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPose
 from quadcal.cimpc.force_tracking import FootTargets, ForceTrackingGains
-from quadcal.cimpc.tracking_control import ForceTrackingController
+from quadcal.cimpc.tracking_control import ForceTrackingController, PlanLatency
 from quadcal.cimpc.model import BODY_POS, BODY_RPY, FEET, N_FEET
 from quadcal.cimpc.policy import CIMPCPolicy, PolicyOptions, PolicyOutput
 from quadcal.cimpc.reference import Reference
@@ -37,6 +41,7 @@ from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
 from quadcal.experiments.disturbances import Disturbances, PushParams
 from quadcal.experiments.falls import FallDetector
+from quadcal.experiments.stats import timing_stats
 from quadcal.experiments.cimpc_metrics import SOLVE_TARGET_MEDIAN_MS, CimpcLog, box_of, wall_x_of
 from quadcal.cimpc.observer import CentroidalObserver
 from quadcal.control.contact_force import ContactForces
@@ -149,6 +154,7 @@ class RunCimpc(Experiment):
         self._tick = 0
         self._q_reference = np.zeros((2, 0))
         self._tick_t_s = 0.0
+        self.plan_delay_ms: list[float] = []  # how late each plan reached the tracking controller
 
     @cached_property
     def reference(self) -> Reference:
@@ -202,6 +208,9 @@ class RunCimpc(Experiment):
         gains = ForceTrackingGains(np.asarray(profile.gains.swing_kp_n_per_m),
                                    np.asarray(profile.gains.swing_kd_n_s_per_m))
         self.tracking = ForceTrackingController(self.observer, gains, ctx.backend.n_wheels)
+        backend = ctx.backend
+        self._beside_loop = isinstance(backend, Simulator)  # on a robot the solve still blocks the loop
+        self.plan_latency = PlanLatency.of_plant(backend.sim_summary() if isinstance(backend, TimedPlant) else None)
         self._start = self.start_pose(ctx.profile_file)
         self.falls_estimated, self.falls = FallDetector(profile.falls), FallDetector(profile.falls)
 
@@ -230,10 +239,18 @@ class RunCimpc(Experiment):
         view = self.tracking.observe(state)
         self._q_estimate = view.q_now
         if self._tick % self._ticks_per_step == 0:
+            solve0_s = time.perf_counter()
             out = self.plan(ctx, t, view.q_prev, view.q_now)
+            solve_s = time.perf_counter() - solve0_s
+            if self._beside_loop:
+                ctx.ran_beside_loop(solve_s)
+            # The first plan is in force at once: the robot stands still until the loop starts.
+            delay_s = self.plan_latency.delay_s(solve_s) if self._tick else 0.0
+            self.plan_delay_ms.append(1e3 * delay_s)
             self.tracking.set_targets(FootTargets(state.t_s, self.reference.dt_s,
                                                   out.foot_position_target_m + view.offset_world_m,
-                                                  out.foot_velocity_target_m_s, out.foot_force_world_n))
+                                                  out.foot_velocity_target_m_s, out.foot_force_world_n),
+                                      state.t_s + delay_s)
         self._tick += 1
         cmd, _ = self.tracking.compute(state, state.t_s)
         return cmd
@@ -300,6 +317,7 @@ class RunCimpc(Experiment):
             **log.solver(self.p.time_budget_ms),
             "ip_failures": policy.lcp_failures if policy is not None else None,
             "policy_ticks": len(log.solve_ms), "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "plan_delay_ms": timing_stats(self.plan_delay_ms),
             "machine_load_1min": os.getloadavg()[0],
             "contact_force_source": observer.contact_forces.source.value if observer is not None else None,
         }

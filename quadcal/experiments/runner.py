@@ -290,7 +290,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                         safety.check_link(status)
                     t0 = time.perf_counter()
                     cmd = _filtered(experiment.step(ctx, state), state, ctx.joint_hold, safety)
-                    if timing.charge(state.t_s, time.perf_counter() - t0) or sent is None:
+                    step_s = time.perf_counter() - t0 - ctx.take_beside_loop_s()
+                    if timing.charge(state.t_s, step_s) or sent is None:
                         backend.write_command(cmd)
                         sent = cmd
                     else:

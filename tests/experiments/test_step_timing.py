@@ -37,9 +37,9 @@ class TorqueStep(Experiment):
 
     name = "torque-step"
 
-    def __init__(self, n_ticks: int, slow_tick: int | None = None, slow_s: float = 0.0):
+    def __init__(self, n_ticks: int, slow_tick: int | None = None, slow_s: float = 0.0, beside_loop: bool = False):
         self.max_duration_s = n_ticks * CONTROL_DT_S - 1e-9
-        self.slow_tick, self.slow_s = slow_tick, slow_s
+        self.slow_tick, self.slow_s, self.beside_loop = slow_tick, slow_s, beside_loop
         self.tau_seen: list[float] = []
         self.slow_step_s = 0.0  # how long the slow step took, from its start to its return
 
@@ -53,6 +53,8 @@ class TorqueStep(Experiment):
         if tick == self.slow_tick:
             while time.perf_counter() < t0 + self.slow_s:
                 pass
+            if self.beside_loop:
+                ctx.ran_beside_loop(time.perf_counter() - t0)
         cmd = Command.joint_pd(self.q_stand, 0.0, 0.0, 0)
         cmd.tau_joint_nm[0] = TAU_STEP_NM if tick >= STEP_TICK else 0.0
         if tick == self.slow_tick:
@@ -116,3 +118,14 @@ def test_command_latency_adds_to_the_arrival(zero_model_profile: Any, tmp_path: 
     exp = TorqueStep(14)
     _run(profile, exp, tmp_path, "realistic")
     assert _first_tick_with_step(exp.tau_seen) == STEP_TICK + extra_ticks
+
+
+def test_work_beside_the_loop_is_not_charged_to_the_step(zero_model_profile: Any, tmp_path: Path) -> None:
+    """A 6 ms step that says its time ran beside the control loop (a planner thread on a robot): its command is
+    not delayed by it (charged, it would be seen 12 physics steps later, at tick STEP_TICK + 7) and no tick is
+    dropped for it."""
+    profile = zero_model_profile(timing={"compute": "measured"})
+    exp = TorqueStep(20, slow_tick=STEP_TICK, slow_s=0.006, beside_loop=True)
+    summary = _run(profile, exp, tmp_path, "realistic")
+    assert _first_tick_with_step(exp.tau_seen) <= STEP_TICK + 2  # what is left: the safety filter's µs
+    assert summary["timing"]["compute_ms_max"] < 5.0
