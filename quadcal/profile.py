@@ -190,7 +190,7 @@ class Gait:
 
 def _default_gaits() -> dict[str, Gait]:
     return {"trot": Gait(), "stand": Gait(duty=1.0, offsets=(0.0, 0.0, 0.0, 0.0)),
-            "narrow-trot": Gait(swing_height_m=0.05, foot_lateral_m=0.0, foot_stagger_m=0.045,
+            "narrow-trot": Gait(swing_height_m=0.05, foot_lateral_m=0.0, foot_stagger_m=0.05,
                                 touchdown_depth_m=0.01)}
 
 

@@ -13,6 +13,10 @@ pushes and a wrong CoM in the model:
   0.1 s push at trunk height is ≈ 0.42 N·m·s about the line, more than the wheel's 0.38 N·m·s;
 - a lateral CoM-error observer (control/line_com_observer.py) corrects the CoM of the controller's model.
 
+The walk's heading is the IMU's, whose yaw drifts with the gyro's bias (a few mrad/s, several cm sideways over
+the beam): the bias is measured during the stand before the gait, against the feet (control/yaw_bias.py), and
+taken out of the IMU's readings from then on.
+
 `--no-wheels` runs the base MPC with the same gait, observer and footholds as the baseline.
 
 The walk stops where the robot believes the far end is: once the estimated base x passes the beam's length (a
@@ -40,6 +44,7 @@ from quadcal.robot import Command, GroundTruth, SceneSpec, SensorState, StartPos
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.line_support import LineSupport
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
+from quadcal.control.yaw_bias import StandYawBias
 from quadcal.errors import InputError
 from quadcal.experiments.base import Experiment, RunContext, Target, check_seed
 from quadcal.experiments.disturbances import Disturbances, PushParams
@@ -61,7 +66,7 @@ CONTACT_SETTLE_S = 0.06     # … for this long (the touchdown slide, up to ≈ 
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
 FOOT_DISTANCE_TARGET_M = 0.05  # issue 17: a foot diameter plus 1 cm between any two foot centres …
 OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face for longer than this
-FOOT_GAP_M = 0.06  # swing targets this far from their end partner: 2 r_foot + 1 cm, + 1 cm for tracking error
+FOOT_GAP_M = 0.07  # swing targets this far from their end partner: 2 r_foot + 1 cm, + 2 cm for tracking error
 FOOT_MOMENTUM_STEP_M_PER_NMS = 0.04  # footholds step 15 mm aside at 0.38 N·m·s of roll-wheel momentum
 OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
 
@@ -224,6 +229,7 @@ class BeamWalk(Experiment):
         self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
         self.roll_wheel = next((i for i, w in enumerate(profile.wheels) if w.name == "roll"), None)
         self.trace = BeamWalkTrace.for_run(self.max_duration_s, ctx.backend.control_dt_s, len(profile.wheels))
+        self.yaw_bias = StandYawBias(self.ctrl.kin, ctx.backend.control_dt_s)
         self._start_pos_world_m = np.asarray(self.start_pose(ctx.profile_file).base_pos_world_m)  # not in a tick
         self._started = self._gait_on = False
         self._t0 = 0.0
@@ -235,8 +241,14 @@ class BeamWalk(Experiment):
             self._t0, self._started = state.t_s, True
         t = self._t = state.t_s - self._t0
         if not self._gait_on and TIMELINE.gait_started(t):
+            bias = self.yaw_bias.finish()
+            ctx.event(state.t_s, f"gyro yaw bias {1e3 * bias:.2f} mrad/s (measured standing), taken out of the IMU")
             self.ctrl.set_gait("narrow-trot", state.t_s)
             self._gait_on = True
+        if self._gait_on:
+            state = self.yaw_bias.corrected(state)
+        else:
+            self.yaw_bias.stand(state)
         vx = 0.0 if self.stopped_at is not None else TIMELINE.ramp(t) * self.p.speed_m_s
         self.ctrl.set_velocity(VelocityCommand(vx, 0.0, 0.0))
         cmd, info = self.ctrl.compute(state, state.t_s)
@@ -336,6 +348,7 @@ class BeamWalk(Experiment):
                                                           self.p.beam_length_m).sum() * ctx.backend.control_dt_s)
                                    if np.isfinite(tr.feet_world_m).any() else None),
             "com_error_estimate_mm": -1e3 * self.observer.bias_y_m,  # model − true, as --com-error-mm
+            "gyro_yaw_bias_mrad_s": None if self.yaw_bias.bias_rad_s is None else 1e3 * self.yaw_bias.bias_rad_s,
             "wheels_used": self.p.wheels, "mpc_tick_ms": timing_stats(self.tick_ms),
             "qp_failures": self.ctrl.mpc.failures,
             "contact_force_source": self.ctrl.contact_forces.source.value if self.ctrl.contact_forces else None,

@@ -157,12 +157,12 @@ def test_com_observer_empties_the_roll_wheel_under_a_10_mm_error(a1_rw_profile_f
 def test_short_cli_run_gives_a_complete_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
     with pytest.raises(SystemExit) as exc:
-        main(["beam-walk", "--sim", "ideal", "--duration", "2", "--com-error-mm", "10", "--out", str(out), "--json"])
+        main(["beam-walk", "--sim", "ideal", "--duration", "3", "--com-error-mm", "10", "--out", str(out), "--json"])
     assert exc.value.code == 0
     summary = json.loads(capsys.readouterr().out)
     metrics = summary["metrics"]
     assert all(k in metrics for k in METRICS)
-    assert metrics["fell"] is False and metrics["completed"] is False  # 2 s is too short to cross
+    assert metrics["fell"] is False and metrics["completed"] is False  # 3 s is too short to cross
     assert metrics["com_error_estimate_mm"] == pytest.approx(10.0, abs=1.5)  # the observer found the model's error
     assert set(metrics["mpc_tick_ms"]) >= {"median", "p99", "max"}
     assert metrics["min_foot_distance_m"] >= 0.05  # staggered feet, self-collision or not
