@@ -17,4 +17,6 @@ sweep:
     - distance_m
     - max_roll_error_rad
     - foot_lateral_error_max_m
+    - min_foot_distance_m
+    - foot_outside_top_s
     - wheel_speed_max_rpm
