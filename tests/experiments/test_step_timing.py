@@ -37,9 +37,9 @@ class TorqueStep(Experiment):
 
     name = "torque-step"
 
-    def __init__(self, n_ticks: int, slow_tick: int | None = None, slow_s: float = 0.0, beside_loop: bool = False):
+    def __init__(self, n_ticks: int, slow_tick: int | None = None, slow_s: float = 0.0):
         self.max_duration_s = n_ticks * CONTROL_DT_S - 1e-9
-        self.slow_tick, self.slow_s, self.beside_loop = slow_tick, slow_s, beside_loop
+        self.slow_tick, self.slow_s = slow_tick, slow_s
         self.tau_seen: list[float] = []
         self.slow_step_s = 0.0  # how long the slow step took, from its start to its return
 
@@ -53,8 +53,6 @@ class TorqueStep(Experiment):
         if tick == self.slow_tick:
             while time.perf_counter() < t0 + self.slow_s:
                 pass
-            if self.beside_loop:
-                ctx.ran_beside_loop(time.perf_counter() - t0)
         cmd = Command.joint_pd(self.q_stand, 0.0, 0.0, 0)
         cmd.tau_joint_nm[0] = TAU_STEP_NM if tick >= STEP_TICK else 0.0
         if tick == self.slow_tick:
@@ -120,12 +118,43 @@ def test_command_latency_adds_to_the_arrival(zero_model_profile: Any, tmp_path: 
     assert _first_tick_with_step(exp.tau_seen) == STEP_TICK + extra_ticks
 
 
-def test_work_beside_the_loop_is_not_charged_to_the_step(zero_model_profile: Any, tmp_path: Path) -> None:
-    """A 6 ms step that says its time ran beside the control loop (a planner thread on a robot): its command is
-    not delayed by it (charged, it would be seen 12 physics steps later, at tick STEP_TICK + 7) and no tick is
-    dropped for it."""
-    profile = zero_model_profile(timing={"compute": "measured"})
-    exp = TorqueStep(20, slow_tick=STEP_TICK, slow_s=0.006, beside_loop=True)
-    summary = _run(profile, exp, tmp_path, "realistic")
-    assert _first_tick_with_step(exp.tau_seen) <= STEP_TICK + 2  # what is left: the safety filter's µs
-    assert summary["timing"]["compute_ms_max"] < 5.0
+class FakeClock:
+    """perf_counter for the runner: time moves only when a step says it worked."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+class BesideLoopStep(TorqueStep):
+    """At STEP_TICK the step works 6 ms on the fake clock, said (or not) to run beside the control loop."""
+
+    def __init__(self, clock: FakeClock, beside_loop: bool):
+        super().__init__(12)
+        self.clock, self.beside = clock, beside_loop
+
+    def step(self, ctx: Any, state: Any) -> Command:
+        if int(round(state.t_s / CONTROL_DT_S)) == STEP_TICK:
+            self.clock.now_s += 0.006
+            if self.beside:
+                ctx.ran_beside_loop(0.006)
+        return super().step(ctx, state)
+
+
+@pytest.mark.parametrize("beside_loop, charged_ms, misses, dropped", [(True, 0.0, 0, 0), (False, 6.0, 1, 5)])
+def test_work_beside_the_loop_is_not_charged_to_the_step(zero_model_profile: Any, tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch, beside_loop: bool,
+                                                         charged_ms: float, misses: int, dropped: int) -> None:
+    """A 6 ms step whose work runs beside the control loop (a planner thread on a robot) is charged nothing;
+    charged, it misses its deadline and the five ticks after it send nothing."""
+    from quadcal.experiments import runner
+
+    clock = FakeClock()
+    monkeypatch.setattr(runner.time, "perf_counter", clock)
+    summary = _run(zero_model_profile(timing={"compute": "measured"}), BesideLoopStep(clock, beside_loop), tmp_path,
+                   "realistic")
+    timing = summary["timing"]
+    assert timing["compute_ms_max"] == pytest.approx(charged_ms)
+    assert (timing["deadline_misses"], timing["commands_dropped"]) == (misses, dropped)
