@@ -27,7 +27,7 @@ TIMELINE = Timeline()
 MPC_RATE_MAX_HZ = 10_000.0  # the fastest control tick a profile allows (control_dt_s ≥ 1e-4 s)
 RUN_MAX_S = 600.0
 BEAM_START_X_M = 0.3   # where the base starts along the beam
-BEAM_END_MARGIN_M = 0.25  # the walk ends this far before the beam's end
+BEAM_END_MARGIN_M = 0.35  # the walk ends this far before the beam's end (the leading foot is ≈ 0.24 m ahead)
 CIMPC_HOLD_AFTER_REFERENCE_S = 2.0
 CIMPC_DEFAULT_DURATION_S = {"trot": 10.0, "stand": 5.0}
 

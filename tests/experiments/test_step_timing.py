@@ -116,3 +116,45 @@ def test_command_latency_adds_to_the_arrival(zero_model_profile: Any, tmp_path: 
     exp = TorqueStep(14)
     _run(profile, exp, tmp_path, "realistic")
     assert _first_tick_with_step(exp.tau_seen) == STEP_TICK + extra_ticks
+
+
+class FakeClock:
+    """perf_counter for the runner: time moves only when a step says it worked."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+class BesideLoopStep(TorqueStep):
+    """At STEP_TICK the step works 6 ms on the fake clock, said (or not) to run beside the control loop."""
+
+    def __init__(self, clock: FakeClock, beside_loop: bool):
+        super().__init__(12)
+        self.clock, self.beside = clock, beside_loop
+
+    def step(self, ctx: Any, state: Any) -> Command:
+        if int(round(state.t_s / CONTROL_DT_S)) == STEP_TICK:
+            self.clock.now_s += 0.006
+            if self.beside:
+                ctx.ran_beside_loop(0.006)
+        return super().step(ctx, state)
+
+
+@pytest.mark.parametrize("beside_loop, charged_ms, misses, dropped", [(True, 0.0, 0, 0), (False, 6.0, 1, 5)])
+def test_work_beside_the_loop_is_not_charged_to_the_step(zero_model_profile: Any, tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch, beside_loop: bool,
+                                                         charged_ms: float, misses: int, dropped: int) -> None:
+    """A 6 ms step whose work runs beside the control loop (a planner thread on a robot) is charged nothing;
+    charged, it misses its deadline and the five ticks after it send nothing."""
+    from quadcal.experiments import runner
+
+    clock = FakeClock()
+    monkeypatch.setattr(runner.time, "perf_counter", clock)
+    summary = _run(zero_model_profile(timing={"compute": "measured"}), BesideLoopStep(clock, beside_loop), tmp_path,
+                   "realistic")
+    timing = summary["timing"]
+    assert timing["compute_ms_max"] == pytest.approx(charged_ms)
+    assert (timing["deadline_misses"], timing["commands_dropped"]) == (misses, dropped)
