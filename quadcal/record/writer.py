@@ -28,8 +28,9 @@ float32 precision (the shortest decimal that reads back as the same float32; NaN
 what the robot's own wire carries (LowState is float32), a relative 6e-8, and against float64 digits, which no
 compressor shrinks, it takes the log to 0.44 of the old lz4 logs (0.60 with float64), for about 15 µs of the
 writer process per message. Scalars (times, metrics) keep float64, and so do topics whose name holds
-EXACT_TOPIC_MARK (an experiment's trace, from which `quadcal log report` recomputes the metrics to the digit). Log times are the wall-clock time at which
-the run started (`time_origin_ns`, ns since the Unix epoch) plus the run time the caller gives, so a viewer
+EXACT_TOPIC_MARK (an experiment's trace, from which `quadcal log report` recomputes the metrics to the digit).
+Log times are the wall-clock time at which the run started (`time_origin_ns`, ns since the Unix epoch) plus the
+run time the caller gives, so a viewer
 shows the date of the run; the attachments carry the origin as their times. Chunks are zstd-compressed and the
 data section carries its CRC.
 """

@@ -14,7 +14,7 @@ from quadcal.experiments.registry import EXPERIMENTS, recompute_metrics
 from quadcal.record.reader import read_log
 from quadcal.record.report import MetricsCheck, flatten
 
-CIMPC_SETUP = {"reference", "blas_threads", "machine_load_1min", "contact_force_source"}
+CIMPC_SETUP = {"reference", "plan_delay_ms", "blas_threads", "machine_load_1min", "contact_force_source"}
 
 
 def _quadcal(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -34,7 +34,8 @@ def test_run_cimpc_metrics_recomputed_from_its_log_are_the_summarys(tmp_path: Pa
     code, stdout, err = _quadcal(capsys, "log", "report", str(out), "--out", str(tmp_path / "again"))
     assert code == 0, err
     logged = dict(flatten("", summary["metrics"]))
-    assert f"{len(logged) - len(CIMPC_SETUP)} the same, 0 different, {len(CIMPC_SETUP)} not recomputed" in stdout
+    n_setup = sum(key.split(".")[0] in CIMPC_SETUP for key in logged)  # a mapping counts once per leaf
+    assert f"{len(logged) - n_setup} the same, 0 different, {n_setup} not recomputed" in stdout
     report = (tmp_path / "again" / "report.md").read_text()
     assert "## Metrics recomputed from the log" in report
     # the same check a second way: the registry's recomputation against the summary's values, key by key
@@ -42,7 +43,7 @@ def test_run_cimpc_metrics_recomputed_from_its_log_are_the_summarys(tmp_path: Pa
                               _resolved_profile(out / "run.mcap"))
     assert check.recomputed is not None and set(check.not_recomputed) == CIMPC_SETUP
     recomputed = dict(flatten("", check.recomputed))
-    assert set(recomputed) == set(logged) - CIMPC_SETUP
+    assert set(recomputed) == {key for key in logged if key.split(".")[0] not in CIMPC_SETUP}
     assert all(recomputed[k] == logged[k] for k in recomputed), {k for k in recomputed if recomputed[k] != logged[k]}
     # the trace holds every policy tick: as many as the plans the policy recorded on /cimpc
     assert summary["metrics"]["policy_ticks"] == read_log(out / "run.mcap").channels["/cimpc"].message_count
