@@ -7,4 +7,3 @@ params:
   height: 0.5
   roll: 0.0
   pitch: 0.6
-  horizon: 20

@@ -7,4 +7,3 @@ params:
   height: 0.5
   roll: 0.6
   pitch: 0.0
-  horizon: 20

@@ -6,7 +6,6 @@ profile: a1_rw
 backend: mujoco
 params:
   height: 0.3
-  horizon: 20
 sweep:
   grid:
     no_wheels: [false, true]

@@ -5,7 +5,7 @@
 
 A set-point that changes from tick to tick (a velocity command, a hold pose, a policy's foot targets) is given
 through the controller's own setter before `compute`, so `compute` has one signature for every controller:
-quadcal.control.locomotion (convex MPC walking), quadcal.control.attitude_mpc (mid-air wheel attitude),
+quadcal.control.locomotion (convex MPC walking), quadcal.control.attitude_bang_bang (mid-air wheel attitude),
 quadcal.calibration.stance_control (joint PD with the weight fed forward), quadcal.calibration.balance (wheel
 balance on two feet) and quadcal.cimpc.tracking_control (CI-MPC force tracking).
 """

@@ -2,15 +2,24 @@
 attitude offset and turns itself upright in mid-air with the reaction wheels alone.
 
 The controller acts on sensors only, the same on a simulator and a robot: it starts when the
-accelerometer shows free fall (|specific force| < 2 m/s²), plans wheel torques with the gyrostat
-attitude MPC over the predicted fall time T = sqrt(2 h / g), and stops at touchdown (a foot's vertical
-contact force above 10 N (quadcal.control.contact_force), or |specific force| above 3 g). In simulation the
-locked joints are held rigidly, so the joint torques, and with them the joint-torque estimate of the contact
-force, hardly see the landing: there the accelerometer criterion decides.
+accelerometer shows free fall (|specific force| < 2 m/s²), drives each wheel with the time-optimal bang-bang
+law (quadcal.control.attitude_bang_bang) re-planned every tick over the predicted fall time T = sqrt(2 h / g),
+and stops at touchdown (a foot's vertical contact force above 10 N (quadcal.control.contact_force), or
+|specific force| above 3 g). In simulation the locked joints are held rigidly, so the joint torques, and with
+them the joint-torque estimate of the contact force, hardly see the landing: there the accelerometer decides.
 
-The physical limit of mid-air reorientation with wheel torque limit τ, wheel momentum limit h and body
-inertia I, starting and ending at rest within T: τT²/(4I) when h ≥ τT/2 (bang-bang), else (hT − h²/τ)/I
-(torque, coast at the momentum limit, torque back). fraction_of_limit = (|e₀| − |e_T|) / min(|e₀|, limit).
+The physical limit per axis, with wheel torque limit τ, momentum limit h (spin inertia × speed limit), the
+locked robot's inertia I about the axis and the wheel's spin inertia J, body and wheel at rest at release and T
+the measured fall time (release to touchdown). The torque turns the body against I − J (the wheel's own spin
+inertia does not turn with it) while the momentum limit bounds the body rate at h/I:
+  - free end (the body may still turn at touchdown; what a fall can remove): full torque until the wheel
+    saturates, then coast: τT²/(2(I−J)) when h ≥ τT·I/(I−J), else (hT − h²(I−J)/(2τI))/I;
+  - rest to rest (`rest_to_rest_limit_rad`, for reference): τT²/(4(I−J)) when h ≥ τT·I/(2(I−J)), else
+    (hT − h²(I−J)/(τI))/I.
+With J = 0 these are FACTS §2's τT²/(2I), (hT − h²/(2τ))/I and τT²/(4I), (hT − h²/τ)/I.
+fraction_of_limit = (|e₀| − |e_T|) / min(|e₀|, free-end limit), e the attitude error: on a simulator the true
+attitude (ground truth grades the run), on a robot the IMU's; `estimated_touchdown_attitude_error_rad` is what
+the IMU's onboard filter reported at touchdown, so the two show what the estimate costs.
 """
 
 from __future__ import annotations
@@ -22,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from quadcal.robot import Command, SensorState, StartPose
-from quadcal.control.attitude_mpc import AttitudeController, AttitudeMpc, AttitudeMpcConfig
+from quadcal.robot import Command, GroundTruth, SensorState, StartPose
+from quadcal.control.attitude_bang_bang import BangBangAttitude
 from quadcal.control.contact_force import ContactForces
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
@@ -45,7 +54,6 @@ class DropTestParams:
     roll_rad: float = 0.0
     pitch_rad: float = 0.6
     wheels: bool = True
-    horizon: int = 20
     settle_s: float = 0.2
     seed: int = 0
 
@@ -55,8 +63,6 @@ class DropTestParams:
         for name, value in (("--roll", self.roll_rad), ("--pitch", self.pitch_rad)):
             if not -1.2 <= value <= 1.2:
                 raise InputError(f"{name}: expected |angle| ≤ 1.2 rad, got {value:g}")
-        if not 2 <= self.horizon <= 100:
-            raise InputError(f"--horizon: expected 2 to 100 steps, got {self.horizon}")
         if not 0.0 <= self.settle_s <= 5.0:
             raise InputError(f"settle_s: expected 0 to 5 s, got {self.settle_s:g}")
         check_seed(self.seed)
@@ -68,14 +74,29 @@ class DropTestParams:
                              "with wheels (a1_rw)")
 
 
-def physical_limit_rad(torque_nm: float, momentum_nms: float, inertia_kgm2: float, fall_time_s: float) -> float:
-    """Largest rest-to-rest rotation in time T with torque limit τ and momentum limit h."""
+def free_end_limit_rad(torque_nm: float, momentum_nms: float, inertia_kgm2: float, spin_inertia_kgm2: float,
+                       fall_time_s: float) -> float:
+    """Largest rotation in time T from rest, ending at any rate (module notes): torque τ, momentum limit h,
+    locked inertia I about the axis, the wheel's spin inertia J."""
     tau, h, inertia, t = torque_nm, momentum_nms, inertia_kgm2, fall_time_s
     if tau <= 0 or h <= 0 or t <= 0:
         return 0.0
-    if h >= tau * t / 2:
-        return tau * t * t / (4 * inertia)
-    return (h * t - h * h / tau) / inertia
+    turning = inertia - spin_inertia_kgm2  # what the motor torque accelerates
+    if h >= tau * t * inertia / turning:
+        return tau * t * t / (2 * turning)
+    return (h * t - h * h * turning / (2 * tau * inertia)) / inertia
+
+
+def rest_to_rest_limit_rad(torque_nm: float, momentum_nms: float, inertia_kgm2: float, spin_inertia_kgm2: float,
+                           fall_time_s: float) -> float:
+    """Largest rotation in time T from rest to rest (module notes), same arguments as free_end_limit_rad."""
+    tau, h, inertia, t = torque_nm, momentum_nms, inertia_kgm2, fall_time_s
+    if tau <= 0 or h <= 0 or t <= 0:
+        return 0.0
+    turning = inertia - spin_inertia_kgm2
+    if h >= tau * t * inertia / (2 * turning):
+        return tau * t * t / (4 * turning)
+    return (h * t - h * h * turning / (tau * inertia)) / inertia
 
 
 def _wheel_for_axis(profile: Profile, axis: int) -> int | None:
@@ -93,11 +114,15 @@ class DropTest(Experiment):
         self.phase = "wait"
         self.t_release: float | None = None
         self.t_touchdown: float | None = None
-        self.e0: np.ndarray | None = None
-        self.e_touchdown: np.ndarray | None = None
+        self.e0: np.ndarray | None = None  # roll, pitch at release / touchdown, and the rate at touchdown:
+        self.e_touchdown: np.ndarray | None = None  # the IMU's (what the controller saw)
         self.rate_touchdown: np.ndarray | None = None
+        self.true_e0: np.ndarray | None = None  # the truth's (simulator only)
+        self.true_e_touchdown: np.ndarray | None = None
+        self.true_rate_touchdown: np.ndarray | None = None
+        self._phase_seen = "wait"  # the phase `observe` last saw, to catch the ticks it changes on
         self.log: dict[str, list[Any]] = {k: [] for k in ("t", "roll", "pitch", "tau", "speed", "phase")}
-        self.solve_ms: list[float] = []
+        self.controller_ms: list[float] = []
         self.fall_time_pred_s = float(np.sqrt(2 * params.height_m / GRAVITY_M_S2))
         self.max_duration_s = 3.0 * self.fall_time_pred_s + params.settle_s + 1.0
 
@@ -119,13 +144,11 @@ class DropTest(Experiment):
         ctx.lock_joints(self.q_stand)
         self.hold = Command.joint_pd(self.q_stand, profile.gains.lock_kp_nm_per_rad,
                                      profile.gains.lock_kd_nm_s_per_rad, len(wheels))
-        self.attitude: AttitudeController | None = None
+        self.attitude: BangBangAttitude | None = None
         if self.p.wheels:
-            mpc = AttitudeMpc(AttitudeMpcConfig(
-                inertia_base_kgm2=self.inertia, wheel_axes_in_base=np.array([w.axis_in_base for w in wheels]),
-                wheel_spin_inertia_kgm2=self.spin, torque_max_nm=self.tau_max, momentum_max_nms=self.h_max,
-                horizon=self.p.horizon))
-            self.attitude = AttitudeController(mpc, self.hold, self.fall_time_pred_s)
+            self.attitude = BangBangAttitude(self.inertia, np.array([w.axis_in_base for w in wheels]), self.spin,
+                                             self.tau_max, self.h_max, self.hold, self.fall_time_pred_s,
+                                             ctx.backend.control_dt_s)
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
@@ -145,8 +168,8 @@ class DropTest(Experiment):
                       self.hold.kp_nm_per_rad, self.hold.kd_nm_s_per_rad, np.zeros(len(self.spin)))
         if self.phase == "fall":
             if self.attitude is not None:
-                cmd, res = self.attitude.compute(state, t)
-                self.solve_ms.append(res.solve_ms)
+                cmd, info = self.attitude.compute(state, t)
+                self.controller_ms.append(info.compute_ms)
             else:
                 cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
         elif self.spin.size:
@@ -159,31 +182,51 @@ class DropTest(Experiment):
         self.log["phase"].append(self.phase)
         return cmd
 
-    def done(self, ctx: RunContext, state: SensorState) -> bool:
-        return self.t_touchdown is not None and state.t_s >= self.t_touchdown + self.p.settle_s
+    def observe(self, ctx: RunContext, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
+        """The true attitude on the ticks the controller saw release and touchdown (grading only)."""
+        if truth is None or self.phase == self._phase_seen:
+            return
+        self._phase_seen = self.phase
+        rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)[0:2].copy()
+        if self.phase == "fall":
+            self.true_e0 = rpy
+        elif self.phase == "landed":
+            self.true_e_touchdown = rpy
+            self.true_rate_touchdown = truth.base_ang_vel_base_rad_s[0:2].copy()
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
         profile = ctx.profile
         fall_time = None if self.t_touchdown is None or self.t_release is None else self.t_touchdown - self.t_release
+        graded_by_truth = self.true_e0 is not None
+        e0 = self.true_e0 if graded_by_truth else self.e0
+        e_td = self.true_e_touchdown if graded_by_truth else self.e_touchdown
+        rate_td = self.true_rate_touchdown if graded_by_truth else self.rate_touchdown
         out: dict[str, Any] = {
             "wheels_used": self.p.wheels, "fall_time_s": fall_time,
-            "initial_attitude_rad": None if self.e0 is None else {"roll": self.e0[0], "pitch": self.e0[1]},
-            "touchdown_attitude_error_rad": None, "physical_limit_rad": None, "fraction_of_limit": None,
+            "attitude_source": "truth" if graded_by_truth else "imu",
+            "initial_attitude_rad": None if e0 is None else {"roll": e0[0], "pitch": e0[1]},
+            "touchdown_attitude_error_rad": None, "estimated_touchdown_attitude_error_rad": None,
+            "touchdown_rate_rad_s": None, "free_end_limit_rad": None, "rest_to_rest_limit_rad": None,
+            "fraction_of_limit": None,
         }
-        if self.e_touchdown is not None and self.e0 is not None and fall_time is not None:
-            e = self.e_touchdown
-            out["touchdown_attitude_error_rad"] = {"roll": e[0], "pitch": e[1], "norm": float(np.linalg.norm(e))}
-            out["touchdown_rate_rad_s"] = {"roll": self.rate_touchdown[0], "pitch": self.rate_touchdown[1]}
-            limits, fractions = {}, {}
+        est = self.e_touchdown
+        if e_td is not None and e0 is not None and est is not None and rate_td is not None and fall_time is not None:
+            out["touchdown_attitude_error_rad"] = {"roll": e_td[0], "pitch": e_td[1],
+                                                   "norm": float(np.linalg.norm(e_td))}
+            out["estimated_touchdown_attitude_error_rad"] = {"roll": est[0], "pitch": est[1]}
+            out["touchdown_rate_rad_s"] = {"roll": rate_td[0], "pitch": rate_td[1]}
+            free_end, rest_to_rest, fractions = {}, {}, {}
             for axis, name in ((0, "roll"), (1, "pitch")):
                 k = _wheel_for_axis(profile, axis)
-                lim = 0.0 if k is None else physical_limit_rad(
-                    self.tau_max[k], self.h_max[k], float(self.inertia[axis, axis]), fall_time)
-                limits[name] = lim
-                e0 = abs(self.e0[axis])
-                denom = min(e0, lim)
-                fractions[name] = None if e0 < 1e-3 or denom <= 0 else (e0 - abs(e[axis])) / denom
-            out["physical_limit_rad"] = limits
+                args = None if k is None else (self.tau_max[k], self.h_max[k], float(self.inertia[axis, axis]),
+                                               self.spin[k], fall_time)
+                free_end[name] = 0.0 if args is None else free_end_limit_rad(*args)
+                rest_to_rest[name] = 0.0 if args is None else rest_to_rest_limit_rad(*args)
+                start = abs(e0[axis])
+                denom = min(start, free_end[name])
+                fractions[name] = None if start < 1e-3 or denom <= 0 else (start - abs(e_td[axis])) / denom
+            out["free_end_limit_rad"] = free_end
+            out["rest_to_rest_limit_rad"] = rest_to_rest
             out["fraction_of_limit"] = fractions
         control = [i for i, ph in enumerate(self.log["phase"]) if ph == "fall"]
         if self.spin.size:
@@ -193,8 +236,7 @@ class DropTest(Experiment):
         else:
             out["wheel_speed_max_rpm"] = None
             out["wheel_torque_saturation_frac"] = None
-        out["mpc_solve_ms"] = timing_stats(self.solve_ms)
-        out["qp_failures"] = 0 if self.attitude is None else self.attitude.mpc.failures
+        out["attitude_controller_ms"] = timing_stats(self.controller_ms)
         out["locked_inertia_kgm2"] = {"roll": float(self.inertia[0, 0]), "pitch": float(self.inertia[1, 1])}
         out["contact_force_source"] = self.contact_forces.source.value
         return out
@@ -209,7 +251,7 @@ class DropTest(Experiment):
             if f is None:
                 continue
             if self.p.wheels:
-                out.append(Target(f"{axis} fraction of limit ≥ 0.9", f >= 0.9, f"{f:.3f}"))
+                out.append(Target(f"{axis} fraction of the free-end limit ≥ 0.9", f >= 0.9, f"{f:.3f}"))
             else:
                 out.append(Target(f"{axis} baseline keeps its error (|fraction| < 0.1)", abs(f) < 0.1, f"{f:.3f}"))
         return out

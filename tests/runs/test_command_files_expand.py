@@ -33,13 +33,13 @@ EXPANSIONS = [
     ("calibrate_com_montecarlo.yaml", ("sim_payload=[1.5, 0.01, -0.02, 0.03]", "seed=7"),
      SIM + ["--tolerance-mm", "1.0", "--t-thres", "0.4", "--tilt-deg", "10.0",
             "--sim-payload", "1.5", "0.01", "-0.02", "0.03", "--seed", "7"]),
-    ("drop_test_pitch.yaml", (), SIM + ["--height", "0.5", "--roll", "0.0", "--pitch", "0.6", "--horizon", "20"]),
-    ("drop_test_roll.yaml", (), SIM + ["--height", "0.5", "--roll", "0.6", "--pitch", "0.0", "--horizon", "20"]),
-    ("drop_test_sweep.yaml", (), SIM + ["--height", "0.3", "--horizon", "20"]),
+    ("drop_test_pitch.yaml", (), SIM + ["--height", "0.5", "--roll", "0.0", "--pitch", "0.6"]),
+    ("drop_test_roll.yaml", (), SIM + ["--height", "0.5", "--roll", "0.6", "--pitch", "0.0"]),
+    ("drop_test_sweep.yaml", (), SIM + ["--height", "0.3"]),
     ("drop_test_sweep.yaml", ("no_wheels=false", "height=0.2", "pitch=0.45", "roll=-0.05", "seed=2"),
-     SIM + ["--height", "0.2", "--horizon", "20", "--pitch", "0.45", "--roll", "-0.05", "--seed", "2"]),
+     SIM + ["--height", "0.2", "--pitch", "0.45", "--roll", "-0.05", "--seed", "2"]),
     ("drop_test_sweep.yaml", ("no_wheels=true", "height=0.3"),
-     SIM + ["--height", "0.3", "--horizon", "20", "--no-wheels"]),
+     SIM + ["--height", "0.3", "--no-wheels"]),
     ("run_cimpc_trot.yaml", (), ["--profile", "a1", "--backend", "mujoco", "--policy", "trot", "--duration", "10"]),
     ("run_mpc_impulse_sweep.yaml", (), IMPULSE),
     ("run_mpc_impulse_sweep.yaml", ("no_wheels=false", "push_n=300"), IMPULSE + ["--push-n", "300"]),
@@ -93,7 +93,7 @@ def test_run_with_no_wheels_set_either_way_checks_out(quadcal: Callable[..., tup
     path = COMMANDS / "drop_test_sweep.yaml"
     code, out, err = quadcal("run", str(path), "--set", f"no_wheels={value}", "--check")
     assert code == 0, err
-    assert out.rstrip().endswith("--height 0.3 --horizon 20" + (" --no-wheels" if value == "true" else "")
+    assert out.rstrip().endswith("--height 0.3" + (" --no-wheels" if value == "true" else "")
                                  + "; sweep of 16 runs")
 
 

@@ -17,7 +17,7 @@ from mcap.reader import make_reader
 from quadcal.run_folder import claim_run_folder
 
 Cli = Callable[..., tuple[int, str, str]]
-SHORT_DROP = ("drop-test", "--height", "0.2", "--horizon", "10")
+SHORT_DROP = ("drop-test", "--height", "0.2")
 
 
 def _stock_count(log: Path) -> int:

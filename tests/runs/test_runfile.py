@@ -21,7 +21,7 @@ from quadcal.runfile import command_args, load_runfile, with_overrides
 
 REPO = Path(__file__).resolve().parents[2]
 RUN_FILES = sorted((REPO / "commands").glob("*.yaml"))
-TIMING_METRICS = ("mpc_solve_ms",)  # wall-clock measurements differ between any two runs
+TIMING_METRICS = ("attitude_controller_ms",)  # wall-clock measurements differ between any two runs
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -48,7 +48,7 @@ def test_commands_folder_is_not_empty() -> None:
     ("command: drop-test\nparams: {pitch_rad: 0.3}\n", "(did you mean 'pitch'?)"),
     ("command: drop-test\nparams: {height: high}\n", "params.height: Invalid value for '--height': "
                                                      "'high' is not a valid float"),
-    ("command: drop-test\nparams: {horizon: 2.5}\n", "params.horizon: Invalid value for '--horizon'"),
+    ("command: run-cimpc\nparams: {horizon: 2.5}\n", "params.horizon: Invalid value for '--horizon'"),
     ("command: drop-test\nparams: {no_wheels: 1}\n", "params.no_wheels: --no-wheels is a flag"),
     ("command: drop-test\nparams: {out: x}\n", "params.out: not a parameter; set it with quadcal run --out"),
     ("command: drop-test\nparms: {}\n", "parms: unknown key (did you mean 'params'?)"),
@@ -114,13 +114,15 @@ def test_values_become_the_equivalent_words(tmp_path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
-    """The same short drop test from a run file (with a --set) and from the equivalent command line."""
+    """The same short drop test from a run file (with a --set) and from the equivalent command line, on the
+    ideal plant (the realistic one charges each tick's measured compute time, which differs between runs)."""
     root = tmp_path_factory.mktemp("equivalent")
     runfile = root / "short_drop.yaml"
-    runfile.write_text("command: drop-test\nprofile: a1_rw\nparams:\n  height: 0.3\n  pitch: 0.4\n  roll: 0.1\n")
+    runfile.write_text("command: drop-test\nprofile: a1_rw\nparams:\n  height: 0.3\n  pitch: 0.4\n  roll: 0.1\n"
+                       "  sim: ideal\n")
     for argv in (["run", str(runfile), "--set", "height=0.2", "--out", str(root / "from_file"), "--json"],
                  ["drop-test", "--profile", "a1_rw", "--height", "0.2", "--pitch", "0.4", "--roll", "0.1",
-                  "--out", str(root / "from_cli"), "--json"]):
+                  "--sim", "ideal", "--out", str(root / "from_cli"), "--json"]):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 0

@@ -20,7 +20,7 @@ Cli = Callable[..., tuple[int, str, str]]
 SWEEP = """\
 command: drop-test
 profile: a1_rw
-params: {height: 0.2, horizon: 10}
+params: {height: 0.2, sim: ideal}  # ideal: the realistic plant charges the measured compute time
 sweep:
   grid: {height: [0.2, 5.0]}
   seeds: 2
