@@ -54,6 +54,7 @@ class RunContext:
     events: list[tuple[float, str]] = field(default_factory=list)
     recorder_hook: Callable[[str, float, dict[str, Any]], None] | None = None
     joint_hold: Command | None = None  # set by lock_joints; the runner applies it
+    safety_stop: str | None = None  # why the safety layer stopped the run (set by the runner before metrics)
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
         """Hold the legs at q (None releases them): the runner gives every command that leaves the legs free

@@ -5,6 +5,8 @@ ramped in over 1 s. The push (quadcal.experiments.disturbances; by default F alo
 the simulator's. A fall seen in the estimate ends the run half a second later. Metrics come from the trace:
 ground truth when the backend has it (MuJoCo), else the estimator; `estimated_distance_m` and
 `estimated_mean_speed_error_mps` come from the estimator on every backend (what a run on the robot can compare).
+`fell` (the trunk or another non-foot part touched the ground, the trunk too low, or the attitude past the
+profile's threshold) and `safety_stop` (the safety layer ended the run) are separate; `survived` is neither.
 """
 
 from __future__ import annotations
@@ -32,12 +34,14 @@ from quadcal.units import RAD_S_TO_RPM
 TIMELINE = Timeline()
 RECOVERED_RAD = 0.05
 MPC_RATE_MAX_HZ = 10_000.0  # the fastest control tick a profile allows (control_dt_s ≥ 1e-4 s)
+WALK_SPEED = (0.3, 0.0, 0.0)  # the commanded velocity when none is given, for every gait but stand
+STAND_GAIT = "stand"
 
 
 @dataclass(frozen=True)
 class RunMpcParams(PushParams):
     gait: str = "trot"
-    speed: tuple[float, float, float] = (0.3, 0.0, 0.0)
+    speed: tuple[float, float, float] | None = None  # None: WALK_SPEED, or zero with the stand gait
     duration_s: float = 10.0
     wheels: bool = True
     mpc_rate_hz: float | None = None
@@ -58,9 +62,21 @@ class RunMpcParams(PushParams):
         if self.mpc_rate_hz is not None and not 0 < self.mpc_rate_hz <= MPC_RATE_MAX_HZ:
             raise InputError(f"--mpc-rate: expected a positive rate of at most {MPC_RATE_MAX_HZ:g} Hz, "
                              f"got {self.mpc_rate_hz:g}")
-        if not all(-2.0 <= v <= 2.0 for v in self.speed):
-            raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {' '.join(f'{v:g}' for v in self.speed)}")
+        if self.speed is not None:
+            given = " ".join(f"{v:g}" for v in self.speed)
+            if not all(-2.0 <= v <= 2.0 for v in self.speed):
+                raise InputError(f"--speed: expected |v| ≤ 2 m/s (or rad/s), got {given}")
+            if self.gait == STAND_GAIT and any(self.speed):
+                raise InputError(f"--speed: the {STAND_GAIT} gait stands still; give no --speed (or 0 0 0) with "
+                                 f"--gait {STAND_GAIT}, got {given}")
         check_seed(self.seed)
+
+    @property
+    def commanded_speed(self) -> tuple[float, float, float]:
+        """(vx, vy, wz): the speed given, else zero for the stand gait and WALK_SPEED for the others."""
+        if self.speed is not None:
+            return self.speed
+        return (0.0, 0.0, 0.0) if self.gait == STAND_GAIT else WALK_SPEED
 
     def validate(self, profile: Profile) -> None:
         if self.gait not in profile.gaits:
@@ -150,7 +166,7 @@ class RunMpc(Experiment):
     def _velocity(self, t: float) -> VelocityCommand:
         """The commanded speed, ramped up after the stand."""
         ramp = TIMELINE.ramp(t)
-        vx, vy, wz = self.p.speed
+        vx, vy, wz = self.p.commanded_speed
         return VelocityCommand(ramp * vx, ramp * vy, ramp * wz)
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
@@ -220,10 +236,13 @@ class RunMpc(Experiment):
                                                           if outside[-1] < len(t) - 1 else None)
         ramped = TIMELINE.ramped(t)
         dt = ctx.backend.control_dt_s
-        speed_err, distance = _tracking(tr.vel_world_m_s, tr.yaw_rad, ramped, self.p.speed, dt)
-        est_speed_err, est_distance = _tracking(tr.est_vel_world_m_s, tr.est_yaw_rad, ramped, self.p.speed, dt)
+        speed_err, distance = _tracking(tr.vel_world_m_s, tr.yaw_rad, ramped, self.p.commanded_speed, dt)
+        est_speed_err, est_distance = _tracking(tr.est_vel_world_m_s, tr.est_yaw_rad, ramped, self.p.commanded_speed,
+                                                    dt)
         out: dict[str, Any] = {
             "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s, "fell_reason": self.falls.reason or None,
+            "safety_stop": ctx.safety_stop is not None,
+            "survived": not self.falls.fell and ctx.safety_stop is None,
             "wheels_used": self.p.wheels,
             "peak_roll_error_rad": float(np.abs(roll[walking]).max()) if walking.any() else None,
             "peak_pitch_error_rad": float(np.abs(pitch[walking]).max()) if walking.any() else None,
@@ -244,7 +263,8 @@ class RunMpc(Experiment):
         return out
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
-        out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or "")]
+        out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or ""),
+               Target("no safety stop", not metrics["safety_stop"], "")]
         if self.p.push.active and self.p.push.every_s is None:
             rec = metrics.get("recovery_time_s")
             out.append(Target("recovered to within 0.05 rad", rec is not None,

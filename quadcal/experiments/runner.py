@@ -312,7 +312,7 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                     t_last = state.t_s
                     state = unrecorded = backend.read_state()
             except SafetyStop as stop:
-                safety_stop = str(stop)
+                safety_stop = ctx.safety_stop = str(stop)
                 ctx.event(t_last, f"safety stop: {stop}")
                 rec.flush_events(ctx, level=4)
             except KeyboardInterrupt as exc:

@@ -1,8 +1,11 @@
-"""A sweep's aggregate: one row per run (swept values, chosen scalar metrics, status) as CSV, Markdown and a plot."""
+"""A sweep's aggregate: one row per run (swept values, chosen scalar metrics, status) as CSV, Markdown and a plot,
+and, when a grid point ran on several seeds, one row per point over its seeds: for each numeric metric the median
+and the worst (largest) value, for each yes/no metric how many runs said yes."""
 
 from __future__ import annotations
 
 import csv
+import statistics
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,14 +18,18 @@ MAX_GROUPS = 5
 
 @dataclass(frozen=True)
 class SweepTable:
-    """Columns: "run", the swept keys, the metric names, "status", "error"."""
+    """Columns: "run", the swept keys, the metric names, "status", "error"; a table over seeds (per_run False,
+    from over_seeds) has the keys and the metrics only."""
 
     keys: list[str]
     metrics: list[str]
     rows: list[dict[str, Any]]
+    per_run: bool = True
 
     @property
     def columns(self) -> list[str]:
+        if not self.per_run:
+            return [*self.keys, *self.metrics]
         return ["run", *self.keys, *self.metrics, "status", "error"]
 
 
@@ -44,6 +51,37 @@ def build_table(points: list[tuple[str, dict[str, Any]]], results: dict[str, Any
     return SweepTable(keys=keys, metrics=chosen, rows=rows)
 
 
+def over_seeds(table: SweepTable) -> SweepTable | None:
+    """One row per point of the swept keys other than "seed" (in sweep order), None when no point has two
+    seeds (as in a Monte Carlo sweep, whose drawn values are swept keys that change with the seed).
+    Columns: those keys, "runs", then per metric "<m> median" and "<m> max" (numbers; runs without a value left
+    out) or "<m>" as "k/n" (booleans: k of the n runs with a value true)."""
+    if "seed" not in table.keys or not table.per_run:
+        return None
+    keys = [k for k in table.keys if k != "seed"]
+    groups: dict[tuple[str, ...], list[dict[str, Any]]] = {}
+    for row in table.rows:
+        groups.setdefault(tuple(format_value(row[k]) for k in keys), []).append(row)
+    if all(len(rows) < 2 for rows in groups.values()):
+        return None
+    columns: list[str] = []
+    out_rows = []
+    for rows in groups.values():
+        out: dict[str, Any] = {k: rows[0][k] for k in keys}
+        out["runs"] = len(rows)
+        for metric in table.metrics:
+            values = [r[metric] for r in rows if r[metric] is not None]
+            if values and all(isinstance(v, bool) for v in values):
+                out[metric] = f"{sum(values)}/{len(values)}"
+            elif values and all(_is_number(v) for v in values):
+                out[f"{metric} median"], out[f"{metric} max"] = statistics.median(values), max(values)
+        columns += [c for c in out if c not in columns]
+        out_rows.append(out)
+    metric_columns = [c for c in columns if c not in keys and c != "runs"]
+    rows_full = [{**{c: None for c in metric_columns}, **r} for r in out_rows]
+    return SweepTable(keys=[*keys, "runs"], metrics=metric_columns, rows=rows_full, per_run=False)
+
+
 def _is_scalar(value: Any) -> bool:
     return value is None or isinstance(value, (int, float, bool, str))
 
@@ -63,6 +101,9 @@ def to_markdown(table: SweepTable) -> str:
 
     lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
     lines += ["| " + " | ".join(cell(row[c]) for c in table.columns) + " |" for row in table.rows]
+    grouped = over_seeds(table) if table.per_run else None
+    if grouped is not None:
+        lines += ["", "Over the seeds of each point:", "", to_markdown(grouped).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 

@@ -1,5 +1,6 @@
 """`quadcal run-mpc` end to end on MuJoCo: a short trot with a push gives a summary with every metric and
-a report; the MPC rate option thins the solves; bad options end in one line and exit 2."""
+a report; the MPC rate option thins the solves; a safety stop is a metric of its own, not a survival; the stand
+gait stands still by default; bad options end in one line and exit 2."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ import pytest
 from quadcal.cli.main import main
 from quadcal.record.reader import iter_messages, read_log
 
-METRICS = ("fell", "peak_roll_error_rad", "peak_pitch_error_rad", "rms_attitude_error_rad", "recovery_time_s",
-           "mean_speed_error_mps", "distance_m", "estimated_mean_speed_error_mps", "estimated_distance_m",
+METRICS = ("fell", "safety_stop", "survived", "peak_roll_error_rad", "peak_pitch_error_rad", "rms_attitude_error_rad",
+           "recovery_time_s", "mean_speed_error_mps", "distance_m", "estimated_mean_speed_error_mps", "estimated_distance_m",
            "mpc_build_ms", "mpc_solve_ms", "mpc_tick_ms", "qp_failures",
            "wheel_torque_saturation_frac", "wheel_speed_max_rpm")
 
@@ -53,6 +54,7 @@ def test_short_trot_with_a_push_gives_a_complete_summary(tmp_path: Path, capsys)
     metrics = summary["metrics"]
     assert all(k in metrics for k in METRICS)
     assert metrics["fell"] is False and metrics["qp_failures"] == 0
+    assert metrics["safety_stop"] is False and metrics["survived"] is True
     assert metrics["recovery_time_s"] is not None and 0.0 <= metrics["recovery_time_s"] < 0.6
     log = _log_topics(out / "run.mcap", ["/truth", "/mpc"])
     # the real-time factor: the simulated time (one 1 ms tick each) over a loop that took less than the whole
@@ -90,7 +92,37 @@ def test_base_mpc_on_the_bare_a1_at_a_lower_mpc_rate(tmp_path: Path, capsys) -> 
     assert abs(solves - summary["ticks"] / 4) <= 1  # one solve every 4 ms
 
 
+def test_a_safety_stop_is_not_a_survival(tmp_path: Path, capsys) -> None:
+    """Joint speeds limited to 0.5 rad/s: the safety layer stops the trot once the legs swing (exit 1); the run
+    did not fall, and it did not survive either."""
+    profile = tmp_path / "slow_joints.yaml"
+    profile.write_text("inherits: a1_rw\nname: a1_rw_slow_joints\nlimits: {velocity_rad_s: 0.5}\n")
+    out = tmp_path / "run"
+    code, _, err = _run(["run-mpc", "--profile", str(profile), "--sim", "ideal", "--duration", "2.5",
+                         "--out", str(out)], capsys)
+    assert code == 1 and "safety stop" in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["safety_stop"] and summary["duration_s"] < 2.5
+    metrics = summary["metrics"]
+    assert metrics["safety_stop"] is True and metrics["fell"] is False and metrics["survived"] is False
+
+
+def test_stand_gait_stands_still_by_default(tmp_path: Path, capsys) -> None:
+    """`--gait stand` without --speed commands zero: 4 s on the ideal plant, no fall, the trunk where it was."""
+    out = tmp_path / "run"
+    code, stdout, err = _run(["run-mpc", "--gait", "stand", "--sim", "ideal", "--duration", "4", "--out", str(out),
+                              "--json"], capsys)
+    assert code == 0, err
+    summary = json.loads(stdout)
+    metrics = summary["metrics"]
+    assert summary["params"]["speed"] is None and metrics["survived"] is True
+    # settling into the stance moves it about 2 cm; 0.3 m/s (the walking default) would be 0.6 m by now
+    assert abs(metrics["distance_m"]) < 0.05 and metrics["mean_speed_error_mps"] < 0.02
+
+
 @pytest.mark.parametrize("argv, words", [
+    (["--gait", "stand", "--speed", "0.3", "0", "0"], "--speed: the stand gait stands still"),
+    (["--gait", "stand", "--speed", "0", "0", "0.2"], "--speed: the stand gait stands still"),
     (["--profile", "a1"], "has no wheel module"),
     (["--push-axis", "q"], "'q' is not one of"),
     (["--duration", "0.1"], "--duration: expected more than the 1 s stand"),
@@ -100,3 +132,4 @@ def test_base_mpc_on_the_bare_a1_at_a_lower_mpc_rate(tmp_path: Path, capsys) -> 
 def test_bad_options_end_in_one_line_and_exit_2(argv: list[str], words: str, tmp_path: Path, capsys) -> None:
     code, _, err = _run(["run-mpc", *argv, "--out", str(tmp_path / "run")], capsys)
     assert code == 2 and words in err and "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1, err
