@@ -49,7 +49,7 @@ EXPANSIONS = [
 # Points per shipped sweep, from each file's sweep section: grid sizes times seeds.
 SWEEP_POINTS = {"beam_walk_seeds.yaml": 2 * 2 * 10, "beam_walk_width.yaml": 8 * 2,
                 "calibrate_com_montecarlo.yaml": 20, "drop_test_sweep.yaml": 2 * 2 * 4,
-                "run_mpc_impulse_sweep.yaml": 2 * 9}
+                "run_mpc_impulse_sweep.yaml": 2 * 9 * 5}
 
 
 def _command(name: str) -> click.Command:
