@@ -104,7 +104,8 @@ class AttitudeInfo:
     wheel_torque_nm: np.ndarray
     wheel_momentum_nms: np.ndarray  # the gyro estimate ρ the plan used
     phases: tuple[str, ...]         # per wheel: reach | land | settle (none for a wheel on neither axis)
-    compute_ms: float
+    compute_ms: float               # wall clock (what a deadline sees, preemption included)
+    compute_cpu_ms: float           # this thread's CPU time (the law's own work)
 
 
 class BangBangAttitude:
@@ -146,7 +147,7 @@ class BangBangAttitude:
         self.momentum_total_nms = self.inertia @ np.asarray(state.imu_gyro_rad_s, dtype=float) + self.axes @ rho
 
     def compute(self, state: SensorState, t_s: float) -> tuple[Command, AttitudeInfo]:
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.thread_time()
         roll, pitch, _ = quat_wxyz_to_rpy(state.imu_quat_wxyz)
         gyro = np.asarray(state.imu_gyro_rad_s, dtype=float)
         errors = (roll, pitch)
@@ -174,4 +175,5 @@ class BangBangAttitude:
         self._tau_prev_nm = tau
         h = self.hold
         cmd = Command(h.tau_joint_nm.copy(), h.q_des_rad, h.dq_des_rad_s, h.kp_nm_per_rad, h.kd_nm_s_per_rad, tau)
-        return cmd, AttitudeInfo(tau, rho, tuple(phases), (time.perf_counter() - t0) * 1e3)
+        return cmd, AttitudeInfo(tau, rho, tuple(phases), (time.perf_counter() - t0) * 1e3,
+                                 (time.thread_time() - cpu0) * 1e3)

@@ -122,7 +122,8 @@ class DropTest(Experiment):
         self.true_rate_touchdown: np.ndarray | None = None
         self._phase_seen = "wait"  # the phase `observe` last saw, to catch the ticks it changes on
         self.log: dict[str, list[Any]] = {k: [] for k in ("t", "roll", "pitch", "tau", "speed", "phase")}
-        self.controller_ms: list[float] = []
+        self.controller_ms: list[float] = []  # per fall tick, wall clock and thread CPU time
+        self.controller_cpu_ms: list[float] = []
         self.fall_time_pred_s = float(np.sqrt(2 * params.height_m / GRAVITY_M_S2))
         self.max_duration_s = 3.0 * self.fall_time_pred_s + params.settle_s + 1.0
 
@@ -170,6 +171,7 @@ class DropTest(Experiment):
             if self.attitude is not None:
                 cmd, info = self.attitude.compute(state, t)
                 self.controller_ms.append(info.compute_ms)
+                self.controller_cpu_ms.append(info.compute_cpu_ms)
             else:
                 cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
         elif self.spin.size:
@@ -237,6 +239,7 @@ class DropTest(Experiment):
             out["wheel_speed_max_rpm"] = None
             out["wheel_torque_saturation_frac"] = None
         out["attitude_controller_ms"] = timing_stats(self.controller_ms)
+        out["attitude_controller_cpu_ms"] = timing_stats(self.controller_cpu_ms)
         out["locked_inertia_kgm2"] = {"roll": float(self.inertia[0, 0]), "pitch": float(self.inertia[1, 1])}
         out["contact_force_source"] = self.contact_forces.source.value
         return out

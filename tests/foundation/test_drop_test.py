@@ -19,7 +19,8 @@ from quadcal.experiments.drop_test import GRAVITY_M_S2, free_end_limit_rad, rest
 
 METRIC_KEYS = ("fall_time_s", "initial_attitude_rad", "touchdown_attitude_error_rad", "touchdown_rate_rad_s",
                "free_end_limit_rad", "rest_to_rest_limit_rad", "fraction_of_limit", "wheel_speed_max_rpm",
-               "wheel_torque_saturation_frac", "attitude_controller_ms", "estimated_touchdown_attitude_error_rad")
+               "wheel_torque_saturation_frac", "attitude_controller_ms", "attitude_controller_cpu_ms",
+               "estimated_touchdown_attitude_error_rad")
 IDEAL = ("--sim", "ideal")
 
 
@@ -77,6 +78,8 @@ def test_metrics_complete_and_consistent(pitch_run):
     assert metrics["fraction_of_limit"]["pitch"] >= 0.95  # the ideal plant: the bang-bang law reaches the bound
     assert 0.0 < metrics["wheel_speed_max_rpm"] <= 1900.0 * 1.02
     assert metrics["attitude_controller_ms"]["median"] < 0.5
+    cpu = metrics["attitude_controller_cpu_ms"]
+    assert 0.0 < cpu["median"] <= cpu["p99"] <= cpu["max"] and cpu["p99"] < 0.5  # the tick target, CPU time
 
 
 # --- the metrics against references the experiment does not share ------------------------------------

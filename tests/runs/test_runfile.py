@@ -21,7 +21,8 @@ from quadcal.runfile import command_args, load_runfile, with_overrides
 
 REPO = Path(__file__).resolve().parents[2]
 RUN_FILES = sorted((REPO / "commands").glob("*.yaml"))
-TIMING_METRICS = ("attitude_controller_ms",)  # wall-clock measurements differ between any two runs
+# wall-clock and CPU-time measurements differ between any two runs
+TIMING_METRICS = ("attitude_controller_ms", "attitude_controller_cpu_ms")
 
 
 def _write(tmp_path: Path, text: str) -> Path:
