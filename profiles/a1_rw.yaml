@@ -26,6 +26,7 @@ hardware:
   wheel_node_ids: [0, 1]
 mpc:
   # Eq. 2.19: the roll reference leans by K_φ ρ_x against the roll wheel's momentum, so the legs take
-  # back what the wheel absorbed before it saturates (with the 350 N impulse: peak roll 0.017 rad
-  # against 0.023 at -0.03, 0.026 at -0.1, 0.062 at -0.2, 0.032 without it).
+  # back what the wheel absorbed before it saturates. Chosen on a tuning set (300 and 400 N, seeds 0-4, the
+  # realistic robot with a fixed 0.5 ms compute time): median / worst peak roll 0.026 / 0.049 rad at -0.05,
+  # 0.035 / 0.051 at 0, 0.042 / 0.068 at -0.1, no fall or safety stop; reported on seeds 10-14 (README).
   k_phi_rad_per_nms: -0.05
