@@ -136,7 +136,7 @@ def test_report_from_a_log_re_evaluates_the_targets(two_logs: tuple[Path, Path],
     code, out, _ = quadcal("log", "report", str(a))
     assert code == 0 and "Targets re-evaluated" in out
     text = (a / "report.md").read_text()
-    assert "| pitch fraction of limit ≥ 0.9 | pass | 1.100 |" in text
+    assert "| pitch fraction of the free-end limit ≥ 0.9 | pass | 1.100 |" in text
     assert "| params" not in text and "| pitch_rad | 0.6 |" in text and "![signals](signals.png)" in text
     assert (a / "signals.png").is_file()
 
