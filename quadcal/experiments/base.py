@@ -55,6 +55,7 @@ class RunContext:
     recorder_hook: Callable[[str, float, dict[str, Any]], None] | None = None
     joint_hold: Command | None = None  # set by lock_joints; the runner applies it
     beside_loop_s: float = 0.0  # this step's compute that runs beside the control loop (`ran_beside_loop`)
+    safety_stop: str | None = None  # why the safety layer stopped the run (set by the runner before metrics)
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
         """Hold the legs at q (None releases them): the runner gives every command that leaves the legs free

@@ -5,6 +5,8 @@ ramped in over 1 s. The push (quadcal.experiments.disturbances; by default F alo
 the simulator's. A fall seen in the estimate ends the run half a second later. Metrics come from the trace:
 ground truth when the backend has it (MuJoCo), else the estimator; `estimated_distance_m` and
 `estimated_mean_speed_error_mps` come from the estimator on every backend (what a run on the robot can compare).
+`fell` (the trunk or another non-foot part touched the ground, the trunk too low, or the attitude past the
+profile's threshold) and `safety_stop` (the safety layer ended the run) are separate; `survived` is neither.
 """
 
 from __future__ import annotations
@@ -185,6 +187,8 @@ class RunMpc(Experiment):
         est_speed_err, est_distance = _tracking(tr.est_vel_world_m_s, tr.est_yaw_rad, ramped, self.p.velocity, dt)
         out: dict[str, Any] = {
             "fell": self.falls.fell, "fell_at_s": self.falls.fell_at_s, "fell_reason": self.falls.reason or None,
+            "safety_stop": ctx.safety_stop is not None,
+            "survived": not self.falls.fell and ctx.safety_stop is None,
             "wheels_used": self.p.wheels,
             "peak_roll_error_rad": float(np.abs(roll[walking]).max()) if walking.any() else None,
             "peak_pitch_error_rad": float(np.abs(pitch[walking]).max()) if walking.any() else None,
@@ -205,7 +209,8 @@ class RunMpc(Experiment):
         return out
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
-        out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or "")]
+        out = [Target("did not fall", not metrics["fell"], metrics.get("fell_reason") or ""),
+               Target("no safety stop", not metrics["safety_stop"], "")]
         if self.p.push.active and self.p.push.every_s is None:
             rec = metrics.get("recovery_time_s")
             out.append(Target("recovered to within 0.05 rad", rec is not None,

@@ -36,10 +36,15 @@ def _wheels(help_text: str) -> bool:
     return param(True, "--no-wheels", help_text)
 
 
+WALK_SPEED_M_S = 0.3  # the forward speed when none is given, for every gait but stand
+STAND_GAIT = "stand"
+
+
 @dataclass(frozen=True)
 class RunMpcParams(PushParams):
     gait: str = param("trot", "--gait", "A gait of the profile: trot, stand, narrow-trot")
-    speed_m_s: float = param(0.3, "--speed", "Commanded forward speed, yaw frame", range=(-2.0, 2.0))
+    speed_m_s: float | None = param(None, "--speed", "Commanded forward speed, yaw frame (default: WALK_SPEED_M_S; "
+                                    "0 with --gait stand, which takes no other)", range=(-2.0, 2.0))
     lateral_speed_m_s: float = param(0.0, "--lateral-speed", "Commanded leftward speed, yaw frame", range=(-2.0, 2.0))
     yaw_rate_rad_s: float = param(0.0, "--yaw-rate", "Commanded yaw rate", range=(-2.0, 2.0))
     duration_s: float = param(10.0, "--duration", "Run length; longer than the stand", range=(TIMELINE.stand_s,
@@ -55,11 +60,18 @@ class RunMpcParams(PushParams):
         check_fields(self)
         check_seed(self.seed)
         self.push.check_within(self.duration_s)
+        moving = (self.speed_m_s or 0.0, self.lateral_speed_m_s, self.yaw_rate_rad_s)
+        if self.gait == STAND_GAIT and any(moving):
+            given = ", ".join(f"{name} {v:g}" for name, v in zip(("--speed", "--lateral-speed", "--yaw-rate"), moving)
+                              if v)
+            raise InputError(f"--gait {STAND_GAIT} stands still: give it no speed (got {given})")
 
     @property
     def velocity(self) -> tuple[float, float, float]:
-        """The commanded (vx m/s, vy m/s, wz rad/s) in the yaw frame."""
-        return self.speed_m_s, self.lateral_speed_m_s, self.yaw_rate_rad_s
+        """The commanded (vx m/s, vy m/s, wz rad/s) in the yaw frame; no --speed: WALK_SPEED_M_S forward, or 0 with
+        the stand gait."""
+        vx = self.speed_m_s if self.speed_m_s is not None else (0.0 if self.gait == STAND_GAIT else WALK_SPEED_M_S)
+        return vx, self.lateral_speed_m_s, self.yaw_rate_rad_s
 
     def validate(self, profile: Profile) -> None:
         if self.gait not in profile.gaits:

@@ -21,7 +21,8 @@ from quadcal.runfile import command_args, load_runfile, with_overrides
 
 REPO = Path(__file__).resolve().parents[2]
 RUN_FILES = sorted((REPO / "commands").glob("*.yaml"))
-TIMING_METRICS = ("mpc_solve_ms",)  # wall-clock measurements differ between any two runs
+# wall-clock and CPU-time measurements differ between any two runs
+TIMING_METRICS = ("attitude_controller_ms", "attitude_controller_cpu_ms")
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -48,7 +49,7 @@ def test_commands_folder_is_not_empty() -> None:
     ("command: drop-test\nparams: {pitch_rad: 0.3}\n", "(did you mean 'pitch'?)"),
     ("command: drop-test\nparams: {height: high}\n", "params.height: Invalid value for '--height': "
                                                      "'high' is not a valid float"),
-    ("command: drop-test\nparams: {horizon: 2.5}\n", "params.horizon: Invalid value for '--horizon'"),
+    ("command: run-cimpc\nparams: {horizon: 2.5}\n", "params.horizon: Invalid value for '--horizon'"),
     ("command: drop-test\nparams: {no_wheels: 1}\n", "params.no_wheels: --no-wheels is a flag"),
     ("command: drop-test\nparams: {out: x}\n", "params.out: not a parameter; set it with quadcal run --out"),
     ("command: drop-test\nparms: {}\n", "parms: unknown key (did you mean 'params'?)"),

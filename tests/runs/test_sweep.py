@@ -22,7 +22,7 @@ REPRODUCIBLE_PROFILE = "inherits: a1_rw\nname: a1_rw_reproducible\nsimulation:\n
 SWEEP = """\
 command: drop-test
 profile: reproducible.yaml
-params: {height: 0.2, horizon: 10}
+params: {height: 0.2}
 sweep:
   grid: {height: [0.2, 5.0]}
   seeds: 2
