@@ -116,14 +116,14 @@ def test_stand_gait_stands_still_by_default(tmp_path: Path, capsys) -> None:
     assert code == 0, err
     summary = json.loads(stdout)
     metrics = summary["metrics"]
-    assert summary["params"]["speed"] is None and metrics["survived"] is True
+    assert summary["params"]["speed_m_s"] is None and metrics["survived"] is True
     # settling into the stance moves it about 2 cm; 0.3 m/s (the walking default) would be 0.6 m by now
     assert abs(metrics["distance_m"]) < 0.05 and metrics["mean_speed_error_mps"] < 0.02
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--gait", "stand", "--speed", "0.3", "0", "0"], "--speed: the stand gait stands still"),
-    (["--gait", "stand", "--speed", "0", "0", "0.2"], "--speed: the stand gait stands still"),
+    (["--gait", "stand", "--speed", "0.3"], "--gait stand stands still: give it no speed (got --speed 0.3)"),
+    (["--gait", "stand", "--yaw-rate", "0.2"], "--gait stand stands still: give it no speed (got --yaw-rate 0.2)"),
     (["--profile", "a1"], "has no wheel module"),
     (["--push-axis", "q"], "'q' is not one of"),
     (["--duration", "0.1"], "--duration: expected a number in (1, 600] s, got 0.1"),
