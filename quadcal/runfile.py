@@ -70,7 +70,8 @@ def load_runfile(path: Path) -> RunFile:
         raise InputError(f"{path}: expected a mapping with a 'command' key, got {type(data).__name__}")
     for key in data:
         if key not in TOP_KEYS:
-            raise InputError(f"{path}: {str(key)[:60]}: unknown key{did_you_mean(str(key)[:60], TOP_KEYS)}")
+            shown = str(key)[:60] if str(key).isprintable() else brief(key)  # a key with a newline stays one line
+            raise InputError(f"{path}: {shown}: unknown key{did_you_mean(str(key)[:60], TOP_KEYS)}")
     if not isinstance(data.get("command"), str):
         raise InputError(f"{path}: command: required, the name of a quadcal command (e.g. drop-test)")
     for key in ("profile", "backend", "description"):

@@ -167,16 +167,20 @@ class _Recording:
             "tau_wheel_nm": cmd.tau_wheel_nm, "damping_only": int(cmd.damping_only)})
 
     def tick(self, state: Any, cmd: Any, truth: GroundTruth | None) -> None:
-        t_ns = int(round(state.t_s * 1e9))
+        """One tick's /state and /command (or a model's message), then /truth, then the 3D view drawn from them
+        (so a viewer's scene follows the truth message of its own tick)."""
         if isinstance(state, SensorState):
             self.state(state)
             self.command(state.t_s, cmd)
-            self.view.tick(state, truth, self.contact_forces.vertical_n)
         else:  # a model backend: its state and input, one message on the model's topic
             self.last_state = state
             self.extra(type(state).TOPIC, state.t_s, {**state.message(), **cmd.message()})
-        if truth is None:
-            return
+        if truth is not None:
+            self.truth(int(round(state.t_s * 1e9)), truth)
+        if isinstance(state, SensorState):
+            self.view.tick(state, truth, self.contact_forces.vertical_n)
+
+    def truth(self, t_ns: int, truth: GroundTruth) -> None:
         if not self._truth_added:
             self.recorder.add_channel(TRUTH_TOPIC, "quadcal.GroundTruth", TRUTH_SCHEMA)
             self._truth_added = True

@@ -17,7 +17,7 @@ from quadcal.schema import check_fields, json_schema, param
 
 # Written out by hand: the options each command had before they were generated, plus issue 19's --speed split.
 OPTIONS = {
-    "drop-test": {"--height", "--roll", "--pitch", "--no-wheels", "--horizon"},
+    "drop-test": {"--height", "--roll", "--pitch", "--no-wheels"},  # --horizon went with the attitude MPC
     "run-mpc": {"--gait", "--speed", "--lateral-speed", "--yaw-rate", "--duration", "--no-wheels", "--mpc-rate"},
     "beam-walk": {"--speed", "--duration", "--no-wheels", "--beam-width", "--beam-length", "--beam-height",
                   "--com-error-mm"},
