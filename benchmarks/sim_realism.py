@@ -42,13 +42,15 @@ CASES: dict[str, tuple[str | dict[str, Any], dict[str, list[Any]], tuple[str, ..
     "trot": ("run_mpc_trot.yaml", {"no_wheels": [False, True]}, (
         "metrics.fell", "metrics.mean_speed_error_mps", "metrics.distance_m", "metrics.rms_attitude_error_rad",
         "metrics.mpc_tick_ms.p99", "realtime_factor", *TIMING)),
-    "impulse": ("run_mpc_impulse_sweep.yaml", {}, (
+    # four of the file's forces and three of its held-out seeds: 48 runs instead of the file's 180
+    "impulse": ("run_mpc_impulse_sweep.yaml", {"push_n": [350, 450, 550, 650], "seed": [10, 11, 12]}, (
         "metrics.fell", "safety_stop", "metrics.peak_roll_error_rad", "timing.deadline_misses")),
     "beam": ("beam_walk_seeds.yaml", {"com_error_mm": [0]}, (
-        "metrics.completed", "metrics.fell", "metrics.max_roll_error_rad", "metrics.foot_lateral_error_max_m",
-        "timing.deadline_misses")),
+        "metrics.completed", "metrics.fell", "metrics.distance_m", "metrics.max_roll_error_rad",
+        "metrics.min_foot_distance_m", "metrics.foot_outside_top_s", "timing.deadline_misses")),
     "calibrate_com": ("calibrate_com_montecarlo.yaml", {}, (
-        "metrics.com_error_mm.planar", "metrics.com_error_mm.z", "metrics.probes", "timing.deadline_misses")),
+        "metrics.com_error_mm.planar", "metrics.com_error_mm.z", "metrics.com_true_in_interval", "metrics.probes",
+        "timing.deadline_misses")),
     "excite_inertia": ({"command": "excite-inertia", "profile": "a1_rw", "params": {}}, {}, (
         "metrics.inertia_error_pct", "timing.deadline_misses")),
     "cimpc": ("run_cimpc_trot.yaml", {"policy": ["trot", "box-climb", "wall-lean"]}, (
@@ -75,7 +77,7 @@ def _sweep_file(case: str, out: Path, seeds_cap: int | None) -> tuple[Path, list
     data["sweep"] = sweep
     path = out / f"{case}.yaml"
     path.write_text(json.dumps(data, indent=2) + "\n")  # JSON is YAML
-    return path, list(grid)
+    return path, [key for key in grid if key != "seed"]
 
 
 def _get(summary: dict[str, Any], dotted: str) -> Any:
