@@ -20,8 +20,7 @@ from typing import Any
 from quadcal import yaml_text
 from quadcal.errors import ProfileError
 from quadcal.resources import data_root, known_profiles
-from quadcal.robot_model.config import ContactConfig, EncoderConfig, FootSensorConfig, ImuConfig, \
-    JointActuatorConfig, RobotModelConfig, TimingConfig, WheelMotorConfig
+from quadcal.robot_model.config import RobotModelConfig
 from quadcal.schema import SchemaError, load_dataclass, rng
 from quadcal.units import RPM_TO_RAD_S
 
@@ -115,24 +114,17 @@ class Payload:
 
 
 @dataclass(frozen=True)
-class Simulation:
-    """Ground truth only MuJoCo applies; never read by controllers. The sub-sections after `payloads` are the
-    realistic robot model (quadcal.robot_model.config), applied under `--sim realistic`."""
+class Simulation(RobotModelConfig):
+    """Ground truth only MuJoCo applies; never read by controllers: the physics step, payloads, and the realistic
+    robot model's sub-sections (imu, encoders, foot_sensors, joint_actuators, wheel_motors, timing, contact:
+    quadcal.robot_model.config), applied under `--sim realistic`."""
 
     physics_dt_s: float = field(default=0.0005, metadata=rng(1e-5, 0.001))
     payloads: tuple[Payload, ...] = ()
-    imu: ImuConfig = ImuConfig()
-    encoders: EncoderConfig = EncoderConfig()
-    foot_sensors: FootSensorConfig = FootSensorConfig()
-    joint_actuators: JointActuatorConfig = JointActuatorConfig()
-    wheel_motors: WheelMotorConfig = WheelMotorConfig()
-    timing: TimingConfig = TimingConfig()
-    contact: ContactConfig = ContactConfig()
 
     def robot_model(self) -> RobotModelConfig:
         """The realistic model's parameters as one value."""
-        return RobotModelConfig(self.imu, self.encoders, self.foot_sensors, self.joint_actuators, self.wheel_motors,
-                                self.timing, self.contact)
+        return RobotModelConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(RobotModelConfig)})
 
 
 @dataclass(frozen=True)
