@@ -83,6 +83,8 @@ class MujocoBackend(ClosingContext):
         self._wheel_ctrl_max = m.actuator_ctrlrange[self._wheel_act, 1].copy() if wheels else np.zeros(0)
         self._sensor = {name: self._sensor_slice(name) for name in
                         ["imu_quat", "imu_gyro", "imu_acc"] + [f"{leg}_foot_touch" for leg in LEG_NAMES]}
+        # sensordata index of each foot's touch sensor (normal force, N): read by the sensors and the truth
+        self._foot_touch_adr = np.array([self._sensor[f"{leg}_foot_touch"].start for leg in LEG_NAMES], dtype=np.intp)
         self._trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
         self._foot_bodies = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_foot")
                                       for leg in LEG_NAMES])
@@ -186,7 +188,7 @@ class MujocoBackend(ClosingContext):
             quat_wxyz=d.sensordata[s["imu_quat"]].copy(),
             gyro_rad_s=d.sensordata[s["imu_gyro"]].copy(),
             acc_m_s2=d.sensordata[s["imu_acc"]].copy(),
-            foot_force_n=np.array([d.sensordata[s[f"{leg}_foot_touch"]][0] for leg in LEG_NAMES]),
+            foot_force_n=d.sensordata[self._foot_touch_adr],
             wheel_speed_rad_s=d.qvel[self._wheel_vadr].copy(),
         )
 
@@ -264,7 +266,7 @@ class MujocoBackend(ClosingContext):
             foot_contact=contact,
             non_foot_contact=non_foot,
             foot_pos_world_m=d.xpos[self._foot_bodies].copy(),
-            foot_force_n=np.array([d.sensordata[self._sensor[f"{leg}_foot_touch"]][0] for leg in LEG_NAMES]),
+            foot_force_n=d.sensordata[self._foot_touch_adr],
         )
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:

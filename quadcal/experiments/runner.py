@@ -77,10 +77,12 @@ class StepTiming:
     def charge(self, t_s: float, measured_s: float) -> bool:
         """Account one step computed at tick time t_s; returns whether its command is sent."""
         self.compute_s.append(measured_s)
-        charged = self.plant.charge_compute(measured_s) if self.plant is not None else None
-        if charged is not None and t_s < self._busy_until_s - 1e-12:
+        if t_s < self._busy_until_s - 1e-12:  # (only a plant that delays commands makes the controller busy)
             self.commands_dropped += 1
             return False
+        # charged only for a command that is sent: a dropped tick's charge would delay the next command sent
+        # without a charge of its own (the safe stop)
+        charged = self.plant.charge_compute(measured_s) if self.plant is not None else None
         if (measured_s if charged is None else charged) > self.control_dt_s:
             self.deadline_misses += 1
         if charged is not None:
