@@ -26,6 +26,7 @@ from quadcal.errors import BackendError, InputError
 from quadcal.jit import njit
 from quadcal.model.builder import MJCF_JOINT_NAMES, load_mujoco
 from quadcal.model.contact import apply_contact_model
+from quadcal.robot_model.foot_sensors import INT16_MAX
 from quadcal.robot_model.robot_model import RobotModel, TrueReadings
 from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
@@ -33,7 +34,6 @@ from quadcal.resources import resolve_model_file
 
 DAMPING_MODE_KD_NM_S_PER_RAD = 3.0  # passive damping of the motors in Unitree's damping mode
 SIM_MODES = ("realistic", "ideal")
-INT16_MAX = 32767.0  # the ideal foot sensor reads round(F_z), clipped as the zero foot model clips
 
 
 class MujocoBackend(ClosingContext):
@@ -204,6 +204,7 @@ class MujocoBackend(ClosingContext):
                     t_s=t_s, q_joint_rad=r.q_joint_rad, dq_joint_rad_s=r.dq_joint_rad_s, tau_joint_nm=r.tau_joint_nm,
                     imu_quat_wxyz=r.quat_wxyz, imu_gyro_rad_s=r.gyro_rad_s, imu_acc_m_s2=r.acc_m_s2,
                     wheel_speed_rad_s=r.wheel_speed_rad_s,
+                    # round(F_z) in raw units, clipped as the zero foot model clips
                     foot_force_raw=np.clip(np.rint(r.foot_force_n), -INT16_MAX, INT16_MAX) + 0.0)
         return self._state
 
