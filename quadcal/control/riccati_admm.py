@@ -172,17 +172,20 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows:
 
     P_{N−1} = Q_{N−1};  H_k = R_k + B_kᵀ P_k B_k = L_k L_kᵀ,  Y_k = L_k⁻¹ B_kᵀ P_k A_k,
     P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − Y_kᵀ Y_k.  A_k = I + N_k and B_k = (I + N_k/2) G_k enter through their
-    non-zeros only (P B = (P + P N/2) G, G with 4 non-zeros per column).
-    Out: chol (L_k), gain (Y_kᵀ, k ≥ 1, (nx, nu) per step), pc (P_k c_k), idx/n_in (which inputs are active, how many).
+    non-zeros only (Bᵀ P = Gᵀ (I + N/2)ᵀ P, G with 4 non-zeros per column). P stays exactly symmetric, so the
+    products are formed row by row (Bᵀ P rather than P B): every inner loop runs along a contiguous row.
+    Out: chol (L_k), gain (Y_k, k ≥ 1, (nu, nx) per step, its first n_in rows used), pc (P_k c_k), idx/n_in
+    (which inputs are active, how many).
     """
     n, nx = c.shape
     nu = g_vals.shape[1]
     n_off, n_g = a_rows.shape[0], g_rows.shape[1]
     p = np.zeros((nx, nx))
-    pa = np.empty((nx, nx))
-    pb = np.empty((nx, nu))
-    bpb = np.empty((nx, nu))
-    g = np.empty((nu, nx))
+    ht = np.empty((nx, nx))  # (I + N/2)ᵀ P
+    pa = np.empty((nx, nx))  # P A
+    pbt = np.empty((nu, nx))  # Bᵀ P
+    bpbt = np.empty((nu, nx))  # Bᵀ P (I + N/2)
+    g = np.empty((nu, nx))  # Bᵀ P A
     for i in range(nx):
         p[i, i] = q_diag[n - 1, i]
     for k in range(n - 1, -1, -1):
@@ -197,30 +200,31 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows:
             for j in range(nx):
                 acc += p[i, j] * c[k, j]
             pc[k, i] = acc
-        pa[:, :] = p  # P (I + N/2)
+        ht[:, :] = p
         for e in range(n_off):
             r, col, v = a_rows[e], a_cols[e], 0.5 * a_off[k, e]
-            for i in range(nx):
-                pa[i, col] += v * p[i, r]
-        for a in range(m):  # P B
+            for j in range(nx):
+                ht[col, j] += v * p[r, j]
+        for a in range(m):  # Bᵀ P = Gᵀ (I + N/2)ᵀ P
             j = idx[k, a]
-            for i in range(nx):
-                acc = 0.0
-                for t in range(n_g):
-                    acc += pa[i, g_rows[j, t]] * g_vals[k, j, t]
-                pb[i, a] = acc
-        bpb[:, :m] = pb[:, :m]  # (I + N/2)ᵀ P B
+            row = pbt[a]
+            row[:] = 0.0
+            for t in range(n_g):
+                gv, src = g_vals[k, j, t], ht[g_rows[j, t]]
+                for i in range(nx):
+                    row[i] += gv * src[i]
+        bpbt[:m] = pbt[:m]  # Bᵀ P (I + N/2)
         for e in range(n_off):
             r, col, v = a_rows[e], a_cols[e], 0.5 * a_off[k, e]
             for a in range(m):
-                bpb[col, a] += v * pb[r, a]
+                bpbt[a, col] += v * pbt[a, r]
         lk = chol[k]
         for a in range(m):
             j = idx[k, a]
             for e in range(a + 1):
                 acc = r_mat[k, j, idx[k, e]]
                 for t in range(n_g):
-                    acc += g_vals[k, j, t] * bpb[g_rows[j, t], e]
+                    acc += g_vals[k, j, t] * bpbt[e, g_rows[j, t]]
                 lk[a, e] = acc
         for j in range(m):  # Cholesky, in place (lower triangle)
             d = lk[j, j]
@@ -237,18 +241,22 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows:
                 lk[i, j] = s / d
         if k == 0:
             break
-        for a in range(m):  # (P B)ᵀ A
-            for j in range(nx):
-                g[a, j] = pb[j, a]
-            for e in range(n_off):
-                g[a, a_cols[e]] += a_off[k, e] * pb[a_rows[e], a]
-        yk = gain[k]
-        for j in range(nx):
+        g[:m] = pbt[:m]  # Bᵀ P A
+        for e in range(n_off):
+            r, col, v = a_rows[e], a_cols[e], a_off[k, e]
             for a in range(m):
-                s = g[a, j]
-                for e in range(a):
-                    s -= lk[a, e] * yk[j, e]
-                yk[j, a] = s / lk[a, a]
+                g[a, col] += v * pbt[a, r]
+        yk = gain[k]  # Y = L⁻¹ Bᵀ P A, row by row
+        for a in range(m):
+            row = yk[a]
+            row[:] = g[a]
+            for e in range(a):
+                le, prev = lk[a, e], yk[e]
+                for j in range(nx):
+                    row[j] -= le * prev[j]
+            d = lk[a, a]
+            for j in range(nx):
+                row[j] /= d
         pa[:, :] = p  # P A
         for e in range(n_off):
             r, col, v = a_rows[e], a_cols[e], a_off[k, e]
@@ -259,13 +267,19 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows:
             r, col, v = a_rows[e], a_cols[e], a_off[k, e]
             for j in range(nx):
                 p[col, j] += v * pa[r, j]
+        for i in range(nx):  # symmetrize, then − Yᵀ Y + Q (each entry's sum in the same order as its mirror's)
+            for j in range(i):
+                s = 0.5 * (p[i, j] + p[j, i])
+                p[i, j] = s
+                p[j, i] = s
+        for a in range(m):
+            ya = yk[a]
+            for i in range(nx):
+                v = ya[i]
+                row = p[i]
+                for j in range(nx):
+                    row[j] -= v * ya[j]
         for i in range(nx):
-            for j in range(i + 1):
-                acc = 0.5 * (p[i, j] + p[j, i])
-                for a in range(m):
-                    acc -= yk[i, a] * yk[j, a]
-                p[i, j] = acc
-                p[j, i] = acc
             p[i, i] += q_diag[k - 1, i]
     return True
 
@@ -303,10 +317,11 @@ def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_r
         if k > 0:
             yk = gain[k]
             for i in range(nx):
-                acc = q_lin[k - 1, i] + s[i]
-                for a in range(m):
-                    acc -= yk[i, a] * w[k, a]
-                p[i] = acc
+                p[i] = q_lin[k - 1, i] + s[i]
+            for a in range(m):
+                wa, ya = w[k, a], yk[a]
+                for i in range(nx):
+                    p[i] -= ya[i] * wa
             for e in range(n_off):
                 p[a_cols[e]] += a_off[k, e] * s[a_rows[e]]
     for k in range(n):
@@ -315,10 +330,12 @@ def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_r
         for a in range(m):
             v[a] = w[k, a]
         if k > 0:
-            for i in range(nx):  # v += Y_k X_{k−1}, over the rows of Y_kᵀ (contiguous)
-                xi = x_out[k - 1, i]
-                for a in range(m):
-                    v[a] += gain[k, i, a] * xi
+            x_prev = x_out[k - 1]
+            for a in range(m):  # v += Y_k X_{k−1}
+                acc, ya = v[a], gain[k, a]
+                for i in range(nx):
+                    acc += ya[i] * x_prev[i]
+                v[a] = acc
         for a in range(m - 1, -1, -1):
             acc = v[a]
             for e in range(a + 1, m):
@@ -526,7 +543,7 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
     q_diag = np.empty((n, nx))
     r_mat = np.empty((n, nu, nu))
     chol = np.empty((n, nu, nu))
-    gain = np.empty((n, nx, nu))
+    gain = np.empty((n, nu, nx))
     pc = np.empty((n, nx))
     idx = np.zeros((n, nu), dtype=np.intp)
     n_in = np.zeros(n, dtype=np.intp)

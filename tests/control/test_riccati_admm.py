@@ -92,7 +92,7 @@ def test_riccati_recursion_equals_a_dense_kkt_solve():
     active[2] = False  # a step without inputs (flight, no wheels)
     m = rng.normal(size=(n, nu, nu))
     r_mat = m @ np.swapaxes(m, 1, 2) + 0.1 * np.eye(nu)
-    chol, gain, pc = np.zeros((n, nu, nu)), np.zeros((n, nx, nu)), np.zeros((n, nx))
+    chol, gain, pc = np.zeros((n, nu, nu)), np.zeros((n, nu, nx)), np.zeros((n, nx))
     idx, n_in = np.zeros((n, nu), np.intp), np.zeros(n, np.intp)
     assert ra.factorize(ra.A_OFF_ROWS, ra.A_OFF_COLS, a_off, g_rows, g_vals, c, q_diag, r_mat, active, chol, gain,
                         pc, idx, n_in)
