@@ -51,16 +51,18 @@ STATUS_TEXT = {SOLVED: "solved", MAX_ITER: "maximum iterations reached",
 class AdmmSettings:
     """OSQP's settings of the same names (`check_termination`: iterations between stopping tests).
 
-    eps: exact dynamics let the residual tests pass one iteration after a warm start while the forces are still
-    about 0.2 N off; a small relative part keeps the first-step force error within OSQP's at eps 1e-3 (measured
-    by benchmarks/mpc_tick.py). adaptive_rho_interval: OSQP 1.x's default (25 moved ρ at contact changes to
-    values that slowed the following ticks).
+    eps and rho: exact dynamics let the residual tests pass one iteration after a warm start while the forces
+    are still about 0.2 N off; a small relative part keeps the first-step force error within OSQP's at eps 1e-3.
+    Chosen on benchmarks/mpc_tick.py's recorded trot, with and without wheels, as the fewest iterations whose
+    error stays within OSQP's at eps 1e-3 at the median and p99 (ρ 0.04 needs fewer than OSQP's 0.07 here);
+    the benchmark's other recorded sequences check it. adaptive_rho_interval: OSQP 1.x's
+    default (25 moved ρ at contact changes to values that slowed the following ticks).
     """
 
     eps_abs: float = 1e-3
-    eps_rel: float = 1e-5
+    eps_rel: float = 3e-5
     eps_prim_inf: float = 1e-4
-    rho: float = 0.07
+    rho: float = 0.04
     sigma: float = 1e-6
     alpha: float = 1.6
     max_iter: int = 250
