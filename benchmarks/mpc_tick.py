@@ -1,15 +1,19 @@
-"""Benchmark the convex MPC tick (build + solve) on a recorded trotting state sequence; prints JSON.
+"""Benchmark the convex MPC tick (build + solve) on recorded MPC input sequences; prints JSON.
 
-The sequence is recorded first: `quadcal run-mpc`'s experiment trots at 0.3 m/s on MuJoCo with the profile
-(default a1_rw), and every MPC input of its steady trot (after the standing start and the speed ramp) is
-kept. `--save-states FILE.npz` writes it, `--states FILE.npz` replays one (one array per `MpcInput` field,
-leading tick axis). The profile's MPC, with and without the wheels (the base MPC gets the same states, its
-wheel momenta dropped), is solved on every tick by each of: the structured solver (`riccati_admm`), today's
-OSQP path at its settings and at eps 1e-3, and a tight OSQP reference (eps 1e-8, untimed); a naive version
-that rebuilds the sparse QP with scipy and sets OSQP up from scratch runs on every n-th tick. The solvers
-take turns within each tick, in a rotating order, so that other processes' load falls on all of them alike;
-the load average is reported before and after. A tick is one whole `solve()` call (build and solve are its
-two timed parts); force error is the largest first-step force difference from the reference, in newtons.
+Each sequence is recorded first, on MuJoCo with the profile (default a1_rw; `--sim`, default realistic, seed 0):
+`trot`, run-mpc's trot at 0.3 m/s, its steady part (after the standing start and the speed ramp); `impulse`,
+the same trot taking a 350 N push along body y at 3.6 s (saturated roll wheel, contact changes), from 0.1 s
+before the push; `beam`, beam-walk's narrow trot on the 6 cm beam with its 15 N pushes, from the same steady
+time, with the narrow-support MPC weights (`mpc_narrow`), always on the ideal plant (the realistic robot does
+not stay on the beam yet). `--save-states DIR` writes each as DIR/NAME.npz,
+`--states DIR` replays them (one array per `MpcInput` field, leading tick axis). The profile's MPC for the
+sequence, with and without the wheels (the base MPC gets the same states, its wheel momenta dropped), is solved
+on every tick by each of: the structured solver (`riccati_admm`) at its settings and at the OSQP path's eps, the
+OSQP path at its settings and at eps 1e-3, and a tight OSQP reference (eps 1e-8, untimed); a naive version that
+rebuilds the sparse QP with scipy and sets OSQP up from scratch runs on every n-th tick. The solvers take turns
+within each tick, in a rotating order, so that other processes' load falls on all of them alike; the load
+average is reported before and after. A tick is one whole `solve()` call (build and solve are its two timed
+parts); force error is the largest first-step force difference from the reference, in newtons.
 """
 
 import argparse
@@ -51,17 +55,34 @@ class _InputTap:
         return getattr(self._mpc, name)
 
 
-def record_trot(profile_ref: str, ticks: int) -> dict[str, np.ndarray]:
-    """Run run-mpc's trot (0.3 m/s, wheels) through the experiment runner and keep `ticks` MPC inputs of the
-    steady trot, as one array per MpcInput field with a leading tick axis."""
+SEQUENCES = ("trot", "impulse", "beam")
+IMPULSE_N, IMPULSE_AT_S = 350.0, 3.6
+BEAM_PUSH_N = 15.0
+
+
+def record(sequence: str, profile_ref: str, ticks: int, sim: str) -> dict[str, np.ndarray]:
+    """Run the sequence's experiment through the runner and keep `ticks` of its MPC inputs, as one array per
+    MpcInput field with a leading tick axis."""
     from quadcal.backends import open_backend
-    from quadcal.experiments.run_mpc import RunMpc, RunMpcParams
+    from quadcal.experiments.beam_walk import BeamWalk
+    from quadcal.experiments.run_mpc import RunMpc
     from quadcal.experiments.runner import run_experiment
+    from quadcal.experiments.walking_params import BeamWalkParams, RunMpcParams
 
     taken: list[tuple[float, MpcInput]] = []
     clock = [0.0]
+    start_s = IMPULSE_AT_S - 0.1 if sequence == "impulse" else STEADY_FROM_S
+    duration_s = start_s + ticks * 1e-3 + 0.01
+    experiment_class: type[RunMpc] | type[BeamWalk]
+    params: RunMpcParams | BeamWalkParams
+    if sequence == "beam":
+        experiment_class, params = BeamWalk, BeamWalkParams(duration_s=duration_s, push_n=BEAM_PUSH_N)
+    else:
+        experiment_class = RunMpc
+        params = RunMpcParams(duration_s=duration_s, push_n=IMPULSE_N if sequence == "impulse" else 0.0,
+                              push_at_s=IMPULSE_AT_S)
 
-    class Tapped(RunMpc):
+    class Tapped(experiment_class):  # type: ignore[valid-type,misc]
         def setup(self, ctx):
             super().setup(ctx)
             self.ctrl.mpc = _InputTap(self.ctrl.mpc, taken, clock)
@@ -71,15 +92,16 @@ def record_trot(profile_ref: str, ticks: int) -> dict[str, np.ndarray]:
             return super().step(ctx, state)
 
     profile_file = load_profile(profile_ref)
-    params = RunMpcParams(duration_s=STEADY_FROM_S + ticks * 1e-3 + 0.01)
     experiment = Tapped(params)
-    backend = open_backend("mujoco", profile_file, experiment.start_pose(profile_file))
+    options = {**experiment.backend_options("mujoco"), "sim": "ideal" if sequence == "beam" else sim, "seed": 0}
+    backend = open_backend("mujoco", profile_file, experiment.start_pose(profile_file), **options)
     with tempfile.TemporaryDirectory() as out:
         outcome = run_experiment(experiment, backend, profile_file, params, Path(out), command_line="mpc_tick")
-    if outcome.summary["metrics"]["fell"]:
-        raise SystemExit("the recording trot fell; no sequence to time")
-    steady = [inp for t, inp in taken if t >= STEADY_FROM_S][:ticks]
-    return {f.name: np.stack([np.asarray(getattr(inp, f.name)) for inp in steady]) for f in fields(MpcInput)}
+    if outcome.safety_stop is not None or outcome.summary["metrics"].get("fell"):
+        raise SystemExit(f"the {sequence} recording did not stay up ({outcome.safety_stop or 'fell'}); "
+                         "no sequence to time")
+    kept = [inp for t, inp in taken if t >= start_s][:ticks]
+    return {f.name: np.stack([np.asarray(getattr(inp, f.name)) for inp in kept]) for f in fields(MpcInput)}
 
 
 def inputs_at(seq: dict[str, np.ndarray], i: int, n_wheels: int) -> MpcInput:
@@ -200,11 +222,14 @@ def compare(cfg: MpcConfig, inputs: list[MpcInput], naive_every: int) -> dict:
     return out
 
 
-def profile_configs(profile_ref: str) -> dict[str, MpcConfig]:
-    """The profile's MPC as run-mpc builds it, with the wheels and without (the base MPC)."""
+def profile_configs(profile_ref: str, sequence: str = "trot") -> dict[str, MpcConfig]:
+    """The profile's MPC as the sequence's experiment builds it (the beam: `mpc_narrow`), with the wheels and
+    without (the base MPC)."""
     from quadcal.model.kinematics import RobotKinematics
 
     profile = load_profile(profile_ref).profile
+    if sequence == "beam":
+        profile = replace(profile, mpc=profile.mpc_narrow)
     kin, q_stand = RobotKinematics(profile), np.tile(profile.gains.stand_q_rad, 4)
     return {"wheels": mpc_config(profile, kin, q_stand, use_wheels=True),
             "base": mpc_config(profile, kin, q_stand, use_wheels=False)}
@@ -213,28 +238,40 @@ def profile_configs(profile_ref: str) -> dict[str, MpcConfig]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="a1_rw", help="robot profile with the wheel module (name or path)")
-    parser.add_argument("--ticks", type=int, default=2000, help="steady-trot ticks to record (1 ms each)")
-    parser.add_argument("--states", help="replay this recorded sequence (.npz) instead of recording one")
-    parser.add_argument("--save-states", help="write the recorded sequence to this .npz")
+    parser.add_argument("--ticks", type=int, default=2000, help="ticks to record per sequence (1 ms each)")
+    parser.add_argument("--sequences", default=",".join(SEQUENCES), help=f"comma-separated, of {', '.join(SEQUENCES)}")
+    parser.add_argument("--sim", default="realistic", choices=("realistic", "ideal"), help="plant to record on")
+    parser.add_argument("--states", help="replay the sequences saved in this folder instead of recording them")
+    parser.add_argument("--save-states", help="write the recorded sequences to this folder (NAME.npz)")
     parser.add_argument("--naive-every", type=int, default=10, help="time the naive version on every n-th tick")
     args = parser.parse_args()
-    if args.states:
-        with np.load(args.states) as data:
-            seq = {k: data[k] for k in data.files}
-    else:
-        seq = record_trot(args.profile, args.ticks)
-        if args.save_states:
-            np.savez_compressed(args.save_states, **seq)
-    configs = profile_configs(args.profile)
-    if seq["contact_schedule"].shape[1] != configs["wheels"].horizon:
-        raise SystemExit(f"the sequence has horizon {seq['contact_schedule'].shape[1]}, "
-                         f"the profile's MPC {configs['wheels'].horizon}")
+    names = [name for name in args.sequences.split(",") if name]
+    unknown = sorted(set(names) - set(SEQUENCES))
+    if unknown:
+        raise SystemExit(f"unknown sequence(s) {', '.join(unknown)}; known: {', '.join(SEQUENCES)}")
     load_before = os.getloadavg()
-    report: dict = {"sequence": {"source": args.states or f"run-mpc trot 0.3 m/s on MuJoCo, {args.profile}",
-                                 "ticks": len(seq["rpy_rad"]), "horizon": configs["wheels"].horizon}}
-    for name, cfg in configs.items():
-        inputs = [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
-        report[name] = compare(cfg, inputs, args.naive_every)
+    report: dict = {"profile": args.profile, "sequences": {}}
+    for name in names:
+        if args.states:
+            with np.load(Path(args.states) / f"{name}.npz") as data:
+                seq = {k: data[k] for k in data.files}
+            source = str(Path(args.states) / f"{name}.npz")
+        else:
+            seq = record(name, args.profile, args.ticks, args.sim)
+            plant = "ideal" if name == "beam" else args.sim
+            source = f"recorded: {name} on MuJoCo --sim {plant}, seed 0, {args.profile}"
+            if args.save_states:
+                Path(args.save_states).mkdir(parents=True, exist_ok=True)
+                np.savez_compressed(Path(args.save_states) / f"{name}.npz", **seq)
+        configs = profile_configs(args.profile, name)
+        if seq["contact_schedule"].shape[1] != configs["wheels"].horizon:
+            raise SystemExit(f"the {name} sequence has horizon {seq['contact_schedule'].shape[1]}, "
+                             f"the profile's MPC {configs['wheels'].horizon}")
+        entry: dict = {"source": source, "ticks": len(seq["rpy_rad"]), "horizon": configs["wheels"].horizon}
+        for config_name, cfg in configs.items():
+            inputs = [inputs_at(seq, i, cfg.n_wheels) for i in range(len(seq["rpy_rad"]))]
+            entry[config_name] = compare(cfg, inputs, args.naive_every)
+        report["sequences"][name] = entry
     report["machine"] = {"cpus": os.cpu_count(), "load_avg_1_5_15min_before": [round(v, 2) for v in load_before],
                          "load_avg_1_5_15min_after": [round(v, 2) for v in os.getloadavg()]}
     print(json.dumps(report, indent=2))
