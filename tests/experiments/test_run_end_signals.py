@@ -112,11 +112,15 @@ DRIVER = textwrap.dedent("""
 
 
 def test_a_ctrl_c_inside_an_mpc_solve_ends_the_run_like_any_ctrl_c(tmp_path):
-    """The operator's Ctrl-C landing in OSQP (which takes it and returns 'interrupted') stops the run."""
+    """The operator's Ctrl-C landing in OSQP (which takes it and returns 'interrupted') stops the run. OSQP is
+    the structured solver's fallback; a profile with `mpc.solver: osqp` solves every tick with it."""
     driver = tmp_path / "driver.py"
     driver.write_text(DRIVER)
+    profile = tmp_path / "osqp.yaml"
+    profile.write_text("inherits: a1_rw\nname: a1_rw_osqp\nmpc:\n  solver: osqp\n")
     out = tmp_path / "run"
-    proc = _start([sys.executable, str(driver), "run-mpc", "--duration", "3", "--out", str(out), "--json"])
+    proc = _start([sys.executable, str(driver), "run-mpc", "--profile", str(profile), "--duration", "3", "--out",
+                   str(out), "--json"])
     stdout, stderr = proc.communicate(timeout=120)
     assert "driver: solve 3 returned interrupted" in stderr  # the signal did land inside a solve
     assert proc.returncode == 130, stderr
