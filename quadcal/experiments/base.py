@@ -25,6 +25,7 @@ import numpy as np
 
 from quadcal.backends.base import Backend, Simulator
 from quadcal.experiments.disturbances import Disturbances
+from quadcal.experiments.trace import Trace
 from quadcal.robot import Command, GroundTruth, SceneSpec, StartPose
 from quadcal.errors import InputError
 from quadcal.model import standing
@@ -52,10 +53,11 @@ class RunContext:
     backend: Backend
     params: Any
     events: list[tuple[float, str]] = field(default_factory=list)
-    recorder_hook: Callable[[str, float, dict[str, Any]], None] | None = None
+    recorder_hook: Callable[[str, float, dict[str, Any], dict[str, Any] | None], None] | None = None
     joint_hold: Command | None = None  # set by lock_joints; the runner applies it
     beside_loop_s: float = 0.0  # this step's compute that runs beside the control loop (`ran_beside_loop`)
     safety_stop: str | None = None  # why the safety layer stopped the run (set by the runner before metrics)
+    _trace_schemas: dict[str, dict[str, Any]] = field(default_factory=dict)  # per trace topic, built once
 
     def lock_joints(self, q_joint_rad: np.ndarray | None) -> None:
         """Hold the legs at q (None releases them): the runner gives every command that leaves the legs free
@@ -88,7 +90,16 @@ class RunContext:
     def record(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
         """Log an experiment-specific message (e.g. /mpc) on its own topic."""
         if self.recorder_hook is not None:
-            self.recorder_hook(topic, t_s, msg)
+            self.recorder_hook(topic, t_s, msg, None)
+
+    def record_trace(self, topic: str, t_s: float, trace: Trace) -> None:
+        """Log a trace's newest row on `topic` (a name holding /trace/, which the log keeps at float64), the topic
+        declared with the trace's schema."""
+        if self.recorder_hook is not None:
+            schema = self._trace_schemas.get(topic)
+            if schema is None:
+                schema = self._trace_schemas[topic] = trace.json_schema(f"quadcal{topic.replace('/', '.')}")
+            self.recorder_hook(topic, t_s, trace.row(), schema)
 
 
 @dataclass(frozen=True)
@@ -98,6 +109,19 @@ class RecomputedMetrics:
 
     metrics: dict[str, Any]
     not_recomputed: dict[str, str] = field(default_factory=dict)
+
+    @classmethod
+    def without(cls, metrics: dict[str, Any], not_recomputed: dict[str, str]) -> RecomputedMetrics:
+        """`metrics` less the keys of `not_recomputed` (the experiment computes those too, but not from a trace)."""
+        return cls({k: v for k, v in metrics.items() if k not in not_recomputed}, not_recomputed)
+
+
+def logged_truth(log_path: Path) -> bool:
+    """Whether a log holds ground truth (/truth): its run was on a Simulator."""
+    from quadcal.experiments.runner import TRUTH_TOPIC
+    from quadcal.record.reader import read_log
+
+    return TRUTH_TOPIC in {channel.topic for channel in read_log(log_path).channels.values()}
 
 
 class Experiment:

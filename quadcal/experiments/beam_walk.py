@@ -26,7 +26,8 @@ The truth only grades the run: it fails when a foot leaves the beam top (its cen
 surface), the trunk touches anything, or the robot tips over; it completes when the true base passes the far
 end − END_MARGIN_M with no failure before. It also measures the closest two foot centres came
 (`min_foot_distance_m`) and how long any foot centre was outside the beam's top face in the plane
-(`foot_outside_top_s`).
+(`foot_outside_top_s`). The metrics come from the trace alone (`trace_metrics`; logged on TRACE_TOPIC, so
+`quadcal log report` computes them again).
 Pushes (quadcal.experiments.disturbances): by default random, along body y with a random sign, 0.1 s each,
 1–2 s apart from the end of the speed ramp.
 """
@@ -45,7 +46,7 @@ from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.control.line_support import LineSupport
 from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
 from quadcal.control.yaw_bias import StandYawBias
-from quadcal.experiments.base import Experiment, RunContext, Target
+from quadcal.experiments.base import Experiment, RecomputedMetrics, RunContext, Target
 from quadcal.experiments.disturbances import Disturbances
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.experiments.trace import Trace
@@ -66,6 +67,7 @@ OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face
 FOOT_GAP_M = 0.07  # swing targets this far from their end partner: 2 r_foot + 1 cm, + 2 cm for tracking error
 FOOT_MOMENTUM_STEP_M_PER_NMS = 0.04  # footholds step 15 mm aside at 0.38 N·m·s of roll-wheel momentum
 OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
+TRACE_TOPIC = "/beam_walk/trace/tick"
 
 
 def with_com_error(profile: Profile, error_mm: float) -> Profile:
@@ -107,25 +109,117 @@ def foothold_half_width_m(beam_width_m: float) -> float:
 
 @dataclass(kw_only=True)
 class BeamWalkTrace(Trace):
-    """One row a tick: base x and roll from the truth where there is one, else the estimate; the estimated x;
-    the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer) and the wheel
-    speeds; the true foot centres (world; NaN on a robot); the lateral CoM-error estimate."""
+    """One row a tick: base x, roll and pitch from the truth where there is one, else the estimate (x) and the
+    IMU; the estimated x; the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer)
+    and the wheel speeds; the true foot centres (world; NaN on a robot) and whether a body other than a foot
+    touches the world; the lateral CoM-error estimate; the gyro's yaw bias (NaN until measured); the MPC's
+    build + solve time (ms; NaN on ticks without a solve) and its QP failures so far."""
 
     t_s: np.ndarray
     x_m: np.ndarray
     est_x_m: np.ndarray
     roll_rad: np.ndarray
+    pitch_rad: np.ndarray
     rho_x_nms: np.ndarray
     wheel_torque_nm: np.ndarray
     wheel_speed_rad_s: np.ndarray
     feet_world_m: np.ndarray
+    non_foot_contact: np.ndarray
     com_bias_y_m: np.ndarray
+    yaw_bias_rad_s: np.ndarray
+    mpc_tick_ms: np.ndarray
+    qp_failures: np.ndarray
+    DTYPES = {"non_foot_contact": bool, "qp_failures": np.int64}
+    DESCRIPTIONS = {
+        "t_s": "run time (from the first tick), s", "x_m": "base x, m, world (truth, else the estimate)",
+        "est_x_m": "estimated base x, m, world", "roll_rad": "base roll, rad (truth, else the IMU)",
+        "pitch_rad": "base pitch, rad (truth, else the IMU)", "rho_x_nms": "roll wheel momentum, N m s",
+        "wheel_torque_nm": "commanded wheel torques before the safety layer, N m; one per profile wheel",
+        "wheel_speed_rad_s": "wheel speeds, rad/s; one per profile wheel",
+        "feet_world_m": "true foot centres, m, world; feet FR, FL, RR, RL × (x, y, z) (null on a robot)",
+        "non_foot_contact": "a body other than a foot touches the world (simulators)",
+        "com_bias_y_m": "the observer's lateral CoM bias, m, base y (com_error_estimate_mm is −1000 × it)",
+        "yaw_bias_rad_s": "gyro yaw bias measured standing, rad/s (null until measured)",
+        "mpc_tick_ms": "MPC build + solve time, ms (null: no solve)", "qp_failures": "MPC QP failures so far"}
+
+    @staticmethod
+    def shapes(n_wheels: int) -> dict[str, tuple[int, ...]]:
+        return {"t_s": (), "x_m": (), "est_x_m": (), "roll_rad": (), "pitch_rad": (), "rho_x_nms": (),
+                "wheel_torque_nm": (n_wheels,), "wheel_speed_rad_s": (n_wheels,), "feet_world_m": (4, 3),
+                "non_foot_contact": (), "com_bias_y_m": (), "yaw_bias_rad_s": (), "mpc_tick_ms": (),
+                "qp_failures": ()}
 
     @classmethod
     def for_run(cls, duration_s: float, dt_s: float, n_wheels: int) -> "BeamWalkTrace":
-        return cls.allocate(int(np.ceil(duration_s / dt_s)) + 2, {
-            "t_s": (), "x_m": (), "est_x_m": (), "roll_rad": (), "rho_x_nms": (), "wheel_torque_nm": (n_wheels,),
-            "wheel_speed_rad_s": (n_wheels,), "feet_world_m": (4, 3), "com_bias_y_m": ()})
+        return cls.allocate(int(np.ceil(duration_s / dt_s)) + 2, cls.shapes(n_wheels))
+
+
+def failure_reason(feet_world_m: np.ndarray, non_foot_contact: bool, roll_rad: float, pitch_rad: float,
+                   beam_height_m: float) -> str:
+    """Why one true sample fails the walk (module notes), or "" when it does not."""
+    if feet_world_m[:, 2].min() < beam_height_m + FOOT_RADIUS_M - OFF_BEAM_DROP_M:
+        return "a foot stepped off the beam"
+    if non_foot_contact:
+        return "a body other than a foot touched the beam or the ground"
+    if max(abs(roll_rad), abs(pitch_rad)) > TIPPED_RAD:
+        return f"tipped over (roll {roll_rad:.2f}, pitch {pitch_rad:.2f} rad)"
+    return ""
+
+
+def grade_walk(tr: BeamWalkTrace, params: BeamWalkParams) -> tuple[float | None, str, float | None]:
+    """(failed at, why, completed at) in run time from the trace's true samples (those with foot centres): the
+    first failing sample ends the grading; the walk completes at the first sample before it with the true base
+    past the far end − END_MARGIN_M."""
+    completed_at = None
+    for i in np.flatnonzero(np.isfinite(tr.feet_world_m).all(axis=(1, 2))):
+        t = float(tr.t_s[i])
+        reason = failure_reason(tr.feet_world_m[i], bool(tr.non_foot_contact[i]), float(tr.roll_rad[i]),
+                                float(tr.pitch_rad[i]), params.beam_height_m)
+        if reason:
+            return t, reason, completed_at
+        if completed_at is None and tr.x_m[i] >= params.beam_length_m - END_MARGIN_M:
+            completed_at = t
+    return None, "", completed_at
+
+
+def trace_metrics(tr: BeamWalkTrace, params: BeamWalkParams, profile: Profile, dt_s: float) -> dict[str, Any]:
+    """Every metric of a walk from its trace (the run's control period dt_s): the truth's grade (`grade_walk`),
+    distances, roll and foot errors while walking and before a failure, foot spacing and time off the beam's top
+    face, the CoM-error and yaw-bias estimates at the end, MPC timing and failures, wheel use."""
+    failed_at, fail_reason, completed_at = grade_walk(tr, params)
+    t = tr.t_s
+    walking = TIMELINE.walking(t)
+    upto = t <= (failed_at if failed_at is not None else np.inf)
+    sel = walking & upto
+    feet_y = tr.feet_world_m[:, :, 1]
+    yaw_bias = float(tr.yaw_bias_rad_s[-1]) if tr.n else np.nan
+    solved = np.isfinite(tr.mpc_tick_ms)
+    out: dict[str, Any] = {
+        "completed": completed_at is not None and failed_at is None,
+        "fell": failed_at is not None, "fail_reason": fail_reason or None,
+        "time_s": completed_at if completed_at is not None else (float(t[-1]) if t.size else 0.0),
+        "distance_m": float(tr.x_m.max() - START_X_M) if t.size else 0.0,
+        "estimated_distance_m": float(tr.est_x_m.max() - START_X_M) if t.size else 0.0,
+        "max_roll_error_rad": float(np.abs(tr.roll_rad[sel]).max()) if sel.any() else None,
+        "rms_roll_error_rad": float(np.sqrt(np.mean(tr.roll_rad[sel] ** 2))) if sel.any() else None,
+        "foot_lateral_error_max_m": (float(np.nanmax(np.abs(feet_y[sel])))
+                                     if sel.any() and np.isfinite(feet_y).any() else None),
+        "min_foot_distance_m": min_foot_distance_m(tr.feet_world_m[upto]),
+        "foot_outside_top_s": (float(outside_top_face(tr.feet_world_m[upto], params.beam_width_m,
+                                                      params.beam_length_m).sum() * dt_s)
+                               if np.isfinite(tr.feet_world_m).any() else None),
+        "com_error_estimate_mm": -1e3 * float(tr.com_bias_y_m[-1]) if tr.n else None,  # model − true
+        "gyro_yaw_bias_mrad_s": None if np.isnan(yaw_bias) else 1e3 * yaw_bias,
+        "wheels_used": params.wheels, "mpc_tick_ms": timing_stats(tr.mpc_tick_ms[solved]),
+        "qp_failures": int(tr.qp_failures[-1]) if tr.n else 0,
+    }
+    if profile.wheels and t.size:
+        tau_max = np.array([w.torque_max_nm for w in profile.wheels])
+        out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(tr.wheel_speed_rad_s)
+        out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(tr.wheel_torque_nm, tau_max)
+    else:
+        out["wheel_speed_max_rpm"] = out["wheel_torque_saturation_frac"] = None
+    return out
 
 
 class BeamWalk(Experiment):
@@ -135,9 +229,8 @@ class BeamWalk(Experiment):
         self.p = params
         self.max_duration_s = params.run_duration_s
         self.trace = BeamWalkTrace.for_run(params.run_duration_s, params.run_duration_s, 0)  # sized in setup
-        self.tick_ms: list[float] = []
-        self.failed_at: float | None = None  # graded from the truth
-        self.fail_reason = ""
+        self._tick_ms = np.nan  # this tick's MPC build + solve, for the trace
+        self.failed_at: float | None = None  # graded from the truth (events; the metrics grade the trace)
         self.completed_at: float | None = None
         self.stopped_at: float | None = None  # the estimate reached the far end: the walk stops
         self.tipped_at: float | None = None  # the estimate tipped over: the run ends
@@ -175,7 +268,6 @@ class BeamWalk(Experiment):
         self.observer = LineComObserver(cfg.mass_kg, float(cfg.inertia_base_kgm2[0, 0]), 0.0, FOOT_RADIUS_M,
                                         OBSERVER_BANDWIDTH_RAD_S)
         self.spin = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
-        self.tau_max = np.array([w.torque_max_nm for w in profile.wheels])
         self.roll_wheel = next((i for i, w in enumerate(profile.wheels) if w.name == "roll"), None)
         self.trace = BeamWalkTrace.for_run(self.max_duration_s, ctx.backend.control_dt_s, len(profile.wheels))
         self.yaw_bias = StandYawBias(self.ctrl.kin, ctx.backend.control_dt_s)
@@ -201,8 +293,7 @@ class BeamWalk(Experiment):
         vx = 0.0 if self.stopped_at is not None else TIMELINE.ramp(t) * self.p.speed_m_s
         self.ctrl.set_velocity(VelocityCommand(vx, 0.0, 0.0))
         cmd, info = self.ctrl.compute(state, state.t_s)
-        if info.mpc_solved:
-            self.tick_ms.append(info.mpc.build_ms + info.mpc.solve_ms)
+        self._tick_ms = info.mpc.build_ms + info.mpc.solve_ms if info.mpc_solved else np.nan
         self._observe_com_error(state, info)
         self._judge_from_estimate(ctx, state, t)
         self._wheel_cmd_nm = cmd.tau_wheel_nm.copy()
@@ -238,32 +329,32 @@ class BeamWalk(Experiment):
         return float(self.spin[self.roll_wheel] * state.wheel_speed_rad_s[self.roll_wheel])
 
     def observe(self, ctx: RunContext, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
-        """One trace row; the truth (where there is one) grades the walk."""
+        """One trace row (logged on TRACE_TOPIC); the truth (where there is one) grades the walk (events here,
+        metrics from the trace)."""
         t = self._t
         est_x = float(self.ctrl.estimator.x[0])
         if truth is None:
             rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
-            x, feet = est_x, np.full((4, 3), np.nan)
+            x, feet, touched = est_x, np.full((4, 3), np.nan), False
         else:
             rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
-            x, feet = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m
+            x, feet, touched = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m, truth.non_foot_contact
             self._check(ctx, state, t, truth, rpy)
-        self.trace.append(t_s=t, x_m=x, est_x_m=est_x, roll_rad=rpy[0], rho_x_nms=self._roll_momentum_nms(state),
-                          wheel_torque_nm=self._wheel_cmd_nm, wheel_speed_rad_s=state.wheel_speed_rad_s,
-                          feet_world_m=feet, com_bias_y_m=self.observer.bias_y_m)
+        bias = self.yaw_bias.bias_rad_s
+        self.trace.append(t_s=t, x_m=x, est_x_m=est_x, roll_rad=rpy[0], pitch_rad=rpy[1],
+                          rho_x_nms=self._roll_momentum_nms(state), wheel_torque_nm=self._wheel_cmd_nm,
+                          wheel_speed_rad_s=state.wheel_speed_rad_s, feet_world_m=feet, non_foot_contact=touched,
+                          com_bias_y_m=self.observer.bias_y_m, yaw_bias_rad_s=np.nan if bias is None else bias,
+                          mpc_tick_ms=self._tick_ms, qp_failures=self.ctrl.mpc.failures)
+        ctx.record_trace(TRACE_TOPIC, state.t_s, self.trace)
 
     def _check(self, ctx: RunContext, state: SensorState, t: float, truth: GroundTruth, rpy: np.ndarray) -> None:
         if self.failed_at is not None:
             return
-        reason = ""
-        if truth.foot_pos_world_m[:, 2].min() < self.p.beam_height_m + FOOT_RADIUS_M - OFF_BEAM_DROP_M:
-            reason = "a foot stepped off the beam"
-        elif truth.non_foot_contact:
-            reason = "a body other than a foot touched the beam or the ground"
-        elif max(abs(rpy[0]), abs(rpy[1])) > TIPPED_RAD:
-            reason = f"tipped over (roll {rpy[0]:.2f}, pitch {rpy[1]:.2f} rad)"
+        reason = failure_reason(truth.foot_pos_world_m, truth.non_foot_contact, rpy[0], rpy[1],
+                                self.p.beam_height_m)
         if reason:
-            self.failed_at, self.fail_reason = t, reason
+            self.failed_at = t
             ctx.event(state.t_s, f"failed: {reason}")
         elif self.completed_at is None and truth.base_pos_world_m[0] >= self.p.beam_length_m - END_MARGIN_M:
             self.completed_at = t
@@ -276,38 +367,16 @@ class BeamWalk(Experiment):
             (self.stopped_at is not None and t > self.stopped_at + 0.5)
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
-        tr = self.trace.view()
-        t = tr.t_s
-        walking = TIMELINE.walking(t)
-        upto = t <= (self.failed_at if self.failed_at is not None else np.inf)
-        sel = walking & upto
-        feet_y = tr.feet_world_m[:, :, 1]
-        out: dict[str, Any] = {
-            "completed": self.completed_at is not None and self.failed_at is None,
-            "fell": self.failed_at is not None, "fail_reason": self.fail_reason or None,
-            "time_s": self.completed_at if self.completed_at is not None else (float(t[-1]) if t.size else 0.0),
-            "distance_m": float(tr.x_m.max() - START_X_M) if t.size else 0.0,
-            "estimated_distance_m": float(tr.est_x_m.max() - START_X_M) if t.size else 0.0,
-            "max_roll_error_rad": float(np.abs(tr.roll_rad[sel]).max()) if sel.any() else None,
-            "rms_roll_error_rad": float(np.sqrt(np.mean(tr.roll_rad[sel] ** 2))) if sel.any() else None,
-            "foot_lateral_error_max_m": (float(np.nanmax(np.abs(feet_y[sel])))
-                                         if sel.any() and np.isfinite(feet_y).any() else None),
-            "min_foot_distance_m": min_foot_distance_m(tr.feet_world_m[upto]),
-            "foot_outside_top_s": (float(outside_top_face(tr.feet_world_m[upto], self.p.beam_width_m,
-                                                          self.p.beam_length_m).sum() * ctx.backend.control_dt_s)
-                                   if np.isfinite(tr.feet_world_m).any() else None),
-            "com_error_estimate_mm": -1e3 * self.observer.bias_y_m,  # model − true, as --com-error-mm
-            "gyro_yaw_bias_mrad_s": None if self.yaw_bias.bias_rad_s is None else 1e3 * self.yaw_bias.bias_rad_s,
-            "wheels_used": self.p.wheels, "mpc_tick_ms": timing_stats(self.tick_ms),
-            "qp_failures": self.ctrl.mpc.failures,
-            "contact_force_source": self.ctrl.contact_forces.source.value if self.ctrl.contact_forces else None,
-        }
-        if ctx.profile.wheels and t.size:
-            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(tr.wheel_speed_rad_s)
-            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(tr.wheel_torque_nm, self.tau_max)
-        else:
-            out["wheel_speed_max_rpm"] = out["wheel_torque_saturation_frac"] = None
-        return out
+        return {**trace_metrics(self.trace.view(), self.p, ctx.profile, ctx.backend.control_dt_s),
+                "contact_force_source": self.ctrl.contact_forces.source.value if self.ctrl.contact_forces else None}
+
+    @classmethod
+    def metrics_from_log(cls, log_path: Path, params: BeamWalkParams, profile: Profile) -> RecomputedMetrics:
+        """The trace's metrics from the log's trace topic; where the contact forces came from is a fact of the
+        controller's set-up."""
+        trace = BeamWalkTrace.from_log(log_path, TRACE_TOPIC, BeamWalkTrace.shapes(len(profile.wheels)))
+        return RecomputedMetrics(trace_metrics(trace, params, profile, profile.control.control_dt_s),
+                                 {"contact_force_source": "a fact of the controller's set-up, not of its trace"})
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         out = [Target("completed the beam", metrics["completed"], metrics.get("fail_reason") or

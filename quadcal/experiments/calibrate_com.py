@@ -52,7 +52,9 @@ from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceCon
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.control.contact_force import ContactForces
 from quadcal.errors import InputError, SolverFailed
-from quadcal.experiments.base import RunContext, Target, check_seed, standing_start
+from quadcal.experiments.base import RecomputedMetrics, RunContext, Target, check_seed, logged_truth, standing_start
+from quadcal.experiments.calibration_traces import (POSE_TOPIC, PROBE_TOPIC, PROGRESS_TOPIC, PoseTraceRows,
+                                                   ProbeTraceRows, ProgressTraceRows)
 from quadcal.experiments.scripted import ScriptedExperiment
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
@@ -166,13 +168,21 @@ class CalibrateCom(ScriptedExperiment):
         self.uncertainty_m: dict[str, float] = {}
         self.offset_interval95_m: dict[str, tuple[float, float] | None] = {}
         self.balance: BalanceResult | None = None
+        self.toppled = False  # the robot fell over: the search stopped
+        self.estimated = False  # the estimate was made (or failed)
+        self.probe_rows = ProbeTraceRows.allocate(2 * params.probes_per_line, ProbeTraceRows.SHAPES)
+        self.pose_rows = PoseTraceRows.allocate(9, PoseTraceRows.SHAPES)
+        self.progress_rows = ProgressTraceRows.allocate(2 * params.probes_per_line + 4, ProgressTraceRows.SHAPES)
 
     # --- set-up ------------------------------------------------------------------------------------
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         return standing_start(profile_file, clearance_m=0.002)
 
     def setup(self, ctx: RunContext) -> None:
-        profile = ctx.profile
+        self.build(ctx.profile)
+
+    def build(self, profile: Profile) -> None:
+        """What the procedure and the metrics need of the profile (a recomputation from a log builds it too)."""
         self.wall0 = time.perf_counter()
         self.kin_nominal = RobotKinematics(dataclasses.replace(profile, mass_properties=MassProperties()))
         self.stance = StanceKinematics(self.kin_nominal, profile)
@@ -242,30 +252,56 @@ class CalibrateCom(ScriptedExperiment):
     def procedure(self, ctx: RunContext) -> Iterator[Command]:
         yield from self.hold(STAND_S - WEIGH_S)
         yield from self._weigh(WEIGH_S)
+        self._progress(ctx)
         weight = self.control.support.weight_n
         ctx.event(self.state.t_s, f"weight from the joint torques: {weight:.1f} N ({weight / GRAVITY_M_S2:.2f} kg; "
                                   f"model {self.kin_nominal.mass_kg:.2f} kg)")
         for search in self.searches:
             while not search.bisection.done:
                 yield from self._probe(ctx, search)
-                if self._toppled():
-                    self.failure = (f"the robot fell over during probe {len(search.probes)} of line {search.name} "
-                                    f"(x_m = {search.probes[-1].x_m * 1e3:+.1f} mm); search stopped")
+                self.toppled = self._toppled()
+                self._progress(ctx)
+                if self.toppled:
+                    self.failure = self._fell_over(search)
                     ctx.event(self.state.t_s, self.failure)
                     return
         yield from self._go(self.stance.q_stand_rad, SHIFT_S)
         if self.p.tilt_deg > 0:
             yield from self._height_poses()
+            for pose in self.poses:
+                self.pose_rows.add(pose)
+                ctx.record_trace(POSE_TOPIC, self.state.t_s, self.pose_rows)
             yield from self._go(self.stance.q_stand_rad, POSE_MOVE_S)
-        try:
-            self._estimate()
-        except SolverFailed as exc:
-            self.failure = str(exc)
-            ctx.event(self.state.t_s, self.failure)
+        self.estimated = True
+        self._progress(ctx)
+        if self._estimate_or_failure() is not None:
+            ctx.event(self.state.t_s, str(self.failure))
             return
         if self.balance_ctrl is not None:
             yield from self._verify(ctx)
         yield from self.hold(RESETTLE_S)
+
+    def finish(self, ctx: RunContext) -> None:
+        self._progress(ctx)
+
+    def _progress(self, ctx: RunContext) -> None:
+        """Log the script's state so far (weight, tilt correction, toppled, estimated, finished)."""
+        self.progress_rows.add(self.state.t_s, self.control.support.weight_n, self.leveling, self.toppled,
+                               self.estimated, self.finished)
+        ctx.record_trace(PROGRESS_TOPIC, self.state.t_s, self.progress_rows)
+
+    @staticmethod
+    def _fell_over(search: LineSearch) -> str:
+        return (f"the robot fell over during probe {len(search.probes)} of line {search.name} "
+                f"(x_m = {search.probes[-1].x_m * 1e3:+.1f} mm); search stopped")
+
+    def _estimate_or_failure(self) -> str | None:
+        """`_estimate`; a solver failure becomes the run's failure, which is returned."""
+        try:
+            self._estimate()
+        except SolverFailed as exc:
+            self.failure = str(exc)
+        return self.failure
 
     def _probe(self, ctx: RunContext, search: LineSearch) -> Iterator[Command]:
         """One iteration of Algorithm 1 (lines 2–17) with the repeat rule (quadcal.calibration.com_search.Verdict):
@@ -289,6 +325,8 @@ class CalibrateCom(ScriptedExperiment):
                       at_liftoff=last.at_liftoff, tilt_rad=tilt, tilt_sigma_rad=sigma, tries=len(tries),
                       ambiguous=not verdict.decisive and not last.caught)
         search.record(probe)
+        self.probe_rows.add(self.searches.index(search), probe)
+        ctx.record_trace(PROBE_TOPIC, self.state.t_s, self.probe_rows)
         self.traces.append(ProbeTrace(search.name, len(search.probes), last.times_s, last.tilts_rad))
         if last.caught:
             self.falls += 1
@@ -498,6 +536,38 @@ class CalibrateCom(ScriptedExperiment):
         return self.kin_nominal.com_base(self.stance.q_stand_rad) + self.offset_m
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        return self.trace_metrics(ctx.profile, isinstance(ctx.backend, Simulator))
+
+    @classmethod
+    def metrics_from_log(cls, log_path: Path, params: CalibrateComParams, profile: Profile) -> RecomputedMetrics:
+        """The procedure's state rebuilt from the log's trace topics (the searches replayed probe by probe, the
+        poses, the progress), then its metrics; the wall time and the --verify balance are not in the traces."""
+        exp = cls(params)
+        exp.build(profile)
+        lines = []
+        for line, probe in ProbeTraceRows.from_log(log_path, PROBE_TOPIC, ProbeTraceRows.SHAPES).probes():
+            exp.searches[line].record(probe)
+            exp.falls += probe.caught
+            lines.append(line)
+        exp.poses = PoseTraceRows.from_log(log_path, POSE_TOPIC, PoseTraceRows.SHAPES).poses()
+        progress = ProgressTraceRows.from_log(log_path, PROGRESS_TOPIC, ProgressTraceRows.SHAPES)
+        if progress.n:
+            exp.control.support.weight_n = float(progress.weight_n[-1])
+            exp.leveling = progress.leveling()
+            exp.finished, exp.toppled, exp.estimated = (bool(progress.finished[-1]), bool(progress.toppled[-1]),
+                                                        bool(progress.estimated[-1]))
+            if exp.toppled:
+                exp.failure = exp._fell_over(exp.searches[lines[-1]])
+            elif exp.estimated:
+                exp._estimate_or_failure()
+        balance = "the --verify balance's result, not in the traces"
+        return RecomputedMetrics.without(exp.trace_metrics(profile, logged_truth(log_path)), {
+            "wall_time_s": "a fact of the machine, not of the traces", "balance_held_s": balance,
+            "balance_tolerance_mm": balance, "balance_wheel_speed_max_rpm": balance})
+
+    def trace_metrics(self, profile: Profile, simulated: bool) -> dict[str, Any]:
+        """The metrics from the searches, poses and progress (what the traces hold), the profile, and whether the
+        run was simulated (ground truth)."""
         com = self.com_estimate_base_m()
         failure = self.failure or (None if self.finished else "the procedure did not finish (run cut short)")
         out: dict[str, Any] = {
@@ -521,7 +591,7 @@ class CalibrateCom(ScriptedExperiment):
         if self.balance is not None:
             out["balance_tolerance_mm"] = self.balance.tolerance_m * 1e3
             out["balance_wheel_speed_max_rpm"] = self.balance.wheel_speed_max_rpm
-        truth = self._truth(ctx)
+        truth = self._truth(profile, simulated)
         if truth is not None:
             out["ground_truth"] = GROUND_TRUTH
             out["com_true_m"] = dict(zip("xyz", truth.com_base_m.tolist()))
@@ -540,10 +610,8 @@ class CalibrateCom(ScriptedExperiment):
         return {a: None if iv is None else [nominal[a] + iv[0], nominal[a] + iv[1]]
                 for a, iv in self.offset_interval95_m.items()}
 
-    def _truth(self, ctx: RunContext) -> MassTruth | None:
-        if not isinstance(ctx.backend, Simulator):
-            return None
-        return mass_truth(ctx.profile, self.stance.q_stand_rad)
+    def _truth(self, profile: Profile, simulated: bool) -> MassTruth | None:
+        return mass_truth(profile, self.stance.q_stand_rad) if simulated else None
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         out = [Target("search completed", metrics["failure"] is None, metrics["failure"] or "both lines found")]
@@ -570,7 +638,7 @@ class CalibrateCom(ScriptedExperiment):
         from quadcal.calibration.plots import convergence_plot, height_plot, tilt_plot
 
         paths = [tilt_plot(self.traces, out_dir / "calibrate_com_tilt.png")]
-        truth = self._truth(ctx)
+        truth = self._truth(ctx.profile, isinstance(ctx.backend, Simulator))
         if self.offset_m is not None:
             nominal = self.kin_nominal.com_base(self.stance.q_stand_rad)
             delta_true = None if truth is None else truth.com_base_m - nominal

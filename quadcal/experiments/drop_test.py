@@ -19,7 +19,8 @@ inertia does not turn with it) while the momentum limit bounds the body rate at 
 With J = 0 these are FACTS §2's τT²/(2I), (hT − h²/(2τ))/I and τT²/(4I), (hT − h²/τ)/I.
 fraction_of_limit = (|e₀| − |e_T|) / min(|e₀|, free-end limit), e the attitude error: on a simulator the true
 attitude (ground truth grades the run), on a robot the IMU's; `estimated_touchdown_attitude_error_rad` is what
-the IMU's onboard filter reported at touchdown, so the two show what the estimate costs.
+the IMU's onboard filter reported at touchdown, so the two show what the estimate costs. The metrics come from the
+trace alone (`trace_metrics`; logged on TRACE_TOPIC, so `quadcal log report` computes them again).
 """
 
 from __future__ import annotations
@@ -36,8 +37,9 @@ from quadcal.control.attitude_bang_bang import BangBangAttitude
 from quadcal.control.contact_force import ContactForces
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, check_seed, RunContext, Target, standing_start
+from quadcal.experiments.base import Experiment, check_seed, RecomputedMetrics, RunContext, Target, standing_start
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
+from quadcal.experiments.trace import Trace
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
@@ -47,6 +49,8 @@ from quadcal.schema import check_fields, param
 FREE_FALL_ACC_M_S2 = 2.0
 TOUCHDOWN_FOOT_FORCE_N = 10.0
 TOUCHDOWN_ACC_M_S2 = 3.0 * GRAVITY_M_S2
+PHASES = ("wait", "fall", "landed")  # DropTestTrace.phase holds the index
+TRACE_TOPIC = "/drop_test/trace/tick"
 
 
 @dataclass(frozen=True)
@@ -101,6 +105,105 @@ def _wheel_for_axis(profile: Profile, axis: int) -> int | None:
     return None
 
 
+def locked_inertia_kgm2(profile: Profile) -> np.ndarray:
+    """(3, 3) inertia of the robot with its joints locked in the stand pose, base frame, about its CoM."""
+    return RobotKinematics(profile).composite_inertia_base(np.tile(profile.gains.stand_q_rad, 4))
+
+
+@dataclass(kw_only=True)
+class DropTestTrace(Trace):
+    """One row a tick: the backend time, the phase (index into PHASES), the IMU's roll and pitch (rad) and roll and
+    pitch rates (rad/s), the same from the truth (NaN without one), the commanded wheel torques (before the safety
+    layer), the wheel speeds, and the attitude controller's wall-clock and thread CPU times (ms; NaN on ticks it
+    did not run)."""
+
+    t_s: np.ndarray
+    phase: np.ndarray
+    imu_roll_pitch_rad: np.ndarray
+    imu_rate_rad_s: np.ndarray
+    true_roll_pitch_rad: np.ndarray
+    true_rate_rad_s: np.ndarray
+    wheel_torque_nm: np.ndarray
+    wheel_speed_rad_s: np.ndarray
+    controller_ms: np.ndarray
+    controller_cpu_ms: np.ndarray
+    DTYPES = {"phase": np.int64}
+    DESCRIPTIONS = {
+        "t_s": "backend time, s", "phase": "0 waiting, 1 falling, 2 landed",
+        "imu_roll_pitch_rad": "IMU roll, pitch, rad", "imu_rate_rad_s": "IMU roll, pitch rates, rad/s, base frame",
+        "true_roll_pitch_rad": "true roll, pitch, rad (null without truth)",
+        "true_rate_rad_s": "true roll, pitch rates, rad/s, base frame (null without truth)",
+        "wheel_torque_nm": "commanded wheel torques before the safety layer, N m; one per profile wheel",
+        "wheel_speed_rad_s": "wheel speeds, rad/s; one per profile wheel",
+        "controller_ms": "attitude controller wall-clock time, ms (null: not run)",
+        "controller_cpu_ms": "attitude controller thread CPU time, ms (null: not run)"}
+
+    @staticmethod
+    def shapes(n_wheels: int) -> dict[str, tuple[int, ...]]:
+        return {"t_s": (), "phase": (), "imu_roll_pitch_rad": (2,), "imu_rate_rad_s": (2,),
+                "true_roll_pitch_rad": (2,), "true_rate_rad_s": (2,), "wheel_torque_nm": (n_wheels,),
+                "wheel_speed_rad_s": (n_wheels,), "controller_ms": (), "controller_cpu_ms": ()}
+
+
+def _first(mask: np.ndarray) -> int | None:
+    hits = np.flatnonzero(mask)
+    return int(hits[0]) if hits.size else None
+
+
+def trace_metrics(tr: DropTestTrace, params: DropTestParams, profile: Profile,
+                  inertia_kgm2: np.ndarray) -> dict[str, Any]:
+    """Every metric of a drop from its trace (module notes), with the locked robot's inertia: release and
+    touchdown are the first ticks of the phases "fall" and "landed"; the attitude errors at them come from the
+    truth when the release tick has one, else from the IMU."""
+    release, touchdown = _first(tr.phase == PHASES.index("fall")), _first(tr.phase == PHASES.index("landed"))
+    fall_time = None if release is None or touchdown is None else float(tr.t_s[touchdown] - tr.t_s[release])
+    graded_by_truth = release is not None and bool(np.isfinite(tr.true_roll_pitch_rad[release]).all())
+    attitude, rate = ((tr.true_roll_pitch_rad, tr.true_rate_rad_s) if graded_by_truth
+                      else (tr.imu_roll_pitch_rad, tr.imu_rate_rad_s))
+    e0 = None if release is None else attitude[release]
+    out: dict[str, Any] = {
+        "wheels_used": params.wheels, "fall_time_s": fall_time,
+        "attitude_source": "truth" if graded_by_truth else "imu",
+        "initial_attitude_rad": None if e0 is None else {"roll": e0[0], "pitch": e0[1]},
+        "touchdown_attitude_error_rad": None, "estimated_touchdown_attitude_error_rad": None,
+        "touchdown_rate_rad_s": None, "free_end_limit_rad": None, "rest_to_rest_limit_rad": None,
+        "fraction_of_limit": None,
+    }
+    wheels = profile.wheels
+    tau_max = np.array([w.torque_max_nm for w in wheels])
+    if e0 is not None and touchdown is not None and fall_time is not None:
+        e_td, rate_td, est = attitude[touchdown], rate[touchdown], tr.imu_roll_pitch_rad[touchdown]
+        out["touchdown_attitude_error_rad"] = {"roll": e_td[0], "pitch": e_td[1],
+                                               "norm": float(np.linalg.norm(e_td))}
+        out["estimated_touchdown_attitude_error_rad"] = {"roll": est[0], "pitch": est[1]}
+        out["touchdown_rate_rad_s"] = {"roll": rate_td[0], "pitch": rate_td[1]}
+        free_end, rest_to_rest, fractions = {}, {}, {}
+        for axis, name in ((0, "roll"), (1, "pitch")):
+            k = _wheel_for_axis(profile, axis)
+            args = None if k is None else (tau_max[k], wheels[k].momentum_max_nms, float(inertia_kgm2[axis, axis]),
+                                           wheels[k].spin_inertia_kgm2, fall_time)
+            free_end[name] = 0.0 if args is None else free_end_limit_rad(*args)
+            rest_to_rest[name] = 0.0 if args is None else rest_to_rest_limit_rad(*args)
+            start = abs(e0[axis])
+            denom = min(start, free_end[name])
+            fractions[name] = None if start < 1e-3 or denom <= 0 else (start - abs(e_td[axis])) / denom
+        out["free_end_limit_rad"] = free_end
+        out["rest_to_rest_limit_rad"] = rest_to_rest
+        out["fraction_of_limit"] = fractions
+    if wheels:
+        out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(tr.wheel_speed_rad_s)
+        out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(
+            tr.wheel_torque_nm[tr.phase == PHASES.index("fall")], tau_max)
+    else:
+        out["wheel_speed_max_rpm"] = None
+        out["wheel_torque_saturation_frac"] = None
+    ran = np.isfinite(tr.controller_ms)
+    out["attitude_controller_ms"] = timing_stats(tr.controller_ms[ran])
+    out["attitude_controller_cpu_ms"] = timing_stats(tr.controller_cpu_ms[ran])
+    out["locked_inertia_kgm2"] = {"roll": float(inertia_kgm2[0, 0]), "pitch": float(inertia_kgm2[1, 1])}
+    return out
+
+
 class DropTest(Experiment):
     name = "drop-test"
 
@@ -109,16 +212,8 @@ class DropTest(Experiment):
         self.phase = "wait"
         self.t_release: float | None = None
         self.t_touchdown: float | None = None
-        self.e0: np.ndarray | None = None  # roll, pitch at release / touchdown, and the rate at touchdown:
-        self.e_touchdown: np.ndarray | None = None  # the IMU's (what the controller saw)
-        self.rate_touchdown: np.ndarray | None = None
-        self.true_e0: np.ndarray | None = None  # the truth's (simulator only)
-        self.true_e_touchdown: np.ndarray | None = None
-        self.true_rate_touchdown: np.ndarray | None = None
-        self._phase_seen = "wait"  # the phase `observe` last saw, to catch the ticks it changes on
-        self.log: dict[str, list[Any]] = {k: [] for k in ("t", "roll", "pitch", "tau", "speed", "phase")}
-        self.controller_ms: list[float] = []  # per fall tick, wall clock and thread CPU time
-        self.controller_cpu_ms: list[float] = []
+        self.trace = DropTestTrace.allocate(1, DropTestTrace.shapes(0))  # sized in setup
+        self._row: dict[str, Any] = {}  # this tick's row as `step` saw it; `observe` adds the truth
         self.fall_time_pred_s = float(np.sqrt(2 * params.height_m / GRAVITY_M_S2))
         self.max_duration_s = 3.0 * self.fall_time_pred_s + params.settle_s + 1.0
 
@@ -132,7 +227,7 @@ class DropTest(Experiment):
         self.q_stand = np.tile(profile.gains.stand_q_rad, 4)
         kin = RobotKinematics(profile)
         self.contact_forces = ContactForces(profile, kin)
-        self.inertia = kin.composite_inertia_base(self.q_stand)
+        self.inertia = locked_inertia_kgm2(profile)
         wheels = profile.wheels
         self.spin = np.array([w.spin_inertia_kgm2 for w in wheels])
         self.tau_max = np.array([w.torque_max_nm for w in wheels])
@@ -145,99 +240,59 @@ class DropTest(Experiment):
             self.attitude = BangBangAttitude(self.inertia, np.array([w.axis_in_base for w in wheels]), self.spin,
                                              self.tau_max, self.h_max, self.hold, self.fall_time_pred_s,
                                              ctx.backend.control_dt_s)
+        self.trace = DropTestTrace.allocate(int(np.ceil(self.max_duration_s / ctx.backend.control_dt_s)) + 2,
+                                            DropTestTrace.shapes(len(wheels)))
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
         acc = float(np.linalg.norm(state.imu_acc_m_s2))
         t = state.t_s
         if self.phase == "wait" and acc < FREE_FALL_ACC_M_S2:
-            self.phase, self.t_release, self.e0 = "fall", t, rpy[0:2].copy()
+            self.phase, self.t_release = "fall", t
             ctx.event(t, f"free fall detected: roll {rpy[0]:.3f} rad, pitch {rpy[1]:.3f} rad")
             if self.attitude is not None:
                 self.attitude.reset(state)
         elif self.phase == "fall" and (acc > TOUCHDOWN_ACC_M_S2
                                        or self.contact_forces.vertical_n(state).max() > TOUCHDOWN_FOOT_FORCE_N):
-            self.phase, self.t_touchdown, self.e_touchdown = "landed", t, rpy[0:2].copy()
-            self.rate_touchdown = state.imu_gyro_rad_s[0:2].copy()
+            self.phase, self.t_touchdown = "landed", t
             ctx.event(t, f"touchdown: roll {rpy[0]:.3f} rad, pitch {rpy[1]:.3f} rad")
         cmd = Command(self.hold.tau_joint_nm.copy(), self.hold.q_des_rad, self.hold.dq_des_rad_s,
                       self.hold.kp_nm_per_rad, self.hold.kd_nm_s_per_rad, np.zeros(len(self.spin)))
+        controller_ms = controller_cpu_ms = np.nan
         if self.phase == "fall":
             if self.attitude is not None:
                 cmd, info = self.attitude.compute(state, t)
-                self.controller_ms.append(info.compute_ms)
-                self.controller_cpu_ms.append(info.compute_cpu_ms)
+                controller_ms, controller_cpu_ms = info.compute_ms, info.compute_cpu_ms
             else:
                 cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
         elif self.spin.size:
             cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s) * (self.phase == "landed")
-        self.log["t"].append(t)
-        self.log["roll"].append(rpy[0])
-        self.log["pitch"].append(rpy[1])
-        self.log["tau"].append(cmd.tau_wheel_nm.copy())
-        self.log["speed"].append(state.wheel_speed_rad_s.copy())
-        self.log["phase"].append(self.phase)
+        self._row = {"t_s": t, "phase": PHASES.index(self.phase), "imu_roll_pitch_rad": rpy[0:2],
+                     "imu_rate_rad_s": state.imu_gyro_rad_s[0:2], "wheel_torque_nm": cmd.tau_wheel_nm.copy(),
+                     "wheel_speed_rad_s": state.wheel_speed_rad_s, "controller_ms": controller_ms,
+                     "controller_cpu_ms": controller_cpu_ms}
         return cmd
 
     def observe(self, ctx: RunContext, state: SensorState, cmd: Command, truth: GroundTruth | None) -> None:
-        """The true attitude on the ticks the controller saw release and touchdown (grading only)."""
-        if truth is None or self.phase == self._phase_seen:
-            return
-        self._phase_seen = self.phase
-        rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)[0:2].copy()
-        if self.phase == "fall":
-            self.true_e0 = rpy
-        elif self.phase == "landed":
-            self.true_e_touchdown = rpy
-            self.true_rate_touchdown = truth.base_ang_vel_base_rad_s[0:2].copy()
+        """The tick's trace row with the true attitude and rate (grading only), logged on TRACE_TOPIC."""
+        if truth is None:
+            true_rp, true_rate = np.full(2, np.nan), np.full(2, np.nan)
+        else:
+            true_rp, true_rate = quat_wxyz_to_rpy(truth.base_quat_wxyz)[0:2], truth.base_ang_vel_base_rad_s[0:2]
+        self.trace.append(**self._row, true_roll_pitch_rad=true_rp, true_rate_rad_s=true_rate)
+        ctx.record_trace(TRACE_TOPIC, state.t_s, self.trace)
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
-        profile = ctx.profile
-        fall_time = None if self.t_touchdown is None or self.t_release is None else self.t_touchdown - self.t_release
-        graded_by_truth = self.true_e0 is not None
-        e0 = self.true_e0 if graded_by_truth else self.e0
-        e_td = self.true_e_touchdown if graded_by_truth else self.e_touchdown
-        rate_td = self.true_rate_touchdown if graded_by_truth else self.rate_touchdown
-        out: dict[str, Any] = {
-            "wheels_used": self.p.wheels, "fall_time_s": fall_time,
-            "attitude_source": "truth" if graded_by_truth else "imu",
-            "initial_attitude_rad": None if e0 is None else {"roll": e0[0], "pitch": e0[1]},
-            "touchdown_attitude_error_rad": None, "estimated_touchdown_attitude_error_rad": None,
-            "touchdown_rate_rad_s": None, "free_end_limit_rad": None, "rest_to_rest_limit_rad": None,
-            "fraction_of_limit": None,
-        }
-        est = self.e_touchdown
-        if e_td is not None and e0 is not None and est is not None and rate_td is not None and fall_time is not None:
-            out["touchdown_attitude_error_rad"] = {"roll": e_td[0], "pitch": e_td[1],
-                                                   "norm": float(np.linalg.norm(e_td))}
-            out["estimated_touchdown_attitude_error_rad"] = {"roll": est[0], "pitch": est[1]}
-            out["touchdown_rate_rad_s"] = {"roll": rate_td[0], "pitch": rate_td[1]}
-            free_end, rest_to_rest, fractions = {}, {}, {}
-            for axis, name in ((0, "roll"), (1, "pitch")):
-                k = _wheel_for_axis(profile, axis)
-                args = None if k is None else (self.tau_max[k], self.h_max[k], float(self.inertia[axis, axis]),
-                                               self.spin[k], fall_time)
-                free_end[name] = 0.0 if args is None else free_end_limit_rad(*args)
-                rest_to_rest[name] = 0.0 if args is None else rest_to_rest_limit_rad(*args)
-                start = abs(e0[axis])
-                denom = min(start, free_end[name])
-                fractions[name] = None if start < 1e-3 or denom <= 0 else (start - abs(e_td[axis])) / denom
-            out["free_end_limit_rad"] = free_end
-            out["rest_to_rest_limit_rad"] = rest_to_rest
-            out["fraction_of_limit"] = fractions
-        control = [i for i, ph in enumerate(self.log["phase"]) if ph == "fall"]
-        if self.spin.size:
-            out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(self.log["speed"])
-            out["wheel_torque_saturation_frac"] = wheel_torque_saturation_frac(
-                [self.log["tau"][i] for i in control], self.tau_max)
-        else:
-            out["wheel_speed_max_rpm"] = None
-            out["wheel_torque_saturation_frac"] = None
-        out["attitude_controller_ms"] = timing_stats(self.controller_ms)
-        out["attitude_controller_cpu_ms"] = timing_stats(self.controller_cpu_ms)
-        out["locked_inertia_kgm2"] = {"roll": float(self.inertia[0, 0]), "pitch": float(self.inertia[1, 1])}
-        out["contact_force_source"] = self.contact_forces.source.value
-        return out
+        return {**trace_metrics(self.trace.view(), self.p, ctx.profile, self.inertia),
+                "contact_force_source": self.contact_forces.source.value}
+
+    @classmethod
+    def metrics_from_log(cls, log_path: Path, params: DropTestParams, profile: Profile) -> RecomputedMetrics:
+        """The trace's metrics from the log's trace topic; where the contact forces came from is a fact of the
+        controller's set-up."""
+        trace = DropTestTrace.from_log(log_path, TRACE_TOPIC, DropTestTrace.shapes(len(profile.wheels)))
+        return RecomputedMetrics(trace_metrics(trace, params, profile, locked_inertia_kgm2(profile)),
+                                 {"contact_force_source": "a fact of the controller's set-up, not of its trace"})
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         fractions = metrics.get("fraction_of_limit") or {}
@@ -257,17 +312,18 @@ class DropTest(Experiment):
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
         from quadcal.record.plots import new_figure, save
 
-        t = np.array(self.log["t"])
+        tr = self.trace.view()
+        t = tr.t_s
         fig, (ax1, ax2) = new_figure(2)
-        ax1.plot(t, self.log["roll"], label="roll error")
-        ax1.plot(t, self.log["pitch"], label="pitch error")
+        ax1.plot(t, tr.imu_roll_pitch_rad[:, 0], label="roll error")
+        ax1.plot(t, tr.imu_roll_pitch_rad[:, 1], label="pitch error")
         for t_mark, label in ((self.t_release, "release"), (self.t_touchdown, "touchdown")):
             if t_mark is not None:
                 ax1.axvline(t_mark, color="k", lw=0.8, ls="--")
                 ax1.text(t_mark, ax1.get_ylim()[1], label, fontsize=8, va="top")
         ax1.set_ylabel("attitude error (rad)")
         ax1.legend()
-        taus = np.array(self.log["tau"])
+        taus = tr.wheel_torque_nm
         for k, w in enumerate(ctx.profile.wheels):
             ax2.plot(t, taus[:, k], label=f"{w.name} wheel")
         ax2.set_ylabel("wheel torque (N·m)")

@@ -38,7 +38,8 @@ from quadcal.calibration.stance_control import StanceController
 from quadcal.calibration.stance_wrench import StanceWrench
 from quadcal.calibration.truth import MassTruth, mass_truth
 from quadcal.errors import InputError
-from quadcal.experiments.base import RunContext, Target, check_seed, standing_start
+from quadcal.experiments.base import RecomputedMetrics, RunContext, Target, check_seed, logged_truth, standing_start
+from quadcal.experiments.calibration_traces import END_TOPIC, SAMPLE_TOPIC, EndRows, ExcitationRows
 from quadcal.experiments.scripted import ScriptedExperiment
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import Profile, ProfileFile
@@ -133,12 +134,17 @@ class ExciteInertia(ScriptedExperiment):
         self.max_duration_s = 1.5 * (STAND_S + segments) + 10.0
         self.recordings: list[Recording] = []
         self.fits: dict[str, dict[str, Any]] = {}
+        self.sample_rows = ExcitationRows.allocate(1, ExcitationRows.shapes(0))  # sized in build
+        self.end_rows = EndRows.allocate(1, EndRows.SHAPES)
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         return standing_start(profile_file, clearance_m=0.002)
 
     def setup(self, ctx: RunContext) -> None:
-        profile = ctx.profile
+        self.build(ctx.profile)
+
+    def build(self, profile: Profile) -> None:
+        """What the procedure and the metrics need of the profile (a recomputation from a log builds it too)."""
         self.wall0 = time.perf_counter()
         self.kin = RobotKinematics(profile)  # the belief, with the profile's (calibrated) CoM
         self.stance = StanceKinematics(self.kin, profile)
@@ -146,6 +152,17 @@ class ExciteInertia(ScriptedExperiment):
         self.q_des = self.stance.q_stand_rad.copy()
         self.wheel_axes = np.array([w.axis_in_base for w in profile.wheels]).reshape(-1, 3)
         self.wheel_spin_kgm2 = np.array([w.spin_inertia_kgm2 for w in profile.wheels])
+        self.sample_rows = ExcitationRows.allocate(1000, ExcitationRows.shapes(len(profile.wheels)))
+
+    def _windows(self, profile: Profile) -> list[tuple[Recording, int | None]]:
+        """Each excitation window, in the procedure's order: its (empty) Recording and the wheel it drives (None:
+        the legs)."""
+        out = []
+        for axis in self.p.axes:
+            wheel = _wheel_for(profile, axis) if self.p.actuator == "wheels" else None
+            out += [(Recording(axis, freq, "wheels" if wheel is not None else "legs"), wheel)
+                    for freq in self.p.frequencies_hz]
+        return out
 
     # --- the procedure -----------------------------------------------------------------------------
     def procedure(self, ctx: RunContext) -> Iterator[Command]:
@@ -156,19 +173,20 @@ class ExciteInertia(ScriptedExperiment):
                 weights.append(self.control.weight_sample_n(self.state))
             yield self.pd(self.q_des)
         self.control.set_weight(self.state, float(np.mean(weights)))
-        for axis in self.p.axes:
-            wheel = _wheel_for(ctx.profile, axis) if self.p.actuator == "wheels" else None
-            for freq in self.p.frequencies_hz:
-                rec = Recording(axis, freq, "wheels" if wheel is not None else "legs")
-                self.recordings.append(rec)
-                ctx.event(self.state.t_s, f"excite {axis} at {freq:g} Hz with the {rec.actuator}")
-                yield from self._excite(rec, wheel)
-                move = JointMove(self.q_des.copy(), self.stance.q_stand_rad, self.state.t_s, RETURN_S)
-                while self.state.t_s < move.t_end_s:
-                    self.q_des, dq = move.at(self.state.t_s)
-                    yield self.pd(self.q_des, dq)
+        for rec, wheel in self._windows(ctx.profile):
+            self.recordings.append(rec)
+            ctx.event(self.state.t_s, f"excite {rec.axis} at {rec.freq_hz:g} Hz with the {rec.actuator}")
+            yield from self._excite(ctx, rec, wheel)
+            move = JointMove(self.q_des.copy(), self.stance.q_stand_rad, self.state.t_s, RETURN_S)
+            while self.state.t_s < move.t_end_s:
+                self.q_des, dq = move.at(self.state.t_s)
+                yield self.pd(self.q_des, dq)
 
-    def _excite(self, rec: Recording, wheel: int | None) -> Iterator[Command]:
+    def finish(self, ctx: RunContext) -> None:
+        self.end_rows.append(t_s=self.state.t_s)
+        ctx.record_trace(END_TOPIC, self.state.t_s, self.end_rows)
+
+    def _excite(self, ctx: RunContext, rec: Recording, wheel: int | None) -> Iterator[Command]:
         j = AXES.index(rec.axis)
         w = 2 * np.pi * rec.freq_hz
         period = 1.0 / rec.freq_hz
@@ -198,6 +216,8 @@ class ExciteInertia(ScriptedExperiment):
                 cmd.tau_wheel_nm[wheel] = self.p.wheel_torque_nm * ramp * np.cos(w * tau)
             if s.t_s >= t_fit and tick % DECIMATE == 0:
                 rec.add(s, cmd.tau_wheel_nm)
+                self.sample_rows.add(len(self.recordings) - 1, s, cmd.tau_wheel_nm)
+                ctx.record_trace(SAMPLE_TOPIC, s.t_s, self.sample_rows)
             tick += 1
             yield cmd
 
@@ -242,6 +262,27 @@ class ExciteInertia(ScriptedExperiment):
 
     # --- results -----------------------------------------------------------------------------------
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        return self.trace_metrics(ctx.profile, isinstance(ctx.backend, Simulator))
+
+    @classmethod
+    def metrics_from_log(cls, log_path: Path, params: ExciteInertiaParams, profile: Profile) -> RecomputedMetrics:
+        """The excitation windows rebuilt from the log's trace topics, then their identification and metrics; the
+        wall time is not in the traces."""
+        exp = cls(params)
+        exp.build(profile)
+        rows = ExcitationRows.from_log(log_path, SAMPLE_TOPIC, ExcitationRows.shapes(len(profile.wheels)))
+        started = int(rows.window.max()) + 1 if rows.n else 0
+        for rec, _ in exp._windows(profile)[:started]:
+            for state, tau_wheel_nm in rows.samples(len(exp.recordings)):
+                rec.add(state, tau_wheel_nm)
+            exp.recordings.append(rec)
+        exp.finished = EndRows.from_log(log_path, END_TOPIC, EndRows.SHAPES).n > 0
+        return RecomputedMetrics.without(exp.trace_metrics(profile, logged_truth(log_path)),
+                                 {"wall_time_s": "a fact of the machine, not of the traces"})
+
+    def trace_metrics(self, profile: Profile, simulated: bool) -> dict[str, Any]:
+        """The identification's metrics from the excitation windows (what the traces hold), the profile, and
+        whether the run was simulated (ground truth)."""
         failure = None if self.finished else "the procedure did not finish (run cut short)"
         out: dict[str, Any] = {"failure": failure, "wall_time_s": time.perf_counter() - self.wall0,
                                "ground_truth": None}
@@ -259,7 +300,7 @@ class ExciteInertia(ScriptedExperiment):
         out["damping"] = {m: {a: self.fits[a][m].damping_nms_per_rad for a in axes} for m in METHODS}
         out["fit_r2"] = {m: {a: self.fits[a][m].r2 for a in axes} for m in METHODS}
         out["frequency_hz"] = {m: {a: list(self.fits[a][m].freqs_hz) for a in axes} for m in METHODS}
-        truth = self._truth(ctx)
+        truth = self._truth(profile, simulated)
         if truth is not None:
             true_diag = np.diag(truth.inertia_about_com_kgm2)
             out["ground_truth"] = GROUND_TRUTH
@@ -272,11 +313,11 @@ class ExciteInertia(ScriptedExperiment):
                                                        <= self.fits[a]["interval95"][1]) for a in axes}
         return out
 
-    def _truth(self, ctx: RunContext) -> MassTruth | None:
-        if not isinstance(ctx.backend, Simulator) or not self.recordings or not self.recordings[0].states:
+    def _truth(self, profile: Profile, simulated: bool) -> MassTruth | None:
+        if not simulated or not self.recordings or not self.recordings[0].states:
             return None
         q_mean = np.mean(np.vstack([r.q_joint_rad() for r in self.recordings]), axis=0)
-        return mass_truth(ctx.profile, q_mean)
+        return mass_truth(profile, q_mean)
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         out = [Target("excitation completed", metrics["failure"] is None, metrics["failure"] or "all axes")]

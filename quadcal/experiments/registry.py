@@ -8,6 +8,7 @@ recomputed targets all read this one table.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import import_module
@@ -15,7 +16,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from quadcal.errors import QuadcalError
-from quadcal.profile import Profile
+from quadcal.profile import ModelSection, Profile
+from quadcal.resources import data_root
 from quadcal.schema import load_dataclass
 
 from quadcal.record.report import MetricsCheck
@@ -88,6 +90,21 @@ def recompute_targets(command: str, params: dict[str, Any], metrics: dict[str, A
     return targets, "Targets re-evaluated from the log's parameters and metrics."
 
 
+def logged_profile(resolved: dict[str, Any]) -> Profile:
+    """The profile a log's `resolved` section holds, its shipped model files found in quadcal's data root (the
+    section names them relative to it, quadcal.profile.portable_model_path), whatever the working directory."""
+    profile = load_dataclass(Profile, resolved, "the log's profile")
+
+    def found(path: Path) -> Path:
+        shipped = data_root() / path
+        return shipped if not path.is_absolute() and shipped.is_file() else path
+
+    m = profile.model
+    model = ModelSection(found(m.robot_mjcf), None if m.wheel_module_mjcf is None else found(m.wheel_module_mjcf),
+                         found(m.scene_mjcf))
+    return dataclasses.replace(profile, model=model)
+
+
 def recompute_metrics(command: str, log_path: Path, params: dict[str, Any], profile: dict[str, Any]) -> MetricsCheck:
     """The experiment's metrics computed again from its log's trace topics, with the logged parameters and
     resolved profile (`Experiment.metrics_from_log`), or none and the reason why not."""
@@ -97,10 +114,11 @@ def recompute_metrics(command: str, log_path: Path, params: dict[str, Any], prof
     experiment_class, params_class = entry.load()
     try:
         run_params: Any = load_dataclass(params_class, params, "the log's params")
-        recomputed = experiment_class.metrics_from_log(log_path, run_params,
-                                                       load_dataclass(Profile, profile, "the log's profile"))
+        recomputed = experiment_class.metrics_from_log(log_path, run_params, logged_profile(profile))
     except QuadcalError as exc:  # a log without the trace topics, or parameters this version refuses
         return MetricsCheck(None, {}, f"Metrics not recomputed: {exc}.")
+    except Exception as exc:  # metrics on a trace they cannot take (one too short to fit): say why, keep the report
+        return MetricsCheck(None, {}, f"Metrics not recomputed: {type(exc).__name__}: {exc}.")
     if recomputed is None:
         return MetricsCheck(None, {}, f"Metrics not recomputed: {entry.module} does not rebuild its trace from a log.")
     return MetricsCheck(recomputed.metrics, recomputed.not_recomputed,

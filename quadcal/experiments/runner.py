@@ -193,9 +193,11 @@ class _Recording:
             "foot_contact": truth.foot_contact.astype(int), "non_foot_contact": int(truth.non_foot_contact),
             "foot_force_n": truth.foot_force_n})
 
-    def extra(self, topic: str, t_s: float, msg: dict[str, Any]) -> None:
+    def extra(self, topic: str, t_s: float, msg: dict[str, Any], schema: dict[str, Any] | None = None) -> None:
+        """A message on a topic of the experiment's or backend's; `schema` (titled) declares a new topic's fields,
+        else quadcal.record.schemas' for the topic."""
         if topic not in self._extra:
-            self.recorder.add_channel(topic, *extra_topic_schema(topic))
+            self.recorder.add_channel(topic, *((schema["title"], schema) if schema else extra_topic_schema(topic)))
             self._extra.add(topic)
         self.recorder.write(topic, int(round(t_s * 1e9)), msg)
         self.view.observe(topic, msg)

@@ -3,7 +3,7 @@
 The script is a generator: each `yield` hands one control tick's Command to the runner, and the tick's
 SensorState is in `self.state` when the script resumes. The robot stands under a StanceController
 (quadcal.calibration.stance_control) that the subclass builds in `setup`; it is reset on the first tick,
-before the script starts. When the script returns, the run is done and the last pose is held.
+before the script starts. When the script returns, `finish` is called, the run is done and the last pose is held.
 """
 
 from __future__ import annotations
@@ -42,10 +42,14 @@ class ScriptedExperiment(Experiment):
             return next(self._script)
         except StopIteration:
             self.finished = True
+            self.finish(ctx)
             return self.pd(self.q_des)
 
     def done(self, ctx: RunContext, state: SensorState) -> bool:
         return self.finished
+
+    def finish(self, ctx: RunContext) -> None:
+        """Called once, on the tick the script returns (e.g. to log that it finished)."""
 
     # --- motion primitives -------------------------------------------------------------------------
     def pd(self, q_des: np.ndarray, dq_des: np.ndarray | None = None) -> Command:

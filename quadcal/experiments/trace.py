@@ -3,9 +3,10 @@
 A subclass declares its columns as `np.ndarray` fields and their per-sample shapes in `SHAPES` (a name → shape
 of one sample, or a callable of the experiment's sizes); `allocate` makes the buffers, `append` writes one tick
 (doubling the buffers when a run outlasts its estimate), and `view()` is the same dataclass over the ticks
-written so far, which metrics and plots read. `row()` is the newest tick as one log message, and `from_log` reads
-those messages back into the same trace, value for value (JSON keeps every float64; NaN is written as null and read
-back as NaN), so that metrics computed from a trace can be computed again from a log.
+written so far, which metrics and plots read. `row()` is the newest tick as one log message (`json_schema` is its
+schema, from the columns' DESCRIPTIONS), and `from_log` reads those messages back into the same trace, value for
+value (JSON keeps every float64; NaN is written as null and read back as NaN), so that metrics computed from a
+trace can be computed again from a log.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ T = TypeVar("T", bound="Trace")
 @dataclasses.dataclass(kw_only=True)
 class Trace:
     DTYPES: ClassVar[dict[str, Any]] = {}  # columns that are not float64
+    DESCRIPTIONS: ClassVar[dict[str, str]] = {}  # column → what it holds, with its unit (frame, order)
     n: int = 0
 
     @classmethod
@@ -62,6 +64,17 @@ class Trace:
     def row(self) -> dict[str, Any]:
         """The newest tick, one value per column (what a log's trace topic holds per message)."""
         return {k: getattr(self, k)[self.n - 1] for k in self._columns()}
+
+    def json_schema(self, title: str) -> dict[str, Any]:
+        """The JSON schema of `row()` messages: each column's type and its DESCRIPTIONS entry."""
+        from quadcal.record.schemas import schema
+
+        def kind(column: np.ndarray) -> str:
+            if column.ndim > 1:
+                return "array"
+            return {"b": "boolean", "i": "integer"}.get(column.dtype.kind, "number")
+
+        return schema(title, {k: (kind(getattr(self, k)), self.DESCRIPTIONS[k]) for k in self._columns()})
 
     @classmethod
     def from_log(cls: type[T], path: Path, topic: str, shapes: dict[str, tuple[int, ...]]) -> T:

@@ -63,8 +63,11 @@ def test_a_recomputed_metric_that_differs_is_reported_as_different() -> None:
         ("e", "not recomputed: not in the trace metrics")]
 
 
-@pytest.mark.parametrize("command", sorted(set(EXPERIMENTS) - {"run-cimpc"}))
-def test_experiments_without_a_trace_topic_say_so(command: str, tmp_path: Path) -> None:
+REBUILT = {"run-cimpc", "drop-test", "run-mpc", "beam-walk", "calibrate-com", "excite-inertia"}  # rebuild traces
+
+
+@pytest.mark.parametrize("command", sorted(EXPERIMENTS))
+def test_without_a_trace_the_metrics_are_not_recomputed_and_the_note_says_why(command: str, tmp_path: Path) -> None:
     _, params_class = EXPERIMENTS[command].load()
     from quadcal.experiments.runner import plain
     from quadcal.profile import load_profile
@@ -72,5 +75,8 @@ def test_experiments_without_a_trace_topic_say_so(command: str, tmp_path: Path) 
     check = recompute_metrics(command, tmp_path / "none.mcap", plain(params_class()),
                               load_profile("a1_rw").resolved_dict())
     assert check.recomputed is None
-    assert check.note == (f"Metrics not recomputed: {EXPERIMENTS[command].module} does not rebuild its trace "
-                          "from a log.")
+    if command in REBUILT:
+        assert check.note == f"Metrics not recomputed: {tmp_path / 'none.mcap'}: log file not found."
+    else:
+        assert check.note == (f"Metrics not recomputed: {EXPERIMENTS[command].module} does not rebuild its trace "
+                              "from a log.")
