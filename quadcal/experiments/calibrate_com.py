@@ -28,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -165,7 +165,7 @@ class CalibrateCom(ScriptedExperiment):
         self.falls = 0
         self.failure: str | None = None
         self.offset_m: np.ndarray | None = None
-        self.uncertainty_m: dict[str, float] = {}
+        self.uncertainty_m: dict[str, float | None] = {}
         self.offset_interval95_m: dict[str, tuple[float, float] | None] = {}
         self.balance: BalanceResult | None = None
         self.toppled = False  # the robot fell over: the search stopped
@@ -218,7 +218,7 @@ class CalibrateCom(ScriptedExperiment):
             yield self.pd(self.q_des)
         self.control.set_weight(self.state, float(np.mean(weights)))
 
-    def _still(self, duration_s: float) -> Iterator[Command]:
+    def _still(self, duration_s: float) -> Generator[Command, None, GyroAtRest]:
         """Hold still on four feet for duration_s: the gyro's bias and noise (GyroAtRest), and the IMU's tilt error
         against the feet on the level floor (quadcal.calibration.leveling), which `_level` takes out from then on
         (the onboard filter's error settles over seconds, so each still window measures it again)."""
@@ -277,8 +277,8 @@ class CalibrateCom(ScriptedExperiment):
         if self._estimate_or_failure() is not None:
             ctx.event(self.state.t_s, str(self.failure))
             return
-        if self.balance_ctrl is not None:
-            yield from self._verify(ctx)
+        if self.balance_ctrl is not None and self.offset_m is not None:
+            yield from self._verify(ctx, self.balance_ctrl, self.offset_m)
         yield from self.hold(RESETTLE_S)
 
     def finish(self, ctx: RunContext) -> None:
@@ -339,7 +339,7 @@ class CalibrateCom(ScriptedExperiment):
             "caught": int(last.caught), "max_tilt_rad": last.max_tilt_rad,
             "x_low_m": search.bisection.lower_m, "x_high_m": search.bisection.upper_m})
 
-    def _try(self, search: LineSearch, x_m: float) -> Iterator[Command]:
+    def _try(self, search: LineSearch, x_m: float) -> Generator[Command, None, _Try]:
         """Place the line at x_m, lift the other pair, wait for the tipping, set the feet down: a _Try.
 
         The tilt is the bias-corrected gyro's rate toward the line normal, integrated (the IMU's quaternion
@@ -395,7 +395,8 @@ class CalibrateCom(ScriptedExperiment):
                     caught=max_tilt > CAUGHT_TILT_RAD, max_tilt_rad=max_tilt, t_lift_s=t_lift, at_liftoff=at_liftoff,
                     times_s=np.array(times_s), tilts_rad=np.array(tilts_rad))
 
-    def _position(self, search: LineSearch, x_m: float) -> Iterator[Command]:
+    def _position(self, search: LineSearch,
+                  x_m: float) -> Generator[Command, None, tuple[np.ndarray, np.ndarray, GyroAtRest]]:
         """Shift the body over the planted feet until the measured support line sits where the model puts it
         for the offset x_m (feet that slipped in earlier probes would otherwise shift it by millimetres);
         returns (feet targets, joint targets, the gyro at rest at the end)."""
@@ -498,10 +499,9 @@ class CalibrateCom(ScriptedExperiment):
         shift = np.array([p.cop_m - p.com_nominal_m - p.r_tilt[0:2, 0:2] @ dxy for p in poses])
         return fit_com_height(shift, np.array([p.r_tilt[0:2, 2] for p in poses]))
 
-    def _verify(self, ctx: RunContext) -> Iterator[Command]:
+    def _verify(self, ctx: RunContext, ctrl: WheelBalance, offset_estimate_m: np.ndarray) -> Iterator[Command]:
         """Balance on FR–RL for verify_s with the estimated (or nominal) CoM; always back on four feet."""
-        ctrl = self.balance_ctrl
-        offset = self.offset_m if self.p.verify_com == "estimate" else np.zeros(3)
+        offset = offset_estimate_m if self.p.verify_com == "estimate" else np.zeros(3)
         support, lifted = DIAGONALS["FR-RL"]
         q_stance, q_lift = ctrl.stance_for(offset, support, lifted, LIFT_HEIGHT_M)
         yield from self._go(q_stance, SHIFT_S)

@@ -140,11 +140,14 @@ def _xyzw(q_wxyz: np.ndarray) -> dict[str, float]:
     return {"x": float(q_wxyz[1]), "y": float(q_wxyz[2]), "z": float(q_wxyz[3]), "w": float(q_wxyz[0])}
 
 
-def _xyz(v: Sequence[float]) -> dict[str, float]:
+Vector3 = Sequence[float] | np.ndarray  # (3,): a tuple or list, or an array
+
+
+def _xyz(v: Vector3) -> dict[str, float]:
     return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
 
 
-def _transform(t_ns: int, parent: str, child: str, xyz: Sequence[float], q_wxyz: np.ndarray) -> dict[str, Any]:
+def _transform(t_ns: int, parent: str, child: str, xyz: Vector3, q_wxyz: np.ndarray) -> dict[str, Any]:
     return {"timestamp": _stamp(t_ns), "parent_frame_id": parent, "child_frame_id": child,
             "translation": _xyz(xyz), "rotation": _xyzw(q_wxyz)}
 
@@ -175,9 +178,12 @@ class UrdfTree:
             rpy = _floats(origin.get("rpy") if origin is not None else None)
             axis_element = joint.find("axis")
             axis = _floats(axis_element.get("xyz") if axis_element is not None else "1 0 0")
-            self.joints.append(UrdfJoint(joint.get("name", ""), joint.get("type", "fixed"),
-                                         joint.find("parent").get("link", ""), joint.find("child").get("link", ""),
-                                         xyz, rpy_to_quat_wxyz(*rpy), axis / np.linalg.norm(axis)))
+            parent, child = joint.find("parent"), joint.find("child")
+            if parent is None or child is None:
+                raise ValueError(f"URDF joint {joint.get('name')!r}: expected a <parent> and a <child> link")
+            self.joints.append(UrdfJoint(joint.get("name", ""), joint.get("type", "fixed"), parent.get("link", ""),
+                                         child.get("link", ""), xyz, rpy_to_quat_wxyz(*rpy),
+                                         axis / np.linalg.norm(axis)))
         self.inertia_kg_m2: dict[str, np.ndarray] = {}  # per link: about its centre of mass, in the link's axes
         for link in root.findall("link"):
             inertia, origin = link.find("inertial/inertia"), link.find("inertial/origin")
@@ -283,7 +289,7 @@ def _floats(text: str | None) -> np.ndarray:
     return np.array([float(v) for v in text.split()]) if text else np.zeros(3)
 
 
-def _shape(xyz: Sequence[float], q_wxyz: np.ndarray, size_m: Sequence[float],
+def _shape(xyz: Vector3, q_wxyz: np.ndarray, size_m: Vector3,
            rgba: Sequence[float]) -> dict[str, Any]:
     return {"pose": {"position": _xyz(xyz), "orientation": _xyzw(q_wxyz)}, "size": _xyz(size_m),
             "color": dict(zip("rgba", (float(c) for c in rgba)))}
@@ -329,7 +335,9 @@ def world_entities(model: "mujoco.MjModel", t_ns: int) -> list[dict[str, Any]]:
             primitives["cylinders"] = [{**cylinder, "bottom_scale": 1.0, "top_scale": 1.0}]
         else:
             continue
-        entities.append(_entity(t_ns, WORLD_FRAME, f"world/{name}", **primitives))
+        entity = _entity(t_ns, WORLD_FRAME, f"world/{name}")
+        entity.update(primitives)
+        entities.append(entity)
     return entities
 
 
