@@ -46,9 +46,10 @@ from quadcal.backends.hardware.unitree_lowlevel import LOWSTATE_SIZE, MOTOR_OF_J
     sensors_to_lowstate
 from quadcal.backends.mujoco_sim import MujocoBackend
 from quadcal.errors import InputError
-from quadcal.model.standing import standing_start
+from quadcal.model.standing import DROP_ATTITUDE_RANGE_RAD, standing_start
 from quadcal.rotations import rpy_to_quat_wxyz
 from quadcal.profile import Profile
+from quadcal.schema import check_fields, param
 
 STOP_CHECK_S = 0.01  # the longest wait for a command between two looks at should_stop()
 WHEEL_SETPOINT_WAIT_S = 0.002  # the longest wait for a period's wheel setpoints after its LowCmd
@@ -66,17 +67,15 @@ class WorldSetup:
 
     start: Literal["stand", "drop"] = "stand"
     height_m: float = 0.5
-    roll_rad: float = 0.0
-    pitch_rad: float = 0.6
+    roll_rad: float = param(0.0, "--roll", range=DROP_ATTITUDE_RANGE_RAD)
+    pitch_rad: float = param(0.6, "--pitch", range=DROP_ATTITUDE_RANGE_RAD)
     release_after_s: float = 1.2
     scene: SceneSpec | None = None
 
     def validate(self) -> None:
         if not 0.0 <= self.height_m <= 3.0:
             raise InputError(f"--height: expected 0 to 3 m, got {self.height_m:g}")
-        for name, value in (("--roll", self.roll_rad), ("--pitch", self.pitch_rad)):
-            if not -1.2 <= value <= 1.2:
-                raise InputError(f"{name}: expected |angle| ≤ 1.2 rad, got {value:g}")
+        check_fields(self)  # roll and pitch: the drop test's range
         if not 0.0 <= self.release_after_s <= 600.0:
             raise InputError(f"--release-after: expected 0 to 600 s, got {self.release_after_s:g}")
 

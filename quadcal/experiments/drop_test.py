@@ -41,6 +41,7 @@ from quadcal.experiments.base import Experiment, check_seed, RecomputedMetrics, 
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.experiments.trace import Trace
 from quadcal.model.kinematics import RobotKinematics
+from quadcal.model.standing import DROP_ATTITUDE_RANGE_RAD
 from quadcal.rotations import quat_wxyz_to_rpy
 from quadcal.profile import Profile, ProfileFile
 from quadcal.constants import GRAVITY_M_S2
@@ -56,8 +57,8 @@ TRACE_TOPIC = "/drop_test/trace/tick"
 @dataclass(frozen=True)
 class DropTestParams:
     height_m: float = param(0.5, "--height", "Fall height", range=(0.05, 3.0))
-    roll_rad: float = param(0.0, "--roll", "Initial roll offset", range=(-1.2, 1.2))
-    pitch_rad: float = param(0.6, "--pitch", "Initial pitch offset", range=(-1.2, 1.2))
+    roll_rad: float = param(0.0, "--roll", "Initial roll offset", range=DROP_ATTITUDE_RANGE_RAD)
+    pitch_rad: float = param(0.6, "--pitch", "Initial pitch offset", range=DROP_ATTITUDE_RANGE_RAD)
     wheels: bool = param(True, "--no-wheels", "Hold the wheels still: the baseline")
     settle_s: float = param(0.2, None, "Time on the ground after touchdown", range=(0.0, 5.0))
     seed: int = 0  # --seed is every experiment's option (quadcal.cli.common)

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from quadcal.model.kinematics import RobotKinematics
 
 FOOT_RADIUS_M = 0.02  # the foot spheres of models/a1.xml
+DROP_ATTITUDE_RANGE_RAD = (-1.2, 1.2)  # the roll and pitch a drop may start from (drop-test, the emulator's drop)
 
 
 def base_height_m(kin: "RobotKinematics", q_joint_rad: np.ndarray) -> float:
