@@ -216,7 +216,7 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
     """Load the profile (then `adjust_profile` it, e.g. a --sim-payload), claim the run folder, open the
     backend, run, print the summary; a safety stop exits 1, a stop signal 128 + its number. Returns the
     RunOutcome."""
-    from quadcal.backends import open_backend
+    from quadcal.backends import is_simulator, open_backend
     from quadcal.experiments.runner import default_out_dir, run_experiment
 
     hardware = hardware_options()
@@ -225,6 +225,9 @@ def run_and_report(experiment: Any, params: Any, profile_ref: str, backend_name:
         raise InputError("--robot, --can and --dry-run need --backend hardware")
     if backend_name in MODEL_BACKENDS and meta.get(VIDEO_KEY) is not None:
         raise InputError(f"--video needs a robot to render (the {backend_name} backend has none)")
+    disturbances = experiment.disturbances()
+    if disturbances is not None:  # before any backend exists: a robot is never opened for a run it cannot do
+        disturbances.check_backend(backend_name, is_simulator(backend_name))
     profile_file = load_profile_for(profile_ref)
     if adjust_profile is not None:
         profile_file = adjust_profile(profile_file)

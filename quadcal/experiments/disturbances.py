@@ -120,6 +120,11 @@ class Disturbances:
     def active(self) -> bool:
         return self.push.active
 
+    def check_backend(self, backend_name: str, simulator: bool) -> None:
+        """Pushes are a simulator's doing: an InputError when some are scheduled and the backend is not one."""
+        if self.active and not simulator:
+            raise InputError(f"--push-n: pushes need a simulator, the {backend_name} backend cannot push the robot")
+
     def update(self, sim: Simulator, t_s: float, truth: GroundTruth) -> str | None:
         """Start or end a push at run time t_s (s); returns the event to note when one starts."""
         p = self.push

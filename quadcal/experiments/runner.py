@@ -255,9 +255,12 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     (a viewer's sync)."""
     sim = backend if isinstance(backend, Simulator) else None
     disturbances = experiment.disturbances()
-    if disturbances is not None and disturbances.active and sim is None:
-        backend.close()
-        raise InputError(f"--push-n: pushes need a simulator, the {backend.name} backend cannot push the robot")
+    if disturbances is not None:  # (the CLI refuses before it opens the backend; this guards other callers)
+        try:
+            disturbances.check_backend(backend.name, sim is not None)
+        except InputError:
+            backend.close()
+            raise
     out_dir.mkdir(parents=True, exist_ok=True)
     profile = profile_file.profile
     run_meta = {"command": experiment.name, "command_line": command_line, "version": __version__,
