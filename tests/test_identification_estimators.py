@@ -1,0 +1,147 @@
+"""The identification estimators on generated signals whose parameters are known; each generator is written here,
+independently of the estimator it checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadcal.identification.allan import dof_white, fit_noise_terms, overlapping_allan_variance
+from quadcal.identification.friction import fit_coulomb_viscous, fit_spin_down
+from quadcal.identification.readings import difference_noise_std, drift_rate, reading_quantum, start_bias
+from quadcal.identification.timing import cross_correlation_delay_s, fit_first_order_step, quadratic_onset_s
+
+DT_S = 0.001
+
+
+def _imu_like(seed: int, n: int, sigma: float, walk: float, bias0: float = 0.0) -> np.ndarray:
+    """Rate samples b_k + σ e_k with b_0 = bias0 and b_{k+1} = b_k + K √dt ν_k (the IMU model's recurrence)."""
+    rng = np.random.default_rng(seed)
+    steps = walk * np.sqrt(DT_S) * rng.standard_normal(n)
+    bias = bias0 + np.concatenate(([0.0], np.cumsum(steps[:-1])))
+    return bias + sigma * rng.standard_normal(n)
+
+
+def test_allan_variance_matches_cluster_means_by_hand() -> None:
+    """σ²(τ) = ½ mean over overlapping clusters of (ȳ_{j+m} − ȳ_j)², ȳ_j the mean of y_j … y_{j+m−1}."""
+    y = np.random.default_rng(1).standard_normal(200)
+    curve = overlapping_allan_variance(y, 0.01, np.array([1, 3, 7]))
+    for m, avar in zip((1, 3, 7), curve.avar):
+        means = np.array([y[j:j + m].mean() for j in range(200 - m + 1)])
+        diffs = [(means[j + m] - means[j]) ** 2 for j in range(200 - 2 * m + 1)]
+        assert avar == pytest.approx(0.5 * np.mean(diffs), rel=1e-10)
+
+
+def test_white_noise_allan_deviation_falls_as_one_over_root_tau() -> None:
+    """White noise σ per sample: σ²(τ) = σ² τ₀/τ, within the chi-square spread of each point (4σ of its dof)."""
+    sigma = 0.02
+    curve = overlapping_allan_variance(_imu_like(2, 100_000, sigma, 0.0), DT_S)
+    expected = sigma ** 2 * DT_S / curve.tau_s
+    spread = 4.0 * np.sqrt(2.0 / dof_white(curve.n, curve.m))
+    assert np.all(np.abs(curve.avar / expected - 1.0) < spread)
+
+
+def test_noise_density_and_walk_recovered_with_intervals() -> None:
+    """N = σ√τ₀ within 2 % and K within 30 % on one record; N's interval covers the truth in ≥ 90 % of records."""
+    sigma, walk = 0.01, 2e-4
+    density = sigma * np.sqrt(DT_S)
+    terms = fit_noise_terms(overlapping_allan_variance(_imu_like(3, 120_000, sigma, walk), DT_S))
+    assert terms.white_density.value == pytest.approx(density, rel=0.02)
+    assert terms.bias_walk.value == pytest.approx(walk, rel=0.3)
+    covered_n, walks = 0, []
+    for seed in range(100, 160):
+        t = fit_noise_terms(overlapping_allan_variance(_imu_like(seed, 40_000, sigma, walk), DT_S))
+        covered_n += t.white_density.contains(density)
+        walks.append(t.bias_walk.value)
+    assert covered_n / 60 >= 0.9
+    assert np.median(walks) == pytest.approx(walk, rel=0.15)
+
+
+def test_start_bias_and_drift_within_their_intervals() -> None:
+    """The bias at the start and the integrated drift rate recover b_0 inside their 95 % intervals in ≥ 90 %."""
+    sigma, walk, bias0 = 0.01, 2e-4, 0.004
+    density = sigma * np.sqrt(DT_S)
+    hits_bias = hits_drift = 0
+    for seed in range(40):
+        y = _imu_like(seed, 30_000, sigma, walk, bias0)
+        hits_bias += start_bias(y, DT_S, density, walk).contains(bias0)
+        angle = np.concatenate(([0.0], np.cumsum(y) * DT_S))
+        hits_drift += drift_rate(angle, DT_S, density, walk).contains(bias0)
+    assert hits_bias / 40 >= 0.9 and hits_drift / 40 >= 0.9
+
+
+def test_difference_noise_on_a_slow_trend_with_quantization() -> None:
+    """σ of white noise on a slow sine, read on a grid h < σ: within 2 %, and the grid step found exactly."""
+    rng = np.random.default_rng(5)
+    t = np.arange(50_000) * DT_S
+    h, sigma = 0.036, 0.05
+    x = h * np.rint((0.3 * np.sin(0.5 * t) + sigma * rng.standard_normal(t.size)) / h)
+    q = reading_quantum(x)
+    assert q == pytest.approx(h, rel=1e-9)
+    est = difference_noise_std(x, q)
+    assert est.value == pytest.approx(sigma, rel=0.02)
+    assert est.contains(sigma)
+    assert reading_quantum(np.full(10, 0.25)) is None
+
+
+def test_coulomb_viscous_fit_on_plateaus() -> None:
+    """τ = 0.2 sign v + 0.01 v + 0.3 with 5 mN·m noise on 16 plateaus: all three inside their intervals, close."""
+    rng = np.random.default_rng(6)
+    v = np.concatenate((np.linspace(0.2, 3.0, 8), -np.linspace(0.2, 3.0, 8)))
+    tau = 0.2 * np.sign(v) + 0.01 * v + 0.3 + 0.005 * rng.standard_normal(v.size)
+    fit = fit_coulomb_viscous(v, tau)
+    assert fit.coulomb_nm.contains(0.2) and fit.viscous_nm_s_per_rad.contains(0.01) and fit.offset_nm.contains(0.3)
+    assert fit.coulomb_nm.value == pytest.approx(0.2, rel=0.03)
+    with pytest.raises(ValueError, match="each way"):
+        fit_coulomb_viscous(np.abs(v), tau)
+
+
+def test_spin_down_on_an_integrated_coast() -> None:
+    """I ω̇ = −f − b ω integrated finely from 30 rad/s to near rest, read at 10 ms with noise: f and b within
+    5 %, f inside its interval in ≥ 90 % of noise draws."""
+    inertia, f, b = 2e-3, 0.005, 1e-4
+    dt = 1e-4
+    omega, t, w = [], [], 30.0
+    for k in range(int(9.0 / dt)):
+        if k % 100 == 0:
+            t.append(k * dt)
+            omega.append(w)
+        w += dt * (-f - b * w) / inertia
+    covered = 0
+    for seed in range(20):
+        noisy = np.array(omega) + 0.01 * np.random.default_rng(seed).standard_normal(len(omega))
+        fit = fit_spin_down(np.array(t), noisy, inertia, 0.2)
+        assert fit.coulomb_nm.value == pytest.approx(f, rel=0.05)
+        assert fit.viscous_nm_s_per_rad.value == pytest.approx(b, rel=0.05)
+        covered += fit.coulomb_nm.contains(f)
+    assert covered >= 18
+
+
+def test_cross_correlation_delay_between_samples() -> None:
+    """A smooth random signal delayed by 2.4 samples (exact band-limited shift): recovered within 0.1 sample."""
+    rng = np.random.default_rng(8)
+    n = 4096
+    spectrum = np.fft.rfft(rng.standard_normal(n))
+    freq = np.fft.rfftfreq(n)
+    spectrum[freq > 0.1] = 0.0
+    u = np.fft.irfft(spectrum, n)
+    y = np.fft.irfft(spectrum * np.exp(-2j * np.pi * freq * 2.4), n)
+    assert cross_correlation_delay_s(u, y, DT_S, 20) == pytest.approx(2.4 * DT_S, abs=0.1 * DT_S)
+
+
+def test_quadratic_onset_finer_than_a_sample() -> None:
+    """y = ½ a (t − 3.3 ms)² after the onset, quantized to 4.2e-5: the onset within 0.1 ms from 1 kHz samples."""
+    t = np.arange(1, 15) * DT_S + 3 * DT_S
+    y = 0.5 * 200.0 * np.clip(t - 3.3e-3, 0.0, None) ** 2
+    quantized = 4.2e-5 * np.rint(y / 4.2e-5)
+    assert quadratic_onset_s(t, quantized, 0.0) == pytest.approx(3.3e-3, abs=1e-4)
+
+
+def test_first_order_lag_bandwidth() -> None:
+    """y = 2 (1 − exp(−800 (t − 1 ms))) sampled at 0.1 ms with noise: b within 3 %, inside its interval."""
+    t = np.arange(11, 60) * 1e-4
+    y = 2.0 * (1.0 - np.exp(-800.0 * (t - 1e-3))) + 1e-3 * np.random.default_rng(9).standard_normal(t.size)
+    fit = fit_first_order_step(t, y, 2.0)
+    assert fit.bandwidth_rad_s.value == pytest.approx(800.0, rel=0.03)
+    assert fit.bandwidth_rad_s.contains(800.0)
+    assert fit.start_s == pytest.approx(1e-3, abs=2e-5)
