@@ -5,6 +5,7 @@
     name: <input>_calibrated
     mass_properties: {com_offset_in_base_m: [...], inertia_kgm2: [...]}   # only the identified keys
     sensors: {foot_force: {scale_raw_per_n: [...], offset_raw: [...], valid_max_n: [...]}}   # calibrate-feet
+    simulation: {imu: {...}, encoders: {...}, joint_actuators: {...}}   # identify-sensors, identify-actuators
     provenance: {command, command_line, run_folder, date_utc, input_profile, identified, uncertainty}
 
 The file names no absolute path of the machine (run_folder too is relative to it), so a folder holding the
@@ -48,22 +49,27 @@ def inherits_ref(source_path: Path, profile_path: Path) -> str:
 
 def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: dict[str, list[float]],
                              provenance_strings: dict[str, str],
-                             foot_force: dict[str, list[float]] | None = None) -> ProfileFile:
+                             foot_force: dict[str, list[float]] | None = None,
+                             simulation: dict[str, dict[str, float]] | None = None) -> ProfileFile:
     """Write the calibrated profile to `path` (refusing to overwrite the input) and load it back: the identified
-    mass_properties keys, and sensors.foot_force's keys when given."""
+    mass_properties keys, sensors.foot_force's keys and simulation's sub-section keys when given."""
     path = Path(path)
     if path.exists() and path.resolve() == source.path.resolve():
         raise InputError(f"--write-profile {path}: refusing to overwrite the input profile")
     doc: dict[str, Any] = {
         "inherits": inherits_ref(source.path, path),
         "name": f"{source.profile.name}_calibrated",
-        "description": f"{source.profile.name} with {'foot sensors' if foot_force else 'mass properties'} "
+        "description": f"{source.profile.name} with "
+                       f"{'foot sensors' if foot_force else 'a fitted simulator' if simulation else 'mass properties'} "
                        f"from quadcal {provenance_strings['command']}",
     }
     if mass_properties:
         doc["mass_properties"] = {k: _rounded(v) for k, v in mass_properties.items()}
     if foot_force:
         doc["sensors"] = {"foot_force": {k: _rounded(v) for k, v in foot_force.items()}}
+    if simulation:
+        doc["simulation"] = {section: {k: _rounded([v])[0] for k, v in keys.items()}
+                             for section, keys in simulation.items()}
     doc["provenance"] = dict(provenance_strings)
     _dump(path, doc, provenance_strings)
     try:

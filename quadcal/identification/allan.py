@@ -68,6 +68,12 @@ def octave_cluster_sizes(n: int) -> np.ndarray:
     return 2 ** np.arange(int(np.log2(top)) + 1)
 
 
+def mean_curve(curves: list[AllanCurve]) -> AllanCurve:
+    """The average of curves of one length and period (independent axes pooled: pass copies=len to the fit)."""
+    first = curves[0]
+    return AllanCurve(first.tau_s, np.mean([c.avar for c in curves], axis=0), first.m, first.n, first.dt_s)
+
+
 def overlapping_allan_variance(rate: np.ndarray, dt_s: float, m: np.ndarray | None = None) -> AllanCurve:
     """The module docstring's σ²(τ) of a 1-D rate signal sampled every dt_s, at cluster sizes m (default octaves)."""
     y = np.asarray(rate, dtype=float)
@@ -101,23 +107,29 @@ def dof_walk(n: int, m: np.ndarray) -> np.ndarray:
             / (big_n - 3.0) ** 2)
 
 
-def _terms(curve: AllanCurve, white_sq: float, walk_sq: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(c_W, c_K, ν) at each τ of the curve for the given N², K²."""
+def _terms(curve: AllanCurve, white_sq: float, walk_sq: float, copies: int
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(c_W, c_K, ν) at each τ of the curve for the given N², K², with `copies` independent curves averaged."""
     c_w = white_sq / curve.tau_s
     c_k = walk_sq * curve.tau_s / 3.0
-    nu_w, nu_k = dof_white(curve.n, curve.m), dof_walk(curve.n, curve.m)
+    nu_w, nu_k = copies * dof_white(curve.n, curve.m), copies * dof_walk(curve.n, curve.m)
     denominator = c_w ** 2 / nu_w + c_k ** 2 / nu_k
     nu = np.where(denominator > 0.0, (c_w + c_k) ** 2 / np.where(denominator > 0.0, denominator, 1.0), nu_w)
     return c_w, c_k, nu
 
 
-def fit_noise_terms(curve: AllanCurve) -> NoiseTerms:
+def fit_noise_terms(curve: AllanCurve, copies: int = 1) -> NoiseTerms:
     """N and K with 95 % intervals (module docstring), and the flicker floor.
 
     The shares come from a non-negative least-squares fit of N²/τ + K²τ/3 to σ̂²(τ), each point weighted by its
-    standard deviation √(2/ν) σ²(τ) (refined three times, weights and ν from the previous fit)."""
+    standard deviation √(2/ν) σ²(τ) (refined three times, weights and ν from the previous fit). A constant signal
+    has every term 0, exactly. `copies` independent curves averaged into this one (`mean_curve`, e.g. three axes)
+    multiply every ν by that number."""
+    if curve.avar.max() == 0.0:
+        zero = Estimate(0.0, 0.0, 0.0)
+        return NoiseTerms(zero, zero, 0.0, float(curve.tau_s[0]), float(curve.tau_s[-1]))
     design = np.column_stack((1.0 / curve.tau_s, curve.tau_s / 3.0))
-    nu = dof_white(curve.n, curve.m)
+    nu = copies * dof_white(curve.n, curve.m)
     model = curve.avar
     coef = np.zeros(2)
     for _ in range(4):
@@ -125,9 +137,8 @@ def fit_noise_terms(curve: AllanCurve) -> NoiseTerms:
         # favours the points that came out low, and biases the fit.
         weight = np.sqrt(nu / 2.0) / model
         coef, _ = nnls(design * weight[:, None], curve.avar * weight)
-        c_w, c_k, nu = _terms(curve, coef[0], coef[1])
+        c_w, c_k, nu = _terms(curve, coef[0], coef[1], copies)
         model = np.maximum(c_w + c_k, np.finfo(float).tiny)
-    c_w, c_k, nu = _terms(curve, coef[0], coef[1])
     white = _read_term(curve, c_w, c_k, nu, scale=curve.tau_s)
     walk = _read_term(curve, c_k, c_w, nu, scale=3.0 / curve.tau_s)
     return NoiseTerms(white_density=white[0], bias_walk=walk[0],
@@ -138,9 +149,15 @@ def fit_noise_terms(curve: AllanCurve) -> NoiseTerms:
 def _read_term(curve: AllanCurve, own: np.ndarray, other: np.ndarray, nu: np.ndarray,
                scale: np.ndarray) -> tuple[Estimate, float]:
     """A term's √(scale·(σ̂² − other)) at the τ where its relative variance 2/(ν s²) is least, with the chi-square
-    interval; where the fit gives the term no share, the smallest τ's reading (value 0 allowed)."""
+    interval. A term the fit gives no share is 0, its upper bound the least over τ of √(scale·(upper σ² − other))
+    (all of σ² there that the other term leaves)."""
     share = own / np.maximum(own + other, np.finfo(float).tiny)
-    j = int(np.argmax(nu * share ** 2)) if share.max() > 0.0 else 0
+    if share.max() == 0.0:
+        bounds = [(variance_interval(float(a), float(v))[1] - o) * sc
+                  for a, v, o, sc in zip(curve.avar, nu, other, scale)]
+        j = int(np.argmin(bounds))
+        return Estimate(0.0, 0.0, float(np.sqrt(max(bounds[j], 0.0)))), float(curve.tau_s[j])
+    j = int(np.argmax(nu * share ** 2))
     lo, hi = variance_interval(float(curve.avar[j]), float(nu[j]))
     values = np.array([curve.avar[j] - other[j], lo - other[j], hi - other[j]]) * scale[j]
     v, lo_v, hi_v = np.sqrt(np.maximum(values, 0.0))
