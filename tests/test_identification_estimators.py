@@ -130,11 +130,12 @@ def test_cross_correlation_delay_between_samples() -> None:
 
 
 def test_quadratic_onset_finer_than_a_sample() -> None:
-    """y = ½ a (t − 3.3 ms)² after the onset, quantized to 4.2e-5: the onset within 0.1 ms from 1 kHz samples."""
-    t = np.arange(1, 15) * DT_S + 3 * DT_S
-    y = 0.5 * 200.0 * np.clip(t - 3.3e-3, 0.0, None) ** 2
+    """y = y₀ + ½ a (t − 3.3 ms)² after the onset, a = 72 rad/s², quantized to 4.2e-5 rad (the A1 encoder):
+    the onset within 0.1 ms from the 1 kHz samples of the first 6 ms."""
+    t = np.arange(4, 10) * DT_S
+    y = 0.2 + 0.5 * 72.0 * (t - 3.3e-3) ** 2
     quantized = 4.2e-5 * np.rint(y / 4.2e-5)
-    assert quadratic_onset_s(t, quantized, 0.0) == pytest.approx(3.3e-3, abs=1e-4)
+    assert quadratic_onset_s(t, quantized) == pytest.approx(3.3e-3, abs=1e-4)
 
 
 def test_first_order_lag_bandwidth() -> None:

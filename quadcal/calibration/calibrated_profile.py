@@ -50,7 +50,7 @@ def inherits_ref(source_path: Path, profile_path: Path) -> str:
 def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: dict[str, list[float]],
                              provenance_strings: dict[str, str],
                              foot_force: dict[str, list[float]] | None = None,
-                             simulation: dict[str, dict[str, float]] | None = None) -> ProfileFile:
+                             simulation: dict[str, dict[str, float | list[float]]] | None = None) -> ProfileFile:
     """Write the calibrated profile to `path` (refusing to overwrite the input) and load it back: the identified
     mass_properties keys, sensors.foot_force's keys and simulation's sub-section keys when given."""
     path = Path(path)
@@ -68,7 +68,8 @@ def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: d
     if foot_force:
         doc["sensors"] = {"foot_force": {k: _rounded(v) for k, v in foot_force.items()}}
     if simulation:
-        doc["simulation"] = {section: {k: _rounded([v])[0] for k, v in keys.items()}
+        doc["simulation"] = {section: {k: _rounded(v) if isinstance(v, list) else _rounded([v])[0]
+                                       for k, v in keys.items()}
                              for section, keys in simulation.items()}
     doc["provenance"] = dict(provenance_strings)
     _dump(path, doc, provenance_strings)

@@ -65,6 +65,8 @@ EXPERIMENTS: dict[str, ExperimentEntry] = {e.name: e for e in (
            "Find the CoM by bisection on two feet; write a calibrated profile."),
     _entry("calibrate-feet", "calibrate_feet", "CalibrateFeet",
            "Calibrate the raw foot sensors (offset, scale) on three and four feet; write a calibrated profile."),
+    _entry("identify-actuators", "identify_actuators", "IdentifyActuators",
+           "Measure leg joint friction, motor strength and latency on a stand; write a fitted simulator profile."),
     _entry("identify-sensors", "identify_sensors", "IdentifySensors",
            "Measure IMU and joint-sensor noise and biases on a stand; write a fitted simulator profile."),
     _entry("excite-inertia", "excite_inertia", "ExciteInertia",

@@ -6,9 +6,10 @@ sample; a parabola through r(k*−1), r(k*), r(k*+1) places the peak between sam
     d = (k* + (r₋ − r₊) / (2 (r₋ − 2 r₀ + r₊))) dt.
 
 Step onset of a second-order response: after a step in force at t_d, a mass at rest moves as
-y(t) = y₀ + ½ a (t − t_d)² for small t − t_d. With y₀ known from before the step, √(y − y₀) is linear in t,
-√(2/a)·√|y − y₀| = t − t_d, so a straight line through (t, √|y − y₀|) over the early samples crosses zero at t_d
-(a resolution finer than the sample period).
+y(t) = y₀ + ½ a (t − t_d)² for small t − t_d: a parabola whose vertex (zero velocity) is the onset. A
+least-squares parabola y = A t² + B t + C through the early samples after the onset gives t_d = −B/(2A), a
+resolution finer than the sample period; fitting y itself, not √(y − y₀), keeps a quantized reading's rounding
+from weighing most where the motion is smallest.
 
 First-order lag: y(t) = u (1 − exp(−b (t − t₀))) for a step of size u at t₀, so ln(1 − y/u) = −b (t − t₀):
 b and t₀ from a least-squares line over the samples where 1 − y/u is above `floor` (below it, noise dominates
@@ -42,18 +43,17 @@ def cross_correlation_delay_s(u: np.ndarray, y: np.ndarray, dt_s: float, max_lag
     return (k + (0.5 * (minus - plus) / curvature if curvature < 0.0 else 0.0)) * dt_s
 
 
-def quadratic_onset_s(t_s: np.ndarray, y: np.ndarray, y0: float) -> float:
-    """t_d of the module docstring from samples (t, y) after the onset, early enough that the motion is still
-    quadratic (at least two with y ≠ y₀)."""
+def quadratic_onset_s(t_s: np.ndarray, y: np.ndarray) -> float:
+    """t_d of the module docstring from three or more samples (t, y) after the onset, early enough that the
+    motion is still quadratic."""
     t = np.asarray(t_s, dtype=float)
-    root = np.sqrt(np.abs(np.asarray(y, dtype=float) - y0))
-    moved = root > 0.0
-    if moved.sum() < 2:
-        raise ValueError("quadratic_onset_s: needs two or more samples that have moved")
-    slope, intercept = np.polyfit(t[moved], root[moved], 1)
-    if slope <= 0.0:
-        raise ValueError("quadratic_onset_s: the response does not grow")
-    return float(-intercept / slope)
+    if t.size < 3:
+        raise ValueError("quadratic_onset_s: needs three or more samples after the onset")
+    t_ref = t[0]
+    a, b, _ = np.polyfit(t - t_ref, np.asarray(y, dtype=float), 2)
+    if a == 0.0:
+        raise ValueError("quadratic_onset_s: the response does not accelerate")
+    return float(t_ref - b / (2.0 * a))
 
 
 @dataclass(frozen=True)

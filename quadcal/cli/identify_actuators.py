@@ -1,0 +1,71 @@
+"""`quadcal identify-actuators`: per leg joint, Coulomb and viscous friction, motor strength and latency on a
+stand; writes a calibrated profile whose `simulation:` section holds the fitted values. `--dry-run` prints the
+plan (every phase and its robot-clock time) and opens no backend."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from quadcal.cli.calibrate_com import check_write_profile, echo_result, write_profile_option
+from quadcal.cli.common import experiment_options, hardware_options, run_and_report
+from quadcal.cli.params_options import params_from_options, params_options
+from quadcal.errors import QuadcalError
+from quadcal.experiments.identify_actuators import IdentifyActuatorsParams
+
+METHODS = {
+    "coulomb_friction_nm": "velocity sweeps both ways and torque steps per joint, one least-squares fit of "
+                           "strength, Coulomb and viscous friction (t intervals); the mean over the joints, "
+                           "t interval from their spread",
+    "viscous_friction_nm_s_per_rad": "as coulomb_friction_nm",
+    "strength_scale_range": "the span of the joints' fitted strengths (the torque delivered per torque commanded); "
+                            "the interval spans their 95 % intervals",
+    "command_latency_s": "onset of the motion after each torque step (a quadratic fit, finer than a tick), mean "
+                         "over the joints, less the profile's state_latency_s (the two links are not separable)",
+}
+
+
+def _number(value: float | list[float]) -> str:
+    return f"[{', '.join(f'{v:.6g}' for v in value)}]" if isinstance(value, list) else f"{value:.6g}"
+
+
+@click.command("identify-actuators")
+@experiment_options
+@params_options(IdentifyActuatorsParams)
+@write_profile_option
+def identify_actuators(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
+                       write_profile: Path | None, force: bool, **options: Any) -> None:
+    """On a stand, feet off the ground: sweep and step each joint; fit friction, strength and latency.
+    With --dry-run, print the plan only."""
+    from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
+    from quadcal.experiments.identify_actuators import IdentifyActuators, plan
+    from quadcal.profile import load_profile
+
+    params = params_from_options(IdentifyActuatorsParams, options, seed=seed)
+    if hardware_options().dry_run:
+        rows = plan(params)
+        params.validate(load_profile(profile_ref).profile)
+        for joint, what, seconds in rows:
+            click.echo(f"{joint:9s} {seconds:6.2f} s  {what}")
+        click.echo(f"total {sum(s for _, _, s in rows):.1f} s of robot clock")
+        return
+    check_write_profile(write_profile, profile_ref, force)
+    outcome = run_and_report(IdentifyActuators(params), params, profile_ref, backend, out, as_json)
+    metrics = outcome.summary["metrics"]
+    if metrics["failure"]:
+        raise QuadcalError(f"actuator identification failed: {metrics['failure']} (log kept in {outcome.out_dir})")
+    source = load_profile(profile_ref)
+    values = {s: keys for s, keys in metrics["profile"].items() if s != "measured_latency_s"}
+    path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
+    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
+    lines = {f"simulation.{s}.{k}": f"{_number(est['value'])} (95 % interval {est['lo']:.6g} to {est['hi']:.6g}); "
+                                    f"{METHODS[k]}; joints {', '.join(metrics['joints'])}"
+             for s, keys in values.items() for k, est in keys.items()}
+    prov = provenance("identify-actuators", outcome.out_dir, source, ", ".join(lines),
+                      "95 % intervals and methods: the simulation.* lines of this provenance", path)
+    written = write_calibrated_profile(path, source, {}, {**prov, **lines},
+                                       simulation={s: {k: est["value"] for k, est in keys.items()}
+                                                   for s, keys in values.items()})
+    echo_result(f"calibrated profile: {written.path}", as_json)

@@ -1,0 +1,527 @@
+"""Leg actuator identification on a stand (trunk fixed and level, feet off the ground): per joint, Coulomb and
+viscous friction, motor strength and the command-to-motion latency. The other joints are held by the motor
+boards' PD at the stand pose; the joint under test is driven by torque alone (kp = kd = 0), so the torque it gets
+is the motor strength s times the torque commanded, whatever the link's latency (a PD on the board would act
+on a stale q_des and bias the torque by kp·v·latency).
+
+Per joint j, from its stand angle q₀ (all within the profile's limits, through the one safety layer):
+1. velocity sweeps: for each speed v, across [q₀ − r, q₀ + r] at +v and back at −v, the torque from this
+   experiment's own PD on the measured q, dq (sent as feed-forward). Each pass's steady part is one plateau:
+   the mean torque τ̄ sent one latency before each sample (what moved it), speed v̄;
+2. torque steps: from rest at q₀ ∓ r, a constant torque u = g(q) ± (F̂ + I a) toward the far side for STEP_S
+   (F̂ the sweeps' friction, a two accelerations), then the board's PD brakes and holds. A quadratic fit of q
+   over the step gives the mean acceleration ā; the onset of the motion (quadcal.identification.timing) after
+   the tick that sent the step is the command-to-motion latency (command link + state link + compute).
+
+Every plateau and step is one row of one least-squares fit of (s, F_c, b):
+
+    plateau:  s τ̄ − F_c sign v̄ − b v̄ = ḡ          step:  s ū − F_c sign v̄ − b v̄ = I ā + ḡ
+
+where ḡ is the model torque of the plateau's motion (gravity; Coriolis) and I ā stands for M_j·q̈ + c_j(q, q̇)
+of every joint's motion over the step (quadratic fits of each joint's q: the held joints yield a little to the
+reaction), both from the profile's model with the trunk fixed (MuJoCo's mass matrix, rotor armature included,
+and bias force). The steps give s its leverage: their inertial torque is several times the friction.
+
+Uses only SensorState. Ground truth (a Simulator only, in metrics): the simulated joints' friction and the drawn
+motor strengths (the profile's `simulation.joint_actuators`, the summary's `sim.draw`), and the link latencies
+(`sim.timing`), as `X_true` beside each estimate `X`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadcal.backends.base import TimedPlant
+from quadcal.calibration.motion import JointMove
+from quadcal.errors import InputError, SolverFailed
+from quadcal.experiments.base import Experiment, RunContext, check_seed
+from quadcal.experiments.identify_sensors import STAND_HEIGHT_M, STAND_SCENE, stand_start
+from quadcal.identification.estimate import Estimate, t_estimate
+from quadcal.identification.friction import least_squares
+from quadcal.identification.timing import quadratic_onset_s
+from quadcal.profile import Profile, ProfileFile
+from quadcal.record.targets import Target
+from quadcal.robot import JOINT_NAMES, N_JOINTS, Command, SceneSpec, SensorState, StartPose
+from quadcal.schema import check_fields, param
+
+MOVE_S = 0.6              # a smooth move between test poses
+REST_S = 0.3              # still before a sweep pass or a step
+RAMP_S = 0.05             # a sweep's reference reaches its speed evenly over this,
+SETTLE_S = 0.05           # the tracking settles over this after it,
+END_FRACTION = 0.05       # and the pass's last 5 % is not steady either (the stop follows)
+MIN_PLATEAU_SAMPLES = 50
+STEP_S = 0.1              # how long a torque step drives the joint
+BRAKE_S = 0.3             # the board's PD stops the joint and holds
+ONSET_WINDOW_S = 0.006    # after the step is sent: the motion is still quadratic (speed-dependent terms small)
+STEP_TRAVEL = 1.2         # a step's full-torque travel, in units of the sweep half-range r (within 2r)
+TRACK_KP_NM_PER_RAD = 60.0
+TRACK_KD_NM_S_PER_RAD = 2.0
+FRICTION_LIMIT = 0.10     # the issue's targets: Coulomb friction and strength within 10 %,
+VISCOUS_LIMIT = 0.20      # viscous within 20 %,
+LATENCY_LIMIT_S = 0.5e-3  # latency within 0.5 ms,
+COVERAGE_LIMIT = 0.90     # the truth inside the 95 % interval for ≥ 90 % of the estimates
+
+
+@dataclass(frozen=True)
+class IdentifyActuatorsParams:
+    joints: tuple[str, ...] = param((), "--joint", "A joint to identify (repeatable; default all 12), e.g. FR_calf")
+    speeds_rad_s: tuple[float, ...] = param((0.5, 1.0, 2.0, 3.0), "--speed", "Sweep speeds (repeatable)",
+                                            range=(0.1, 6.0), unit="rad/s")
+    half_range_rad: float = param(0.3, "--half-range", "Sweep and step travel each side of the stand angle",
+                                  range=(0.1, 0.5), unit="rad")
+    seed: int = 0  # --seed is every experiment's option (quadcal.cli.common)
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        unknown = [j for j in self.joints if j not in JOINT_NAMES]
+        if unknown:
+            raise InputError(f"--joint: unknown joint {unknown[0]!r}; expected one of {', '.join(JOINT_NAMES)}")
+        if len(self.speeds_rad_s) < 2:
+            raise InputError(f"--speed: expected two or more sweep speeds, got {len(self.speeds_rad_s)}")
+        check_seed(self.seed)
+
+    @property
+    def joint_indices(self) -> tuple[int, ...]:
+        return tuple(JOINT_NAMES.index(j) for j in self.joints) if self.joints else tuple(range(N_JOINTS))
+
+    def validate(self, profile: Profile) -> None:
+        """Every test pose inside the profile's joint ranges (not their margins)."""
+        lim = profile.limits
+        lo = np.array([lim.hip_rad[0], lim.thigh_rad[0], lim.calf_rad[0]] * 4)
+        hi = np.array([lim.hip_rad[1], lim.thigh_rad[1], lim.calf_rad[1]] * 4)
+        q0 = np.tile(profile.gains.stand_q_rad, 4)
+        for j in self.joint_indices:
+            if q0[j] - self.half_range_rad < lo[j] or q0[j] + self.half_range_rad > hi[j]:
+                raise InputError(f"--half-range {self.half_range_rad:g}: {JOINT_NAMES[j]} would leave its range "
+                                 f"[{lo[j]:.3f}, {hi[j]:.3f}] rad from its stand angle {q0[j]:.3f}")
+
+
+def sweep_duration_s(travel_rad: float, speed_rad_s: float) -> float:
+    """A pass's time: the travel at speed plus half the even ramp up to it."""
+    return travel_rad / speed_rad_s + 0.5 * RAMP_S
+
+
+def plan(params: IdentifyActuatorsParams) -> list[tuple[str, str, float]]:
+    """(joint, what, robot-clock seconds) of every phase, in order: what --dry-run prints."""
+    r = params.half_range_rad
+    rows = []
+    for j in params.joint_indices:
+        name = JOINT_NAMES[j]
+        rows.append((name, f"move to {r:g} rad below its stand angle", MOVE_S))
+        for v in params.speeds_rad_s:
+            rows.append((name, f"sweep ±{v:g} rad/s over {2 * r:g} rad, there and back",
+                         2 * (REST_S + sweep_duration_s(2 * r, v))))
+        for direction in ("up", "down"):
+            if direction == "down":
+                rows.append((name, f"move to {r:g} rad above its stand angle", MOVE_S))
+            for level in ("full", "half"):
+                rows.append((name, f"torque step {direction} ({level} acceleration), brake, return",
+                             REST_S + STEP_S + BRAKE_S + MOVE_S))
+        rows.append((name, "return to the stand angle", MOVE_S))
+    return rows
+
+
+class StandModel:
+    """The profile's model with the trunk fixed level on the stand: each joint's inertia M_jj(q) and the torque
+    that holds the legs against gravity (MuJoCo's bias force at zero velocity)."""
+
+    def __init__(self, profile: Profile):
+        import mujoco
+
+        from quadcal.model.builder import MJCF_JOINT_NAMES, robot_xml
+
+        self._mj = mujoco
+        self.model = mujoco.MjModel.from_xml_string(robot_xml(profile, truth=False))
+        self.data = mujoco.MjData(self.model)
+        ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in MJCF_JOINT_NAMES]
+        self._qadr = self.model.jnt_qposadr[ids]
+        self._vadr = self.model.jnt_dofadr[ids]
+        self._full = np.zeros((self.model.nv, self.model.nv))
+
+    def at(self, q_joint_rad: np.ndarray, joint: int) -> tuple[float, float]:
+        """(M_jj kg·m², holding torque N·m) of `joint` at the legs' angles q."""
+        self._forward(q_joint_rad, np.zeros(N_JOINTS))
+        v = self._vadr[joint]
+        return float(self._full[v, v]), float(self.data.qfrc_bias[v])
+
+    def torque_nm(self, q_joint_rad: np.ndarray, dq_rad_s: np.ndarray, ddq_rad_s2: np.ndarray, joint: int) -> float:
+        """The torque `joint` needs for the legs' motion (q, q̇, q̈): M_j·q̈ + c_j(q, q̇), gravity and Coriolis in c,
+        no friction (the fit's unknowns)."""
+        self._forward(q_joint_rad, dq_rad_s)
+        v = self._vadr[joint]
+        return float(self._full[v, self._vadr] @ ddq_rad_s2 + self.data.qfrc_bias[v])
+
+    def _forward(self, q_joint_rad: np.ndarray, dq_rad_s: np.ndarray) -> None:
+        d = self.data
+        d.qpos[:] = self.model.qpos0
+        d.qpos[0:7] = (0.0, 0.0, STAND_HEIGHT_M, 1.0, 0.0, 0.0, 0.0)
+        d.qpos[self._qadr] = q_joint_rad
+        d.qvel[:] = 0.0
+        d.qvel[self._vadr] = dq_rad_s
+        self._mj.mj_forward(self.model, d)
+        self._mj.mj_fullM(self.model, d, self._full)
+
+
+@dataclass
+class _Pass:
+    """One sweep pass's or torque step's samples: time, q, commanded torque of the joint, and all joints' q."""
+
+    kind: str                # "plateau" | "step"
+    t_s: list[float] = field(default_factory=list)
+    q_rad: list[float] = field(default_factory=list)
+    tau_nm: list[float] = field(default_factory=list)
+    q_all: list[np.ndarray] = field(default_factory=list)
+    t_sent_all_s: list[float] = field(default_factory=list)  # a sweep: every tick's time and torque sent,
+    tau_sent_all_nm: list[float] = field(default_factory=list)  # to align the torque with the motion it caused
+    t_sent_s: float = 0.0    # a step: the tick that sent it
+    q_before_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class JointFit:
+    strength: Estimate
+    coulomb_nm: Estimate
+    viscous_nm_s_per_rad: Estimate
+    latency_s: Estimate
+    rows: int
+
+
+class IdentifyActuators(Experiment):
+    name = "identify-actuators"
+
+    def __init__(self, params: IdentifyActuatorsParams):
+        self.p = params
+        # The procedure ends itself (done()); this limit only guards against a bug, with a margin.
+        self.max_duration_s = 1.2 * sum(d for _, _, d in plan(params)) + 5.0
+        self.finished = False
+        self._script: Iterator[Command] | None = None
+        self.passes: dict[int, list[_Pass]] = {}
+        self.fits: dict[int, JointFit] = {}
+        self.failure: str | None = None
+
+    def start_pose(self, profile_file: ProfileFile) -> StartPose:
+        return stand_start(profile_file)
+
+    def scene(self) -> SceneSpec | None:
+        return STAND_SCENE
+
+    def setup(self, ctx: RunContext) -> None:
+        self.wall0 = time.perf_counter()
+        self.model = StandModel(ctx.profile)
+        g = ctx.profile.gains
+        self.q_stand = np.tile(g.stand_q_rad, 4).astype(float)
+        self.kp, self.kd = g.joint_kp_nm_per_rad, g.joint_kd_nm_s_per_rad
+        self.n_wheels = ctx.backend.n_wheels
+        self.q_des = self.q_stand.copy()
+
+    # --- the runner's hooks ------------------------------------------------------------------------
+    def step(self, ctx: RunContext, state: SensorState) -> Command:
+        self.state = state
+        if self._script is None:
+            self._script = self._procedure()
+        try:
+            return next(self._script)
+        except StopIteration:
+            self.finished = True
+            return self._hold()
+
+    def done(self, ctx: RunContext, state: SensorState) -> bool:
+        return self.finished
+
+    # --- motion primitives -------------------------------------------------------------------------
+    def _hold(self, dq_des: np.ndarray | None = None) -> Command:
+        cmd = Command.joint_pd(self.q_des, self.kp, self.kd, self.n_wheels)
+        if dq_des is not None:
+            cmd.dq_des_rad_s[:] = dq_des
+        return cmd
+
+    def _torque_on(self, joint: int, tau_nm: float) -> Command:
+        """The board's PD on every joint but `joint`, which gets tau_nm alone."""
+        cmd = self._hold()
+        cmd.kp_nm_per_rad[joint] = cmd.kd_nm_s_per_rad[joint] = 0.0
+        cmd.tau_joint_nm[joint] = tau_nm
+        return cmd
+
+    def _move(self, q_to: np.ndarray, duration_s: float) -> Iterator[Command]:
+        move = JointMove(self.q_des.copy(), q_to.copy(), self.state.t_s, duration_s)
+        while self.state.t_s < move.t_end_s:
+            self.q_des, dq = move.at(self.state.t_s)
+            yield self._hold(dq)
+        self.q_des = q_to.copy()
+
+    def _rest(self, duration_s: float) -> Iterator[Command]:
+        t_end = self.state.t_s + duration_s
+        while self.state.t_s < t_end:
+            yield self._hold()
+
+    def _sweep(self, joint: int, q_from: float, q_to: float, speed: float) -> Iterator[Command]:
+        """One pass at constant speed under this experiment's PD (sent as torque): the reference accelerates
+        evenly to `speed` over RAMP_S, so the tracking transient is small; the plateau is what follows
+        SETTLE_S after the ramp, less the pass's last END_FRACTION."""
+        direction = math.copysign(1.0, q_to - q_from)
+        duration_s = sweep_duration_s(abs(q_to - q_from), speed)
+        t0 = self.state.t_s
+        p = _Pass("plateau")
+        while self.state.t_s < t0 + duration_s:
+            s = self.state
+            t = s.t_s - t0
+            travel = 0.5 * speed * t * t / RAMP_S if t < RAMP_S else speed * (t - 0.5 * RAMP_S)
+            v_ref = speed * min(t / RAMP_S, 1.0)
+            tau = (TRACK_KP_NM_PER_RAD * (q_from + direction * travel - s.q_joint_rad[joint])
+                   + TRACK_KD_NM_S_PER_RAD * (direction * v_ref - s.dq_joint_rad_s[joint]))
+            if RAMP_S + SETTLE_S <= t <= (1.0 - END_FRACTION) * duration_s:
+                p.t_s.append(s.t_s)
+                p.q_rad.append(float(s.q_joint_rad[joint]))
+                p.tau_nm.append(tau)
+                p.q_all.append(s.q_joint_rad.copy())
+            p.t_sent_all_s.append(s.t_s)
+            p.tau_sent_all_nm.append(tau)
+            yield self._torque_on(joint, tau)
+        self.q_des[joint] = q_to
+        if len(p.t_s) < MIN_PLATEAU_SAMPLES:
+            raise InputError(f"--speed {speed:g}: a pass of {abs(q_to - q_from):g} rad leaves {len(p.t_s)} steady "
+                             f"samples (need {MIN_PLATEAU_SAMPLES}); lower the speed or widen --half-range")
+        self.passes[joint].append(p)
+
+    def _step(self, joint: int, q_from: float, direction: float, extra_nm: float) -> Iterator[Command]:
+        """A torque step from rest at q_from: u = g(q) + direction·extra for STEP_S, then brake and hold."""
+        _, g_hold = self.model.at(self.state.q_joint_rad, joint)
+        u = g_hold + direction * extra_nm
+        p = _Pass("step", t_sent_s=self.state.t_s, q_before_rad=float(self.state.q_joint_rad[joint]))
+        t_end = self.state.t_s + STEP_S
+        first = True
+        while self.state.t_s < t_end:
+            s = self.state
+            if not first:  # the tick that sends the step reads the state before it
+                p.t_s.append(s.t_s)
+                p.q_rad.append(float(s.q_joint_rad[joint]))
+                p.tau_nm.append(u)
+                p.q_all.append(s.q_joint_rad.copy())
+            first = False
+            yield self._torque_on(joint, u)
+        self.passes[joint].append(p)
+        self.q_des[joint] = float(self.state.q_joint_rad[joint])
+        yield from self._rest(BRAKE_S)
+        q_back = self.q_des.copy()
+        q_back[joint] = q_from
+        yield from self._move(q_back, MOVE_S)
+
+    def _procedure(self) -> Iterator[Command]:
+        r = self.p.half_range_rad
+        for j in self.p.joint_indices:
+            self.passes[j] = []
+            low, high = self.q_stand[j] - r, self.q_stand[j] + r
+            q_low = self.q_des.copy()
+            q_low[j] = low
+            yield from self._move(q_low, MOVE_S)
+            for v in self.p.speeds_rad_s:
+                yield from self._rest(REST_S)
+                yield from self._sweep(j, low, high, v)
+                yield from self._rest(REST_S)
+                yield from self._sweep(j, high, low, v)
+            friction_nm = _friction_guess(self.passes[j], self.model, j)
+            inertia, _ = self.model.at(self.q_des, j)
+            accel = 2.0 * STEP_TRAVEL * r / STEP_S ** 2
+            for direction, q_from in ((1.0, low), (-1.0, high)):
+                if abs(self.q_des[j] - q_from) > 1e-9:
+                    q_go = self.q_des.copy()
+                    q_go[j] = q_from
+                    yield from self._move(q_go, MOVE_S)
+                for level in (1.0, 0.5):
+                    yield from self._rest(REST_S)
+                    yield from self._step(j, q_from, direction, friction_nm + level * inertia * accel)
+            yield from self._move(self.q_stand.copy(), MOVE_S)
+
+    # --- the fit -----------------------------------------------------------------------------------
+    def _fit(self, joint: int) -> JointFit:
+        onsets = [self._onset_s(joint, p) for p in self.passes[joint] if p.kind == "step"]
+        latency_s = float(np.mean(onsets))
+        rows, rhs = [], []
+        for p in self.passes[joint]:
+            t = np.array(p.t_s)
+            q = np.array(p.q_rad)
+            if p.kind == "plateau":
+                # The pass's motion, transient included: every joint's quadratic fit at the plateau's mean time.
+                coef = np.polyfit(t - t.mean(), np.array(p.q_all), 2)  # rows: ½q̈, q̇, q per joint
+                v = float(coef[1, joint])
+                # the torque that moved the joint at reading time t was sent one latency earlier
+                tau = np.interp(t - latency_s, p.t_sent_all_s, p.tau_sent_all_nm)
+                rows.append((float(np.mean(tau)), -math.copysign(1.0, v), -v))
+                rhs.append(self.model.torque_nm(coef[2], coef[1], 2.0 * coef[0], joint))
+                continue
+            t_moved = t[np.flatnonzero(q != p.q_before_rad)[0]]
+            # Every joint's motion over the rest of the step (the held ones yield a little to the reaction):
+            # quadratic fits give q, q̇, q̈ at the window's mean time, and the model the torque they take.
+            moving = t > t_moved + ONSET_WINDOW_S
+            tm = t[moving] - t[moving].mean()
+            coef = np.polyfit(tm, np.array(p.q_all)[moving], 2)  # rows: ½q̈, q̇, q per joint
+            v_mean = float(coef[1, joint])
+            rows.append((p.tau_nm[0], -math.copysign(1.0, v_mean), -v_mean))
+            rhs.append(self.model.torque_nm(coef[2], coef[1], 2.0 * coef[0], joint))
+        fit = least_squares(np.array(rows), np.array(rhs))
+        s, c, b = fit.coefficients
+        lat = np.array(onsets)
+        latency = t_estimate(float(lat.mean()), float(lat.std(ddof=1) / math.sqrt(lat.size)), lat.size - 1)
+        return JointFit(s, c, b, latency, len(rows))
+
+    @staticmethod
+    def _onset_s(joint: int, p: _Pass) -> float:
+        """A step's command-to-motion latency: the quadratic onset of the first ONSET_WINDOW_S of motion, less
+        the time the step was sent."""
+        t, q = np.array(p.t_s), np.array(p.q_rad)
+        moved = np.flatnonzero(q != p.q_before_rad)
+        if moved.size == 0:
+            raise SolverFailed(f"{JOINT_NAMES[joint]}: a torque step of {p.tau_nm[0]:.3f} N·m did not move the joint")
+        early = (t >= t[moved[0]]) & (t <= t[moved[0]] + ONSET_WINDOW_S)
+        return quadratic_onset_s(t[early], q[early]) - p.t_sent_s
+
+    # --- results -----------------------------------------------------------------------------------
+    def metrics(self, ctx: RunContext) -> dict[str, Any]:
+        failure = None if self.finished else "the procedure did not finish (run cut short)"
+        if failure is None:  # after the loop: fitting inside a tick would charge its time to that tick's command
+            try:
+                self.fits = {j: self._fit(j) for j in self.passes}
+            except (SolverFailed, ValueError) as exc:
+                failure = str(exc)
+        out: dict[str, Any] = {"failure": failure, "wall_time_s": time.perf_counter() - self.wall0,
+                               "joints": [JOINT_NAMES[j] for j in self.fits]}
+        names = {j: JOINT_NAMES[j] for j in self.fits}
+        out["motor_strength"] = {names[j]: f.strength.as_dict() for j, f in self.fits.items()}
+        out["coulomb_friction_nm"] = {names[j]: f.coulomb_nm.as_dict() for j, f in self.fits.items()}
+        out["viscous_friction_nm_s_per_rad"] = {names[j]: f.viscous_nm_s_per_rad.as_dict()
+                                                for j, f in self.fits.items()}
+        out["latency_s"] = {names[j]: f.latency_s.as_dict() for j, f in self.fits.items()}
+        if self.fits:
+            out["profile"] = self._profile_values(ctx.profile)
+        if isinstance(ctx.backend, TimedPlant):
+            out.update(self._truth(ctx, ctx.backend))
+        return out
+
+    def _profile_values(self, profile: Profile) -> dict[str, dict[str, Any]]:
+        """simulation.joint_actuators and timing keys: friction the mean over joints (an interval from the
+        joints' spread, t with n − 1 dof; a single joint's own), the strength range the fitted strengths' span,
+        and the command latency the measured latency less the profile's state latency (the two links are not
+        separable from the motion alone)."""
+        fits = list(self.fits.values())
+
+        def pooled(values: list[Estimate]) -> dict[str, float]:
+            if len(values) == 1:
+                return values[0].as_dict()
+            x = np.array([v.value for v in values])
+            return t_estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), x.size - 1).as_dict()
+
+        latency = pooled([f.latency_s for f in fits])
+        state_latency = profile.simulation.timing.state_latency_s
+        strengths = [f.strength.value for f in fits]
+        return {"joint_actuators": {"coulomb_friction_nm": pooled([f.coulomb_nm for f in fits]),
+                                    "viscous_friction_nm_s_per_rad": pooled([f.viscous_nm_s_per_rad for f in fits]),
+                                    "strength_scale_range": {"value": [min(strengths), max(strengths)],
+                                                             "lo": min(f.strength.lo for f in fits),
+                                                             "hi": max(f.strength.hi for f in fits)}},
+                "timing": {"command_latency_s": {k: max(v - state_latency, 0.0) for k, v in latency.items()}},
+                "measured_latency_s": latency}
+
+    def _truth(self, ctx: RunContext, plant: TimedPlant) -> dict[str, Any]:
+        summary = plant.sim_summary()
+        draw = summary.get("draw")
+        names = [JOINT_NAMES[j] for j in self.fits]
+        if draw is None:  # ideal: the MJCF's joints, exact strength, no latency
+            return {}
+        act = ctx.profile.simulation.joint_actuators
+        strength = draw["joint_strength_scale"]
+        timing = summary["timing"]
+        t: dict[str, Any] = {
+            "motor_strength_true": {n: strength[JOINT_NAMES.index(n)] for n in names},
+            "coulomb_friction_nm_true": {n: act.coulomb_friction_nm for n in names},
+            "viscous_friction_nm_s_per_rad_true": {n: act.viscous_friction_nm_s_per_rad for n in names},
+            "latency_s_true": timing["leg_command_latency_s"] + timing["state_latency_s"],
+        }
+        errors: dict[str, list[float]] = {"strength": [], "coulomb": [], "viscous": [], "latency": []}
+        inside = []
+        for j, f in self.fits.items():
+            n = JOINT_NAMES[j]
+            for key, est, truth in (("strength", f.strength, t["motor_strength_true"][n]),
+                                    ("coulomb", f.coulomb_nm, t["coulomb_friction_nm_true"][n]),
+                                    ("viscous", f.viscous_nm_s_per_rad, t["viscous_friction_nm_s_per_rad_true"][n])):
+                errors[key].append(100.0 * abs(est.value / truth - 1.0) if truth else
+                                   (0.0 if est.value == 0.0 else math.inf))
+                inside.append(est.contains(truth))
+            errors["latency"].append(abs(f.latency_s.value - t["latency_s_true"]))
+        t["graded"] = {"worst_strength_error_percent": max(errors["strength"]),
+                       "worst_coulomb_error_percent": max(errors["coulomb"]),
+                       "worst_viscous_error_percent": max(errors["viscous"]),
+                       "worst_latency_error_s": max(errors["latency"]),
+                       "truth_inside_interval": int(sum(inside)), "intervals": len(inside)}
+        return t
+
+    def targets(self, metrics: dict[str, Any]) -> list[Target]:
+        failure = metrics["failure"]
+        out = [Target("procedure completed", failure is None, failure or ", ".join(metrics["joints"]))]
+        g = metrics.get("graded")
+        if g is None:
+            return out
+        for key, what, limit in (("worst_coulomb_error_percent", "Coulomb friction", FRICTION_LIMIT),
+                                 ("worst_strength_error_percent", "motor strength", FRICTION_LIMIT),
+                                 ("worst_viscous_error_percent", "viscous friction", VISCOUS_LIMIT)):
+            out.append(Target(f"{what} within {100 * limit:g} % on every joint", g[key] <= 100 * limit,
+                              f"worst {g[key]:.2f} %"))
+        lat = g["worst_latency_error_s"]
+        out.append(Target(f"latency within {1e3 * LATENCY_LIMIT_S:g} ms", lat <= LATENCY_LIMIT_S,
+                          f"worst {1e3 * lat:.3f} ms"))
+        out.append(Target(f"the truth inside the 95 % interval for ≥ {100 * COVERAGE_LIMIT:g} % of the estimates",
+                          g["truth_inside_interval"] >= COVERAGE_LIMIT * g["intervals"],
+                          f"{g['truth_inside_interval']} of {g['intervals']}"))
+        return out
+
+    def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
+        if not self.fits:
+            return []
+        import matplotlib.pyplot as plt
+
+        joints = list(self.fits)
+        cols = min(3, len(joints))
+        rows = math.ceil(len(joints) / cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+        for ax, j in zip(axes.flat, joints):
+            f = self.fits[j]
+            v, tau = [], []
+            for p in self.passes[j]:
+                if p.kind != "plateau":
+                    continue
+                t = np.array(p.t_s)
+                speed = float(np.polyfit(t - t.mean(), np.array(p.q_rad), 1)[0])
+                g_mean = float(np.mean([self.model.at(qa, j)[1] for qa in p.q_all[::10]]))  # Coriolis: none
+                v.append(speed)
+                tau.append(f.strength.value * float(np.mean(p.tau_nm)) - g_mean)  # delivered, less gravity
+            grid = np.linspace(min(v), max(v), 200)
+            ax.plot(v, tau, "o", ms=4, label="plateaus (s·τ̄ − ḡ)")
+            ax.plot(grid, f.coulomb_nm.value * np.sign(grid) + f.viscous_nm_s_per_rad.value * grid, "-", lw=1,
+                    label=f"F_c={f.coulomb_nm.value:.3f}, b={f.viscous_nm_s_per_rad.value:.4f}, "
+                          f"s={f.strength.value:.3f}")
+            ax.set_title(JOINT_NAMES[j], fontsize=9)
+            ax.set_xlabel("v (rad/s)")
+            ax.set_ylabel("friction torque (N·m)")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=6)
+        for ax in list(axes.flat)[len(joints):]:
+            ax.axis("off")
+        fig.tight_layout()
+        path = out_dir / "identify_actuators_friction.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return [path]
+
+
+def _friction_guess(passes: list[_Pass], model: StandModel, joint: int) -> float:
+    """The sweeps' mean |τ̄ − g(q̄)| (unit strength): what a torque step must overcome before it accelerates.
+    Runs inside a tick, so one model evaluation per pass (its middle sample)."""
+    values = [abs(float(np.mean(p.tau_nm)) - model.at(p.q_all[len(p.q_all) // 2], joint)[1])
+              for p in passes if p.kind == "plateau"]
+    return float(np.mean(values))
