@@ -77,7 +77,7 @@ def test_difference_noise_on_a_slow_trend_with_quantization() -> None:
     h, sigma = 0.036, 0.05
     x = h * np.rint((0.3 * np.sin(0.5 * t) + sigma * rng.standard_normal(t.size)) / h)
     q = reading_quantum(x)
-    assert q == pytest.approx(h, rel=1e-9)
+    assert q is not None and q == pytest.approx(h, rel=1e-9)
     est = difference_noise_std(x, q)
     assert est.value == pytest.approx(sigma, rel=0.02)
     assert est.contains(sigma)

@@ -38,7 +38,8 @@ def method_of(key: str) -> str:
     return next(text for ending, text in METHODS.items() if key.endswith(ending))
 
 
-def fitted_simulation(values: dict[str, dict[str, dict[str, float]]]) -> dict[str, dict[str, float]]:
+def fitted_simulation(values: dict[str, dict[str, dict[str, float]]]
+                      ) -> dict[str, dict[str, float | list[float]]]:
     """The `simulation:` sub-sections to write: each key's point estimate."""
     return {section: {key: est["value"] for key, est in keys.items()} for section, keys in values.items()}
 

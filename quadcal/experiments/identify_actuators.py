@@ -190,7 +190,6 @@ class JointFit:
     coulomb_nm: Estimate
     viscous_nm_s_per_rad: Estimate
     latency_s: Estimate
-    rows: int
 
 
 class IdentifyActuators(Experiment):
@@ -369,7 +368,7 @@ class IdentifyActuators(Experiment):
         s, c, b = fit.coefficients
         lat = np.array(onsets)
         latency = t_estimate(float(lat.mean()), float(lat.std(ddof=1) / math.sqrt(lat.size)), lat.size - 1)
-        return JointFit(s, c, b, latency, len(rows))
+        return JointFit(s, c, b, latency)
 
     @staticmethod
     def _onset_s(joint: int, p: _Pass) -> float:

@@ -217,9 +217,9 @@ class IdentifySensors(Experiment):
 
     def _truth(self, ctx: RunContext, plant: TimedPlant) -> dict[str, Any]:
         summary = plant.sim_summary()
-        draw = summary.get("draw")
+        draw: dict[str, Any] = summary.get("draw") or {}  # none: the ideal plant, which adds nothing
         sim = ctx.profile.simulation
-        realistic = draw is not None
+        realistic = bool(draw)
         imu, enc = sim.imu, sim.encoders
         zero3 = [0.0, 0.0, 0.0]
         root_dt = math.sqrt(self.dt_s)
@@ -228,9 +228,9 @@ class IdentifySensors(Experiment):
         t: dict[str, Any] = {}
         for name, unit, std, walk, bias in (
                 ("gyro", "rad_s", gyro_std, imu.gyro_bias_walk_rad_s_per_sqrt_s,
-                 draw["gyro_bias_rad_s"] if realistic else zero3),
+                 draw.get("gyro_bias_rad_s", zero3)),
                 ("acc", "m_s2", acc_std, imu.acc_bias_walk_m_s2_per_sqrt_s,
-                 draw["acc_bias_m_s2"] if realistic else zero3)):
+                 draw.get("acc_bias_m_s2", zero3))):
             t[f"{name}_noise_density_{unit}_per_sqrt_hz_true"] = dict(zip(AXES, [std * root_dt] * 3))
             t[f"{name}_noise_std_{unit}_true"] = dict(zip(AXES, [std] * 3))
             t[f"{name}_bias_walk_{unit}_per_sqrt_s_true"] = dict(zip(AXES, [walk if realistic else 0.0] * 3))
