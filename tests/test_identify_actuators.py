@@ -25,13 +25,13 @@ def test_dry_run_prints_the_plan_and_opens_no_backend(capsys):
     lines = out.strip().splitlines()
     assert all(line.startswith("FL_thigh") for line in lines[:-1])
     assert sum("sweep" in line for line in lines) == 2 and sum("torque step" in line for line in lines) == 4
-    total = sum(d for _, _, d in plan(IdentifyActuatorsParams(joints=("FL_thigh",), speeds_rad_s=(1.0, 2.0))))
+    total = sum(d for _, _, d in plan(IdentifyActuatorsParams(joints=("FL_thigh",), speeds_rad_s=(1.0, 2.0)), ()))
     assert lines[-1] == f"total {total:.1f} s of robot clock"
 
 
 def test_all_joints_fit_the_issues_five_minutes():
-    """12 joints (the default speeds and range) within the issue's 5 minutes of robot clock."""
-    assert sum(d for _, _, d in plan(IdentifyActuatorsParams())) <= 300.0
+    """12 joints and both wheels (the default speeds and range) within the issue's 5 minutes of robot clock."""
+    assert sum(d for _, _, d in plan(IdentifyActuatorsParams(), ("roll", "pitch"))) <= 300.0
 
 
 def test_bad_joint_and_range_are_usage_errors(capsys, write_yaml):
@@ -67,3 +67,25 @@ def test_identify_one_joint_on_the_realistic_simulator(capsys, tmp_path, write_y
     assert written.simulation.joint_actuators.strength_scale_range == pytest.approx((strength["value"],) * 2)
     assert written.simulation.timing.compute == "none"  # inherited
     assert "95 % interval" in written.provenance["simulation.joint_actuators.coulomb_friction_nm"]
+
+
+def test_spin_down_recovers_the_bearing_friction(capsys, tmp_path, write_yaml):
+    """Both a1_rw wheels coast together (about 16 s of robot clock): each bearing friction within the issue's 15 %
+    and inside its interval; the profile gets their mean."""
+    profile = write_yaml("no_compute.yaml", "inherits: a1_rw\nname: no_compute\n"
+                                            "simulation:\n  timing:\n    compute: none\n")
+    out = tmp_path / "wheels"
+    with pytest.raises(SystemExit) as info:
+        main(["identify-actuators", "--profile", str(profile), "--sim", "realistic", "--seed", "7",
+              "--wheel", "roll", "--wheel", "pitch", "--out", str(out), "--json", "--quiet"])
+    captured = capsys.readouterr()
+    assert info.value.code == 0, captured.err
+    m = json.loads(captured.out)["metrics"]
+    assert m["joints"] == [] and m["wheels"] == ["roll", "pitch"]
+    for wheel in ("roll", "pitch"):
+        est, truth = m["bearing_friction_nm"][wheel], m["bearing_friction_nm_true"][wheel]
+        assert abs(est["value"] / truth - 1.0) <= 0.15, wheel
+        assert est["lo"] <= truth <= est["hi"], wheel
+    written = load_profile(out / "calibrated_profile.yaml").profile
+    mean = (m["bearing_friction_nm"]["roll"]["value"] + m["bearing_friction_nm"]["pitch"]["value"]) / 2
+    assert written.simulation.wheel_motors.bearing_friction_nm == pytest.approx(mean)

@@ -24,6 +24,9 @@ METHODS = {
                             "the interval spans their 95 % intervals",
     "command_latency_s": "onset of the motion after each torque step (a quadratic fit, finer than a tick), mean "
                          "over the joints, less the profile's state_latency_s (the two links are not separable)",
+    "bearing_friction_nm": "spin-down with the torque off: least-squares deceleration over 0.5 s windows against "
+                           "speed, I ω̇ = −f − b ω with the profile's spin inertia (t intervals); the mean over the "
+                           "wheels",
 }
 
 
@@ -45,8 +48,9 @@ def identify_actuators(profile_ref: str, backend: str, out: Path | None, as_json
 
     params = params_from_options(IdentifyActuatorsParams, options, seed=seed)
     if hardware_options().dry_run:
-        rows = plan(params)
-        params.validate(load_profile(profile_ref).profile)
+        profile = load_profile(profile_ref).profile
+        params.validate(profile)
+        rows = plan(params, tuple(profile.wheels[i].name for i in params.wheel_indices(profile)))
         for joint, what, seconds in rows:
             click.echo(f"{joint:9s} {seconds:6.2f} s  {what}")
         click.echo(f"total {sum(s for _, _, s in rows):.1f} s of robot clock")
@@ -61,7 +65,7 @@ def identify_actuators(profile_ref: str, backend: str, out: Path | None, as_json
     path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
     check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     lines = {f"simulation.{s}.{k}": f"{_number(est['value'])} (95 % interval {est['lo']:.6g} to {est['hi']:.6g}); "
-                                    f"{METHODS[k]}; joints {', '.join(metrics['joints'])}"
+                                    f"{METHODS[k]}; {', '.join(metrics['joints'] + metrics['wheels'])}"
              for s, keys in values.items() for k, est in keys.items()}
     prov = provenance("identify-actuators", outcome.out_dir, source, ", ".join(lines),
                       "95 % intervals and methods: the simulation.* lines of this provenance", path)

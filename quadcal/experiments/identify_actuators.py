@@ -44,7 +44,7 @@ from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, check_seed
 from quadcal.experiments.identify_sensors import STAND_HEIGHT_M, STAND_SCENE, stand_start
 from quadcal.identification.estimate import Estimate, t_estimate
-from quadcal.identification.friction import least_squares
+from quadcal.identification.friction import SpinDownFit, fit_spin_down, least_squares
 from quadcal.identification.timing import quadratic_onset_s
 from quadcal.profile import Profile, ProfileFile
 from quadcal.record.targets import Target
@@ -67,11 +67,23 @@ FRICTION_LIMIT = 0.10     # the issue's targets: Coulomb friction and strength w
 VISCOUS_LIMIT = 0.20      # viscous within 20 %,
 LATENCY_LIMIT_S = 0.5e-3  # latency within 0.5 ms,
 COVERAGE_LIMIT = 0.90     # the truth inside the 95 % interval for ≥ 90 % of the estimates
+BEARING_LIMIT = 0.15      # wheel bearing friction within 15 %
+WHEEL_NAMES = ("roll", "pitch")
+SPIN_FRACTION = 0.2       # the wheels spin up to this fraction of their speed limit (a slow start, so the coast
+                          # covers a wide range of speed and Coulomb and viscous friction separate),
+SPIN_TORQUE_FRACTION = 0.5  # at this fraction of their torque limit,
+SPIN_UP_MAX_S = 1.0       # within this (the plan's bound: 0.2 s for the a1_rw wheels)
+COAST_S = 15.0            # the spin-down record: 40 rad/s lost at 0.005 N·m on the roll wheel
+COAST_MIN_RAD_S = 2.0     # frames slower than this are left out (friction smooths toward zero speed there)
+SPIN_DOWN_WINDOW_S = 0.5  # the deceleration's least-squares windows (50 wheel-speed frames at 10 ms)
 
 
 @dataclass(frozen=True)
 class IdentifyActuatorsParams:
-    joints: tuple[str, ...] = param((), "--joint", "A joint to identify (repeatable; default all 12), e.g. FR_calf")
+    joints: tuple[str, ...] = param((), "--joint", "A joint to identify (repeatable), e.g. FR_calf; default: all 12, "
+                                    "or none when --wheel is given")
+    wheels: tuple[str, ...] = param((), "--wheel", "A wheel to spin down (repeatable: roll, pitch); default: every "
+                                    "wheel of the profile, or none when --joint is given", choices=WHEEL_NAMES)
     speeds_rad_s: tuple[float, ...] = param((0.5, 1.0, 2.0, 3.0), "--speed", "Sweep speeds (repeatable)",
                                             range=(0.1, 6.0), unit="rad/s")
     half_range_rad: float = param(0.3, "--half-range", "Sweep and step travel each side of the stand angle",
@@ -89,10 +101,23 @@ class IdentifyActuatorsParams:
 
     @property
     def joint_indices(self) -> tuple[int, ...]:
-        return tuple(JOINT_NAMES.index(j) for j in self.joints) if self.joints else tuple(range(N_JOINTS))
+        if self.joints:
+            return tuple(JOINT_NAMES.index(j) for j in self.joints)
+        return () if self.wheels else tuple(range(N_JOINTS))
+
+    def wheel_indices(self, profile: Profile) -> tuple[int, ...]:
+        """The profile's wheels to spin down, by their index in profile.wheels."""
+        names = [w.name for w in profile.wheels]
+        if self.wheels:
+            return tuple(names.index(w) for w in self.wheels)
+        return () if self.joints else tuple(range(len(names)))
 
     def validate(self, profile: Profile) -> None:
-        """Every test pose inside the profile's joint ranges (not their margins)."""
+        """Every test pose inside the profile's joint ranges (not their margins); the wheels asked for exist."""
+        missing = [w for w in self.wheels if w not in [x.name for x in profile.wheels]]
+        if missing:
+            raise InputError(f"--wheel {missing[0]}: profile {profile.name} has no such wheel "
+                             f"(it has: {', '.join(w.name for w in profile.wheels) or 'none'})")
         lim = profile.limits
         lo = np.array([lim.hip_rad[0], lim.thigh_rad[0], lim.calf_rad[0]] * 4)
         hi = np.array([lim.hip_rad[1], lim.thigh_rad[1], lim.calf_rad[1]] * 4)
@@ -108,8 +133,9 @@ def sweep_duration_s(travel_rad: float, speed_rad_s: float) -> float:
     return travel_rad / speed_rad_s + 0.5 * RAMP_S
 
 
-def plan(params: IdentifyActuatorsParams) -> list[tuple[str, str, float]]:
-    """(joint, what, robot-clock seconds) of every phase, in order: what --dry-run prints."""
+def plan(params: IdentifyActuatorsParams, wheel_names: tuple[str, ...]) -> list[tuple[str, str, float]]:
+    """(joint or wheels, what, robot-clock seconds) of every phase, in order: what --dry-run prints; wheel_names
+    the wheels to spin down (together)."""
     r = params.half_range_rad
     rows = []
     for j in params.joint_indices:
@@ -125,6 +151,11 @@ def plan(params: IdentifyActuatorsParams) -> list[tuple[str, str, float]]:
                 rows.append((name, f"torque step {direction} ({level} acceleration), brake, return",
                              REST_S + STEP_S + BRAKE_S + MOVE_S))
         rows.append((name, "return to the stand angle", MOVE_S))
+    if wheel_names:
+        name = "+".join(wheel_names)
+        rows.append((name, f"spin up to {100 * SPIN_FRACTION:g} % of the speed limit", SPIN_UP_MAX_S))
+        rows.append((name, "coast, torque off (spin-down)", COAST_S))
+        rows.append((name, "brake to rest", SPIN_UP_MAX_S + REST_S))
     return rows
 
 
@@ -198,12 +229,13 @@ class IdentifyActuators(Experiment):
     def __init__(self, params: IdentifyActuatorsParams):
         self.p = params
         # The procedure ends itself (done()); this limit only guards against a bug, with a margin.
-        self.max_duration_s = 1.2 * sum(d for _, _, d in plan(params)) + 5.0
+        self.max_duration_s = 1.2 * sum(d for _, _, d in plan(params, WHEEL_NAMES)) + 5.0
         self.finished = False
         self._script: Iterator[Command] | None = None
         self.passes: dict[int, list[_Pass]] = {}
         self.fits: dict[int, JointFit] = {}
-        self.failure: str | None = None
+        self.coast: tuple[list[float], list[np.ndarray]] = ([], [])  # frame times, wheel speeds while coasting
+        self.wheel_fits: dict[int, SpinDownFit] = {}
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         return stand_start(profile_file)
@@ -219,6 +251,8 @@ class IdentifyActuators(Experiment):
         self.kp, self.kd = g.joint_kp_nm_per_rad, g.joint_kd_nm_s_per_rad
         self.n_wheels = ctx.backend.n_wheels
         self.q_des = self.q_stand.copy()
+        self.wheel_index = self.p.wheel_indices(ctx.profile)
+        self.wheels = ctx.profile.wheels
 
     # --- the runner's hooks ------------------------------------------------------------------------
     def step(self, ctx: RunContext, state: SensorState) -> Command:
@@ -312,6 +346,32 @@ class IdentifyActuators(Experiment):
         q_back[joint] = q_from
         yield from self._move(q_back, MOVE_S)
 
+    def _wheel_torque(self, torque_nm: np.ndarray) -> Command:
+        cmd = self._hold()
+        cmd.tau_wheel_nm[list(self.wheel_index)] = torque_nm
+        return cmd
+
+    def _spin_down(self) -> Iterator[Command]:
+        """Spin the wheels up, let them coast with zero torque (the record), then brake them to rest."""
+        idx = list(self.wheel_index)
+        target = np.array([SPIN_FRACTION * self.wheels[i].speed_max_rad_s for i in idx])
+        torque = np.array([SPIN_TORQUE_FRACTION * self.wheels[i].torque_max_nm for i in idx])
+        t_end = self.state.t_s + SPIN_UP_MAX_S
+        while self.state.t_s < t_end and np.any(self.state.wheel_speed_rad_s[idx] < target):
+            yield self._wheel_torque(np.where(self.state.wheel_speed_rad_s[idx] < target, torque, 0.0))
+        t_end = self.state.t_s + COAST_S
+        times, speeds = self.coast
+        while self.state.t_s < t_end and np.any(self.state.wheel_speed_rad_s[idx] > COAST_MIN_RAD_S):
+            speed = self.state.wheel_speed_rad_s[idx]
+            if not speeds or np.any(speed != speeds[-1]):  # a new feedback frame
+                times.append(self.state.t_s)
+                speeds.append(speed.copy())
+            yield self._wheel_torque(np.zeros(len(idx)))
+        t_end = self.state.t_s + SPIN_UP_MAX_S
+        while self.state.t_s < t_end and np.any(self.state.wheel_speed_rad_s[idx] > 0.0):
+            yield self._wheel_torque(np.where(self.state.wheel_speed_rad_s[idx] > 0.0, -torque, 0.0))
+        yield from self._rest(REST_S)
+
     def _procedure(self) -> Iterator[Command]:
         r = self.p.half_range_rad
         for j in self.p.joint_indices:
@@ -337,6 +397,8 @@ class IdentifyActuators(Experiment):
                     yield from self._rest(REST_S)
                     yield from self._step(j, q_from, direction, friction_nm + level * inertia * accel)
             yield from self._move(self.q_stand.copy(), MOVE_S)
+        if self.wheel_index:
+            yield from self._spin_down()
 
     # --- the fit -----------------------------------------------------------------------------------
     def _fit(self, joint: int) -> JointFit:
@@ -370,6 +432,11 @@ class IdentifyActuators(Experiment):
         latency = t_estimate(float(lat.mean()), float(lat.std(ddof=1) / math.sqrt(lat.size)), lat.size - 1)
         return JointFit(s, c, b, latency)
 
+    def _fit_wheel(self, wheel: int, column: int) -> SpinDownFit:
+        times, speeds = np.array(self.coast[0]), np.array(self.coast[1])[:, column]
+        fast = speeds > COAST_MIN_RAD_S
+        return fit_spin_down(times[fast], speeds[fast], self.wheels[wheel].spin_inertia_kgm2, SPIN_DOWN_WINDOW_S)
+
     @staticmethod
     def _onset_s(joint: int, p: _Pass) -> float:
         """A step's command-to-motion latency: the quadratic onset of the first ONSET_WINDOW_S of motion, less
@@ -387,6 +454,7 @@ class IdentifyActuators(Experiment):
         if failure is None:  # after the loop: fitting inside a tick would charge its time to that tick's command
             try:
                 self.fits = {j: self._fit(j) for j in self.passes}
+                self.wheel_fits = {i: self._fit_wheel(i, k) for k, i in enumerate(self.wheel_index)}
             except (SolverFailed, ValueError) as exc:
                 failure = str(exc)
         out: dict[str, Any] = {"failure": failure, "wall_time_s": time.perf_counter() - self.wall0,
@@ -397,35 +465,38 @@ class IdentifyActuators(Experiment):
         out["viscous_friction_nm_s_per_rad"] = {names[j]: f.viscous_nm_s_per_rad.as_dict()
                                                 for j, f in self.fits.items()}
         out["latency_s"] = {names[j]: f.latency_s.as_dict() for j, f in self.fits.items()}
-        if self.fits:
+        out["wheels"] = [self.wheels[i].name for i in self.wheel_fits]
+        out["bearing_friction_nm"] = {self.wheels[i].name: f.coulomb_nm.as_dict() for i, f in self.wheel_fits.items()}
+        out["wheel_viscous_friction_nm_s_per_rad"] = {self.wheels[i].name: f.viscous_nm_s_per_rad.as_dict()
+                                                      for i, f in self.wheel_fits.items()}
+        if self.fits or self.wheel_fits:
             out["profile"] = self._profile_values(ctx.profile)
         if isinstance(ctx.backend, TimedPlant):
             out.update(self._truth(ctx, ctx.backend))
         return out
 
     def _profile_values(self, profile: Profile) -> dict[str, dict[str, Any]]:
-        """simulation.joint_actuators and timing keys: friction the mean over joints (an interval from the
-        joints' spread, t with n − 1 dof; a single joint's own), the strength range the fitted strengths' span,
-        and the command latency the measured latency less the profile's state latency (the two links are not
-        separable from the motion alone)."""
+        """simulation.joint_actuators, timing and wheel_motors keys: friction the mean over joints (an interval
+        from the joints' spread, t with n − 1 dof; a single joint's own), the strength range the fitted strengths'
+        span, the command latency the measured latency less the profile's state latency (the two links are not
+        separable from the motion alone), the bearing friction the mean over the wheels (likewise)."""
         fits = list(self.fits.values())
-
-        def pooled(values: list[Estimate]) -> dict[str, float]:
-            if len(values) == 1:
-                return values[0].as_dict()
-            x = np.array([v.value for v in values])
-            return t_estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), x.size - 1).as_dict()
-
-        latency = pooled([f.latency_s for f in fits])
-        state_latency = profile.simulation.timing.state_latency_s
-        strengths = [f.strength.value for f in fits]
-        return {"joint_actuators": {"coulomb_friction_nm": pooled([f.coulomb_nm for f in fits]),
-                                    "viscous_friction_nm_s_per_rad": pooled([f.viscous_nm_s_per_rad for f in fits]),
-                                    "strength_scale_range": {"value": [min(strengths), max(strengths)],
-                                                             "lo": min(f.strength.lo for f in fits),
-                                                             "hi": max(f.strength.hi for f in fits)}},
-                "timing": {"command_latency_s": {k: max(v - state_latency, 0.0) for k, v in latency.items()}},
-                "measured_latency_s": latency}
+        out: dict[str, dict[str, Any]] = {}
+        if fits:
+            latency = _pooled([f.latency_s for f in fits])
+            state_latency = profile.simulation.timing.state_latency_s
+            strengths = [f.strength.value for f in fits]
+            out["joint_actuators"] = {
+                "coulomb_friction_nm": _pooled([f.coulomb_nm for f in fits]),
+                "viscous_friction_nm_s_per_rad": _pooled([f.viscous_nm_s_per_rad for f in fits]),
+                "strength_scale_range": {"value": [min(strengths), max(strengths)],
+                                         "lo": min(f.strength.lo for f in fits),
+                                         "hi": max(f.strength.hi for f in fits)}}
+            out["timing"] = {"command_latency_s": {k: max(v - state_latency, 0.0) for k, v in latency.items()}}
+            out["measured_latency_s"] = latency
+        if self.wheel_fits:
+            out["wheel_motors"] = {"bearing_friction_nm": _pooled([f.coulomb_nm for f in self.wheel_fits.values()])}
+        return out
 
     def _truth(self, ctx: RunContext, plant: TimedPlant) -> dict[str, Any]:
         summary = plant.sim_summary()
@@ -436,51 +507,58 @@ class IdentifyActuators(Experiment):
         act = ctx.profile.simulation.joint_actuators
         strength = draw["joint_strength_scale"]
         timing = summary["timing"]
+        bearing = ctx.profile.simulation.wheel_motors.bearing_friction_nm
         t: dict[str, Any] = {
             "motor_strength_true": {n: strength[JOINT_NAMES.index(n)] for n in names},
             "coulomb_friction_nm_true": {n: act.coulomb_friction_nm for n in names},
             "viscous_friction_nm_s_per_rad_true": {n: act.viscous_friction_nm_s_per_rad for n in names},
             "latency_s_true": timing["leg_command_latency_s"] + timing["state_latency_s"],
+            "bearing_friction_nm_true": {self.wheels[i].name: bearing for i in self.wheel_fits},
         }
-        errors: dict[str, list[float]] = {"strength": [], "coulomb": [], "viscous": [], "latency": []}
+        errors: dict[str, list[float]] = {"strength": [], "coulomb": [], "viscous": [], "latency": [], "bearing": []}
         inside = []
-        for j, f in self.fits.items():
-            n = JOINT_NAMES[j]
-            for key, est, truth in (("strength", f.strength, t["motor_strength_true"][n]),
-                                    ("coulomb", f.coulomb_nm, t["coulomb_friction_nm_true"][n]),
-                                    ("viscous", f.viscous_nm_s_per_rad, t["viscous_friction_nm_s_per_rad_true"][n])):
-                errors[key].append(100.0 * abs(est.value / truth - 1.0) if truth else
-                                   (0.0 if est.value == 0.0 else math.inf))
-                inside.append(est.contains(truth))
-            errors["latency"].append(abs(f.latency_s.value - t["latency_s_true"]))
-        t["graded"] = {"worst_strength_error_percent": max(errors["strength"]),
-                       "worst_coulomb_error_percent": max(errors["coulomb"]),
-                       "worst_viscous_error_percent": max(errors["viscous"]),
-                       "worst_latency_error_s": max(errors["latency"]),
+        graded = [(key, est, truth) for j, f in self.fits.items() for key, est, truth in (
+            ("strength", f.strength, t["motor_strength_true"][JOINT_NAMES[j]]),
+            ("coulomb", f.coulomb_nm, act.coulomb_friction_nm),
+            ("viscous", f.viscous_nm_s_per_rad, act.viscous_friction_nm_s_per_rad))]
+        graded += [("bearing", f.coulomb_nm, bearing) for f in self.wheel_fits.values()]
+        for key, est, truth in graded:
+            errors[key].append(100.0 * abs(est.value / truth - 1.0) if truth else
+                               (0.0 if est.value == 0.0 else math.inf))
+            inside.append(est.contains(truth))
+        errors["latency"] = [abs(f.latency_s.value - t["latency_s_true"]) for f in self.fits.values()]
+        t["graded"] = {**{f"worst_{key}_error_percent": max(v) for key, v in errors.items()
+                          if v and key != "latency"},
+                       **({"worst_latency_error_s": max(errors["latency"])} if errors["latency"] else {}),
                        "truth_inside_interval": int(sum(inside)), "intervals": len(inside)}
         return t
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:
         failure = metrics["failure"]
-        out = [Target("procedure completed", failure is None, failure or ", ".join(metrics["joints"]))]
+        done = ", ".join(metrics.get("joints", []) + metrics.get("wheels", []))
+        out = [Target("procedure completed", failure is None, failure or done)]
         g = metrics.get("graded")
         if g is None:
             return out
         for key, what, limit in (("worst_coulomb_error_percent", "Coulomb friction", FRICTION_LIMIT),
                                  ("worst_strength_error_percent", "motor strength", FRICTION_LIMIT),
-                                 ("worst_viscous_error_percent", "viscous friction", VISCOUS_LIMIT)):
-            out.append(Target(f"{what} within {100 * limit:g} % on every joint", g[key] <= 100 * limit,
-                              f"worst {g[key]:.2f} %"))
-        lat = g["worst_latency_error_s"]
-        out.append(Target(f"latency within {1e3 * LATENCY_LIMIT_S:g} ms", lat <= LATENCY_LIMIT_S,
-                          f"worst {1e3 * lat:.3f} ms"))
+                                 ("worst_viscous_error_percent", "viscous friction", VISCOUS_LIMIT),
+                                 ("worst_bearing_error_percent", "wheel bearing friction", BEARING_LIMIT)):
+            if key in g:
+                each = "wheel" if "bearing" in key else "joint"
+                out.append(Target(f"{what} within {100 * limit:g} % on every {each}", g[key] <= 100 * limit,
+                                  f"worst {g[key]:.2f} %"))
+        if "worst_latency_error_s" in g:
+            lat = g["worst_latency_error_s"]
+            out.append(Target(f"latency within {1e3 * LATENCY_LIMIT_S:g} ms", lat <= LATENCY_LIMIT_S,
+                              f"worst {1e3 * lat:.3f} ms"))
         out.append(Target(f"the truth inside the 95 % interval for ≥ {100 * COVERAGE_LIMIT:g} % of the estimates",
                           g["truth_inside_interval"] >= COVERAGE_LIMIT * g["intervals"],
                           f"{g['truth_inside_interval']} of {g['intervals']}"))
         return out
 
     def plot(self, ctx: RunContext, out_dir: Path) -> list[Path]:
-        if not self.fits:
+        if not self.fits:  # the spin-down alone has no plot
             return []
         import matplotlib.pyplot as plt
 
@@ -516,6 +594,14 @@ class IdentifyActuators(Experiment):
         fig.savefig(path, dpi=110)
         plt.close(fig)
         return [path]
+
+
+def _pooled(values: list[Estimate]) -> dict[str, float]:
+    """The mean of several estimates with a t interval from their spread (n − 1 dof); one estimate as it is."""
+    if len(values) == 1:
+        return values[0].as_dict()
+    x = np.array([v.value for v in values])
+    return t_estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), x.size - 1).as_dict()
 
 
 def _friction_guess(passes: list[_Pass], model: StandModel, joint: int) -> float:
