@@ -21,7 +21,7 @@ import quadcal
 LAYERS: tuple[frozenset[str], ...] = tuple(frozenset(units) for units in (
     {"quadcal", "robot", "constants", "units", "rotations", "errors", "jit"},
     {"yaml_text", "resources", "schema", "stop_signals", "provenance", "run_folder"},
-    {"robot_model"},
+    {"robot_model", "identification"},
     {"profile"},
     {"safety"},
     {"model"},
