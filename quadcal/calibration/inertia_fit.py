@@ -14,7 +14,10 @@ segment's periods with replacement and refit; with n periods in all (a handful),
 I_j ± t₀.₉₇₅(n − 1) · s_boot · √(n / (n − 1)), s_boot the draws' standard deviation (the bootstrap's variance is
 (n − 1)/n of the true one, and its percentiles are too narrow for so few blocks). Periods are the blocks
 because the noise that matters (the feet's contact, the torque estimate's errors) is correlated within a period
-and far less across periods. With two or more distinct frequencies a stiffness K_j is fitted too,
+and far less across periods. That half-width covers the noise the run shows; what it cannot show, the error of
+the assumptions the torque was computed with (quadcal.calibration.joint_belief), comes from refits with the
+torque of each drawn belief (`model_torques`): the interval is I_j ± √(h_noise² + (1.96 s_model)²), s_model the
+refits' standard deviation. With two or more distinct frequencies a stiffness K_j is fitted too,
 I_j ω̇ + C_j ω + K_j θ = τ_j with θ = −ω̇/Ω² (the angle's sinusoid):
 a torque in phase with the angle (feet twisting against the ground, which the joint torques cannot tell from
 foot forces) is indistinguishable from inertia at one frequency, and separates from it across frequencies.
@@ -98,10 +101,20 @@ def fit_axis(segments: Sequence[Segment], method: str) -> AxisFit:
 BOOTSTRAP_DRAWS = 400
 
 
-def inertia_interval95(segments: Sequence[Segment], rng: np.random.Generator) -> tuple[float, float]:
-    """(low, high) of I_j by the time-domain fit (module docstring). Each draw resamples every segment's periods
-    and refits everything, the sinusoid of ω included (its error is part of the estimate's; the FFT variant
-    needs contiguous samples, so the interval is the time-domain fit's)."""
+@dataclass(frozen=True)
+class Interval95:
+    low: float
+    high: float
+    noise_half: float  # the period bootstrap's half-width
+    model_half: float  # 1.96 × the spread over the drawn beliefs (0 without them)
+
+
+def inertia_interval95(segments: Sequence[Segment], rng: np.random.Generator,
+                       model_torques: Sequence[Sequence[np.ndarray]] = ()) -> Interval95:
+    """The 95 % interval of I_j by the time-domain fit (module docstring). Each bootstrap draw resamples every
+    segment's periods and refits everything, the sinusoid of ω included (its error is part of the estimate's;
+    the FFT variant needs contiguous samples, so the interval is the time-domain fit's). model_torques[d][k] is
+    segment k's torque under drawn belief d."""
     periods = [np.floor((seg.t_s - seg.t_s[0]) * seg.freq_hz).astype(int) for seg in segments]
     rows_of = [[np.flatnonzero(p == k) for k in np.unique(p)] for p in periods]
     draws = np.empty(BOOTSTRAP_DRAWS)
@@ -116,8 +129,13 @@ def inertia_interval95(segments: Sequence[Segment], rng: np.random.Generator) ->
     n_blocks = sum(len(blocks) for blocks in rows_of)
     half = (float(stats.t.ppf(0.975, n_blocks - 1)) * float(draws.std(ddof=1))
             * np.sqrt(n_blocks / (n_blocks - 1)))
+    refits = [fit_axis([Segment(seg.t_s, seg.omega_rad_s, torque, seg.freq_hz, seg.momentum_other_nms)
+                        for seg, torque in zip(segments, torques)], "time_domain").inertia_kgm2
+              for torques in model_torques]
+    model_half = 1.96 * float(np.std(refits, ddof=1)) if len(refits) >= 2 else 0.0
     centre = fit_axis(segments, "time_domain").inertia_kgm2
-    return centre - half, centre + half
+    total = float(np.hypot(half, model_half))
+    return Interval95(centre - total, centre + total, float(half), model_half)
 
 
 def _with_stiffness(segments: Sequence[Segment]) -> bool:

@@ -8,7 +8,9 @@ Gravity is folded into the base acceleration: the base's linear acceleration is 
 force (gravity itself set to zero), so no orientation or differentiation is needed for it; ω̇ and q̈ come from
 sinusoids fitted to the gyro and encoders. The ground pushes at the contact point p_i (foot centre + foot
 radius toward the ground), so J_i is that point's Jacobian. The torque about the CoM c (the profile's belief,
-calibrated) is τ_c = Σ (p_i − c) × f_i. The part of the angular momentum about c that is not a rigid rotation
+calibrated) is τ_c = Σ (p_i − c) × f_i, linear in the joint-row residual (`com_torque_map`), so the inertia
+identification can redo it under other beliefs about friction and torque scale (quadcal.calibration
+.joint_belief) with a matrix product. The part of the angular momentum about c that is not a rigid rotation
 of the whole robot, L_legs = A_g,legs(q) q̇ (centroidal momentum matrix), is returned separately.
 
 Not seen: moments the ground applies at the feet (a foot twisting or rolling against the ground) — a 3-joint
@@ -61,24 +63,43 @@ class StanceWrench:
             points[i] = self._data.oMf[frame].translation + offset
         return jacs, points
 
-    def foot_forces_base(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray, tau_joint_nm: np.ndarray,
-                         quat_wxyz: np.ndarray, acc_specific_m_s2: np.ndarray, omega_rad_s: np.ndarray,
-                         omega_dot_rad_s2: np.ndarray, ddq_joint_rad_s2: np.ndarray) -> np.ndarray:
-        """(4, 3) forces of the ground on the feet (at their contact points), base frame."""
+    @property
+    def damping_nms_per_rad(self) -> np.ndarray:
+        """(12,) the model's joint viscous damping b (the MJCF's)."""
+        return self._damping.copy()
+
+    def joint_rows_nm(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray, acc_specific_m_s2: np.ndarray,
+                      omega_rad_s: np.ndarray, omega_dot_rad_s2: np.ndarray, ddq_joint_rad_s2: np.ndarray
+                      ) -> np.ndarray:
+        """(12,) the joint rows [M(q) a + h(q, v)] of the floating-base dynamics (no damping, gravity folded into
+        the base acceleration)."""
         v = np.zeros(self._nv)
         a = np.zeros(self._nv)
         v[3:6], v[6:6 + N_JOINTS] = omega_rad_s, dq_joint_rad_s
         a[0:3], a[3:6], a[6:6 + N_JOINTS] = acc_specific_m_s2, omega_dot_rad_s2, ddq_joint_rad_s2
-        tau_dyn = self._pin.rnea(self._model, self._data, self._q_identity(q_joint_rad), v, a)[6:6 + N_JOINTS]
+        return self._pin.rnea(self._model, self._data, self._q_identity(q_joint_rad), v, a)[6:6 + N_JOINTS]
+
+    def foot_forces_base(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray, tau_joint_nm: np.ndarray,
+                         quat_wxyz: np.ndarray, acc_specific_m_s2: np.ndarray, omega_rad_s: np.ndarray,
+                         omega_dot_rad_s2: np.ndarray, ddq_joint_rad_s2: np.ndarray) -> np.ndarray:
+        """(4, 3) forces of the ground on the feet (at their contact points), base frame."""
+        tau_dyn = self.joint_rows_nm(q_joint_rad, dq_joint_rad_s, acc_specific_m_s2, omega_rad_s, omega_dot_rad_s2,
+                                     ddq_joint_rad_s2)
         jac, _ = self.contact_jacobians(q_joint_rad, quat_wxyz)
         rhs = tau_dyn + self._damping * dq_joint_rad_s - tau_joint_nm
         return np.array([np.linalg.solve(jac[i].T, rhs[3 * i:3 * i + 3]) for i in range(4)])
 
-    def torque_about_com(self, q_joint_rad: np.ndarray, forces_base_n: np.ndarray, quat_wxyz: np.ndarray,
-                         com_base_m: np.ndarray) -> np.ndarray:
-        """τ_c (3,) = Σ (p_i − c) × f_i over the contact points p_i, base frame."""
-        _, p = self.contact_jacobians(q_joint_rad, quat_wxyz)
-        return np.cross(p - com_base_m, forces_base_n).sum(axis=0)
+    def com_torque_map(self, q_joint_rad: np.ndarray, quat_wxyz: np.ndarray, com_base_m: np.ndarray) -> np.ndarray:
+        """(3, 12) G with τ_c = G u for the joint-row residual u = [M a + h] + friction − τ: block i of G is
+        [p_i − c]× J_i⁻ᵀ (f_i = J_i⁻ᵀ u_i, τ_c = Σ (p_i − c) × f_i). The torque about the CoM is linear in the
+        joint torques and the friction model, so other beliefs about them cost a matrix product, not a re-solve."""
+        jac, p = self.contact_jacobians(q_joint_rad, quat_wxyz)
+        out = np.empty((3, N_JOINTS))
+        for i in range(4):
+            r = p[i] - com_base_m
+            skew = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+            out[:, 3 * i:3 * i + 3] = skew @ np.linalg.inv(jac[i].T)
+        return out
 
     def leg_momentum(self, q_joint_rad: np.ndarray, dq_joint_rad_s: np.ndarray) -> np.ndarray:
         """Angular momentum (3,) about the CoM due to joint motion alone, A_g[ω, legs] q̇, base frame."""

@@ -30,7 +30,9 @@ import numpy as np
 
 from quadcal.backends.base import Simulator
 from quadcal.robot import Command, SensorState, StartPose
+from quadcal.calibration import joint_belief
 from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis, inertia_interval95
+from quadcal.calibration.joint_belief import ComTorqueSamples
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.sinusoid import sinusoid_at
 from quadcal.calibration.stance import StanceKinematics
@@ -202,8 +204,9 @@ class ExciteInertia(ScriptedExperiment):
             yield cmd
 
     # --- identification ----------------------------------------------------------------------------
-    def _body_signals(self, rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(t, ω (N,3), body torque about the CoM (N,3), other angular momentum (N,3)) of one recording."""
+    def _body_signals(self, rec: Recording) -> tuple[np.ndarray, np.ndarray, ComTorqueSamples, np.ndarray]:
+        """(t, ω (N,3), the torque about the CoM as a function of the joint belief, other angular momentum (N,3))
+        of one recording."""
         states = rec.states
         t = np.array([s.t_s for s in states])
         q = rec.q_joint_rad()
@@ -216,29 +219,38 @@ class ExciteInertia(ScriptedExperiment):
         omega_dot = np.column_stack([sinusoid_at(t, gyro[:, k], rec.freq_hz).derivative(t) for k in range(3)])
         ddq = np.column_stack([sinusoid_at(t, dq[:, k], rec.freq_hz).derivative(t) for k in range(12)])
         wrench = self.wrench
-        torque, momentum = np.zeros((t.size, 3)), np.zeros((t.size, 3))
+        rows, maps, momentum = np.zeros((t.size, 12)), np.zeros((t.size, 3, 12)), np.zeros((t.size, 3))
         for n in range(t.size):
-            forces = wrench.foot_forces_base(q[n], dq[n], tau[n], quat[n], acc[n], gyro[n], omega_dot[n], ddq[n])
-            torque[n] = (wrench.torque_about_com(q[n], forces, quat[n], self.kin.com_base(q[n]))
-                         - tau_w[n] @ self.wheel_axes)
+            rows[n] = wrench.joint_rows_nm(q[n], dq[n], acc[n], gyro[n], omega_dot[n], ddq[n])
+            maps[n] = wrench.com_torque_map(q[n], quat[n], self.kin.com_base(q[n]))
             momentum[n] = wrench.leg_momentum(q[n], dq[n])
-        return t, gyro, torque, momentum
+        wheels = -tau_w @ self.wheel_axes if self.wheel_axes.size else np.zeros((t.size, 3))
+        return t, gyro, ComTorqueSamples(maps, rows, dq, tau, wheels), momentum
 
     def _identify(self) -> None:
         self.wrench = StanceWrench(self.kin)
         signals = {id(r): self._body_signals(r) for r in self.recordings}
+        model_damping = float(np.max(self.wrench.damping_nms_per_rad))
+        belief = joint_belief.nominal(model_damping)
+        beliefs = joint_belief.draws(np.random.default_rng([self.p.seed, 3]), model_damping)
+        torque = {key: samples.torque_nm(belief) for key, (_, _, samples, _) in signals.items()}
+        drawn = [{key: samples.torque_nm(b) for key, (_, _, samples, _) in signals.items()} for b in beliefs]
         spin = self.wheel_spin_kgm2 @ self.wheel_axes ** 2 if self.wheel_spin_kgm2.size else np.zeros(3)
+        self.joint_belief = belief
         for axis in self.p.axes:
             j = AXES.index(axis)
             recs = [r for r in self.recordings if r.axis == axis]
-            segments = [Segment(signals[id(r)][0], signals[id(r)][1][:, j], signals[id(r)][2][:, j], r.freq_hz,
+            segments = [Segment(signals[id(r)][0], signals[id(r)][1][:, j], torque[id(r)][:, j], r.freq_hz,
                                 signals[id(r)][3][:, j]) for r in recs]
             self.fits[axis] = {"segments": segments, "actuator": recs[0].actuator}
             for method in METHODS:
                 fit = fit_axis(segments, method)
                 self.fits[axis][method] = dataclasses.replace(fit, inertia_kgm2=fit.inertia_kgm2 + float(spin[j]))
-            low, high = inertia_interval95(segments, np.random.default_rng([self.p.seed, j]))
-            self.fits[axis]["interval95"] = (low + float(spin[j]), high + float(spin[j]))
+            interval = inertia_interval95(segments, np.random.default_rng([self.p.seed, j]),
+                                          [[d[id(r)][:, j] for r in recs] for d in drawn])
+            self.fits[axis]["interval95"] = (interval.low + float(spin[j]), interval.high + float(spin[j]))
+            self.fits[axis]["interval_parts"] = {"noise_half": interval.noise_half,
+                                                 "model_half": interval.model_half}
 
     # --- results -----------------------------------------------------------------------------------
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
@@ -253,6 +265,11 @@ class ExciteInertia(ScriptedExperiment):
         out["actuator_by_axis"] = {a: self.fits[a]["actuator"] for a in axes}
         out["inertia_estimate_kgm2"] = {a: self.fits[a][ESTIMATE_METHOD].inertia_kgm2 for a in axes}
         out["inertia_interval95_kgm2"] = {a: list(self.fits[a]["interval95"]) for a in axes}
+        out["inertia_interval95_parts_kgm2"] = {a: self.fits[a]["interval_parts"] for a in axes}
+        if axes:
+            out["joint_belief"] = {"viscous_nm_s_per_rad": self.joint_belief.viscous_nm_s_per_rad,
+                                   "coulomb_nm": self.joint_belief.coulomb_nm,
+                                   "torque_scale_std": joint_belief.TORQUE_SCALE_STD}
         out["estimate_method"] = ESTIMATE_METHOD
         out["inertia_estimate_by_method_kgm2"] = {m: {a: self.fits[a][m].inertia_kgm2 for a in axes}
                                                   for m in METHODS}
@@ -270,6 +287,12 @@ class ExciteInertia(ScriptedExperiment):
             out["inertia_believed_error_pct"] = {a: 100.0 * (believed[a] / true[a] - 1.0) for a in axes}
             out["inertia_true_in_interval"] = {a: bool(self.fits[a]["interval95"][0] <= out["inertia_true_kgm2"][a]
                                                        <= self.fits[a]["interval95"][1]) for a in axes}
+            estimate = out["inertia_estimate_kgm2"]
+            out["inertia_error_frac"] = {a: estimate[a] / true[a] - 1.0 for a in axes}
+            out["believed_error_frac"] = {a: believed[a] / true[a] - 1.0 for a in axes}
+            # by how much the estimate beats the profile: |believed error| − |estimate error| (fractions of truth)
+            out["inertia_gain_over_belief_frac"] = {a: abs(out["believed_error_frac"][a])
+                                                    - abs(out["inertia_error_frac"][a]) for a in axes}
         return out
 
     def _truth(self, ctx: RunContext) -> MassTruth | None:
@@ -299,3 +322,4 @@ class ExciteInertia(ScriptedExperiment):
         if not self.fits:
             return []
         return [excitation_plot(self.fits, out_dir / "excite_inertia_fit.png")]
+

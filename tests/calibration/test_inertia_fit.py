@@ -75,7 +75,8 @@ def test_bootstrap_interval_covers_and_matches_the_least_squares_interval():
     hits, ratios = 0, []
     for _ in range(20):
         seg = _segment(rng, 4.0, cycles=8.0, noise=0.05)
-        lo, hi = inertia_interval95([seg], rng)
+        interval = inertia_interval95([seg], rng)
+        lo, hi = interval.low, interval.high
         hits += lo <= I_TRUE <= hi
         w = 2 * np.pi * 4.0
         t = seg.t_s
@@ -85,3 +86,18 @@ def test_bootstrap_interval_covers_and_matches_the_least_squares_interval():
         ratios.append((hi - lo) / (2 * 1.96 * sigma / np.sqrt(omega_dot @ omega_dot)))
     assert hits >= 17
     assert 0.6 <= np.median(ratios) <= 1.6
+
+
+def test_model_part_of_the_interval_is_the_spread_of_the_refits():
+    """The fit is linear in the torque, so a belief that scales the whole torque by (1 + ε_d) refits I·(1 + ε_d)
+    exactly: the model half-width is 1.96 · I · std(ε), and the two halves add in quadrature."""
+    rng = np.random.default_rng(5)
+    seg = _segment(rng, 4.0, cycles=8.0, noise=0.01)
+    eps = np.array([-0.04, -0.01, 0.0, 0.02, 0.05])
+    interval = inertia_interval95([seg], np.random.default_rng(6), [[seg.torque_nm * (1 + e)] for e in eps])
+    centre = fit_axis([seg], "time_domain").inertia_kgm2
+    assert interval.model_half == pytest.approx(1.96 * centre * np.std(eps, ddof=1), rel=1e-9)
+    noise_only = inertia_interval95([seg], np.random.default_rng(6))
+    assert noise_only.model_half == 0.0 and interval.noise_half == pytest.approx(noise_only.noise_half, rel=1e-12)
+    assert interval.high - centre == pytest.approx(np.hypot(interval.noise_half, interval.model_half), rel=1e-12)
+    assert centre - interval.low == pytest.approx(interval.high - centre, rel=1e-12)
