@@ -13,6 +13,10 @@ qualify. Each run is the technician's chain (quadcal.calibration.calibrated_prof
 payload (the parameters of commands/calibrate_com_montecarlo.yaml, bounds ±40 mm), then `excite-inertia` from
 the calibrated profile it wrote; --no-calibrate-com starts from the profile alone, whose CoM is then off by the
 payload's shift.
+The controller's compute time is charged to the plant as a fixed COMPUTE_FIXED_MS per tick (simulation.timing
+compute: fixed_ms, in a profile written to the output folder that inherits a1_rw): measured on this shared
+machine it follows the load (at load 5, 6700 of 8200 excitation commands were dropped and the fits' R² fell
+to 0.2–0.5), which is not the robot's. --compute-measured keeps the measured time.
 Progress goes to stderr, the statistics to stdout.
 """
 
@@ -40,6 +44,7 @@ COM_RUNFILE = Path(__file__).resolve().parent.parent / "commands" / "calibrate_c
 MASS_KG, X_M, Y_M, Z_M = (2.0, 3.5), (-0.12, 0.12), (-0.09, 0.09), (0.06, 0.10)
 MIN_BELIEF_ERROR = 0.10
 COM_BOUNDS_MM = (-40.0, 40.0)  # these payloads shift the CoM up to ~25 mm, past calibrate-com's default ±25
+COMPUTE_FIXED_MS = 0.5  # about the median step of these commands here at load ≤ 2 (excite-inertia: 0.45 ms)
 
 
 def belief_error(payload: list[float]) -> dict[str, float]:
@@ -70,8 +75,18 @@ def _quadcal(*args: str) -> subprocess.CompletedProcess:
                           stdin=subprocess.DEVNULL)
 
 
-def run_one(seed: int, payload: list[float], out_root: Path, sim: str, calibrate_com: bool) -> dict:
-    profile = PROFILE
+def simulated_profile(out_root: Path, measured: bool) -> str:
+    """The profile the runs start from: a1_rw, with the fixed compute time unless `measured`."""
+    if measured:
+        return PROFILE
+    path = out_root / "a1_rw_fixed_compute.yaml"
+    path.write_text(f"inherits: {PROFILE}\nname: {PROFILE}_fixed_compute\nsimulation:\n"
+                    f"  timing: {{compute: fixed_ms, compute_fixed_ms: {COMPUTE_FIXED_MS}}}\n")
+    return str(path)
+
+
+def run_one(seed: int, payload: list[float], out_root: Path, sim: str, calibrate_com: bool, start: str) -> dict:
+    profile = start
     row: dict = {"seed": seed, "payload": payload}
     t0 = time.perf_counter()
     common = ["--sim", sim, "--seed", str(seed), "--sim-payload", *map(str, payload), "--quiet"]
@@ -79,7 +94,7 @@ def run_one(seed: int, payload: list[float], out_root: Path, sim: str, calibrate
         com = out_root / f"com_{seed:03d}"
         params = load_runfile(COM_RUNFILE).params
         options = [x for k, v in params.items() for x in (f"--{k.replace('_', '-')}", str(v))]
-        proc = _quadcal("calibrate-com", "--profile", PROFILE, "--out", str(com), *common, *options,
+        proc = _quadcal("calibrate-com", "--profile", start, "--out", str(com), *common, *options,
                         "--bounds-mm", *map(str, COM_BOUNDS_MM))
         if proc.returncode != 0:
             row["failure"] = "calibrate-com: " + (proc.stderr.strip().splitlines() or ["no output"])[-1]
@@ -122,23 +137,28 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="keep the runs here (default: a temporary folder)")
     parser.add_argument("--sim", choices=("realistic", "ideal"), default="realistic")
     parser.add_argument("--no-calibrate-com", action="store_true", help="start from the profile's CoM")
+    parser.add_argument("--compute-measured", action="store_true", help="charge the measured compute time")
     args = parser.parse_args()
     draws = qualifying_payloads(args.first_seed, args.runs)
     with tempfile.TemporaryDirectory() as tmp:
         out_root = args.out or Path(tmp)
+        out_root.mkdir(parents=True, exist_ok=True)
+        start = simulated_profile(out_root, args.compute_measured)
         with ThreadPoolExecutor(max_workers=args.workers) as pool:
-            rows = list(pool.map(lambda d: run_one(d[0], d[1], out_root, args.sim, not args.no_calibrate_com),
-                                 draws))
+            rows = list(pool.map(lambda d: run_one(d[0], d[1], out_root, args.sim, not args.no_calibrate_com,
+                                                   start), draws))
     ok = [r for r in rows if not r.get("failure") and r.get("inertia_error_frac")]
     result = {
         "runs": len(rows), "completed": len(ok), "sim": args.sim, "calibrate_com_first": not args.no_calibrate_com,
+        "compute": "measured" if args.compute_measured else f"fixed {COMPUTE_FIXED_MS} ms",
         "failures": [{"seed": r["seed"], "failure": r["failure"]} for r in rows if r.get("failure")],
         "per_axis": {a: axis_stats(ok, a) for a in "xyz"} if ok else None,
         "all_axes_within_5pct_and_beat_belief": int(sum(
             all(abs(r["inertia_error_frac"][a]) <= 0.05 and r["inertia_gain_over_belief_frac"][a] > 0 for a in "xyz")
             for r in ok)),
         "runs_detail": [{"seed": s, "payload": p, "believed_error_pct": {a: 100 * e for a, e in errs.items()},
-                         **{k: r.get(k) for k in ("inertia_error_frac", "inertia_true_in_interval", "failure")}}
+                         **{k: r.get(k) for k in ("inertia_error_frac", "inertia_true_in_interval", "fit_r2",
+                                                  "failure")}}
                         for (s, p, errs), r in zip(draws, rows)],
         "workers": args.workers,
     }

@@ -2,7 +2,9 @@
 the composite inertia away from the profile's belief by more than 10 % on an axis, and the estimate must land
 closer to the simulated truth than the belief on every axis. The truth is MuJoCo's bodies summed by
 quadcal.calibration.truth, which the identification never sees; the payload and seed are not the Monte
-Carlo's (benchmarks/excite_inertia_montecarlo.py draws from seed 100 on)."""
+Carlo's (benchmarks/excite_inertia_montecarlo.py draws from seed 100 on). The controller's compute time is a
+fixed 0.5 ms a tick, as in that benchmark: measured, it follows this machine's load, and a loaded machine drops
+most of the excitation's commands."""
 
 from __future__ import annotations
 
@@ -16,9 +18,12 @@ PAYLOAD = ("3", "0.12", "0.08", "0.05")  # kg, x y z in the base frame: I_z beli
 
 
 def test_estimate_beats_the_belief_on_every_axis(capsys, tmp_path):
+    profile = tmp_path / "robot.yaml"
+    profile.write_text("inherits: a1_rw\nname: robot\n"
+                       "simulation:\n  timing: {compute: fixed_ms, compute_fixed_ms: 0.5}\n")
     with pytest.raises(SystemExit) as info:
-        main(["excite-inertia", "--sim", "realistic", "--seed", "7", "--sim-payload", *PAYLOAD,
-              "--out", str(tmp_path / "run"), "--json", "--quiet"])
+        main(["excite-inertia", "--profile", str(profile), "--sim", "realistic", "--seed", "7",
+              "--sim-payload", *PAYLOAD, "--out", str(tmp_path / "run"), "--json", "--quiet"])
     captured = capsys.readouterr()
     assert info.value.code == 0, captured.err
     m = json.loads(captured.out)["metrics"]
