@@ -63,19 +63,43 @@ def echo_result(line: str, as_json: bool) -> None:
     click.echo(line, err=as_json)
 
 
+def plan_option(f: Callable) -> Callable:
+    """--plan: print the run's poses and motions with their durations and exit; not --dry-run, which on
+    hardware already means "run the loop against a null robot" for every command."""
+    return click.option("--plan", "show_plan", is_flag=True,
+                        help="Print the sequence of poses and motions with their durations, then exit 0: nothing "
+                             "moves and no backend is opened (with --json, as JSON).")(f)
+
+
+def echo_plan(plan: Any, profile_name: str, as_json: bool) -> None:
+    """The plan on stdout, as text or JSON (quadcal.calibration.plan)."""
+    import json
+
+    from quadcal.calibration.plan import format_plan
+
+    click.echo(json.dumps(plan.to_json(), indent=2) if as_json else format_plan(plan, profile_name))
+
+
 @click.command("calibrate-com")
 @experiment_options
 @params_options(CalibrateComParams)
 @sim_payload_option
 @write_profile_option
+@plan_option
 def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
-                  sim_payload: Payload4 | None, write_profile: Path | None, force: bool, **options: Any) -> None:
+                  sim_payload: Payload4 | None, write_profile: Path | None, force: bool, show_plan: bool,
+                  **options: Any) -> None:
     """Find the CoM by standing on diagonal feet (bisection), tilt for its height, write a calibrated profile."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
-    from quadcal.experiments.calibrate_com import CalibrateCom
+    from quadcal.cli.common import load_profile_for
+    from quadcal.experiments.calibrate_com import CalibrateCom, plan
     from quadcal.profile import load_profile
 
     params = params_from_options(CalibrateComParams, options, sim_payload=sim_payload, seed=seed)
+    if show_plan:
+        source = load_profile_for(profile_ref)
+        echo_plan(plan(params, source.profile), source.profile.name, as_json)
+        return
     experiment = CalibrateCom(params)
     check_write_profile(write_profile, profile_ref, force)
     outcome = run_and_report(experiment, params, profile_ref, backend, out, as_json,

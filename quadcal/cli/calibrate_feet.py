@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from quadcal.cli.calibrate_com import check_write_profile, echo_result, write_profile_option
+from quadcal.cli.calibrate_com import check_write_profile, echo_plan, echo_result, plan_option, write_profile_option
 from quadcal.cli.common import experiment_options, run_and_report
 from quadcal.errors import QuadcalError
 
@@ -20,15 +20,21 @@ from quadcal.errors import QuadcalError
 @click.option("--average-s", type=float, default=0.5, show_default=True,
               help="How long each still stance is averaged (s).")
 @write_profile_option
+@plan_option
 def calibrate_feet(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
-                   shifts_mm: tuple[float, ...], average_s: float, write_profile: Path | None, force: bool) -> None:
+                   shifts_mm: tuple[float, ...], average_s: float, write_profile: Path | None, force: bool,
+                   show_plan: bool) -> None:
     """Stand on four feet, then on three with each foot lifted in turn; fit each foot sensor's line."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
-    from quadcal.experiments.calibrate_feet import CalibrateFeet, CalibrateFeetParams
+    from quadcal.cli.common import load_profile_for
+    from quadcal.experiments.calibrate_feet import CalibrateFeet, CalibrateFeetParams, plan
     from quadcal.profile import load_profile
     from quadcal.robot import LEG_NAMES
 
     params = CalibrateFeetParams(shifts_mm=shifts_mm or (40.0,), average_s=average_s, seed=seed)
+    if show_plan:
+        echo_plan(plan(params), load_profile_for(profile_ref).profile.name, as_json)
+        return
     check_write_profile(write_profile, profile_ref, force)
     outcome = run_and_report(CalibrateFeet(params), params, profile_ref, backend, out, as_json)
     metrics = outcome.summary["metrics"]

@@ -8,8 +8,8 @@ from typing import Any
 
 import click
 
-from quadcal.cli.calibrate_com import (Payload4, check_write_profile, echo_result, payload_adjuster,
-                                       sim_payload_option, write_profile_option)
+from quadcal.cli.calibrate_com import (Payload4, check_write_profile, echo_plan, echo_result, payload_adjuster,
+                                       plan_option, sim_payload_option, write_profile_option)
 from quadcal.cli.common import experiment_options, run_and_report
 from quadcal.cli.params_options import params_from_options, params_options
 from quadcal.errors import QuadcalError
@@ -21,14 +21,21 @@ from quadcal.experiments.excite_inertia import ExciteInertiaParams
 @params_options(ExciteInertiaParams)
 @sim_payload_option
 @write_profile_option
+@plan_option
 def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
-                   sim_payload: Payload4 | None, write_profile: Path | None, force: bool, **options: Any) -> None:
+                   sim_payload: Payload4 | None, write_profile: Path | None, force: bool, show_plan: bool,
+                   **options: Any) -> None:
     """Rock the body about each axis in turn and fit I and C of I ω̇ + C ω = τ; write a calibrated profile."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
-    from quadcal.experiments.excite_inertia import ExciteInertia
+    from quadcal.cli.common import load_profile_for
+    from quadcal.experiments.excite_inertia import ExciteInertia, plan
     from quadcal.profile import load_profile
 
     params = params_from_options(ExciteInertiaParams, options, sim_payload=sim_payload, seed=seed)
+    if show_plan:
+        source = load_profile_for(profile_ref)
+        echo_plan(plan(params, source.profile), source.profile.name, as_json)
+        return
     check_write_profile(write_profile, profile_ref, force)
     outcome = run_and_report(ExciteInertia(params), params, profile_ref, backend, out, as_json,
                              adjust_profile=payload_adjuster(sim_payload, backend))

@@ -37,7 +37,7 @@ import numpy as np
 from scipy import stats
 
 from quadcal.backends.base import Simulator
-from quadcal.robot import Command, SensorState, StartPose
+from quadcal.robot import LEG_NAMES, Command, SensorState, StartPose
 from quadcal.calibration.balance import BalanceResult, WheelBalance
 from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import HeightFit, PoseSample, centre_of_pressure, fit_com_height
@@ -45,6 +45,7 @@ from quadcal.calibration.com_search import (LineSearch, Probe, Verdict, converge
                                            solve_planar, try_again)
 from quadcal.calibration.leveling import TiltCorrection
 from quadcal.calibration.motion import JointMove
+from quadcal.calibration.plan import Plan, PlanStep
 from quadcal.calibration.probe import (GyroAtRest, ProbeState, ProbeTrace, balance_offset, capture_line,
                                       drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation)
 from quadcal.calibration.stance import DIAGONALS, StanceKinematics
@@ -83,6 +84,7 @@ POSE_HOLD_S = 0.5           # the CoP settles onto the CoM within ~0.3 s of a mo
 POSE_AVERAGE_S = 0.15
 OVERSHOOT = 1.25           # the second visit of a tilted pose comes back from this multiple of the tilt
 POSE_LEVEL_S = 0.1          # the IMU's tilt error against the feet, before the level pose is averaged
+HEIGHT_TILTS = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))  # (roll, pitch) of the tilted poses, × tilt
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
                 "whole-robot CoM in the base frame")
 
@@ -255,7 +257,7 @@ class CalibrateCom(ScriptedExperiment):
                     return
         yield from self._go(self.stance.q_stand_rad, SHIFT_S)
         if self.p.tilt_deg > 0:
-            yield from self._height_poses()
+            yield from self._height_poses(ctx)
             yield from self._go(self.stance.q_stand_rad, POSE_MOVE_S)
         try:
             self._estimate()
@@ -290,6 +292,10 @@ class CalibrateCom(ScriptedExperiment):
                       ambiguous=not verdict.decisive and not last.caught)
         search.record(probe)
         self.traces.append(ProbeTrace(search.name, len(search.probes), last.times_s, last.tilts_rad))
+        ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}/{self.p.probes_per_line} at x_m "
+                                  f"{x_m * 1e3:+.1f} mm: CoM on the {'+' if probe.com_positive else '−'} side "
+                                  f"(tilt {tilt * 1e3:+.2f} ± {sigma * 1e3:.2f} mrad, {len(tries)} tr"
+                                  f"{'y' if len(tries) == 1 else 'ies'})")
         if last.caught:
             self.falls += 1
             ctx.event(self.state.t_s, f"line {search.name} probe {len(search.probes)}: tilted {last.max_tilt_rad:.2f} "
@@ -389,23 +395,23 @@ class CalibrateCom(ScriptedExperiment):
         state = ProbeState(q_joint_rad, zero, quat_wxyz, np.zeros(3))
         return -capture_line(self.kin_nominal, state, search.support).signed_distance_m(np.zeros(2))
 
-    def _height_poses(self) -> Iterator[Command]:
+    def _height_poses(self, ctx: RunContext) -> Iterator[Command]:
         """Four-foot poses tilted by ±tilt in pitch and roll (and level), each averaged once static. Each tilted
         pose is taken twice: moving away from level, and back from OVERSHOOT times the tilt. The feet's pads hold
         a moment that opposes the last motion (rolling friction), which shifts the centre of pressure like a CoM
         height would (it changes sign with the tilt); arriving from both sides cancels it in the fit."""
         th = np.radians(self.p.tilt_deg)
-        yield from self._pose_sample(0.0, 0.0)
-        for roll, pitch in ((0.0, th), (0.0, -th), (th, 0.0), (-th, 0.0)):
-            yield from self._pose_sample(roll, pitch)
+        yield from self._pose_sample(ctx, 0.0, 0.0)
+        for roll, pitch in ((th * r, th * p) for r, p in HEIGHT_TILTS):
+            yield from self._pose_sample(ctx, roll, pitch)
             yield from self._go(self._tilted(OVERSHOOT * roll, OVERSHOOT * pitch), 0.5 * POSE_MOVE_S)
-            yield from self._pose_sample(roll, pitch, 0.5 * POSE_MOVE_S, from_beyond=True)
+            yield from self._pose_sample(ctx, roll, pitch, 0.5 * POSE_MOVE_S, from_beyond=True)
 
     def _tilted(self, roll: float, pitch: float) -> np.ndarray:
         return self.stance.solve(self.stance.feet_for_body_pose(np.zeros(3), np.array([roll, pitch, 0.0])),
                                  self.q_des)
 
-    def _pose_sample(self, roll: float, pitch: float, move_s: float = POSE_MOVE_S,
+    def _pose_sample(self, ctx: RunContext, roll: float, pitch: float, move_s: float = POSE_MOVE_S,
                      from_beyond: bool = False) -> Iterator[Command]:
         """Move to the pose, settle, and keep its means as a PoseSample."""
         yield from self._go(self._tilted(roll, pitch), move_s)
@@ -427,6 +433,7 @@ class CalibrateCom(ScriptedExperiment):
             yield self.pd(self.q_des)
         self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
                                      np.mean(rots, axis=0), from_beyond))
+        ctx.event(self.state.t_s, _pose_label(len(self.poses), height_pose_count(self.p), roll, pitch, from_beyond))
 
     def _estimate(self) -> None:
         """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling. 95 % intervals:
@@ -583,3 +590,61 @@ class CalibrateCom(ScriptedExperiment):
         if self.balance is not None:
             paths.append(self.balance.plot(out_dir / "calibrate_com_balance.png"))
         return paths
+
+
+def _pose_label(k: int, count: int, roll_rad: float, pitch_rad: float, from_beyond: bool) -> str:
+    """How the run's /events and the plan name height pose k of count."""
+    return (f"height pose {k}/{count}: roll {np.degrees(roll_rad):+.1f}°, pitch {np.degrees(pitch_rad):+.1f}°"
+            + (" (from beyond)" if from_beyond else ""))
+
+
+def height_pose_count(params: CalibrateComParams) -> int:
+    """The level pose and each tilted one twice (CalibrateCom._height_poses); none without a tilt."""
+    return 1 + 2 * len(HEIGHT_TILTS) if params.tilt_deg > 0 else 0
+
+
+def plan(params: CalibrateComParams, profile: Profile) -> Plan:
+    """The run's steps from the same constants as CalibrateCom.procedure (quadcal.calibration.plan): each line's
+    probe count is exact (the bisection halves the bracket whichever way the robot tips); where a probe goes and
+    how long its wait lasts depend on the robot, so a probe's duration is its longest wait and no repeat, its
+    max_s every correction and repeat."""
+    params.validate(profile)
+    lo, hi = params.bounds_mm
+    n = params.probes_per_line
+    position_s = SHIFT_S + SETTLE_S
+    try_s = position_s + LIFT_S + params.t_thres_s + LOWER_S
+    try_max_s = try_s + (POSITION_TRIES - 1) * (CORRECT_S + SETTLE_S)
+    steps = [PlanStep("stand on four feet in the standing pose", STAND_S - WEIGH_S),
+             PlanStep("weigh: hold still, the weight from the joint torques", WEIGH_S)]
+    for name, (support, lifted) in DIAGONALS.items():
+        up = " and ".join(LEG_NAMES[i] for i in lifted)
+        steps.append(PlanStep(
+            f"line {name}, probes 1–{n}: shift the body along x over the planted feet to x_m (first the middle of "
+            f"[{lo:g}, {hi:g}] mm around the model's balance point, then the middle of what is left), settle, "
+            f"lift {up} {LIFT_HEIGHT_M * 1e3:g} mm, wait up to {params.t_thres_s:g} s for the tip, set them down",
+            try_s, (1 + MAX_REPEATS) * try_max_s, repeat=n))
+    steps.append(PlanStep("back to the standing pose", SHIFT_S))
+    if params.tilt_deg > 0:
+        count, th = height_pose_count(params), np.radians(params.tilt_deg)
+        steps.append(PlanStep(f"{_pose_label(1, count, 0.0, 0.0, False)} — level on four feet, averaged",
+                              POSE_MOVE_S + POSE_HOLD_S))
+        for k, (r, p) in enumerate(HEIGHT_TILTS):
+            steps += [PlanStep(f"{_pose_label(2 + 2 * k, count, th * r, th * p, False)} — tilt the body on four "
+                               "feet, averaged", POSE_MOVE_S + POSE_HOLD_S),
+                      PlanStep(f"tilt on to {OVERSHOOT:g} × that", 0.5 * POSE_MOVE_S),
+                      PlanStep(f"{_pose_label(3 + 2 * k, count, th * r, th * p, True)} — back from beyond, averaged",
+                               0.5 * POSE_MOVE_S + POSE_HOLD_S)]
+        steps.append(PlanStep("back to the standing pose", POSE_MOVE_S))
+    if params.verify:
+        support, lifted = DIAGONALS["FR-RL"]
+        up = " and ".join(LEG_NAMES[i] for i in lifted)
+        steps += [PlanStep("verify: shift over FR-RL by the estimated CoM, settle", SHIFT_S + SETTLE_S),
+                  PlanStep(f"verify: lift {up}, balance on FR and RL with the wheels", LIFT_S + params.verify_s),
+                  PlanStep("verify: set the feet down, settle, back to the standing pose",
+                           LOWER_S + RESETTLE_S + SHIFT_S)]
+    steps.append(PlanStep("hold the standing pose", RESETTLE_S))
+    return Plan("calibrate-com", tuple(steps), (
+        f"{2 * n} probes in all; each shows on the progress line as \"line L probe k/{n} at x_m …: CoM on the ± side "
+        "(tilt …)\"; an ambiguous one is tried again once (\"… is ambiguous; trying x_m again\")",
+        "a probe that tips past 0.1 rad lands on its own lowered feet (\"caught\") and still counts",
+        f"{height_pose_count(params)} height poses, each shown on the progress line by its name above"))

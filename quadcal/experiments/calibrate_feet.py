@@ -26,6 +26,7 @@ import numpy as np
 from quadcal.backends.base import TimedPlant
 from quadcal.calibration.foot_fit import FootFit, StanceReading, fit_feet, three_foot_loads_n
 from quadcal.calibration.motion import JointMove
+from quadcal.calibration.plan import Plan, PlanStep
 from quadcal.calibration.probe import tilt_rotation
 from quadcal.calibration.stance import StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, StanceController
@@ -277,3 +278,27 @@ class CalibrateFeet(ScriptedExperiment):
         if self.fit is None:
             return []
         return [foot_fit_plot(self.fit, out_dir / "calibrate_feet_lines.png")]
+
+
+def plan(params: CalibrateFeetParams) -> Plan:
+    """The run's steps from the same constants as CalibrateFeet.procedure (quadcal.calibration.plan); each
+    "average" step is one stance of the fit (the summary's `stances`, the log's /calibration/foot_stance)."""
+    steps = [PlanStep("stand on four feet in the standing pose", STAND_S),
+             PlanStep("average the raw readings: four feet", params.average_s)]
+    for shift_mm in params.shifts_mm:
+        for name in LEG_NAMES:
+            steps += [PlanStep(f"{name}: shift the body {shift_mm:g} mm away from {name} (feet planted)", MOVE_S),
+                      PlanStep("settle on four feet", SETTLE_S),
+                      PlanStep(f"take the load off {name}", LOAD_S),
+                      PlanStep(f"lift {name} {LIFT_HEIGHT_M * 1e3:g} mm", LIFT_S),
+                      PlanStep("stand still on three feet", STILL_S),
+                      PlanStep(f"average the raw readings: {name} lifted", params.average_s),
+                      PlanStep(f"set {name} down", LIFT_S),
+                      PlanStep("load all four feet", LOAD_S),
+                      PlanStep("back to the standing pose", MOVE_S)]
+    steps += [PlanStep("settle on four feet", SETTLE_S),
+              PlanStep("average the raw readings: four feet again", params.average_s),
+              PlanStep("check: hold still; the calibrated forces must add up to the weight", params.average_s)]
+    return Plan("calibrate-feet", tuple(steps), (
+        "each average shows on the progress line as \"LABEL: raw FR …, FL …, RR …, RL …\"",
+        "a lifted foot must clear the ground: watch it; Ctrl-C puts the robot into the safe stop"))

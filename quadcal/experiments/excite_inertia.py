@@ -34,6 +34,7 @@ from quadcal.calibration import joint_belief
 from quadcal.calibration.inertia_fit import METHODS, Segment, fit_axis, inertia_interval95
 from quadcal.calibration.joint_belief import ComTorqueSamples
 from quadcal.calibration.motion import JointMove
+from quadcal.calibration.plan import Plan, PlanStep
 from quadcal.calibration.sinusoid import sinusoid_at
 from quadcal.calibration.stance import StanceKinematics
 from quadcal.calibration.stance_control import StanceController
@@ -323,3 +324,25 @@ class ExciteInertia(ScriptedExperiment):
             return []
         return [excitation_plot(self.fits, out_dir / "excite_inertia_fit.png")]
 
+
+def plan(params: ExciteInertiaParams, profile: Profile) -> Plan:
+    """The run's steps from the same constants as ExciteInertia.procedure (quadcal.calibration.plan)."""
+    params.validate(profile)
+    steps = [PlanStep(f"stand on four feet in the standing pose; the weight from the joint torques over the last "
+                      f"{WEIGH_S:g} s", STAND_S)]
+    for axis in params.axes:
+        wheel = _wheel_for(profile, axis) if params.actuator == "wheels" else None
+        for freq in params.frequencies_hz:
+            fitted = f"periods {RAMP_CYCLES + SETTLE_CYCLES + 1:g}–{params.cycles} fitted, the first ramp in and settle"
+            if wheel is None:
+                motion = (f"rock the body about base {axis} by ±{params.amplitude_deg:g}° at {freq:g} Hz with the legs "
+                          f"(feet planted)")
+            else:
+                motion = (f"drive the {profile.wheels[wheel].name} wheel with ±{params.wheel_torque_nm:g} N·m at "
+                          f"{freq:g} Hz (legs hold the stance)")
+            steps.append(PlanStep(f"excite {axis} at {freq:g} Hz: {motion}, {params.cycles} periods; {fitted}",
+                                  params.cycles / freq))
+            steps.append(PlanStep("back to the standing pose", RETURN_S))
+    return Plan("excite-inertia", tuple(steps), (
+        "each excitation shows on the progress line as \"excite AXIS at F Hz with the legs|wheels\"",
+        "the fit runs after the last step (a few seconds); then the calibrated profile is written"))
