@@ -5,7 +5,12 @@
     name: <input>_calibrated
     mass_properties: {com_offset_in_base_m: [...], inertia_kgm2: [...]}   # only the identified keys
     sensors: {foot_force: {scale_raw_per_n: [...], offset_raw: [...], valid_max_n: [...]}}   # calibrate-feet
-    provenance: {command, command_line, run_folder, date_utc, input_profile, identified, uncertainty}
+    provenance: {command, command_line, run_folder, date_utc, input_profile, identified, uncertainty, earlier}
+
+Calibrations compose: calibrate-feet, then calibrate-com from its profile (the centre of pressure in newtons from
+the calibrated pads), then excite-inertia from that one (about the calibrated CoM); each file inherits the last
+and overrides only its own keys, so the last one carries all three. A child's provenance replaces its parent's;
+`earlier` keeps the chain readable in the last file ("calibrate-feet 2026-… ← …", newest first).
 
 The file names no absolute path of the machine (run_folder too is relative to it), so a folder holding the
 run, or the input profile and its calibrated child, loads after it is moved or copied to another computer.
@@ -29,6 +34,9 @@ from quadcal.errors import InputError, ProfileError
 from quadcal.profile import ProfileFile, load_profile, shipped_profile_name
 
 
+CALIBRATED = "_calibrated"  # a calibrated profile's name is its input's with this once
+
+
 def provenance(command: str, run_folder: Path, source: ProfileFile, identified: str, uncertainty: str,
                profile_path: Path) -> dict[str, str]:
     """The provenance strings of the calibrated profile to be written at `profile_path` (the same keys for every
@@ -37,7 +45,15 @@ def provenance(command: str, run_folder: Path, source: ProfileFile, identified: 
             "run_folder": _relative_to_file(run_folder, profile_path),
             "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "input_profile": inherits_ref(source.path, profile_path), "identified": identified,
-            "uncertainty": uncertainty}
+            "uncertainty": uncertainty, "earlier": earlier_calibrations(source.profile.provenance or {})}
+
+
+def earlier_calibrations(parent: dict[str, str]) -> str:
+    """The calibrations a profile already carries, newest first ("" for an uncalibrated one)."""
+    if "command" not in parent:
+        return ""
+    own = f"{parent['command']} {parent.get('date_utc', '?')} ({parent.get('identified', '?')})"
+    return " ← ".join(x for x in (own, parent.get("earlier", "")) if x)
 
 
 def inherits_ref(source_path: Path, profile_path: Path) -> str:
@@ -56,7 +72,7 @@ def write_calibrated_profile(path: Path, source: ProfileFile, mass_properties: d
         raise InputError(f"--write-profile {path}: refusing to overwrite the input profile")
     doc: dict[str, Any] = {
         "inherits": inherits_ref(source.path, path),
-        "name": f"{source.profile.name}_calibrated",
+        "name": name if (name := source.profile.name).endswith(CALIBRATED) else name + CALIBRATED,
         "description": f"{source.profile.name} with {'foot sensors' if foot_force else 'mass properties'} "
                        f"from quadcal {provenance_strings['command']}",
     }

@@ -6,6 +6,9 @@ Relative change: (value − base)/|base|, shown only where the base is not near 
 |base| ≥ NEAR_ZERO_RATIO·max(|base|, |value|); below that the value moved more than tenfold (or off zero) and
 a percentage only amplifies noise around zero, so only the absolute change is shown.
 
+A calibration run's estimates come first, each with its 95 % interval (section `estimate`, always shown;
+quadcal.record.estimates), and for the runs after the first whether their interval overlaps the first run's.
+
 Direction (metrics only), by a naming rule on the metric's name (its first dotted component), split at "_":
 lower is better when a word is one of LOWER_IS_BETTER_WORDS (errors, failures, falls, uncertainty, lost or
 stale data, `ms` compute times) or the name is in LOWER_IS_BETTER_NAMES; higher is better when a word is in
@@ -23,6 +26,7 @@ from pathlib import Path
 from typing import Any, TypeGuard
 
 from quadcal.errors import InputError
+from quadcal.record.estimates import Estimate, estimates
 from quadcal.record.report import flatten, format_value
 from quadcal.record.summarize import METRICS, OUTCOME, PARAMS, RUN, SIM, parse_metrics, summarize
 
@@ -34,6 +38,7 @@ LOWER_IS_BETTER_NAMES = frozenset({"wall_time_s", "recovery_time_s", "max_tilt_r
 HIGHER_IS_BETTER_WORDS = frozenset({"distance"})
 HIGHER_IS_BETTER_NAMES = frozenset({"balance_held_s"})
 LOWER, HIGHER = "lower", "higher"
+ESTIMATE = "estimate"  # the section of a calibration's estimates with their intervals (quadcal.record.estimates)
 
 
 def metric_direction(key: str) -> str | None:
@@ -94,7 +99,7 @@ def compare_logs(paths: list[Path], all_rows: bool = False) -> Comparison:
     summaries = [summarize(Path(p)) for p in paths]
     columns = [_columns(s.metadata) for s in summaries]
     keys = list(dict.fromkeys(key for column in columns for key in column))
-    rows = []
+    rows = _estimate_rows([estimates(parse_metrics(s.metadata.get(METRICS, {}))) for s in summaries])
     for section, key in keys:
         values = [column.get((section, key)) for column in columns]
         direction = metric_direction(key) if section == METRICS else None
@@ -106,6 +111,16 @@ def compare_logs(paths: list[Path], all_rows: bool = False) -> Comparison:
                       truncated=[s.lossy for s in summaries], rows=rows, all_rows=all_rows,
                       commands=[column.get((RUN, "command")) if s.metadata_verified else None
                                 for column, s in zip(columns, summaries)], metrics=metrics)
+
+
+def _estimate_rows(per_run: list[dict[str, Estimate]]) -> list[Row]:
+    """One row per calibration estimate any run reports, always shown: each run's Estimate (or None), the
+    change of the estimate against the first run's."""
+    rows = []
+    for key in dict.fromkeys(k for run in per_run for k in run):
+        values = [run.get(key) for run in per_run]
+        rows.append(Row(ESTIMATE, key, values, *_changes([None if v is None else v.value for v in values])))
+    return rows
 
 
 def command_mismatch(comparison: Comparison) -> str | None:
@@ -220,18 +235,30 @@ def to_json(comparison: Comparison) -> dict[str, Any]:
     """Runs, and rows with values, delta, percent, `better` ("lower"/"higher"/null) and verdict per run."""
     runs = [{"label": label, "path": str(path), "truncated": truncated}
             for label, path, truncated in zip(comparison.labels, comparison.paths, comparison.truncated)]
-    rows = [{"section": r.section, "key": r.key, "values": r.values, "delta": r.delta, "percent": r.percent,
-             "better": r.direction, "verdict": r.verdict} for r in comparison.rows]
+    rows = [{"section": r.section, "key": r.key,
+             "values": [v.to_json() if isinstance(v, Estimate) else v for v in r.values], "delta": r.delta,
+             "percent": r.percent, "better": r.direction, "verdict": r.verdict,
+             **({"overlaps_first": _overlaps(r)} if r.section == ESTIMATE else {})} for r in comparison.rows]
     return {"runs": runs, "all": comparison.all_rows, "rows": rows}
 
 
+def _overlaps(row: Row) -> list[bool | None]:
+    """Per run, whether its estimate's interval overlaps the first run's (None for the first and where unknown)."""
+    first = row.values[0]
+    return [None] + [v.overlaps(first) if isinstance(v, Estimate) and isinstance(first, Estimate) else None
+                     for v in row.values[1:]]
+
+
 def _cell(row: Row, i: int) -> str:
-    text = format_value(row.values[i]) if row.values[i] is not None else "—"
+    value = row.values[i]
+    text = value.text() if isinstance(value, Estimate) else format_value(value) if value is not None else "—"
     if row.delta[i] is None:
         return text
     pct = f", {row.percent[i]:+.1f}%" if row.percent[i] is not None else ""
     verdict = f", {row.verdict[i]}" if row.verdict[i] else ""
-    return f"{text} ({row.delta[i]:+.4g}{pct}{verdict})"
+    overlap = _overlaps(row)[i] if row.section == ESTIMATE else None
+    agrees = "" if overlap is None else (", intervals overlap" if overlap else ", intervals disjoint")
+    return f"{text} ({row.delta[i]:+.4g}{pct}{verdict}{agrees})"
 
 
 def to_markdown(comparison: Comparison) -> str:
