@@ -49,7 +49,7 @@ def test_every_command_keeps_its_options_and_its_defaults_are_the_params(name: s
     _, params_class = EXPERIMENTS[name].load()
     parsed = command.make_context(name, []).params  # nothing given on the command line
     given = {k: v for k, v in parsed.items() if k not in ("profile_ref", "backend", "out", "as_json", "seed",
-                                                         "sim_payload", "write_profile", "force", "make_policy",
+                                                         "sim_payload", "write_profile", "force", "show_plan", "make_policy",
                                                          "out_reference")}
     assert params_from_options(params_class, given) == params_class()
 
