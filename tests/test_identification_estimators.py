@@ -131,11 +131,13 @@ def test_cross_correlation_delay_between_samples() -> None:
 
 def test_quadratic_onset_finer_than_a_sample() -> None:
     """y = y₀ + ½ a (t − 3.3 ms)² after the onset, a = 72 rad/s², quantized to 4.2e-5 rad (the A1 encoder):
-    the onset within 0.1 ms from the 1 kHz samples of the first 6 ms."""
+    the onset from the 1 kHz samples of the first 6 ms within 0.25 ms (half the issue's 0.5 ms latency target;
+    exact without the quantization)."""
     t = np.arange(4, 10) * DT_S
     y = 0.2 + 0.5 * 72.0 * (t - 3.3e-3) ** 2
     quantized = 4.2e-5 * np.rint(y / 4.2e-5)
-    assert quadratic_onset_s(t, quantized) == pytest.approx(3.3e-3, abs=1e-4)
+    assert quadratic_onset_s(t, quantized) == pytest.approx(3.3e-3, abs=2.5e-4)
+    assert quadratic_onset_s(t, y) == pytest.approx(3.3e-3, abs=1e-9)
 
 
 def test_first_order_lag_bandwidth() -> None:
