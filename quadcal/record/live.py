@@ -16,6 +16,7 @@ from __future__ import annotations
 import queue
 import socket
 import threading
+import time
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
@@ -25,6 +26,7 @@ from quadcal.errors import InputError
 DEFAULT_HOST = "127.0.0.1"
 QUEUE_MESSAGES = 4096  # about 1 s of a run-mpc log (4 topics at 1 kHz)
 SERVER_NAME = "quadcal"
+_LINGER_S = 0.3  # the last messages' time to reach connected clients
 _JOIN_TIMEOUT_S = 10.0
 
 
@@ -128,6 +130,9 @@ class LiveSender:
         """Send what is queued, stop the server and return the counts."""
         self._queue.put(None)
         self._thread.join(_JOIN_TIMEOUT_S)
+        # The SDK sends to each client from a queue of its own and has no flush: stopping at once could cut
+        # off a run's last messages (its safe stop), so the server lingers before it stops.
+        time.sleep(_LINGER_S)
         self._server.stop()
         return LiveStats(self.url, self.sent, self.dropped)
 
