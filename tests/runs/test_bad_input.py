@@ -93,7 +93,8 @@ def test_sweep_check_checks_every_point(tmp_path: Path, quadcal: Cli) -> None:
 def test_emulate_refuses_bad_world_and_seed_before_it_binds(quadcal: Cli) -> None:
     assert "--height: expected 0 to 3 m, got -1" in _bad(quadcal, "emulate", "--height", "-1", "--bind", "127.0.0.1:0")
     assert "--seed: expected a whole number" in _bad(quadcal, "emulate", "--seed", "-1", "--bind", "127.0.0.1:0")
-    assert "--pitch: expected |angle|" in _bad(quadcal, "emulate", "--pitch", "nan", "--bind", "127.0.0.1:0")
+    assert "--pitch: expected a number in [-1.2, 1.2] rad, got nan" in _bad(quadcal, "emulate", "--pitch", "nan",
+                                                                          "--bind", "127.0.0.1:0")
 
 
 def test_sweep_past_its_cap_is_refused_before_any_point_is_made(tmp_path: Path, quadcal: Cli) -> None:
