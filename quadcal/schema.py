@@ -44,7 +44,7 @@ def load_dataclass(cls: type[T], data: Any, source: str, key: str = "") -> T:
     fields = {f.name: f for f in dataclasses.fields(cast(Any, cls)) if f.init}
     for name in data:
         if name not in fields:
-            text = str(name) if len(str(name)) <= 60 else brief(str(name))
+            text = str(name) if len(str(name)) <= 60 and str(name).isprintable() else brief(str(name))  # one line
             guess = difflib.get_close_matches(text, list(fields), n=1)
             hint = f" (did you mean '{guess[0]}'?)" if guess else f" (known keys: {', '.join(fields)})"
             raise SchemaError(source, _join(key, text), f"unknown key{hint}")
