@@ -172,7 +172,7 @@ def solvers(cfg: MpcConfig) -> dict[str, ConvexMpc]:
     not timed)."""
     def osqp_mpc(**settings) -> ConvexMpc:
         with patch.dict(convex_mpc._OSQP_SETTINGS, settings):
-            return ConvexMpc(cfg)
+            return ConvexMpc(replace(cfg, solver="osqp"))
 
     structured = replace(cfg, solver="riccati_admm")
     return {"riccati_admm": ConvexMpc(structured),
