@@ -16,9 +16,9 @@ from quadcal.experiments.identify_actuators import IdentifyActuatorsParams, plan
 from quadcal.profile import load_profile
 
 
-def test_dry_run_prints_the_plan_and_opens_no_backend(capsys):
+def test_plan_prints_the_plan_and_opens_no_backend(capsys):
     with pytest.raises(SystemExit) as info:
-        main(["identify-actuators", "--dry-run", "--joint", "FL_thigh", "--speed", "1", "--speed", "2",
+        main(["identify-actuators", "--plan", "--joint", "FL_thigh", "--speed", "1", "--speed", "2",
               "--backend", "hardware"])  # no robot answers here: a backend opened would fail
     out = capsys.readouterr().out
     assert info.value.code == 0
@@ -37,7 +37,7 @@ def test_all_joints_fit_the_issues_five_minutes():
 def test_bad_joint_and_range_are_usage_errors(capsys, write_yaml):
     narrow = write_yaml("narrow.yaml", "inherits: a1_rw\nname: narrow\nlimits:\n  hip_rad: [-0.2, 0.2]\n")
     for argv, needle in ((["--joint", "FR_knee"], "--joint"),
-                         (["--profile", str(narrow), "--joint", "FR_hip", "--dry-run"], "--half-range")):
+                         (["--profile", str(narrow), "--joint", "FR_hip", "--plan"], "--half-range")):
         with pytest.raises(SystemExit) as info:
             main(["identify-actuators", *argv])
         err = capsys.readouterr().err

@@ -1,6 +1,6 @@
 """`quadcal identify-actuators`: per leg joint, Coulomb and viscous friction, motor strength and latency on a
-stand; writes a calibrated profile whose `simulation:` section holds the fitted values. `--dry-run` prints the
-plan (every phase and its robot-clock time) and opens no backend."""
+stand; writes a calibrated profile whose `simulation:` section holds the fitted values. `--plan` prints the
+plan (every phase and its robot-clock time) and opens no backend, as it does for the calibration commands."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from typing import Any
 
 import click
 
-from quadcal.cli.calibrate_com import check_write_profile, echo_result, write_profile_option
-from quadcal.cli.common import experiment_options, hardware_options, run_and_report
+from quadcal.cli.calibrate_com import check_write_profile, echo_result, plan_option, write_profile_option
+from quadcal.cli.common import experiment_options, run_and_report
 from quadcal.cli.params_options import params_from_options, params_options
 from quadcal.errors import QuadcalError
 from quadcal.experiments.identify_actuators import IdentifyActuatorsParams
@@ -38,16 +38,17 @@ def _number(value: float | list[float]) -> str:
 @experiment_options
 @params_options(IdentifyActuatorsParams)
 @write_profile_option
+@plan_option
 def identify_actuators(profile_ref: str, backend: str, out: Path | None, as_json: bool, seed: int,
-                       write_profile: Path | None, force: bool, **options: Any) -> None:
+                       write_profile: Path | None, force: bool, show_plan: bool, **options: Any) -> None:
     """On a stand, feet off the ground: sweep and step each joint; fit friction, strength and latency.
-    With --dry-run, print the plan only."""
+    With --plan, print the plan only."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
     from quadcal.experiments.identify_actuators import IdentifyActuators, plan
     from quadcal.profile import load_profile
 
     params = params_from_options(IdentifyActuatorsParams, options, seed=seed)
-    if hardware_options().dry_run:
+    if show_plan:
         profile = load_profile(profile_ref).profile
         params.validate(profile)
         rows = plan(params, tuple(profile.wheels[i].name for i in params.wheel_indices(profile)))

@@ -134,7 +134,7 @@ def sweep_duration_s(travel_rad: float, speed_rad_s: float) -> float:
 
 
 def plan(params: IdentifyActuatorsParams, wheel_names: tuple[str, ...]) -> list[tuple[str, str, float]]:
-    """(joint or wheels, what, robot-clock seconds) of every phase, in order: what --dry-run prints; wheel_names
+    """(joint or wheels, what, robot-clock seconds) of every phase, in order: what --plan prints; wheel_names
     the wheels to spin down (together)."""
     r = params.half_range_rad
     rows = []
