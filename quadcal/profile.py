@@ -194,6 +194,9 @@ class MpcSettings:
 
     horizon: int = field(default=20, metadata=rng(2, 100))
     dt_s: float = field(default=0.025, metadata=rng(0.002, 0.2))
+    # Solves per second; the leg controller runs every control tick on the newest plan. A plan of 25 ms steps
+    # changes little in 2 ms, and solving every other tick leaves the 1 kHz loop its period on the robot.
+    rate_hz: float = field(default=500.0, metadata=rng(1.0, 10000.0))
     q_rpy: Vec3 = field(default=(300.0, 300.0, 10.0), metadata=rng(0.0, 1e6))
     q_com_m: Vec3 = field(default=(5.0, 5.0, 200.0), metadata=rng(0.0, 1e6))
     q_ang_vel: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=rng(0.0, 1e6))

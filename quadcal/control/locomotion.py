@@ -106,13 +106,19 @@ class LocomotionInfo:
     mpc_solved: bool  # the MPC ran this tick (else `mpc` is the newest earlier result)
 
 
+def mpc_ticks(rate_hz: float, control_dt_s: float) -> int:
+    """Control ticks between MPC solves for `rate_hz` solves per second (at least 1: every tick)."""
+    return max(1, int(round(1.0 / (rate_hz * control_dt_s))))
+
+
 class LocomotionController:
     """A Controller (quadcal.control.controller): compute(state, t) → (Command, LocomotionInfo) toward the
-    velocity of `set_velocity`; the MPC runs every `mpc_every` ticks (1 = every tick). `reset` latches the
+    velocity of `set_velocity`; the MPC runs every `mpc_every` ticks (1 = every tick; default: the profile's
+    `mpc.rate_hz`, rounded to whole ticks). `reset` latches the
     estimator at the base position of `set_start_position` (the world origin until set; the sensors do not
     measure it)."""
 
-    def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int = 1,
+    def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int | None = None,
                  kin: RobotKinematics | None = None, contact_threshold_n: float | None = None,
                  contact_settle_s: float = 0.0):
         """contact_threshold_n: when set, the estimator counts a scheduled stance foot as standing only once its
@@ -125,7 +131,7 @@ class LocomotionController:
         self.use_wheels = use_wheels and bool(profile.wheels)
         self.n_wheels = len(profile.wheels)
         self.mpc = ConvexMpc(mpc_config(profile, self.kin, self.q_stand, self.use_wheels))
-        self.mpc_every = max(1, int(mpc_every))
+        self.mpc_every = mpc_ticks(profile.mpc.rate_hz, control_dt_s) if mpc_every is None else max(1, int(mpc_every))
         self.estimator = LegImuEstimator(self.kin, control_dt_s)
         self.contact_threshold_n = contact_threshold_n
         self.contact_forces = ContactForces(profile, self.kin) if contact_threshold_n is not None else None

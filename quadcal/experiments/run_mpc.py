@@ -20,7 +20,7 @@ import numpy as np
 
 from quadcal.backends.base import Simulator
 from quadcal.robot import Command, GroundTruth, SensorState, StartPose
-from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand
+from quadcal.control.locomotion import LocomotionController, LocomotionInfo, VelocityCommand, mpc_ticks
 from quadcal.experiments.base import Experiment, RecomputedMetrics, RunContext, Target, standing_start
 from quadcal.experiments.disturbances import Disturbances
 from quadcal.experiments.falls import FallDetector
@@ -179,7 +179,7 @@ class RunMpc(Experiment):
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile
         dt = ctx.backend.control_dt_s
-        every = 1 if self.p.mpc_rate_hz is None else max(1, int(round(1.0 / (self.p.mpc_rate_hz * dt))))
+        every = None if self.p.mpc_rate_hz is None else mpc_ticks(self.p.mpc_rate_hz, dt)
         self.ctrl = LocomotionController(profile, dt, use_wheels=self.p.wheels, mpc_every=every)
         self.trace = RunMpcTrace.for_run(self.p.duration_s, dt, len(profile.wheels))
         self.falls_estimated = FallDetector(profile.falls)

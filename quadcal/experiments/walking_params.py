@@ -50,7 +50,7 @@ class RunMpcParams(PushParams):
     duration_s: float = param(10.0, "--duration", "Run length; longer than the stand", range=(TIMELINE.stand_s,
                               RUN_MAX_S), open_low=True)
     wheels: bool = _wheels("Same robot and module mass, wheels not used (the base MPC)")
-    mpc_rate_hz: float | None = param(None, "--mpc-rate", "MPC solves per second (default: every control tick)",
+    mpc_rate_hz: float | None = param(None, "--mpc-rate", "MPC solves per second (default: the profile's mpc.rate_hz)",
                                       range=(0.0, MPC_RATE_MAX_HZ), open_low=True)
     push_duration_s: float = push_param("duration_s", 0.05)
     push_at_s: float | None = push_param("at_s", 3.6)

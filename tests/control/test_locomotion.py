@@ -111,3 +111,18 @@ def test_task_space_pd_pulls_foot_toward_target(kin: RobotKinematics) -> None:
     q2 = q.copy()
     q2[0:3] += 1e-4 * tau
     assert np.linalg.norm(kin.foot_positions_base(q2)[0] - target) < np.linalg.norm(p - target)
+
+
+@pytest.mark.parametrize("rate_hz, every", [(500.0, 2), (250.0, 4), (1000.0, 1), (5000.0, 1), (300.0, 3)])
+def test_the_mpc_solves_at_the_profiles_rate(rate_hz: float, every: int) -> None:
+    """mpc.rate_hz in whole 1 ms ticks: 1/(rate·dt) rounded, at least every tick (test_run_mpc_cli counts a run's
+    solves); an explicit mpc_every (run-mpc's --mpc-rate) wins."""
+    import dataclasses
+
+    from quadcal.control.locomotion import LocomotionController
+
+    base = load_profile("a1").profile
+    profile = dataclasses.replace(base, mpc=dataclasses.replace(base.mpc, rate_hz=rate_hz))
+    ctrl = LocomotionController(profile, 1e-3, use_wheels=False)
+    assert ctrl.mpc_every == every
+    assert LocomotionController(profile, 1e-3, use_wheels=False, mpc_every=7).mpc_every == 7  # --mpc-rate's

@@ -77,7 +77,8 @@ def test_short_trot_with_a_push_gives_a_complete_summary(tmp_path: Path, capsys)
         assert set(metrics[timing]) >= {"median", "p99", "max"}
         assert 0 < metrics[timing]["median"] <= metrics[timing]["p99"] <= metrics[timing]["max"]
     assert (out / "report.md").is_file() and (out / "run_mpc.png").is_file() and (out / "mpc_tick_hist.png").is_file()
-    assert read_log(out / "run.mcap").channels["/mpc"].message_count == summary["ticks"]  # MPC every tick
+    # a1_rw's mpc.rate_hz is 500: a solve every other 1 ms tick, from the first
+    assert read_log(out / "run.mcap").channels["/mpc"].message_count == (summary["ticks"] + 1) // 2
     assert any("push +250 N" in msg["message"] for _, _, msg in iter_messages(out / "run.mcap", {"/events"}))
 
 
