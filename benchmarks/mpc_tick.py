@@ -72,7 +72,7 @@ def record(sequence: str, profile_ref: str, ticks: int, sim: str) -> dict[str, n
     taken: list[tuple[float, MpcInput]] = []
     clock = [0.0]
     start_s = IMPULSE_AT_S - 0.1 if sequence == "impulse" else STEADY_FROM_S
-    duration_s = start_s + ticks * 1e-3 + 0.01
+    duration_s = start_s + ticks / load_profile(profile_ref).profile.mpc.rate_hz + 0.01
     experiment_class: type[RunMpc] | type[BeamWalk]
     params: RunMpcParams | BeamWalkParams
     if sequence == "beam":
@@ -238,7 +238,8 @@ def profile_configs(profile_ref: str, sequence: str = "trot") -> dict[str, MpcCo
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="a1_rw", help="robot profile with the wheel module (name or path)")
-    parser.add_argument("--ticks", type=int, default=2000, help="ticks to record per sequence (1 ms each)")
+    parser.add_argument("--ticks", type=int, default=2000,
+                        help="MPC inputs to record per sequence (one per solve, at the profile's mpc.rate_hz)")
     parser.add_argument("--sequences", default=",".join(SEQUENCES), help=f"comma-separated, of {', '.join(SEQUENCES)}")
     parser.add_argument("--sim", default="realistic", choices=("realistic", "ideal"), help="plant to record on")
     parser.add_argument("--states", help="replay the sequences saved in this folder instead of recording them")
