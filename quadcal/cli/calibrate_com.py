@@ -4,6 +4,7 @@ two-leg balance check; writes a calibrated profile that inherits the input one."
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,34 @@ def check_write_profile(write_profile: Path | None, profile_ref: str, force: boo
         from quadcal.profile import load_profile
 
         check_profile_target(write_profile, load_profile(profile_ref), force=force)
+
+
+@dataclass(frozen=True)
+class CalibrationRun:
+    """A calibration that ran to its end: the run's outcome and metrics, the input profile, and where the
+    calibrated profile goes."""
+
+    outcome: Any
+    metrics: dict[str, Any]
+    source: ProfileFile
+    path: Path
+
+
+def run_calibration(experiment: Any, params: Any, profile_ref: str, backend: str, out: Path | None, as_json: bool,
+                    write_profile: Path | None, force: bool, what: str,
+                    adjust_profile: Callable[[ProfileFile], ProfileFile] | None = None) -> CalibrationRun:
+    """Refuse a bad --write-profile target, run, raise "<what> failed: …" if the experiment reports a failure,
+    and check the target again (the file may have appeared during the run)."""
+    from quadcal.profile import load_profile
+
+    check_write_profile(write_profile, profile_ref, force)
+    outcome = run_and_report(experiment, params, profile_ref, backend, out, as_json, adjust_profile=adjust_profile)
+    metrics = outcome.summary["metrics"]
+    if metrics["failure"]:
+        raise QuadcalError(f"{what} failed: {metrics['failure']} (log kept in {outcome.out_dir})")
+    path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
+    check_write_profile(write_profile, profile_ref, force)
+    return CalibrationRun(outcome, metrics, load_profile(profile_ref), path)
 
 
 def payload_adjuster(payload: Payload4 | None, backend: str) -> Callable[[ProfileFile], ProfileFile] | None:
@@ -93,31 +122,23 @@ def calibrate_com(profile_ref: str, backend: str, out: Path | None, as_json: boo
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
     from quadcal.cli.common import load_profile_for
     from quadcal.experiments.calibrate_com import CalibrateCom, plan
-    from quadcal.profile import load_profile
 
     params = params_from_options(CalibrateComParams, options, sim_payload=sim_payload, seed=seed)
     if show_plan:
         source = load_profile_for(profile_ref)
         echo_plan(plan(params, source.profile), source.profile.name, as_json)
         return
-    experiment = CalibrateCom(params)
-    check_write_profile(write_profile, profile_ref, force)
-    outcome = run_and_report(experiment, params, profile_ref, backend, out, as_json,
-                             adjust_profile=payload_adjuster(sim_payload, backend))
-    metrics = outcome.summary["metrics"]
-    if metrics["failure"]:
-        raise QuadcalError(f"calibration failed: {metrics['failure']} (log kept in {outcome.out_dir})")
-    source = load_profile(profile_ref)
+    run = run_calibration(CalibrateCom(params), params, profile_ref, backend, out, as_json, write_profile, force,
+                          "calibration", adjust_profile=payload_adjuster(sim_payload, backend))
+    metrics, source, path = run.metrics, run.source, run.path
     sigma = metrics["com_uncertainty_mm"]
     offset = [metrics["com_offset_in_base_m"][k] for k in "xyz"]
     if sigma["z"] is None:  # height not measured: keep what the input profile believes
         offset[2] = source.profile.mass_properties.com_offset_in_base_m[2]
     z_text = "not measured (--tilt-deg 0)" if sigma["z"] is None else f"±{sigma['z']:.2f} mm (1 σ)"
-    path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
-    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     written = write_calibrated_profile(
         path, source, {"com_offset_in_base_m": offset},
-        provenance("calibrate-com", outcome.out_dir, source,
+        provenance("calibrate-com", run.outcome.out_dir, source,
                    "mass_properties.com_offset_in_base_m",
                    f"CoM planar ±{sigma['planar']:.2f} mm (worst case of the two lines' brackets), z {z_text}; "
                    "95 % intervals (m, base frame, standing pose): " + ", ".join(

@@ -7,9 +7,8 @@ from pathlib import Path
 
 import click
 
-from quadcal.cli.calibrate_com import check_write_profile, echo_plan, echo_result, plan_option, write_profile_option
-from quadcal.cli.common import experiment_options, run_and_report
-from quadcal.errors import QuadcalError
+from quadcal.cli.calibrate_com import echo_plan, echo_result, plan_option, run_calibration, write_profile_option
+from quadcal.cli.common import experiment_options
 
 
 @click.command("calibrate-feet")
@@ -28,25 +27,19 @@ def calibrate_feet(profile_ref: str, backend: str, out: Path | None, as_json: bo
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
     from quadcal.cli.common import load_profile_for
     from quadcal.experiments.calibrate_feet import CalibrateFeet, CalibrateFeetParams, plan
-    from quadcal.profile import load_profile
     from quadcal.robot import LEG_NAMES
 
     params = CalibrateFeetParams(shifts_mm=shifts_mm or (40.0,), average_s=average_s, seed=seed)
     if show_plan:
         echo_plan(plan(params), load_profile_for(profile_ref).profile.name, as_json)
         return
-    check_write_profile(write_profile, profile_ref, force)
-    outcome = run_and_report(CalibrateFeet(params), params, profile_ref, backend, out, as_json)
-    metrics = outcome.summary["metrics"]
-    if metrics["failure"]:
-        raise QuadcalError(f"foot calibration failed: {metrics['failure']} (log kept in {outcome.out_dir})")
-    source = load_profile(profile_ref)
+    run = run_calibration(CalibrateFeet(params), params, profile_ref, backend, out, as_json, write_profile, force,
+                          "foot calibration")
+    metrics, source, path = run.metrics, run.source, run.path
     interval = metrics["foot_scale_interval95"]
-    path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
-    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     written = write_calibrated_profile(
         path, source, {},
-        provenance("calibrate-feet", outcome.out_dir, source, "sensors.foot_force",
+        provenance("calibrate-feet", run.outcome.out_dir, source, "sensors.foot_force",
                    "scale 95 % intervals (raw/N): " + ", ".join(
                        f"{n} [{interval[n][0]:.4g}, {interval[n][1]:.4g}]" for n in LEG_NAMES)
                    + "; linearity (largest residual, % of full reading): " + ", ".join(

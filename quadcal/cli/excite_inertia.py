@@ -8,11 +8,10 @@ from typing import Any
 
 import click
 
-from quadcal.cli.calibrate_com import (Payload4, check_write_profile, echo_plan, echo_result, payload_adjuster,
-                                       plan_option, sim_payload_option, write_profile_option)
-from quadcal.cli.common import experiment_options, run_and_report
+from quadcal.cli.calibrate_com import (Payload4, echo_plan, echo_result, payload_adjuster, plan_option,
+                                       run_calibration, sim_payload_option, write_profile_option)
+from quadcal.cli.common import experiment_options
 from quadcal.cli.params_options import params_from_options, params_options
-from quadcal.errors import QuadcalError
 from quadcal.experiments.excite_inertia import ExciteInertiaParams
 
 
@@ -29,29 +28,22 @@ def excite_inertia(profile_ref: str, backend: str, out: Path | None, as_json: bo
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
     from quadcal.cli.common import load_profile_for
     from quadcal.experiments.excite_inertia import ExciteInertia, plan
-    from quadcal.profile import load_profile
 
     params = params_from_options(ExciteInertiaParams, options, sim_payload=sim_payload, seed=seed)
     if show_plan:
         source = load_profile_for(profile_ref)
         echo_plan(plan(params, source.profile), source.profile.name, as_json)
         return
-    check_write_profile(write_profile, profile_ref, force)
-    outcome = run_and_report(ExciteInertia(params), params, profile_ref, backend, out, as_json,
-                             adjust_profile=payload_adjuster(sim_payload, backend))
-    metrics = outcome.summary["metrics"]
-    if metrics["failure"]:
-        raise QuadcalError(f"inertia identification failed: {metrics['failure']} (log kept in {outcome.out_dir})")
-    source = load_profile(profile_ref)
+    run = run_calibration(ExciteInertia(params), params, profile_ref, backend, out, as_json, write_profile, force,
+                          "inertia identification", adjust_profile=payload_adjuster(sim_payload, backend))
+    metrics, source, path = run.metrics, run.source, run.path
     estimate, method = metrics["inertia_estimate_kgm2"], metrics["estimate_method"]
     inertia = [estimate.get(a, metrics["inertia_believed_kgm2"][a]) for a in "xyz"]  # axes not excited: kept
     r2 = metrics["fit_r2"][method]
     interval = metrics["inertia_interval95_kgm2"]
-    path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
-    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     written = write_calibrated_profile(
         path, source, {"inertia_kgm2": inertia},
-        provenance("excite-inertia", outcome.out_dir, source, "mass_properties.inertia_kgm2",
+        provenance("excite-inertia", run.outcome.out_dir, source, "mass_properties.inertia_kgm2",
                    f"{method} fit, R² " + ", ".join(f"{a} {v:.3f}" for a, v in r2.items())
                    + "; 95 % intervals (kg·m², bootstrap over periods): "
                    + ", ".join(f"{a} [{lo:.5g}, {hi:.5g}]" for a, (lo, hi) in interval.items()), path))

@@ -9,10 +9,10 @@ from typing import Any
 
 import click
 
-from quadcal.cli.calibrate_com import check_write_profile, echo_result, plan_option, write_profile_option
-from quadcal.cli.common import experiment_options, run_and_report
+from quadcal.cli.calibrate_com import echo_result, plan_option, run_calibration, write_profile_option
+from quadcal.cli.common import experiment_options
+from quadcal.cli.identify_sensors import fitted_simulation
 from quadcal.cli.params_options import params_from_options, params_options
-from quadcal.errors import QuadcalError
 from quadcal.experiments.identify_actuators import IdentifyActuatorsParams
 
 METHODS = {
@@ -56,21 +56,14 @@ def identify_actuators(profile_ref: str, backend: str, out: Path | None, as_json
             click.echo(f"{joint:9s} {seconds:6.2f} s  {what}")
         click.echo(f"total {sum(s for _, _, s in rows):.1f} s of robot clock")
         return
-    check_write_profile(write_profile, profile_ref, force)
-    outcome = run_and_report(IdentifyActuators(params), params, profile_ref, backend, out, as_json)
-    metrics = outcome.summary["metrics"]
-    if metrics["failure"]:
-        raise QuadcalError(f"actuator identification failed: {metrics['failure']} (log kept in {outcome.out_dir})")
-    source = load_profile(profile_ref)
+    run = run_calibration(IdentifyActuators(params), params, profile_ref, backend, out, as_json, write_profile,
+                          force, "actuator identification")
+    metrics, source, path = run.metrics, run.source, run.path
     values = {s: keys for s, keys in metrics["profile"].items() if s != "measured_latency_s"}
-    path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
-    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
     lines = {f"simulation.{s}.{k}": f"{_number(est['value'])} (95 % interval {est['lo']:.6g} to {est['hi']:.6g}); "
                                     f"{METHODS[k]}; {', '.join(metrics['joints'] + metrics['wheels'])}"
              for s, keys in values.items() for k, est in keys.items()}
-    prov = provenance("identify-actuators", outcome.out_dir, source, ", ".join(lines),
+    prov = provenance("identify-actuators", run.outcome.out_dir, source, ", ".join(lines),
                       "95 % intervals and methods: the simulation.* lines of this provenance", path)
-    written = write_calibrated_profile(path, source, {}, {**prov, **lines},
-                                       simulation={s: {k: est["value"] for k, est in keys.items()}
-                                                   for s, keys in values.items()})
+    written = write_calibrated_profile(path, source, {}, {**prov, **lines}, simulation=fitted_simulation(values))
     echo_result(f"calibrated profile: {written.path}", as_json)

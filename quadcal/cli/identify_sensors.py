@@ -8,10 +8,9 @@ from typing import Any
 
 import click
 
-from quadcal.cli.calibrate_com import check_write_profile, echo_result, write_profile_option
-from quadcal.cli.common import experiment_options, run_and_report
+from quadcal.cli.calibrate_com import echo_result, run_calibration, write_profile_option
+from quadcal.cli.common import experiment_options
 from quadcal.cli.params_options import params_from_options, params_options
-from quadcal.errors import QuadcalError
 from quadcal.experiments.identify_sensors import IdentifySensorsParams
 
 ALLAN = "overlapping Allan deviation per axis, the three axes' curves pooled"
@@ -60,19 +59,13 @@ def identify_sensors(profile_ref: str, backend: str, out: Path | None, as_json: 
     """Hold the robot still on a stand and record every sensor; fit noise densities, bias walks, biases, drift."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
     from quadcal.experiments.identify_sensors import IdentifySensors
-    from quadcal.profile import load_profile
 
     params = params_from_options(IdentifySensorsParams, options, seed=seed)
-    check_write_profile(write_profile, profile_ref, force)
-    outcome = run_and_report(IdentifySensors(params), params, profile_ref, backend, out, as_json)
-    metrics = outcome.summary["metrics"]
-    if metrics["failure"]:
-        raise QuadcalError(f"sensor identification failed: {metrics['failure']} (log kept in {outcome.out_dir})")
-    source = load_profile(profile_ref)
-    values = metrics["profile"]
-    path = write_profile or outcome.out_dir / "calibrated_profile.yaml"
-    check_write_profile(write_profile, profile_ref, force)  # again: the file may have appeared during the run
-    prov = provenance("identify-sensors", outcome.out_dir, source,
+    run = run_calibration(IdentifySensors(params), params, profile_ref, backend, out, as_json, write_profile, force,
+                          "sensor identification")
+    source, path = run.source, run.path
+    values = run.metrics["profile"]
+    prov = provenance("identify-sensors", run.outcome.out_dir, source,
                       ", ".join(f"simulation.{s}.{k}" for s, keys in values.items() for k in keys),
                       "95 % intervals and methods: the simulation.* lines of this provenance", path)
     written = write_calibrated_profile(path, source, {}, {**prov, **interval_provenance(values)},
