@@ -71,8 +71,10 @@ def record(sequence: str, profile_ref: str, ticks: int, sim: str) -> dict[str, n
 
     taken: list[tuple[float, MpcInput]] = []
     clock = [0.0]
+    profile_file = load_profile(profile_ref)
+    mpc = profile_file.profile.mpc_narrow if sequence == "beam" else profile_file.profile.mpc  # what it solves
     start_s = IMPULSE_AT_S - 0.1 if sequence == "impulse" else STEADY_FROM_S
-    duration_s = start_s + ticks / load_profile(profile_ref).profile.mpc.rate_hz + 0.01
+    duration_s = start_s + ticks / mpc.rate_hz + 0.01
     experiment_class: type[RunMpc] | type[BeamWalk]
     params: RunMpcParams | BeamWalkParams
     if sequence == "beam":
@@ -91,7 +93,6 @@ def record(sequence: str, profile_ref: str, ticks: int, sim: str) -> dict[str, n
             clock[0] = state.t_s
             return super().step(ctx, state)
 
-    profile_file = load_profile(profile_ref)
     experiment = Tapped(params)
     options = {**experiment.backend_options("mujoco"), "sim": "ideal" if sequence == "beam" else sim, "seed": 0}
     backend = open_backend("mujoco", profile_file, experiment.start_pose(profile_file), **options)
