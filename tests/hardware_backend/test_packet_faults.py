@@ -85,6 +85,8 @@ class Fault:
     replace: Callable[[bytes], bytes] | None = None
     extra: Callable[[bytes, list[bytes]], list[bytes]] | None = None
     forged: bool = False
+    watchdog_ms: float = 1000.0  # the watchdog is not under test here, and a busy 2-core test host has stalled the
+    # client-proxy-emulator chain for 205 ms mid-run
 
 
 FAULTS = {
@@ -96,7 +98,8 @@ FAULTS = {
     "tick jump": Fault(replace=lambda d: _tamper(d, _jump)),
     "zero quaternion": Fault(replace=lambda d: _tamper(d, _zero_quaternion)),
     "quaternion of norm 1.002": Fault(replace=lambda d: _tamper(d, _long_quaternion)),
-    "motors in damping": Fault(replace=lambda d: _tamper(d, _damping_mode)),
+    # the damping sent in the open handshake must be out of the link's trust window (watchdog + period) by the fault
+    "motors in damping": Fault(replace=lambda d: _tamper(d, _damping_mode), watchdog_ms=200.0),
 }
 
 
@@ -202,7 +205,7 @@ def _stock_mcap_messages(path: Path) -> dict[str, list[dict]]:
 
 @pytest.mark.parametrize("name", list(FAULTS))
 def test_a_bad_packet_is_dropped_or_ends_in_the_safe_stop(name, hw_profile, emulator, tmp_path):
-    path = hw_profile(watchdog_ms=200.0, reply_wait_ms=REPLY_WAIT_MS)
+    path = hw_profile(watchdog_ms=FAULTS[name].watchdog_ms, reply_wait_ms=REPLY_WAIT_MS)
     nodes = load_profile(path).profile.hardware.wheel_node_ids[:2]
     em = emulator(path, "--start", "drop", "--release-after", "0.3")
     proxy = Proxy(em.port, FAULTS[name], nodes)
