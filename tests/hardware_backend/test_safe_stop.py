@@ -121,10 +121,13 @@ def test_a_ctrl_c_right_after_a_send_still_counts_it():
     link = UdpLink("127.0.0.1", robot.getsockname()[1], 0, "127.0.0.1")
     real = link._sock
     link._sock = _CtrlCJustAfterSending(real)
+    # Python's own Ctrl-C handler whatever this process inherited (a shell's background job starts with SIGINT ignored)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
             link.send(b"lowcmd", MODE_DAMPING)
         assert robot.recv(64) == b"lowcmd" and link.stats.sent == 1
     finally:
+        signal.signal(signal.SIGINT, inherited)
         real.close()
         robot.close()
