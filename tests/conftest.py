@@ -1,9 +1,11 @@
-"""Shared fixtures: the shipped robot profiles, loaded once, and a writer for throw-away profile YAML files."""
+"""Shared fixtures (the shipped robot profiles, loaded once; a writer for throw-away profile YAML files) and the
+scheduling of the tests that pass by the wall clock under pytest-xdist."""
 
 from __future__ import annotations
 
+import os
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -54,3 +56,45 @@ def zero_model_profile(tmp_path: Path) -> Callable[..., ProfileFile]:
         return load_profile(str(path))
 
     return make
+
+
+# Tests whose pass depends on the wall clock: a client paced at 1 kHz against an emulator (its watchdog, reply
+# waits and link trust), signals sent at a moment, progress lines on a timer, a live server. Under pytest-xdist they
+# run one at a time on one worker (`--dist loadgroup`), and ahead of the tests that only compute on the other worker
+# (WALL_CLOCK_NICE, where the user may raise priority: as root in CI), as a robot's computer runs its control loop.
+WALL_CLOCK_PATHS = ("hardware_backend/", "hardware/", "record/test_live.py", "record/test_record_writer.py",
+                    "experiments/test_run_end_signals.py", "experiments/test_step_timing.py",
+                    "foundation/test_progress.py", "foundation/test_runner_interrupt.py",
+                    "foundation/test_stop_signals.py", "runs/test_run_folders.py")
+WALL_CLOCK_NICE = -10
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "wall_clock: passes or fails by the wall clock (see tests/conftest.py)")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    tests_dir = Path(__file__).parent
+    for item in items:
+        if item.path.relative_to(tests_dir).as_posix().startswith(WALL_CLOCK_PATHS):
+            item.add_marker(pytest.mark.wall_clock)
+            item.add_marker(pytest.mark.xdist_group("wall_clock"))
+
+
+@pytest.fixture(autouse=True)
+def _wall_clock_priority(request: pytest.FixtureRequest) -> Iterator[None]:
+    """A wall-clock test runs at WALL_CLOCK_NICE, and so do the processes it starts; the priority before it comes
+    back after it. Without the permission to raise priority, it runs as it is."""
+    if request.node.get_closest_marker("wall_clock") is None:
+        yield
+        return
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, WALL_CLOCK_NICE)
+    except PermissionError:
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, before)
