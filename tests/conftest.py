@@ -3,7 +3,11 @@ scheduling of the tests that pass by the wall clock under pytest-xdist."""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
+import sys
+import tempfile
 import textwrap
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -58,15 +62,20 @@ def zero_model_profile(tmp_path: Path) -> Callable[..., ProfileFile]:
     return make
 
 
-# Tests whose pass depends on the wall clock: a client paced at 1 kHz against an emulator (its watchdog, reply
-# waits and link trust), signals sent at a moment, progress lines on a timer, a live server. Under pytest-xdist they
-# run one at a time on one worker (`--dist loadgroup`), and ahead of the tests that only compute on the other worker
-# (WALL_CLOCK_NICE, where the user may raise priority: as root in CI), as a robot's computer runs its control loop.
+# Tests whose pass depends on the wall clock: a client paced at 1 kHz against an emulator or a robot thread (its
+# watchdog, reply waits and link trust), signals sent at a moment, progress lines on a timer, a live server. Under
+# pytest-xdist they all go to one worker (`--dist loadgroup`) and run alone: the other workers finish the test they
+# are in and start no other until the group is done (`_alone`), so each sees the machine a serial run gave it. It also
+# runs at WALL_CLOCK_NICE where the user may raise priority (as root in CI), as a robot's computer runs its loop.
 WALL_CLOCK_PATHS = ("hardware_backend/", "hardware/", "record/test_live.py", "record/test_record_writer.py",
                     "experiments/test_run_end_signals.py", "experiments/test_step_timing.py",
                     "foundation/test_progress.py", "foundation/test_runner_interrupt.py",
                     "foundation/test_stop_signals.py", "runs/test_run_folders.py")
 WALL_CLOCK_NICE = -10
+# A test's robot thread stands in for a machine of its own: with Python's 5 ms switch interval it waits for the
+# client thread's GIL up to 5 ms (while the client spins to a tick deadline), and a robot that answers in 0.8 ms
+# answers in 5
+WALL_CLOCK_SWITCH_S = 1e-4
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -81,20 +90,65 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.xdist_group("wall_clock"))
 
 
-@pytest.fixture(autouse=True)
-def _wall_clock_priority(request: pytest.FixtureRequest) -> Iterator[None]:
-    """A wall-clock test runs at WALL_CLOCK_NICE, and so do the processes it starts; the priority before it comes
-    back after it. Without the permission to raise priority, it runs as it is."""
-    if request.node.get_closest_marker("wall_clock") is None:
-        yield
-        return
-    before = os.getpriority(os.PRIO_PROCESS, 0)
+@contextlib.contextmanager
+def _alone(run_id: str, exclusive: bool) -> Iterator[None]:
+    """A readers-writer lock over the xdist workers of test run `run_id` (flock on two files in the temporary
+    folder): exclusive for a wall-clock test, shared for the others. The turnstile, held by a wall-clock test while
+    it waits, keeps the other workers from taking the shared lock anew meanwhile (flock alone could starve it)."""
+    base = Path(tempfile.gettempdir()) / f"quadcal-tests-{run_id}"
+    with (base.with_suffix(".turnstile").open("a") as turnstile, base.with_suffix(".lock").open("a") as lock):
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        finally:
+            fcntl.flock(turnstile, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def _priority(nice: int) -> Iterator[None]:
+    """This thread (and what it starts) at `nice`, where allowed, and a GIL switch interval of WALL_CLOCK_SWITCH_S;
+    both as before after it."""
+    before_nice, before_switch_s = os.getpriority(os.PRIO_PROCESS, 0), sys.getswitchinterval()
+    sys.setswitchinterval(WALL_CLOCK_SWITCH_S)
     try:
-        os.setpriority(os.PRIO_PROCESS, 0, WALL_CLOCK_NICE)
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+        reniced = True
     except PermissionError:
-        yield
-        return
+        reniced = False
     try:
         yield
     finally:
-        os.setpriority(os.PRIO_PROCESS, 0, before)
+        sys.setswitchinterval(before_switch_s)
+        if reniced:
+            os.setpriority(os.PRIO_PROCESS, 0, before_nice)
+
+
+_exclusive: contextlib.ExitStack | None = None  # this worker's exclusive lock, held over its wall-clock tests in a row
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    """Around a test's whole protocol (set-up of the fixtures it is first to need, call, tear-down). A worker keeps
+    the exclusive lock from its first wall-clock test to the last of those in a row (xdist sends the group
+    together), so the other workers wait for the group once, not between its tests."""
+    global _exclusive
+    wall_clock = item.get_closest_marker("wall_clock") is not None
+    run_id = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    with contextlib.ExitStack() as stack:
+        if run_id is not None and not wall_clock:
+            stack.enter_context(_alone(run_id, exclusive=False))
+        if run_id is not None and wall_clock and _exclusive is None:
+            _exclusive = contextlib.ExitStack()
+            _exclusive.enter_context(_alone(run_id, exclusive=True))
+        if wall_clock:
+            stack.enter_context(_priority(WALL_CLOCK_NICE))
+        try:
+            return (yield)
+        finally:
+            if _exclusive is not None and (nextitem is None or nextitem.get_closest_marker("wall_clock") is None):
+                _exclusive.close()
+                _exclusive = None

@@ -28,7 +28,6 @@ from mcap.reader import make_reader
 from quadcal.backends.hardware import can_odrive
 from quadcal.backends.hardware.backend import SAFE_STOP_REPEATS, HardwareBackend
 from quadcal.backends.hardware.can_bus import open_bus
-from quadcal.backends.hardware.udp_link import UdpRobotEndpoint
 from quadcal.backends.hardware.unitree_lowlevel import MODE_DAMPING, MODE_SERVO, LowCmd, LowState
 from quadcal.cli.common import HardwareOptions, with_hardware_addresses
 from quadcal.errors import SafetyStop
@@ -40,6 +39,7 @@ RUN_TIMEOUT_S = 60.0
 REPLAY_AGE_STATES = 100
 WILD_HIP_RAD = 2.5  # far outside the hip's ±0.8 rad: a state carrying it, if taken, would stop the run itself
 N_JOINTS = 12
+QUIET_S = 0.1  # five safe-stop periods and more: no command after that long is still to come
 REPLY_WAIT_MS = 50.0  # the client waits for the answer to each command: lockstep, so when the fault comes at
 # most the one command sent after the last trusted state read is in flight
 
@@ -185,6 +185,16 @@ class Proxy:
         self.bus.shutdown()
 
 
+def _wait_until_quiet(received: list[int], quiet_s: float, timeout_s: float = 5.0) -> None:
+    """Return once `received` has not grown for quiet_s (or after timeout_s)."""
+    give_up_s = time.monotonic() + timeout_s
+    count, since_s = len(received), time.monotonic()
+    while time.monotonic() < give_up_s and time.monotonic() - since_s < quiet_s:
+        time.sleep(0.002)
+        if len(received) != count:
+            count, since_s = len(received), time.monotonic()
+
+
 def _run_client(profile: Path, proxy: Proxy, out: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "quadcal", "drop-test", "--profile", str(profile), "--backend",
                            "hardware", "--robot", proxy.robot, "--can", "udp_multicast", "--yes", "--quiet",
@@ -256,31 +266,36 @@ def test_a_fault_while_opening_stops_at_once(change, faulty, hw_profile):
     """A robot whose first answer is already faulty (a zero quaternion) stops the open with the link fault on that
     answer (tick 1000): one handshake command and the safe stop's, not a second of handshake until the open
     timeout; damping only. One answering damping to damping commands opens."""
-    robot = UdpRobotEndpoint(HOST, 0)
+    robot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # each datagram read and answered on its own
+    robot.bind((HOST, 0))
+    robot.settimeout(0.01)
     modes: list[int] = []
     done = threading.Event()
 
     def serve() -> None:
         while not done.is_set():
-            if (lc := robot.poll()) is not None:
-                modes.append(int(lc.motor.mode[0]))
-                state = LowState(tick=1000 * len(modes))
-                state.motor.mode[:N_JOINTS] = lc.motor.mode[:N_JOINTS]
-                change(state)
-                robot.reply(state.pack())
-            time.sleep(0.0002)
+            try:
+                data, sender = robot.recvfrom(4096)
+            except TimeoutError:
+                continue
+            lc = LowCmd.unpack(data)
+            modes.append(int(lc.motor.mode[0]))
+            state = LowState(tick=1000 * len(modes))
+            state.motor.mode[:N_JOINTS] = lc.motor.mode[:N_JOINTS]
+            change(state)
+            robot.sendto(state.pack(), sender)
 
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     path = hw_profile(base="a1")
-    profile = with_hardware_addresses(load_profile(path), HardwareOptions(robot=robot.local_address, can=None))
+    profile = with_hardware_addresses(load_profile(path), HardwareOptions(robot=robot.getsockname(), can=None))
     try:
         if not faulty:
             HardwareBackend(profile.profile).close()
         else:
             with pytest.raises(SafetyStop, match=r"link fault: IMU quaternion of norm 0 at tick 1000"):
                 HardwareBackend(profile.profile)
-            time.sleep(0.05)  # the safe stop's last commands reach the robot thread
+        _wait_until_quiet(modes, QUIET_S)  # the safe stop's last commands reach the robot thread
     finally:
         done.set()
         thread.join()
