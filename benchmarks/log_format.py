@@ -26,7 +26,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from quadcal.record.writer import COMPRESSION
+from quadcal.record.writer import COMPRESSION, EXACT_TOPIC_MARK
 from quadcal.record.writer import _stored as stored
 
 CHUNK_BYTES = 64 * 1024  # the Recorder's default chunk size, the old logs' too
@@ -77,7 +77,8 @@ def raw_payloads(path: Path) -> list[bytes]:
 
 def rewritten_bytes(log: Path, payloads: list[bytes], compression: CompressionType) -> int:
     """The size of `log` with its messages' payloads replaced, in file order, by `payloads`, in `compression`
-    (each payload checked to be the one its message was stored from)."""
+    (each payload checked to be the one its message was stored from); the trace topics' messages, stored as the
+    caller encoded them, stay as they are."""
     out = io.BytesIO()
     writer = Writer(out, chunk_size=CHUNK_BYTES, compression=compression, enable_data_crcs=True)
     writer.start(library="benchmark")
@@ -95,13 +96,16 @@ def rewritten_bytes(log: Path, payloads: list[bytes], compression: CompressionTy
                 assert schema is not None, f"{log}: channel {channel.topic} has no schema"
                 schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
                 channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding, schema_id)
-            if stored(payloads[n]) != message.data:
-                sys.exit(f"payload {n} of the tee is not message {n} of {log}")
-            writer.add_message(channels[channel.id], message.log_time, payloads[n], message.publish_time,
+            if EXACT_TOPIC_MARK in channel.topic:  # stored as the caller encoded it, so never through the tee
+                payload = message.data
+            elif stored(payloads[n]) != message.data:
+                sys.exit(f"payload {n} of the tee is not the message it was stored as in {log}")
+            else:
+                payload, n = payloads[n], n + 1
+            writer.add_message(channels[channel.id], message.log_time, payload, message.publish_time,
                                message.sequence)
-            n += 1
     if n != len(payloads):
-        sys.exit(f"the tee kept {len(payloads)} payloads for {n} messages")
+        sys.exit(f"the tee kept {len(payloads)} payloads for {n} messages off the trace topics")
     writer.finish()
     return len(out.getvalue())
 
