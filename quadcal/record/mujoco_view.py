@@ -2,7 +2,9 @@
 
 The viewer renders in its own thread; the loop hands it the newest state with `tick()`, which syncs at most
 `SYNC_HZ` times a second (a sync copies the state under the viewer's lock, tens of µs) and is a clock read
-otherwise. Closing the window leaves the run going. Where no window can open — no DISPLAY or WAYLAND_DISPLAY, or
+otherwise. Closing the window leaves the run going. `close()` waits for the viewer's thread to end: MuJoCo's
+close only asks it to, and a process that exits meanwhile has its atexit glfw.terminate destroy the window under
+a buffer swap (Xlib's GLXBadDrawable, then a crash or a hang at exit). Where no window can open — no DISPLAY or WAYLAND_DISPLAY, or
 GLFW cannot reach the display — `require_display()` says so in one line (InputError, exit 2) before anything
 opens: MuJoCo's viewer itself would end the process when GLFW fails.
 """
@@ -10,6 +12,7 @@ opens: MuJoCo's viewer itself would end the process when GLFW fails.
 from __future__ import annotations
 
 import os
+import threading
 import time
 import warnings
 from typing import Any
@@ -17,6 +20,7 @@ from typing import Any
 from quadcal.errors import InputError
 
 SYNC_HZ = 30.0
+CLOSE_TIMEOUT_S = 5.0
 
 
 def require_display(option: str = "--view") -> None:
@@ -49,7 +53,9 @@ class MujocoView:
     def __init__(self, model: Any, data: Any):
         import mujoco.viewer
 
+        before = set(threading.enumerate())
         self._viewer = mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False)
+        self._threads = [t for t in threading.enumerate() if t not in before]  # the viewer's render thread
         self._period_s = 1.0 / SYNC_HZ
         self._next_s = time.perf_counter()
 
@@ -63,4 +69,7 @@ class MujocoView:
             self._viewer.sync()
 
     def close(self) -> None:
+        """Close the window and wait (up to CLOSE_TIMEOUT_S) for the viewer's thread to end."""
         self._viewer.close()
+        for thread in self._threads:
+            thread.join(CLOSE_TIMEOUT_S)
