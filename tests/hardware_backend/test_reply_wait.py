@@ -84,7 +84,9 @@ def _lags(robot: _SlowRobot, profile_path) -> tuple[list[int], dict]:
 
 
 def test_ticks_behind_a_robot_slower_than_the_wait_are_counted(hw_profile):
-    lags, status = _lags(_SlowRobot(lambda n: 0.003), hw_profile(base="a1", reply_wait_ms=0.5))
+    # answers 12 ms late, past a tick's 5 ms of work: only a client held up longer than that between its send and
+    # its read (a loaded test machine) could find its own answer
+    lags, status = _lags(_SlowRobot(lambda n: 0.012), hw_profile(base="a1", reply_wait_ms=0.5))
     assert min(lags[5:]) >= 1  # the client went on before the answer came, tick after tick
     assert status["behind_ticks"] == sum(lag > 0 for lag in lags) >= TICKS - 1
 
