@@ -3,11 +3,14 @@ independently of the estimator it checks."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from quadcal.identification.allan import dof_white, fit_noise_terms, overlapping_allan_variance
-from quadcal.identification.friction import fit_coulomb_viscous, fit_spin_down
+from quadcal.identification.friction import fit_coulomb_viscous, fit_spin_down, least_squares
+from quadcal.identification.momentum import held_mean, local_state
 from quadcal.identification.readings import difference_noise_std, drift_rate, reading_quantum, start_bias
 from quadcal.identification.timing import cross_correlation_delay_s, fit_first_order_step, quadratic_onset_s
 
@@ -148,3 +151,82 @@ def test_first_order_lag_bandwidth() -> None:
     assert fit.bandwidth_rad_s.value == pytest.approx(800.0, rel=0.03)
     assert fit.bandwidth_rad_s.contains(800.0)
     assert fit.start_s == pytest.approx(1e-3, abs=2e-5)
+
+
+def test_held_mean_of_a_zero_order_hold_by_hand() -> None:
+    """Commands 1, 2, 3, 4 sent at 0, 1, 2, 3 ms, each acting 1 ms from 0.5 ms after it was sent: over [1, 3] ms
+    half a period of 1, a whole one of 2 and half of 3, (0.5 + 2 + 1.5) / 2 = 2."""
+    t_sent = np.array([0.0, 1e-3, 2e-3, 3e-3])
+    assert held_mean(t_sent, np.array([1.0, 2.0, 3.0, 4.0]), 1e-3, 0.5e-3, 1e-3, 3e-3) == pytest.approx(2.0)
+    # a window across the last command's period: [3.2, 4.4] ms holds 3 for 0.3 ms and 4 for 0.9 ms
+    assert held_mean(t_sent, np.array([1.0, 2.0, 3.0, 4.0]), 1e-3, 0.5e-3, 3.2e-3, 4.4e-3) == pytest.approx(
+        (0.3 * 3 + 0.9 * 4) / 1.2)
+    with pytest.raises(ValueError, match="outside"):
+        held_mean(t_sent, np.ones(4), 1e-3, 0.5e-3, 0.0, 2e-3)
+
+
+def test_local_state_of_a_parabola_is_exact() -> None:
+    """q = 0.3 + 2 t − 5 t² read every ms: the parabola through [0.10, 0.12] s gives q and q̇ at 0.11 s."""
+    t = np.arange(0.0, 0.2, 1e-3)
+    q = np.column_stack((0.3 + 2.0 * t - 5.0 * t ** 2, -t))
+    state = local_state(t, q, 0.10, 0.12)
+    assert state.t_s == pytest.approx(0.11)
+    assert state.q_rad[0] == pytest.approx(0.3 + 0.22 - 5.0 * 0.0121) and state.q_rad[1] == pytest.approx(-0.11)
+    assert state.dq_rad_s[0] == pytest.approx(2.0 - 10.0 * 0.11) and state.dq_rad_s[1] == pytest.approx(-1.0)
+
+
+def _ringing_sweep(speed_rad_s: float, delay_s: float) -> tuple[np.ndarray, ...]:
+    """A pendulum I q̈ = s τ − F sign q̇ − b q̇ − m g l sin q (I 0.04, s 1.05, F 0.2, b 0.01, m g l 0.5) tracking a ramp
+    at `speed` under a stiff PD (kp 60, kd 0.5: it rings at 6 Hz), torque held 1 ms from `delay` after it is
+    computed from the reading; Euler at 0.05 ms, read every ms. Returns reading times, q, sent times, torques."""
+    inertia, strength, coulomb, viscous, mgl = 0.04, 1.05, 0.2, 0.01, 0.5
+    h, n_sub = 5e-5, 20
+    q, dq = -0.3 * math.copysign(1.0, speed_rad_s), 0.0
+    t_read, q_read, t_sent, tau_sent = [], [], [], []
+    pending: list[tuple[float, float]] = []
+    tau_now = 0.0
+    for k in range(400):
+        t = k * 1e-3
+        t_read.append(t)
+        q_read.append(q)
+        ref = -0.3 * math.copysign(1.0, speed_rad_s) + speed_rad_s * t
+        tau = 60.0 * (ref - q) + 0.5 * (speed_rad_s - dq) + mgl * math.sin(q) / strength
+        t_sent.append(t)
+        tau_sent.append(tau)
+        pending.append((t + delay_s, tau))
+        for i in range(n_sub):
+            now = t + i * h
+            while pending and pending[0][0] <= now + 1e-12:
+                tau_now = pending.pop(0)[1]
+            friction = coulomb * math.copysign(1.0, dq) if dq != 0.0 else 0.0
+            dq += h * (strength * tau_now - friction - viscous * dq - mgl * math.sin(q)) / inertia
+            q += h * dq
+    return np.array(t_read), np.array(q_read), np.array(t_sent), np.array(tau_sent)
+
+
+def test_momentum_balance_reads_viscous_friction_through_a_ringing_transient() -> None:
+    """Windows from 0.12 s (the PD still rings) to the end of each sweep: the balance rows of the module docstring
+    give s, F and b within 1 %, 1 % and 5 %, where a quadratic fit of the whole window (its mean acceleration)
+    reads b more than 20 % off."""
+    rows, rhs, rows_quadratic, rhs_quadratic = [], [], [], []
+    inertia, mgl = 0.04, 0.5
+    for speed in (0.5, -0.5, 1.0, -1.0, 2.0, -2.0, 3.0, -3.0, 4.0, -4.0):
+        t, q, t_sent, tau_sent = _ringing_sweep(speed, 1e-3)
+        end = min(0.12 + 0.5 / abs(speed), 0.39)
+        first, last = local_state(t, q, 0.12, 0.13), local_state(t, q, end - 0.01, end)
+        span = last.t_s - first.t_s
+        v = float((last.q_rad - first.q_rad) / span)
+        inside = (t >= first.t_s) & (t <= last.t_s)
+        tau = held_mean(t_sent, tau_sent, 1e-3, 1e-3, first.t_s, last.t_s)
+        gravity = mgl * np.mean(np.sin(q[inside]))
+        rows.append((tau, -math.copysign(1.0, v), -v))
+        rhs.append(gravity + inertia * float(last.dq_rad_s - first.dq_rad_s) / span)
+        coef = np.polyfit(t[inside] - t[inside].mean(), q[inside], 2)
+        rows_quadratic.append((float(np.mean(np.interp(t[inside] - 1e-3, t_sent, tau_sent))), -np.sign(coef[1]),
+                               -coef[1]))
+        rhs_quadratic.append(gravity + inertia * 2.0 * coef[0])
+    s, f, b = (c.value for c in least_squares(np.array(rows), np.array(rhs)).coefficients)
+    assert s == pytest.approx(1.05, rel=0.01) and f == pytest.approx(0.2, rel=0.01)
+    assert b == pytest.approx(0.01, rel=0.05)
+    b_quadratic = least_squares(np.array(rows_quadratic), np.array(rhs_quadratic)).coefficients[2].value
+    assert abs(b_quadratic / 0.01 - 1.0) > 0.2

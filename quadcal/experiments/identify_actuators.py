@@ -45,6 +45,7 @@ from quadcal.experiments.base import Experiment, RunContext, check_seed
 from quadcal.experiments.identify_sensors import STAND_HEIGHT_M, STAND_SCENE, stand_start
 from quadcal.identification.estimate import Estimate, t_estimate
 from quadcal.identification.friction import SpinDownFit, fit_spin_down, least_squares
+from quadcal.identification.momentum import held_mean, local_state
 from quadcal.identification.timing import quadratic_onset_s
 from quadcal.profile import Profile, ProfileFile
 from quadcal.record.targets import Target
@@ -60,6 +61,8 @@ MIN_PLATEAU_SAMPLES = 50
 STEP_S = 0.1              # how long a torque step drives the joint
 BRAKE_S = 0.3             # the board's PD stops the joint and holds
 ONSET_WINDOW_S = 0.006    # after the step is sent: the motion is still quadratic (speed-dependent terms small)
+END_SEGMENT_S = 0.01      # a balance window's end states from a parabola through this much of its samples
+BIAS_SUBSAMPLE = 4        # gravity and Coriolis averaged over every 4th sample of a window (4 ms: g(q) is smooth)
 STEP_TRAVEL = 1.2         # a step's full-torque travel, in units of the sweep half-range r (within 2r)
 TRACK_KP_NM_PER_RAD = 60.0
 TRACK_KD_NM_S_PER_RAD = 2.0
@@ -182,6 +185,11 @@ class StandModel:
         v = self._vadr[joint]
         return float(self._full[v, v]), float(self.data.qfrc_bias[v])
 
+    def mass_row(self, q_joint_rad: np.ndarray, joint: int) -> np.ndarray:
+        """Row `joint` of the legs' mass matrix (kg·m², rotor armature included) at the angles q."""
+        self._forward(q_joint_rad, np.zeros(N_JOINTS))
+        return self._full[self._vadr[joint], self._vadr].copy()
+
     def torque_nm(self, q_joint_rad: np.ndarray, dq_rad_s: np.ndarray, ddq_rad_s2: np.ndarray, joint: int) -> float:
         """The torque `joint` needs for the legs' motion (q, q̇, q̈): M_j·q̈ + c_j(q, q̇), gravity and Coriolis in c,
         no friction (the fit's unknowns)."""
@@ -216,6 +224,15 @@ class _Pass:
 
 
 @dataclass(frozen=True)
+class _Balance:
+    """One window's row (τ̄, −sign v̄, −v̄) of the fit of (s, F_c, b), its right-hand side (N·m) and v̄ (rad/s)."""
+
+    row: tuple[float, float, float]
+    rhs_nm: float
+    v_rad_s: float
+
+
+@dataclass(frozen=True)
 class JointFit:
     strength: Estimate
     coulomb_nm: Estimate
@@ -234,6 +251,7 @@ class IdentifyActuators(Experiment):
         self._script: Iterator[Command] | None = None
         self.passes: dict[int, list[_Pass]] = {}
         self.fits: dict[int, JointFit] = {}
+        self.balances: dict[int, list[_Balance]] = {}
         self.coast: tuple[list[float], list[np.ndarray]] = ([], [])  # frame times, wheel speeds while coasting
         self.wheel_fits: dict[int, SpinDownFit] = {}
 
@@ -246,6 +264,7 @@ class IdentifyActuators(Experiment):
     def setup(self, ctx: RunContext) -> None:
         self.wall0 = time.perf_counter()
         self.model = StandModel(ctx.profile)
+        self.control_dt_s = ctx.backend.control_dt_s
         g = ctx.profile.gains
         self.q_stand = np.tile(g.stand_q_rad, 4).astype(float)
         self.kp, self.kd = g.joint_kp_nm_per_rad, g.joint_kd_nm_s_per_rad
@@ -404,33 +423,39 @@ class IdentifyActuators(Experiment):
     def _fit(self, joint: int) -> JointFit:
         onsets = [self._onset_s(joint, p) for p in self.passes[joint] if p.kind == "step"]
         latency_s = float(np.mean(onsets))
-        rows, rhs = [], []
-        for p in self.passes[joint]:
-            t = np.array(p.t_s)
-            q = np.array(p.q_rad)
-            if p.kind == "plateau":
-                # The pass's motion, transient included: every joint's quadratic fit at the plateau's mean time.
-                coef = np.polyfit(t - t.mean(), np.array(p.q_all), 2)  # rows: ½q̈, q̇, q per joint
-                v = float(coef[1, joint])
-                # the torque that moved the joint at reading time t was sent one latency earlier
-                tau = np.interp(t - latency_s, p.t_sent_all_s, p.tau_sent_all_nm)
-                rows.append((float(np.mean(tau)), -math.copysign(1.0, v), -v))
-                rhs.append(self.model.torque_nm(coef[2], coef[1], 2.0 * coef[0], joint))
-                continue
-            t_moved = t[np.flatnonzero(q != p.q_before_rad)[0]]
-            # Every joint's motion over the rest of the step (the held ones yield a little to the reaction):
-            # quadratic fits give q, q̇, q̈ at the window's mean time, and the model the torque they take.
-            moving = t > t_moved + ONSET_WINDOW_S
-            tm = t[moving] - t[moving].mean()
-            coef = np.polyfit(tm, np.array(p.q_all)[moving], 2)  # rows: ½q̈, q̇, q per joint
-            v_mean = float(coef[1, joint])
-            rows.append((p.tau_nm[0], -math.copysign(1.0, v_mean), -v_mean))
-            rhs.append(self.model.torque_nm(coef[2], coef[1], 2.0 * coef[0], joint))
-        fit = least_squares(np.array(rows), np.array(rhs))
+        balance = [self._balance(joint, p, latency_s) for p in self.passes[joint]]
+        fit = least_squares(np.array([b.row for b in balance]), np.array([b.rhs_nm for b in balance]))
         s, c, b = fit.coefficients
         lat = np.array(onsets)
         latency = t_estimate(float(lat.mean()), float(lat.std(ddof=1) / math.sqrt(lat.size)), lat.size - 1)
+        self.balances[joint] = balance
         return JointFit(s, c, b, latency)
+
+    def _balance(self, joint: int, p: _Pass, latency_s: float) -> "_Balance":
+        """One plateau's or step's momentum balance (quadcal.identification.momentum) over its window: a
+        plateau's steady part, a step from ONSET_WINDOW_S after the motion began to its end; the end states from
+        parabolas through END_SEGMENT_S of samples at each end. The torque that moved the joint at reading time
+        t was sent one latency earlier (the measured command-to-motion latency)."""
+        t, q_all = np.array(p.t_s), np.array(p.q_all)
+        if p.kind == "plateau":
+            start = t[0]
+        else:
+            start = t[np.flatnonzero(q_all[:, joint] != p.q_before_rad)[0]] + ONSET_WINDOW_S
+        first = local_state(t, q_all, start, start + END_SEGMENT_S)
+        last = local_state(t, q_all, t[-1] - END_SEGMENT_S, t[-1])
+        span_s = last.t_s - first.t_s
+        v_mean = (last.q_rad - first.q_rad) / span_s  # every joint's mean velocity over the window
+        if p.kind == "plateau":
+            tau = held_mean(np.array(p.t_sent_all_s), np.array(p.tau_sent_all_nm), self.control_dt_s, latency_s,
+                            first.t_s, last.t_s)
+        else:
+            tau = p.tau_nm[0]
+        inside = (t >= first.t_s) & (t <= last.t_s)
+        bias = np.mean([self.model.torque_nm(q, v_mean, np.zeros(N_JOINTS), joint)
+                        for q in q_all[inside][::BIAS_SUBSAMPLE]])
+        inertial = self.model.mass_row(0.5 * (first.q_rad + last.q_rad), joint) @ (last.dq_rad_s - first.dq_rad_s)
+        v = float(v_mean[joint])
+        return _Balance((tau, -math.copysign(1.0, v), -v), float(bias + inertial / span_s), v)
 
     def _fit_wheel(self, wheel: int, column: int) -> SpinDownFit:
         times, speeds = np.array(self.coast[0]), np.array(self.coast[1])[:, column]
@@ -568,17 +593,11 @@ class IdentifyActuators(Experiment):
         fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
         for ax, j in zip(axes.flat, joints):
             f = self.fits[j]
-            v, tau = [], []
-            for p in self.passes[j]:
-                if p.kind != "plateau":
-                    continue
-                t = np.array(p.t_s)
-                speed = float(np.polyfit(t - t.mean(), np.array(p.q_rad), 1)[0])
-                g_mean = float(np.mean([self.model.at(qa, j)[1] for qa in p.q_all[::10]]))  # Coriolis: none
-                v.append(speed)
-                tau.append(f.strength.value * float(np.mean(p.tau_nm)) - g_mean)  # delivered, less gravity
+            balance = self.balances[j]
+            v = [b.v_rad_s for b in balance]
+            tau = [f.strength.value * b.row[0] - b.rhs_nm for b in balance]  # delivered, less the model's torque
             grid = np.linspace(min(v), max(v), 200)
-            ax.plot(v, tau, "o", ms=4, label="plateaus (s·τ̄ − ḡ)")
+            ax.plot(v, tau, "o", ms=4, label="windows (s·τ̄ − model torque)")
             ax.plot(grid, f.coulomb_nm.value * np.sign(grid) + f.viscous_nm_s_per_rad.value * grid, "-", lw=1,
                     label=f"F_c={f.coulomb_nm.value:.3f}, b={f.viscous_nm_s_per_rad.value:.4f}, "
                           f"s={f.strength.value:.3f}")
