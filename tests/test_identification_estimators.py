@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quadcal.identification.allan import dof_white, fit_noise_terms, overlapping_allan_variance
-from quadcal.identification.friction import fit_coulomb_viscous, fit_spin_down, least_squares
+from quadcal.identification.friction import fit_coulomb_viscous, fit_spin_down, jackknife_least_squares, least_squares
 from quadcal.identification.momentum import held_mean, local_state
 from quadcal.identification.readings import difference_noise_std, drift_rate, reading_quantum, start_bias
 from quadcal.identification.timing import cross_correlation_delay_s, fit_first_order_step, quadratic_onset_s
@@ -230,3 +230,28 @@ def test_momentum_balance_reads_viscous_friction_through_a_ringing_transient() -
     assert b == pytest.approx(0.01, rel=0.05)
     b_quadratic = least_squares(np.array(rows_quadratic), np.array(rhs_quadratic)).coefficients[2].value
     assert abs(b_quadratic / 0.01 - 1.0) > 0.2
+
+
+def test_jackknife_of_a_mean_is_the_standard_error() -> None:
+    """For y = β + ε (a column of ones) the delete-one means are (n ȳ − y_i)/(n − 1), whose jackknife variance
+    (n − 1)/n Σ (ȳ₍ᵢ₎ − ȳ)² is exactly s²/n: the interval ȳ ± t_{0.975}(n − 1) s/√n."""
+    y = np.array([0.3, -1.2, 0.8, 2.0, 0.1, -0.4, 1.1])
+    fit = jackknife_least_squares(np.ones((y.size, 1)), y)
+    half = 2.4469118511449692 * y.std(ddof=1) / math.sqrt(y.size)  # t_{0.975}(6)
+    (mean,) = fit.coefficients
+    assert mean.value == pytest.approx(y.mean()) and mean.hi - mean.value == pytest.approx(half)
+
+
+def test_jackknife_covers_where_pooled_residuals_do_not() -> None:
+    """y = 1 + 0.5 x, 8 rows near x = 0 with 1 % noise and 4 rows at x = ±3 with 20 %: the slope rests on the noisy
+    rows, so the pooled s² understates its error (coverage well under 95 %); the jackknife's ≥ 90 %."""
+    x = np.concatenate((np.linspace(-0.2, 0.2, 8), [-3.0, -3.0, 3.0, 3.0]))
+    noise = np.concatenate((np.full(8, 0.01), np.full(4, 0.2)))
+    design = np.column_stack((np.ones_like(x), x))
+    pooled = jack = 0
+    trials = 400
+    for seed in range(trials):
+        y = 1.0 + 0.5 * x + noise * np.random.default_rng(seed).standard_normal(x.size)
+        pooled += least_squares(design, y).coefficients[1].contains(0.5)
+        jack += jackknife_least_squares(design, y).coefficients[1].contains(0.5)
+    assert pooled / trials < 0.85 and jack / trials >= 0.90

@@ -6,21 +6,27 @@ on a stale q_des and bias the torque by kp·v·latency).
 
 Per joint j, from its stand angle q₀ (all within the profile's limits, through the one safety layer):
 1. velocity sweeps: for each speed v, across [q₀ − r, q₀ + r] at +v and back at −v, the torque from this
-   experiment's own PD on the measured q, dq (sent as feed-forward). Each pass's steady part is one plateau:
-   the mean torque τ̄ sent one latency before each sample (what moved it), speed v̄;
+   experiment's own PD on the measured q, dq (sent as feed-forward). Each pass's steady part is one window;
 2. torque steps: from rest at q₀ ∓ r, a constant torque u = g(q) ± (F̂ + I a) toward the far side for STEP_S
-   (F̂ the sweeps' friction, a two accelerations), then the board's PD brakes and holds. A quadratic fit of q
-   over the step gives the mean acceleration ā; the onset of the motion (quadcal.identification.timing) after
-   the tick that sent the step is the command-to-motion latency (command link + state link + compute).
+   (F̂ the sweeps' friction, a two accelerations), then the board's PD brakes and holds. Each step from
+   ONSET_WINDOW_S after the motion began to its end is one window; the onset of the motion
+   (quadcal.identification.timing) after the tick that sent the step is the command-to-motion latency
+   (command link + state link + compute).
 
-Every plateau and step is one row of one least-squares fit of (s, F_c, b):
+Every window is one row of one least-squares fit of (s, F_c, b), the joint's momentum balance over it
+(quadcal.identification.momentum):
 
-    plateau:  s τ̄ − F_c sign v̄ − b v̄ = ḡ          step:  s ū − F_c sign v̄ − b v̄ = I ā + ḡ
+    s τ̄ − F_c sign v̄ − b v̄ = Σ_k M_jk Δq̇_k / T + c̄
 
-where ḡ is the model torque of the plateau's motion (gravity; Coriolis) and I ā stands for M_j·q̈ + c_j(q, q̇)
-of every joint's motion over the step (quadratic fits of each joint's q: the held joints yield a little to the
-reaction), both from the profile's model with the trunk fixed (MuJoCo's mass matrix, rotor armature included,
-and bias force). The steps give s its leverage: their inertial torque is several times the friction.
+τ̄ the mean torque that acted (the commands held, one measured latency late), v̄ the window's exact mean
+velocity, Δq̇_k every joint's velocity change between the window's ends (parabolas through END_SEGMENT_S of
+samples; the held joints yield a little), c̄ the mean gravity and Coriolis torque, M and c from the profile's
+model with the trunk fixed (MuJoCo's mass matrix, rotor armature included, and bias force). The balance,
+unlike a quadratic fit of the window, is blind to the sweep PD's ringing transient, which is odd in the
+direction and would alias into b. The steps give s its leverage: their inertial torque is several times the
+friction. The 95 % intervals are t intervals on the delete-one jackknife's covariance over the windows
+(quadcal.identification.friction): plateaus and steps carry errors of different size, which the pooled
+residual variance of ordinary least squares averages away.
 
 Uses only SensorState. Ground truth (a Simulator only, in metrics): the simulated joints' friction and the drawn
 motor strengths (the profile's `simulation.joint_actuators`, the summary's `sim.draw`), and the link latencies
@@ -43,8 +49,8 @@ from quadcal.calibration.motion import JointMove
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, check_seed
 from quadcal.experiments.identify_sensors import STAND_HEIGHT_M, STAND_SCENE, stand_start
-from quadcal.identification.estimate import Estimate, t_estimate
-from quadcal.identification.friction import SpinDownFit, fit_spin_down, least_squares
+from quadcal.identification.estimate import Estimate, t_estimate, with_systematic
+from quadcal.identification.friction import SpinDownFit, fit_spin_down, jackknife_least_squares
 from quadcal.identification.momentum import held_mean, local_state
 from quadcal.identification.timing import quadratic_onset_s
 from quadcal.profile import Profile, ProfileFile
@@ -62,6 +68,8 @@ STEP_S = 0.1              # how long a torque step drives the joint
 BRAKE_S = 0.3             # the board's PD stops the joint and holds
 ONSET_WINDOW_S = 0.006    # after the step is sent: the motion is still quadratic (speed-dependent terms small)
 END_SEGMENT_S = 0.01      # a balance window's end states from a parabola through this much of its samples
+LATENCY_SPREAD_S = 0.25e-3  # how far the onset latency may sit from the torque's action (in simulation it reads
+                            # a quarter tick early: the integrator's half physics step, README)
 BIAS_SUBSAMPLE = 4        # gravity and Coriolis averaged over every 4th sample of a window (4 ms: g(q) is smooth)
 STEP_TRAVEL = 1.2         # a step's full-torque travel, in units of the sweep half-range r (within 2r)
 TRACK_KP_NM_PER_RAD = 60.0
@@ -421,28 +429,45 @@ class IdentifyActuators(Experiment):
 
     # --- the fit -----------------------------------------------------------------------------------
     def _fit(self, joint: int) -> JointFit:
+        """(s, F_c, b) from the jackknifed fit of the windows' balances, each interval widened by the estimate's
+        shifts under the two analysis choices the data do not fix (estimate.with_systematic): end states from
+        windows twice as long, and the torque's delay a LATENCY_SPREAD_S later against as much earlier (half
+        the change)."""
         onsets = [self._onset_s(joint, p) for p in self.passes[joint] if p.kind == "step"]
         latency_s = float(np.mean(onsets))
-        balance = [self._balance(joint, p, latency_s) for p in self.passes[joint]]
-        fit = least_squares(np.array([b.row for b in balance]), np.array([b.rhs_nm for b in balance]))
-        s, c, b = fit.coefficients
+        balance = self._balances(joint, latency_s, END_SEGMENT_S)
+        fit = jackknife_least_squares(np.array([b.row for b in balance]), np.array([b.rhs_nm for b in balance]))
+        long_ends = self._coefficients(self._balances(joint, latency_s, 2.0 * END_SEGMENT_S))
+        late = self._coefficients(self._balances(joint, latency_s + LATENCY_SPREAD_S, END_SEGMENT_S))
+        early = self._coefficients(self._balances(joint, latency_s - LATENCY_SPREAD_S, END_SEGMENT_S))
+        s, c, b = (with_systematic(est, long_ends[i] - est.value, 0.5 * (late[i] - early[i]))
+                   for i, est in enumerate(fit.coefficients))
         lat = np.array(onsets)
         latency = t_estimate(float(lat.mean()), float(lat.std(ddof=1) / math.sqrt(lat.size)), lat.size - 1)
         self.balances[joint] = balance
         return JointFit(s, c, b, latency)
 
-    def _balance(self, joint: int, p: _Pass, latency_s: float) -> "_Balance":
+    def _balances(self, joint: int, latency_s: float, end_segment_s: float) -> list["_Balance"]:
+        return [self._balance(joint, p, latency_s, end_segment_s) for p in self.passes[joint]]
+
+    @staticmethod
+    def _coefficients(balance: list["_Balance"]) -> np.ndarray:
+        """(s, F_c, b) of the balances' ordinary least-squares fit."""
+        return np.linalg.lstsq(np.array([b.row for b in balance]), np.array([b.rhs_nm for b in balance]),
+                               rcond=None)[0]
+
+    def _balance(self, joint: int, p: _Pass, latency_s: float, end_segment_s: float) -> "_Balance":
         """One plateau's or step's momentum balance (quadcal.identification.momentum) over its window: a
         plateau's steady part, a step from ONSET_WINDOW_S after the motion began to its end; the end states from
-        parabolas through END_SEGMENT_S of samples at each end. The torque that moved the joint at reading time
+        parabolas through end_segment_s of samples at each end. The torque that moved the joint at reading time
         t was sent one latency earlier (the measured command-to-motion latency)."""
         t, q_all = np.array(p.t_s), np.array(p.q_all)
         if p.kind == "plateau":
             start = t[0]
         else:
             start = t[np.flatnonzero(q_all[:, joint] != p.q_before_rad)[0]] + ONSET_WINDOW_S
-        first = local_state(t, q_all, start, start + END_SEGMENT_S)
-        last = local_state(t, q_all, t[-1] - END_SEGMENT_S, t[-1])
+        first = local_state(t, q_all, start, start + end_segment_s)
+        last = local_state(t, q_all, t[-1] - end_segment_s, t[-1])
         span_s = last.t_s - first.t_s
         v_mean = (last.q_rad - first.q_rad) / span_s  # every joint's mean velocity over the window
         if p.kind == "plateau":

@@ -1,8 +1,9 @@
-"""An estimate and its 95 % interval, and the two ways this package forms intervals.
+"""An estimate and its 95 % interval, and the ways this package forms intervals.
 
 - A variance estimated with ν degrees of freedom: ν σ̂²/σ² ~ χ²(ν), so σ² lies in
   [ν σ̂²/χ²_{0.975}(ν), ν σ̂²/χ²_{0.025}(ν)] with 95 % probability.
 - A least-squares coefficient: value ± t_{0.975}(ν) · standard error, ν the residual degrees of freedom.
+- A statistical interval widened by systematic shifts (with_systematic).
 """
 
 from __future__ import annotations
@@ -31,6 +32,15 @@ class Estimate:
 
     def as_dict(self) -> dict[str, float]:
         return {"value": self.value, "lo": self.lo, "hi": self.hi}
+
+
+def with_systematic(estimate: Estimate, *shifts: float) -> Estimate:
+    """The estimate with its interval's half-widths h (each side) grown to √(h² + Σ δ²): δ the shifts of the value
+    under analysis choices the data do not fix, treated as independent errors of that size."""
+    extra = sum(d * d for d in shifts)
+    lo = estimate.value - (max(estimate.value - estimate.lo, 0.0) ** 2 + extra) ** 0.5
+    hi = estimate.value + (max(estimate.hi - estimate.value, 0.0) ** 2 + extra) ** 0.5
+    return Estimate(estimate.value, lo, hi)
 
 
 def variance_interval(variance: float, dof: float) -> tuple[float, float]:

@@ -48,6 +48,27 @@ def least_squares(design: np.ndarray, y: np.ndarray) -> LinearFit:
     return LinearFit(est, float(np.sqrt(s2)), dof)
 
 
+def jackknife_least_squares(design: np.ndarray, y: np.ndarray) -> LinearFit:
+    """Ordinary least squares with the delete-one jackknife's covariance (n − 1)/n Σ_i (β₍ᵢ₎ − β̄)(β₍ᵢ₎ − β̄)ᵀ,
+    β₍ᵢ₎ the fit without row i, and t intervals with n − p degrees of freedom. Unlike s² (XᵀX)⁻¹ it does not
+    assume every row is equally good: rows of two kinds with different errors (a tracking window, a torque
+    step), or a row a model error bends, widen the interval of the coefficients they carry."""
+    x = np.asarray(design, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n, p = x.shape
+    if n <= p + 1:
+        raise ValueError(f"jackknife_least_squares: {n} samples leave fewer than {p} without one of them")
+    beta = np.linalg.lstsq(x, y, rcond=None)[0]
+    keep = ~np.eye(n, dtype=bool)
+    loo = np.array([np.linalg.lstsq(x[k], y[k], rcond=None)[0] for k in keep])
+    dev = loo - loo.mean(axis=0)
+    cov = (n - 1) / n * dev.T @ dev
+    residual = y - x @ beta
+    dof = n - p
+    est = tuple(t_estimate(float(b), float(np.sqrt(cov[i, i])), dof) for i, b in enumerate(beta))
+    return LinearFit(est, float(np.sqrt(residual @ residual / dof)), dof)
+
+
 @dataclass(frozen=True)
 class FrictionFit:
     coulomb_nm: Estimate
