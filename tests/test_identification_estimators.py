@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from quadcal.identification.allan import dof_white, fit_noise_terms, overlapping_allan_variance
+from quadcal.identification.estimate import Estimate, with_systematic
 from quadcal.identification.friction import fit_coulomb_viscous, fit_spin_down, jackknife_least_squares, least_squares
 from quadcal.identification.momentum import held_mean, local_state
 from quadcal.identification.readings import difference_noise_std, drift_rate, reading_quantum, start_bias
@@ -255,3 +256,11 @@ def test_jackknife_covers_where_pooled_residuals_do_not() -> None:
         pooled += least_squares(design, y).coefficients[1].contains(0.5)
         jack += jackknife_least_squares(design, y).coefficients[1].contains(0.5)
     assert pooled / trials < 0.85 and jack / trials >= 0.90
+
+
+def test_systematic_shifts_add_in_quadrature_to_each_side() -> None:
+    """An interval 1.0 (0.7, 1.4) with shifts 0.4 and −0.3 (0.5 together): half-widths √(0.09 + 0.25) below and
+    √(0.16 + 0.25) above."""
+    widened = with_systematic(Estimate(1.0, 0.7, 1.4), 0.4, -0.3)
+    assert widened.value == 1.0
+    assert widened.lo == pytest.approx(1.0 - math.sqrt(0.34)) and widened.hi == pytest.approx(1.0 + math.sqrt(0.41))

@@ -1,9 +1,8 @@
 """`quadcal identify-actuators`: the plan without a backend, and one joint end to end on the realistic simulator
 (seed 7; the README's figures use 2001–2003). The simulated robot's compute charge is switched off
 (`timing.compute: none`): charged as measured, this process's compute time on a loaded machine would add
-milliseconds to the latency being graded. The windows are the issue's targets for the estimates that meet them
-(Coulomb friction and strength 10 %, latency 0.5 ms); viscous friction, which misses its 20 % (README), is only
-checked for sign and size."""
+milliseconds to the latency being graded. The windows are the issue's targets (Coulomb friction and strength 10 %,
+viscous friction 20 %, latency 0.5 ms)."""
 
 from __future__ import annotations
 
@@ -59,7 +58,8 @@ def test_identify_one_joint_on_the_realistic_simulator(capsys, tmp_path, write_y
     assert abs(strength["value"] / truth - 1.0) <= 0.10
     coulomb = m["coulomb_friction_nm"]["RL_calf"]
     assert abs(coulomb["value"] / m["coulomb_friction_nm_true"]["RL_calf"] - 1.0) <= 0.10
-    assert 0.0 < m["viscous_friction_nm_s_per_rad"]["RL_calf"]["value"] < 0.05
+    viscous = m["viscous_friction_nm_s_per_rad"]["RL_calf"]
+    assert abs(viscous["value"] / m["viscous_friction_nm_s_per_rad_true"]["RL_calf"] - 1.0) <= 0.20
     assert abs(m["latency_s"]["RL_calf"]["value"] - m["latency_s_true"]) <= 0.5e-3
     assert (out / "identify_actuators_friction.png").is_file()
     written = load_profile(out / "calibrated_profile.yaml").profile
