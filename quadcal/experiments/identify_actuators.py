@@ -25,8 +25,9 @@ model with the trunk fixed (MuJoCo's mass matrix, rotor armature included, and b
 unlike a quadratic fit of the window, is blind to the sweep PD's ringing transient, which is odd in the
 direction and would alias into b. The steps give s its leverage: their inertial torque is several times the
 friction. The 95 % intervals are t intervals on the delete-one jackknife's covariance over the windows
-(quadcal.identification.friction): plateaus and steps carry errors of different size, which the pooled
-residual variance of ordinary least squares averages away.
+(quadcal.identification.friction: plateaus and steps carry errors of different size, which the pooled
+residual variance of ordinary least squares averages away), widened in quadrature by the estimates' shifts under
+the two analysis choices the data do not fix: END_SEGMENT_S doubled, and the torque's delay ±LATENCY_SPREAD_S.
 
 Uses only SensorState. Ground truth (a Simulator only, in metrics): the simulated joints' friction and the drawn
 motor strengths (the profile's `simulation.joint_actuators`, the summary's `sim.draw`), and the link latencies
@@ -476,11 +477,11 @@ class IdentifyActuators(Experiment):
         else:
             tau = p.tau_nm[0]
         inside = (t >= first.t_s) & (t <= last.t_s)
-        bias = np.mean([self.model.torque_nm(q, v_mean, np.zeros(N_JOINTS), joint)
-                        for q in q_all[inside][::BIAS_SUBSAMPLE]])
+        c_mean_nm = np.mean([self.model.torque_nm(q, v_mean, np.zeros(N_JOINTS), joint)
+                             for q in q_all[inside][::BIAS_SUBSAMPLE]])
         inertial = self.model.mass_row(0.5 * (first.q_rad + last.q_rad), joint) @ (last.dq_rad_s - first.dq_rad_s)
         v = float(v_mean[joint])
-        return _Balance((tau, -math.copysign(1.0, v), -v), float(bias + inertial / span_s), v)
+        return _Balance((tau, -math.copysign(1.0, v), -v), float(c_mean_nm + inertial / span_s), v)
 
     def _fit_wheel(self, wheel: int, column: int) -> SpinDownFit:
         times, speeds = np.array(self.coast[0]), np.array(self.coast[1])[:, column]
