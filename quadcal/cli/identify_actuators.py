@@ -18,7 +18,8 @@ from quadcal.experiments.identify_actuators import IdentifyActuatorsParams
 METHODS = {
     "coulomb_friction_nm": "velocity sweeps both ways and torque steps per joint, each window's momentum balance "
                            "one row of a least-squares fit of strength, Coulomb and viscous friction (jackknife t "
-                           "intervals over the windows); the mean over the joints, t interval from their spread",
+                           "intervals over the windows, widened by the fit's shifts under its analysis choices); the "
+                           "mean over the joints, t interval from their spread widened by their mean systematic part",
     "viscous_friction_nm_s_per_rad": "as coulomb_friction_nm",
     "strength_scale_range": "the span of the joints' fitted strengths (the torque delivered per torque commanded); "
                             "the interval spans their 95 % intervals",

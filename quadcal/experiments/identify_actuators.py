@@ -247,6 +247,9 @@ class JointFit:
     coulomb_nm: Estimate
     viscous_nm_s_per_rad: Estimate
     latency_s: Estimate
+    # the systematic parts √Σδ² of the friction intervals: common to the joints, they do not average out
+    coulomb_systematic_nm: float
+    viscous_systematic_nm_s_per_rad: float
 
 
 class IdentifyActuators(Experiment):
@@ -441,12 +444,13 @@ class IdentifyActuators(Experiment):
         long_ends = self._coefficients(self._balances(joint, latency_s, 2.0 * END_SEGMENT_S))
         late = self._coefficients(self._balances(joint, latency_s + LATENCY_SPREAD_S, END_SEGMENT_S))
         early = self._coefficients(self._balances(joint, latency_s - LATENCY_SPREAD_S, END_SEGMENT_S))
-        s, c, b = (with_systematic(est, long_ends[i] - est.value, 0.5 * (late[i] - early[i]))
-                   for i, est in enumerate(fit.coefficients))
+        shifts = np.array([long_ends - [est.value for est in fit.coefficients], 0.5 * (late - early)])
+        s, c, b = (with_systematic(est, *shifts[:, i]) for i, est in enumerate(fit.coefficients))
+        systematic = np.sqrt((shifts ** 2).sum(axis=0))
         lat = np.array(onsets)
         latency = t_estimate(float(lat.mean()), float(lat.std(ddof=1) / math.sqrt(lat.size)), lat.size - 1)
         self.balances[joint] = balance
-        return JointFit(s, c, b, latency)
+        return JointFit(s, c, b, latency, float(systematic[1]), float(systematic[2]))
 
     def _balances(self, joint: int, latency_s: float, end_segment_s: float) -> list["_Balance"]:
         return [self._balance(joint, p, latency_s, end_segment_s) for p in self.passes[joint]]
@@ -528,9 +532,10 @@ class IdentifyActuators(Experiment):
 
     def _profile_values(self, profile: Profile) -> dict[str, dict[str, Any]]:
         """simulation.joint_actuators, timing and wheel_motors keys: friction the mean over joints (an interval
-        from the joints' spread, t with n − 1 dof; a single joint's own), the strength range the fitted strengths'
-        span, the command latency the measured latency less the profile's state latency (the two links are not
-        separable from the motion alone), the bearing friction the mean over the wheels (likewise)."""
+        from the joints' spread, t with n − 1 dof, widened by their mean systematic part; a single joint's own),
+        the strength range the fitted strengths' span, the command latency the measured latency less the
+        profile's state latency (the two links are not separable from the motion alone), the bearing friction the
+        mean over the wheels (likewise)."""
         fits = list(self.fits.values())
         out: dict[str, dict[str, Any]] = {}
         if fits:
@@ -538,8 +543,11 @@ class IdentifyActuators(Experiment):
             state_latency = profile.simulation.timing.state_latency_s
             strengths = [f.strength.value for f in fits]
             out["joint_actuators"] = {
-                "coulomb_friction_nm": _pooled([f.coulomb_nm for f in fits]),
-                "viscous_friction_nm_s_per_rad": _pooled([f.viscous_nm_s_per_rad for f in fits]),
+                "coulomb_friction_nm": _pooled([f.coulomb_nm for f in fits],
+                                               float(np.mean([f.coulomb_systematic_nm for f in fits]))),
+                "viscous_friction_nm_s_per_rad": _pooled([f.viscous_nm_s_per_rad for f in fits],
+                                                         float(np.mean([f.viscous_systematic_nm_s_per_rad
+                                                                        for f in fits]))),
                 "strength_scale_range": {"value": [min(strengths), max(strengths)],
                                          "lo": min(f.strength.lo for f in fits),
                                          "hi": max(f.strength.hi for f in fits)}}
@@ -641,12 +649,14 @@ class IdentifyActuators(Experiment):
         return [path]
 
 
-def _pooled(values: list[Estimate]) -> dict[str, float]:
-    """The mean of several estimates with a t interval from their spread (n − 1 dof); one estimate as it is."""
+def _pooled(values: list[Estimate], systematic: float = 0.0) -> dict[str, float]:
+    """The mean of several estimates with a t interval from their spread (n − 1 dof), widened in quadrature by
+    `systematic` (an error common to them, which the spread does not show); one estimate as it is."""
     if len(values) == 1:
         return values[0].as_dict()
     x = np.array([v.value for v in values])
-    return t_estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), x.size - 1).as_dict()
+    spread = t_estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), x.size - 1)
+    return with_systematic(spread, systematic).as_dict()
 
 
 def _friction_guess(passes: list[_Pass], model: StandModel, joint: int) -> float:
