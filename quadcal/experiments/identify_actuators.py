@@ -6,21 +6,28 @@ on a stale q_des and bias the torque by kp·v·latency).
 
 Per joint j, from its stand angle q₀ (all within the profile's limits, through the one safety layer):
 1. velocity sweeps: for each speed v, across [q₀ − r, q₀ + r] at +v and back at −v, the torque from this
-   experiment's own PD on the measured q, dq (sent as feed-forward). Each pass's steady part is one plateau:
-   the mean torque τ̄ sent one latency before each sample (what moved it), speed v̄;
+   experiment's own PD on the measured q, dq (sent as feed-forward). Each pass's steady part is one window;
 2. torque steps: from rest at q₀ ∓ r, a constant torque u = g(q) ± (F̂ + I a) toward the far side for STEP_S
-   (F̂ the sweeps' friction, a two accelerations), then the board's PD brakes and holds. A quadratic fit of q
-   over the step gives the mean acceleration ā; the onset of the motion (quadcal.identification.timing) after
-   the tick that sent the step is the command-to-motion latency (command link + state link + compute).
+   (F̂ the sweeps' friction, a two accelerations), then the board's PD brakes and holds. Each step from
+   ONSET_WINDOW_S after the motion began to its end is one window; the onset of the motion
+   (quadcal.identification.timing) after the tick that sent the step is the command-to-motion latency
+   (command link + state link + compute).
 
-Every plateau and step is one row of one least-squares fit of (s, F_c, b):
+Every window is one row of one least-squares fit of (s, F_c, b), the joint's momentum balance over it
+(quadcal.identification.momentum):
 
-    plateau:  s τ̄ − F_c sign v̄ − b v̄ = ḡ          step:  s ū − F_c sign v̄ − b v̄ = I ā + ḡ
+    s τ̄ − F_c sign v̄ − b v̄ = Σ_k M_jk Δq̇_k / T + c̄
 
-where ḡ is the model torque of the plateau's motion (gravity; Coriolis) and I ā stands for M_j·q̈ + c_j(q, q̇)
-of every joint's motion over the step (quadratic fits of each joint's q: the held joints yield a little to the
-reaction), both from the profile's model with the trunk fixed (MuJoCo's mass matrix, rotor armature included,
-and bias force). The steps give s its leverage: their inertial torque is several times the friction.
+τ̄ the mean torque that acted (the commands held, one measured latency late), v̄ the window's exact mean
+velocity, Δq̇_k every joint's velocity change between the window's ends (parabolas through END_SEGMENT_S of
+samples; the held joints yield a little), c̄ the mean gravity and Coriolis torque, M and c from the profile's
+model with the trunk fixed (MuJoCo's mass matrix, rotor armature included, and bias force). The balance,
+unlike a quadratic fit of the window, is blind to the sweep PD's ringing transient, which is odd in the
+direction and would alias into b. The steps give s its leverage: their inertial torque is several times the
+friction. The 95 % intervals are t intervals on the delete-one jackknife's covariance over the windows
+(quadcal.identification.friction: plateaus and steps carry errors of different size, which the pooled
+residual variance of ordinary least squares averages away), widened in quadrature by the estimates' shifts under
+the two analysis choices the data do not fix: END_SEGMENT_S doubled, and the torque's delay ±LATENCY_SPREAD_S.
 
 Uses only SensorState. Ground truth (a Simulator only, in metrics): the simulated joints' friction and the drawn
 motor strengths (the profile's `simulation.joint_actuators`, the summary's `sim.draw`), and the link latencies
@@ -43,8 +50,9 @@ from quadcal.calibration.motion import JointMove
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, check_seed
 from quadcal.experiments.identify_sensors import STAND_HEIGHT_M, STAND_SCENE, stand_start
-from quadcal.identification.estimate import Estimate, t_estimate
-from quadcal.identification.friction import SpinDownFit, fit_spin_down, least_squares
+from quadcal.identification.estimate import Estimate, t_estimate, with_systematic
+from quadcal.identification.friction import SpinDownFit, fit_spin_down, jackknife_least_squares
+from quadcal.identification.momentum import held_mean, local_state
 from quadcal.identification.timing import quadratic_onset_s
 from quadcal.profile import Profile, ProfileFile
 from quadcal.record.targets import Target
@@ -60,6 +68,10 @@ MIN_PLATEAU_SAMPLES = 50
 STEP_S = 0.1              # how long a torque step drives the joint
 BRAKE_S = 0.3             # the board's PD stops the joint and holds
 ONSET_WINDOW_S = 0.006    # after the step is sent: the motion is still quadratic (speed-dependent terms small)
+END_SEGMENT_S = 0.01      # a balance window's end states from a parabola through this much of its samples
+LATENCY_SPREAD_S = 0.25e-3  # how far the onset latency may sit from the torque's action (in simulation it reads
+                            # a quarter tick early: the integrator's half physics step, README)
+BIAS_SUBSAMPLE = 4        # gravity and Coriolis averaged over every 4th sample of a window (4 ms: g(q) is smooth)
 STEP_TRAVEL = 1.2         # a step's full-torque travel, in units of the sweep half-range r (within 2r)
 TRACK_KP_NM_PER_RAD = 60.0
 TRACK_KD_NM_S_PER_RAD = 2.0
@@ -182,6 +194,11 @@ class StandModel:
         v = self._vadr[joint]
         return float(self._full[v, v]), float(self.data.qfrc_bias[v])
 
+    def mass_row(self, q_joint_rad: np.ndarray, joint: int) -> np.ndarray:
+        """Row `joint` of the legs' mass matrix (kg·m², rotor armature included) at the angles q."""
+        self._forward(q_joint_rad, np.zeros(N_JOINTS))
+        return self._full[self._vadr[joint], self._vadr].copy()
+
     def torque_nm(self, q_joint_rad: np.ndarray, dq_rad_s: np.ndarray, ddq_rad_s2: np.ndarray, joint: int) -> float:
         """The torque `joint` needs for the legs' motion (q, q̇, q̈): M_j·q̈ + c_j(q, q̇), gravity and Coriolis in c,
         no friction (the fit's unknowns)."""
@@ -216,11 +233,23 @@ class _Pass:
 
 
 @dataclass(frozen=True)
+class _Balance:
+    """One window's row (τ̄, −sign v̄, −v̄) of the fit of (s, F_c, b), its right-hand side (N·m) and v̄ (rad/s)."""
+
+    row: tuple[float, float, float]
+    rhs_nm: float
+    v_rad_s: float
+
+
+@dataclass(frozen=True)
 class JointFit:
     strength: Estimate
     coulomb_nm: Estimate
     viscous_nm_s_per_rad: Estimate
     latency_s: Estimate
+    # the systematic parts √Σδ² of the friction intervals: common to the joints, they do not average out
+    coulomb_systematic_nm: float
+    viscous_systematic_nm_s_per_rad: float
 
 
 class IdentifyActuators(Experiment):
@@ -234,6 +263,7 @@ class IdentifyActuators(Experiment):
         self._script: Iterator[Command] | None = None
         self.passes: dict[int, list[_Pass]] = {}
         self.fits: dict[int, JointFit] = {}
+        self.balances: dict[int, list[_Balance]] = {}
         self.coast: tuple[list[float], list[np.ndarray]] = ([], [])  # frame times, wheel speeds while coasting
         self.wheel_fits: dict[int, SpinDownFit] = {}
 
@@ -246,6 +276,7 @@ class IdentifyActuators(Experiment):
     def setup(self, ctx: RunContext) -> None:
         self.wall0 = time.perf_counter()
         self.model = StandModel(ctx.profile)
+        self.control_dt_s = ctx.backend.control_dt_s
         g = ctx.profile.gains
         self.q_stand = np.tile(g.stand_q_rad, 4).astype(float)
         self.kp, self.kd = g.joint_kp_nm_per_rad, g.joint_kd_nm_s_per_rad
@@ -402,35 +433,59 @@ class IdentifyActuators(Experiment):
 
     # --- the fit -----------------------------------------------------------------------------------
     def _fit(self, joint: int) -> JointFit:
+        """(s, F_c, b) from the jackknifed fit of the windows' balances, each interval widened by the estimate's
+        shifts under the two analysis choices the data do not fix (estimate.with_systematic): end states from
+        windows twice as long, and the torque's delay a LATENCY_SPREAD_S later against as much earlier (half
+        the change)."""
         onsets = [self._onset_s(joint, p) for p in self.passes[joint] if p.kind == "step"]
         latency_s = float(np.mean(onsets))
-        rows, rhs = [], []
-        for p in self.passes[joint]:
-            t = np.array(p.t_s)
-            q = np.array(p.q_rad)
-            if p.kind == "plateau":
-                # The pass's motion, transient included: every joint's quadratic fit at the plateau's mean time.
-                coef = np.polyfit(t - t.mean(), np.array(p.q_all), 2)  # rows: ½q̈, q̇, q per joint
-                v = float(coef[1, joint])
-                # the torque that moved the joint at reading time t was sent one latency earlier
-                tau = np.interp(t - latency_s, p.t_sent_all_s, p.tau_sent_all_nm)
-                rows.append((float(np.mean(tau)), -math.copysign(1.0, v), -v))
-                rhs.append(self.model.torque_nm(coef[2], coef[1], 2.0 * coef[0], joint))
-                continue
-            t_moved = t[np.flatnonzero(q != p.q_before_rad)[0]]
-            # Every joint's motion over the rest of the step (the held ones yield a little to the reaction):
-            # quadratic fits give q, q̇, q̈ at the window's mean time, and the model the torque they take.
-            moving = t > t_moved + ONSET_WINDOW_S
-            tm = t[moving] - t[moving].mean()
-            coef = np.polyfit(tm, np.array(p.q_all)[moving], 2)  # rows: ½q̈, q̇, q per joint
-            v_mean = float(coef[1, joint])
-            rows.append((p.tau_nm[0], -math.copysign(1.0, v_mean), -v_mean))
-            rhs.append(self.model.torque_nm(coef[2], coef[1], 2.0 * coef[0], joint))
-        fit = least_squares(np.array(rows), np.array(rhs))
-        s, c, b = fit.coefficients
+        balance = self._balances(joint, latency_s, END_SEGMENT_S)
+        fit = jackknife_least_squares(np.array([b.row for b in balance]), np.array([b.rhs_nm for b in balance]))
+        long_ends = self._coefficients(self._balances(joint, latency_s, 2.0 * END_SEGMENT_S))
+        late = self._coefficients(self._balances(joint, latency_s + LATENCY_SPREAD_S, END_SEGMENT_S))
+        early = self._coefficients(self._balances(joint, latency_s - LATENCY_SPREAD_S, END_SEGMENT_S))
+        shifts = np.array([long_ends - [est.value for est in fit.coefficients], 0.5 * (late - early)])
+        s, c, b = (with_systematic(est, *shifts[:, i]) for i, est in enumerate(fit.coefficients))
+        systematic = np.sqrt((shifts ** 2).sum(axis=0))
         lat = np.array(onsets)
         latency = t_estimate(float(lat.mean()), float(lat.std(ddof=1) / math.sqrt(lat.size)), lat.size - 1)
-        return JointFit(s, c, b, latency)
+        self.balances[joint] = balance
+        return JointFit(s, c, b, latency, float(systematic[1]), float(systematic[2]))
+
+    def _balances(self, joint: int, latency_s: float, end_segment_s: float) -> list["_Balance"]:
+        return [self._balance(joint, p, latency_s, end_segment_s) for p in self.passes[joint]]
+
+    @staticmethod
+    def _coefficients(balance: list["_Balance"]) -> np.ndarray:
+        """(s, F_c, b) of the balances' ordinary least-squares fit."""
+        return np.linalg.lstsq(np.array([b.row for b in balance]), np.array([b.rhs_nm for b in balance]),
+                               rcond=None)[0]
+
+    def _balance(self, joint: int, p: _Pass, latency_s: float, end_segment_s: float) -> "_Balance":
+        """One plateau's or step's momentum balance (quadcal.identification.momentum) over its window: a
+        plateau's steady part, a step from ONSET_WINDOW_S after the motion began to its end; the end states from
+        parabolas through end_segment_s of samples at each end. The torque that moved the joint at reading time
+        t was sent one latency earlier (the measured command-to-motion latency)."""
+        t, q_all = np.array(p.t_s), np.array(p.q_all)
+        if p.kind == "plateau":
+            start = t[0]
+        else:
+            start = t[np.flatnonzero(q_all[:, joint] != p.q_before_rad)[0]] + ONSET_WINDOW_S
+        first = local_state(t, q_all, start, start + end_segment_s)
+        last = local_state(t, q_all, t[-1] - end_segment_s, t[-1])
+        span_s = last.t_s - first.t_s
+        v_mean = (last.q_rad - first.q_rad) / span_s  # every joint's mean velocity over the window
+        if p.kind == "plateau":
+            tau = held_mean(np.array(p.t_sent_all_s), np.array(p.tau_sent_all_nm), self.control_dt_s, latency_s,
+                            first.t_s, last.t_s)
+        else:
+            tau = p.tau_nm[0]
+        inside = (t >= first.t_s) & (t <= last.t_s)
+        c_mean_nm = np.mean([self.model.torque_nm(q, v_mean, np.zeros(N_JOINTS), joint)
+                             for q in q_all[inside][::BIAS_SUBSAMPLE]])
+        inertial = self.model.mass_row(0.5 * (first.q_rad + last.q_rad), joint) @ (last.dq_rad_s - first.dq_rad_s)
+        v = float(v_mean[joint])
+        return _Balance((tau, -math.copysign(1.0, v), -v), float(c_mean_nm + inertial / span_s), v)
 
     def _fit_wheel(self, wheel: int, column: int) -> SpinDownFit:
         times, speeds = np.array(self.coast[0]), np.array(self.coast[1])[:, column]
@@ -477,9 +532,10 @@ class IdentifyActuators(Experiment):
 
     def _profile_values(self, profile: Profile) -> dict[str, dict[str, Any]]:
         """simulation.joint_actuators, timing and wheel_motors keys: friction the mean over joints (an interval
-        from the joints' spread, t with n − 1 dof; a single joint's own), the strength range the fitted strengths'
-        span, the command latency the measured latency less the profile's state latency (the two links are not
-        separable from the motion alone), the bearing friction the mean over the wheels (likewise)."""
+        from the joints' spread, t with n − 1 dof, widened by their mean systematic part; a single joint's own),
+        the strength range the fitted strengths' span, the command latency the measured latency less the
+        profile's state latency (the two links are not separable from the motion alone), the bearing friction the
+        mean over the wheels (likewise)."""
         fits = list(self.fits.values())
         out: dict[str, dict[str, Any]] = {}
         if fits:
@@ -487,8 +543,11 @@ class IdentifyActuators(Experiment):
             state_latency = profile.simulation.timing.state_latency_s
             strengths = [f.strength.value for f in fits]
             out["joint_actuators"] = {
-                "coulomb_friction_nm": _pooled([f.coulomb_nm for f in fits]),
-                "viscous_friction_nm_s_per_rad": _pooled([f.viscous_nm_s_per_rad for f in fits]),
+                "coulomb_friction_nm": _pooled([f.coulomb_nm for f in fits],
+                                               float(np.mean([f.coulomb_systematic_nm for f in fits]))),
+                "viscous_friction_nm_s_per_rad": _pooled([f.viscous_nm_s_per_rad for f in fits],
+                                                         float(np.mean([f.viscous_systematic_nm_s_per_rad
+                                                                        for f in fits]))),
                 "strength_scale_range": {"value": [min(strengths), max(strengths)],
                                          "lo": min(f.strength.lo for f in fits),
                                          "hi": max(f.strength.hi for f in fits)}}
@@ -568,17 +627,11 @@ class IdentifyActuators(Experiment):
         fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
         for ax, j in zip(axes.flat, joints):
             f = self.fits[j]
-            v, tau = [], []
-            for p in self.passes[j]:
-                if p.kind != "plateau":
-                    continue
-                t = np.array(p.t_s)
-                speed = float(np.polyfit(t - t.mean(), np.array(p.q_rad), 1)[0])
-                g_mean = float(np.mean([self.model.at(qa, j)[1] for qa in p.q_all[::10]]))  # Coriolis: none
-                v.append(speed)
-                tau.append(f.strength.value * float(np.mean(p.tau_nm)) - g_mean)  # delivered, less gravity
+            balance = self.balances[j]
+            v = [b.v_rad_s for b in balance]
+            tau = [f.strength.value * b.row[0] - b.rhs_nm for b in balance]  # delivered, less the model's torque
             grid = np.linspace(min(v), max(v), 200)
-            ax.plot(v, tau, "o", ms=4, label="plateaus (s·τ̄ − ḡ)")
+            ax.plot(v, tau, "o", ms=4, label="windows (s·τ̄ − model torque)")
             ax.plot(grid, f.coulomb_nm.value * np.sign(grid) + f.viscous_nm_s_per_rad.value * grid, "-", lw=1,
                     label=f"F_c={f.coulomb_nm.value:.3f}, b={f.viscous_nm_s_per_rad.value:.4f}, "
                           f"s={f.strength.value:.3f}")
@@ -596,12 +649,14 @@ class IdentifyActuators(Experiment):
         return [path]
 
 
-def _pooled(values: list[Estimate]) -> dict[str, float]:
-    """The mean of several estimates with a t interval from their spread (n − 1 dof); one estimate as it is."""
+def _pooled(values: list[Estimate], systematic: float = 0.0) -> dict[str, float]:
+    """The mean of several estimates with a t interval from their spread (n − 1 dof), widened in quadrature by
+    `systematic` (an error common to them, which the spread does not show); one estimate as it is."""
     if len(values) == 1:
         return values[0].as_dict()
     x = np.array([v.value for v in values])
-    return t_estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), x.size - 1).as_dict()
+    spread = t_estimate(float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), x.size - 1)
+    return with_systematic(spread, systematic).as_dict()
 
 
 def _friction_guess(passes: list[_Pass], model: StandModel, joint: int) -> float:
