@@ -4,9 +4,9 @@ The viewer renders in its own thread; the loop hands it the newest state with `t
 `SYNC_HZ` times a second (a sync copies the state under the viewer's lock, tens of µs) and is a clock read
 otherwise. Closing the window leaves the run going. `close()` waits for the viewer's thread to end: MuJoCo's
 close only asks it to, and a process that exits meanwhile has its atexit glfw.terminate destroy the window under
-a buffer swap (Xlib's GLXBadDrawable, then a crash or a hang at exit). Where no window can open — no DISPLAY or WAYLAND_DISPLAY, or
-GLFW cannot reach the display — `require_display()` says so in one line (InputError, exit 2) before anything
-opens: MuJoCo's viewer itself would end the process when GLFW fails.
+a buffer swap (Xlib's GLXBadDrawable, then a crash or a hang at exit). Where no window can open — no DISPLAY or
+WAYLAND_DISPLAY, or GLFW cannot reach the display — `require_display()` says so in one line (InputError, exit 2)
+before anything opens: MuJoCo's viewer itself would end the process when GLFW fails.
 """
 
 from __future__ import annotations
