@@ -15,7 +15,7 @@ import numpy as np
 from quadcal.robot import Command, SensorState
 from quadcal.control.contact_force import ContactForces
 from quadcal.control.convex_mpc import ConvexMpc, MpcConfig, MpcInput, MpcResult, WheelModel
-from quadcal.control.estimator import BodyEstimate, LegImuEstimator
+from quadcal.control.estimator import ACCEL_NOISE_M_S2, BodyEstimate, LegImuEstimator
 from quadcal.control.gait import GaitScheduler
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.control.leg_torques import leg_torques
@@ -120,10 +120,13 @@ class LocomotionController:
 
     def __init__(self, profile: Profile, control_dt_s: float, *, use_wheels: bool, mpc_every: int | None = None,
                  kin: RobotKinematics | None = None, contact_threshold_n: float | None = None,
-                 contact_settle_s: float = 0.0):
+                 contact_settle_s: float = 0.0, accel_noise_m_s2: float = ACCEL_NOISE_M_S2,
+                 foot_roll_radius_m: float = 0.0):
         """contact_threshold_n: when set, the estimator counts a scheduled stance foot as standing only once its
         vertical contact force (`contact_forces`, quadcal.control.contact_force) has exceeded this for
-        contact_settle_s (so a late touchdown and the slide of its impact are not taken as leg odometry)."""
+        contact_settle_s (so a late touchdown and the slide of its impact are not taken as leg odometry).
+        accel_noise_m_s2, foot_roll_radius_m: the estimator's accelerometer process noise and rolling-foot radius
+        (LegImuEstimator)."""
         self.profile = profile
         self.kin = kin or RobotKinematics(profile)
         self.dt = control_dt_s
@@ -132,7 +135,8 @@ class LocomotionController:
         self.n_wheels = len(profile.wheels)
         self.mpc = ConvexMpc(mpc_config(profile, self.kin, self.q_stand, self.use_wheels))
         self.mpc_every = mpc_ticks(profile.mpc.rate_hz, control_dt_s) if mpc_every is None else max(1, int(mpc_every))
-        self.estimator = LegImuEstimator(self.kin, control_dt_s)
+        self.estimator = LegImuEstimator(self.kin, control_dt_s, accel_noise_m_s2=accel_noise_m_s2,
+                                         foot_roll_radius_m=foot_roll_radius_m)
         self.contact_threshold_n = contact_threshold_n
         self.contact_forces = ContactForces(profile, self.kin) if contact_threshold_n is not None else None
         self.contact_settle_s = contact_settle_s

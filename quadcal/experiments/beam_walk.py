@@ -60,7 +60,12 @@ from quadcal.profile import MassProperties, Profile, ProfileFile
 OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
 TIPPED_RAD = 0.8
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
-CONTACT_SETTLE_S = 0.06     # … for this long (the touchdown slide, up to ≈ 30 ms on the beam, is not odometry)
+CONTACT_SETTLE_S = 0.02     # … for this long (most of the touchdown slide is not odometry; see ESTIMATOR_…)
+# The estimator's accelerometer process noise: the IMU's tilt error (its filter's gyro-bias lag, 10–20 mrad) leaks
+# g·δ ≈ 0.1–0.2 m/s² into the horizontal acceleration, which the default filter integrates while no foot counts
+# (a trot's touchdown settle); replayed on realistic logs this noise and the 20 ms settle took the estimate's
+# drift over 1.5 m from 64 mm to 7 mm along the beam and from 18 mm to 8 mm across it.
+ESTIMATOR_ACCEL_NOISE_M_S2 = 10.0
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
 FOOT_DISTANCE_TARGET_M = 0.05  # issue 17: a foot diameter plus 1 cm between any two foot centres …
 OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face for longer than this
@@ -110,7 +115,8 @@ def foothold_half_width_m(beam_width_m: float) -> float:
 @dataclass(kw_only=True)
 class BeamWalkTrace(Trace):
     """One row a tick: base x, roll and pitch from the truth where there is one, else the estimate (x) and the
-    IMU; the estimated x; the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer)
+    IMU; the estimated x; the estimate's base position and attitude and the truth's position and yaw (NaN on a robot), for the
+    estimate's drift; the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer)
     and the wheel speeds; the true foot centres (world; NaN on a robot) and whether a body other than a foot
     touches the world; the lateral CoM-error estimate; the gyro's yaw bias (NaN until measured); the MPC's
     build + solve time (ms; NaN on ticks without a solve) and its QP failures so far."""
@@ -118,6 +124,10 @@ class BeamWalkTrace(Trace):
     t_s: np.ndarray
     x_m: np.ndarray
     est_x_m: np.ndarray
+    est_pos_world_m: np.ndarray
+    true_pos_world_m: np.ndarray
+    est_rpy_rad: np.ndarray
+    true_yaw_rad: np.ndarray
     roll_rad: np.ndarray
     pitch_rad: np.ndarray
     rho_x_nms: np.ndarray
@@ -132,7 +142,10 @@ class BeamWalkTrace(Trace):
     DTYPES = {"non_foot_contact": bool, "qp_failures": np.int64}
     DESCRIPTIONS = {
         "t_s": "run time (from the first tick), s", "x_m": "base x, m, world (truth, else the estimate)",
-        "est_x_m": "estimated base x, m, world", "roll_rad": "base roll, rad (truth, else the IMU)",
+        "est_x_m": "estimated base x, m, world", "est_pos_world_m": "estimated base position, m, world",
+        "true_pos_world_m": "true base position, m, world (null on a robot)",
+        "est_rpy_rad": "the controller's base roll, pitch, yaw (the IMU's, yaw bias taken out once measured), rad",
+        "true_yaw_rad": "true base yaw, rad (null on a robot)", "roll_rad": "base roll, rad (truth, else the IMU)",
         "pitch_rad": "base pitch, rad (truth, else the IMU)", "rho_x_nms": "roll wheel momentum, N m s",
         "wheel_torque_nm": "commanded wheel torques before the safety layer, N m; one per profile wheel",
         "wheel_speed_rad_s": "wheel speeds, rad/s; one per profile wheel",
@@ -144,7 +157,8 @@ class BeamWalkTrace(Trace):
 
     @staticmethod
     def shapes(n_wheels: int) -> dict[str, tuple[int, ...]]:
-        return {"t_s": (), "x_m": (), "est_x_m": (), "roll_rad": (), "pitch_rad": (), "rho_x_nms": (),
+        return {"t_s": (), "x_m": (), "est_x_m": (), "est_pos_world_m": (3,), "true_pos_world_m": (3,),
+                "est_rpy_rad": (3,), "true_yaw_rad": (), "roll_rad": (), "pitch_rad": (), "rho_x_nms": (),
                 "wheel_torque_nm": (n_wheels,), "wheel_speed_rad_s": (n_wheels,), "feet_world_m": (4, 3),
                 "non_foot_contact": (), "com_bias_y_m": (), "yaw_bias_rad_s": (), "mpc_tick_ms": (),
                 "qp_failures": ()}
@@ -182,6 +196,23 @@ def grade_walk(tr: BeamWalkTrace, params: BeamWalkParams) -> tuple[float | None,
     return None, "", completed_at
 
 
+def estimate_drift(tr: BeamWalkTrace, sel: np.ndarray) -> dict[str, float | None]:
+    """How far the controller's estimate was from the truth over the samples `sel` that have truth: the largest
+    |estimate − truth| of the base's x, y and yaw, and of the roll (the IMU's against the true), and the base x
+    error at the last of them (what the stop on the estimated far end is off by). None without truth."""
+    sel = sel & np.isfinite(tr.true_pos_world_m).all(axis=1)
+    if not sel.any():
+        return {k: None for k in ("estimate_drift_x_max_m", "estimate_drift_y_max_m", "estimate_drift_x_end_m",
+                                  "estimate_yaw_error_max_rad", "estimate_roll_error_max_rad")}
+    err = tr.est_pos_world_m[sel] - tr.true_pos_world_m[sel]
+    yaw = np.angle(np.exp(1j * (tr.est_rpy_rad[sel, 2] - tr.true_yaw_rad[sel])))
+    return {"estimate_drift_x_max_m": float(np.abs(err[:, 0]).max()),
+            "estimate_drift_y_max_m": float(np.abs(err[:, 1]).max()),
+            "estimate_drift_x_end_m": float(err[-1, 0]),
+            "estimate_yaw_error_max_rad": float(np.abs(yaw).max()),
+            "estimate_roll_error_max_rad": float(np.abs(tr.est_rpy_rad[sel, 0] - tr.roll_rad[sel]).max())}
+
+
 def trace_metrics(tr: BeamWalkTrace, params: BeamWalkParams, profile: Profile, dt_s: float) -> dict[str, Any]:
     """Every metric of a walk from its trace (the run's control period dt_s): the truth's grade (`grade_walk`),
     distances, roll and foot errors while walking and before a failure, foot spacing and time off the beam's top
@@ -208,6 +239,7 @@ def trace_metrics(tr: BeamWalkTrace, params: BeamWalkParams, profile: Profile, d
         "foot_outside_top_s": (float(outside_top_face(tr.feet_world_m[upto], params.beam_width_m,
                                                       params.beam_length_m).sum() * dt_s)
                                if np.isfinite(tr.feet_world_m).any() else None),
+        **estimate_drift(tr, upto),
         "com_error_estimate_mm": -1e3 * float(tr.com_bias_y_m[-1]) if tr.n else None,  # model − true
         "gyro_yaw_bias_mrad_s": None if np.isnan(yaw_bias) else 1e3 * yaw_bias,
         "wheels_used": params.wheels, "mpc_tick_ms": timing_stats(tr.mpc_tick_ms[solved]),
@@ -230,6 +262,7 @@ class BeamWalk(Experiment):
         self.max_duration_s = params.run_duration_s
         self.trace = BeamWalkTrace.for_run(params.run_duration_s, params.run_duration_s, 0)  # sized in setup
         self._tick_ms = np.nan  # this tick's MPC build + solve, for the trace
+        self._est_rpy_rad = np.zeros(3)  # this tick's estimated attitude, for the trace
         self.failed_at: float | None = None  # graded from the truth (events; the metrics grade the trace)
         self.completed_at: float | None = None
         self.stopped_at: float | None = None  # the estimate reached the far end: the walk stops
@@ -261,7 +294,8 @@ class BeamWalk(Experiment):
         belief = with_com_error(profile, self.p.com_error_mm) if self.p.com_error_mm else profile
         narrow = dataclasses.replace(belief, mpc=profile.mpc_narrow)  # weights for a line support
         self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels,
-                                         contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S)
+                                         contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S,
+                                         accel_noise_m_s2=ESTIMATOR_ACCEL_NOISE_M_S2)
         self.ctrl.line = LineSupport(0.0, foothold_half_width_m(self.p.beam_width_m), FOOT_MOMENTUM_STEP_M_PER_NMS,
                                      FOOT_GAP_M)
         cfg = self.ctrl.mpc.cfg
@@ -294,6 +328,7 @@ class BeamWalk(Experiment):
         self.ctrl.set_velocity(VelocityCommand(vx, 0.0, 0.0))
         cmd, info = self.ctrl.compute(state, state.t_s)
         self._tick_ms = info.mpc.build_ms + info.mpc.solve_ms if info.mpc_solved else np.nan
+        self._est_rpy_rad = info.estimate.rpy_rad
         self._observe_com_error(state, info)
         self._judge_from_estimate(ctx, state, t)
         self._wheel_cmd_nm = cmd.tau_wheel_nm.copy()
@@ -332,16 +367,20 @@ class BeamWalk(Experiment):
         """One trace row (logged on TRACE_TOPIC); the truth (where there is one) grades the walk (events here,
         metrics from the trace)."""
         t = self._t
-        est_x = float(self.ctrl.estimator.x[0])
+        est_pos = self.ctrl.estimator.x[0:3]
+        est_x = float(est_pos[0])
         if truth is None:
             rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
             x, feet, touched = est_x, np.full((4, 3), np.nan), False
+            true_pos, true_yaw = np.full(3, np.nan), np.nan
         else:
             rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
             x, feet, touched = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m, truth.non_foot_contact
+            true_pos, true_yaw = truth.base_pos_world_m, rpy[2]
             self._check(ctx, state, t, truth, rpy)
         bias = self.yaw_bias.bias_rad_s
-        self.trace.append(t_s=t, x_m=x, est_x_m=est_x, roll_rad=rpy[0], pitch_rad=rpy[1],
+        self.trace.append(t_s=t, x_m=x, est_x_m=est_x, est_pos_world_m=est_pos, true_pos_world_m=true_pos,
+                          est_rpy_rad=self._est_rpy_rad, true_yaw_rad=true_yaw, roll_rad=rpy[0], pitch_rad=rpy[1],
                           rho_x_nms=self._roll_momentum_nms(state), wheel_torque_nm=self._wheel_cmd_nm,
                           wheel_speed_rad_s=state.wheel_speed_rad_s, feet_world_m=feet, non_foot_contact=touched,
                           com_bias_y_m=self.observer.bias_y_m, yaw_bias_rad_s=np.nan if bias is None else bias,
