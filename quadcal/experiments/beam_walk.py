@@ -60,12 +60,14 @@ from quadcal.profile import MassProperties, Profile, ProfileFile
 OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
 TIPPED_RAD = 0.8
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
-CONTACT_SETTLE_S = 0.02     # … for this long (most of the touchdown slide is not odometry; see ESTIMATOR_…)
-# The estimator's accelerometer process noise: the IMU's tilt error (its filter's gyro-bias lag, 10–20 mrad) leaks
-# g·δ ≈ 0.1–0.2 m/s² into the horizontal acceleration, which the default filter integrates while no foot counts
-# (a trot's touchdown settle); replayed on realistic logs this noise and the 20 ms settle took the estimate's
-# drift over 1.5 m from 64 mm to 7 mm along the beam and from 18 mm to 8 mm across it.
-ESTIMATOR_ACCEL_NOISE_M_S2 = 10.0
+CONTACT_SETTLE_S = 0.06     # … for this long (the touchdown slide, up to ≈ 40 ms on the beam, is not odometry)
+# The estimator (quadcal.control.estimator) rolls its feet (2 cm spheres: a point foot misses 4–5 % of the
+# distance, so the walk stopped on the estimate 12 cm past where it meant to, feet over the far end), and takes
+# its accelerometer as this noisy: the IMU's tilt error (its filter's lag behind a gyro bias, 10–20 mrad) leaks
+# g·δ ≈ 0.1–0.2 m/s² into the horizontal acceleration, which it integrates while no foot counts (a trot's
+# touchdown settle). Replayed on two realistic logs the two took the drift over 1.5–2 m from 19–70 mm to 3–16 mm
+# along the beam and from 12–26 mm to 7–10 mm across it; on the ideal plant 122 mm to 21 mm and 3 mm to 1 mm.
+ESTIMATOR_ACCEL_NOISE_M_S2 = 5.0
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
 FOOT_DISTANCE_TARGET_M = 0.05  # issue 17: a foot diameter plus 1 cm between any two foot centres …
 OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face for longer than this
@@ -295,7 +297,7 @@ class BeamWalk(Experiment):
         narrow = dataclasses.replace(belief, mpc=profile.mpc_narrow)  # weights for a line support
         self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels,
                                          contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S,
-                                         accel_noise_m_s2=ESTIMATOR_ACCEL_NOISE_M_S2)
+                                         accel_noise_m_s2=ESTIMATOR_ACCEL_NOISE_M_S2, foot_roll_radius_m=FOOT_RADIUS_M)
         self.ctrl.line = LineSupport(0.0, foothold_half_width_m(self.p.beam_width_m), FOOT_MOMENTUM_STEP_M_PER_NMS,
                                      FOOT_GAP_M)
         cfg = self.ctrl.mpc.cfg
