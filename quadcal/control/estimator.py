@@ -105,7 +105,8 @@ class LegImuEstimator:
 @njit
 def _kalman_step(x: np.ndarray, p_cov: np.ndarray, noise: np.ndarray, rot: np.ndarray, imu_acc_m_s2: np.ndarray,
                  omega_base_rad_s: np.ndarray, dq_joint_rad_s: np.ndarray, q_joint_rad: np.ndarray,
-                 foot_roll_radius_m: float, feet_base_m: np.ndarray, jac_base: np.ndarray, stance: np.ndarray, was_stance: np.ndarray, anchor_world_m: np.ndarray,
+                 foot_roll_radius_m: float, feet_base_m: np.ndarray, jac_base: np.ndarray, stance: np.ndarray,
+                 was_stance: np.ndarray, anchor_world_m: np.ndarray,
                  feet_vel_base_out: np.ndarray, feet_world_out: np.ndarray) -> None:
     """The filter in place (x, the 2×2 P, anchors, was_stance); fills the feet's base-frame velocity J dq and
     the feet's world positions after the correction. noise = [dt, q_p, q_v, r_p, r_v].

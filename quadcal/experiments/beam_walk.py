@@ -11,7 +11,9 @@ pushes and a wrong CoM in the model:
 - footholds step aside within the beam (its width less FOOTHOLD_EDGE_MARGIN_M each side) by the eq. 2.20
   velocity step and by −K_ρ ρ_x, moving the support line to where gravity unloads the roll wheel: a 15 N ×
   0.1 s push at trunk height is ≈ 0.42 N·m·s about the line, more than the wheel's 0.38 N·m·s;
-- a lateral CoM-error observer (control/line_com_observer.py) corrects the CoM of the controller's model.
+- a lateral CoM-error observer (control/line_com_observer.py) corrects the CoM of the controller's model, and
+  the integral of the roll wheel's momentum adds to that correction what the observer leaves;
+- the start pose stands the feet's line under the CoM, over the beam's centre line.
 
 The walk's heading is the IMU's, whose yaw drifts with the gyro's bias (a few mrad/s, several cm sideways over
 the beam): the bias is measured during the stand before the gait, against the feet (control/yaw_bias.py), and
@@ -20,8 +22,8 @@ taken out of the IMU's readings from then on.
 `--no-wheels` runs the base MPC with the same gait, observer and footholds as the baseline.
 
 The walk stops where the robot believes the far end is: once the estimated base x passes the beam's length (a
-parameter: what the technician measured) − END_MARGIN_M (the beam starts at x = 0) the speed command goes to
-zero, and the run ends half a second later; an estimated roll or pitch beyond TIPPED_RAD ends it 0.1 s later.
+parameter: what the technician measured) − END_MARGIN_M + STOP_BEYOND_M (the beam starts at x = 0) the speed
+command goes to zero, and the run ends half a second later; an estimated roll or pitch beyond TIPPED_RAD ends it 0.1 s later.
 The truth only grades the run: it fails when a foot leaves the beam top (its centre drops below the top
 surface), the trunk touches anything, or the robot tips over; it completes when the true base passes the far
 end − END_MARGIN_M with no failure before. It also measures the closest two foot centres came
@@ -62,18 +64,32 @@ TIPPED_RAD = 0.8
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
 CONTACT_SETTLE_S = 0.06     # … for this long (the touchdown slide, up to ≈ 40 ms on the beam, is not odometry)
 # The estimator (quadcal.control.estimator) rolls its feet (2 cm spheres: a point foot misses 4–5 % of the
-# distance, so the walk stopped on the estimate 12 cm past where it meant to, feet over the far end), and takes
+# distance, so the walk stopped on the estimate 12 cm past where it meant to, feet over the far end) on the
+# radius FOOT_ROLL_RADIUS_M, and takes
 # its accelerometer as this noisy: the IMU's tilt error (its filter's lag behind a gyro bias, 10–20 mrad) leaks
 # g·δ ≈ 0.1–0.2 m/s² into the horizontal acceleration, which it integrates while no foot counts (a trot's
 # touchdown settle). Replayed on two realistic logs the two took the drift over 1.5–2 m from 19–70 mm to 3–16 mm
 # along the beam and from 12–26 mm to 7–10 mm across it; on the ideal plant 122 mm to 21 mm and 3 mm to 1 mm.
 ESTIMATOR_ACCEL_NOISE_M_S2 = 5.0
+# The sphere's centre is FOOT_RADIUS_M above the beam unloaded but sinks 3 mm or so into the pad under a trot's
+# stance load: the centre rolls on the distance to the contact. (On the ideal plant's log, 2 cm overcounted 20 mm
+# of 2.2 m, 1.7 cm none.)
+FOOT_ROLL_RADIUS_M = 0.017
+# The walk stops once the estimate is this far past the graded line (far end − END_MARGIN_M): the middle of the
+# room between that line and where the leading foot would reach the far end, so an estimate a few cm off either
+# way still ends on the beam and past the line.
+STOP_BEYOND_M = 0.02
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
 FOOT_DISTANCE_TARGET_M = 0.05  # issue 17: a foot diameter plus 1 cm between any two foot centres …
 OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face for longer than this
 FOOT_GAP_M = 0.07  # swing targets this far from their end partner: 2 r_foot + 1 cm, + 2 cm for tracking error
 FOOT_MOMENTUM_STEP_M_PER_NMS = 0.04  # footholds step 15 mm aside at 0.38 N·m·s of roll-wheel momentum
 OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
+# Integral action on the roll wheel's momentum into the CoM correction: b += −K_I ρ_x dt. A lateral error the observer
+# leaves (on the realistic robot the IMU's tilt error, 10–20 mrad, and the estimate's lateral velocity bias) settles
+# eq. 2.19 at ρ_x = Δ / (K_φ h), the wheel half full (0.23–0.25 N·m·s on two seeds) before any push; the integral
+# drives that steady momentum to zero. K_I = K_φ h / τ with τ = 2 s, slow beside the gait and the pushes.
+MOMENTUM_INTEGRAL_M_PER_NMS_S = 0.015
 TRACE_TOPIC = "/beam_walk/trace/tick"
 
 
@@ -85,13 +101,29 @@ def with_com_error(profile: Profile, error_mm: float) -> Profile:
     return dataclasses.replace(profile, mass_properties=shifted)
 
 
-def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float) -> np.ndarray:
-    """Joint angles with all four feet under the base's centre line at the given base height, the right feet
-    stagger_m ahead of where q_stand puts them and the left feet as far behind."""
+def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float,
+                   lateral_m: float = 0.0) -> np.ndarray:
+    """Joint angles with all four feet on the line y = lateral_m of the base frame at the given base height, the
+    right feet stagger_m ahead of where q_stand puts them and the left feet as far behind."""
     feet = kin.foot_positions_base(q_stand)
     along = feet[:, 0] + stagger_m * np.array([1.0, -1.0, 1.0, -1.0])  # FR, FL, RR, RL
-    target = np.column_stack([along, np.zeros(4), np.full(4, -(height_m - FOOT_RADIUS_M))])
+    target = np.column_stack([along, np.full(4, lateral_m), np.full(4, -(height_m - FOOT_RADIUS_M))])
     return kin.leg_ik(target, q_stand)
+
+
+def balanced_narrow_stand(kin: RobotKinematics, q_stand: np.ndarray, height_m: float,
+                          stagger_m: float) -> tuple[np.ndarray, float]:
+    """(joint angles, the CoM's lateral offset y_c in the base frame) of the narrow stand with the feet's line
+    under the whole-robot CoM: the feet at base y = y_c (y_c found by fixed-point iteration, the legs' own mass
+    moving it by well under a millimetre). Placed with the base at world y = −y_c, the robot starts with its CoM
+    over a beam's centre line: a CoM 2 mm beside the line of feet (the A1 with the wheel module) spends a third of
+    the roll wheel's momentum in the first 0.1 s of the stand."""
+    q = narrow_stand_q(kin, q_stand, height_m, stagger_m)
+    com_y = 0.0
+    for _ in range(3):
+        com_y = float(kin.leg_state_base(q)[2][1])
+        q = narrow_stand_q(kin, q_stand, height_m, stagger_m, com_y)
+    return q, com_y
 
 
 def min_foot_distance_m(feet_world_m: np.ndarray) -> float | None:
@@ -117,11 +149,11 @@ def foothold_half_width_m(beam_width_m: float) -> float:
 @dataclass(kw_only=True)
 class BeamWalkTrace(Trace):
     """One row a tick: base x, roll and pitch from the truth where there is one, else the estimate (x) and the
-    IMU; the estimated x; the estimate's base position and attitude and the truth's position and yaw (NaN on a robot), for the
-    estimate's drift; the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer)
-    and the wheel speeds; the true foot centres (world; NaN on a robot) and whether a body other than a foot
-    touches the world; the lateral CoM-error estimate; the gyro's yaw bias (NaN until measured); the MPC's
-    build + solve time (ms; NaN on ticks without a solve) and its QP failures so far."""
+    IMU; the estimated x; the estimate's base position and attitude and the truth's position and yaw (NaN on a
+    robot), for the estimate's drift; the roll wheel's momentum ρ_x; the controller's wheel torques (before the
+    safety layer) and the wheel speeds; the true foot centres (world; NaN on a robot) and whether a body other
+    than a foot touches the world; the controller's lateral CoM correction; the gyro's yaw bias (NaN until
+    measured); the MPC's build + solve time (ms; NaN on ticks without a solve) and its QP failures so far."""
 
     t_s: np.ndarray
     x_m: np.ndarray
@@ -153,7 +185,8 @@ class BeamWalkTrace(Trace):
         "wheel_speed_rad_s": "wheel speeds, rad/s; one per profile wheel",
         "feet_world_m": "true foot centres, m, world; feet FR, FL, RR, RL × (x, y, z) (null on a robot)",
         "non_foot_contact": "a body other than a foot touches the world (simulators)",
-        "com_bias_y_m": "the observer's lateral CoM bias, m, base y (com_error_estimate_mm is −1000 × it)",
+        "com_bias_y_m": "the controller's lateral CoM correction (observer + momentum integral), m, base y "
+                        "(com_error_estimate_mm is −1000 × it)",
         "yaw_bias_rad_s": "gyro yaw bias measured standing, rad/s (null until measured)",
         "mpc_tick_ms": "MPC build + solve time, ms (null: no solve)", "qp_failures": "MPC QP failures so far"}
 
@@ -286,10 +319,10 @@ class BeamWalk(Experiment):
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         profile = profile_file.profile
         kin = RobotKinematics(profile)
-        q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m,
-                           profile.gaits["narrow-trot"].foot_stagger_m)
+        q, com_y = balanced_narrow_stand(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m,
+                                         profile.gaits["narrow-trot"].foot_stagger_m)
         height = self.p.beam_height_m + base_height_m(kin, q)
-        return StartPose(base_pos_world_m=(START_X_M, 0.0, height), q_joint_rad=tuple(q))
+        return StartPose(base_pos_world_m=(START_X_M, -com_y, height), q_joint_rad=tuple(q))
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile
@@ -297,7 +330,8 @@ class BeamWalk(Experiment):
         narrow = dataclasses.replace(belief, mpc=profile.mpc_narrow)  # weights for a line support
         self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels,
                                          contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S,
-                                         accel_noise_m_s2=ESTIMATOR_ACCEL_NOISE_M_S2, foot_roll_radius_m=FOOT_RADIUS_M)
+                                         accel_noise_m_s2=ESTIMATOR_ACCEL_NOISE_M_S2,
+                                         foot_roll_radius_m=FOOT_ROLL_RADIUS_M)
         self.ctrl.line = LineSupport(0.0, foothold_half_width_m(self.p.beam_width_m), FOOT_MOMENTUM_STEP_M_PER_NMS,
                                      FOOT_GAP_M)
         cfg = self.ctrl.mpc.cfg
@@ -310,6 +344,7 @@ class BeamWalk(Experiment):
         self._start_pos_world_m = np.asarray(self.start_pose(ctx.profile_file).base_pos_world_m)  # not in a tick
         self._started = self._gait_on = False
         self._t0 = 0.0
+        self._momentum_bias_y_m = 0.0  # the integral of the wheel's momentum, in the CoM correction
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:
@@ -339,7 +374,7 @@ class BeamWalk(Experiment):
     def _judge_from_estimate(self, ctx: RunContext, state: SensorState, t: float) -> None:
         """What ends the walk on the robot: the estimated base at the far end, or an estimated tip-over."""
         est = self.ctrl.estimator
-        if self.stopped_at is None and float(est.x[0]) >= self.p.beam_length_m - END_MARGIN_M:
+        if self.stopped_at is None and float(est.x[0]) >= self.p.beam_length_m - END_MARGIN_M + STOP_BEYOND_M:
             self.stopped_at = t
             ctx.event(state.t_s, "the estimate reached the far end of the beam: walk stopped")
         rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
@@ -357,7 +392,8 @@ class BeamWalk(Experiment):
                              stance_feet_world_m=info.estimate.feet_world_m[stance],
                              stance_fz_n=info.mpc.forces_world_n[stance, 2])
         bias_y = self.observer.update(s, self.ctrl.dt)
-        self.ctrl.com_correction_base_m = np.array([0.0, bias_y, 0.0])
+        self._momentum_bias_y_m -= MOMENTUM_INTEGRAL_M_PER_NMS_S * s.roll_momentum_nms * self.ctrl.dt
+        self.ctrl.com_correction_base_m = np.array([0.0, bias_y + self._momentum_bias_y_m, 0.0])
 
     def _roll_momentum_nms(self, state: SensorState) -> float:
         """ρ_x: the roll wheel's momentum (0 without a roll wheel)."""
@@ -385,7 +421,8 @@ class BeamWalk(Experiment):
                           est_rpy_rad=self._est_rpy_rad, true_yaw_rad=true_yaw, roll_rad=rpy[0], pitch_rad=rpy[1],
                           rho_x_nms=self._roll_momentum_nms(state), wheel_torque_nm=self._wheel_cmd_nm,
                           wheel_speed_rad_s=state.wheel_speed_rad_s, feet_world_m=feet, non_foot_contact=touched,
-                          com_bias_y_m=self.observer.bias_y_m, yaw_bias_rad_s=np.nan if bias is None else bias,
+                          com_bias_y_m=float(self.ctrl.com_correction_base_m[1]),
+                          yaw_bias_rad_s=np.nan if bias is None else bias,
                           mpc_tick_ms=self._tick_ms, qp_failures=self.ctrl.mpc.failures)
         ctx.record_trace(TRACE_TOPIC, state.t_s, self.trace)
 

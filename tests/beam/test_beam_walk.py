@@ -168,3 +168,27 @@ def test_short_cli_run_gives_a_complete_summary(tmp_path: Path, capsys: pytest.C
     assert metrics["min_foot_distance_m"] >= 0.05  # staggered feet, self-collision or not
     assert metrics["foot_outside_top_s"] == 0.0
     assert (out / "beam_walk.png").is_file() and (out / "summary.json").is_file()
+
+
+def test_estimate_drift_against_hand_values() -> None:
+    """Three samples, the last without truth: the largest |estimate − truth| of x, y, yaw (wrapped) and roll over
+    the samples with truth, and the x error at the last of them."""
+    from quadcal.experiments.beam_walk import BeamWalkTrace, estimate_drift
+
+    tr = BeamWalkTrace.allocate(3, BeamWalkTrace.shapes(2))
+    nan3 = np.full(3, np.nan)
+    rows = [(np.array([0.30, 0.001, 0.3]), np.array([0.30, 0.0, 0.3]), np.array([0.01, 0.0, 3.14]), -3.14, 0.0),
+            (np.array([0.52, -0.004, 0.3]), np.array([0.50, 0.002, 0.3]), np.array([-0.02, 0.0, 0.0]), 0.002, 0.005),
+            (np.array([0.70, 0.0, 0.3]), nan3, np.zeros(3), np.nan, np.nan)]
+    for est, true, rpy, true_yaw, true_roll in rows:
+        tr.append(t_s=0.0, x_m=0.0, est_x_m=est[0], est_pos_world_m=est, true_pos_world_m=true, est_rpy_rad=rpy,
+                  true_yaw_rad=true_yaw, roll_rad=true_roll, pitch_rad=0.0, rho_x_nms=0.0,
+                  wheel_torque_nm=np.zeros(2), wheel_speed_rad_s=np.zeros(2), feet_world_m=np.zeros((4, 3)),
+                  non_foot_contact=False, com_bias_y_m=0.0, yaw_bias_rad_s=np.nan, mpc_tick_ms=np.nan, qp_failures=0)
+    out = estimate_drift(tr.view(), np.ones(3, bool))
+    assert out["estimate_drift_x_max_m"] == pytest.approx(0.02)
+    assert out["estimate_drift_y_max_m"] == pytest.approx(0.006)
+    assert out["estimate_drift_x_end_m"] == pytest.approx(0.02)
+    assert out["estimate_yaw_error_max_rad"] == pytest.approx(2 * np.pi - 6.28)  # 3.14 − (−3.14), wrapped
+    assert out["estimate_roll_error_max_rad"] == pytest.approx(0.025)
+    assert all(v is None for v in estimate_drift(tr.view(), np.array([False, False, True])).values())
