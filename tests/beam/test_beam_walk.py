@@ -18,8 +18,8 @@ from quadcal.control.locomotion import LocomotionController, VelocityCommand, mp
 from quadcal.control.line_support import LineSupport, line_com_reference_y, line_foothold_y
 from quadcal.control.line_com_observer import LineComObserver, LineSupportState
 from quadcal.model.standing import FOOT_RADIUS_M
-from quadcal.experiments.beam_walk import (OBSERVER_BANDWIDTH_RAD_S, BeamWalk, BeamWalkParams, foothold_half_width_m,
-                                           narrow_stand_q)
+from quadcal.experiments.beam_walk import (MOMENTUM_INTEGRAL_M_PER_NMS_S, OBSERVER_BANDWIDTH_RAD_S, BeamWalk,
+                                           BeamWalkParams, foothold_half_width_m, narrow_stand_q)
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.profile import ProfileFile
 
@@ -81,11 +81,12 @@ def test_line_footholds_sit_on_the_line_at_rest_and_step_within_the_band() -> No
 
 
 def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float, seconds: float,
-                              observe: bool = False) -> tuple[np.ndarray, float]:
+                              observe: bool = False, integral_m_per_nms_s: float = 0.0) -> tuple[np.ndarray, float]:
     """ρ_x over time and the final CoM-error estimate: the MPC on four feet in a line, the plant its own SRB
     model (its lever arms fixed at the start) plus the gravity torque −m g (y + e − y_line) of a true CoM e to the
     +y side of the model's, starting at rest with the true CoM over the line (no simulator). With
-    `observe`, the line CoM observer's estimate corrects the CoM the MPC is given."""
+    `observe`, the line CoM observer's estimate corrects the CoM the MPC is given; with integral_m_per_nms_s,
+    so does −K_I ∫ρ_x dt (the second value is then that correction)."""
     narrow = dataclasses.replace(profile, mpc=dataclasses.replace(profile.mpc_narrow,
                                                                   k_phi_rad_per_nms=k_phi_rad_per_nms))
     kin = RobotKinematics(narrow)
@@ -101,9 +102,11 @@ def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float,
     x = np.zeros(cfg.nx)
     x[srb.POS] = [0.0, -error_m, h]
     rho_x = []
+    integral_m = 0.0
     for _ in range(int(seconds / dt)):
         roll_momentum = float(cfg.wheel_axes[:, 0] @ x[srb.N_BASE_STATES:])
-        com = x[srb.POS] + [0.0, observer.bias_y_m, 0.0]
+        integral_m -= integral_m_per_nms_s * roll_momentum * dt
+        com = x[srb.POS] + [0.0, observer.bias_y_m + integral_m, 0.0]
         ref_com = np.tile([0.0, line_com_reference_y(0.0, h, k_phi_rad_per_nms, roll_momentum), h], (n, 1))
         res = mpc.solve(MpcInput(
             rpy_rad=x[srb.THETA], com_world_m=com, ang_vel_world_rad_s=x[srb.OMEGA],
@@ -120,7 +123,7 @@ def _momentum_under_com_error(profile, k_phi_rad_per_nms: float, error_m: float,
         x = ad @ x + bd @ u + cd
         x[6] += dt * inertia_inv[0, 0] * (-cfg.mass_kg * 9.81 * (x[4] + error_m))
         rho_x.append(float(cfg.wheel_axes[:, 0] @ x[srb.N_BASE_STATES:]))
-    return np.array(rho_x), observer.bias_y_m
+    return np.array(rho_x), observer.bias_y_m + integral_m
 
 
 def test_eq_2_19_feedback_stops_the_roll_wheel_drain(a1_rw_profile_file: ProfileFile) -> None:
@@ -152,6 +155,22 @@ def test_com_observer_empties_the_roll_wheel_under_a_10_mm_error(a1_rw_profile_f
     assert np.abs(observed).max() < 0.95 * rho_max
     assert np.abs(observed[-steps_per_s // 2:]).max() < 0.05 * rho_max
     assert bias_m == pytest.approx(0.01, abs=5e-4)
+
+
+def test_momentum_integral_empties_the_wheel_the_observer_does_not(a1_rw_profile_file: ProfileFile) -> None:
+    """A 2 mm CoM error and no observer: eq. 2.19 alone holds the wheel three-quarters full (ρ_x = Δ / (K_φ h));
+    with the beam walk's integral of ρ_x in the CoM correction the momentum of the last second is under a tenth
+    of the limit and the correction has become the true error."""
+    profile = a1_rw_profile_file.profile
+    rho_max = profile.wheels[0].momentum_max_nms
+    k_phi = profile.mpc_narrow.k_phi_rad_per_nms
+    alone, _ = _momentum_under_com_error(profile, k_phi, 0.002, 10.0)
+    integral, correction_m = _momentum_under_com_error(profile, k_phi, 0.002, 10.0,
+                                                       integral_m_per_nms_s=MOMENTUM_INTEGRAL_M_PER_NMS_S)
+    steps_per_s = round(1.0 / profile.mpc_narrow.dt_s)
+    assert np.abs(alone[-steps_per_s:]).min() > 0.6 * rho_max
+    assert np.abs(integral[-steps_per_s:]).max() < 0.1 * rho_max
+    assert correction_m == pytest.approx(0.002, abs=3e-4)
 
 
 def test_short_cli_run_gives_a_complete_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -192,3 +211,17 @@ def test_estimate_drift_against_hand_values() -> None:
     assert out["estimate_yaw_error_max_rad"] == pytest.approx(2 * np.pi - 6.28)  # 3.14 − (−3.14), wrapped
     assert out["estimate_roll_error_max_rad"] == pytest.approx(0.025)
     assert all(v is None for v in estimate_drift(tr.view(), np.array([False, False, True])).values())
+
+
+def test_start_pose_stands_the_com_over_the_beam_centre_line(a1_rw_profile_file: ProfileFile) -> None:
+    """MuJoCo's whole-robot CoM (the simulator's, not the controller's kinematics) of the start pose lies over the
+    beam's centre line, and all four foot centres on one line beside it within 0.1 mm."""
+    exp = BeamWalk(BeamWalkParams())
+    backend = open_backend("mujoco", a1_rw_profile_file, exp.start_pose(a1_rw_profile_file), scene=exp.scene())
+    try:
+        truth = backend.truth()
+        assert abs(truth.com_world_m[1]) < 2e-4
+        feet_y = truth.foot_pos_world_m[:, 1]
+        assert np.ptp(feet_y) < 1e-4 and abs(feet_y.mean()) < 2e-4
+    finally:
+        backend.close()
