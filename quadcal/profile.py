@@ -167,6 +167,9 @@ class Gait:
 
     foot_lateral_m: where feet land across the body, from the base's centre line (None: under the hips;
     0: on the centre line, the narrow gait of beam walking).
+    foot_spread_m: the front feet land this far ahead of where the other terms put them and the rear feet as far
+    behind (with foot_stagger_m equal to it, no front foot lands behind its hip nor a rear foot ahead of its hip:
+    a narrow stance's thigh then swings alongside the trunk and rubs it).
     foot_stagger_m: the right feet land this far ahead of their hips and the left feet as far behind, so the
     two feet of one end do not meet on a narrow gait's line (quadcal.control.line_support).
     touchdown_depth_m: swings end this far below the estimated ground, so that a foot that lags its swing still
@@ -179,12 +182,13 @@ class Gait:
     swing_height_m: float = field(default=0.08, metadata=rng(0.0, 0.3))
     foot_lateral_m: float | None = field(default=None, metadata=rng(0.0, 0.3))
     foot_stagger_m: float = field(default=0.0, metadata=rng(0.0, 0.1))
+    foot_spread_m: float = field(default=0.0, metadata=rng(0.0, 0.1))
     touchdown_depth_m: float = field(default=0.0, metadata=rng(0.0, 0.05))
 
 
 def _default_gaits() -> dict[str, Gait]:
     return {"trot": Gait(), "stand": Gait(duty=1.0, offsets=(0.0, 0.0, 0.0, 0.0)),
-            "narrow-trot": Gait(swing_height_m=0.05, foot_lateral_m=0.0, foot_stagger_m=0.05,
+            "narrow-trot": Gait(swing_height_m=0.05, foot_lateral_m=0.0, foot_stagger_m=0.05, foot_spread_m=0.1,
                                 touchdown_depth_m=0.01)}
 
 

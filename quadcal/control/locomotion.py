@@ -79,9 +79,11 @@ def _swing_targets(stance: np.ndarray, swing_progress: np.ndarray, swing_duratio
 def _hips_on_ground_yaw_frame(gait: Gait) -> np.ndarray:
     """(4, 3) offsets from the base origin, in the yaw frame, of where each foot would sit under its hip
     (height 0: the foothold's height comes from the ground estimate; narrow gaits: at foot_lateral_m), the
-    right feet foot_stagger_m ahead of their hips and the left feet as far behind."""
+    right feet foot_stagger_m ahead of their hips and the left feet as far behind, the front feet foot_spread_m
+    further ahead and the rear feet as far further behind."""
     lateral = HIP_OFFSET_Y_M if gait.foot_lateral_m is None else gait.foot_lateral_m
-    front, rear, st = HIP_OFFSET_X_M, -HIP_OFFSET_X_M, gait.foot_stagger_m
+    front, rear = HIP_OFFSET_X_M + gait.foot_spread_m, -HIP_OFFSET_X_M - gait.foot_spread_m
+    st = gait.foot_stagger_m
     return np.array([[front + st, -lateral, 0.0], [front - st, lateral, 0.0], [rear + st, -lateral, 0.0],
                      [rear - st, lateral, 0.0]])
 

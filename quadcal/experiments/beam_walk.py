@@ -23,7 +23,8 @@ taken out of the IMU's readings from then on.
 
 The walk stops where the robot believes the far end is: once the estimated base x passes the beam's length (a
 parameter: what the technician measured) − END_MARGIN_M + STOP_BEYOND_M (the beam starts at x = 0) the speed
-command goes to zero, and the run ends half a second later; an estimated roll or pitch beyond TIPPED_RAD ends it 0.1 s later.
+command goes to zero, and the run ends half a second later; an estimated roll or pitch beyond TIPPED_RAD ends
+it 0.1 s later.
 The truth only grades the run: it fails when a foot leaves the beam top (its centre drops below the top
 surface), the trunk touches anything, or the robot tips over; it completes when the true base passes the far
 end − END_MARGIN_M with no failure before. It also measures the closest two foot centres came
@@ -102,27 +103,29 @@ def with_com_error(profile: Profile, error_mm: float) -> Profile:
 
 
 def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float,
-                   lateral_m: float = 0.0) -> np.ndarray:
+                   lateral_m: float = 0.0, spread_m: float = 0.0) -> np.ndarray:
     """Joint angles with all four feet on the line y = lateral_m of the base frame at the given base height, the
-    right feet stagger_m ahead of where q_stand puts them and the left feet as far behind."""
+    right feet stagger_m ahead of where q_stand puts them and the left feet as far behind, the front feet
+    spread_m further ahead and the rear feet as far further behind."""
     feet = kin.foot_positions_base(q_stand)
-    along = feet[:, 0] + stagger_m * np.array([1.0, -1.0, 1.0, -1.0])  # FR, FL, RR, RL
+    along = (feet[:, 0] + stagger_m * np.array([1.0, -1.0, 1.0, -1.0])  # FR, FL, RR, RL
+             + spread_m * np.array([1.0, 1.0, -1.0, -1.0]))
     target = np.column_stack([along, np.full(4, lateral_m), np.full(4, -(height_m - FOOT_RADIUS_M))])
     return kin.leg_ik(target, q_stand)
 
 
-def balanced_narrow_stand(kin: RobotKinematics, q_stand: np.ndarray, height_m: float,
-                          stagger_m: float) -> tuple[np.ndarray, float]:
+def balanced_narrow_stand(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float,
+                          spread_m: float) -> tuple[np.ndarray, float]:
     """(joint angles, the CoM's lateral offset y_c in the base frame) of the narrow stand with the feet's line
     under the whole-robot CoM: the feet at base y = y_c (y_c found by fixed-point iteration, the legs' own mass
     moving it by well under a millimetre). Placed with the base at world y = −y_c, the robot starts with its CoM
     over a beam's centre line: a CoM 2 mm beside the line of feet (the A1 with the wheel module) spends a third of
     the roll wheel's momentum in the first 0.1 s of the stand."""
-    q = narrow_stand_q(kin, q_stand, height_m, stagger_m)
+    q = narrow_stand_q(kin, q_stand, height_m, stagger_m, spread_m=spread_m)
     com_y = 0.0
     for _ in range(3):
         com_y = float(kin.leg_state_base(q)[2][1])
-        q = narrow_stand_q(kin, q_stand, height_m, stagger_m, com_y)
+        q = narrow_stand_q(kin, q_stand, height_m, stagger_m, com_y, spread_m)
     return q, com_y
 
 
@@ -319,8 +322,9 @@ class BeamWalk(Experiment):
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         profile = profile_file.profile
         kin = RobotKinematics(profile)
+        gait = profile.gaits["narrow-trot"]
         q, com_y = balanced_narrow_stand(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m,
-                                         profile.gaits["narrow-trot"].foot_stagger_m)
+                                         gait.foot_stagger_m, gait.foot_spread_m)
         height = self.p.beam_height_m + base_height_m(kin, q)
         return StartPose(base_pos_world_m=(START_X_M, -com_y, height), q_joint_rad=tuple(q))
 

@@ -26,8 +26,8 @@ from quadcal.schema import check_fields, param
 TIMELINE = Timeline()
 MPC_RATE_MAX_HZ = 10_000.0  # the fastest control tick a profile allows (control_dt_s ≥ 1e-4 s)
 RUN_MAX_S = 600.0
-BEAM_START_X_M = 0.3   # where the base starts along the beam
-BEAM_END_MARGIN_M = 0.35  # the walk ends this far before the beam's end (the leading foot is ≈ 0.24 m ahead)
+BEAM_START_X_M = 0.36   # where the base starts along the beam (the trailing foot ≈ 0.33 m behind, on the beam)
+BEAM_END_MARGIN_M = 0.45  # the walk ends this far before the beam's end (the leading foot is ≈ 0.35 m ahead)
 CIMPC_HOLD_AFTER_REFERENCE_S = 2.0
 CIMPC_DEFAULT_DURATION_S = {"trot": 10.0, "stand": 5.0}
 

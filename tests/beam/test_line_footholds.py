@@ -3,6 +3,9 @@ the keep-apart rule on hand-made cases."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import mujoco
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -37,15 +40,18 @@ def test_both_feet_of_an_end_swinging_keep_the_gap_between_their_targets() -> No
 
 
 def _walk(speed_m_s: float, kicks: list[tuple[float, float, float]], rho_x_nms: float, seconds: float = 2.0,
-          dt_s: float = 0.002) -> tuple[np.ndarray, np.ndarray]:
+          dt_s: float = 0.002, spread_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A kinematic narrow trot on the line y = 0: the base moves at the commanded speed plus push kicks (each a
     velocity jump (t, Δv_x, Δv_y) that decays with a 0.3 s time constant); stance feet stay put, swing feet
     follow the Bezier path from lift-off to their target, recomputed every tick as the controller does:
     eq. 2.20 from the hip (with the gait's stagger), the line band, then the keep-apart rule. Returns the feet
-    (T, 4, 3) and every swing target (K, 3)."""
+    (T, 4, 3) and every swing target (K, 3). spread_m replaces the gait's foot_spread_m."""
     gait = Profile(name="t").gaits["narrow-trot"]
+    if spread_m is not None:
+        gait = dataclasses.replace(gait, foot_spread_m=spread_m)
     sched = GaitScheduler(gait)
-    stagger = gait.foot_stagger_m * np.array([1.0, -1.0, 1.0, -1.0])
+    stagger = (gait.foot_stagger_m * np.array([1.0, -1.0, 1.0, -1.0])
+               + gait.foot_spread_m * np.array([1.0, 1.0, -1.0, -1.0]))
     hips = np.column_stack([np.array([1, 1, -1, -1]) * HIP_OFFSET_X_M + stagger, np.zeros(4), np.zeros(4)])
     half_width = foothold_half_width_m(0.06)
     base = np.zeros(3)
@@ -122,3 +128,43 @@ def test_foot_distance_and_top_face_metrics_on_hand_made_samples() -> None:
     assert min_foot_distance_m(feet) == pytest.approx(0.03)
     np.testing.assert_array_equal(outside_top_face(feet + [1.0, 0.0, 0.0], 0.06, 3.0), [False, True, False])
     np.testing.assert_array_equal(outside_top_face(feet, 0.06, 3.0), [True, True, True])  # rear feet at x < 0
+
+
+def _thigh_trunk_contacts(profile_file, spread_m: float) -> int:
+    """Ticks (of every 10th over 1 s at 0.2 m/s) at which MuJoCo's self-collision (the realistic contact model)
+    finds a thigh touching the trunk, the legs posed by IK on the kinematic narrow trot's feet, the base 0.25 m
+    above the foot centres and clear of the ground."""
+    from quadcal.backends import open_backend
+    from quadcal.experiments.beam_walk import BeamWalk, BeamWalkParams
+    from quadcal.model.kinematics import RobotKinematics
+
+    path, _ = _walk(0.2, [], 0.0, seconds=1.0, spread_m=spread_m)
+    kin = RobotKinematics(profile_file.profile)
+    start = BeamWalk(BeamWalkParams()).start_pose(profile_file)
+    backend = open_backend("mujoco", profile_file, start, sim="realistic")
+    m, d = backend.model, backend.data
+    trunk = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+    thighs = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_thigh") for leg in ("FR", "FL", "RR", "RL")}
+    names = [f"{leg}_{j}_joint" for leg in ("FR", "FL", "RR", "RL") for j in ("hip", "thigh", "calf")]
+    adr = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in names]
+    q = np.asarray(start.q_joint_rad, float)
+    touching = 0
+    try:
+        for k in range(0, len(path), 10):
+            base = np.array([0.2 * k * 0.002, 0.0, 0.25])
+            q = kin.leg_ik(path[k] - base, q)
+            d.qpos[0:3], d.qpos[3:7], d.qpos[adr] = [0.0, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0], q
+            mujoco.mj_forward(m, d)
+            bodies = [(m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]) for c in d.contact[:d.ncon]]
+            touching += any({a, b} & thighs and trunk in (a, b) for a, b in bodies)
+    finally:
+        backend.close()
+    return touching
+
+
+def test_no_thigh_rubs_the_trunk_on_the_narrow_trot(a1_rw_profile_file) -> None:
+    """With the feet under the centre line a front foot at or behind its hip swings its thigh alongside the trunk
+    (on the realistic robot FL then stood 15–25 mm beside the others); the gait's spread keeps every thigh clear."""
+    assert _thigh_trunk_contacts(a1_rw_profile_file, 0.0) > 0
+    spread_m = a1_rw_profile_file.profile.gaits["narrow-trot"].foot_spread_m
+    assert _thigh_trunk_contacts(a1_rw_profile_file, spread_m) == 0
