@@ -155,7 +155,7 @@ class BeamWalkTrace(Trace):
     IMU; the estimated x; the estimate's base position and attitude and the truth's position and yaw (NaN on a
     robot), for the estimate's drift; the roll wheel's momentum ρ_x; the controller's wheel torques (before the
     safety layer) and the wheel speeds; the true foot centres (world; NaN on a robot) and whether a body other
-    than a foot touches the world; the controller's lateral CoM correction; the gyro's yaw bias (NaN until
+    than a foot touches the world; the observer's lateral CoM bias; the gyro's yaw bias (NaN until
     measured); the MPC's build + solve time (ms; NaN on ticks without a solve) and its QP failures so far."""
 
     t_s: np.ndarray
@@ -188,8 +188,7 @@ class BeamWalkTrace(Trace):
         "wheel_speed_rad_s": "wheel speeds, rad/s; one per profile wheel",
         "feet_world_m": "true foot centres, m, world; feet FR, FL, RR, RL × (x, y, z) (null on a robot)",
         "non_foot_contact": "a body other than a foot touches the world (simulators)",
-        "com_bias_y_m": "the controller's lateral CoM correction (observer + momentum integral), m, base y "
-                        "(com_error_estimate_mm is −1000 × it)",
+        "com_bias_y_m": "the observer's lateral CoM bias, m, base y (com_error_estimate_mm is −1000 × it)",
         "yaw_bias_rad_s": "gyro yaw bias measured standing, rad/s (null until measured)",
         "mpc_tick_ms": "MPC build + solve time, ms (null: no solve)", "qp_failures": "MPC QP failures so far"}
 
@@ -425,7 +424,7 @@ class BeamWalk(Experiment):
                           est_rpy_rad=self._est_rpy_rad, true_yaw_rad=true_yaw, roll_rad=rpy[0], pitch_rad=rpy[1],
                           rho_x_nms=self._roll_momentum_nms(state), wheel_torque_nm=self._wheel_cmd_nm,
                           wheel_speed_rad_s=state.wheel_speed_rad_s, feet_world_m=feet, non_foot_contact=touched,
-                          com_bias_y_m=float(self.ctrl.com_correction_base_m[1]),
+                          com_bias_y_m=self.observer.bias_y_m,
                           yaw_bias_rad_s=np.nan if bias is None else bias,
                           mpc_tick_ms=self._tick_ms, qp_failures=self.ctrl.mpc.failures)
         ctx.record_trace(TRACE_TOPIC, state.t_s, self.trace)
