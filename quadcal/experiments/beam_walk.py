@@ -11,7 +11,9 @@ pushes and a wrong CoM in the model:
 - footholds step aside within the beam (its width less FOOTHOLD_EDGE_MARGIN_M each side) by the eq. 2.20
   velocity step and by −K_ρ ρ_x, moving the support line to where gravity unloads the roll wheel: a 15 N ×
   0.1 s push at trunk height is ≈ 0.42 N·m·s about the line, more than the wheel's 0.38 N·m·s;
-- a lateral CoM-error observer (control/line_com_observer.py) corrects the CoM of the controller's model.
+- a lateral CoM-error observer (control/line_com_observer.py) corrects the CoM of the controller's model, and
+  the integral of the roll wheel's momentum adds to that correction what the observer leaves;
+- the start pose stands the feet's line under the CoM, over the beam's centre line.
 
 The walk's heading is the IMU's, whose yaw drifts with the gyro's bias (a few mrad/s, several cm sideways over
 the beam): the bias is measured during the stand before the gait, against the feet (control/yaw_bias.py), and
@@ -20,8 +22,9 @@ taken out of the IMU's readings from then on.
 `--no-wheels` runs the base MPC with the same gait, observer and footholds as the baseline.
 
 The walk stops where the robot believes the far end is: once the estimated base x passes the beam's length (a
-parameter: what the technician measured) − END_MARGIN_M (the beam starts at x = 0) the speed command goes to
-zero, and the run ends half a second later; an estimated roll or pitch beyond TIPPED_RAD ends it 0.1 s later.
+parameter: what the technician measured) − END_MARGIN_M + STOP_BEYOND_M (the beam starts at x = 0) the speed
+command goes to zero, and the run ends half a second later; an estimated roll or pitch beyond TIPPED_RAD ends
+it 0.1 s later.
 The truth only grades the run: it fails when a foot leaves the beam top (its centre drops below the top
 surface), the trunk touches anything, or the robot tips over; it completes when the true base passes the far
 end − END_MARGIN_M with no failure before. It also measures the closest two foot centres came
@@ -60,13 +63,34 @@ from quadcal.profile import MassProperties, Profile, ProfileFile
 OFF_BEAM_DROP_M = 0.025  # a foot centre this far below its standing height is beside the beam top
 TIPPED_RAD = 0.8
 CONTACT_THRESHOLD_N = 20.0  # leg odometry only from feet loaded above this …
-CONTACT_SETTLE_S = 0.06     # … for this long (the touchdown slide, up to ≈ 30 ms on the beam, is not odometry)
+CONTACT_SETTLE_S = 0.06     # … for this long (the touchdown slide, up to ≈ 40 ms on the beam, is not odometry)
+# The estimator (quadcal.control.estimator) rolls its feet (2 cm spheres: a point foot misses 4–5 % of the
+# distance, so the walk stopped on the estimate 12 cm past where it meant to, feet over the far end) on the
+# radius FOOT_ROLL_RADIUS_M, and takes
+# its accelerometer as this noisy: the IMU's tilt error (its filter's lag behind a gyro bias, 10–20 mrad) leaks
+# g·δ ≈ 0.1–0.2 m/s² into the horizontal acceleration, which it integrates while no foot counts (a trot's
+# touchdown settle). Replayed on two realistic logs the two took the drift over 1.5–2 m from 19–70 mm to 3–16 mm
+# along the beam and from 12–26 mm to 7–10 mm across it; on the ideal plant 122 mm to 21 mm and 3 mm to 1 mm.
+ESTIMATOR_ACCEL_NOISE_M_S2 = 5.0
+# The sphere's centre is FOOT_RADIUS_M above the beam unloaded but sinks 3 mm or so into the pad under a trot's
+# stance load: the centre rolls on the distance to the contact. (On the ideal plant's log, 2 cm overcounted 20 mm
+# of 2.2 m, 1.7 cm none.)
+FOOT_ROLL_RADIUS_M = 0.017
+# The walk stops once the estimate is this far past the graded line (far end − END_MARGIN_M): the middle of the
+# room between that line and where the leading foot would reach the far end, so an estimate a few cm off either
+# way still ends on the beam and past the line.
+STOP_BEYOND_M = 0.02
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
 FOOT_DISTANCE_TARGET_M = 0.05  # issue 17: a foot diameter plus 1 cm between any two foot centres …
 OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face for longer than this
 FOOT_GAP_M = 0.07  # swing targets this far from their end partner: 2 r_foot + 1 cm, + 2 cm for tracking error
 FOOT_MOMENTUM_STEP_M_PER_NMS = 0.04  # footholds step 15 mm aside at 0.38 N·m·s of roll-wheel momentum
 OBSERVER_BANDWIDTH_RAD_S = 15.0  # lateral CoM-error observer (control/line_com_observer.py)
+# Integral action on the roll wheel's momentum into the CoM correction: b += −K_I ρ_x dt. A lateral error the observer
+# leaves (on the realistic robot the IMU's tilt error, 10–20 mrad, and the estimate's lateral velocity bias) settles
+# eq. 2.19 at ρ_x = Δ / (K_φ h), the wheel half full (0.23–0.25 N·m·s on two seeds) before any push; the integral
+# drives that steady momentum to zero. K_I = K_φ h / τ with τ = 2 s, slow beside the gait and the pushes.
+MOMENTUM_INTEGRAL_M_PER_NMS_S = 0.015
 TRACE_TOPIC = "/beam_walk/trace/tick"
 
 
@@ -78,13 +102,31 @@ def with_com_error(profile: Profile, error_mm: float) -> Profile:
     return dataclasses.replace(profile, mass_properties=shifted)
 
 
-def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float) -> np.ndarray:
-    """Joint angles with all four feet under the base's centre line at the given base height, the right feet
-    stagger_m ahead of where q_stand puts them and the left feet as far behind."""
+def narrow_stand_q(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float,
+                   lateral_m: float = 0.0, spread_m: float = 0.0) -> np.ndarray:
+    """Joint angles with all four feet on the line y = lateral_m of the base frame at the given base height, the
+    right feet stagger_m ahead of where q_stand puts them and the left feet as far behind, the front feet
+    spread_m further ahead and the rear feet as far further behind."""
     feet = kin.foot_positions_base(q_stand)
-    along = feet[:, 0] + stagger_m * np.array([1.0, -1.0, 1.0, -1.0])  # FR, FL, RR, RL
-    target = np.column_stack([along, np.zeros(4), np.full(4, -(height_m - FOOT_RADIUS_M))])
+    along = (feet[:, 0] + stagger_m * np.array([1.0, -1.0, 1.0, -1.0])  # FR, FL, RR, RL
+             + spread_m * np.array([1.0, 1.0, -1.0, -1.0]))
+    target = np.column_stack([along, np.full(4, lateral_m), np.full(4, -(height_m - FOOT_RADIUS_M))])
     return kin.leg_ik(target, q_stand)
+
+
+def balanced_narrow_stand(kin: RobotKinematics, q_stand: np.ndarray, height_m: float, stagger_m: float,
+                          spread_m: float) -> tuple[np.ndarray, float]:
+    """(joint angles, the CoM's lateral offset y_c in the base frame) of the narrow stand with the feet's line
+    under the whole-robot CoM: the feet at base y = y_c (y_c found by fixed-point iteration, the legs' own mass
+    moving it by well under a millimetre). Placed with the base at world y = −y_c, the robot starts with its CoM
+    over a beam's centre line: a CoM 2 mm beside the line of feet (the A1 with the wheel module) spends a third of
+    the roll wheel's momentum in the first 0.1 s of the stand."""
+    q = narrow_stand_q(kin, q_stand, height_m, stagger_m, spread_m=spread_m)
+    com_y = 0.0
+    for _ in range(3):
+        com_y = float(kin.leg_state_base(q)[2][1])
+        q = narrow_stand_q(kin, q_stand, height_m, stagger_m, com_y, spread_m)
+    return q, com_y
 
 
 def min_foot_distance_m(feet_world_m: np.ndarray) -> float | None:
@@ -110,14 +152,19 @@ def foothold_half_width_m(beam_width_m: float) -> float:
 @dataclass(kw_only=True)
 class BeamWalkTrace(Trace):
     """One row a tick: base x, roll and pitch from the truth where there is one, else the estimate (x) and the
-    IMU; the estimated x; the roll wheel's momentum ρ_x; the controller's wheel torques (before the safety layer)
-    and the wheel speeds; the true foot centres (world; NaN on a robot) and whether a body other than a foot
-    touches the world; the lateral CoM-error estimate; the gyro's yaw bias (NaN until measured); the MPC's
-    build + solve time (ms; NaN on ticks without a solve) and its QP failures so far."""
+    IMU; the estimated x; the estimate's base position and attitude and the truth's position and yaw (NaN on a
+    robot), for the estimate's drift; the roll wheel's momentum ρ_x; the controller's wheel torques (before the
+    safety layer) and the wheel speeds; the true foot centres (world; NaN on a robot) and whether a body other
+    than a foot touches the world; the observer's lateral CoM bias; the gyro's yaw bias (NaN until
+    measured); the MPC's build + solve time (ms; NaN on ticks without a solve) and its QP failures so far."""
 
     t_s: np.ndarray
     x_m: np.ndarray
     est_x_m: np.ndarray
+    est_pos_world_m: np.ndarray
+    true_pos_world_m: np.ndarray
+    est_rpy_rad: np.ndarray
+    true_yaw_rad: np.ndarray
     roll_rad: np.ndarray
     pitch_rad: np.ndarray
     rho_x_nms: np.ndarray
@@ -132,7 +179,10 @@ class BeamWalkTrace(Trace):
     DTYPES = {"non_foot_contact": bool, "qp_failures": np.int64}
     DESCRIPTIONS = {
         "t_s": "run time (from the first tick), s", "x_m": "base x, m, world (truth, else the estimate)",
-        "est_x_m": "estimated base x, m, world", "roll_rad": "base roll, rad (truth, else the IMU)",
+        "est_x_m": "estimated base x, m, world", "est_pos_world_m": "estimated base position, m, world",
+        "true_pos_world_m": "true base position, m, world (null on a robot)",
+        "est_rpy_rad": "the controller's base roll, pitch, yaw (the IMU's, yaw bias taken out once measured), rad",
+        "true_yaw_rad": "true base yaw, rad (null on a robot)", "roll_rad": "base roll, rad (truth, else the IMU)",
         "pitch_rad": "base pitch, rad (truth, else the IMU)", "rho_x_nms": "roll wheel momentum, N m s",
         "wheel_torque_nm": "commanded wheel torques before the safety layer, N m; one per profile wheel",
         "wheel_speed_rad_s": "wheel speeds, rad/s; one per profile wheel",
@@ -144,7 +194,8 @@ class BeamWalkTrace(Trace):
 
     @staticmethod
     def shapes(n_wheels: int) -> dict[str, tuple[int, ...]]:
-        return {"t_s": (), "x_m": (), "est_x_m": (), "roll_rad": (), "pitch_rad": (), "rho_x_nms": (),
+        return {"t_s": (), "x_m": (), "est_x_m": (), "est_pos_world_m": (3,), "true_pos_world_m": (3,),
+                "est_rpy_rad": (3,), "true_yaw_rad": (), "roll_rad": (), "pitch_rad": (), "rho_x_nms": (),
                 "wheel_torque_nm": (n_wheels,), "wheel_speed_rad_s": (n_wheels,), "feet_world_m": (4, 3),
                 "non_foot_contact": (), "com_bias_y_m": (), "yaw_bias_rad_s": (), "mpc_tick_ms": (),
                 "qp_failures": ()}
@@ -182,6 +233,23 @@ def grade_walk(tr: BeamWalkTrace, params: BeamWalkParams) -> tuple[float | None,
     return None, "", completed_at
 
 
+def estimate_drift(tr: BeamWalkTrace, sel: np.ndarray) -> dict[str, float | None]:
+    """How far the controller's estimate was from the truth over the samples `sel` that have truth: the largest
+    |estimate − truth| of the base's x, y and yaw, and of the roll (the IMU's against the true), and the base x
+    error at the last of them (what the stop on the estimated far end is off by). None without truth."""
+    sel = sel & np.isfinite(tr.true_pos_world_m).all(axis=1)
+    if not sel.any():
+        return {k: None for k in ("estimate_drift_x_max_m", "estimate_drift_y_max_m", "estimate_drift_x_end_m",
+                                  "estimate_yaw_error_max_rad", "estimate_roll_error_max_rad")}
+    err = tr.est_pos_world_m[sel] - tr.true_pos_world_m[sel]
+    yaw = np.angle(np.exp(1j * (tr.est_rpy_rad[sel, 2] - tr.true_yaw_rad[sel])))
+    return {"estimate_drift_x_max_m": float(np.abs(err[:, 0]).max()),
+            "estimate_drift_y_max_m": float(np.abs(err[:, 1]).max()),
+            "estimate_drift_x_end_m": float(err[-1, 0]),
+            "estimate_yaw_error_max_rad": float(np.abs(yaw).max()),
+            "estimate_roll_error_max_rad": float(np.abs(tr.est_rpy_rad[sel, 0] - tr.roll_rad[sel]).max())}
+
+
 def trace_metrics(tr: BeamWalkTrace, params: BeamWalkParams, profile: Profile, dt_s: float) -> dict[str, Any]:
     """Every metric of a walk from its trace (the run's control period dt_s): the truth's grade (`grade_walk`),
     distances, roll and foot errors while walking and before a failure, foot spacing and time off the beam's top
@@ -208,6 +276,7 @@ def trace_metrics(tr: BeamWalkTrace, params: BeamWalkParams, profile: Profile, d
         "foot_outside_top_s": (float(outside_top_face(tr.feet_world_m[upto], params.beam_width_m,
                                                       params.beam_length_m).sum() * dt_s)
                                if np.isfinite(tr.feet_world_m).any() else None),
+        **estimate_drift(tr, upto),
         "com_error_estimate_mm": -1e3 * float(tr.com_bias_y_m[-1]) if tr.n else None,  # model − true
         "gyro_yaw_bias_mrad_s": None if np.isnan(yaw_bias) else 1e3 * yaw_bias,
         "wheels_used": params.wheels, "mpc_tick_ms": timing_stats(tr.mpc_tick_ms[solved]),
@@ -230,6 +299,7 @@ class BeamWalk(Experiment):
         self.max_duration_s = params.run_duration_s
         self.trace = BeamWalkTrace.for_run(params.run_duration_s, params.run_duration_s, 0)  # sized in setup
         self._tick_ms = np.nan  # this tick's MPC build + solve, for the trace
+        self._est_rpy_rad = np.zeros(3)  # this tick's estimated attitude, for the trace
         self.failed_at: float | None = None  # graded from the truth (events; the metrics grade the trace)
         self.completed_at: float | None = None
         self.stopped_at: float | None = None  # the estimate reached the far end: the walk stops
@@ -251,17 +321,20 @@ class BeamWalk(Experiment):
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         profile = profile_file.profile
         kin = RobotKinematics(profile)
-        q = narrow_stand_q(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m,
-                           profile.gaits["narrow-trot"].foot_stagger_m)
+        gait = profile.gaits["narrow-trot"]
+        q, com_y = balanced_narrow_stand(kin, np.tile(profile.gains.stand_q_rad, 4), profile.mpc.body_height_m,
+                                         gait.foot_stagger_m, gait.foot_spread_m)
         height = self.p.beam_height_m + base_height_m(kin, q)
-        return StartPose(base_pos_world_m=(START_X_M, 0.0, height), q_joint_rad=tuple(q))
+        return StartPose(base_pos_world_m=(START_X_M, -com_y, height), q_joint_rad=tuple(q))
 
     def setup(self, ctx: RunContext) -> None:
         profile = ctx.profile
         belief = with_com_error(profile, self.p.com_error_mm) if self.p.com_error_mm else profile
         narrow = dataclasses.replace(belief, mpc=profile.mpc_narrow)  # weights for a line support
         self.ctrl = LocomotionController(narrow, ctx.backend.control_dt_s, use_wheels=self.p.wheels,
-                                         contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S)
+                                         contact_threshold_n=CONTACT_THRESHOLD_N, contact_settle_s=CONTACT_SETTLE_S,
+                                         accel_noise_m_s2=ESTIMATOR_ACCEL_NOISE_M_S2,
+                                         foot_roll_radius_m=FOOT_ROLL_RADIUS_M)
         self.ctrl.line = LineSupport(0.0, foothold_half_width_m(self.p.beam_width_m), FOOT_MOMENTUM_STEP_M_PER_NMS,
                                      FOOT_GAP_M)
         cfg = self.ctrl.mpc.cfg
@@ -274,6 +347,7 @@ class BeamWalk(Experiment):
         self._start_pos_world_m = np.asarray(self.start_pose(ctx.profile_file).base_pos_world_m)  # not in a tick
         self._started = self._gait_on = False
         self._t0 = 0.0
+        self._momentum_bias_y_m = 0.0  # the integral of the wheel's momentum, in the CoM correction
 
     def step(self, ctx: RunContext, state: SensorState) -> Command:
         if not self._started:
@@ -294,6 +368,7 @@ class BeamWalk(Experiment):
         self.ctrl.set_velocity(VelocityCommand(vx, 0.0, 0.0))
         cmd, info = self.ctrl.compute(state, state.t_s)
         self._tick_ms = info.mpc.build_ms + info.mpc.solve_ms if info.mpc_solved else np.nan
+        self._est_rpy_rad = info.estimate.rpy_rad
         self._observe_com_error(state, info)
         self._judge_from_estimate(ctx, state, t)
         self._wheel_cmd_nm = cmd.tau_wheel_nm.copy()
@@ -302,7 +377,7 @@ class BeamWalk(Experiment):
     def _judge_from_estimate(self, ctx: RunContext, state: SensorState, t: float) -> None:
         """What ends the walk on the robot: the estimated base at the far end, or an estimated tip-over."""
         est = self.ctrl.estimator
-        if self.stopped_at is None and float(est.x[0]) >= self.p.beam_length_m - END_MARGIN_M:
+        if self.stopped_at is None and float(est.x[0]) >= self.p.beam_length_m - END_MARGIN_M + STOP_BEYOND_M:
             self.stopped_at = t
             ctx.event(state.t_s, "the estimate reached the far end of the beam: walk stopped")
         rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
@@ -320,7 +395,8 @@ class BeamWalk(Experiment):
                              stance_feet_world_m=info.estimate.feet_world_m[stance],
                              stance_fz_n=info.mpc.forces_world_n[stance, 2])
         bias_y = self.observer.update(s, self.ctrl.dt)
-        self.ctrl.com_correction_base_m = np.array([0.0, bias_y, 0.0])
+        self._momentum_bias_y_m -= MOMENTUM_INTEGRAL_M_PER_NMS_S * s.roll_momentum_nms * self.ctrl.dt
+        self.ctrl.com_correction_base_m = np.array([0.0, bias_y + self._momentum_bias_y_m, 0.0])
 
     def _roll_momentum_nms(self, state: SensorState) -> float:
         """ρ_x: the roll wheel's momentum (0 without a roll wheel)."""
@@ -332,19 +408,24 @@ class BeamWalk(Experiment):
         """One trace row (logged on TRACE_TOPIC); the truth (where there is one) grades the walk (events here,
         metrics from the trace)."""
         t = self._t
-        est_x = float(self.ctrl.estimator.x[0])
+        est_pos = self.ctrl.estimator.x[0:3]
+        est_x = float(est_pos[0])
         if truth is None:
             rpy = quat_wxyz_to_rpy(state.imu_quat_wxyz)
             x, feet, touched = est_x, np.full((4, 3), np.nan), False
+            true_pos, true_yaw = np.full(3, np.nan), np.nan
         else:
             rpy = quat_wxyz_to_rpy(truth.base_quat_wxyz)
             x, feet, touched = float(truth.base_pos_world_m[0]), truth.foot_pos_world_m, truth.non_foot_contact
+            true_pos, true_yaw = truth.base_pos_world_m, rpy[2]
             self._check(ctx, state, t, truth, rpy)
         bias = self.yaw_bias.bias_rad_s
-        self.trace.append(t_s=t, x_m=x, est_x_m=est_x, roll_rad=rpy[0], pitch_rad=rpy[1],
+        self.trace.append(t_s=t, x_m=x, est_x_m=est_x, est_pos_world_m=est_pos, true_pos_world_m=true_pos,
+                          est_rpy_rad=self._est_rpy_rad, true_yaw_rad=true_yaw, roll_rad=rpy[0], pitch_rad=rpy[1],
                           rho_x_nms=self._roll_momentum_nms(state), wheel_torque_nm=self._wheel_cmd_nm,
                           wheel_speed_rad_s=state.wheel_speed_rad_s, feet_world_m=feet, non_foot_contact=touched,
-                          com_bias_y_m=self.observer.bias_y_m, yaw_bias_rad_s=np.nan if bias is None else bias,
+                          com_bias_y_m=self.observer.bias_y_m,
+                          yaw_bias_rad_s=np.nan if bias is None else bias,
                           mpc_tick_ms=self._tick_ms, qp_failures=self.ctrl.mpc.failures)
         ctx.record_trace(TRACE_TOPIC, state.t_s, self.trace)
 
