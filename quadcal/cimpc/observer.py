@@ -1,7 +1,12 @@
 """What CI-MPC sees of the full robot: centroidal configurations from the robot's own sensors.
 
 The leg + IMU estimator gives the base pose and velocity (world) and the feet, odometry from the loaded feet:
-those whose vertical contact force (quadcal.control.contact_force) exceeds a threshold. The centroidal body is the
+those whose vertical contact force (quadcal.control.contact_force) exceeds a threshold and, once a plan is in
+force, that the plan loads too (its predicted vertical contact force over the threshold). The gate is the
+contact-implicit counterpart of a gait schedule: the joint-torque force estimate subtracts the belief model's
+joint damping b q̇, so where the robot's damping differs (the MJCF's b = 1 N·m·s/rad against the A1's 0.01 on
+the realistic robot) a swinging leg, at q̇ up to 10 rad/s, reads tens of newtons; counted as standing, it
+drags the odometry (and the height) with it. The centroidal body is the
 whole robot's CoM c = p + R c_b(q_joint) with ċ ≈ v + ω × R c_b (the joint-motion part of ċ is left out),
 oriented as the base; its feet are the foot-sphere centres, with ṗ_i = v + R (ω_b × p_i,b + J_i q̇_i).
 
@@ -19,8 +24,10 @@ planar position is left to the estimator.
 The measured pair for the policy is (q_prev, q_now) = (q − h q̇, q) (`quadcal.cimpc.state`).
 
 The legs' own torques for eq. 3.32 come from the belief model (Pinocchio) at the measured joints and
-orientation: g(q), the joint rows of the generalized gravity (base held), plus b q̇ with the model's joint
-damping b.
+orientation: g(q), the joint rows of the generalized gravity (base held). The joint damping is not cancelled:
+cancelling a b the robot does not have is positive velocity feedback (b_belief − b_robot) q̇; with the MJCF's
+b = 1 on an A1 of 0.01 it drives swing legs to the motors' no-load speed within 0.1 s. Left in, the robot's
+own damping only dissipates.
 """
 
 from __future__ import annotations
@@ -48,7 +55,7 @@ FLOOR_DISTANCE_MAX_M = 0.03
 class CentroidalView:
     """One tick's view: the estimate, feet velocities (4, 3, world), loaded feet (4), the offset
     o (3) with p_world = p_centroidal + o, the policy's pair (q_prev, q_now) (18 each) and the legs'
-    own torques g(q) + b q̇ (12)."""
+    own torques g(q) (12)."""
 
     estimate: BodyEstimate
     feet_vel_world_m_s: np.ndarray
@@ -56,7 +63,7 @@ class CentroidalView:
     offset_world_m: np.ndarray
     q_prev: np.ndarray
     q_now: np.ndarray
-    leg_bias_nm: np.ndarray
+    leg_gravity_nm: np.ndarray
 
 
 class CentroidalObserver:
@@ -71,7 +78,6 @@ class CentroidalObserver:
         self._pin = pinocchio
         self.kin = kin
         self.estimator = LegImuEstimator(kin, control_dt_s)
-        self._joint_damping = np.asarray(kin.model.damping)[6:6 + 3 * N_FEET]
         self.step_s = step_s
         self.foot_radius_m = foot_radius_m
         self.loaded_force_n = loaded_force_n
@@ -90,8 +96,12 @@ class CentroidalObserver:
         return np.array([min((s.distance(p) for s in floors), default=np.inf)
                          for floors, p in zip(self._floors, feet_centroidal_m)])
 
-    def update(self, state: SensorState) -> CentroidalView:
+    def update(self, state: SensorState, planned_loaded: np.ndarray | None = None) -> CentroidalView:
+        """This tick's view; `planned_loaded` (4, bool): the feet the plan in force loads (None: no plan yet,
+        the force estimate alone decides)."""
         loaded = self.contact_forces.vertical_n(state) > self.loaded_force_n
+        if planned_loaded is not None:
+            loaded &= planned_loaded
         est = self.estimator.update(state, loaded)
         rot = est.rot_base_to_world
         feet_vel = foot_velocities_world(rot, est.vel_world_m_s, est.ang_vel_base_rad_s, est.feet_base_m,
@@ -107,11 +117,10 @@ class CentroidalObserver:
         q_now = configuration(est.pos_world_m + com_arm_world_m - offset, state.imu_quat_wxyz,
                               est.feet_world_m - offset)
         q_prev = previous_configuration(q_now, com_vel, est.ang_vel_base_rad_s, feet_vel, self.step_s)
-        return CentroidalView(est, feet_vel, loaded, offset, q_prev, q_now, self._leg_bias(state))
+        return CentroidalView(est, feet_vel, loaded, offset, q_prev, q_now, self._leg_gravity(state))
 
-    def _leg_bias(self, state: SensorState) -> np.ndarray:
-        """g(q) + b q̇ (12): the generalized gravity's leg rows at the measured orientation, plus damping."""
+    def _leg_gravity(self, state: SensorState) -> np.ndarray:
+        """g(q) (12): the generalized gravity's leg rows at the measured joints and orientation."""
         kin = self.kin
         q = kin.q_pin(np.zeros(3), state.imu_quat_wxyz, state.q_joint_rad)
-        gravity = self._pin.computeGeneralizedGravity(kin.model, kin.data, q)[6:6 + 3 * N_FEET]
-        return gravity + self._joint_damping * state.dq_joint_rad_s
+        return self._pin.computeGeneralizedGravity(kin.model, kin.data, q)[6:6 + 3 * N_FEET]

@@ -69,9 +69,12 @@ class ForceTrackingController:
         self._in_flight.clear()
 
     def observe(self, state: SensorState) -> CentroidalView:
-        """The observer's view of this tick (one observer update per tick)."""
+        """The observer's view of this tick (one observer update per tick), its odometry gated by the feet the
+        plan in force at the state's time loads."""
         if self._view is None or self._view_state is not state:
-            self._view, self._view_state = self.observer.update(state), state
+            targets = self.targets_at(state.t_s)
+            self._view = self.observer.update(state, None if targets is None else targets.loaded)
+            self._view_state = state
         return self._view
 
     def set_targets(self, targets: FootTargets, arrives_at_s: float | None = None) -> None:
@@ -100,6 +103,6 @@ class ForceTrackingController:
         cmd = Command.zero(self.n_wheels)
         cmd.tau_joint_nm = tracking_torques(targets, self.gains, t_s, est.leg_jacobians_base,
                                             est.rot_base_to_world, est.feet_world_m, view.feet_vel_world_m_s,
-                                            view.leg_bias_nm)
+                                            view.leg_gravity_nm)
         cmd.tau_wheel_nm = wheel_hold_torque_nm(state.wheel_speed_rad_s)
         return cmd, ForceTrackingInfo(view, targets)

@@ -17,6 +17,7 @@ them after the command, and refuses to start them on a backend that is not a Sim
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -56,6 +57,10 @@ class RunContext:
     recorder_hook: Callable[[str, float, dict[str, Any], dict[str, Any] | None], None] | None = None
     joint_hold: Command | None = None  # set by lock_joints; the runner applies it
     beside_loop_s: float = 0.0  # this step's compute that runs beside the control loop (`ran_beside_loop`)
+    # The clock a step's compute time is read on (s): wall clock on a robot, where the loop's deadline is real; on a
+    # simulator the thread's CPU time, since the host shares its cores with work a robot's control computer (the
+    # loop at real-time priority) does not run, and the wall clock would charge the step for being preempted.
+    compute_clock: Callable[[], float] = time.perf_counter
     safety_stop: str | None = None  # why the safety layer stopped the run (set by the runner before metrics)
     _trace_schemas: dict[str, dict[str, Any]] = field(default_factory=dict)  # per trace topic, built once
 
@@ -75,7 +80,8 @@ class RunContext:
 
     def ran_beside_loop(self, seconds: float) -> None:
         """Part of this step stands for work a robot does on another thread beside the control loop (a planner
-        whose result arrives late): the runner does not charge it to the step's compute time."""
+        whose result arrives late), `seconds` on `compute_clock`: the runner does not charge it to the step's
+        compute time."""
         self.beside_loop_s += seconds
 
     def take_beside_loop_s(self) -> float:

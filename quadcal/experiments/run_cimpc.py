@@ -11,8 +11,9 @@ The policy's time budget is enforced on a real robot only: in simulation the wor
 so every solve runs to its iteration count; solves longer than the budget are still counted (budget_overruns).
 In simulation the solve stands for a planner beside the 1 kHz loop, as on a robot: it is not charged to the
 control tick, and its plan reaches the tracking controller as late as the plant's compute-time mode says
-(PlanLatency: `measured`, the solve's measured time, so a realistic run then depends on the machine's load;
-ideal: at once); until then the tracking controller keeps tracking the plan before (`plan_delay_ms`). With
+(PlanLatency: `measured`, the solve's time on the run's compute clock, the thread's CPU time in simulation, so
+that other work on the host does not delay plans; ideal: at once); until then the tracking controller keeps
+tracking the plan before (`plan_delay_ms`), and its odometry trusts only the feet that plan loads. With
 `--backend centroidal` the same policy drives the centroidal model itself (quadcal.cimpc.centroidal_backend),
 through the same runner.
 """
@@ -192,17 +193,19 @@ class RunCimpc(Experiment):
         view = self.tracking.observe(state)
         self._q_estimate = view.q_now
         if self._tick % self._ticks_per_step == 0:
-            solve0_s = time.perf_counter()
+            solve0_s = ctx.compute_clock()
             out = self.plan(ctx, t, view.q_prev, view.q_now)
-            solve_s = time.perf_counter() - solve0_s
+            solve_s = ctx.compute_clock() - solve0_s
             if self._beside_loop:
                 ctx.ran_beside_loop(solve_s)
             # The first plan is in force at once: the robot stands still until the loop starts.
             delay_s = self.plan_latency.delay_s(solve_s) if self._tick else 0.0
             self.plan_delay_ms.append(1e3 * delay_s)
+            planned_loaded = out.contact_force_world_n[:, 2] > self.observer.loaded_force_n
             self.tracking.set_targets(FootTargets(state.t_s, self.reference.dt_s,
                                                   out.foot_position_target_m + view.offset_world_m,
-                                                  out.foot_velocity_target_m_s, out.foot_force_world_n),
+                                                  out.foot_velocity_target_m_s, out.foot_force_world_n,
+                                                  planned_loaded),
                                       state.t_s + delay_s)
         self._tick += 1
         cmd, _ = self.tracking.compute(state, state.t_s)

@@ -60,10 +60,12 @@ LINK_PERIOD_S = 0.01
 class StepTiming:
     """The controller's compute time per tick, against the control period.
 
-    Each step is timed (the experiment's step and the safety filter). The charged time is that, or what the
-    plant's timing mode makes of it (TimedPlant: fixed, or none); a charged time over the period is a deadline
-    miss. On a TimedPlant that delays commands, the controller is busy for the charged time: a tick that starts
-    while it is still busy sends nothing (the previous command stays in force), counted as a dropped command.
+    Each step is timed (the experiment's step and the safety filter) on the run's compute clock
+    (`RunContext.compute_clock`: wall clock on a robot, the thread's CPU time on a simulator). The charged time is
+    that, or what the plant's timing mode makes of it (TimedPlant: fixed, or none); a charged time over the period
+    is a deadline miss. On a TimedPlant that delays commands, the controller is busy for the charged time: a tick
+    that starts while it is still busy sends nothing (the previous command stays in force), counted as a dropped
+    command.
     """
 
     def __init__(self, control_dt_s: float, plant: TimedPlant | None):
@@ -281,7 +283,8 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
     sent: Any = None  # the newest command that left the controller (what is in force on a dropped tick)
     link_final: dict[str, Any] | None = None  # the link's counters after the close, for the summary
     safety = SafetyLayer(profile, soft_start_s=SOFT_START_S if link is not None else 0.0)
-    ctx = RunContext(profile_file=profile_file, backend=backend, params=params)
+    ctx = RunContext(profile_file=profile_file, backend=backend, params=params,
+                     compute_clock=time.perf_counter if sim is None else time.thread_time)
     safety_stop: str | None = None
     interrupted = False
     stop_signal: int | None = None
@@ -306,9 +309,9 @@ def run_experiment(experiment: Experiment, backend: Backend, profile_file: Profi
                         status = link.link_status()
                         rec.link(state.t_s, status)
                         safety.check_link(status)
-                    t0 = time.perf_counter()
+                    t0 = ctx.compute_clock()
                     cmd = _filtered(experiment.step(ctx, state), state, ctx.joint_hold, safety)
-                    step_s = time.perf_counter() - t0 - ctx.take_beside_loop_s()
+                    step_s = ctx.compute_clock() - t0 - ctx.take_beside_loop_s()
                     if timing.charge(state.t_s, step_s) or sent is None:
                         backend.write_command(cmd)
                         sent = cmd

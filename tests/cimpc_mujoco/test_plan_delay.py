@@ -26,8 +26,8 @@ def _controller() -> ForceTrackingController:
     """Identity Jacobians and rotation, feet at the origin, no bias: τ = K_p p^d per axis."""
     est = SimpleNamespace(leg_jacobians_base=np.tile(np.eye(3), (4, 1, 1)), rot_base_to_world=np.eye(3),
                           feet_world_m=np.zeros((4, 3)))
-    view = SimpleNamespace(estimate=est, feet_vel_world_m_s=np.zeros((4, 3)), leg_bias_nm=np.zeros(12))
-    observer = SimpleNamespace(update=lambda state: view)
+    view = SimpleNamespace(estimate=est, feet_vel_world_m_s=np.zeros((4, 3)), leg_gravity_nm=np.zeros(12))
+    observer = SimpleNamespace(update=lambda state, planned_loaded=None: view)
     return ForceTrackingController(observer, ForceTrackingGains(np.full(3, KP_N_PER_M), np.zeros(3)), 0)
 
 

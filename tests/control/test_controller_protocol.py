@@ -91,9 +91,9 @@ def test_force_tracker_updates_the_observer_once_a_tick() -> None:
     updates: list[SensorState] = []
     est = SimpleNamespace(leg_jacobians_base=np.tile(np.eye(3), (4, 1, 1)), rot_base_to_world=np.eye(3),
                           feet_world_m=np.zeros((4, 3)))
-    view = SimpleNamespace(estimate=est, feet_vel_world_m_s=np.zeros((4, 3)), leg_bias_nm=np.zeros(12))
+    view = SimpleNamespace(estimate=est, feet_vel_world_m_s=np.zeros((4, 3)), leg_gravity_nm=np.zeros(12))
 
-    def update(state: SensorState) -> SimpleNamespace:
+    def update(state: SensorState, planned_loaded: np.ndarray | None = None) -> SimpleNamespace:
         updates.append(state)
         return view
 

@@ -33,7 +33,8 @@ class Params:
 
 class TorqueStep(Experiment):
     """Stand on a PD hold; from STEP_TICK on, add TAU_STEP_NM feed-forward on the FR hip. The step at
-    `slow_tick` busy-waits `slow_s` first. Records the FR hip torque each state reports."""
+    `slow_tick` first busy-waits `slow_s` of the thread's CPU time (the simulator's compute clock). Records the
+    FR hip torque each state reports."""
 
     name = "torque-step"
 
@@ -47,16 +48,16 @@ class TorqueStep(Experiment):
         self.q_stand = np.tile(ctx.profile.gains.stand_q_rad, 4)
 
     def step(self, ctx: Any, state: Any) -> Command:
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         tick = int(round(state.t_s / CONTROL_DT_S))
         self.tau_seen.append(float(state.tau_joint_nm[0]))
         if tick == self.slow_tick:
-            while time.perf_counter() < t0 + self.slow_s:
+            while time.thread_time() < t0 + self.slow_s:
                 pass
         cmd = Command.joint_pd(self.q_stand, 0.0, 0.0, 0)
         cmd.tau_joint_nm[0] = TAU_STEP_NM if tick >= STEP_TICK else 0.0
         if tick == self.slow_tick:
-            self.slow_step_s = time.perf_counter() - t0
+            self.slow_step_s = time.thread_time() - t0
         return cmd
 
 
@@ -119,7 +120,7 @@ def test_command_latency_adds_to_the_arrival(zero_model_profile: Any, tmp_path: 
 
 
 class FakeClock:
-    """perf_counter for the runner: time moves only when a step says it worked."""
+    """The runner's compute clock on a simulator (thread_time): time moves only when a step says it worked."""
 
     def __init__(self) -> None:
         self.now_s = 0.0
@@ -152,9 +153,33 @@ def test_work_beside_the_loop_is_not_charged_to_the_step(zero_model_profile: Any
     from quadcal.experiments import runner
 
     clock = FakeClock()
-    monkeypatch.setattr(runner.time, "perf_counter", clock)
+    monkeypatch.setattr(runner.time, "thread_time", clock)
     summary = _run(zero_model_profile(timing={"compute": "measured"}), BesideLoopStep(clock, beside_loop), tmp_path,
                    "realistic")
     timing = summary["timing"]
     assert timing["compute_ms_max"] == pytest.approx(charged_ms)
     assert (timing["deadline_misses"], timing["commands_dropped"]) == (misses, dropped)
+
+
+class SleepingStep(TorqueStep):
+    """At STEP_TICK the step sleeps `sleep_s`: wall-clock time in which its thread does no work, as when the host
+    runs another process."""
+
+    def __init__(self, sleep_s: float):
+        super().__init__(12)
+        self.sleep_s = sleep_s
+
+    def step(self, ctx: Any, state: Any) -> Command:
+        if int(round(state.t_s / CONTROL_DT_S)) == STEP_TICK:
+            time.sleep(self.sleep_s)
+        return super().step(ctx, state)
+
+
+def test_a_simulated_step_is_charged_its_cpu_time_not_the_wall_clock(zero_model_profile: Any,
+                                                                       tmp_path: Path) -> None:
+    """5 ms asleep (tens of µs of CPU) is no overrun on a simulator: the command of the tick goes out in the next
+    physics step, as without the sleep, and no tick is dropped."""
+    exp = SleepingStep(0.005)
+    summary = _run(zero_model_profile(timing={"compute": "measured"}), exp, tmp_path, "realistic")
+    assert (summary["timing"]["deadline_misses"], summary["timing"]["commands_dropped"]) == (0, 0)
+    assert summary["timing"]["compute_ms_max"] < 1.0
