@@ -56,11 +56,15 @@ def _summary(capsys, out_dir: Path, *args: str) -> dict:
 @pytest.mark.parametrize("policy, extra", [
     ("trot", ()), ("stand", ()), ("box-climb", ("front_feet_on_box", "com_forward_m")),
     ("wall-lean", ("feet_on_wall", "com_shift_m"))])
-def test_each_policy_runs_briefly_on_mujoco(capsys, tmp_path, policy, extra) -> None:
-    # Ideal: on the realistic robot the eq. 3.32 tracking cancels the belief model's joint damping (1 N·m·s/rad)
-    # that the realistic joints do not have (0.01), and a leg passes its speed limit within 0.1 s (issue 17).
-    summary = _summary(capsys, tmp_path, "--policy", policy, "--duration", "1", "--sim", "ideal")
+def test_each_policy_runs_briefly_on_the_realistic_robot(capsys, tmp_path, policy, extra) -> None:
+    # Issue 17 regression: cancelling the belief model's joint damping (1 N·m·s/rad, the realistic joints have
+    # 0.01) drove a trot's swing leg past its speed limit within 0.1 s, and odometry from swinging feet read as
+    # loaded sank the height estimate until the policy jumped the robot; wall-clock plan delays and dropped
+    # commands (the host's load) toppled the stand. Each ended in a safety stop (exit 1) within the second.
+    summary = _summary(capsys, tmp_path, "--policy", policy, "--duration", "1")
     assert summary["backend"] == "mujoco" and summary["profile"] == "a1"
+    assert summary["sim"]["sim"] == "realistic" and summary["sim"]["timing"]["compute"] == "measured"
+    assert summary["safety_stop"] is None
     assert summary["ticks"] in (1000, 1001) and summary["metrics"]["policy_ticks"] in (20, 21)  # 1 s at 1 kHz, 20 Hz
     for key in extra:
         assert key in summary["metrics"]
