@@ -6,9 +6,11 @@ force, that the plan loads too (its predicted vertical contact force over the th
 contact-implicit counterpart of a gait schedule: the joint-torque force estimate subtracts the belief model's
 joint damping b q̇, so where the robot's damping differs (the MJCF's b = 1 N·m·s/rad against the A1's 0.01 on
 the realistic robot) a swinging leg, at q̇ up to 10 rad/s, reads tens of newtons; counted as standing, it
-drags the odometry (and the height) with it. The centroidal body is the
-whole robot's CoM c = p + R c_b(q_joint) with ċ ≈ v + ω × R c_b (the joint-motion part of ċ is left out),
-oriented as the base; its feet are the foot-sphere centres, with ṗ_i = v + R (ω_b × p_i,b + J_i q̇_i).
+drags the odometry (and the height) with it.
+
+The centroidal body is the whole robot's CoM c = p + R c_b(q_joint) with ċ ≈ v + ω × R c_b (the joint-motion
+part of ċ is left out), oriented as the base; its feet are the foot-sphere centres, with
+ṗ_i = v + R (ω_b × p_i,b + J_i q̇_i).
 
 Frames: the centroidal world is the robot's world lowered by the foot radius r along z, so that a foot
 centre resting on a surface is at signed distance 0 from the reference's contact surfaces:
