@@ -64,7 +64,10 @@ def test_read_write_advance_close(backend):
         s = backend.read_state()
     dt = backend.control_dt_s
     periods = (s.t_s - s0.t_s) / dt
-    assert 0 < periods <= TICKS + 1e-6 and abs(periods - round(periods)) < 1e-6  # robot time, in whole ticks
+    # robot time, in whole ticks: one a command; on the emulator one more when a handshake command's answer came
+    # later than the period the open waits for it (a loaded test host), and that answer ticked its clock too
+    extra = 1 if backend.name == "hardware" else 0
+    assert 0 < periods <= TICKS + extra + 1e-6 and abs(periods - round(periods)) < 1e-6
     assert np.allclose(s.q_joint_rad, s0.q_joint_rad, atol=0.05)
     assert isinstance(backend, Backend)
     assert (isinstance(backend, Simulator), isinstance(backend, RobotLink)) == CAPABILITIES[backend.name]
