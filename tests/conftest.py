@@ -110,7 +110,7 @@ def _alone(run_id: str, exclusive: bool) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _priority(nice: int) -> Iterator[None]:
+def _wall_clock_scheduling(nice: int) -> Iterator[None]:
     """This thread (and what it starts) at `nice`, where allowed, and a GIL switch interval of WALL_CLOCK_SWITCH_S;
     both as before after it."""
     before_nice, before_switch_s = os.getpriority(os.PRIO_PROCESS, 0), sys.getswitchinterval()
@@ -146,7 +146,7 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
             _exclusive = contextlib.ExitStack()
             _exclusive.enter_context(_alone(run_id, exclusive=True))
         if wall_clock:
-            stack.enter_context(_priority(WALL_CLOCK_NICE))
+            stack.enter_context(_wall_clock_scheduling(WALL_CLOCK_NICE))
         try:
             return (yield)
         finally:
