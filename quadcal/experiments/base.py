@@ -130,6 +130,16 @@ def logged_truth(log_path: Path) -> bool:
     return TRUTH_TOPIC in {channel.topic for channel in read_log(log_path).channels.values()}
 
 
+def logged_sim(log_path: Path) -> str | None:
+    """The realism setting of a log's simulated plant ("realistic" or "ideal"; its `sim` metadata), None when the
+    run was not on a simulator with one."""
+    from quadcal.record.metadata import metadata_value
+    from quadcal.record.reader import read_log
+
+    section = read_log(log_path).metadata.get("sim", {})
+    return metadata_value(section["sim"]) if "sim" in section else None
+
+
 class Experiment:
     """Base class: override the hooks you need."""
 

@@ -4,9 +4,12 @@ attitude offset and turns itself upright in mid-air with the reaction wheels alo
 The controller acts on sensors only, the same on a simulator and a robot: it starts when the
 accelerometer shows free fall (|specific force| < 2 m/s²), drives each wheel with the time-optimal bang-bang
 law (quadcal.control.attitude_bang_bang) re-planned every tick over the predicted fall time T = sqrt(2 h / g),
-and stops at touchdown (a foot's vertical contact force above 10 N (quadcal.control.contact_force), or
-|specific force| above 3 g). In simulation the locked joints are held rigidly, so the joint torques, and with
-them the joint-torque estimate of the contact force, hardly see the landing: there the accelerometer decides.
+and stops at touchdown (a foot's vertical contact force above a quarter of the robot's weight
+(quadcal.control.contact_force), or |specific force| above 3 g). The force threshold stands far above the
+estimate's noise: from the realistic sensors the joint-torque estimate reads 3.6–4.1 N σ per foot in free fall,
+peaks of 17 N, and a 10 N threshold ended falls within 4–100 ms; a landing loads a foot with 130–250 N in its
+first tick. In simulation the locked joints are held rigidly, so the joint torques, and with them the
+joint-torque estimate of the contact force, hardly see the landing: there the accelerometer decides.
 
 The physical limit per axis, with wheel torque limit τ, momentum limit h (spin inertia × speed limit), the
 locked robot's inertia I about the axis and the wheel's spin inertia J, body and wheel at rest at release and T
@@ -26,18 +29,21 @@ trace alone (`trace_metrics`; logged on TRACE_TOPIC, so `quadcal log report` com
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from quadcal.backends.base import TimedPlant
 from quadcal.robot import Command, GroundTruth, SensorState, StartPose
 from quadcal.control.attitude_bang_bang import BangBangAttitude
 from quadcal.control.contact_force import ContactForces
 from quadcal.control.wheel_hold import wheel_hold_torque_nm
 from quadcal.errors import InputError
-from quadcal.experiments.base import Experiment, check_seed, RecomputedMetrics, RunContext, Target, standing_start
+from quadcal.experiments.base import (Experiment, check_seed, logged_sim, RecomputedMetrics, RunContext, Target,
+                                      standing_start)
 from quadcal.experiments.stats import timing_stats, wheel_speed_max_rpm, wheel_torque_saturation_frac
 from quadcal.experiments.trace import Trace
 from quadcal.model.kinematics import RobotKinematics
@@ -48,7 +54,7 @@ from quadcal.constants import GRAVITY_M_S2
 from quadcal.schema import check_fields, param
 
 FREE_FALL_ACC_M_S2 = 2.0
-TOUCHDOWN_FOOT_FORCE_N = 10.0
+TOUCHDOWN_WEIGHT_SHARE = 0.25  # a foot's vertical force above this share of the robot's weight ends the fall
 TOUCHDOWN_ACC_M_S2 = 3.0 * GRAVITY_M_S2
 PHASES = ("wait", "fall", "landed")  # DropTestTrace.phase holds the index
 TRACE_TOPIC = "/drop_test/trace/tick"
@@ -74,29 +80,76 @@ class DropTestParams:
                              "with wheels (a1_rw)")
 
 
+def _reachable_speed_integral(torque_nm: float, kappa: float, speed_max_rad_s: float,
+                              no_load_speed_rad_s: float | None, time_s: float) -> float:
+    """∫₀ᵗ ω̄(s) ds for the greatest relative wheel speed reachable from rest (module notes), ω̄(s) = min(r(s), ω_max):
+    r(s) = κτs on a flat torque, ω₀(1 − e^(−s/t_c)) with t_c = ω₀/(κτ) under the back-EMF envelope."""
+    if no_load_speed_rad_s is None:
+        t_sat = speed_max_rad_s / (kappa * torque_nm)
+        if time_s <= t_sat:
+            return 0.5 * kappa * torque_nm * time_s * time_s
+        return 0.5 * speed_max_rad_s * t_sat + speed_max_rad_s * (time_s - t_sat)
+    w0 = no_load_speed_rad_s
+    tc = w0 / (kappa * torque_nm)
+    t_sat = math.inf if speed_max_rad_s >= w0 else -tc * math.log1p(-speed_max_rad_s / w0)
+    t_rise = min(time_s, t_sat)
+    rise = w0 * (t_rise + tc * math.expm1(-t_rise / tc))
+    return rise + speed_max_rad_s * max(time_s - t_sat, 0.0)
+
+
+def _reachable_speed(torque_nm: float, kappa: float, speed_max_rad_s: float, no_load_speed_rad_s: float | None,
+                     time_s: float) -> float:
+    """ω̄(t) of `_reachable_speed_integral`."""
+    if no_load_speed_rad_s is None:
+        return min(kappa * torque_nm * time_s, speed_max_rad_s)
+    w0 = no_load_speed_rad_s
+    return min(-w0 * math.expm1(-kappa * torque_nm * time_s / w0), speed_max_rad_s)
+
+
 def free_end_limit_rad(torque_nm: float, momentum_nms: float, inertia_kgm2: float, spin_inertia_kgm2: float,
-                       fall_time_s: float) -> float:
+                       fall_time_s: float, no_load_speed_rad_s: float | None = None) -> float:
     """Largest rotation in time T from rest, ending at any rate (module notes): torque τ, momentum limit h,
-    locked inertia I about the axis, the wheel's spin inertia J."""
-    tau, h, inertia, t = torque_nm, momentum_nms, inertia_kgm2, fall_time_s
+    locked inertia I about the axis, the wheel's spin inertia J, the motor's no-load speed ω₀ (None: a flat τ):
+    (J/I) ∫₀ᵀ ω̄ dt."""
+    tau, h, inertia, spin, t = torque_nm, momentum_nms, inertia_kgm2, spin_inertia_kgm2, fall_time_s
     if tau <= 0 or h <= 0 or t <= 0:
         return 0.0
-    turning = inertia - spin_inertia_kgm2  # what the motor torque accelerates
-    if h >= tau * t * inertia / turning:
-        return tau * t * t / (2 * turning)
-    return (h * t - h * h * turning / (2 * tau * inertia)) / inertia
+    if spin <= 0:  # J → 0: ω̄ J stays finite; the flat-torque closed form of the module notes
+        return tau * t * t / (2 * inertia) if h >= tau * t else (h * t - h * h / (2 * tau)) / inertia
+    kappa = inertia / (spin * (inertia - spin))
+    return spin / inertia * _reachable_speed_integral(tau, kappa, h / spin, no_load_speed_rad_s, t)
 
 
 def rest_to_rest_limit_rad(torque_nm: float, momentum_nms: float, inertia_kgm2: float, spin_inertia_kgm2: float,
-                           fall_time_s: float) -> float:
-    """Largest rotation in time T from rest to rest (module notes), same arguments as free_end_limit_rad."""
-    tau, h, inertia, t = torque_nm, momentum_nms, inertia_kgm2, fall_time_s
+                           fall_time_s: float, no_load_speed_rad_s: float | None = None) -> float:
+    """Largest rotation in time T from rest to rest (module notes), same arguments as free_end_limit_rad:
+    (J/I) ∫₀ᵀ min(ω̄(t), κτ(T − t)) dt, the braking line crossing ω̄ once at t* (found by bisection)."""
+    tau, h, inertia, spin, t = torque_nm, momentum_nms, inertia_kgm2, spin_inertia_kgm2, fall_time_s
     if tau <= 0 or h <= 0 or t <= 0:
         return 0.0
-    turning = inertia - spin_inertia_kgm2
-    if h >= tau * t * inertia / (2 * turning):
-        return tau * t * t / (4 * turning)
-    return (h * t - h * h * turning / (tau * inertia)) / inertia
+    if spin <= 0:
+        return tau * t * t / (4 * inertia) if h >= tau * t / 2 else (h * t - h * h / tau) / inertia
+    kappa = inertia / (spin * (inertia - spin))
+    w_max, w0 = h / spin, no_load_speed_rad_s
+    low, high = 0.0, t
+    for _ in range(200):  # ω̄(s) − κτ(T − s) rises through zero on [0, T]
+        mid = 0.5 * (low + high)
+        if _reachable_speed(tau, kappa, w_max, w0, mid) < kappa * tau * (t - mid):
+            low = mid
+        else:
+            high = mid
+        if high - low <= 1e-15 * t:
+            break
+    t_switch = 0.5 * (low + high)
+    braking = 0.5 * kappa * tau * (t - t_switch) ** 2
+    return spin / inertia * (_reachable_speed_integral(tau, kappa, w_max, w0, t_switch) + braking)
+
+
+def bound_no_load_speed_rad_s(sim: str | None, profile: Profile) -> float | None:
+    """The wheel motors' no-load speed the bounds take: None (a flat torque) on the ideal simulator, else the
+    profile's motor model (`simulation.wheel_motors`: the realistic simulator's truth; on a robot the datasheet's
+    value, or what identify-actuators measured). `sim`: the plant's realism setting, None when not a simulator."""
+    return None if sim == "ideal" else profile.simulation.wheel_motors.no_load_speed_rad_s
 
 
 def _wheel_for_axis(profile: Profile, axis: int) -> int | None:
@@ -151,11 +204,12 @@ def _first(mask: np.ndarray) -> int | None:
     return int(hits[0]) if hits.size else None
 
 
-def trace_metrics(tr: DropTestTrace, params: DropTestParams, profile: Profile,
-                  inertia_kgm2: np.ndarray) -> dict[str, Any]:
-    """Every metric of a drop from its trace (module notes), with the locked robot's inertia: release and
-    touchdown are the first ticks of the phases "fall" and "landed"; the attitude errors at them come from the
-    truth when the release tick has one, else from the IMU."""
+def trace_metrics(tr: DropTestTrace, params: DropTestParams, profile: Profile, inertia_kgm2: np.ndarray,
+                  no_load_speed_rad_s: float | None) -> dict[str, Any]:
+    """Every metric of a drop from its trace (module notes), with the locked robot's inertia and the bounds'
+    motor no-load speed (`bound_no_load_speed_rad_s`): release and touchdown are the first ticks of the phases
+    "fall" and "landed"; the attitude errors at them come from the truth when the release tick has one, else
+    from the IMU."""
     release, touchdown = _first(tr.phase == PHASES.index("fall")), _first(tr.phase == PHASES.index("landed"))
     fall_time = None if release is None or touchdown is None else float(tr.t_s[touchdown] - tr.t_s[release])
     graded_by_truth = release is not None and bool(np.isfinite(tr.true_roll_pitch_rad[release]).all())
@@ -168,7 +222,8 @@ def trace_metrics(tr: DropTestTrace, params: DropTestParams, profile: Profile,
         "initial_attitude_rad": None if e0 is None else {"roll": e0[0], "pitch": e0[1]},
         "touchdown_attitude_error_rad": None, "estimated_touchdown_attitude_error_rad": None,
         "touchdown_rate_rad_s": None, "free_end_limit_rad": None, "rest_to_rest_limit_rad": None,
-        "fraction_of_limit": None,
+        "free_end_limit_flat_torque_rad": None, "fraction_of_limit": None,
+        "bound_no_load_speed_rad_s": no_load_speed_rad_s,
     }
     wheels = profile.wheels
     tau_max = np.array([w.torque_max_nm for w in wheels])
@@ -178,18 +233,20 @@ def trace_metrics(tr: DropTestTrace, params: DropTestParams, profile: Profile,
                                                "norm": float(np.linalg.norm(e_td))}
         out["estimated_touchdown_attitude_error_rad"] = {"roll": est[0], "pitch": est[1]}
         out["touchdown_rate_rad_s"] = {"roll": rate_td[0], "pitch": rate_td[1]}
-        free_end, rest_to_rest, fractions = {}, {}, {}
+        free_end, rest_to_rest, flat, fractions = {}, {}, {}, {}
         for axis, name in ((0, "roll"), (1, "pitch")):
             k = _wheel_for_axis(profile, axis)
             args = None if k is None else (tau_max[k], wheels[k].momentum_max_nms, float(inertia_kgm2[axis, axis]),
                                            wheels[k].spin_inertia_kgm2, fall_time)
-            free_end[name] = 0.0 if args is None else free_end_limit_rad(*args)
-            rest_to_rest[name] = 0.0 if args is None else rest_to_rest_limit_rad(*args)
+            free_end[name] = 0.0 if args is None else free_end_limit_rad(*args, no_load_speed_rad_s)
+            rest_to_rest[name] = 0.0 if args is None else rest_to_rest_limit_rad(*args, no_load_speed_rad_s)
+            flat[name] = 0.0 if args is None else free_end_limit_rad(*args)
             start = abs(e0[axis])
             denom = min(start, free_end[name])
             fractions[name] = None if start < 1e-3 or denom <= 0 else (start - abs(e_td[axis])) / denom
         out["free_end_limit_rad"] = free_end
         out["rest_to_rest_limit_rad"] = rest_to_rest
+        out["free_end_limit_flat_torque_rad"] = flat
         out["fraction_of_limit"] = fractions
     if wheels:
         out["wheel_speed_max_rpm"] = wheel_speed_max_rpm(tr.wheel_speed_rad_s)
@@ -228,6 +285,7 @@ class DropTest(Experiment):
         self.q_stand = np.tile(profile.gains.stand_q_rad, 4)
         kin = RobotKinematics(profile)
         self.contact_forces = ContactForces(profile, kin)
+        self.touchdown_force_n = TOUCHDOWN_WEIGHT_SHARE * kin.mass_kg * GRAVITY_M_S2
         self.inertia = locked_inertia_kgm2(profile)
         wheels = profile.wheels
         self.spin = np.array([w.spin_inertia_kgm2 for w in wheels])
@@ -254,7 +312,7 @@ class DropTest(Experiment):
             if self.attitude is not None:
                 self.attitude.reset(state)
         elif self.phase == "fall" and (acc > TOUCHDOWN_ACC_M_S2
-                                       or self.contact_forces.vertical_n(state).max() > TOUCHDOWN_FOOT_FORCE_N):
+                                       or self.contact_forces.vertical_n(state).max() > self.touchdown_force_n):
             self.phase, self.t_touchdown = "landed", t
             ctx.event(t, f"touchdown: roll {rpy[0]:.3f} rad, pitch {rpy[1]:.3f} rad")
         cmd = Command(self.hold.tau_joint_nm.copy(), self.hold.q_des_rad, self.hold.dq_des_rad_s,
@@ -284,7 +342,9 @@ class DropTest(Experiment):
         ctx.record_trace(TRACE_TOPIC, state.t_s, self.trace)
 
     def metrics(self, ctx: RunContext) -> dict[str, Any]:
-        return {**trace_metrics(self.trace.view(), self.p, ctx.profile, self.inertia),
+        sim = ctx.backend.sim_summary()["sim"] if isinstance(ctx.backend, TimedPlant) else None
+        no_load = bound_no_load_speed_rad_s(sim, ctx.profile)
+        return {**trace_metrics(self.trace.view(), self.p, ctx.profile, self.inertia, no_load),
                 "contact_force_source": self.contact_forces.source.value}
 
     @classmethod
@@ -292,7 +352,8 @@ class DropTest(Experiment):
         """The trace's metrics from the log's trace topic; where the contact forces came from is a fact of the
         controller's set-up."""
         trace = DropTestTrace.from_log(log_path, TRACE_TOPIC, DropTestTrace.shapes(len(profile.wheels)))
-        return RecomputedMetrics(trace_metrics(trace, params, profile, locked_inertia_kgm2(profile)),
+        no_load = bound_no_load_speed_rad_s(logged_sim(log_path), profile)
+        return RecomputedMetrics(trace_metrics(trace, params, profile, locked_inertia_kgm2(profile), no_load),
                                  {"contact_force_source": "a fact of the controller's set-up, not of its trace"})
 
     def targets(self, metrics: dict[str, Any]) -> list[Target]:

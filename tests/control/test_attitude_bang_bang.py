@@ -21,13 +21,20 @@ ROLL = (5.0, 1.89e-3 * 1900 * 2 * math.pi / 60, 0.230, 1.89e-3)
 class Gyrostat:
     """One axis: a body of inertia I − J and a wheel of spin inertia J, the motor torque τ on the wheel and −τ
     on the body: (I − J) ω̇ = −τ, J (ω̇ + ω̇_r) = τ. The wheel's relative momentum J ω_r stays within ±h (the
-    motor gives no more torque that way at its speed limit). Explicit steps of dt."""
+    motor gives no more torque that way at its speed limit). With a no-load speed ω₀ the motor's back-EMF leaves
+    at most τ_max (1 − |ω_r|/ω₀) of the torque that drives the wheel faster, τ_max when it brakes. Explicit steps
+    of dt."""
 
-    def __init__(self, inertia: float, spin: float, momentum_max: float, angle: float = 0.0):
+    def __init__(self, inertia: float, spin: float, momentum_max: float, angle: float = 0.0,
+                 torque_max: float = math.inf, no_load_speed: float | None = None):
         self.body, self.spin, self.h = inertia - spin, spin, momentum_max
+        self.torque_max, self.no_load_speed = torque_max, no_load_speed
         self.angle, self.rate, self.wheel_rate = angle, 0.0, 0.0
 
     def step(self, tau: float, dt: float) -> None:
+        if self.no_load_speed is not None and tau * self.wheel_rate > 0:
+            envelope = self.torque_max * max(1.0 - abs(self.wheel_rate) / self.no_load_speed, 0.0)
+            tau = math.copysign(min(abs(tau), envelope), tau)
         body_acc = -tau / self.body
         wheel_acc = tau / self.spin - body_acc  # ω̇_r = τ/J − ω̇
         new_wheel_rate = self.wheel_rate + wheel_acc * dt
@@ -41,9 +48,9 @@ class Gyrostat:
 
 
 def bang_coast_angle(torque: float, momentum_max: float, inertia: float, spin: float, duration: float,
-                     dt: float = 2e-6) -> float:
+                     dt: float = 2e-6, no_load_speed: float | None = None) -> float:
     """The angle a gyrostat at rest turns in `duration` under full torque (the wheel coasting once at its limit)."""
-    plant = Gyrostat(inertia, spin, momentum_max)
+    plant = Gyrostat(inertia, spin, momentum_max, torque_max=torque, no_load_speed=no_load_speed)
     for _ in range(round(duration / dt)):
         plant.step(-torque, dt)
     return plant.angle
@@ -67,17 +74,43 @@ def test_free_end_limit_against_a_simulated_gyrostat(axis, duration):
     assert free_end_limit_rad(*axis, duration) == pytest.approx(bang_coast_angle(*axis, duration), rel=2e-5)
 
 
+@pytest.mark.parametrize("axis, duration", [(PITCH, 0.31), (PITCH, 0.12), (ROLL, 0.31), (ROLL, 0.05),
+                                            ((3.0, 0.2, 0.3, 0.01), 0.4)])
+def test_free_end_limit_under_the_back_emf_envelope_against_a_simulated_gyrostat(axis, duration):
+    """The a1_rw motors' 3800 RPM no-load speed: saturating (pitch and roll at 0.31 s, the last case) and not."""
+    no_load = 3800 * 2 * math.pi / 60
+    bound = free_end_limit_rad(*axis, duration, no_load)
+    assert bound == pytest.approx(bang_coast_angle(*axis, duration, no_load_speed=no_load), rel=2e-5)
+    assert bound < free_end_limit_rad(*axis, duration)
+
+
+def test_back_emf_bound_by_hand():
+    """Pitch wheel, not saturating: ω_r = ω₀(1 − e^(−t/t_c)), t_c = ω₀ J (I − J)/(I τ), angle (J/I) ω₀ (T − t_c (1 −
+    e^(−T/t_c))); with I = 0.473, J = 5.28e-3, τ = 5, ω₀ = 400, T = 0.1: t_c = 400·5.28e-3·0.46772/2.365 = 0.41769 s,
+    e^(−0.23941) = 0.78710, angle 0.011163·400·(0.1 − 0.41769·0.21290) = 4.4651·0.011074 = 0.04944 (flat: 0.05345)."""
+    tc = 400 * 5.28e-3 * (0.473 - 5.28e-3) / (0.473 * 5.0)
+    by_hand = 5.28e-3 / 0.473 * 400 * (0.1 - tc * (1 - math.exp(-0.1 / tc)))
+    assert by_hand == pytest.approx(0.04944, rel=1e-3)
+    assert free_end_limit_rad(5.0, 10.0, 0.473, 5.28e-3, 0.1, 400.0) == pytest.approx(by_hand, rel=1e-12)
+
+
 def free_end_angle_lp(torque: float, momentum_max: float, inertia: float, spin: float, duration: float,
-                      rest_at_end: bool, steps: int = 600) -> float:
+                      rest_at_end: bool, steps: int = 600, no_load_speed: float | None = None) -> float:
     """The largest rotation of the gyrostat in `duration`, by a linear program over piecewise-constant torques:
     with k = I/(I − J), the wheel's momentum ρ_(j+1) = ρ_j + k τ_j dt, |ρ| ≤ h, the body rate −ρ/I, and the
-    angle the trapezoid sum of it (exact for ρ piecewise linear); rest_at_end adds ρ(T) = 0."""
+    angle the trapezoid sum of it (exact for ρ piecewise linear); rest_at_end adds ρ(T) = 0. With a no-load speed
+    the back-EMF envelope at each step's start, −τ_max (1 + ρ_j/(J ω₀)) ≤ τ_j ≤ τ_max (1 − ρ_j/(J ω₀)), linear in τ."""
     from scipy.optimize import linprog
 
     dt, k = duration / steps, inertia / (inertia - spin)
     lower = np.tril(np.ones((steps, steps))) * dt * k  # ρ_(j+1) from τ_0..τ_j
     weights = (dt / inertia) * (lower.sum(axis=0) - 0.5 * lower[-1])
-    result = linprog(-weights, A_ub=np.vstack([lower, -lower]), b_ub=np.full(2 * steps, momentum_max),
+    a_ub, b_ub = np.vstack([lower, -lower]), np.full(2 * steps, momentum_max)
+    if no_load_speed is not None:
+        start = np.vstack([np.zeros(steps), lower[:-1]]) / (spin * no_load_speed)  # ρ_j/(J ω₀) from τ
+        a_ub = np.vstack([a_ub, np.eye(steps) + torque * start, -np.eye(steps) - torque * start])
+        b_ub = np.concatenate([b_ub, np.full(2 * steps, torque)])
+    result = linprog(-weights, A_ub=a_ub, b_ub=b_ub,
                      A_eq=lower[-1:] if rest_at_end else None, b_eq=[0.0] if rest_at_end else None,
                      bounds=[(-torque, torque)] * steps, method="highs")
     assert result.status == 0, result.message
@@ -93,6 +126,18 @@ def test_both_limits_are_the_optimum_a_linear_program_finds(axis, duration):
     assert rest_to_rest_limit_rad(*axis, duration) == pytest.approx(
         free_end_angle_lp(*axis, duration, rest_at_end=True), rel=2e-4)
     assert rest_to_rest_limit_rad(*axis, duration) < free_end_limit_rad(*axis, duration)
+
+
+@pytest.mark.parametrize("axis, duration", [(PITCH, 0.31), (ROLL, 0.31), (PITCH, 0.12)])
+def test_both_back_emf_limits_are_the_optimum_a_linear_program_finds(axis, duration):
+    """The envelope at each grid step's start lets the program's torque run ahead of the continuous envelope by
+    O(dt): it may exceed the bound by up to ~5e-4 at 1200 steps, never fall short of it by more than 1e-4."""
+    no_load = 3800 * 2 * math.pi / 60
+    for rest in (False, True):
+        bound = (rest_to_rest_limit_rad if rest else free_end_limit_rad)(*axis, duration, no_load)
+        lp = free_end_angle_lp(*axis, duration, rest_at_end=rest, steps=1200, no_load_speed=no_load)
+        assert -1e-4 <= lp / bound - 1 <= 5e-4
+    assert rest_to_rest_limit_rad(*axis, duration, no_load) < free_end_limit_rad(*axis, duration, no_load)
 
 
 # --- the one-axis law ---------------------------------------------------------------------------------

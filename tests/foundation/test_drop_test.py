@@ -130,7 +130,9 @@ def test_limit_and_fraction_against_an_optimal_manoeuvre_and_the_log(request, ru
     tau, h, spin = wheel
     inertia = metrics["locked_inertia_kgm2"][axis]
     limit = free_end_limit_rad(tau, h, inertia, spin, fall_s)
+    assert metrics["bound_no_load_speed_rad_s"] is None  # the ideal plant's wheels give a flat torque
     assert metrics["free_end_limit_rad"][axis] == pytest.approx(limit, rel=1e-12)
+    assert metrics["free_end_limit_flat_torque_rad"][axis] == metrics["free_end_limit_rad"][axis]
     assert metrics["rest_to_rest_limit_rad"][axis] == pytest.approx(
         rest_to_rest_limit_rad(tau, h, inertia, spin, fall_s), rel=1e-12)
     # the fraction of the free-end bound removed, from the true attitude logged at release and at touchdown
@@ -155,22 +157,37 @@ def test_roll_run_reaches_its_limit(roll_run):
     assert abs(metrics["touchdown_attitude_error_rad"]["roll"]) < 0.6 - 0.95 * limit + 1e-9
 
 
-def test_realistic_roll_drop_graded_by_the_truth(tmp_path):
+@pytest.mark.parametrize("axis, wheel", [("roll", ROLL_WHEEL), ("pitch", PITCH_WHEEL)])
+def test_realistic_drop_graded_by_the_truth_against_the_back_emf_bound(tmp_path, axis, wheel):
     """a1_rw's realistic robot (its sensor, motor and timing models, but the compute time not charged, so the
-    result does not depend on this machine's load), roll 0.6 rad: the target fraction, graded on the true
-    attitude, with the IMU filter's estimate at touchdown a few mrad from it."""
+    result does not depend on this machine's load), 0.6 rad: the fall ends at the landing, not on the noise of the
+    joint-torque contact estimate (a 10 N threshold ended it within 4–100 ms); the bound is the one under the
+    wheel motors' back-EMF envelope (3800 RPM, `simulation.wheel_motors`), below the flat-torque one; the target
+    fraction, graded on the true attitude, with the IMU filter's estimate at touchdown a few mrad from it."""
     profile = tmp_path / "a1_rw_uncharged.yaml"
     profile.write_text("inherits: a1_rw\nname: a1_rw_uncharged\nsimulation: {timing: {compute: none}}\n")
-    result = CliRunner().invoke(cli, ["drop-test", "--out", str(tmp_path / "run"), "--json", "--roll", "0.6",
-                                      "--pitch", "0", "--seed", "3", "--profile", str(profile)])
+    angles = ["--roll", "0.6", "--pitch", "0"] if axis == "roll" else ["--roll", "0", "--pitch", "0.6"]
+    result = CliRunner().invoke(cli, ["drop-test", "--out", str(tmp_path / "run"), "--json", *angles,
+                                      "--seed", "3", "--profile", str(profile)])
     assert result.exit_code == 0, (result.output, result.exception)
     summary = json.loads(result.stdout)
     metrics = summary["metrics"]
     assert summary["sim"]["sim"] == "realistic" and metrics["attitude_source"] == "truth"
-    assert metrics["fraction_of_limit"]["roll"] >= 0.9
-    true_roll, estimated_roll = (metrics["touchdown_attitude_error_rad"]["roll"],
-                                 metrics["estimated_touchdown_attitude_error_rad"]["roll"])
-    assert true_roll != estimated_roll and abs(true_roll - estimated_roll) < 0.01
+    fall_s = metrics["fall_time_s"]
+    assert abs(fall_s - math.sqrt(2 * 0.5 / GRAVITY_M_S2)) < 0.015  # 0.5 m: 0.319 s for the trunk, less pitched
+    no_load = 3800 * 2 * math.pi / 60
+    assert metrics["bound_no_load_speed_rad_s"] == pytest.approx(no_load, rel=1e-3)
+    tau, h, spin = wheel
+    inertia = metrics["locked_inertia_kgm2"][axis]
+    assert metrics["free_end_limit_rad"][axis] == pytest.approx(
+        free_end_limit_rad(tau, h, inertia, spin, fall_s, metrics["bound_no_load_speed_rad_s"]), rel=1e-12)
+    assert metrics["free_end_limit_flat_torque_rad"][axis] == pytest.approx(
+        free_end_limit_rad(tau, h, inertia, spin, fall_s), rel=1e-12)
+    assert metrics["free_end_limit_rad"][axis] < 0.98 * metrics["free_end_limit_flat_torque_rad"][axis]
+    assert metrics["fraction_of_limit"][axis] >= 0.9
+    true_err, estimated_err = (metrics["touchdown_attitude_error_rad"][axis],
+                               metrics["estimated_touchdown_attitude_error_rad"][axis])
+    assert true_err != estimated_err and abs(true_err - estimated_err) < 0.01
 
 
 def test_no_wheels_baseline_keeps_its_error(baseline_run):
