@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import shutil
 import sys
 import tempfile
 import textwrap
@@ -77,10 +78,24 @@ WALL_CLOCK_NICE = -10
 # client thread's GIL up to 5 ms (while the client spins to a tick deadline), and a robot that answers in 0.8 ms
 # answers in 5
 WALL_CLOCK_SWITCH_S = 1e-4
+# The folder of this run's readers-writer lock (`_alone`): made by the xdist controller before its workers start
+# (they inherit its environment), removed when it ends
+LOCK_DIR_ENV = "QUADCAL_TEST_LOCK_DIR"
+
+
+def _is_xdist_controller(config: pytest.Config) -> bool:
+    return not hasattr(config, "workerinput") and bool(getattr(config.option, "numprocesses", None))
 
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "wall_clock: passes or fails by the wall clock (see tests/conftest.py)")
+    if _is_xdist_controller(config):
+        os.environ[LOCK_DIR_ENV] = tempfile.mkdtemp(prefix="quadcal-tests-")
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if _is_xdist_controller(config) and LOCK_DIR_ENV in os.environ:
+        shutil.rmtree(os.environ.pop(LOCK_DIR_ENV), ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -92,12 +107,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 @contextlib.contextmanager
-def _alone(run_id: str, exclusive: bool) -> Iterator[None]:
-    """A readers-writer lock over the xdist workers of test run `run_id` (flock on two files in the temporary
-    folder): exclusive for a wall-clock test, shared for the others. The turnstile, held by a wall-clock test while
-    it waits, keeps the other workers from taking the shared lock anew meanwhile (flock alone could starve it)."""
-    base = Path(tempfile.gettempdir()) / f"quadcal-tests-{run_id}"
-    with (base.with_suffix(".turnstile").open("a") as turnstile, base.with_suffix(".lock").open("a") as lock):
+def _alone(lock_dir: Path, exclusive: bool) -> Iterator[None]:
+    """A readers-writer lock over the xdist workers of a test run (flock on two files in its `lock_dir`):
+    exclusive for a wall-clock test, shared for the others. The turnstile, held by a wall-clock test while it
+    waits, keeps the other workers from taking the shared lock anew meanwhile (flock alone could starve it)."""
+    with (open(lock_dir / "turnstile", "a") as turnstile, open(lock_dir / "lock", "a") as lock):
         fcntl.flock(turnstile, fcntl.LOCK_EX)
         try:
             fcntl.flock(lock, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
@@ -138,13 +152,13 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
     together), so the other workers wait for the group once, not between its tests."""
     global _exclusive
     wall_clock = item.get_closest_marker("wall_clock") is not None
-    run_id = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    lock_dir = Path(os.environ[LOCK_DIR_ENV]) if "PYTEST_XDIST_WORKER" in os.environ else None
     with contextlib.ExitStack() as stack:
-        if run_id is not None and not wall_clock:
-            stack.enter_context(_alone(run_id, exclusive=False))
-        if run_id is not None and wall_clock and _exclusive is None:
+        if lock_dir is not None and not wall_clock:
+            stack.enter_context(_alone(lock_dir, exclusive=False))
+        if lock_dir is not None and wall_clock and _exclusive is None:
             _exclusive = contextlib.ExitStack()
-            _exclusive.enter_context(_alone(run_id, exclusive=True))
+            _exclusive.enter_context(_alone(lock_dir, exclusive=True))
         if wall_clock:
             stack.enter_context(_wall_clock_scheduling(WALL_CLOCK_NICE))
         try:
