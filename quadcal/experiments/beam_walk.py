@@ -76,10 +76,10 @@ ESTIMATOR_ACCEL_NOISE_M_S2 = 5.0
 # stance load: the centre rolls on the distance to the contact. (On the ideal plant's log, 2 cm overcounted 20 mm
 # of 2.2 m, 1.7 cm none.)
 FOOT_ROLL_RADIUS_M = 0.017
-# The walk stops once the estimate is this far past the graded line (far end − END_MARGIN_M): the middle of the
-# room between that line and where the leading foot would reach the far end, so an estimate a few cm off either
-# way still ends on the beam and past the line.
-STOP_BEYOND_M = 0.02
+# The walk stops once the estimate is this far past the graded line (far end − END_MARGIN_M): about the middle of
+# the room between that line and where the leading foot would reach the far end (the leading foot stands ≈ 0.33 m
+# ahead of the base: 0.12 m of room), so an estimate some cm off either way still ends on the beam and past the line
+STOP_BEYOND_M = 0.05
 FOOTHOLD_EDGE_MARGIN_M = 0.015  # footholds stay this far inside the beam's edges (foot tracking error)
 FOOT_DISTANCE_TARGET_M = 0.05  # issue 17: a foot diameter plus 1 cm between any two foot centres …
 OUTSIDE_TOP_TARGET_S = 0.05     # … and no foot centre off the beam's top face for longer than this
