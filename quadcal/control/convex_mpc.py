@@ -387,7 +387,8 @@ class ConvexMpc:
             horizon=n, dt_s=cfg.dt_s, mass_kg=cfg.mass_kg, inertia_base_kgm2=cfg.inertia_base_kgm2,
             wheel_axes_in_base=cfg.wheel_axes, gravity_m_s2=-srb.GRAVITY_WORLD_M_S2[2], q_weights=self._q_weights,
             r_diag=r_diag, mu=cfg.mu, force_lo=np.where(self._force_l <= -_INF, -np.inf, self._force_l),
-            force_hi=np.where(self._force_u >= _INF, np.inf, self._force_u), torque_max_nm=self._torque_max,
+            force_hi=np.where(self._force_u >= _INF, np.inf, self._force_u), fz_min_n=cfg.fz_min_n,
+            fz_max_n=cfg.fz_max_n, torque_max_nm=self._torque_max, momentum_max_nms=self._momentum_max,
             d_x=d[: lay.n_state_vars].reshape(n, nx), d_u=d[lay.n_state_vars :].reshape(n, cfg.nu),
             e_f=e[lay.force_row0 : lay.torque_row0].reshape(n, srb.N_LEGS, kernels.ROWS_PER_FOOT),
             e_t=e[lay.torque_row0 : lay.momentum_row0].reshape(n, n_w), e_m=e[lay.momentum_row0 :].reshape(n, n_w),
@@ -399,8 +400,13 @@ class ConvexMpc:
         n, zeros = self.cfg.horizon, np.zeros((self.cfg.horizon, 3))
         stance = np.ones((n, srb.N_LEGS), bool)
         feet = np.array([[0.18, -0.13, -0.3], [0.18, 0.13, -0.3], [-0.18, -0.13, -0.3], [-0.18, 0.13, -0.3]])
-        self.solve(MpcInput(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(self.cfg.n_wheels),
-                            np.tile(feet, (n, 1, 1)), stance, zeros, zeros, zeros, zeros))
+        standing = MpcInput(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(self.cfg.n_wheels),
+                            np.tile(feet, (n, 1, 1)), stance, zeros, zeros, zeros, zeros)
+        self.solve(standing)
+        if self._structured is not None:  # its fallback too
+            x0 = np.zeros(self.cfg.nx)
+            self._tick_values(x0, standing.feet_rel_com_world_m, stance, (zeros,) * 4, 0.0)
+            self._osqp_result(stance, x0, "warm-up", self._solve_osqp()[1], 0.0, 0.0)
         self._clip_to_cone(np.zeros((n, srb.N_LEGS, 3)), stance)  # the fallback's kernel
 
     def reset(self) -> None:
@@ -414,7 +420,7 @@ class ConvexMpc:
 
     def solve(self, inp: MpcInput) -> MpcResult:
         """One MPC tick: update the QP values, warm-start, solve; fall back on failure."""
-        cfg, lay = self.cfg, self._layout
+        cfg = self.cfg
         t0 = time.perf_counter()
         x0 = np.concatenate([inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s,
                              np.reshape(inp.wheel_momentum_nms, cfg.n_wheels)])
@@ -424,58 +430,69 @@ class ConvexMpc:
             feet = np.ascontiguousarray(np.broadcast_to(feet, (cfg.horizon,) + feet.shape))
         roll_offset = (cfg.k_phi_rad_per_nms * float(self._roll_axis_components @ x0[srb.N_BASE_STATES :])
                        if cfg.wheel is not None else 0.0)
-        origin, dynamic = self._origin, self._dynamic
-        e_idx, f_idx, g_idx = lay.dynamic_flat_idx
-        finite = kernels.tick_values(
-            x0, feet, contact, np.asarray(inp.ref_rpy_rad, float), np.asarray(inp.ref_com_world_m, float),
-            np.asarray(inp.ref_ang_vel_world, float), np.asarray(inp.ref_lin_vel_world, float), roll_offset,
-            cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg, e_idx, f_idx, g_idx,
-            self._gravity_step, self._force_l, self._force_u, lay.force_row0, self._momentum_max,
-            self._momentum_drain, lay.momentum_row0, self._q_weights, self._x_ref, origin, dynamic, self._l,
-            self._u, self._q)
-        if not finite:
+        refs = tuple(np.asarray(r, float) for r in (inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world,
+                                                    inp.ref_lin_vel_world))
+        if self._structured is not None:
+            return self._structured_tick(self._structured, x0, feet, contact, refs, roll_offset, t0)
+        if not self._tick_values(x0, feet, contact, refs, roll_offset):
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
-        if self._structured is None:
-            accepted = self._qp.update(self._q, self._l, self._u, dynamic)
-            t1 = time.perf_counter()
-            status, z = self._qp.solve() if accepted else ("update rejected", None)
-        else:
-            t1 = time.perf_counter()
-            status, z = self._solve_structured(self._structured, x0, feet, contact)
-        t2 = time.perf_counter()
-        build_ms, solve_ms = 1e3 * (t1 - t0), 1e3 * (t2 - t1)
+        accepted = self._qp.update(self._q, self._l, self._u, self._dynamic)
+        t1 = time.perf_counter()
+        status, z = self._qp.solve() if accepted else ("update rejected", None)
+        return self._osqp_result(contact, x0, status, z, 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1))
+
+    def _tick_values(self, x0: np.ndarray, feet: np.ndarray, contact: np.ndarray, refs: tuple[np.ndarray, ...],
+                     roll_offset: float) -> bool:
+        """This tick's OSQP values (`kernels.tick_values`); False if an input is not finite."""
+        cfg, lay = self.cfg, self._layout
+        e_idx, f_idx, g_idx = lay.dynamic_flat_idx
+        return bool(kernels.tick_values(
+            x0, feet, contact, *refs, roll_offset, cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg,
+            e_idx, f_idx, g_idx, self._gravity_step, self._force_l, self._force_u, lay.force_row0,
+            self._momentum_max, self._momentum_drain, lay.momentum_row0, self._q_weights, self._x_ref, self._origin,
+            self._dynamic, self._l, self._u, self._q))
+
+    def _osqp_result(self, contact: np.ndarray, x0: np.ndarray, status: str, z: np.ndarray | None, build_ms: float,
+                     solve_ms: float) -> MpcResult:
+        """The tick's result from OSQP's z (None: the fallback)."""
         if z is None:
             return self._fallback(contact, x0, status, build_ms, solve_ms)
-
+        cfg = self.cfg
         self._solution = z  # [x_1 … x_N (local frame), u_0 … u_{N-1}] before the projection below
         n = cfg.horizon
         plan = _Plan(np.empty((n, srb.N_LEGS, 3)), np.empty((n, cfg.n_wheels)), np.empty((n, cfg.nx)))
-        kernels.plan_from_solution(z, contact, cfg.mu, cfg.fz_min_n, cfg.fz_max_n, self._torque_max, origin,
+        kernels.plan_from_solution(z, contact, cfg.mu, cfg.fz_min_n, cfg.fz_max_n, self._torque_max, self._origin,
                                    plan.forces, plan.wheel_torque, plan.states)
         self._plan = plan
         return _result(plan, contact[0], status, False, build_ms, solve_ms)
+
+    def _structured_tick(self, solver: riccati_admm.RiccatiAdmm, x0: np.ndarray, feet: np.ndarray,
+                         contact: np.ndarray, refs: tuple[np.ndarray, ...], roll_offset: float,
+                         t0: float) -> MpcResult:
+        """The Riccati ADMM's tick (`riccati_admm.structured_tick`); a tick it does not solve goes to OSQP."""
+        cfg = self.cfg
+        n = cfg.horizon
+        plan = _Plan(np.empty((n, srb.N_LEGS, 3)), np.empty((n, cfg.n_wheels)), np.empty((n, cfg.nx)))
+        t1 = time.perf_counter()
+        code = solver.tick(x0, feet, contact, *refs, roll_offset, plan.forces, plan.wheel_torque, plan.states)
+        t2 = time.perf_counter()
+        if code == riccati_admm.SOLVED:
+            self._plan = plan
+            return _result(plan, contact[0], "solved", False, 1e3 * (t1 - t0), 1e3 * (t2 - t1))
+        if code == riccati_admm.NON_FINITE_INPUT:
+            return self._fallback(contact, x0, "non-finite input", 1e3 * (t1 - t0), 1e3 * (t2 - t1))
+        self.osqp_fallbacks += 1
+        if not self._tick_values(x0, feet, contact, refs, roll_offset):
+            return self._fallback(contact, x0, "non-finite input", 1e3 * (t1 - t0), 1e3 * (t2 - t1))
+        status, z = self._solve_osqp()
+        why = f"{status} (osqp after riccati_admm: {riccati_admm.STATUS_TEXT[code]})"
+        return self._osqp_result(contact, x0, why, z, 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1))
 
     def _solve_osqp(self) -> tuple[str, np.ndarray | None]:
         """This tick's values into OSQP, then its solve: (status, z or None)."""
         if not self._qp.update(self._q, self._l, self._u, self._dynamic):
             return "update rejected", None
         return self._qp.solve()
-
-    def _solve_structured(self, solver: riccati_admm.RiccatiAdmm, x0: np.ndarray, feet: np.ndarray,
-                          contact: np.ndarray) -> tuple[str, np.ndarray | None]:
-        """The Riccati ADMM on this tick's QP (linearized as `kernels.tick_values` did); OSQP if it fails."""
-        n, nx, lay = self.cfg.horizon, self.cfg.nx, self._layout
-        yaw = np.empty(n)
-        yaw[0], yaw[1:] = x0[2], self._x_ref[:-1, 2]
-        momentum_lo = self._l[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
-        momentum_hi = self._u[lay.momentum_row0 :].reshape(n, self.cfg.n_wheels)
-        code, iterate = solver.solve(yaw, feet, x0 - self._origin, self._q[: n * nx].reshape(n, nx), contact,
-                                     momentum_lo, momentum_hi)
-        if code == riccati_admm.SOLVED:
-            return "solved", iterate.copy()
-        self.osqp_fallbacks += 1
-        status, z = self._solve_osqp()
-        return f"{status} (osqp after riccati_admm: {riccati_admm.STATUS_TEXT[code]})", z
 
     def _clip_to_cone(self, forces_n: np.ndarray, contact: np.ndarray) -> np.ndarray:
         """Forces within the friction pyramid and the normal-force box (0 on swing feet)."""

@@ -7,8 +7,11 @@ The QP of `convex_mpc` (local frame), over X_k = x_{k+1} and U_k = u_k, k = 0 �
          l ≤ C U, C X ≤ u:  per stance foot f_z ∈ [f_min, f_max], f_x ∓ μ f_z, f_y ∓ μ f_z ≶ 0 (5 rows);
                             |τ_w| ≤ τ_max; ρ_k within its bounds (per wheel and step)
 
-A_k = I + N_k with N_k sparse (given as fixed (row, col) positions and per-step values). Swing feet's forces
-are not variables (the QP fixes them to zero), so step k has 3·(stance feet) + n_w inputs.
+A_k = I + N_k with N_k sparse (fixed (row, col) positions, per-step values). Swing feet's forces are not
+variables (the QP fixes them to zero), so step k has m_k = 3·(stance feet) + n_w inputs, held compact: the
+stance feet's forces in leg order, then the wheel torques; B_k is stored as m_k dense rows of B_kᵀ. States are
+padded to NXP = 16 entries (the padding has no cost, dynamics or inputs and stays 0), so that every inner loop
+runs over one fixed, contiguous length the compiler vectorizes.
 
 Iteration (OSQP, Stellato et al. 2020, eqs. 13-16, on the QP as equilibrated for OSQP: variable scaling D,
 row scaling E, cost scale c, written in unscaled variables: σ_i = σ / (c D_i²), ρ_i = ρ_row E_i² / c):
@@ -21,7 +24,8 @@ solved by a backward Riccati recursion (`factorize`, once per ρ) and a backward
 once per iteration). Stopping tests (primal and dual residuals, duality gap), ρ adaptation and the
 primal-infeasibility certificate are OSQP's, on the equilibrated QP (the dynamics rows with unit scaling).
 The QP is never unbounded (every input is boxed and x_0 fixed), so there is no dual-infeasibility test.
-A tick costs one factorization (more only if ρ adapts) and one sweep per iteration.
+A tick (`structured_tick`: references, cost, bounds, stage model, solve and plan in one compiled call) costs
+one factorization (more only if ρ adapts) and one sweep per iteration.
 """
 
 from __future__ import annotations
@@ -31,20 +35,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadcal.control.mpc_kernels import reference_states
 from quadcal.jit import njit
 
 ROWS_PER_FOOT = 5
 N_LEGS = 4
 N_FORCES = 12
 N_BASE = 12
+NXP = 16  # padded state width: 12 base states and up to 4 wheel momenta
+MU = 16  # padded input count of a step: up to 4 feet's forces and 4 wheel torques
 # A_d − I of the SRB model (`srb_model.SrbModel.discrete`): Θ ← ω (dt R_zᵀ, its 5 non-zeros), r ← v (dt I).
+# The rows (0-5) and columns (6-11) are disjoint, so products with A_k can be formed in place.
 A_OFF_ROWS = np.array([0, 0, 1, 1, 2, 3, 4, 5], dtype=np.intp)
 A_OFF_COLS = np.array([6, 7, 6, 7, 8, 9, 10, 11], dtype=np.intp)
-G_PER_COLUMN = 4  # non-zeros of each input's column of G = B dt: three ω rows and one v (or ρ) row
+N_OFF = 8
 
-SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, NUMERICAL_FAILURE = 1, 2, 3, 4
+SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, NUMERICAL_FAILURE, NON_FINITE_INPUT = 1, 2, 3, 4, 5
 STATUS_TEXT = {SOLVED: "solved", MAX_ITER: "maximum iterations reached",
-               PRIMAL_INFEASIBLE: "primal infeasible", NUMERICAL_FAILURE: "non-finite or indefinite KKT"}
+               PRIMAL_INFEASIBLE: "primal infeasible", NUMERICAL_FAILURE: "non-finite or indefinite KKT",
+               NON_FINITE_INPUT: "non-finite input"}
 
 
 @dataclass(frozen=True)
@@ -80,47 +89,87 @@ class AdmmSettings:
                 np.array([self.max_iter, self.check_termination, self.adaptive_rho_interval], dtype=np.intp))
 
 
-def iterate_size(n: int, nx: int, nu: int, n_w: int) -> int:
-    """Length of the flat iterate: [X (N·nx), U (N·nu), z and y of the force rows (2 · N·20), of the torque
-    rows (2 · N·n_w), of the momentum rows (2 · N·n_w), ν (N·nx), ρ (1)]."""
-    return n * nx + n * nu + 2 * n * N_LEGS * ROWS_PER_FOOT + 4 * n * n_w + n * nx + 1
+def iterate_size(n: int, nu: int, n_w: int) -> int:
+    """Length of the flat iterate: [X (N·NXP), U (N·nu, full layout), z and y of the force rows (2 · N·20), of
+    the torque rows (2 · N·n_w), of the momentum rows (2 · N·n_w), ν (N·NXP), ρ (1)]."""
+    return n * NXP + n * nu + 2 * n * N_LEGS * ROWS_PER_FOOT + 4 * n * n_w + n * NXP + 1
 
 
-def input_rows(n_w: int) -> np.ndarray:
-    """(nu, 4) rows of G's non-zeros per input column: f_i,a acts on ω (6, 7, 8) and v_a (9 + a), τ_w on ω and ρ_w."""
-    rows = np.empty((N_FORCES + n_w, G_PER_COLUMN), dtype=np.intp)
-    rows[:, :3] = [6, 7, 8]
-    rows[:N_FORCES, 3] = 9 + np.arange(N_FORCES) % 3
-    rows[N_FORCES:, 3] = N_BASE + np.arange(n_w)
-    return rows
+# The workspace: stacks of same-shaped arrays, each entry named by its index.
+X_C, X_QX, X_QDIAG, X_PC, X_SIGX, X_QLIN, X_XT, X_NUT, X_DNU, X_ATX, N_X_WORK = range(11)  # (N, NXP)
+U_SIGU, U_DU, U_RLIN, U_UT, U_U, U_ATU, U_W, N_U_WORK = range(8)  # (N, MU), compact inputs
+M_R, M_CHOL, N_M_WORK = range(3)  # (N, MU, MU)
+B_BT, B_GAIN, N_B_WORK = range(3)  # (N, MU, NXP): Bᵀ and Y rows
+T_BT, T_GAIN, N_T_WORK = range(3)  # (N, NXP, MU): their transposes
+F_RHO, F_DY, N_F_WORK = range(3)  # (N, 4, 5) per foot row
+W_RHOT, W_RHOM, W_DYT, W_DYM, W_LO, W_HI, N_W_WORK = range(7)  # (N, n_w) per wheel row, momentum bounds
+
+
+@dataclass
+class Workspace:
+    """Scratch of one horizon (`admm_solve`): stage model, KKT factors and iteration temporaries."""
+
+    x: np.ndarray
+    u: np.ndarray
+    m: np.ndarray
+    b: np.ndarray
+    t: np.ndarray
+    f: np.ndarray
+    w: np.ndarray
+    a_off: np.ndarray
+    ints: np.ndarray  # idx (N·MU), n_in (N), legs (4N), n_legs (N)
+
+    @classmethod
+    def zeros(cls, n: int, n_w: int) -> Workspace:
+        return cls(np.zeros((N_X_WORK, n, NXP)), np.zeros((N_U_WORK, n, MU)), np.zeros((N_M_WORK, n, MU, MU)),
+                   np.zeros((N_B_WORK, n, MU, NXP)), np.zeros((N_T_WORK, n, NXP, MU)),
+                   np.zeros((N_F_WORK, n, N_LEGS, ROWS_PER_FOOT)), np.zeros((N_W_WORK, n, n_w)),
+                   np.zeros((n, N_OFF)), np.zeros(n * MU + 6 * n, dtype=np.intp))
+
+    def index_views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """idx (N, MU), n_in (N), legs (N, 4), n_legs (N), as `stage_model` fills them."""
+        n = self.a_off.shape[0]
+        return _index_views(self.ints, n)
 
 
 @njit
-def stage_dynamics(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: float, inertia_inv_base: np.ndarray,
-                   wheel_axes_in_base: np.ndarray, mass_kg: float, gravity_m_s2: float, x0_local: np.ndarray,
-                   a_off: np.ndarray, g_vals: np.ndarray, c: np.ndarray) -> None:
-    """The explicit zero-order-hold step X_k = A_k X_{k−1} + B_k U_k + c_k at yaw ψ_k and feet p_i, with
-    A_k = I + N_k and B_k = (I + N_k/2) G_k: a_off (N, 8) = N_k at (A_OFF_ROWS, A_OFF_COLS), g_vals (N, nu, 4)
-    = G_k at `input_rows`, c (N, nx) with c_0 += A_0 x_0.
+def _index_views(ints: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """idx (N, MU), n_in (N), legs (N, 4), n_legs (N) in the flat int workspace."""
+    legs = ints[n * MU + n:n * MU + 5 * n].reshape((n, N_LEGS))
+    return ints[:n * MU].reshape((n, MU)), ints[n * MU:n * MU + n], legs, ints[n * MU + 5 * n:n * MU + 6 * n]
+
+
+@njit
+def stage_model(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: np.ndarray, dt_s: float,
+                inertia_inv_base: np.ndarray, wheel_axes_in_base: np.ndarray, mass_kg: float, gravity_m_s2: float,
+                x0_local: np.ndarray, a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, c: np.ndarray,
+                ints: np.ndarray) -> None:
+    """The explicit zero-order-hold step X_k = A_k X_{k−1} + B_k U_k + c_k at yaw ψ_k and feet p_i, inputs of
+    step k compact (`_index_views(ints)`): legs[k, :n_legs[k]] the stance legs, idx[k, :n_in[k]] the active
+    inputs' indices in u; bt[k, a] (NXP) = column idx[k, a] of B_k (rows from n_in[k] on 0), bt_t[k] its
+    transpose; a_off (N, 8) = N_k at (A_OFF_ROWS, A_OFF_COLS); c (N, NXP) with c_0 += A_0 x_0 (x0_local: nx).
 
     `SrbModel.discrete`: A_d = I + A dt, B_d = B dt + A B dt²/2 = (I + A dt/2) B dt, c_d = (I + A dt/2) g dt,
     with G = B dt: G[ω, f_i] = dt R_z I_B⁻¹ R_zᵀ [p_i]×, G[ω, τ_w] = −dt R_z I_B⁻¹ Wᵀ, G[v, f_i] = dt I/m,
     G[ρ, τ_w] = dt I.
     """
-    n, nx = c.shape
+    n = c.shape[0]
     n_w = wheel_axes_in_base.shape[0]
-    half_dt2 = 0.5 * dt_s * dt_s
+    idx, n_in, legs, n_legs = _index_views(ints, n)
     c[:, :] = 0.0
+    bt[:, :, :] = 0.0
     rz = np.zeros((3, 3))
     rz[2, 2] = 1.0
     m_inv = np.empty((3, 3))  # R_z I_B⁻¹ R_zᵀ
     tmp = np.empty((3, 3))  # R_z I_B⁻¹
+    g = np.empty(3)
+    dt_m = dt_s / mass_kg
     for k in range(n):
         cs, sn = math.cos(yaw_rad[k]), math.sin(yaw_rad[k])
         rz[0, 0], rz[0, 1], rz[1, 0], rz[1, 1] = cs, -sn, sn, cs
-        a_off[k, 0], a_off[k, 1], a_off[k, 2], a_off[k, 3] = cs * dt_s, sn * dt_s, -sn * dt_s, cs * dt_s
-        a_off[k, 4] = dt_s
-        a_off[k, 5] = a_off[k, 6] = a_off[k, 7] = dt_s
+        off = a_off[k]
+        off[0], off[1], off[2], off[3] = cs * dt_s, sn * dt_s, -sn * dt_s, cs * dt_s
+        off[4] = off[5] = off[6] = off[7] = dt_s
         for i in range(3):
             for j in range(3):
                 tmp[i, j] = rz[i, 0] * inertia_inv_base[0, j] + rz[i, 1] * inertia_inv_base[1, j] \
@@ -128,107 +177,102 @@ def stage_dynamics(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, dt_s: 
         for i in range(3):
             for j in range(3):
                 m_inv[i, j] = tmp[i, 0] * rz[j, 0] + tmp[i, 1] * rz[j, 1] + tmp[i, 2] * rz[j, 2]
+        a = 0
+        ns = 0
         for leg in range(N_LEGS):
+            if not contact[k, leg]:
+                continue
+            legs[k, ns] = leg
+            ns += 1
             px, py, pz = feet_rel_com_world_m[k, leg, 0], feet_rel_com_world_m[k, leg, 1], \
                 feet_rel_com_world_m[k, leg, 2]
-            for i in range(3):  # row i of M [p]×, [p]× = [[0, −pz, py], [pz, 0, −px], [−py, px, 0]]
-                g_vals[k, 3 * leg, i] = dt_s * (m_inv[i, 1] * pz - m_inv[i, 2] * py)
-                g_vals[k, 3 * leg + 1, i] = dt_s * (-m_inv[i, 0] * pz + m_inv[i, 2] * px)
-                g_vals[k, 3 * leg + 2, i] = dt_s * (m_inv[i, 0] * py - m_inv[i, 1] * px)
-            for a in range(3):
-                g_vals[k, 3 * leg + a, 3] = dt_s / mass_kg
+            for axis in range(3):
+                for i in range(3):  # column `axis` of M [p]×, [p]× = [[0, −pz, py], [pz, 0, −px], [−py, px, 0]]
+                    if axis == 0:
+                        g[i] = dt_s * (m_inv[i, 1] * pz - m_inv[i, 2] * py)
+                    elif axis == 1:
+                        g[i] = dt_s * (-m_inv[i, 0] * pz + m_inv[i, 2] * px)
+                    else:
+                        g[i] = dt_s * (m_inv[i, 0] * py - m_inv[i, 1] * px)
+                row = bt[k, a]
+                row[6], row[7], row[8], row[9 + axis] = g[0], g[1], g[2], dt_m
+                row[0] = 0.5 * (off[0] * g[0] + off[1] * g[1])  # (N/2) G
+                row[1] = 0.5 * (off[2] * g[0] + off[3] * g[1])
+                row[2] = 0.5 * off[4] * g[2]
+                row[3 + axis] = 0.5 * dt_s * dt_m
+                idx[k, a] = 3 * leg + axis
+                a += 1
+        n_legs[k] = ns
         for w in range(n_w):
             for i in range(3):
-                g_vals[k, N_FORCES + w, i] = -dt_s * (tmp[i, 0] * wheel_axes_in_base[w, 0]
-                                                      + tmp[i, 1] * wheel_axes_in_base[w, 1]
-                                                      + tmp[i, 2] * wheel_axes_in_base[w, 2])
-            g_vals[k, N_FORCES + w, 3] = dt_s
+                g[i] = -dt_s * (tmp[i, 0] * wheel_axes_in_base[w, 0] + tmp[i, 1] * wheel_axes_in_base[w, 1]
+                                + tmp[i, 2] * wheel_axes_in_base[w, 2])
+            row = bt[k, a]
+            row[6], row[7], row[8], row[N_BASE + w] = g[0], g[1], g[2], dt_s
+            row[0] = 0.5 * (off[0] * g[0] + off[1] * g[1])
+            row[1] = 0.5 * (off[2] * g[0] + off[3] * g[1])
+            row[2] = 0.5 * off[4] * g[2]
+            idx[k, a] = N_FORCES + w
+            a += 1
+        n_in[k] = a
+        for i in range(NXP):
+            for j in range(MU):
+                bt_t[k, i, j] = bt[k, j, i]
         c[k, 11] = -gravity_m_s2 * dt_s
-        c[k, 5] = -gravity_m_s2 * half_dt2
-    for i in range(nx):
+        c[k, 5] = -gravity_m_s2 * 0.5 * dt_s * dt_s
+    for i in range(x0_local.shape[0]):
         c[0, i] += x0_local[i]
-    for e in range(A_OFF_ROWS.shape[0]):
+    for e in range(N_OFF):
         c[0, A_OFF_ROWS[e]] += a_off[0, e] * x0_local[A_OFF_COLS[e]]
 
 
-@njit
-def _bt(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, k: int,
-        v: np.ndarray, j: int, half: np.ndarray, fresh: bool) -> float:
-    """(B_kᵀ v)_j = G_k[:, j]ᵀ (I + N_k/2)ᵀ v; half holds (I + N_k/2)ᵀ v, recomputed if fresh."""
-    if fresh:
-        half[:] = v
-        for e in range(a_rows.shape[0]):
-            half[a_cols[e]] += 0.5 * a_off[k, e] * v[a_rows[e]]
-    acc = 0.0
-    for t in range(g_rows.shape[1]):
-        acc += g_vals[k, j, t] * half[g_rows[j, t]]
-    return acc
+# The kernels below keep their inner loops at the fixed lengths NXP and MU over zero-padded rows: at a fixed
+# length the compiler unrolls them and vectorizes across the output entries (about 3× faster here than the
+# same products over the exact, run-time lengths).
 
 
 @njit
-def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray,
-              c: np.ndarray, q_diag: np.ndarray, r_mat: np.ndarray, active: np.ndarray, chol: np.ndarray,
-              gain: np.ndarray, pc: np.ndarray, idx: np.ndarray, n_in: np.ndarray) -> bool:
-    """Backward Riccati recursion of  min Σ ½ X_kᵀ diag(q_diag_k) X_k + ½ U_kᵀ r_mat_k U_k  s.t. the dynamics,
-    U_k restricted to its active entries; False if some H_k is not positive definite.
+def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
+              q_diag: np.ndarray, r_mat: np.ndarray, chol: np.ndarray, gain: np.ndarray, gain_t: np.ndarray,
+              pc: np.ndarray) -> bool:
+    """Backward Riccati recursion of  min Σ ½ X_kᵀ diag(q_diag_k) X_k + ½ U_kᵀ r_mat_k U_k  s.t. the dynamics
+    (compact inputs, `stage_model`; r_mat's leading n_in × n_in block); False if some H_k is not positive
+    definite.
 
     P_{N−1} = Q_{N−1};  H_k = R_k + B_kᵀ P_k B_k = L_k L_kᵀ,  Y_k = L_k⁻¹ B_kᵀ P_k A_k,
-    P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − Y_kᵀ Y_k.  A_k = I + N_k and B_k = (I + N_k/2) G_k enter through their
-    non-zeros only (Bᵀ P = Gᵀ (I + N/2)ᵀ P, G with 4 non-zeros per column). P stays exactly symmetric, so the
-    products are formed row by row (Bᵀ P rather than P B): every inner loop runs along a contiguous row.
-    Out: chol (L_k), gain (Y_k, k ≥ 1, (nu, nx) per step, its first n_in rows used), pc (P_k c_k), idx/n_in
-    (which inputs are active, how many).
+    P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − Y_kᵀ Y_k.  P is symmetric, so Bᵀ P is formed from P's rows; A_k = I + N_k
+    enters through N_k's 8 entries, in place. Out: chol (L_k, lower triangle of the leading block), gain (Y_k,
+    k ≥ 1; rows from n_in[k] on 0) and gain_t (its transpose), pc (P_k c_k).
     """
-    n, nx = c.shape
-    nu = g_vals.shape[1]
-    n_off, n_g = a_rows.shape[0], g_rows.shape[1]
-    p = np.zeros((nx, nx))
-    ht = np.empty((nx, nx))  # (I + N/2)ᵀ P
-    pa = np.empty((nx, nx))  # P A
-    pbt = np.empty((nu, nx))  # Bᵀ P
-    bpbt = np.empty((nu, nx))  # Bᵀ P (I + N/2)
-    g = np.empty((nu, nx))  # Bᵀ P A
-    for i in range(nx):
+    n = c.shape[0]
+    p = np.zeros((NXP, NXP))
+    btp = np.zeros((MU, NXP))  # Bᵀ P, then Bᵀ P A
+    hrow = np.empty(MU)
+    for i in range(NXP):
         p[i, i] = q_diag[n - 1, i]
     for k in range(n - 1, -1, -1):
-        m = 0
-        for j in range(nu):
-            if active[k, j]:
-                idx[k, m] = j
-                m += 1
-        n_in[k] = m
-        for i in range(nx):
+        m = n_in[k]
+        bk, btk, off, lk, ck = bt[k], bt_t[k], a_off[k], chol[k], c[k]
+        for i in range(NXP):  # P c, P symmetric: Σ_j c_j P[j, i]
             acc = 0.0
-            for j in range(nx):
-                acc += p[i, j] * c[k, j]
+            for j in range(NXP):
+                acc += ck[j] * p[j, i]
             pc[k, i] = acc
-        ht[:, :] = p
-        for e in range(n_off):
-            r, col, v = a_rows[e], a_cols[e], 0.5 * a_off[k, e]
-            for j in range(nx):
-                ht[col, j] += v * p[r, j]
-        for a in range(m):  # Bᵀ P = Gᵀ (I + N/2)ᵀ P
-            j = idx[k, a]
-            row = pbt[a]
-            row[:] = 0.0
-            for t in range(n_g):
-                gv, src = g_vals[k, j, t], ht[g_rows[j, t]]
-                for i in range(nx):
-                    row[i] += gv * src[i]
-        bpbt[:m] = pbt[:m]  # Bᵀ P (I + N/2)
-        for e in range(n_off):
-            r, col, v = a_rows[e], a_cols[e], 0.5 * a_off[k, e]
-            for a in range(m):
-                bpbt[a, col] += v * pbt[a, r]
-        lk = chol[k]
         for a in range(m):
-            j = idx[k, a]
-            for e in range(a + 1):
-                acc = r_mat[k, j, idx[k, e]]
-                for t in range(n_g):
-                    acc += g_vals[k, j, t] * bpbt[e, g_rows[j, t]]
-                lk[a, e] = acc
-        for j in range(m):  # Cholesky, in place (lower triangle)
+            for j in range(NXP):
+                acc = 0.0
+                for i in range(NXP):
+                    acc += bk[a, i] * p[i, j]
+                btp[a, j] = acc
+        for a in range(m):  # H = R + (Bᵀ P) B, row a, lower triangle kept
+            for b in range(MU):
+                acc = 0.0
+                for j in range(NXP):
+                    acc += btp[a, j] * btk[j, b]
+                hrow[b] = acc
+            for b in range(a + 1):
+                lk[a, b] = r_mat[k, a, b] + hrow[b]
+        for j in range(m):  # Cholesky, in place
             d = lk[j, j]
             for e in range(j):
                 d -= lk[j, e] * lk[j, e]
@@ -243,127 +287,129 @@ def factorize(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows:
                 lk[i, j] = s / d
         if k == 0:
             break
-        g[:m] = pbt[:m]  # Bᵀ P A
-        for e in range(n_off):
-            r, col, v = a_rows[e], a_cols[e], a_off[k, e]
-            for a in range(m):
-                g[a, col] += v * pbt[a, r]
-        yk = gain[k]  # Y = L⁻¹ Bᵀ P A, row by row
-        for a in range(m):
-            row = yk[a]
-            row[:] = g[a]
-            for e in range(a):
-                le, prev = lk[a, e], yk[e]
-                for j in range(nx):
-                    row[j] -= le * prev[j]
-            d = lk[a, a]
-            for j in range(nx):
-                row[j] /= d
-        pa[:, :] = p  # P A
-        for e in range(n_off):
-            r, col, v = a_rows[e], a_cols[e], a_off[k, e]
-            for i in range(nx):
-                pa[i, col] += v * p[i, r]
-        p[:, :] = pa  # Aᵀ (P A)
-        for e in range(n_off):
-            r, col, v = a_rows[e], a_cols[e], a_off[k, e]
-            for j in range(nx):
-                p[col, j] += v * pa[r, j]
-        for i in range(nx):  # symmetrize, then − Yᵀ Y + Q (each entry's sum in the same order as its mirror's)
+        yk = gain[k]
+        for a in range(m):  # Y = L⁻¹ (Bᵀ P A), row by row
+            for e in range(N_OFF):
+                btp[a, A_OFF_COLS[e]] += off[e] * btp[a, A_OFF_ROWS[e]]
+            d = 1.0 / lk[a, a]
+            for j in range(NXP):
+                acc = btp[a, j]
+                for e in range(a):
+                    acc -= lk[a, e] * yk[e, j]
+                yk[a, j] = acc * d
+        for a in range(m, MU):
+            for j in range(NXP):
+                yk[a, j] = 0.0
+        ytk = gain_t[k]
+        for i in range(NXP):
+            for a in range(MU):
+                ytk[i, a] = yk[a, i]
+        for e in range(N_OFF):  # P A, then Aᵀ (P A)
+            r, col, v = A_OFF_ROWS[e], A_OFF_COLS[e], off[e]
+            for i in range(NXP):
+                p[i, col] += v * p[i, r]
+        for e in range(N_OFF):
+            r, col, v = A_OFF_ROWS[e], A_OFF_COLS[e], off[e]
+            for j in range(NXP):
+                p[col, j] += v * p[r, j]
+        qk = q_diag[k - 1]
+        for i in range(NXP):  # symmetrize (the in-place products round differently), − Yᵀ Y + Q
+            for j in range(NXP):
+                acc = 0.0
+                for a in range(MU):
+                    acc += ytk[i, a] * yk[a, j]
+                btp[0, j] = acc  # row i of Yᵀ Y
             for j in range(i):
-                s = 0.5 * (p[i, j] + p[j, i])
+                s = 0.5 * (p[i, j] + p[j, i]) - btp[0, j]
                 p[i, j] = s
                 p[j, i] = s
-        for a in range(m):
-            ya = yk[a]
-            for i in range(nx):
-                v = ya[i]
-                row = p[i]
-                for j in range(nx):
-                    row[j] -= v * ya[j]
-        for i in range(nx):
-            p[i, i] += q_diag[k - 1, i]
+            p[i, i] += qk[i] - btp[0, i]
     return True
 
 
 @njit
-def riccati_solve(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray,
-                  c: np.ndarray, q_diag: np.ndarray, q_lin: np.ndarray, r_lin: np.ndarray, chol: np.ndarray,
-                  gain: np.ndarray, pc: np.ndarray, idx: np.ndarray, n_in: np.ndarray, w: np.ndarray,
-                  x_out: np.ndarray, u_out: np.ndarray, costate_out: np.ndarray) -> None:
-    """The LQR of `factorize` with linear terms q_lin (N, nx) and r_lin (N, nu): X, U (inactive entries 0) and
-    the costates ν_k (multipliers of step k's dynamics: ν_{N−1} = Q X_{N−1} + q, ν_{k−1} = Q X_{k−1} + q + A_kᵀ ν_k).
+def riccati_solve(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
+                  q_diag: np.ndarray, q_lin: np.ndarray, r_lin: np.ndarray, chol: np.ndarray, gain: np.ndarray,
+                  gain_t: np.ndarray, pc: np.ndarray, w: np.ndarray, x_out: np.ndarray, u_out: np.ndarray,
+                  costate_out: np.ndarray) -> None:
+    """The LQR of `factorize` with linear terms q_lin (N, NXP) and r_lin (N, MU, compact): X, U (compact, 0
+    from n_in[k] on) and the costates ν_k (multipliers of step k's dynamics: ν_{N−1} = Q X_{N−1} + q,
+    ν_{k−1} = Q X_{k−1} + q + A_kᵀ ν_k). w (N, MU): scratch.
 
     Backward: s = P_k c_k + p_k, w_k = L_k⁻¹ (r_k + B_kᵀ s), p_{k−1} = q_{k−1} + A_kᵀ s − Y_kᵀ w_k.
     Forward: U_k = −L_k⁻ᵀ (Y_k X_{k−1} + w_k), X_k = A_k X_{k−1} + B_k U_k + c_k.
     """
-    n, nx = c.shape
-    n_off, n_g = a_rows.shape[0], g_rows.shape[1]
-    p = np.empty(nx)
-    s = np.empty(nx)
-    half = np.empty(nx)
-    gu = np.empty(nx)
-    v = np.empty(u_out.shape[1])
-    for i in range(nx):
+    n = c.shape[0]
+    p = np.empty(NXP)
+    s = np.empty(NXP)
+    v = np.empty(MU)
+    for i in range(NXP):
         p[i] = q_lin[n - 1, i]
     for k in range(n - 1, -1, -1):
         m = n_in[k]
-        lk = chol[k]
-        for i in range(nx):
+        lk, btk, wk = chol[k], bt_t[k], w[k]
+        for i in range(NXP):
             s[i] = pc[k, i] + p[i]
+        for a in range(MU):  # Bᵀ s, all MU rows (0 past m)
+            acc = 0.0
+            for j in range(NXP):
+                acc += s[j] * btk[j, a]
+            v[a] = acc
         for a in range(m):
-            acc = r_lin[k, idx[k, a]] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, s, idx[k, a], half, a == 0)
+            acc = r_lin[k, a] + v[a]
             for e in range(a):
-                acc -= lk[a, e] * w[k, e]
-            w[k, a] = acc / lk[a, a]
+                acc -= lk[a, e] * wk[e]
+            wk[a] = acc / lk[a, a]
+        for a in range(m, MU):
+            wk[a] = 0.0
         if k > 0:
-            yk = gain[k]
-            for i in range(nx):
-                p[i] = q_lin[k - 1, i] + s[i]
-            for a in range(m):
-                wa, ya = w[k, a], yk[a]
-                for i in range(nx):
-                    p[i] -= ya[i] * wa
-            for e in range(n_off):
-                p[a_cols[e]] += a_off[k, e] * s[a_rows[e]]
+            yk, off = gain[k], a_off[k]
+            for e in range(N_OFF):
+                s[A_OFF_COLS[e]] += off[e] * s[A_OFF_ROWS[e]]  # Aᵀ s (rows and columns disjoint)
+            for i in range(NXP):
+                acc = q_lin[k - 1, i] + s[i]
+                for a in range(MU):
+                    acc -= wk[a] * yk[a, i]
+                p[i] = acc
     for k in range(n):
         m = n_in[k]
-        lk = chol[k]
-        for a in range(m):
-            v[a] = w[k, a]
+        lk, bk, xk, uk = chol[k], bt[k], x_out[k], u_out[k]
         if k > 0:
-            x_prev = x_out[k - 1]
-            for a in range(m):  # v += Y_k X_{k−1}
-                acc, ya = v[a], gain[k, a]
-                for i in range(nx):
-                    acc += ya[i] * x_prev[i]
+            x_prev, ytk, off = x_out[k - 1], gain_t[k], a_off[k]
+            for a in range(MU):  # v = w + Y_k X_{k−1}
+                acc = w[k, a]
+                for i in range(NXP):
+                    acc += x_prev[i] * ytk[i, a]
                 v[a] = acc
+            for i in range(NXP):
+                xk[i] = c[k, i] + x_prev[i]
+            for e in range(N_OFF):
+                xk[A_OFF_ROWS[e]] += off[e] * x_prev[A_OFF_COLS[e]]
+        else:
+            for a in range(MU):
+                v[a] = w[k, a]
+            for i in range(NXP):
+                xk[i] = c[k, i]
         for a in range(m - 1, -1, -1):
             acc = v[a]
             for e in range(a + 1, m):
                 acc -= lk[e, a] * v[e]
-            v[a] = acc / lk[a, a]  # now −U_k (active entries)
-        u_out[k, :] = 0.0
-        gu[:] = 0.0
-        for a in range(m):
-            j = idx[k, a]
-            u_out[k, j] = -v[a]
-            for t in range(n_g):
-                gu[g_rows[j, t]] -= g_vals[k, j, t] * v[a]
-        for e in range(n_off):  # B U = (I + N/2) G U
-            gu[a_rows[e]] += 0.5 * a_off[k, e] * gu[a_cols[e]]
-        for i in range(nx):
-            x_out[k, i] = c[k, i] + gu[i] + (x_out[k - 1, i] if k > 0 else 0.0)
-        if k > 0:
-            for e in range(n_off):
-                x_out[k, a_rows[e]] += a_off[k, e] * x_out[k - 1, a_cols[e]]
-    for i in range(nx):
+            v[a] = acc / lk[a, a]  # now −U_k
+        for a in range(MU):
+            uk[a] = -v[a] if a < m else 0.0
+        for i in range(NXP):
+            acc = xk[i]
+            for a in range(MU):
+                acc += uk[a] * bk[a, i]
+            xk[i] = acc
+    for i in range(NXP):
         costate_out[n - 1, i] = q_diag[n - 1, i] * x_out[n - 1, i] + q_lin[n - 1, i]
     for k in range(n - 1, 0, -1):
-        for i in range(nx):
-            costate_out[k - 1, i] = q_diag[k - 1, i] * x_out[k - 1, i] + q_lin[k - 1, i] + costate_out[k, i]
-        for e in range(n_off):
-            costate_out[k - 1, a_cols[e]] += a_off[k, e] * costate_out[k, a_rows[e]]
+        nk, nm, off = costate_out[k], costate_out[k - 1], a_off[k]
+        for i in range(NXP):
+            nm[i] = q_diag[k - 1, i] * x_out[k - 1, i] + q_lin[k - 1, i] + nk[i]
+        for e in range(N_OFF):
+            nm[A_OFF_COLS[e]] += off[e] * nk[A_OFF_ROWS[e]]
 
 
 @njit
@@ -380,89 +426,83 @@ def _row_rho(lo: float, hi: float, rho: float, e_row: float, cost_scale: float, 
 
 
 @njit
-def _set_rho(rho: float, contact: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray, tau_max: float,
-             mom_lo: np.ndarray, mom_hi: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray,
-             cost_scale: float, rho_min: float, rho_eq_scale: float, rho_f: np.ndarray, rho_t: np.ndarray,
-             rho_m: np.ndarray) -> None:
+def _kkt(rho: float, n_legs: np.ndarray, legs: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray,
+         tau_max: float, mom_lo: np.ndarray, mom_hi: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray,
+         cost_scale: float, rho_min: float, rho_eq_scale: float, q_weights: np.ndarray, r_diag: np.ndarray,
+         sig_x: np.ndarray, sig_u: np.ndarray, idx: np.ndarray, n_in: np.ndarray, mu: float, rho_f: np.ndarray,
+         rho_t: np.ndarray, rho_m: np.ndarray, q_diag: np.ndarray, r_mat: np.ndarray) -> None:
+    """The rows' ρ and the x-update's weights: Q̃ = Q + Σ_x + C_xᵀ Ρ C_x (diagonal, padded with 0) and
+    R̃ = R + Σ_u + C_uᵀ Ρ C_u (compact: 3×3 per stance foot, diagonal for the wheels)."""
     n, n_w = rho_t.shape
+    nx = q_weights.shape[0]
     for k in range(n):
-        for leg in range(N_LEGS):
-            for j in range(ROWS_PER_FOOT):
-                rho_f[k, leg, j] = _row_rho(force_lo[j], force_hi[j], rho, e_f[k, leg, j], cost_scale, rho_min,
-                                            rho_eq_scale) if contact[k, leg] else 0.0
-        for wh in range(n_w):
-            rho_t[k, wh] = _row_rho(-tau_max, tau_max, rho, e_t[k, wh], cost_scale, rho_min, rho_eq_scale)
-            rho_m[k, wh] = _row_rho(mom_lo[k, wh], mom_hi[k, wh], rho, e_m[k, wh], cost_scale, rho_min,
-                                    rho_eq_scale)
-
-
-@njit
-def _kkt_matrices(q_weights: np.ndarray, r_diag: np.ndarray, sig_x: np.ndarray, sig_u: np.ndarray, mu: float,
-                  contact: np.ndarray, rho_f: np.ndarray, rho_t: np.ndarray, rho_m: np.ndarray, q_diag: np.ndarray,
-                  r_mat: np.ndarray) -> None:
-    """Q̃ = Q + Σ_x + C_xᵀ Ρ C_x (diagonal) and R̃ = R + Σ_u + C_uᵀ Ρ C_u (3×3 per foot, diagonal for wheels)."""
-    n, nx = q_diag.shape
-    n_w = rho_t.shape[1]
-    r_mat[:, :, :] = 0.0
-    for k in range(n):
-        for i in range(nx):
-            q_diag[k, i] = q_weights[i] + sig_x[k, i]
-        for wh in range(n_w):
-            q_diag[k, N_BASE + wh] += rho_m[k, wh]
-            j = N_FORCES + wh
-            r_mat[k, j, j] = r_diag[j] + sig_u[k, j] + rho_t[k, wh]
-        for leg in range(N_LEGS):
-            ix, iy, iz = 3 * leg, 3 * leg + 1, 3 * leg + 2
-            for j in range(3):
-                r_mat[k, ix + j, ix + j] = r_diag[ix + j] + sig_u[k, ix + j]
-            if not contact[k, leg]:
-                continue
+        for i in range(NXP):
+            q_diag[k, i] = q_weights[i] + sig_x[k, i] if i < nx else 0.0
+        m = n_in[k]
+        for a in range(m):
+            for b in range(m):
+                r_mat[k, a, b] = 0.0
+            r_mat[k, a, a] = r_diag[idx[k, a]] + sig_u[k, a]
+        for s in range(n_legs[k]):
+            leg = legs[k, s]
             rf = rho_f[k, leg]
+            for j in range(ROWS_PER_FOOT):
+                rf[j] = _row_rho(force_lo[j], force_hi[j], rho, e_f[k, leg, j], cost_scale, rho_min, rho_eq_scale)
+            ix, iy, iz = 3 * s, 3 * s + 1, 3 * s + 2
             r_mat[k, ix, ix] += rf[1] + rf[2]
             r_mat[k, iy, iy] += rf[3] + rf[4]
             r_mat[k, iz, iz] += rf[0] + mu * mu * (rf[1] + rf[2] + rf[3] + rf[4])
             r_mat[k, ix, iz] = r_mat[k, iz, ix] = mu * (rf[2] - rf[1])
             r_mat[k, iy, iz] = r_mat[k, iz, iy] = mu * (rf[4] - rf[3])
+        base = 3 * n_legs[k]
+        for wh in range(n_w):
+            rho_t[k, wh] = _row_rho(-tau_max, tau_max, rho, e_t[k, wh], cost_scale, rho_min, rho_eq_scale)
+            rho_m[k, wh] = _row_rho(mom_lo[k, wh], mom_hi[k, wh], rho, e_m[k, wh], cost_scale, rho_min, rho_eq_scale)
+            r_mat[k, base + wh, base + wh] += rho_t[k, wh]
+            q_diag[k, N_BASE + wh] += rho_m[k, wh]
 
 
 @njit
-def _foot_rows(f: np.ndarray, k: int, leg: int, mu: float, out: np.ndarray) -> None:
-    """C f for one foot: f_z, f_x − μ f_z, f_x + μ f_z, f_y − μ f_z, f_y + μ f_z."""
-    fx, fy, fz = f[k, 3 * leg], f[k, 3 * leg + 1], f[k, 3 * leg + 2]
+def _foot_rows(u: np.ndarray, k: int, s: int, mu: float, out: np.ndarray) -> None:
+    """C f for the s-th stance foot (compact u): f_z, f_x − μ f_z, f_x + μ f_z, f_y − μ f_z, f_y + μ f_z."""
+    fx, fy, fz = u[k, 3 * s], u[k, 3 * s + 1], u[k, 3 * s + 2]
     out[0], out[1], out[2], out[3], out[4] = fz, fx - mu * fz, fx + mu * fz, fy - mu * fz, fy + mu * fz
 
 
 @njit
-def _dual_product(a_rows: np.ndarray, a_cols: np.ndarray, a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray,
-                  contact: np.ndarray, mu: float, y_f: np.ndarray, y_t: np.ndarray, y_m: np.ndarray,
-                  costate: np.ndarray, out_x: np.ndarray, out_u: np.ndarray) -> None:
+def _dual_product(a_off: np.ndarray, bt_t: np.ndarray, n_legs: np.ndarray, legs: np.ndarray, mu: float,
+                  y_f: np.ndarray, y_t: np.ndarray, y_m: np.ndarray, costate: np.ndarray, out_x: np.ndarray,
+                  out_u: np.ndarray) -> None:
     """Cᵀ y + Dᵀ y_D with y_D = −ν (D w = X_k − A_k X_{k−1} − B_k U_k): on X_k, C_xᵀ y − ν_k + A_{k+1}ᵀ ν_{k+1};
-    on U_k, C_uᵀ y + B_kᵀ ν_k (swing feet's entries 0: not variables)."""
-    n, nx = out_x.shape
+    on U_k (compact), C_uᵀ y + B_kᵀ ν_k."""
+    n = out_x.shape[0]
     n_w = y_t.shape[1]
-    half = np.empty(nx)
     for k in range(n):
-        for i in range(nx):
-            out_x[k, i] = -costate[k, i] + (costate[k + 1, i] if k + 1 < n else 0.0)
+        ox, ck = out_x[k], costate[k]
         if k + 1 < n:
-            for e in range(a_rows.shape[0]):
-                out_x[k, a_cols[e]] += a_off[k + 1, e] * costate[k + 1, a_rows[e]]
-        ck = costate[k]
-        _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, 0, half, True)  # fills half
+            cn, off = costate[k + 1], a_off[k + 1]
+            for i in range(NXP):
+                ox[i] = cn[i] - ck[i]
+            for e in range(N_OFF):
+                ox[A_OFF_COLS[e]] += off[e] * cn[A_OFF_ROWS[e]]
+        else:
+            for i in range(NXP):
+                ox[i] = -ck[i]
+        btk, ou = bt_t[k], out_u[k]
+        for a in range(MU):
+            acc = 0.0
+            for j in range(NXP):
+                acc += ck[j] * btk[j, a]
+            ou[a] = acc
+        ns = n_legs[k]
         for wh in range(n_w):
-            out_x[k, N_BASE + wh] += y_m[k, wh]
-            j = N_FORCES + wh
-            out_u[k, j] = y_t[k, wh] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, j, half, False)
-        for leg in range(N_LEGS):
-            ix = 3 * leg
-            if not contact[k, leg]:
-                out_u[k, ix] = out_u[k, ix + 1] = out_u[k, ix + 2] = 0.0
-                continue
-            yf = y_f[k, leg]
-            out_u[k, ix] = yf[1] + yf[2] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, ix, half, False)
-            out_u[k, ix + 1] = yf[3] + yf[4] + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, ix + 1, half, False)
-            out_u[k, ix + 2] = (yf[0] + mu * (yf[2] - yf[1] + yf[4] - yf[3])
-                                + _bt(a_rows, a_cols, a_off, g_rows, g_vals, k, ck, ix + 2, half, False))
+            ox[N_BASE + wh] += y_m[k, wh]
+            ou[3 * ns + wh] += y_t[k, wh]
+        for s in range(ns):
+            yf = y_f[k, legs[k, s]]
+            ou[3 * s] += yf[1] + yf[2]
+            ou[3 * s + 1] += yf[3] + yf[4]
+            ou[3 * s + 2] += yf[0] + mu * (yf[2] - yf[1] + yf[4] - yf[3])
 
 
 @njit
@@ -488,28 +528,30 @@ def _support(dy: float, lo: float, hi: float) -> float:
 
 
 @njit
-def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray, q_x: np.ndarray,
-               q_weights: np.ndarray,
-               r_diag: np.ndarray, contact: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray, mu: float,
-               tau_max: float, mom_lo: np.ndarray, mom_hi: np.ndarray, d_x: np.ndarray, d_u: np.ndarray,
-               e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, cost_scale: float, settings_f: np.ndarray,
-               settings_i: np.ndarray, it: np.ndarray, good: np.ndarray, info: np.ndarray) -> int:
-    """One QP solve from the warm start in `it` (layout: `iterate_size`); returns a status code.
+def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray, mu: float,
+               tau_max: float, d_x: np.ndarray, d_u: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray,
+               cost_scale: float, settings_f: np.ndarray, settings_i: np.ndarray, it: np.ndarray, good: np.ndarray,
+               wx: np.ndarray, wu: np.ndarray, wm: np.ndarray, wb: np.ndarray, wt: np.ndarray, wf: np.ndarray,
+               ww: np.ndarray, a_off: np.ndarray, ints: np.ndarray, info: np.ndarray) -> int:
+    """One QP solve from the warm start in `it` (layout: `iterate_size`) on the stage model `stage_model` wrote
+    into the workspace (`Workspace`: a_off, wb[B_BT], wt[T_BT], wx[X_C], ints), wx[X_QX] the linear state cost
+    (N, NXP) and ww[W_LO], ww[W_HI] the momentum bounds; returns a status code.
 
     On SOLVED, `good` takes a copy of `it`; otherwise `it` goes back to `good` (the last accepted iterate).
     info = [iterations, primal residual, dual residual, ρ] (residuals of the equilibrated QP, ∞-norm).
     """
-    n, nx = c.shape
-    nu = g_vals.shape[1]
-    n_w = mom_lo.shape[1]
+    n = a_off.shape[0]
+    nu = r_diag.shape[0]
+    n_w = ww.shape[2]
+    nx = q_weights.shape[0]
     eps_abs, eps_rel, eps_pinf, sigma, alpha = settings_f[0], settings_f[1], settings_f[2], settings_f[3], settings_f[4]
     rho_min, rho_max, rho_eq_scale, adapt_tol = settings_f[5], settings_f[6], settings_f[7], settings_f[8]
     max_iter, check_every, adapt_every = settings_i[0], settings_i[1], settings_i[2]
     nf = N_LEGS * ROWS_PER_FOOT
     o = 0
-    x = it[o:o + n * nx].reshape((n, nx))
-    o += n * nx
-    u = it[o:o + n * nu].reshape((n, nu))
+    x = it[o:o + n * NXP].reshape((n, NXP))
+    o += n * NXP
+    u_full = it[o:o + n * nu].reshape((n, nu))
     o += n * nu
     z_f = it[o:o + n * nf].reshape((n, N_LEGS, ROWS_PER_FOOT))
     o += n * nf
@@ -523,46 +565,41 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
     o += n * n_w
     y_m = it[o:o + n * n_w].reshape((n, n_w))
     o += n * n_w
-    costate = it[o:o + n * nx].reshape((n, nx))
-    o += n * nx
+    costate = it[o:o + n * NXP].reshape((n, NXP))
+    o += n * NXP
     rho = it[o]
 
-    active = np.zeros((n, nu), dtype=np.bool_)
-    for k in range(n):
-        for leg in range(N_LEGS):
-            if contact[k, leg]:
-                active[k, 3 * leg:3 * leg + 3] = True
-            else:  # swing feet: no force, no rows (warm start of a foot coming into stance starts from 0)
-                u[k, 3 * leg:3 * leg + 3] = 0.0
-                z_f[k, leg, :] = 0.0
-                y_f[k, leg, :] = 0.0
-        active[k, N_FORCES:] = True
-    sig_x = sigma / (cost_scale * d_x * d_x)
-    sig_u = sigma / (cost_scale * d_u * d_u)
-    rho_f = np.zeros((n, N_LEGS, ROWS_PER_FOOT))
-    rho_t = np.zeros((n, n_w))
-    rho_m = np.zeros((n, n_w))
-    q_diag = np.empty((n, nx))
-    r_mat = np.empty((n, nu, nu))
-    chol = np.empty((n, nu, nu))
-    gain = np.empty((n, nu, nx))
-    pc = np.empty((n, nx))
-    idx = np.zeros((n, nu), dtype=np.intp)
-    n_in = np.zeros(n, dtype=np.intp)
-    w = np.empty((n, nu))
-    q_lin = np.empty((n, nx))
-    r_lin = np.empty((n, nu))
-    xt = np.empty((n, nx))
-    ut = np.empty((n, nu))
-    nut = np.empty((n, nx))
-    at_x = np.empty((n, nx))
-    at_u = np.empty((n, nu))
-    dy_f = np.zeros((n, N_LEGS, ROWS_PER_FOOT))
-    dy_t = np.zeros((n, n_w))
-    dy_m = np.zeros((n, n_w))
-    d_costate = np.empty((n, nx))
+    idx, n_in, legs, n_legs = _index_views(ints, n)
+    c, q_x, q_diag, pc, sig_x, q_lin = wx[X_C], wx[X_QX], wx[X_QDIAG], wx[X_PC], wx[X_SIGX], wx[X_QLIN]
+    xt, nut, d_costate, at_x = wx[X_XT], wx[X_NUT], wx[X_DNU], wx[X_ATX]
+    sig_u, du, r_lin, ut, u, at_u, w = wu[U_SIGU], wu[U_DU], wu[U_RLIN], wu[U_UT], wu[U_U], wu[U_ATU], wu[U_W]
+    r_mat, chol, bt, gain, bt_t, gain_t = wm[M_R], wm[M_CHOL], wb[B_BT], wb[B_GAIN], wt[T_BT], wt[T_GAIN]
+    rho_f, dy_f = wf[F_RHO], wf[F_DY]
+    rho_t, rho_m, dy_t, dy_m, mom_lo, mom_hi = ww[W_RHOT], ww[W_RHOM], ww[W_DYT], ww[W_DYM], ww[W_LO], ww[W_HI]
     rows = np.empty(ROWS_PER_FOOT)
     rows_t = np.empty(ROWS_PER_FOOT)
+
+    for k in range(n):
+        for leg in range(N_LEGS):
+            stance = False
+            for s in range(n_legs[k]):
+                stance = stance or legs[k, s] == leg
+            if not stance:  # swing feet: no force, no rows (a foot coming into stance starts from 0)
+                u_full[k, 3 * leg:3 * leg + 3] = 0.0
+                z_f[k, leg, :] = 0.0
+                y_f[k, leg, :] = 0.0
+                dy_f[k, leg, :] = 0.0
+                rho_f[k, leg, :] = 0.0
+        for a in range(MU):
+            if a < n_in[k]:
+                j = idx[k, a]
+                u[k, a] = u_full[k, j]
+                du[k, a] = d_u[k, j]
+                sig_u[k, a] = sigma / (cost_scale * d_u[k, j] * d_u[k, j])
+            else:
+                u[k, a] = du[k, a] = sig_u[k, a] = 0.0
+        for i in range(NXP):
+            sig_x[k, i] = sigma / (cost_scale * d_x[k, i] * d_x[k, i]) if i < nx else 0.0
 
     status = MAX_ITER
     prim_res = dual_res = np.inf
@@ -570,49 +607,48 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
     iteration = 0
     while iteration < max_iter:
         if refactor:
-            _set_rho(rho, contact, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t, e_m, cost_scale,
-                     rho_min, rho_eq_scale, rho_f, rho_t, rho_m)
-            _kkt_matrices(q_weights, r_diag, sig_x, sig_u, mu, contact, rho_f, rho_t, rho_m, q_diag, r_mat)
-            if not factorize(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, c, q_diag, r_mat, active, chol, gain,
-                             pc, idx, n_in):
+            _kkt(rho, n_legs, legs, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t, e_m, cost_scale, rho_min,
+                 rho_eq_scale, q_weights, r_diag, sig_x, sig_u, idx, n_in, mu, rho_f, rho_t, rho_m, q_diag, r_mat)
+            if not factorize(a_off, bt, bt_t, n_in, c, q_diag, r_mat, chol, gain, gain_t, pc):
                 status = NUMERICAL_FAILURE
                 break
             refactor = False
         iteration += 1
         # Linear terms of the x-update: q − Σ wᵏ − Cᵀ (Ρ zᵏ − yᵏ).
         for k in range(n):
-            for i in range(nx):
-                q_lin[k, i] = q_x[k, i] - sig_x[k, i] * x[k, i]
+            ql, xk, sx, qx = q_lin[k], x[k], sig_x[k], q_x[k]
+            for i in range(NXP):
+                ql[i] = qx[i] - sx[i] * xk[i]
+            rl, uk, su = r_lin[k], u[k], sig_u[k]
+            for a in range(MU):
+                rl[a] = -su[a] * uk[a]
+            ns = n_legs[k]
             for wh in range(n_w):
-                q_lin[k, N_BASE + wh] -= rho_m[k, wh] * z_m[k, wh] - y_m[k, wh]
-                j = N_FORCES + wh
-                r_lin[k, j] = -sig_u[k, j] * u[k, j] - (rho_t[k, wh] * z_t[k, wh] - y_t[k, wh])
-            for leg in range(N_LEGS):
-                ix = 3 * leg
-                r_lin[k, ix] = -sig_u[k, ix] * u[k, ix]
-                r_lin[k, ix + 1] = -sig_u[k, ix + 1] * u[k, ix + 1]
-                r_lin[k, ix + 2] = -sig_u[k, ix + 2] * u[k, ix + 2]
-                if contact[k, leg]:
-                    t = rows
-                    for j in range(ROWS_PER_FOOT):
-                        t[j] = rho_f[k, leg, j] * z_f[k, leg, j] - y_f[k, leg, j]
-                    r_lin[k, ix] -= t[1] + t[2]
-                    r_lin[k, ix + 1] -= t[3] + t[4]
-                    r_lin[k, ix + 2] -= t[0] + mu * (t[2] - t[1] + t[4] - t[3])
-        riccati_solve(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, c, q_diag, q_lin, r_lin, chol, gain, pc, idx,
-                      n_in, w, xt, ut, nut)
+                ql[N_BASE + wh] -= rho_m[k, wh] * z_m[k, wh] - y_m[k, wh]
+                rl[3 * ns + wh] -= rho_t[k, wh] * z_t[k, wh] - y_t[k, wh]
+            for s in range(ns):
+                leg = legs[k, s]
+                t = rows
+                for j in range(ROWS_PER_FOOT):
+                    t[j] = rho_f[k, leg, j] * z_f[k, leg, j] - y_f[k, leg, j]
+                rl[3 * s] -= t[1] + t[2]
+                rl[3 * s + 1] -= t[3] + t[4]
+                rl[3 * s + 2] -= t[0] + mu * (t[2] - t[1] + t[4] - t[3])
+        riccati_solve(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, chol, gain, gain_t, pc, w, xt, ut, nut)
         # Relaxation, projection, dual update.
         for k in range(n):
-            for i in range(nx):
-                x[k, i] = alpha * xt[k, i] + (1.0 - alpha) * x[k, i]
-                d_costate[k, i] = alpha * (nut[k, i] - costate[k, i])
-                costate[k, i] += d_costate[k, i]
-            for j in range(nu):
-                u[k, j] = alpha * ut[k, j] + (1.0 - alpha) * u[k, j]
-            for leg in range(N_LEGS):
-                if not contact[k, leg]:
-                    continue
-                _foot_rows(ut, k, leg, mu, rows_t)
+            xk, xtk, ck, ntk, dck = x[k], xt[k], costate[k], nut[k], d_costate[k]
+            for i in range(NXP):
+                xk[i] = alpha * xtk[i] + (1.0 - alpha) * xk[i]
+                dck[i] = alpha * (ntk[i] - ck[i])
+                ck[i] += dck[i]
+            uk, utk = u[k], ut[k]
+            for a in range(MU):
+                uk[a] = alpha * utk[a] + (1.0 - alpha) * uk[a]
+            ns = n_legs[k]
+            for s in range(ns):
+                leg = legs[k, s]
+                _foot_rows(ut, k, s, mu, rows_t)
                 for j in range(ROWS_PER_FOOT):
                     zeta = alpha * rows_t[j] + (1.0 - alpha) * z_f[k, leg, j]
                     r = rho_f[k, leg, j]
@@ -622,13 +658,13 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
                     dy_f[k, leg, j] = dy
                     z_f[k, leg, j] = z_new
             for wh in range(n_w):
-                zeta = alpha * ut[k, N_FORCES + wh] + (1.0 - alpha) * z_t[k, wh]
+                zeta = alpha * utk[3 * ns + wh] + (1.0 - alpha) * z_t[k, wh]
                 z_new = _clip(zeta + y_t[k, wh] / rho_t[k, wh], -tau_max, tau_max)
                 dy = rho_t[k, wh] * (zeta - z_new)
                 y_t[k, wh] += dy
                 dy_t[k, wh] = dy
                 z_t[k, wh] = z_new
-                zeta = alpha * xt[k, N_BASE + wh] + (1.0 - alpha) * z_m[k, wh]
+                zeta = alpha * xtk[N_BASE + wh] + (1.0 - alpha) * z_m[k, wh]
                 z_new = _clip(zeta + y_m[k, wh] / rho_m[k, wh], mom_lo[k, wh], mom_hi[k, wh])
                 dy = rho_m[k, wh] * (zeta - z_new)
                 y_m[k, wh] += dy
@@ -642,10 +678,10 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
         # Residuals of the equilibrated QP: primal ‖E (C w − z)‖, dual ‖c D (P w + q + Cᵀy + Dᵀy_D)‖.
         prim_res = cw_norm = z_norm = 0.0
         for k in range(n):
-            for leg in range(N_LEGS):
-                if not contact[k, leg]:
-                    continue
-                _foot_rows(u, k, leg, mu, rows)
+            ns = n_legs[k]
+            for s in range(ns):
+                leg = legs[k, s]
+                _foot_rows(u, k, s, mu, rows)
                 for j in range(ROWS_PER_FOOT):
                     e = e_f[k, leg, j]
                     prim_res = max(prim_res, e * abs(rows[j] - z_f[k, leg, j]))
@@ -653,14 +689,15 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
                     z_norm = max(z_norm, e * abs(z_f[k, leg, j]))
             for wh in range(n_w):
                 e = e_t[k, wh]
-                prim_res = max(prim_res, e * abs(u[k, N_FORCES + wh] - z_t[k, wh]))
-                cw_norm = max(cw_norm, e * abs(u[k, N_FORCES + wh]))
+                ut_w = u[k, 3 * ns + wh]
+                prim_res = max(prim_res, e * abs(ut_w - z_t[k, wh]))
+                cw_norm = max(cw_norm, e * abs(ut_w))
                 z_norm = max(z_norm, e * abs(z_t[k, wh]))
                 e = e_m[k, wh]
                 prim_res = max(prim_res, e * abs(x[k, N_BASE + wh] - z_m[k, wh]))
                 cw_norm = max(cw_norm, e * abs(x[k, N_BASE + wh]))
                 z_norm = max(z_norm, e * abs(z_m[k, wh]))
-        _dual_product(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, contact, mu, y_f, y_t, y_m, costate, at_x, at_u)
+        _dual_product(a_off, bt_t, n_legs, legs, mu, y_f, y_t, y_m, costate, at_x, at_u)
         dual_res = pw_norm = aty_norm = q_norm = 0.0
         for k in range(n):
             for i in range(nx):
@@ -670,26 +707,24 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
                 pw_norm = max(pw_norm, s * abs(pw))
                 aty_norm = max(aty_norm, s * abs(at_x[k, i]))
                 q_norm = max(q_norm, s * abs(q_x[k, i]))
-            for j in range(nu):
-                if active[k, j]:
-                    s = cost_scale * d_u[k, j]
-                    pw = r_diag[j] * u[k, j]
-                    dual_res = max(dual_res, s * abs(pw + at_u[k, j]))
-                    pw_norm = max(pw_norm, s * abs(pw))
-                    aty_norm = max(aty_norm, s * abs(at_u[k, j]))
+            for a in range(n_in[k]):
+                s = cost_scale * du[k, a]
+                pw = r_diag[idx[k, a]] * u[k, a]
+                dual_res = max(dual_res, s * abs(pw + at_u[k, a]))
+                pw_norm = max(pw_norm, s * abs(pw))
+                aty_norm = max(aty_norm, s * abs(at_u[k, a]))
         if not (math.isfinite(prim_res) and math.isfinite(dual_res)):
             status = NUMERICAL_FAILURE
             break
         if check:
             if (prim_res <= eps_abs + eps_rel * max(cw_norm, z_norm)
                     and dual_res <= eps_abs + eps_rel * max(pw_norm, aty_norm, q_norm)
-                    and _gap_small(x, u, q_x, q_weights, r_diag, active, contact, force_lo, force_hi, tau_max, mom_lo,
-                                   mom_hi, y_f, y_t, y_m, costate, c, cost_scale, eps_abs, eps_rel)):
+                    and _gap_small(x, u, q_x, q_weights, r_diag, idx, n_in, n_legs, legs, force_lo, force_hi,
+                                   tau_max, mom_lo, mom_hi, y_f, y_t, y_m, costate, c, cost_scale, eps_abs, eps_rel)):
                 status = SOLVED
                 break
-            if _primal_infeasible(a_off, g_rows, g_vals, c, contact, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi,
-                                  e_f, e_t,
-                                  e_m, d_x, d_u, active, dy_f, dy_t, dy_m, d_costate, eps_pinf, at_x, at_u):
+            if _primal_infeasible(a_off, bt_t, c, n_legs, legs, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi,
+                                  e_f, e_t, e_m, d_x, du, n_in, dy_f, dy_t, dy_m, d_costate, eps_pinf, at_x, at_u):
                 status = PRIMAL_INFEASIBLE
                 break
         if adapt:
@@ -699,6 +734,9 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
             if rho_new > adapt_tol * rho or rho_new < rho / adapt_tol:
                 rho = rho_new
                 refactor = True
+    for k in range(n):  # the compact inputs back into the full layout
+        for a in range(n_in[k]):
+            u_full[k, idx[k, a]] = u[k, a]
     it[it.shape[0] - 1] = rho
     info[0], info[1], info[2], info[3] = iteration, prim_res, dual_res, rho
     if status == SOLVED:
@@ -710,12 +748,14 @@ def admm_solve(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.
 
 @njit
 def _gap_small(x: np.ndarray, u: np.ndarray, q_x: np.ndarray, q_weights: np.ndarray, r_diag: np.ndarray,
-               active: np.ndarray, contact: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray, tau_max: float,
-               mom_lo: np.ndarray, mom_hi: np.ndarray, y_f: np.ndarray, y_t: np.ndarray, y_m: np.ndarray,
-               costate: np.ndarray, c: np.ndarray, cost_scale: float, eps_abs: float, eps_rel: float) -> bool:
+               idx: np.ndarray, n_in: np.ndarray, n_legs: np.ndarray, legs: np.ndarray, force_lo: np.ndarray,
+               force_hi: np.ndarray, tau_max: float, mom_lo: np.ndarray, mom_hi: np.ndarray, y_f: np.ndarray,
+               y_t: np.ndarray, y_m: np.ndarray, costate: np.ndarray, c: np.ndarray, cost_scale: float,
+               eps_abs: float, eps_rel: float) -> bool:
     """OSQP's duality-gap test, equilibrated: c |wᵀPw + qᵀw + S(y)| ≤ eps_abs + eps_rel c max(|wᵀPw|, |qᵀw|,
     |S(y)|), S the support function of the bounds (the dynamics rows contribute b_Dᵀ y_D = −Σ c_kᵀ ν_k)."""
-    n, nx = x.shape
+    n = x.shape[0]
+    nx = q_weights.shape[0]
     n_w = y_t.shape[1]
     wpw = qw = sup = 0.0
     for k in range(n):
@@ -723,34 +763,31 @@ def _gap_small(x: np.ndarray, u: np.ndarray, q_x: np.ndarray, q_weights: np.ndar
             wpw += q_weights[i] * x[k, i] * x[k, i]
             qw += q_x[k, i] * x[k, i]
             sup -= c[k, i] * costate[k, i]
-        for j in range(u.shape[1]):
-            if active[k, j]:
-                wpw += r_diag[j] * u[k, j] * u[k, j]
-        for leg in range(N_LEGS):
-            if contact[k, leg]:
-                for j in range(ROWS_PER_FOOT):
-                    sup += _support(y_f[k, leg, j], force_lo[j], force_hi[j])
+        for a in range(n_in[k]):
+            wpw += r_diag[idx[k, a]] * u[k, a] * u[k, a]
+        for s in range(n_legs[k]):
+            leg = legs[k, s]
+            for j in range(ROWS_PER_FOOT):
+                sup += _support(y_f[k, leg, j], force_lo[j], force_hi[j])
         for wh in range(n_w):
             sup += _support(y_t[k, wh], -tau_max, tau_max) + _support(y_m[k, wh], mom_lo[k, wh], mom_hi[k, wh])
     return cost_scale * abs(wpw + qw + sup) <= eps_abs + eps_rel * cost_scale * max(abs(wpw), abs(qw), abs(sup))
 
 
 @njit
-def _primal_infeasible(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray, c: np.ndarray,
-                       contact: np.ndarray, mu: float,
-                       force_lo: np.ndarray, force_hi: np.ndarray, tau_max: float, mom_lo: np.ndarray,
+def _primal_infeasible(a_off: np.ndarray, bt_t: np.ndarray, c: np.ndarray, n_legs: np.ndarray, legs: np.ndarray,
+                       mu: float, force_lo: np.ndarray, force_hi: np.ndarray, tau_max: float, mom_lo: np.ndarray,
                        mom_hi: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, d_x: np.ndarray,
-                       d_u: np.ndarray, active: np.ndarray, dy_f: np.ndarray, dy_t: np.ndarray, dy_m: np.ndarray,
+                       du: np.ndarray, n_in: np.ndarray, dy_f: np.ndarray, dy_t: np.ndarray, dy_m: np.ndarray,
                        d_costate: np.ndarray, eps_pinf: float, at_x: np.ndarray, at_u: np.ndarray) -> bool:
     """OSQP's certificate on the last dual step δy (rows) and δν (dynamics, y_D = −ν), equilibrated:
     ‖D Aᵀ δy‖ ≤ ε ‖E⁻¹ δy‖ and uᵀ δy₊ + lᵀ δy₋ < −ε ‖E⁻¹ δy‖ (the cost scale c cancels)."""
-    n, nx = c.shape
+    n = c.shape[0]
     n_w = dy_t.shape[1]
     norm_dy = support = 0.0
     for k in range(n):
-        for leg in range(N_LEGS):
-            if not contact[k, leg]:
-                continue
+        for s in range(n_legs[k]):
+            leg = legs[k, s]
             for j in range(ROWS_PER_FOOT):
                 dy = _recession_dy(dy_f[k, leg, j], force_lo[j], force_hi[j])
                 dy_f[k, leg, j] = dy
@@ -759,21 +796,87 @@ def _primal_infeasible(a_off: np.ndarray, g_rows: np.ndarray, g_vals: np.ndarray
         for wh in range(n_w):
             norm_dy = max(norm_dy, abs(dy_t[k, wh]) / e_t[k, wh], abs(dy_m[k, wh]) / e_m[k, wh])
             support += _support(dy_t[k, wh], -tau_max, tau_max) + _support(dy_m[k, wh], mom_lo[k, wh], mom_hi[k, wh])
-        for i in range(nx):
+        for i in range(NXP):
             norm_dy = max(norm_dy, abs(d_costate[k, i]))
             support -= c[k, i] * d_costate[k, i]
     if norm_dy < 1e-30 or support >= -eps_pinf * norm_dy:
         return False
-    _dual_product(A_OFF_ROWS, A_OFF_COLS, a_off, g_rows, g_vals, contact, mu, dy_f, dy_t, dy_m, d_costate, at_x,
-                  at_u)
+    _dual_product(a_off, bt_t, n_legs, legs, mu, dy_f, dy_t, dy_m, d_costate, at_x, at_u)
     for k in range(n):
-        for i in range(nx):
+        for i in range(NXP):  # the padding's entries are 0
             if d_x[k, i] * abs(at_x[k, i]) > eps_pinf * norm_dy:
                 return False
-        for j in range(at_u.shape[1]):
-            if active[k, j] and d_u[k, j] * abs(at_u[k, j]) > eps_pinf * norm_dy:
+        for a in range(n_in[k]):
+            if du[k, a] * abs(at_u[k, a]) > eps_pinf * norm_dy:
                 return False
     return True
+
+
+@njit
+def structured_tick(x0: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: np.ndarray, ref_rpy_rad: np.ndarray,
+                    ref_com_world_m: np.ndarray, ref_ang_vel_world: np.ndarray, ref_lin_vel_world: np.ndarray,
+                    roll_offset_rad: float, model_f: np.ndarray, q_weights: np.ndarray, r_diag: np.ndarray,
+                    force_lo: np.ndarray, force_hi: np.ndarray, momentum_max_nms: np.ndarray, d_x: np.ndarray,
+                    d_u: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, settings_f: np.ndarray,
+                    settings_i: np.ndarray, it: np.ndarray, good: np.ndarray, wx: np.ndarray, wu: np.ndarray,
+                    wm: np.ndarray, wb: np.ndarray, wt: np.ndarray, wf: np.ndarray, ww: np.ndarray,
+                    a_off: np.ndarray, ints: np.ndarray, info: np.ndarray, forces_out: np.ndarray,
+                    wheel_torque_out: np.ndarray, states_out: np.ndarray) -> int:
+    """A whole MPC tick of `convex_mpc` for this solver, in one call: x^ref (`reference_states`), the local
+    frame's origin (x_0's yaw and horizontal CoM), linear cost q = Q (origin − x^ref), momentum bounds
+    |ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max), step k linearized at the yaw of x_k (ψ_0 measured, then
+    x^ref), the solve, and on SOLVED the plan (forces within the cone, torques within ±τ_max, states in the
+    world frame). Returns the status (NON_FINITE_INPUT: nothing solved).
+
+    model_f = [dt, mass, gravity, μ, τ_max, f_z min, f_z max, cost scale, I_B⁻¹ (9, row-major),
+    wheel axes (3 n_w, row-major)]; the workspace as in `admm_solve`.
+    """
+    n = contact.shape[0]
+    nx = x0.shape[0]
+    nu = r_diag.shape[0]
+    n_w = nu - N_FORCES
+    dt_s, mass_kg, gravity, mu, tau_max = model_f[0], model_f[1], model_f[2], model_f[3], model_f[4]
+    fz_min, fz_max, cost_scale = model_f[5], model_f[6], model_f[7]
+    inertia_inv = model_f[8:17].reshape((3, 3))
+    axes = model_f[17:17 + 3 * n_w].reshape((n_w, 3))
+    x_ref = states_out  # x^ref first, the plan's states once solved
+    reference_states(ref_rpy_rad, ref_com_world_m, ref_ang_vel_world, ref_lin_vel_world, x0[2], roll_offset_rad,
+                     x_ref)
+    if not (np.isfinite(x0).all() and np.isfinite(feet_rel_com_world_m).all() and np.isfinite(x_ref).all()):
+        return NON_FINITE_INPUT
+    origin = np.zeros(nx)
+    origin[2:5] = x0[2:5]
+    x0_local = x0 - origin
+    yaw = np.empty(n)
+    yaw[0] = x0[2]
+    for k in range(1, n):
+        yaw[k] = x_ref[k - 1, 2]
+    q_x, mom_lo, mom_hi = wx[X_QX], ww[W_LO], ww[W_HI]
+    for k in range(n):
+        for j in range(NXP):
+            q_x[k, j] = (origin[j] - x_ref[k, j]) * q_weights[j] if j < nx else 0.0
+        for wh in range(n_w):
+            bound = max(momentum_max_nms[wh], abs(x0[N_BASE + wh]) - (k + 1) * dt_s * tau_max)
+            mom_lo[k, wh], mom_hi[k, wh] = -bound, bound
+    stage_model(yaw, feet_rel_com_world_m, contact, dt_s, inertia_inv, axes, mass_kg, gravity, x0_local, a_off,
+                wb[B_BT], wt[T_BT], wx[X_C], ints)
+    status = admm_solve(q_weights, r_diag, force_lo, force_hi, mu, tau_max, d_x, d_u, e_f, e_t, e_m, cost_scale,
+                        settings_f, settings_i, it, good, wx, wu, wm, wb, wt, wf, ww, a_off, ints, info)
+    if status != SOLVED:
+        return status
+    u_full = it[n * NXP:n * NXP + n * nu].reshape((n, nu))
+    for k in range(n):
+        for j in range(nx):
+            states_out[k, j] = it[k * NXP + j] + origin[j]
+        for leg in range(N_LEGS):  # within the cone and the normal-force box (0 on swing feet)
+            fz = _clip(u_full[k, 3 * leg + 2], fz_min, fz_max) if contact[k, leg] else 0.0
+            limit = mu * fz
+            forces_out[k, leg, 0] = _clip(u_full[k, 3 * leg], -limit, limit)
+            forces_out[k, leg, 1] = _clip(u_full[k, 3 * leg + 1], -limit, limit)
+            forces_out[k, leg, 2] = fz
+        for wh in range(n_w):
+            wheel_torque_out[k, wh] = _clip(u_full[k, N_FORCES + wh], -tau_max, tau_max)
+    return SOLVED
 
 
 class RiccatiAdmm:
@@ -781,30 +884,35 @@ class RiccatiAdmm:
 
     Built once per MPC with its model constants, weights, limits and OSQP's equilibration of the same QP
     (d_x (N, nx), d_u (N, nu) variable scaling, e_f (N, 4, 5), e_t and e_m (N, n_w) row scaling, cost scale).
+    The MPC asks `tick`; its ticks are 2 ms apart at 500 Hz, a small part of a 25 ms step, so the previous
+    iterate is the warm start as it stands (not shifted by a step).
     """
 
     def __init__(self, *, horizon: int, dt_s: float, mass_kg: float, inertia_base_kgm2: np.ndarray,
                  wheel_axes_in_base: np.ndarray, gravity_m_s2: float, q_weights: np.ndarray, r_diag: np.ndarray,
-                 mu: float, force_lo: np.ndarray, force_hi: np.ndarray, torque_max_nm: float, d_x: np.ndarray,
-                 d_u: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, cost_scale: float,
+                 mu: float, force_lo: np.ndarray, force_hi: np.ndarray, fz_min_n: float, fz_max_n: float,
+                 torque_max_nm: float, momentum_max_nms: np.ndarray, d_x: np.ndarray, d_u: np.ndarray,
+                 e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, cost_scale: float,
                  settings: AdmmSettings = AdmmSettings()) -> None:
         n, n_w = horizon, len(wheel_axes_in_base)
         nx, nu = N_BASE + n_w, N_FORCES + n_w
+        if nx > NXP:
+            raise ValueError(f"riccati_admm takes at most {NXP - N_BASE} wheels, got {n_w}")
         self.settings = settings
-        self._dt_s, self._mass_kg, self._gravity_m_s2 = float(dt_s), float(mass_kg), float(gravity_m_s2)
-        self._inertia_inv = np.linalg.inv(inertia_base_kgm2)
         self._axes = np.ascontiguousarray(wheel_axes_in_base, float).reshape(n_w, 3)
+        self._model_f = np.concatenate([[dt_s, mass_kg, gravity_m_s2, mu, torque_max_nm, fz_min_n, fz_max_n,
+                                         cost_scale], np.linalg.inv(inertia_base_kgm2).ravel(), self._axes.ravel()])
         self._q_weights, self._r_diag = np.asarray(q_weights, float), np.asarray(r_diag, float)
         self._force_lo, self._force_hi = np.asarray(force_lo, float), np.asarray(force_hi, float)
-        self._mu, self._torque_max = float(mu), float(torque_max_nm)
-        self._d_x, self._d_u = np.ascontiguousarray(d_x, float), np.ascontiguousarray(d_u, float)
+        self._momentum_max = np.asarray(momentum_max_nms, float).reshape(n_w)
+        self._d_x = np.ones((n, NXP))
+        self._d_x[:, :nx] = d_x
+        self._d_u = np.ascontiguousarray(d_u, float)
         self._e_f, self._e_t, self._e_m = (np.ascontiguousarray(a, float) for a in (e_f, e_t, e_m))
-        self._cost_scale = float(cost_scale)
         self._settings_f, self._settings_i = settings.packed()
-        self._a_off, self._c = np.empty((n, len(A_OFF_ROWS))), np.empty((n, nx))
-        self._g_rows, self._g_vals = input_rows(n_w), np.empty((n, nu, G_PER_COLUMN))
-        self._it, self._good = np.empty(iterate_size(n, nx, nu, n_w)), np.empty(iterate_size(n, nx, nu, n_w))
-        self._n_z = n * (nx + nu)
+        self._it, self._good = np.empty(iterate_size(n, nu, n_w)), np.empty(iterate_size(n, nu, n_w))
+        self.work = Workspace.zeros(n, n_w)
+        self._n, self._nx, self._nu = n, nx, nu
         self.info = np.zeros(4)  # iterations, primal and dual residual, ρ
         self.reset()
 
@@ -814,15 +922,35 @@ class RiccatiAdmm:
         self._it[-1] = self.settings.rho
         self._good[:] = self._it
 
+    def tick(self, x0: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: np.ndarray, ref_rpy_rad: np.ndarray,
+             ref_com_world_m: np.ndarray, ref_ang_vel_world: np.ndarray, ref_lin_vel_world: np.ndarray,
+             roll_offset_rad: float, forces_out: np.ndarray, wheel_torque_out: np.ndarray,
+             states_out: np.ndarray) -> int:
+        """`structured_tick` on this MPC's constants: the status; on SOLVED the plan in the three outputs."""
+        wk = self.work
+        return structured_tick(x0, feet_rel_com_world_m, contact, ref_rpy_rad, ref_com_world_m, ref_ang_vel_world,
+                               ref_lin_vel_world, roll_offset_rad, self._model_f, self._q_weights, self._r_diag,
+                               self._force_lo, self._force_hi, self._momentum_max, self._d_x, self._d_u, self._e_f,
+                               self._e_t, self._e_m, self._settings_f, self._settings_i, self._it, self._good, wk.x,
+                               wk.u, wk.m, wk.b, wk.t, wk.f, wk.w, wk.a_off, wk.ints, self.info, forces_out,
+                               wheel_torque_out, states_out)
+
     def solve(self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, x0_local: np.ndarray, q_x: np.ndarray,
-              contact: np.ndarray, momentum_lo: np.ndarray, momentum_hi: np.ndarray) -> tuple[int, np.ndarray]:
-        """Linearize at yaw_rad (N,) and feet (N, 4, 3), solve from the warm start: (status, z) with
-        z = [X (N·nx), U (N·nu)] a view of the iterate (valid until the next solve; the last accepted one
-        if the status is not SOLVED). q_x (N, nx): linear state cost; momentum bounds (N, n_w)."""
-        stage_dynamics(yaw_rad, feet_rel_com_world_m, self._dt_s, self._inertia_inv, self._axes, self._mass_kg,
-                       self._gravity_m_s2, x0_local, self._a_off, self._g_vals, self._c)
-        status = admm_solve(self._a_off, self._g_rows, self._g_vals, self._c, q_x, self._q_weights, self._r_diag,
-                            contact, self._force_lo, self._force_hi, self._mu, self._torque_max, momentum_lo,
-                            momentum_hi, self._d_x, self._d_u, self._e_f, self._e_t, self._e_m, self._cost_scale,
-                            self._settings_f, self._settings_i, self._it, self._good, self.info)
-        return status, self._it[: self._n_z]
+              contact: np.ndarray, momentum_lo: np.ndarray, momentum_hi: np.ndarray) -> tuple[int, np.ndarray,
+                                                                                              np.ndarray]:
+        """The QP at given linearization yaws (N,), feet (N, 4, 3), local x_0, linear state cost q_x (N, nx) and
+        momentum bounds (N, n_w), from the warm start: (status, X (N, nx), U (N, nu)), views of the iterate
+        (the last accepted one if the status is not SOLVED), valid until the next solve."""
+        n, nx, nu, wk, mf = self._n, self._nx, self._nu, self.work, self._model_f
+        stage_model(yaw_rad, feet_rel_com_world_m, contact, mf[0], mf[8:17].reshape(3, 3), self._axes, mf[1], mf[2],
+                    x0_local, wk.a_off, wk.b[B_BT], wk.t[T_BT], wk.x[X_C], wk.ints)
+        wk.x[X_QX] = 0.0
+        wk.x[X_QX, :, :nx] = q_x
+        wk.w[W_LO], wk.w[W_HI] = momentum_lo, momentum_hi
+        status = admm_solve(self._q_weights, self._r_diag, self._force_lo, self._force_hi, mf[3], mf[4], self._d_x,
+                            self._d_u, self._e_f, self._e_t, self._e_m, mf[7], self._settings_f, self._settings_i,
+                            self._it, self._good, wk.x, wk.u, wk.m, wk.b, wk.t, wk.f, wk.w, wk.a_off, wk.ints,
+                            self.info)
+        x = self._it[: n * NXP].reshape(n, NXP)[:, :nx]
+        u = self._it[n * NXP: n * NXP + n * nu].reshape(n, nu)
+        return status, x, u

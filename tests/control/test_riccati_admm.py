@@ -48,65 +48,71 @@ def _a_matrices(a_off: np.ndarray, nx: int, scale: float = 1.0) -> np.ndarray:
     return a
 
 
-def _g_matrices(g_rows: np.ndarray, g_vals: np.ndarray, nx: int) -> np.ndarray:
-    g = np.zeros((len(g_vals), nx, g_rows.shape[0]))
-    for j in range(g_rows.shape[0]):
-        for t in range(g_rows.shape[1]):
-            g[:, g_rows[j, t], j] += g_vals[:, j, t]
-    return g
-
-
 @pytest.mark.parametrize("n_wheels", [0, 2, 3])
 def test_stage_dynamics_are_the_numpy_zoh_model(n_wheels):
-    """A_k = I + N_k, B_k = (I + N_k/2) G_k and c_k (c_0 with A_0 x_0) equal `SrbModel.discrete` at random
-    yaw, feet and wheel axes."""
+    """A_k = I + N_k, the compact B_k columns (stance feet's forces in leg order, then the wheel torques) and
+    c_k (c_0 with A_0 x_0) equal `SrbModel.discrete` at random yaw, feet, wheel axes and gait."""
     rng = np.random.default_rng(11)
     axes = rng.normal(size=(n_wheels, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     inertia = np.diag([0.11, 0.35, 0.4]) + 0.01 * np.ones((3, 3))
     model = srb.SrbModel(17.0, inertia, axes)
-    nx, nu = model.nx, model.nu
+    nx = model.nx
     yaw, feet, x0 = rng.uniform(-np.pi, np.pi, N), rng.uniform(-0.4, 0.4, (N, 4, 3)), rng.normal(size=nx)
-    a_off, g_vals, c = np.empty((N, 8)), np.empty((N, nu, ra.G_PER_COLUMN)), np.empty((N, nx))
-    ra.stage_dynamics(yaw, feet, 0.025, np.linalg.inv(inertia), axes.reshape(n_wheels, 3), 17.0, 9.81, x0, a_off,
-                      g_vals, c)
+    contact = rng.uniform(size=(N, 4)) < 0.6
+    contact[0] = True
+    work = ra.Workspace.zeros(N, n_wheels)
+    bt, bt_t, c = work.b[ra.B_BT], work.t[ra.T_BT], work.x[ra.X_C]
+    ra.stage_model(yaw, feet, contact, 0.025, np.linalg.inv(inertia), axes.reshape(n_wheels, 3), 17.0, 9.81, x0,
+                   work.a_off, bt, bt_t, c, work.ints)
+    idx, n_in, legs, n_legs = work.index_views()
     ad, bd, cd = model.discrete(yaw, feet, 0.025)
-    np.testing.assert_allclose(_a_matrices(a_off, nx), ad, rtol=0, atol=1e-15)
-    b = _a_matrices(a_off, nx, 0.5) @ _g_matrices(ra.input_rows(n_wheels), g_vals, nx)
-    np.testing.assert_allclose(b, bd, rtol=1e-12, atol=1e-16)
+    np.testing.assert_allclose(_a_matrices(work.a_off, nx), ad, rtol=0, atol=1e-15)
+    for k in range(N):
+        stance = np.flatnonzero(contact[k])
+        np.testing.assert_array_equal(legs[k, :n_legs[k]], stance)
+        expected_idx = np.r_[(3 * stance[:, None] + np.arange(3)).ravel(), 12 + np.arange(n_wheels)]
+        np.testing.assert_array_equal(idx[k, :n_in[k]], expected_idx)
+        np.testing.assert_allclose(bt[k, :n_in[k], :nx], bd[k][:, expected_idx].T, rtol=1e-12, atol=1e-16)
+        assert not bt[k, n_in[k]:].any() and not bt[k, :, nx:].any()
+        np.testing.assert_array_equal(bt_t[k], bt[k].T)
     expected_c = cd.copy()
     expected_c[0] += ad[0] @ x0
-    np.testing.assert_allclose(c, expected_c, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(c[:, :nx], expected_c, rtol=1e-12, atol=1e-15)
+    assert not c[:, nx:].any()
 
 
 def test_riccati_recursion_equals_a_dense_kkt_solve():
-    """Random stage LQR (time-varying A = I + N, B = (I + N/2) G, dense PD input weights, some inputs inactive
-    per step): X, U and the costates ν (ν = −λ of the dense KKT [[H, Dᵀ], [D, 0]] with D w = c) agree."""
+    """Random stage LQR (time-varying A = I + N, dense random input columns of B, dense PD input weights, 0 to
+    MU inputs per step): X, U and the costates ν (ν = −λ of the dense KKT [[H, Dᵀ], [D, 0]] with D w = c)
+    agree."""
     rng = np.random.default_rng(4)
-    n, n_w = 7, 2
-    nx, nu = 12 + n_w, 12 + n_w
+    n, nx = 7, 14
     a_off = rng.normal(0.0, 0.2, (n, 8))
-    g_rows, g_vals = ra.input_rows(n_w), rng.normal(0.0, 0.2, (n, nu, ra.G_PER_COLUMN))
-    c, q_diag = rng.normal(size=(n, nx)), rng.uniform(0.1, 3.0, (n, nx))
-    active = rng.uniform(size=(n, nu)) < 0.6
-    active[2] = False  # a step without inputs (flight, no wheels)
-    m = rng.normal(size=(n, nu, nu))
-    r_mat = m @ np.swapaxes(m, 1, 2) + 0.1 * np.eye(nu)
-    chol, gain, pc = np.zeros((n, nu, nu)), np.zeros((n, nu, nx)), np.zeros((n, nx))
-    idx, n_in = np.zeros((n, nu), np.intp), np.zeros(n, np.intp)
-    assert ra.factorize(ra.A_OFF_ROWS, ra.A_OFF_COLS, a_off, g_rows, g_vals, c, q_diag, r_mat, active, chol, gain,
-                        pc, idx, n_in)
-    q_lin, r_lin = rng.normal(size=(n, nx)), rng.normal(size=(n, nu))
-    w, x, u, costate = np.zeros((n, nu)), np.zeros((n, nx)), np.zeros((n, nu)), np.zeros((n, nx))
-    ra.riccati_solve(ra.A_OFF_ROWS, ra.A_OFF_COLS, a_off, g_rows, g_vals, c, q_diag, q_lin, r_lin, chol, gain, pc,
-                     idx, n_in, w, x, u, costate)
+    n_in = np.array([5, 14, 0, 8, 16, 3, 11], dtype=np.intp)  # a step without inputs (flight, no wheels)
+    bt = np.zeros((n, ra.MU, ra.NXP))
+    for k in range(n):
+        bt[k, :n_in[k], :nx] = rng.normal(0.0, 0.2, (n_in[k], nx))
+    bt_t = np.ascontiguousarray(np.swapaxes(bt, 1, 2))
+    c = np.zeros((n, ra.NXP))
+    c[:, :nx] = rng.normal(size=(n, nx))
+    q_diag = np.zeros((n, ra.NXP))
+    q_diag[:, :nx] = rng.uniform(0.1, 3.0, (n, nx))
+    m = rng.normal(size=(n, ra.MU, ra.MU))
+    r_mat = m @ np.swapaxes(m, 1, 2) + 0.1 * np.eye(ra.MU)
+    chol, gain = np.zeros((n, ra.MU, ra.MU)), np.zeros((n, ra.MU, ra.NXP))
+    gain_t, pc = np.zeros((n, ra.NXP, ra.MU)), np.zeros((n, ra.NXP))
+    assert ra.factorize(a_off, bt, bt_t, n_in, c, q_diag, r_mat, chol, gain, gain_t, pc)
+    q_lin, r_lin = np.zeros((n, ra.NXP)), rng.normal(size=(n, ra.MU))
+    q_lin[:, :nx] = rng.normal(size=(n, nx))
+    w, x, u, costate = np.zeros((n, ra.MU)), np.zeros((n, ra.NXP)), np.zeros((n, ra.MU)), np.zeros((n, ra.NXP))
+    ra.riccati_solve(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, chol, gain, gain_t, pc, w, x, u, costate)
 
     a = _a_matrices(a_off, nx)
-    b = _a_matrices(a_off, nx, 0.5) @ _g_matrices(g_rows, g_vals, nx)
-    cols = [(k, j) for k in range(n) for j in range(nu) if active[k, j]]
+    cols = [(k, j) for k in range(n) for j in range(n_in[k])]
     n_x, n_v = n * nx, n * nx + len(cols)
     hess, grad = np.zeros((n_v, n_v)), np.zeros(n_v)
-    hess[:n_x, :n_x], grad[:n_x] = np.diag(q_diag.ravel()), q_lin.ravel()
+    hess[:n_x, :n_x], grad[:n_x] = np.diag(q_diag[:, :nx].ravel()), q_lin[:, :nx].ravel()
     dyn = np.zeros((n_x, n_v))
     for k in range(n):
         dyn[k * nx:(k + 1) * nx, k * nx:(k + 1) * nx] = np.eye(nx)
@@ -114,17 +120,17 @@ def test_riccati_recursion_equals_a_dense_kkt_solve():
             dyn[k * nx:(k + 1) * nx, (k - 1) * nx:k * nx] = -a[k]
     for i, (k, j) in enumerate(cols):
         grad[n_x + i] = r_lin[k, j]
-        dyn[k * nx:(k + 1) * nx, n_x + i] = -b[k, :, j]
+        dyn[k * nx:(k + 1) * nx, n_x + i] = -bt[k, j, :nx]
         for e, (k2, j2) in enumerate(cols):
             if k2 == k:
                 hess[n_x + i, n_x + e] = r_mat[k, j, j2]
     kkt = np.block([[hess, dyn.T], [dyn, np.zeros((n_x, n_x))]])
-    sol = np.linalg.solve(kkt, np.r_[-grad, c.ravel()])
-    np.testing.assert_allclose(x.ravel(), sol[:n_x], rtol=0, atol=1e-10 * np.abs(sol[:n_x]).max())
+    sol = np.linalg.solve(kkt, np.r_[-grad, c[:, :nx].ravel()])
+    np.testing.assert_allclose(x[:, :nx].ravel(), sol[:n_x], rtol=0, atol=1e-10 * np.abs(sol[:n_x]).max())
     np.testing.assert_allclose([u[k, j] for k, j in cols], sol[n_x:n_v], rtol=0,
                                atol=1e-10 * np.abs(sol[n_x:n_v]).max())
-    assert not u[~active].any()
-    np.testing.assert_allclose(costate.ravel(), -sol[n_v:], rtol=0, atol=1e-10 * np.abs(sol[n_v:]).max())
+    assert not any(u[k, n_in[k]:].any() for k in range(n)) and not x[:, nx:].any()
+    np.testing.assert_allclose(costate[:, :nx].ravel(), -sol[n_v:], rtol=0, atol=1e-10 * np.abs(sol[n_v:]).max())
 
 
 def _random_problem(seed: int, wheels: bool, saturated: bool):
@@ -203,12 +209,12 @@ def test_an_unreachable_momentum_bound_is_detected_as_primal_infeasible():
     q_x = np.zeros((N, mpc.cfg.nx))
     hi = np.full((N, 2), 3.0)
     hi[0, 0] = 0.5
-    status, _ = admm.solve(yaw, feet, x0, q_x, inp.contact_schedule, -hi, hi)
+    status, _, _ = admm.solve(yaw, feet, x0, q_x, inp.contact_schedule, -hi, hi)
     assert status == ra.PRIMAL_INFEASIBLE
     hi[0, 0] = 1.9
-    status, z = admm.solve(yaw, feet, x0, q_x, inp.contact_schedule, -hi, hi)
+    status, x, _ = admm.solve(yaw, feet, x0, q_x, inp.contact_schedule, -hi, hi)
     assert status == ra.SOLVED
-    rho_1 = z[srb.N_BASE_STATES]
+    rho_1 = x[0, srb.N_BASE_STATES]
     assert 1.875 - 1e-3 <= rho_1 <= 1.9 + 1e-3
 
 
