@@ -27,7 +27,7 @@ recursion; a tick it does not solve goes to OSQP, and only if OSQP fails too to 
 """
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import osqp
@@ -392,7 +392,7 @@ class ConvexMpc:
             d_x=d[: lay.n_state_vars].reshape(n, nx), d_u=d[lay.n_state_vars :].reshape(n, cfg.nu),
             e_f=e[lay.force_row0 : lay.torque_row0].reshape(n, srb.N_LEGS, kernels.ROWS_PER_FOOT),
             e_t=e[lay.torque_row0 : lay.momentum_row0].reshape(n, n_w), e_m=e[lay.momentum_row0 :].reshape(n, n_w),
-            cost_scale=qp.cost_scale, settings=settings)
+            cost_scale=qp.cost_scale, k_phi_rad_per_nms=cfg.k_phi_rad_per_nms, settings=settings)
 
     def _warm_up(self) -> None:
         """Load the compiled kernels (`quadcal.jit`) and run OSQP once, on a standing robot, so that the first
@@ -420,26 +420,38 @@ class ConvexMpc:
 
     def solve(self, inp: MpcInput) -> MpcResult:
         """One MPC tick: update the QP values, warm-start, solve; fall back on failure."""
+        if self._structured is not None:
+            return self._structured_tick(self._structured, inp)
         cfg = self.cfg
         t0 = time.perf_counter()
         x0 = np.concatenate([inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s,
                              np.reshape(inp.wheel_momentum_nms, cfg.n_wheels)])
         contact = np.asarray(inp.contact_schedule, bool)
-        feet = np.asarray(inp.feet_rel_com_world_m, float)
-        if feet.ndim == 2:
-            feet = np.ascontiguousarray(np.broadcast_to(feet, (cfg.horizon,) + feet.shape))
-        roll_offset = (cfg.k_phi_rad_per_nms * float(self._roll_axis_components @ x0[srb.N_BASE_STATES :])
-                       if cfg.wheel is not None else 0.0)
-        refs = tuple(np.asarray(r, float) for r in (inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world,
-                                                    inp.ref_lin_vel_world))
-        if self._structured is not None:
-            return self._structured_tick(self._structured, x0, feet, contact, refs, roll_offset, t0)
-        if not self._tick_values(x0, feet, contact, refs, roll_offset):
+        feet = self._feet_over_horizon(inp)
+        refs = self._refs(inp)
+        if not self._tick_values(x0, feet, contact, refs, self._roll_offset(x0)):
             return self._fallback(contact, x0, "non-finite input", 1e3 * (time.perf_counter() - t0), 0.0)
         accepted = self._qp.update(self._q, self._l, self._u, self._dynamic)
         t1 = time.perf_counter()
         status, z = self._qp.solve() if accepted else ("update rejected", None)
         return self._osqp_result(contact, x0, status, z, 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1))
+
+    def _feet_over_horizon(self, inp: MpcInput) -> np.ndarray:
+        feet = np.asarray(inp.feet_rel_com_world_m, float)
+        if feet.ndim == 2:
+            feet = np.ascontiguousarray(np.broadcast_to(feet, (self.cfg.horizon,) + feet.shape))
+        return feet
+
+    @staticmethod
+    def _refs(inp: MpcInput) -> tuple[np.ndarray, ...]:
+        return tuple(np.asarray(r, float) for r in (inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world,
+                                                    inp.ref_lin_vel_world))
+
+    def _roll_offset(self, x0: np.ndarray) -> float:
+        """Eq. 2.19's K_φ ρ_x (0 without wheels)."""
+        if self.cfg.wheel is None:
+            return 0.0
+        return self.cfg.k_phi_rad_per_nms * float(self._roll_axis_components @ x0[srb.N_BASE_STATES :])
 
     def _tick_values(self, x0: np.ndarray, feet: np.ndarray, contact: np.ndarray, refs: tuple[np.ndarray, ...],
                      roll_offset: float) -> bool:
@@ -466,23 +478,34 @@ class ConvexMpc:
         self._plan = plan
         return _result(plan, contact[0], status, False, build_ms, solve_ms)
 
-    def _structured_tick(self, solver: riccati_admm.RiccatiAdmm, x0: np.ndarray, feet: np.ndarray,
-                         contact: np.ndarray, refs: tuple[np.ndarray, ...], roll_offset: float,
-                         t0: float) -> MpcResult:
-        """The Riccati ADMM's tick (`riccati_admm.structured_tick`); a tick it does not solve goes to OSQP."""
+    def _structured_tick(self, solver: riccati_admm.RiccatiAdmm, inp: MpcInput) -> MpcResult:
+        """The Riccati ADMM's tick (`riccati_admm.structured_tick`, inputs as they come when they are float64
+        arrays); a tick it does not solve goes to OSQP."""
+        t0 = time.perf_counter()
         cfg = self.cfg
         n = cfg.horizon
+        if not all(type(v) is np.ndarray and v.dtype == np.float64 for v in (
+                inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s, inp.wheel_momentum_nms,
+                inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world, inp.ref_lin_vel_world)):
+            inp = MpcInput(*(np.asarray(getattr(inp, f.name), bool if f.name == "contact_schedule" else float)
+                             for f in fields(MpcInput)))
+        elif inp.contact_schedule.dtype != np.bool_:
+            inp = replace(inp, contact_schedule=np.asarray(inp.contact_schedule, bool))
+        feet = self._feet_over_horizon(inp)
         plan = _Plan(np.empty((n, srb.N_LEGS, 3)), np.empty((n, cfg.n_wheels)), np.empty((n, cfg.nx)))
+        x0, first = np.empty(cfg.nx), np.empty((srb.N_LEGS, 3))
         t1 = time.perf_counter()
-        code = solver.tick(x0, feet, contact, *refs, roll_offset, plan.forces, plan.wheel_torque, plan.states)
+        code = solver.tick(inp, feet, x0, plan.forces, plan.wheel_torque, plan.states, first)
         t2 = time.perf_counter()
+        contact = inp.contact_schedule
         if code == riccati_admm.SOLVED:
             self._plan = plan
-            return _result(plan, contact[0], "solved", False, 1e3 * (t1 - t0), 1e3 * (t2 - t1))
+            return MpcResult(first, plan.wheel_torque[0].copy(), "solved", False, 1e3 * (t1 - t0), 1e3 * (t2 - t1),
+                             plan.forces, plan.states, plan.wheel_torque)
         if code == riccati_admm.NON_FINITE_INPUT:
             return self._fallback(contact, x0, "non-finite input", 1e3 * (t1 - t0), 1e3 * (t2 - t1))
         self.osqp_fallbacks += 1
-        if not self._tick_values(x0, feet, contact, refs, roll_offset):
+        if not self._tick_values(x0, feet, contact, self._refs(inp), self._roll_offset(x0)):
             return self._fallback(contact, x0, "non-finite input", 1e3 * (t1 - t0), 1e3 * (t2 - t1))
         status, z = self._solve_osqp()
         why = f"{status} (osqp after riccati_admm: {riccati_admm.STATUS_TEXT[code]})"

@@ -35,8 +35,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from quadcal.control.mpc_kernels import reference_states
 from quadcal.jit import njit
+
+if TYPE_CHECKING:
+    from quadcal.control.convex_mpc import MpcInput
 
 ROWS_PER_FOOT = 5
 N_LEGS = 4
@@ -64,8 +69,9 @@ class AdmmSettings:
     are still about 0.2 N off; a small relative part keeps the first-step force error within OSQP's at eps 1e-3.
     Chosen on benchmarks/mpc_tick.py's recorded trot, with and without wheels, as the fewest iterations whose
     error stays within OSQP's at eps 1e-3 at the median and p99 (ρ 0.04 needs fewer than OSQP's 0.07 here);
-    the benchmark's other recorded sequences check it. adaptive_rho_interval: OSQP 1.x's
-    default (25 moved ρ at contact changes to values that slowed the following ticks).
+    the benchmark's other recorded sequences check it. adaptive_rho_interval: OSQP 1.x's default; ρ adapts
+    within a tick only, every tick starting again at `rho` (carried over, a ρ adapted while the roll wheel
+    saturated on the recorded impulse slowed the following ticks to 100-250 iterations, and some failed).
     """
 
     eps_abs: float = 1e-3
@@ -85,21 +91,21 @@ class AdmmSettings:
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
         """(floats, ints) in the order `admm_solve` reads them."""
         return (np.array([self.eps_abs, self.eps_rel, self.eps_prim_inf, self.sigma, self.alpha, self.rho_min,
-                          self.rho_max, self.rho_eq_scale, self.adaptive_rho_tolerance]),
+                          self.rho_max, self.rho_eq_scale, self.adaptive_rho_tolerance, self.rho]),
                 np.array([self.max_iter, self.check_termination, self.adaptive_rho_interval], dtype=np.intp))
 
 
 def iterate_size(n: int, nu: int, n_w: int) -> int:
     """Length of the flat iterate: [X (N·NXP), U (N·nu, full layout), z and y of the force rows (2 · N·20), of
-    the torque rows (2 · N·n_w), of the momentum rows (2 · N·n_w), ν (N·NXP), ρ (1)]."""
-    return n * NXP + n * nu + 2 * n * N_LEGS * ROWS_PER_FOOT + 4 * n * n_w + n * NXP + 1
+    the torque rows (2 · N·n_w), of the momentum rows (2 · N·n_w), ν (N·NXP), its gait (N·4, 1 in stance)]."""
+    return n * NXP + n * nu + 2 * n * N_LEGS * ROWS_PER_FOOT + 4 * n * n_w + n * NXP + n * N_LEGS
 
 
 # The workspace: stacks of same-shaped arrays, each entry named by its index.
 X_C, X_QX, X_QDIAG, X_PC, X_SIGX, X_QLIN, X_XT, X_NUT, X_DNU, X_ATX, N_X_WORK = range(11)  # (N, NXP)
 U_SIGU, U_DU, U_RLIN, U_UT, U_U, U_ATU, U_W, N_U_WORK = range(8)  # (N, MU), compact inputs
-M_R, M_CHOL, N_M_WORK = range(3)  # (N, MU, MU)
-B_BT, B_GAIN, N_B_WORK = range(3)  # (N, MU, NXP): Bᵀ and Y rows
+M_R, M_HINV, N_M_WORK = range(3)  # (N, MU, MU)
+B_BT, B_GAIN, N_B_WORK = range(3)  # (N, MU, NXP): Bᵀ and K rows
 T_BT, T_GAIN, N_T_WORK = range(3)  # (N, NXP, MU): their transposes
 F_RHO, F_DY, N_F_WORK = range(3)  # (N, 4, 5) per foot row
 W_RHOT, W_RHOM, W_DYT, W_DYM, W_LO, W_HI, N_W_WORK = range(7)  # (N, n_w) per wheel row, momentum bounds
@@ -233,26 +239,30 @@ def stage_model(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: 
 
 @njit
 def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
-              q_diag: np.ndarray, r_mat: np.ndarray, chol: np.ndarray, gain: np.ndarray, gain_t: np.ndarray,
+              q_diag: np.ndarray, r_mat: np.ndarray, h_inv: np.ndarray, gain: np.ndarray, gain_t: np.ndarray,
               pc: np.ndarray) -> bool:
     """Backward Riccati recursion of  min Σ ½ X_kᵀ diag(q_diag_k) X_k + ½ U_kᵀ r_mat_k U_k  s.t. the dynamics
     (compact inputs, `stage_model`; r_mat's leading n_in × n_in block); False if some H_k is not positive
     definite.
 
-    P_{N−1} = Q_{N−1};  H_k = R_k + B_kᵀ P_k B_k = L_k L_kᵀ,  Y_k = L_k⁻¹ B_kᵀ P_k A_k,
-    P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − Y_kᵀ Y_k.  P is symmetric, so Bᵀ P is formed from P's rows; A_k = I + N_k
-    enters through N_k's 8 entries, in place. Out: chol (L_k, lower triangle of the leading block), gain (Y_k,
-    k ≥ 1; rows from n_in[k] on 0) and gain_t (its transpose), pc (P_k c_k).
+    P_{N−1} = Q_{N−1};  H_k = R_k + B_kᵀ P_k B_k,  G_k = B_kᵀ P_k A_k,  K_k = H_k⁻¹ G_k,
+    P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − G_kᵀ K_k.  H⁻¹ from its Cholesky factor, H⁻¹ = L⁻ᵀ L⁻¹, so that the
+    solves are products with no serial chain. P is symmetric, so Bᵀ P is formed from P's rows; A_k = I + N_k
+    enters through N_k's 8 entries, in place. Out: h_inv (H_k⁻¹, zero past n_in), gain (K_k, k ≥ 1, rows from
+    n_in[k] on 0) and gain_t (its transpose), pc (P_k c_k).
     """
     n = c.shape[0]
     p = np.zeros((NXP, NXP))
-    btp = np.zeros((MU, NXP))  # Bᵀ P, then Bᵀ P A
+    btp = np.zeros((MU, NXP))  # Bᵀ P, then G = Bᵀ P A (rows from n_in on 0)
+    g_t = np.zeros((NXP, MU))  # Gᵀ
+    lk = np.zeros((MU, MU))  # L, then L⁻¹ (lower triangles)
     hrow = np.empty(MU)
+    row = np.empty(NXP)
     for i in range(NXP):
         p[i, i] = q_diag[n - 1, i]
     for k in range(n - 1, -1, -1):
         m = n_in[k]
-        bk, btk, off, lk, ck = bt[k], bt_t[k], a_off[k], chol[k], c[k]
+        bk, btk, off, hk, ck = bt[k], bt_t[k], a_off[k], h_inv[k], c[k]
         for i in range(NXP):  # P c, P symmetric: Σ_j c_j P[j, i]
             acc = 0.0
             for j in range(NXP):
@@ -264,6 +274,9 @@ def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndar
                 for i in range(NXP):
                     acc += bk[a, i] * p[i, j]
                 btp[a, j] = acc
+        for a in range(m, MU):
+            for j in range(NXP):
+                btp[a, j] = 0.0
         for a in range(m):  # H = R + (Bᵀ P) B, row a, lower triangle kept
             for b in range(MU):
                 acc = 0.0
@@ -272,7 +285,7 @@ def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndar
                 hrow[b] = acc
             for b in range(a + 1):
                 lk[a, b] = r_mat[k, a, b] + hrow[b]
-        for j in range(m):  # Cholesky, in place
+        for j in range(m):  # Cholesky H = L Lᵀ, in place
             d = lk[j, j]
             for e in range(j):
                 d -= lk[j, e] * lk[j, e]
@@ -285,25 +298,37 @@ def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndar
                 for e in range(j):
                     s -= lk[i, e] * lk[j, e]
                 lk[i, j] = s / d
+        for j in range(m):  # L⁻¹, in place, column by column
+            lk[j, j] = 1.0 / lk[j, j]
+            for i in range(j + 1, m):
+                s = 0.0
+                for e in range(j, i):
+                    s -= lk[i, e] * lk[e, j]
+                lk[i, j] = s / lk[i, i]
+        for a in range(MU):  # H⁻¹ = L⁻ᵀ L⁻¹
+            for b in range(a + 1):
+                s = 0.0
+                if a < m:
+                    for e in range(a, m):
+                        s += lk[e, a] * lk[e, b]
+                hk[a, b] = s
+                hk[b, a] = s
         if k == 0:
             break
-        yk = gain[k]
-        for a in range(m):  # Y = L⁻¹ (Bᵀ P A), row by row
+        for a in range(m):
             for e in range(N_OFF):
                 btp[a, A_OFF_COLS[e]] += off[e] * btp[a, A_OFF_ROWS[e]]
-            d = 1.0 / lk[a, a]
+        kk, ktk = gain[k], gain_t[k]
+        for a in range(MU):  # K = H⁻¹ G
             for j in range(NXP):
-                acc = btp[a, j]
-                for e in range(a):
-                    acc -= lk[a, e] * yk[e, j]
-                yk[a, j] = acc * d
-        for a in range(m, MU):
-            for j in range(NXP):
-                yk[a, j] = 0.0
-        ytk = gain_t[k]
+                acc = 0.0
+                for e in range(MU):
+                    acc += hk[a, e] * btp[e, j]
+                kk[a, j] = acc
         for i in range(NXP):
             for a in range(MU):
-                ytk[i, a] = yk[a, i]
+                ktk[i, a] = kk[a, i]
+                g_t[i, a] = btp[a, i]
         for e in range(N_OFF):  # P A, then Aᵀ (P A)
             r, col, v = A_OFF_ROWS[e], A_OFF_COLS[e], off[e]
             for i in range(NXP):
@@ -313,90 +338,79 @@ def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndar
             for j in range(NXP):
                 p[col, j] += v * p[r, j]
         qk = q_diag[k - 1]
-        for i in range(NXP):  # symmetrize (the in-place products round differently), − Yᵀ Y + Q
+        for i in range(NXP):  # symmetrize (the in-place products round differently), − Gᵀ K + Q
             for j in range(NXP):
                 acc = 0.0
                 for a in range(MU):
-                    acc += ytk[i, a] * yk[a, j]
-                btp[0, j] = acc  # row i of Yᵀ Y
+                    acc += g_t[i, a] * kk[a, j]
+                row[j] = acc  # row i of Gᵀ K
             for j in range(i):
-                s = 0.5 * (p[i, j] + p[j, i]) - btp[0, j]
+                s = 0.5 * (p[i, j] + p[j, i]) - row[j]
                 p[i, j] = s
                 p[j, i] = s
-            p[i, i] += qk[i] - btp[0, i]
+            p[i, i] += qk[i] - row[i]
     return True
 
 
 @njit
 def riccati_solve(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
-                  q_diag: np.ndarray, q_lin: np.ndarray, r_lin: np.ndarray, chol: np.ndarray, gain: np.ndarray,
-                  gain_t: np.ndarray, pc: np.ndarray, w: np.ndarray, x_out: np.ndarray, u_out: np.ndarray,
+                  q_diag: np.ndarray, q_lin: np.ndarray, r_lin: np.ndarray, h_inv: np.ndarray, gain: np.ndarray,
+                  gain_t: np.ndarray, pc: np.ndarray, d: np.ndarray, x_out: np.ndarray, u_out: np.ndarray,
                   costate_out: np.ndarray) -> None:
-    """The LQR of `factorize` with linear terms q_lin (N, NXP) and r_lin (N, MU, compact): X, U (compact, 0
-    from n_in[k] on) and the costates ν_k (multipliers of step k's dynamics: ν_{N−1} = Q X_{N−1} + q,
-    ν_{k−1} = Q X_{k−1} + q + A_kᵀ ν_k). w (N, MU): scratch.
+    """The LQR of `factorize` with linear terms q_lin (N, NXP) and r_lin (N, MU, compact, 0 past n_in): X,
+    U (compact, 0 past n_in) and the costates ν_k (multipliers of step k's dynamics: ν_{N−1} = Q X_{N−1} + q,
+    ν_{k−1} = Q X_{k−1} + q + A_kᵀ ν_k). d (N, MU): scratch.
 
-    Backward: s = P_k c_k + p_k, w_k = L_k⁻¹ (r_k + B_kᵀ s), p_{k−1} = q_{k−1} + A_kᵀ s − Y_kᵀ w_k.
-    Forward: U_k = −L_k⁻ᵀ (Y_k X_{k−1} + w_k), X_k = A_k X_{k−1} + B_k U_k + c_k.
+    Backward: s = P_k c_k + p_k, g = r_k + B_kᵀ s, d_k = H_k⁻¹ g, p_{k−1} = q_{k−1} + A_kᵀ s − K_kᵀ g.
+    Forward: U_k = −(K_k X_{k−1} + d_k), X_k = A_k X_{k−1} + B_k U_k + c_k.
     """
     n = c.shape[0]
     p = np.empty(NXP)
     s = np.empty(NXP)
-    v = np.empty(MU)
+    g = np.empty(MU)
     for i in range(NXP):
         p[i] = q_lin[n - 1, i]
     for k in range(n - 1, -1, -1):
-        m = n_in[k]
-        lk, btk, wk = chol[k], bt_t[k], w[k]
+        btk, hk, dk, rk = bt_t[k], h_inv[k], d[k], r_lin[k]
         for i in range(NXP):
             s[i] = pc[k, i] + p[i]
-        for a in range(MU):  # Bᵀ s, all MU rows (0 past m)
-            acc = 0.0
+        for a in range(MU):  # g = r + Bᵀ s (0 past n_in)
+            acc = rk[a]
             for j in range(NXP):
                 acc += s[j] * btk[j, a]
-            v[a] = acc
-        for a in range(m):
-            acc = r_lin[k, a] + v[a]
-            for e in range(a):
-                acc -= lk[a, e] * wk[e]
-            wk[a] = acc / lk[a, a]
-        for a in range(m, MU):
-            wk[a] = 0.0
+            g[a] = acc
+        for a in range(MU):
+            acc = 0.0
+            for e in range(MU):
+                acc += g[e] * hk[e, a]
+            dk[a] = acc
         if k > 0:
-            yk, off = gain[k], a_off[k]
+            kk, off = gain[k], a_off[k]
             for e in range(N_OFF):
                 s[A_OFF_COLS[e]] += off[e] * s[A_OFF_ROWS[e]]  # Aᵀ s (rows and columns disjoint)
             for i in range(NXP):
                 acc = q_lin[k - 1, i] + s[i]
                 for a in range(MU):
-                    acc -= wk[a] * yk[a, i]
+                    acc -= g[a] * kk[a, i]
                 p[i] = acc
     for k in range(n):
-        m = n_in[k]
-        lk, bk, xk, uk = chol[k], bt[k], x_out[k], u_out[k]
+        bk, xk, uk, dk = bt[k], x_out[k], u_out[k], d[k]
         if k > 0:
-            x_prev, ytk, off = x_out[k - 1], gain_t[k], a_off[k]
-            for a in range(MU):  # v = w + Y_k X_{k−1}
-                acc = w[k, a]
+            x_prev, ktk, off = x_out[k - 1], gain_t[k], a_off[k]
+            for a in range(MU):  # U = −(K X_{k−1} + d)
+                acc = dk[a]
                 for i in range(NXP):
-                    acc += x_prev[i] * ytk[i, a]
-                v[a] = acc
+                    acc += x_prev[i] * ktk[i, a]
+                uk[a] = -acc
             for i in range(NXP):
                 xk[i] = c[k, i] + x_prev[i]
             for e in range(N_OFF):
                 xk[A_OFF_ROWS[e]] += off[e] * x_prev[A_OFF_COLS[e]]
         else:
             for a in range(MU):
-                v[a] = w[k, a]
+                uk[a] = -dk[a]
             for i in range(NXP):
                 xk[i] = c[k, i]
-        for a in range(m - 1, -1, -1):
-            acc = v[a]
-            for e in range(a + 1, m):
-                acc -= lk[e, a] * v[e]
-            v[a] = acc / lk[a, a]  # now −U_k
-        for a in range(MU):
-            uk[a] = -v[a] if a < m else 0.0
         for i in range(NXP):
             acc = xk[i]
             for a in range(MU):
@@ -567,13 +581,14 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
     o += n * n_w
     costate = it[o:o + n * NXP].reshape((n, NXP))
     o += n * NXP
-    rho = it[o]
+    gait = it[o:o + n * N_LEGS].reshape((n, N_LEGS))
+    rho = settings_f[9]  # every tick starts at the set ρ (its factorization is new anyway)
 
     idx, n_in, legs, n_legs = _index_views(ints, n)
     c, q_x, q_diag, pc, sig_x, q_lin = wx[X_C], wx[X_QX], wx[X_QDIAG], wx[X_PC], wx[X_SIGX], wx[X_QLIN]
     xt, nut, d_costate, at_x = wx[X_XT], wx[X_NUT], wx[X_DNU], wx[X_ATX]
     sig_u, du, r_lin, ut, u, at_u, w = wu[U_SIGU], wu[U_DU], wu[U_RLIN], wu[U_UT], wu[U_U], wu[U_ATU], wu[U_W]
-    r_mat, chol, bt, gain, bt_t, gain_t = wm[M_R], wm[M_CHOL], wb[B_BT], wb[B_GAIN], wt[T_BT], wt[T_GAIN]
+    r_mat, h_inv, bt, gain, bt_t, gain_t = wm[M_R], wm[M_HINV], wb[B_BT], wb[B_GAIN], wt[T_BT], wt[T_GAIN]
     rho_f, dy_f = wf[F_RHO], wf[F_DY]
     rho_t, rho_m, dy_t, dy_m, mom_lo, mom_hi = ww[W_RHOT], ww[W_RHOM], ww[W_DYT], ww[W_DYM], ww[W_LO], ww[W_HI]
     rows = np.empty(ROWS_PER_FOOT)
@@ -584,12 +599,26 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
             stance = False
             for s in range(n_legs[k]):
                 stance = stance or legs[k, s] == leg
-            if not stance:  # swing feet: no force, no rows (a foot coming into stance starts from 0)
+            if not stance:  # swing feet: no force, no rows
                 u_full[k, 3 * leg:3 * leg + 3] = 0.0
                 z_f[k, leg, :] = 0.0
                 y_f[k, leg, :] = 0.0
                 dy_f[k, leg, :] = 0.0
                 rho_f[k, leg, :] = 0.0
+            elif gait[k, leg] == 0.0:
+                # A foot new in stance at this step (the gait moves through the horizon a step every 25 ms)
+                # starts from its neighbouring step's forces and multipliers, where it stood there.
+                src = k + 1 if k + 1 < n and gait[k + 1, leg] != 0.0 else k - 1
+                if src >= 0 and gait[src, leg] != 0.0:
+                    u_full[k, 3 * leg:3 * leg + 3] = u_full[src, 3 * leg:3 * leg + 3]
+                    z_f[k, leg, :] = z_f[src, leg, :]
+                    y_f[k, leg, :] = y_f[src, leg, :]
+    for k in range(n):
+        for leg in range(N_LEGS):
+            gait[k, leg] = 0.0
+        for s in range(n_legs[k]):
+            gait[k, legs[k, s]] = 1.0
+    for k in range(n):
         for a in range(MU):
             if a < n_in[k]:
                 j = idx[k, a]
@@ -602,14 +631,14 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
             sig_x[k, i] = sigma / (cost_scale * d_x[k, i] * d_x[k, i]) if i < nx else 0.0
 
     status = MAX_ITER
-    prim_res = dual_res = np.inf
+    prim_res = dual_res = pw_norm = aty_norm = q_norm = np.inf
     refactor = True
     iteration = 0
     while iteration < max_iter:
         if refactor:
             _kkt(rho, n_legs, legs, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t, e_m, cost_scale, rho_min,
                  rho_eq_scale, q_weights, r_diag, sig_x, sig_u, idx, n_in, mu, rho_f, rho_t, rho_m, q_diag, r_mat)
-            if not factorize(a_off, bt, bt_t, n_in, c, q_diag, r_mat, chol, gain, gain_t, pc):
+            if not factorize(a_off, bt, bt_t, n_in, c, q_diag, r_mat, h_inv, gain, gain_t, pc):
                 status = NUMERICAL_FAILURE
                 break
             refactor = False
@@ -634,7 +663,7 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
                 rl[3 * s] -= t[1] + t[2]
                 rl[3 * s + 1] -= t[3] + t[4]
                 rl[3 * s + 2] -= t[0] + mu * (t[2] - t[1] + t[4] - t[3])
-        riccati_solve(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, chol, gain, gain_t, pc, w, xt, ut, nut)
+        riccati_solve(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, h_inv, gain, gain_t, pc, w, xt, ut, nut)
         # Relaxation, projection, dual update.
         for k in range(n):
             xk, xtk, ck, ntk, dck = x[k], xt[k], costate[k], nut[k], d_costate[k]
@@ -697,34 +726,41 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
                 prim_res = max(prim_res, e * abs(x[k, N_BASE + wh] - z_m[k, wh]))
                 cw_norm = max(cw_norm, e * abs(x[k, N_BASE + wh]))
                 z_norm = max(z_norm, e * abs(z_m[k, wh]))
-        _dual_product(a_off, bt_t, n_legs, legs, mu, y_f, y_t, y_m, costate, at_x, at_u)
-        dual_res = pw_norm = aty_norm = q_norm = 0.0
-        for k in range(n):
-            for i in range(nx):
-                s = cost_scale * d_x[k, i]
-                pw = q_weights[i] * x[k, i]
-                dual_res = max(dual_res, s * abs(pw + q_x[k, i] + at_x[k, i]))
-                pw_norm = max(pw_norm, s * abs(pw))
-                aty_norm = max(aty_norm, s * abs(at_x[k, i]))
-                q_norm = max(q_norm, s * abs(q_x[k, i]))
-            for a in range(n_in[k]):
-                s = cost_scale * du[k, a]
-                pw = r_diag[idx[k, a]] * u[k, a]
-                dual_res = max(dual_res, s * abs(pw + at_u[k, a]))
-                pw_norm = max(pw_norm, s * abs(pw))
-                aty_norm = max(aty_norm, s * abs(at_u[k, a]))
-        if not (math.isfinite(prim_res) and math.isfinite(dual_res)):
+        if not math.isfinite(prim_res):
             status = NUMERICAL_FAILURE
             break
+        # The dual residual only where it decides something (a primal residual within tolerance, or ρ
+        # adaptation); the infeasibility certificate only where the primal test fails (it cannot pass otherwise).
+        primal_ok = prim_res <= eps_abs + eps_rel * max(cw_norm, z_norm)
+        if primal_ok or adapt:
+            _dual_product(a_off, bt_t, n_legs, legs, mu, y_f, y_t, y_m, costate, at_x, at_u)
+            dual_res = pw_norm = aty_norm = q_norm = 0.0
+            for k in range(n):
+                for i in range(nx):
+                    s = cost_scale * d_x[k, i]
+                    pw = q_weights[i] * x[k, i]
+                    dual_res = max(dual_res, s * abs(pw + q_x[k, i] + at_x[k, i]))
+                    pw_norm = max(pw_norm, s * abs(pw))
+                    aty_norm = max(aty_norm, s * abs(at_x[k, i]))
+                    q_norm = max(q_norm, s * abs(q_x[k, i]))
+                for a in range(n_in[k]):
+                    s = cost_scale * du[k, a]
+                    pw = r_diag[idx[k, a]] * u[k, a]
+                    dual_res = max(dual_res, s * abs(pw + at_u[k, a]))
+                    pw_norm = max(pw_norm, s * abs(pw))
+                    aty_norm = max(aty_norm, s * abs(at_u[k, a]))
+            if not math.isfinite(dual_res):
+                status = NUMERICAL_FAILURE
+                break
         if check:
-            if (prim_res <= eps_abs + eps_rel * max(cw_norm, z_norm)
-                    and dual_res <= eps_abs + eps_rel * max(pw_norm, aty_norm, q_norm)
+            if (primal_ok and dual_res <= eps_abs + eps_rel * max(pw_norm, aty_norm, q_norm)
                     and _gap_small(x, u, q_x, q_weights, r_diag, idx, n_in, n_legs, legs, force_lo, force_hi,
                                    tau_max, mom_lo, mom_hi, y_f, y_t, y_m, costate, c, cost_scale, eps_abs, eps_rel)):
                 status = SOLVED
                 break
-            if _primal_infeasible(a_off, bt_t, c, n_legs, legs, mu, force_lo, force_hi, tau_max, mom_lo, mom_hi,
-                                  e_f, e_t, e_m, d_x, du, n_in, dy_f, dy_t, dy_m, d_costate, eps_pinf, at_x, at_u):
+            if not primal_ok and _primal_infeasible(a_off, bt_t, c, n_legs, legs, mu, force_lo, force_hi, tau_max,
+                                                    mom_lo, mom_hi, e_f, e_t, e_m, d_x, du, n_in, dy_f, dy_t, dy_m,
+                                                    d_costate, eps_pinf, at_x, at_u):
                 status = PRIMAL_INFEASIBLE
                 break
         if adapt:
@@ -737,7 +773,6 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
     for k in range(n):  # the compact inputs back into the full layout
         for a in range(n_in[k]):
             u_full[k, idx[k, a]] = u[k, a]
-    it[it.shape[0] - 1] = rho
     info[0], info[1], info[2], info[3] = iteration, prim_res, dual_res, rho
     if status == SOLVED:
         good[:] = it
@@ -813,22 +848,25 @@ def _primal_infeasible(a_off: np.ndarray, bt_t: np.ndarray, c: np.ndarray, n_leg
 
 
 @njit
-def structured_tick(x0: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: np.ndarray, ref_rpy_rad: np.ndarray,
-                    ref_com_world_m: np.ndarray, ref_ang_vel_world: np.ndarray, ref_lin_vel_world: np.ndarray,
-                    roll_offset_rad: float, model_f: np.ndarray, q_weights: np.ndarray, r_diag: np.ndarray,
-                    force_lo: np.ndarray, force_hi: np.ndarray, momentum_max_nms: np.ndarray, d_x: np.ndarray,
-                    d_u: np.ndarray, e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, settings_f: np.ndarray,
-                    settings_i: np.ndarray, it: np.ndarray, good: np.ndarray, wx: np.ndarray, wu: np.ndarray,
-                    wm: np.ndarray, wb: np.ndarray, wt: np.ndarray, wf: np.ndarray, ww: np.ndarray,
-                    a_off: np.ndarray, ints: np.ndarray, info: np.ndarray, forces_out: np.ndarray,
-                    wheel_torque_out: np.ndarray, states_out: np.ndarray) -> int:
-    """A whole MPC tick of `convex_mpc` for this solver, in one call: x^ref (`reference_states`), the local
-    frame's origin (x_0's yaw and horizontal CoM), linear cost q = Q (origin − x^ref), momentum bounds
-    |ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max), step k linearized at the yaw of x_k (ψ_0 measured, then
-    x^ref), the solve, and on SOLVED the plan (forces within the cone, torques within ±τ_max, states in the
-    world frame). Returns the status (NON_FINITE_INPUT: nothing solved).
+def structured_tick(rpy_rad: np.ndarray, com_world_m: np.ndarray, ang_vel_world_rad_s: np.ndarray,
+                    lin_vel_world_m_s: np.ndarray, wheel_momentum_nms: np.ndarray, feet_rel_com_world_m: np.ndarray,
+                    contact: np.ndarray, ref_rpy_rad: np.ndarray, ref_com_world_m: np.ndarray,
+                    ref_ang_vel_world: np.ndarray, ref_lin_vel_world: np.ndarray, model_f: np.ndarray,
+                    q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, force_hi: np.ndarray,
+                    momentum_max_nms: np.ndarray, d_x: np.ndarray, d_u: np.ndarray, e_f: np.ndarray, e_t: np.ndarray,
+                    e_m: np.ndarray, settings_f: np.ndarray, settings_i: np.ndarray, it: np.ndarray, good: np.ndarray,
+                    wx: np.ndarray, wu: np.ndarray, wm: np.ndarray, wb: np.ndarray, wt: np.ndarray, wf: np.ndarray,
+                    ww: np.ndarray, a_off: np.ndarray, ints: np.ndarray, info: np.ndarray, x0: np.ndarray,
+                    forces_out: np.ndarray, wheel_torque_out: np.ndarray, states_out: np.ndarray,
+                    first_forces_out: np.ndarray) -> int:
+    """A whole MPC tick of `convex_mpc` for this solver, in one call: x_0 (into x0) from the measured state,
+    x^ref (`reference_states`, roll raised by K_φ ρ_x), the local frame's origin (x_0's yaw and horizontal CoM),
+    linear cost q = Q (origin − x^ref), momentum bounds |ρ_{k+1}| ≤ max(ρ_max, |ρ_0| − (k+1) dt τ_max), step k
+    linearized at the yaw of x_k (ψ_0 measured, then x^ref), the solve, and on SOLVED the plan (forces within
+    the cone, torques within ±τ_max, states in the world frame) and the first step's forces (0 on the feet in
+    swing now). Returns the status (NON_FINITE_INPUT: nothing solved).
 
-    model_f = [dt, mass, gravity, μ, τ_max, f_z min, f_z max, cost scale, I_B⁻¹ (9, row-major),
+    model_f = [dt, mass, gravity, μ, τ_max, f_z min, f_z max, cost scale, K_φ, I_B⁻¹ (9, row-major),
     wheel axes (3 n_w, row-major)]; the workspace as in `admm_solve`.
     """
     n = contact.shape[0]
@@ -836,9 +874,16 @@ def structured_tick(x0: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: n
     nu = r_diag.shape[0]
     n_w = nu - N_FORCES
     dt_s, mass_kg, gravity, mu, tau_max = model_f[0], model_f[1], model_f[2], model_f[3], model_f[4]
-    fz_min, fz_max, cost_scale = model_f[5], model_f[6], model_f[7]
-    inertia_inv = model_f[8:17].reshape((3, 3))
-    axes = model_f[17:17 + 3 * n_w].reshape((n_w, 3))
+    fz_min, fz_max, cost_scale, k_phi = model_f[5], model_f[6], model_f[7], model_f[8]
+    inertia_inv = model_f[9:18].reshape((3, 3))
+    axes = model_f[18:18 + 3 * n_w].reshape((n_w, 3))
+    roll_offset_rad = 0.0
+    for a in range(3):
+        x0[a], x0[3 + a], x0[6 + a], x0[9 + a] = rpy_rad[a], com_world_m[a], ang_vel_world_rad_s[a], \
+            lin_vel_world_m_s[a]
+    for wh in range(n_w):
+        x0[N_BASE + wh] = wheel_momentum_nms[wh]
+        roll_offset_rad += k_phi * axes[wh, 0] * wheel_momentum_nms[wh]  # ρ_x = Σ_j W_jx ρ_j
     x_ref = states_out  # x^ref first, the plan's states once solved
     reference_states(ref_rpy_rad, ref_com_world_m, ref_ang_vel_world, ref_lin_vel_world, x0[2], roll_offset_rad,
                      x_ref)
@@ -876,6 +921,9 @@ def structured_tick(x0: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: n
             forces_out[k, leg, 2] = fz
         for wh in range(n_w):
             wheel_torque_out[k, wh] = _clip(u_full[k, N_FORCES + wh], -tau_max, tau_max)
+    for leg in range(N_LEGS):
+        for a in range(3):
+            first_forces_out[leg, a] = forces_out[0, leg, a] if contact[0, leg] else 0.0
     return SOLVED
 
 
@@ -892,7 +940,7 @@ class RiccatiAdmm:
                  wheel_axes_in_base: np.ndarray, gravity_m_s2: float, q_weights: np.ndarray, r_diag: np.ndarray,
                  mu: float, force_lo: np.ndarray, force_hi: np.ndarray, fz_min_n: float, fz_max_n: float,
                  torque_max_nm: float, momentum_max_nms: np.ndarray, d_x: np.ndarray, d_u: np.ndarray,
-                 e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, cost_scale: float,
+                 e_f: np.ndarray, e_t: np.ndarray, e_m: np.ndarray, cost_scale: float, k_phi_rad_per_nms: float,
                  settings: AdmmSettings = AdmmSettings()) -> None:
         n, n_w = horizon, len(wheel_axes_in_base)
         nx, nu = N_BASE + n_w, N_FORCES + n_w
@@ -901,7 +949,8 @@ class RiccatiAdmm:
         self.settings = settings
         self._axes = np.ascontiguousarray(wheel_axes_in_base, float).reshape(n_w, 3)
         self._model_f = np.concatenate([[dt_s, mass_kg, gravity_m_s2, mu, torque_max_nm, fz_min_n, fz_max_n,
-                                         cost_scale], np.linalg.inv(inertia_base_kgm2).ravel(), self._axes.ravel()])
+                                         cost_scale, k_phi_rad_per_nms], np.linalg.inv(inertia_base_kgm2).ravel(),
+                                        self._axes.ravel()])
         self._q_weights, self._r_diag = np.asarray(q_weights, float), np.asarray(r_diag, float)
         self._force_lo, self._force_hi = np.asarray(force_lo, float), np.asarray(force_hi, float)
         self._momentum_max = np.asarray(momentum_max_nms, float).reshape(n_w)
@@ -917,23 +966,22 @@ class RiccatiAdmm:
         self.reset()
 
     def reset(self) -> None:
-        """Warm-start the next solve from zero, at the initial ρ."""
+        """Warm-start the next solve from zero."""
         self._it[:] = 0.0
-        self._it[-1] = self.settings.rho
         self._good[:] = self._it
 
-    def tick(self, x0: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: np.ndarray, ref_rpy_rad: np.ndarray,
-             ref_com_world_m: np.ndarray, ref_ang_vel_world: np.ndarray, ref_lin_vel_world: np.ndarray,
-             roll_offset_rad: float, forces_out: np.ndarray, wheel_torque_out: np.ndarray,
-             states_out: np.ndarray) -> int:
-        """`structured_tick` on this MPC's constants: the status; on SOLVED the plan in the three outputs."""
+    def tick(self, inp: MpcInput, feet_rel_com_world_m: np.ndarray, x0: np.ndarray, forces_out: np.ndarray,
+             wheel_torque_out: np.ndarray, states_out: np.ndarray, first_forces_out: np.ndarray) -> int:
+        """`structured_tick` on this MPC's constants for the measured state and references in inp (feet
+        (N, 4, 3)): the status; x0 (nx) filled, and on SOLVED the plan and first-step forces in the outputs."""
         wk = self.work
-        return structured_tick(x0, feet_rel_com_world_m, contact, ref_rpy_rad, ref_com_world_m, ref_ang_vel_world,
-                               ref_lin_vel_world, roll_offset_rad, self._model_f, self._q_weights, self._r_diag,
-                               self._force_lo, self._force_hi, self._momentum_max, self._d_x, self._d_u, self._e_f,
-                               self._e_t, self._e_m, self._settings_f, self._settings_i, self._it, self._good, wk.x,
-                               wk.u, wk.m, wk.b, wk.t, wk.f, wk.w, wk.a_off, wk.ints, self.info, forces_out,
-                               wheel_torque_out, states_out)
+        return structured_tick(
+            inp.rpy_rad, inp.com_world_m, inp.ang_vel_world_rad_s, inp.lin_vel_world_m_s, inp.wheel_momentum_nms,
+            feet_rel_com_world_m, inp.contact_schedule, inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world,
+            inp.ref_lin_vel_world, self._model_f, self._q_weights, self._r_diag, self._force_lo, self._force_hi,
+            self._momentum_max, self._d_x, self._d_u, self._e_f, self._e_t, self._e_m, self._settings_f,
+            self._settings_i, self._it, self._good, wk.x, wk.u, wk.m, wk.b, wk.t, wk.f, wk.w, wk.a_off, wk.ints,
+            self.info, x0, forces_out, wheel_torque_out, states_out, first_forces_out)
 
     def solve(self, yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, x0_local: np.ndarray, q_x: np.ndarray,
               contact: np.ndarray, momentum_lo: np.ndarray, momentum_hi: np.ndarray) -> tuple[int, np.ndarray,
@@ -942,7 +990,7 @@ class RiccatiAdmm:
         momentum bounds (N, n_w), from the warm start: (status, X (N, nx), U (N, nu)), views of the iterate
         (the last accepted one if the status is not SOLVED), valid until the next solve."""
         n, nx, nu, wk, mf = self._n, self._nx, self._nu, self.work, self._model_f
-        stage_model(yaw_rad, feet_rel_com_world_m, contact, mf[0], mf[8:17].reshape(3, 3), self._axes, mf[1], mf[2],
+        stage_model(yaw_rad, feet_rel_com_world_m, contact, mf[0], mf[9:18].reshape(3, 3), self._axes, mf[1], mf[2],
                     x0_local, wk.a_off, wk.b[B_BT], wk.t[T_BT], wk.x[X_C], wk.ints)
         wk.x[X_QX] = 0.0
         wk.x[X_QX, :, :nx] = q_x
