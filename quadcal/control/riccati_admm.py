@@ -67,21 +67,24 @@ class AdmmSettings:
 
     eps and rho: exact dynamics let the residual tests pass one iteration after a warm start while the forces
     are still about 0.2 N off; a small relative part keeps the first-step force error within OSQP's at eps 1e-3.
-    Chosen on benchmarks/mpc_tick.py's recorded trot, with and without wheels, as the fewest iterations whose
-    error stays within OSQP's at eps 1e-3 at the median and p99 (ρ 0.04 needs fewer than OSQP's 0.07 here);
-    the benchmark's other recorded sequences check it. adaptive_rho_interval: OSQP 1.x's default; ρ adapts
-    within a tick only, every tick starting again at `rho` (carried over, a ρ adapted while the roll wheel
-    saturated on the recorded impulse slowed the following ticks to 100-250 iterations, and some failed).
+    eps, rho and check_termination chosen on benchmarks/mpc_tick.py's three recorded sequences (trot, 350 N
+    impulse, beam), with and without wheels, as the fewest iterations whose first-step force error stays
+    within OSQP's at eps 1e-3 at the median, p99 and maximum on all six (ρ 0.04 needs fewer than OSQP's 0.07
+    here; a test every 3rd iteration costs about one iteration more than every iteration and saves two
+    thirds of the tests, each about a quarter of an iteration; eps 2e-3 / 1e-4 lost the beam's median).
+    adaptive_rho_interval: OSQP 1.x's default; ρ adapts within a tick only, every tick starting again at
+    `rho` (carried over, a ρ adapted while the roll wheel saturated on the recorded impulse slowed the
+    following ticks to 100-250 iterations, and some failed).
     """
 
-    eps_abs: float = 1e-3
-    eps_rel: float = 3e-5
+    eps_abs: float = 1.5e-3
+    eps_rel: float = 5e-5
     eps_prim_inf: float = 1e-4
     rho: float = 0.04
     sigma: float = 1e-6
     alpha: float = 1.6
     max_iter: int = 250
-    check_termination: int = 1
+    check_termination: int = 3
     adaptive_rho_interval: int = 50
     adaptive_rho_tolerance: float = 5.0
     rho_min: float = 1e-6
@@ -319,12 +322,15 @@ def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndar
             for e in range(N_OFF):
                 btp[a, A_OFF_COLS[e]] += off[e] * btp[a, A_OFF_ROWS[e]]
         kk, ktk = gain[k], gain_t[k]
-        for a in range(MU):  # K = H⁻¹ G
+        for a in range(m):  # K = H⁻¹ G
             for j in range(NXP):
                 acc = 0.0
                 for e in range(MU):
                     acc += hk[a, e] * btp[e, j]
                 kk[a, j] = acc
+        for a in range(m, MU):
+            for j in range(NXP):
+                kk[a, j] = 0.0
         for i in range(NXP):
             for a in range(MU):
                 ktk[i, a] = kk[a, i]
