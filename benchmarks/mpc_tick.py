@@ -5,7 +5,8 @@ Each sequence is recorded first, on MuJoCo with the profile (default a1_rw; `--s
 the same trot taking a 350 N push along body y at 3.6 s (saturated roll wheel, contact changes), from 0.1 s
 before the push; `beam`, beam-walk's narrow trot on the 6 cm beam with its 15 N pushes, from the same steady
 time, with the narrow-support MPC weights (`mpc_narrow`), always on the ideal plant (the realistic robot does
-not stay on the beam yet). `--save-states DIR` writes each as DIR/NAME.npz,
+not stay on the beam yet), at most BEAM_TICKS inputs (seed 0's walk falls later than that).
+`--save-states DIR` writes each as DIR/NAME.npz,
 `--states DIR` replays them (one array per `MpcInput` field, leading tick axis). The profile's MPC for the
 sequence, with and without the wheels (the base MPC gets the same states, its wheel momenta dropped), is solved
 on every tick by each of: the structured solver (`riccati_admm`) at its settings and at the OSQP path's eps, the
@@ -58,6 +59,7 @@ class _InputTap:
 SEQUENCES = ("trot", "impulse", "beam")
 IMPULSE_N, IMPULSE_AT_S = 350.0, 3.6
 BEAM_PUSH_N = 15.0
+BEAM_TICKS = 1000  # 2 s of the steady beam walk; a 2000-tick recording of seed 0 fell before its end
 
 
 def record(sequence: str, profile_ref: str, ticks: int, sim: str) -> dict[str, np.ndarray]:
@@ -259,7 +261,8 @@ def main() -> None:
                 seq = {k: data[k] for k in data.files}
             source = str(Path(args.states) / f"{name}.npz")
         else:
-            seq = record(name, args.profile, args.ticks, args.sim)
+            ticks = min(args.ticks, BEAM_TICKS) if name == "beam" else args.ticks
+            seq = record(name, args.profile, ticks, args.sim)
             plant = "ideal" if name == "beam" else args.sim
             source = f"recorded: {name} on MuJoCo --sim {plant}, seed 0, {args.profile}"
             if args.save_states:
