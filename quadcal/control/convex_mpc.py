@@ -149,6 +149,9 @@ class MpcResult:
     plan_wheel_torque: np.ndarray  # (N, n_w)
 
 
+_Refs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # x^ref's roll-pitch-yaw, CoM, ω, v (N, 3) each
+
+
 @dataclass(frozen=True)
 class _Plan:
     forces: np.ndarray
@@ -443,9 +446,9 @@ class ConvexMpc:
         return feet
 
     @staticmethod
-    def _refs(inp: MpcInput) -> tuple[np.ndarray, ...]:
-        return tuple(np.asarray(r, float) for r in (inp.ref_rpy_rad, inp.ref_com_world_m, inp.ref_ang_vel_world,
-                                                    inp.ref_lin_vel_world))
+    def _refs(inp: MpcInput) -> _Refs:
+        return (np.asarray(inp.ref_rpy_rad, float), np.asarray(inp.ref_com_world_m, float),
+                np.asarray(inp.ref_ang_vel_world, float), np.asarray(inp.ref_lin_vel_world, float))
 
     def _roll_offset(self, x0: np.ndarray) -> float:
         """Eq. 2.19's K_φ ρ_x (0 without wheels)."""
@@ -453,14 +456,16 @@ class ConvexMpc:
             return 0.0
         return self.cfg.k_phi_rad_per_nms * float(self._roll_axis_components @ x0[srb.N_BASE_STATES :])
 
-    def _tick_values(self, x0: np.ndarray, feet: np.ndarray, contact: np.ndarray, refs: tuple[np.ndarray, ...],
+    def _tick_values(self, x0: np.ndarray, feet: np.ndarray, contact: np.ndarray, refs: _Refs,
                      roll_offset: float) -> bool:
         """This tick's OSQP values (`kernels.tick_values`); False if an input is not finite."""
         cfg, lay = self.cfg, self._layout
         e_idx, f_idx, g_idx = lay.dynamic_flat_idx
+        ref_rpy, ref_com, ref_ang_vel, ref_lin_vel = refs
         return bool(kernels.tick_values(
-            x0, feet, contact, *refs, roll_offset, cfg.dt_s, self._inertia_inv_base, self._wheel_axes, cfg.mass_kg,
-            e_idx, f_idx, g_idx, self._gravity_step, self._force_l, self._force_u, lay.force_row0,
+            x0, feet, contact, ref_rpy, ref_com, ref_ang_vel, ref_lin_vel, roll_offset, cfg.dt_s,
+            self._inertia_inv_base, self._wheel_axes, cfg.mass_kg, e_idx, f_idx, g_idx, self._gravity_step,
+            self._force_l, self._force_u, lay.force_row0,
             self._momentum_max, self._momentum_drain, lay.momentum_row0, self._q_weights, self._x_ref, self._origin,
             self._dynamic, self._l, self._u, self._q))
 
