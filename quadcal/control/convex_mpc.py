@@ -440,6 +440,7 @@ class ConvexMpc:
         return self._osqp_result(contact, x0, status, z, 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1))
 
     def _feet_over_horizon(self, inp: MpcInput) -> np.ndarray:
+        """The feet (N, 4, 3), float64, contiguous (a (4, 3) input held over the horizon)."""
         feet = np.asarray(inp.feet_rel_com_world_m, float)
         if feet.ndim == 2:
             feet = np.ascontiguousarray(np.broadcast_to(feet, (self.cfg.horizon,) + feet.shape))
@@ -447,6 +448,7 @@ class ConvexMpc:
 
     @staticmethod
     def _refs(inp: MpcInput) -> _Refs:
+        """The horizon's references as float64 arrays."""
         return (np.asarray(inp.ref_rpy_rad, float), np.asarray(inp.ref_com_world_m, float),
                 np.asarray(inp.ref_ang_vel_world, float), np.asarray(inp.ref_lin_vel_world, float))
 
