@@ -7,7 +7,8 @@ Relative change: (value − base)/|base|, shown only where the base is not near 
 a percentage only amplifies noise around zero, so only the absolute change is shown.
 
 A calibration run's estimates come first, each with its 95 % interval (section `estimate`, always shown;
-quadcal.record.estimates), and for the runs after the first whether their interval overlaps the first run's.
+quadcal.record.estimates), and for the runs after the first whether their interval overlaps the first run's; an
+identification estimate's {value, lo, hi} is not repeated among the metrics.
 
 Direction (metrics only), by a naming rule on the metric's name (its first dotted component), split at "_":
 lower is better when a word is one of LOWER_IS_BETTER_WORDS (errors, failures, falls, uncertainty, lost or
@@ -26,7 +27,7 @@ from pathlib import Path
 from typing import Any, TypeGuard
 
 from quadcal.errors import InputError
-from quadcal.record.estimates import Estimate, estimates
+from quadcal.record.estimates import IDENTIFIED, Estimate, estimates
 from quadcal.record.report import flatten, format_value
 from quadcal.record.summarize import METRICS, OUTCOME, PARAMS, RUN, SIM, parse_metrics, summarize
 
@@ -99,8 +100,13 @@ def compare_logs(paths: list[Path], all_rows: bool = False) -> Comparison:
     summaries = [summarize(Path(p)) for p in paths]
     columns = [_columns(s.metadata) for s in summaries]
     keys = list(dict.fromkeys(key for column in columns for key in column))
-    rows = _estimate_rows([estimates(parse_metrics(s.metadata.get(METRICS, {}))) for s in summaries])
+    per_run = [estimates(parse_metrics(s.metadata.get(METRICS, {}))) for s in summaries]
+    rows = _estimate_rows(per_run)
+    # an identification estimate's parts are in its estimate row already
+    shown = {f"{name}.{part}" for run in per_run for name in run for part in IDENTIFIED}
     for section, key in keys:
+        if section == METRICS and key in shown:
+            continue
         values = [column.get((section, key)) for column in columns]
         direction = metric_direction(key) if section == METRICS else None
         row = Row(section, key, values, *_changes(values), direction=direction)
