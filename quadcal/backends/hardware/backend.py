@@ -239,9 +239,13 @@ class HardwareBackend(ClosingContext):
         return True
 
     def _handshake(self) -> None:
-        """Send safe commands, at most one per period, until a fresh state (and wheel feedback) arrives; return as
-        soon as it does (a command more, its answer still to come, would add a tick to the robot's clock)."""
-        give_up_s = time.monotonic() + OPEN_TIMEOUT_S
+        """Send safe commands, at most one per period, until a fresh state and, with wheels, a wheel feedback frame
+        of each wheel received since the handshake began arrive; return as soon as they do (a command more, its
+        answer still to come, would add a tick to the robot's clock). Fresh feedback, not only some: the
+        handshake the first read repeats follows the experiment's set-up, which the frames of the opening
+        handshake are older than (the emulator sends them only as it steps)."""
+        began_s = time.monotonic()
+        give_up_s = began_s + OPEN_TIMEOUT_S
         stats = self._link.stats
         sent0, received0 = stats.sent, stats.received
         fresh = False
@@ -251,7 +255,7 @@ class HardwareBackend(ClosingContext):
             self._link.wait_readable(self.control_dt_s)
             fresh = self._poll() or fresh
             check_link_trust(self.link_status())
-            wheels_ok = self._wheels is None or math.isfinite(self._wheel_feedback.age_s)
+            wheels_ok = self._wheels is None or self._wheel_feedback.age_s <= time.monotonic() - began_s
             if fresh and wheels_ok:
                 self._await_replies(sent0, received0)
                 return
