@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from quadcal.identification.current_loop import StepEvent, fit_current_loop
 from quadcal.identification.allan import dof_white, fit_noise_terms, overlapping_allan_variance
 from quadcal.identification.estimate import Estimate, with_systematic
 from quadcal.identification.friction import fit_coulomb_viscous, fit_spin_down, jackknife_least_squares, least_squares
@@ -264,3 +265,63 @@ def test_systematic_shifts_add_in_quadrature_to_each_side() -> None:
     widened = with_systematic(Estimate(1.0, 0.7, 1.4), 0.4, -0.3)
     assert widened.value == 1.0
     assert widened.lo == pytest.approx(1.0 - math.sqrt(0.34)) and widened.hi == pytest.approx(1.0 + math.sqrt(0.41))
+
+
+def _wheel_step_events(bandwidth_rad_s: float, hold_s: float, frame_period_s: float, noise_rad_s: float,
+                       seed: int = 0) -> list[StepEvent]:
+    """Torque triangles (+u 60 ms, −u 120 ms, +u 60 ms, 61 ms rest) on a wheel of I = 2e-3 kg·m², each repetition
+    one 1 ms tick later on the frame grid than the last, three at each phase. Integrated by steps of hold_s: the command
+    sent at a tick acts from the next step, the lag advances x ← x + (1 − e^{−b h})(u − x) once per step
+    and ω ← ω + h x / I. The reading at a tick is ω at the newest frame time (every frame_period_s) plus noise; each
+    change's window: the readings that changed within 30 ms before and 42 ms after it."""
+    rng = np.random.default_rng(seed)
+    u_nm, inertia, tick_s = 2.5, 2e-3, 1e-3
+    per_tick = round(tick_s / hold_s)
+    phases = round(frame_period_s / tick_s)
+    step, rest = 60, 60 + (1 - 300) % phases  # 4 steps + rest ≡ 1 (mod phases); the rest outlasts a window
+    pattern = ([1.0] * step + [-1.0] * 2 * step + [1.0] * step + [0.0] * rest) * (3 * phases)
+    a = -math.expm1(-bandwidth_rad_s * hold_s)
+    x = omega = 0.0
+    sent, t_read, readings = [], [], []
+    held = 0.0
+    current = 0.0
+    for k, sign in enumerate(pattern):
+        if k % phases == 0:
+            held = omega + noise_rad_s * rng.standard_normal()
+        t_read.append(k * tick_s)
+        readings.append(held)
+        sent.append(sign)
+        for j in range(per_tick):
+            if j == 1 or per_tick == 1:
+                current = sign * u_nm  # the command of this tick arrives one step after it is sent
+            x += a * (current - x)
+            omega += hold_s * x / inertia
+    t, w, u = np.array(t_read), np.array(readings), np.array(sent)
+    new = np.r_[False, w[1:] != w[:-1]]
+    events = []
+    for k in np.flatnonzero(np.r_[False, u[1:] != u[:-1]]):
+        use = new & (t >= t[k] - 0.03) & (t <= t[k] + 0.042)
+        if (use & (t < t[k])).sum() >= 2 and (use & (t >= t[k])).sum() >= 3:
+            events.append(StepEvent(float(t[k]), t[use], w[use]))
+    return events
+
+
+def test_current_loop_from_10_ms_frames_by_equivalent_time_sampling() -> None:
+    """Frames ten lag time constants apart: the ten phases together give b and the latency (one 0.5 ms step: the
+    command's arrival) exactly, the lag held per step as generated; a continuous lag reads it faster."""
+    events = _wheel_step_events(1000.0, 0.5e-3, 0.01, 0.0)
+    fit = fit_current_loop(events, 0.5e-3)
+    assert fit.bandwidth_rad_s.value == pytest.approx(1000.0, rel=1e-6)
+    assert fit.latency_s.value == pytest.approx(0.5e-3, abs=1e-9)
+    assert fit_current_loop(events, 0.0).bandwidth_rad_s.value > 1000.0 * 1.03
+
+
+def test_current_loop_interval_holds_the_bandwidth_under_reading_noise() -> None:
+    """0.02 rad/s of reading noise (about 1 % of the speed a 1 ms lag displaces): the truth inside the interval in
+    at least 8 of 10 seeds, the interval within ±3 %."""
+    inside = 0
+    for seed in range(10):
+        est = fit_current_loop(_wheel_step_events(1000.0, 0.5e-3, 0.01, 0.02, seed), 0.5e-3).bandwidth_rad_s
+        inside += est.contains(1000.0)
+        assert est.hi - est.lo < 0.06 * 1000.0
+    assert inside >= 8

@@ -28,6 +28,10 @@ METHODS = {
     "bearing_friction_nm": "spin-down with the torque off: least-squares deceleration over 0.5 s windows against "
                            "speed, I ω̇ = −f − b ω with the profile's spin inertia (t intervals); the mean over the "
                            "wheels",
+    "current_bandwidth_rad_s": "torque steps at every phase of the CAN feedback frames (equivalent-time sampling), "
+                               "the speed readings' least-squares fit of a first-order lag and a latency, the lag "
+                               "advanced once per physics step (jackknife t interval over the steps, widened by the "
+                               "shift to a continuous lag); the mean over the wheels",
 }
 
 
@@ -45,14 +49,15 @@ def identify_actuators(profile_ref: str, backend: str, out: Path | None, as_json
     """On a stand, feet off the ground: sweep and step each joint; fit friction, strength and latency.
     With --plan, print the plan only."""
     from quadcal.calibration.calibrated_profile import provenance, write_calibrated_profile
-    from quadcal.experiments.identify_actuators import IdentifyActuators, plan
+    from quadcal.experiments.identify_actuators import IdentifyActuators, current_steps, plan
     from quadcal.profile import load_profile
 
     params = params_from_options(IdentifyActuatorsParams, options, seed=seed)
     if show_plan:
         profile = load_profile(profile_ref).profile
         params.validate(profile)
-        rows = plan(params, tuple(profile.wheels[i].name for i in params.wheel_indices(profile)))
+        rows = plan(params, tuple(profile.wheels[i].name for i in params.wheel_indices(profile)),
+                    current_steps(profile), profile.control.control_dt_s)
         for joint, what, seconds in rows:
             click.echo(f"{joint:9s} {seconds:6.2f} s  {what}")
         click.echo(f"total {sum(s for _, _, s in rows):.1f} s of robot clock")

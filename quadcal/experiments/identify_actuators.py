@@ -31,7 +31,15 @@ the two analysis choices the data do not fix: END_SEGMENT_S doubled, and the tor
 
 Uses only SensorState. Ground truth (a Simulator only, in metrics): the simulated joints' friction and the drawn
 motor strengths (the profile's `simulation.joint_actuators`, the summary's `sim.draw`), and the link latencies
-(`sim.timing`), as `X_true` beside each estimate `X`.
+(`sim.timing`), and the wheels' current-loop bandwidth (`simulation.wheel_motors`), as `X_true` beside each
+estimate `X`.
+
+Per wheel (all wheels asked for together, from rest): torque steps for the current loop's bandwidth
+(quadcal.identification.current_loop): triangles of ±u (+u for a step, −u for two, +u for one, then rest), each
+repetition one control tick later on the grid of the CAN feedback frames than the one before (CurrentSteps), so
+the torque changes fall at every phase of the readings; the fit models the lag as the simulator computes it,
+advanced once per physics step of the profile, and its interval is widened by the shift to a continuous lag (a
+driver that updates much faster); then a spin-down with the torque off for the bearing friction.
 """
 
 from __future__ import annotations
@@ -50,6 +58,7 @@ from quadcal.calibration.motion import JointMove
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import Experiment, RunContext, check_seed
 from quadcal.experiments.identify_sensors import STAND_HEIGHT_M, STAND_SCENE, stand_start
+from quadcal.identification.current_loop import CurrentLoopFit, StepEvent, fit_current_loop
 from quadcal.identification.estimate import Estimate, t_estimate, with_systematic
 from quadcal.identification.friction import SpinDownFit, fit_spin_down, jackknife_least_squares
 from quadcal.identification.momentum import held_mean, local_state
@@ -88,6 +97,48 @@ SPIN_UP_MAX_S = 1.0       # within this (the plan's bound: 0.2 s for the a1_rw w
 COAST_S = 15.0            # the spin-down record: 40 rad/s lost at 0.005 N·m on the roll wheel
 COAST_MIN_RAD_S = 2.0     # frames slower than this are left out (friction smooths toward zero speed there)
 SPIN_DOWN_WINDOW_S = 0.5  # the deceleration's least-squares windows (50 wheel-speed frames at 10 ms)
+CURRENT_STEP_MIN_S = 0.015  # a current-loop torque step lasts at least this (15 lag time constants at 1000 rad/s),
+CURRENT_STEP_FRAMES = 6     # and at least this many feedback frames,
+CURRENT_REST_S = 0.03       # then the wheels rest at zero torque at least this long;
+CURRENT_REPEATS = 3         # the triangles at each phase of the frame grid
+CURRENT_PRE_FRACTION = 0.5  # a torque change's window: the last half of the step before it (its transient over)
+CURRENT_POST_FRACTION = 0.7  # and 70 % of the step after it (before the next change)
+ODRIVE_FRAME_PERIOD_S = 0.01  # the ODrive's default encoder frame period: max_duration_s's bound before set-up
+
+
+@dataclass(frozen=True)
+class CurrentSteps:
+    """The wheels' current-loop torque steps: `repetitions` triangles of step_ticks +u, 2 step_ticks −u,
+    step_ticks +u and rest_ticks at zero, each repetition one control tick longer than a whole number of frame
+    periods (`phases` ticks), so that consecutive ones meet the frames one tick later."""
+
+    phases: int
+    step_ticks: int
+    rest_ticks: int
+    repetitions: int
+
+    @staticmethod
+    def for_frames(control_dt_s: float, frame_period_s: float) -> "CurrentSteps":
+        phases = max(1, round(frame_period_s / control_dt_s))
+        step = math.ceil(max(CURRENT_STEP_MIN_S, CURRENT_STEP_FRAMES * frame_period_s) / control_dt_s - 1e-9)
+        rest = max(math.ceil(CURRENT_REST_S / control_dt_s - 1e-9), step)  # outlasting the window after a change
+        rest += (1 - 4 * step - rest) % phases
+        return CurrentSteps(phases, step, rest, phases * CURRENT_REPEATS)
+
+    @property
+    def ticks(self) -> int:
+        """One repetition's control ticks."""
+        return 4 * self.step_ticks + self.rest_ticks
+
+    def torque_sign(self, tick: int) -> float:
+        """+1, −1 or 0: the torque of the triangle at `tick` of a repetition."""
+        k = tick % self.ticks
+        if k < self.step_ticks or 3 * self.step_ticks <= k < 4 * self.step_ticks:
+            return 1.0
+        return -1.0 if k < 3 * self.step_ticks else 0.0
+
+    def duration_s(self, control_dt_s: float) -> float:
+        return self.repetitions * self.ticks * control_dt_s
 
 
 @dataclass(frozen=True)
@@ -145,9 +196,15 @@ def sweep_duration_s(travel_rad: float, speed_rad_s: float) -> float:
     return travel_rad / speed_rad_s + 0.5 * RAMP_S
 
 
-def plan(params: IdentifyActuatorsParams, wheel_names: tuple[str, ...]) -> list[tuple[str, str, float]]:
+def current_steps(profile: Profile) -> CurrentSteps:
+    """The current-loop steps for the profile's control period and wheel feedback frames."""
+    return CurrentSteps.for_frames(profile.control.control_dt_s, profile.simulation.wheel_motors.feedback_period_s)
+
+
+def plan(params: IdentifyActuatorsParams, wheel_names: tuple[str, ...], steps: CurrentSteps,
+         control_dt_s: float) -> list[tuple[str, str, float]]:
     """(joint or wheels, what, robot-clock seconds) of every phase, in order: what --plan prints; wheel_names
-    the wheels to spin down (together)."""
+    the wheels to test (together), `steps` their current-loop torque steps."""
     r = params.half_range_rad
     rows = []
     for j in params.joint_indices:
@@ -165,6 +222,9 @@ def plan(params: IdentifyActuatorsParams, wheel_names: tuple[str, ...]) -> list[
         rows.append((name, "return to the stand angle", MOVE_S))
     if wheel_names:
         name = "+".join(wheel_names)
+        rows.append((name, f"current-loop torque steps at ±{100 * SPIN_TORQUE_FRACTION:g} % of the torque limit, "
+                           f"{steps.repetitions} triangles at every phase of the feedback frames",
+                     steps.duration_s(control_dt_s)))
         rows.append((name, f"spin up to {100 * SPIN_FRACTION:g} % of the speed limit", SPIN_UP_MAX_S))
         rows.append((name, "coast, torque off (spin-down)", COAST_S))
         rows.append((name, "brake to rest", SPIN_UP_MAX_S + REST_S))
@@ -257,8 +317,9 @@ class IdentifyActuators(Experiment):
 
     def __init__(self, params: IdentifyActuatorsParams):
         self.p = params
-        # The procedure ends itself (done()); this limit only guards against a bug, with a margin.
-        self.max_duration_s = 1.2 * sum(d for _, _, d in plan(params, WHEEL_NAMES)) + 5.0
+        # The procedure ends itself (done()); this limit only guards against a bug, with a margin (set again in
+        # setup() from the profile's frames).
+        self.max_duration_s = self._max_duration_s(CurrentSteps.for_frames(1e-3, ODRIVE_FRAME_PERIOD_S), 1e-3)
         self.finished = False
         self._script: Iterator[Command] | None = None
         self.passes: dict[int, list[_Pass]] = {}
@@ -266,6 +327,12 @@ class IdentifyActuators(Experiment):
         self.balances: dict[int, list[_Balance]] = {}
         self.coast: tuple[list[float], list[np.ndarray]] = ([], [])  # frame times, wheel speeds while coasting
         self.wheel_fits: dict[int, SpinDownFit] = {}
+        self.steps_record: tuple[list[float], list[np.ndarray], list[float]] = ([], [], [])  # tick times, wheel
+        # speeds read, torque sign sent, through the current-loop steps
+        self.current_fits: dict[int, tuple[CurrentLoopFit, float]] = {}  # and the shift to a continuous lag
+
+    def _max_duration_s(self, steps: CurrentSteps, control_dt_s: float) -> float:
+        return 1.2 * sum(d for _, _, d in plan(self.p, WHEEL_NAMES, steps, control_dt_s)) + 5.0
 
     def start_pose(self, profile_file: ProfileFile) -> StartPose:
         return stand_start(profile_file)
@@ -284,6 +351,9 @@ class IdentifyActuators(Experiment):
         self.q_des = self.q_stand.copy()
         self.wheel_index = self.p.wheel_indices(ctx.profile)
         self.wheels = ctx.profile.wheels
+        self.steps = current_steps(ctx.profile)
+        self.max_duration_s = self._max_duration_s(self.steps, self.control_dt_s)
+        self.physics_dt_s = ctx.profile.simulation.physics_dt_s
 
     # --- the runner's hooks ------------------------------------------------------------------------
     def step(self, ctx: RunContext, state: SensorState) -> Command:
@@ -382,6 +452,20 @@ class IdentifyActuators(Experiment):
         cmd.tau_wheel_nm[list(self.wheel_index)] = torque_nm
         return cmd
 
+    def _current_steps(self) -> Iterator[Command]:
+        """The wheels' current-loop torque steps (CurrentSteps) from rest, at ±SPIN_TORQUE_FRACTION of their
+        torque limits; every tick's time, wheel speeds and torque sign recorded."""
+        idx = list(self.wheel_index)
+        torque = np.array([SPIN_TORQUE_FRACTION * self.wheels[i].torque_max_nm for i in idx])
+        times, speeds, signs = self.steps_record
+        for tick in range(self.steps.repetitions * self.steps.ticks):
+            sign = self.steps.torque_sign(tick)
+            times.append(self.state.t_s)
+            speeds.append(self.state.wheel_speed_rad_s[idx].copy())
+            signs.append(sign)
+            yield self._wheel_torque(sign * torque)
+        yield from self._rest(REST_S)
+
     def _spin_down(self) -> Iterator[Command]:
         """Spin the wheels up, let them coast with zero torque (the record), then brake them to rest."""
         idx = list(self.wheel_index)
@@ -429,6 +513,7 @@ class IdentifyActuators(Experiment):
                     yield from self._step(j, q_from, direction, friction_nm + level * inertia * accel)
             yield from self._move(self.q_stand.copy(), MOVE_S)
         if self.wheel_index:
+            yield from self._current_steps()
             yield from self._spin_down()
 
     # --- the fit -----------------------------------------------------------------------------------
@@ -492,6 +577,26 @@ class IdentifyActuators(Experiment):
         fast = speeds > COAST_MIN_RAD_S
         return fit_spin_down(times[fast], speeds[fast], self.wheels[wheel].spin_inertia_kgm2, SPIN_DOWN_WINDOW_S)
 
+    def _fit_current_loop(self, column: int) -> tuple[CurrentLoopFit, float]:
+        """The current loop of the wheel in `column` from its torque steps: the fit with the lag advanced once
+        per physics step (the simulator's form of the written parameter), and the bandwidth's shift to a
+        continuous lag."""
+        t = np.array(self.steps_record[0])
+        omega = np.array(self.steps_record[1])[:, column]
+        sign = np.array(self.steps_record[2])
+        new = np.r_[False, omega[1:] != omega[:-1]]  # a tick that brought a new feedback frame
+        step_s = self.steps.step_ticks * self.control_dt_s
+        events = []
+        for k in np.flatnonzero(np.r_[sign[0] != 0.0, sign[1:] != sign[:-1]]):
+            pre = new & (t >= t[k] - CURRENT_PRE_FRACTION * step_s) & (t < t[k])
+            post = new & (t >= t[k]) & (t <= t[k] + CURRENT_POST_FRACTION * step_s)
+            if pre.sum() >= 2 and post.sum() >= 3:  # a change from rest (no frames before it) has no trend
+                use = pre | post
+                events.append(StepEvent(float(t[k]), t[use], omega[use]))
+        held = fit_current_loop(events, self.physics_dt_s)
+        continuous = fit_current_loop(events, 0.0)
+        return held, continuous.bandwidth_rad_s.value - held.bandwidth_rad_s.value
+
     @staticmethod
     def _onset_s(joint: int, p: _Pass) -> float:
         """A step's command-to-motion latency: the quadratic onset of the first ONSET_WINDOW_S of motion, less
@@ -510,6 +615,7 @@ class IdentifyActuators(Experiment):
             try:
                 self.fits = {j: self._fit(j) for j in self.passes}
                 self.wheel_fits = {i: self._fit_wheel(i, k) for k, i in enumerate(self.wheel_index)}
+                self.current_fits = {i: self._fit_current_loop(k) for k, i in enumerate(self.wheel_index)}
             except (SolverFailed, ValueError) as exc:
                 failure = str(exc)
         out: dict[str, Any] = {"failure": failure, "wall_time_s": time.perf_counter() - self.wall0,
@@ -524,18 +630,28 @@ class IdentifyActuators(Experiment):
         out["bearing_friction_nm"] = {self.wheels[i].name: f.coulomb_nm.as_dict() for i, f in self.wheel_fits.items()}
         out["wheel_viscous_friction_nm_s_per_rad"] = {self.wheels[i].name: f.viscous_nm_s_per_rad.as_dict()
                                                       for i, f in self.wheel_fits.items()}
+        out["current_bandwidth_rad_s"] = {self.wheels[i].name: self._bandwidth(i).as_dict() for i in self.current_fits}
+        out["wheel_latency_s"] = {self.wheels[i].name: f.latency_s.as_dict() for i, (f, _) in self.current_fits.items()}
+        out["wheel_step_residual_rms_rad_s"] = {self.wheels[i].name: f.residual_rms_rad_s
+                                                for i, (f, _) in self.current_fits.items()}
         if self.fits or self.wheel_fits:
             out["profile"] = self._profile_values(ctx.profile)
         if isinstance(ctx.backend, TimedPlant):
             out.update(self._truth(ctx, ctx.backend))
         return out
 
+    def _bandwidth(self, wheel: int) -> Estimate:
+        """A wheel's current-loop bandwidth: the fit's, its interval widened by the shift to a continuous lag."""
+        fit, shift = self.current_fits[wheel]
+        return with_systematic(fit.bandwidth_rad_s, shift)
+
     def _profile_values(self, profile: Profile) -> dict[str, dict[str, Any]]:
         """simulation.joint_actuators, timing and wheel_motors keys: friction the mean over joints (an interval
         from the joints' spread, t with n − 1 dof, widened by their mean systematic part; a single joint's own),
         the strength range the fitted strengths' span, the command latency the measured latency less the
-        profile's state latency (the two links are not separable from the motion alone), the bearing friction the
-        mean over the wheels (likewise)."""
+        profile's state latency (the two links are not separable from the motion alone), the bearing friction and
+        the current-loop bandwidth the means over the wheels (likewise; the bandwidth's widened by the wheels' mean
+        shift to a continuous lag, which they share)."""
         fits = list(self.fits.values())
         out: dict[str, dict[str, Any]] = {}
         if fits:
@@ -554,7 +670,10 @@ class IdentifyActuators(Experiment):
             out["timing"] = {"command_latency_s": {k: max(v - state_latency, 0.0) for k, v in latency.items()}}
             out["measured_latency_s"] = latency
         if self.wheel_fits:
-            out["wheel_motors"] = {"bearing_friction_nm": _pooled([f.coulomb_nm for f in self.wheel_fits.values()])}
+            out["wheel_motors"] = {"bearing_friction_nm": _pooled([f.coulomb_nm for f in self.wheel_fits.values()]),
+                                   "current_bandwidth_rad_s": _pooled(
+                                       [self._bandwidth(i) for i in self.current_fits],
+                                       float(np.mean([abs(shift) for _, shift in self.current_fits.values()])))}
         return out
 
     def _truth(self, ctx: RunContext, plant: TimedPlant) -> dict[str, Any]:
@@ -567,20 +686,25 @@ class IdentifyActuators(Experiment):
         strength = draw["joint_strength_scale"]
         timing = summary["timing"]
         bearing = ctx.profile.simulation.wheel_motors.bearing_friction_nm
+        bandwidth = ctx.profile.simulation.wheel_motors.current_bandwidth_rad_s
         t: dict[str, Any] = {
             "motor_strength_true": {n: strength[JOINT_NAMES.index(n)] for n in names},
             "coulomb_friction_nm_true": {n: act.coulomb_friction_nm for n in names},
             "viscous_friction_nm_s_per_rad_true": {n: act.viscous_friction_nm_s_per_rad for n in names},
             "latency_s_true": timing["leg_command_latency_s"] + timing["state_latency_s"],
             "bearing_friction_nm_true": {self.wheels[i].name: bearing for i in self.wheel_fits},
+            "current_bandwidth_rad_s_true": {self.wheels[i].name: bandwidth for i in self.current_fits},
         }
-        errors: dict[str, list[float]] = {"strength": [], "coulomb": [], "viscous": [], "latency": [], "bearing": []}
+        errors: dict[str, list[float]] = {"strength": [], "coulomb": [], "viscous": [], "latency": [], "bearing": [],
+                                          "bandwidth": []}
         inside = []
         graded = [(key, est, truth) for j, f in self.fits.items() for key, est, truth in (
             ("strength", f.strength, t["motor_strength_true"][JOINT_NAMES[j]]),
             ("coulomb", f.coulomb_nm, act.coulomb_friction_nm),
             ("viscous", f.viscous_nm_s_per_rad, act.viscous_friction_nm_s_per_rad))]
         graded += [("bearing", f.coulomb_nm, bearing) for f in self.wheel_fits.values()]
+        if bandwidth is not None:  # None: the simulated wheels have no lag
+            graded += [("bandwidth", self._bandwidth(i), bandwidth) for i in self.current_fits]
         for key, est, truth in graded:
             errors[key].append(100.0 * abs(est.value / truth - 1.0) if truth else
                                (0.0 if est.value == 0.0 else math.inf))

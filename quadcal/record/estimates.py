@@ -63,9 +63,8 @@ def _identified(prefix: str, value: Any) -> dict[str, Estimate]:
     """Every {value, lo, hi} mapping of numbers under `value`, by dotted key."""
     if not isinstance(value, dict):
         return {}
-    parts = [value.get(k) for k in IDENTIFIED]
-    if set(value) == set(IDENTIFIED) and all(_is_number(v) for v in parts):
-        return {prefix: Estimate(*(float(v) for v in parts))}
+    if set(value) == set(IDENTIFIED) and all(_is_number(value[k]) for k in IDENTIFIED):
+        return {prefix: Estimate(*(float(value[k]) for k in IDENTIFIED))}
     out: dict[str, Estimate] = {}
     for key, item in value.items():
         out.update(_identified(f"{prefix}.{key}" if prefix else str(key), item))
