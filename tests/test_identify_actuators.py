@@ -133,3 +133,24 @@ def test_wheels_bearing_friction_and_current_loop(capsys, tmp_path, write_yaml):
     agree = _overlaps(capsys, out, tmp_path / "again")
     assert agree["profile.wheel_motors.bearing_friction_nm"], agree
     assert agree["profile.wheel_motors.current_bandwidth_rad_s"], agree
+
+
+def test_a_negative_bearing_friction_is_left_out_of_the_profile(capsys, tmp_path):
+    """The ideal plant's wheel has the MJCF's viscous damping, which stops a coasting wheel within the first
+    window: the coasts fit a negative friction, which no bearing has. The run ends 0 with the profile written
+    without it (keeping the input's value), the reason in the summary and one warning line on stderr."""
+    out = tmp_path / "ideal"
+    with pytest.raises(SystemExit) as info:
+        main(["identify-actuators", "--sim", "ideal", "--wheel", "roll", "--out", str(out), "--json", "--quiet"])
+    captured = capsys.readouterr()
+    assert info.value.code == 0, captured.err
+    m = json.loads(captured.out)["metrics"]
+    assert m["bearing_friction_nm"]["roll"]["hi"] < 0.0
+    assert "bearing_friction_nm" not in m["profile"]["wheel_motors"]
+    assert "wheel_motors.bearing_friction_nm" in m["profile_left_out"]
+    warnings = [line for line in captured.err.splitlines() if line.startswith("quadcal: warning: ")]
+    assert len(warnings) == 1 and "simulation.wheel_motors.bearing_friction_nm not written" in warnings[0]
+    written = load_profile(out / "calibrated_profile.yaml").profile.simulation.wheel_motors
+    assert written.bearing_friction_nm == load_profile("a1_rw").profile.simulation.wheel_motors.bearing_friction_nm
+    assert written.current_bandwidth_rad_s == pytest.approx(
+        m["profile"]["wheel_motors"]["current_bandwidth_rad_s"]["value"])

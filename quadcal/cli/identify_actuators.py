@@ -66,6 +66,8 @@ def identify_actuators(profile_ref: str, backend: str, out: Path | None, as_json
                           force, "actuator identification")
     metrics, source, path = run.metrics, run.source, run.path
     values = {s: keys for s, keys in metrics["profile"].items() if s != "measured_latency_s"}
+    for key, why in metrics.get("profile_left_out", {}).items():
+        click.echo(f"quadcal: warning: simulation.{key} not written: {why}", err=True)
     lines = {f"simulation.{s}.{k}": f"{_number(est['value'])} (95 % interval {est['lo']:.6g} to {est['hi']:.6g}); "
                                     f"{METHODS[k]}; {', '.join(metrics['joints'] + metrics['wheels'])}"
              for s, keys in values.items() for k, est in keys.items()}

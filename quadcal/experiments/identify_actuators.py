@@ -636,6 +636,7 @@ class IdentifyActuators(Experiment):
                                                 for i, (f, _) in self.current_fits.items()}
         if self.fits or self.wheel_fits:
             out["profile"] = self._profile_values(ctx.profile)
+            out["profile_left_out"] = self._left_out()
         if isinstance(ctx.backend, TimedPlant):
             out.update(self._truth(ctx, ctx.backend))
         return out
@@ -670,11 +671,29 @@ class IdentifyActuators(Experiment):
             out["timing"] = {"command_latency_s": {k: max(v - state_latency, 0.0) for k, v in latency.items()}}
             out["measured_latency_s"] = latency
         if self.wheel_fits:
-            out["wheel_motors"] = {"bearing_friction_nm": _pooled([f.coulomb_nm for f in self.wheel_fits.values()]),
-                                   "current_bandwidth_rad_s": _pooled(
-                                       [self._bandwidth(i) for i in self.current_fits],
-                                       float(np.mean([abs(shift) for _, shift in self.current_fits.values()])))}
+            out["wheel_motors"] = {"current_bandwidth_rad_s": _pooled(
+                [self._bandwidth(i) for i in self.current_fits],
+                float(np.mean([abs(shift) for _, shift in self.current_fits.values()])))}
+            bearing = self._bearing()
+            if bearing["value"] >= 0.0:  # a negative one is left out (`_left_out`): no friction drives a wheel
+                out["wheel_motors"]["bearing_friction_nm"] = bearing
         return out
+
+    def _bearing(self) -> dict[str, float]:
+        """The wheels' bearing friction pooled (`_pooled`)."""
+        return _pooled([f.coulomb_nm for f in self.wheel_fits.values()])
+
+    def _left_out(self) -> dict[str, str]:
+        """Fitted keys `_profile_values` does not write, each with the reason."""
+        if not self.wheel_fits:
+            return {}
+        bearing = self._bearing()
+        if bearing["value"] >= 0.0:
+            return {}
+        return {"wheel_motors.bearing_friction_nm":
+                f"the coasts fit {bearing['value']:.3g} N·m: friction cannot drive a wheel, so the coast does not "
+                "follow I ω̇ = −f − b ω (on the ideal plant the MJCF's wheel damping stops the wheel within the "
+                "first window); the profile keeps its value"}
 
     def _truth(self, ctx: RunContext, plant: TimedPlant) -> dict[str, Any]:
         summary = plant.sim_summary()
