@@ -272,11 +272,11 @@ def test_profile_selects_the_solver(write_yaml):
     from quadcal.model.kinematics import RobotKinematics
     from quadcal.profile import load_profile
 
-    path = write_yaml("rw.yaml", "inherits: a1_rw\nname: rw\nmpc:\n  solver: osqp\n")
+    path = write_yaml("rw.yaml", "inherits: a1_rw\nname: rw\nmpc:\n  solver: riccati_admm\n")
     profile = load_profile(path).profile
     kin = RobotKinematics(profile)
     cfg = mpc_config(profile, kin, np.tile(profile.gains.stand_q_rad, 4), use_wheels=True)
-    assert profile.mpc.solver == cfg.solver == "osqp"
-    assert load_profile("a1_rw").profile.mpc.solver == "riccati_admm"  # the default
+    assert profile.mpc.solver == cfg.solver == "riccati_admm"
+    assert load_profile("a1_rw").profile.mpc.solver == "osqp"
     with pytest.raises(ProfileError, match=r"mpc\.solver.*osqp, riccati_admm"):
         load_profile(write_yaml("bad.yaml", "inherits: a1_rw\nname: bad\nmpc:\n  solver: riccati\n"))
