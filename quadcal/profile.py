@@ -212,9 +212,8 @@ class MpcSettings:
     fz_max_n: float = field(default=250.0, metadata=rng(1.0, 1000.0))
     k_phi_rad_per_nms: float = field(default=0.0, metadata=rng(-10.0, 10.0))
     body_height_m: float = field(default=0.27, metadata=rng(0.1, 0.5))
-    # QP solver (convex_mpc): "riccati_admm" the structured ADMM (control/riccati_admm.py), OSQP its fallback on
-    # a failure; "osqp" OSQP alone (the reference)
-    solver: str = field(default="riccati_admm", metadata={"choices": ("osqp", "riccati_admm")})
+    # QP solver (convex_mpc): OSQP; "riccati_admm" the structured ADMM, OSQP then its fallback
+    solver: str = field(default="osqp", metadata={"choices": ("osqp", "riccati_admm")})
 
 
 @dataclass(frozen=True)
