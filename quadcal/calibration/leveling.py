@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadcal.rotations import quat_wxyz_to_matrix
+from quadcal.rotations import quat_wxyz_to_matrix, rpy_to_quat_wxyz
 
 
 def feet_plane_up_base(p_feet_base_m: np.ndarray) -> np.ndarray:
@@ -28,6 +28,14 @@ def feet_plane_up_base(p_feet_base_m: np.ndarray) -> np.ndarray:
     _, b, c = np.linalg.lstsq(design, p[:, 2], rcond=None)[0]
     n = np.array([-b, -c, 1.0])
     return n / np.linalg.norm(n)
+
+
+def feet_tilt_rotation(p_feet_base_m: np.ndarray) -> np.ndarray:
+    """R_t (3, 3), base → heading frame, of a body standing on four feet on a level floor: roll and pitch those that
+    make the feet's plane (`feet_plane_up_base`) horizontal, no yaw. With R = R_y(pitch) R_x(roll),
+    Rᵀ e_z = (−sin pitch, sin roll cos pitch, cos roll cos pitch) = n_b."""
+    n = feet_plane_up_base(p_feet_base_m)
+    return quat_wxyz_to_matrix(rpy_to_quat_wxyz(float(np.arctan2(n[1], n[2])), float(-np.arcsin(n[0])), 0.0))
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadcal.robot import N_JOINTS
+from quadcal.robot import N_JOINTS, SensorState
 from quadcal.model.standing import FOOT_RADIUS_M
 from quadcal.model.kinematics import RobotKinematics
 from quadcal.rotations import quat_wxyz_to_matrix
@@ -88,6 +88,13 @@ class StanceWrench:
         jac, _ = self.contact_jacobians(q_joint_rad, quat_wxyz)
         rhs = tau_dyn + self._damping * dq_joint_rad_s - tau_joint_nm
         return np.array([np.linalg.solve(jac[i].T, rhs[3 * i:3 * i + 3]) for i in range(4)])
+
+    def vertical_forces_at_rest_n(self, state: SensorState) -> np.ndarray:
+        """(4,) world-z ground forces on the feet (N) of a robot at rest: `foot_forces_base` with ω̇ = q̈ = 0, rotated
+        by the IMU's orientation (its tilt error of a few mrad changes F_z by a part in 10⁵)."""
+        f = self.foot_forces_base(state.q_joint_rad, state.dq_joint_rad_s, state.tau_joint_nm, state.imu_quat_wxyz,
+                                  state.imu_acc_m_s2, state.imu_gyro_rad_s, np.zeros(3), np.zeros(N_JOINTS))
+        return f @ quat_wxyz_to_matrix(state.imu_quat_wxyz)[2]
 
     def com_torque_map(self, q_joint_rad: np.ndarray, quat_wxyz: np.ndarray, com_base_m: np.ndarray) -> np.ndarray:
         """(3, 12) G with τ_c = G u for the joint-row residual u = [M a + h] + friction − τ: block i of G is

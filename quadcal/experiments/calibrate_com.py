@@ -3,7 +3,8 @@
 
 The procedure is one script of robot motions driven tick by tick (a generator: each `yield` is one control tick)
 that uses only SensorState: joint encoders for the stance, joint torques for the weight, the IMU for tilt, the
-feet's vertical contact forces (quadcal.control.contact_force) for the centre of pressure. The joint position
+feet's vertical contact forces (the calibrated foot sensors, else the joint torques with the ground pushing at the
+contact points, CalibrateCom._vertical_n) for the centre of pressure. The joint position
 controller feeds the measured weight forward (quadcal.calibration.stance_control). For each diagonal pair, for
 each probe x_m (the bounds are centred on the model's balance point): shift the body over the planted feet until
 the measured support line sits where the model puts it for x_m, lift the other pair, note the capture state at
@@ -17,7 +18,7 @@ Noise (a real IMU and encoders): the still end of each four-foot settle measures
 (quadcal.calibration.leveling), both taken out of what follows; the capture state is averaged over the lift's
 last ticks; the side is the bias-corrected tilt over the wait's last RATE_WINDOW_TICKS against its σ, and an
 ambiguous probe is tried again (com_search.Verdict, try_again). Intervals (95 %): planar the box the two lines'
-brackets allow, height the tilt fit's t-interval.
+brackets allow, height the tilt fit's t-interval ⊕ half the difference of the two approach directions (_estimate).
 
 Ground truth (MuJoCo only, in metrics): the CoM of the simulated robot (MJCF + simulation.payloads) with the
 base at identity and the joints at the standing pose, base frame (quadcal.calibration.truth).
@@ -43,15 +44,16 @@ from quadcal.calibration.bisection import Bisection
 from quadcal.calibration.com_height import HeightFit, PoseSample, centre_of_pressure, fit_com_height
 from quadcal.calibration.com_search import (LineSearch, Probe, Verdict, convergence_errors, planar_box,
                                            solve_planar, try_again)
-from quadcal.calibration.leveling import TiltCorrection
+from quadcal.calibration.leveling import TiltCorrection, feet_tilt_rotation
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.plan import Plan, PlanStep
 from quadcal.calibration.probe import (GyroAtRest, ProbeState, ProbeTrace, balance_offset, capture_line,
-                                      drop_rate_rad_s, drop_toward_rad, support_line_base, tilt_rotation)
+                                      drop_rate_rad_s, drop_toward_rad, support_line_base)
 from quadcal.calibration.stance import DIAGONALS, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
-from quadcal.control.contact_force import ContactForces
+from quadcal.calibration.stance_wrench import StanceWrench
+from quadcal.control.contact_force import ContactForces, ContactForceSource
 from quadcal.errors import InputError, SolverFailed
 from quadcal.experiments.base import RecomputedMetrics, RunContext, Target, check_seed, logged_truth, standing_start
 from quadcal.experiments.calibration_traces import (POSE_TOPIC, PROBE_TOPIC, PROGRESS_TOPIC, PoseTraceRows,
@@ -82,10 +84,12 @@ MAX_REPEATS = 1               # an ambiguous probe is tried again at most this o
 CAUGHT_TILT_RAD = 0.10      # beyond this the probe counts as a (caught) fall
 TOPPLED_RAD = 0.5           # roll or pitch this large after restoring the stance: the robot fell over
 POSE_MOVE_S = 0.5
-POSE_HOLD_S = 0.5           # the CoP settles onto the CoM within ~0.3 s of a move
-POSE_AVERAGE_S = 0.15
+# After a tilting move the feet's pads hold a rolling moment that puts the centre of pressure up to ~4 mm off the
+# CoM; it relaxes with a time constant of ~0.55 s (realistic robot, the truth's forces and CoM), so the pose is
+# averaged over the second second of its hold, where what is left is ≲ 0.3 mm (≲ 2 mm of height at 10°).
+POSE_HOLD_S = 2.0
+POSE_AVERAGE_S = 1.0
 OVERSHOOT = 1.25           # the second visit of a tilted pose comes back from this multiple of the tilt
-POSE_LEVEL_S = 0.1          # the IMU's tilt error against the feet, before the level pose is averaged
 HEIGHT_TILTS = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))  # (roll, pitch) of the tilted poses, × tilt
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
                 "whole-robot CoM in the base frame")
@@ -204,6 +208,7 @@ class CalibrateCom(ScriptedExperiment):
         self.leveling = TiltCorrection(np.array([1.0, 0.0, 0.0, 0.0]), 0.0)  # until measured
         self.control = StanceController(profile, self.kin_nominal)
         self.contact_forces = ContactForces(profile, self.kin_nominal)
+        self.wrench = StanceWrench(self.kin_nominal)
         self.balance_ctrl = (WheelBalance(profile, self.kin_nominal, self.stance, self.control) if self.p.verify
                              else None)
 
@@ -452,27 +457,36 @@ class CalibrateCom(ScriptedExperiment):
 
     def _pose_sample(self, ctx: RunContext, roll: float, pitch: float, move_s: float = POSE_MOVE_S,
                      from_beyond: bool = False) -> Iterator[Command]:
-        """Move to the pose, settle, and keep its means as a PoseSample."""
+        """Move to the pose, settle (POSE_HOLD_S), and keep its means as a PoseSample. The tilt is the feet's plane's
+        on the level floor (quadcal.calibration.leveling.feet_tilt_rotation), not the IMU's: its onboard filter moves
+        by a mrad or two from pose to pose (the gyro's bias over the filter's gain, projected anew at each tilt),
+        ~2 mm of height on some seeds, while the pads' uneven sinking tilts the feet's plane by ~0.75 mm of height,
+        the same on every seed (realistic robot, against the true attitude)."""
         yield from self._go(self._tilted(roll, pitch), move_s)
         self._shift_load(ALL_FEET, 0.5 * (POSE_HOLD_S - POSE_AVERAGE_S))
-        if roll == pitch == 0.0:  # level: the feet load alike, so their plane is the floor's
-            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S - POSE_LEVEL_S)
-            yield from self._still(POSE_LEVEL_S)
-        else:  # tilted: the more loaded pads sink further and tilt the feet's plane; keep the level pose's value
-            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S)
+        yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S)
         cops, coms, rots = [], [], []
         t_end = self.state.t_s + POSE_AVERAGE_S
         while self.state.t_s < t_end:
             s = self.state
-            r_t = tilt_rotation(self._level(s))
-            cops.append(centre_of_pressure(self.kin_nominal.foot_positions_base(s.q_joint_rad) @ r_t.T,
-                                           self.contact_forces.vertical_n(s)))
+            feet = self.kin_nominal.foot_positions_base(s.q_joint_rad)
+            r_t = feet_tilt_rotation(feet)
+            cops.append(centre_of_pressure(feet @ r_t.T, self._vertical_n(s)))
             coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
             rots.append(r_t)
             yield self.pd(self.q_des)
         self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
                                      np.mean(rots, axis=0), from_beyond))
         ctx.event(self.state.t_s, _pose_label(len(self.poses), height_pose_count(self.p), roll, pitch, from_beyond))
+
+    def _vertical_n(self, state: SensorState) -> np.ndarray:
+        """The feet's vertical forces for a still pose's centre of pressure: the calibrated foot sensors, or else the
+        joint torques at rest with the ground pushing at the contact points (StanceWrench). The general joint-torque
+        estimate (quadcal.control.contact_force) takes the foot centres instead, which turns the feet's sideways
+        forces into vertical ones that change with the tilt: about 2 mm of CoM height on the ideal robot."""
+        if self.contact_forces.source is ContactForceSource.CALIBRATION:
+            return self.contact_forces.vertical_n(state)
+        return self.wrench.vertical_forces_at_rest_n(state)
 
     def _estimate(self) -> None:
         """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling. 95 % intervals:
