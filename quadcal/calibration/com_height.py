@@ -22,13 +22,15 @@ MIN_TOTAL_FORCE_N = 1.0
 
 @dataclass(frozen=True)
 class PoseSample:
-    """Means over one tilted four-foot pose (heading frame): CoP, R_t·c_nom, R_t, and the lever [R_t e_z]_xy."""
+    """Means over one tilted four-foot pose (heading frame): CoP, R_t·c_nom, R_t, and the lever [R_t e_z]_xy, with
+    R_t from one tilt reference: the feet's plane on the level floor, or the IMU (`imu_tilt`)."""
 
     rpy_rad: tuple[float, float]
     cop_m: np.ndarray
     com_nominal_m: np.ndarray
     r_tilt: np.ndarray
     from_beyond: bool = False  # arrived moving toward level (back from a larger tilt), not away from it
+    imu_tilt: bool = False     # R_t is the IMU's (leveled), not the feet plane's
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,8 @@ from quadcal.calibration.leveling import TiltCorrection, feet_tilt_rotation
 from quadcal.calibration.motion import JointMove
 from quadcal.calibration.plan import Plan, PlanStep
 from quadcal.calibration.probe import (GyroAtRest, ProbeState, ProbeTrace, balance_offset, capture_line,
-                                      drop_rate_rad_s, drop_toward_rad, support_line_base)
+                                      drop_rate_rad_s, drop_toward_rad, support_line_base,
+                                      tilt_rotation)
 from quadcal.calibration.stance import DIAGONALS, StanceKinematics
 from quadcal.calibration.stance_control import ALL_FEET, GRAVITY_M_S2, StanceController
 from quadcal.calibration.truth import MassTruth, mass_truth
@@ -89,6 +90,7 @@ POSE_MOVE_S = 0.5
 # averaged over the second second of its hold, where what is left is ≲ 0.3 mm (≲ 2 mm of height at 10°).
 POSE_HOLD_S = 2.0
 POSE_AVERAGE_S = 1.0
+POSE_LEVEL_S = 0.1          # the IMU's tilt error against the feet, before the level pose is averaged
 OVERSHOOT = 1.25           # the second visit of a tilted pose comes back from this multiple of the tilt
 HEIGHT_TILTS = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))  # (roll, pitch) of the tilted poses, × tilt
 GROUND_TRUTH = ("MuJoCo model (MJCF + simulation.payloads), base at identity, joints at the standing pose: "
@@ -177,7 +179,7 @@ class CalibrateCom(ScriptedExperiment):
         self.toppled = False  # the robot fell over: the search stopped
         self.estimated = False  # the estimate was made (or failed)
         self.probe_rows = ProbeTraceRows.allocate(2 * params.probes_per_line, ProbeTraceRows.SHAPES)
-        self.pose_rows = PoseTraceRows.allocate(9, PoseTraceRows.SHAPES)
+        self.pose_rows = PoseTraceRows.allocate(2 * 9, PoseTraceRows.SHAPES)
         self.progress_rows = ProgressTraceRows.allocate(2 * params.probes_per_line + 4, ProgressTraceRows.SHAPES)
 
     # --- set-up ------------------------------------------------------------------------------------
@@ -457,27 +459,37 @@ class CalibrateCom(ScriptedExperiment):
 
     def _pose_sample(self, ctx: RunContext, roll: float, pitch: float, move_s: float = POSE_MOVE_S,
                      from_beyond: bool = False) -> Iterator[Command]:
-        """Move to the pose, settle (POSE_HOLD_S), and keep its means as a PoseSample. The tilt is the feet's plane's
-        on the level floor (quadcal.calibration.leveling.feet_tilt_rotation), not the IMU's: its onboard filter moves
-        by a mrad or two from pose to pose (the gyro's bias over the filter's gain, projected anew at each tilt),
-        ~2 mm of height on some seeds, while the pads' uneven sinking tilts the feet's plane by ~0.75 mm of height,
-        the same on every seed (realistic robot, against the true attitude)."""
+        """Move to the pose, settle (POSE_HOLD_S), and keep its means as two PoseSamples, one per tilt reference:
+        the feet's plane on the level floor (quadcal.calibration.leveling.feet_tilt_rotation) and the IMU, leveled
+        at the level pose. Each has an error the other lacks: the IMU's onboard filter moves by a mrad or two from
+        pose to pose (the gyro's bias over the filter's gain, projected anew at each tilt; up to ±2 mm of height),
+        and the pads' uneven sinking tilts the feet's plane (+0.75 mm of height on every seed measured; both on
+        the realistic robot, against the true attitude). `_estimate` uses both."""
         yield from self._go(self._tilted(roll, pitch), move_s)
         self._shift_load(ALL_FEET, 0.5 * (POSE_HOLD_S - POSE_AVERAGE_S))
-        yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S)
-        cops, coms, rots = [], [], []
+        if roll == pitch == 0.0:  # level: the IMU's tilt error against the feet, for this pose and those after it
+            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S - POSE_LEVEL_S)
+            yield from self._still(POSE_LEVEL_S)
+        else:
+            yield from self.hold(POSE_HOLD_S - POSE_AVERAGE_S)
+        samples: dict[bool, tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]] = {
+            imu: ([], [], []) for imu in (False, True)}
         t_end = self.state.t_s + POSE_AVERAGE_S
         while self.state.t_s < t_end:
             s = self.state
-            feet = self.kin_nominal.foot_positions_base(s.q_joint_rad)
-            r_t = feet_tilt_rotation(feet)
-            cops.append(centre_of_pressure(feet @ r_t.T, self._vertical_n(s)))
-            coms.append(r_t @ self.kin_nominal.com_base(s.q_joint_rad))
-            rots.append(r_t)
+            feet, forces, com = (self.kin_nominal.foot_positions_base(s.q_joint_rad), self._vertical_n(s),
+                                 self.kin_nominal.com_base(s.q_joint_rad))
+            for imu, r_t in ((False, feet_tilt_rotation(feet)), (True, tilt_rotation(self._level(s)))):
+                cops, coms, rots = samples[imu]
+                cops.append(centre_of_pressure(feet @ r_t.T, forces))
+                coms.append(r_t @ com)
+                rots.append(r_t)
             yield self.pd(self.q_des)
-        self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
-                                     np.mean(rots, axis=0), from_beyond))
-        ctx.event(self.state.t_s, _pose_label(len(self.poses), height_pose_count(self.p), roll, pitch, from_beyond))
+        for imu, (cops, coms, rots) in samples.items():
+            self.poses.append(PoseSample((roll, pitch), np.mean(cops, axis=0), np.mean(coms, axis=0)[0:2],
+                                         np.mean(rots, axis=0), from_beyond, imu))
+        count = sum(not p.imu_tilt for p in self.poses)
+        ctx.event(self.state.t_s, _pose_label(count, height_pose_count(self.p), roll, pitch, from_beyond))
 
     def _vertical_n(self, state: SensorState) -> np.ndarray:
         """The feet's vertical forces for a still pose's centre of pressure: the calibrated foot sensors, or else the
@@ -489,31 +501,42 @@ class CalibrateCom(ScriptedExperiment):
         return self.wrench.vertical_forces_at_rest_n(state)
 
     def _estimate(self) -> None:
-        """δ_xy from the two lines, δ_z from the poses, iterated once for their small coupling. 95 % intervals:
-        x and y the box of the offsets the two lines' brackets allow (each probe's side is wrong with p < 0.0014
-        under the probe noise model, quadcal.calibration.probe.GyroAtRest), z the height fit's
-        t₀.₉₇₅(2K − 3) standard errors over K poses ⊕ half the difference between the heights of the poses
-        reached moving away from level and of those reached moving back."""
+        """δ_xy from the two lines, δ_z from the poses (`_height`), iterated once for their small coupling. 95 %
+        intervals: x and y the box of the offsets the two lines' brackets allow (each probe's side is wrong with
+        p < 0.0014 under the probe noise model, quadcal.calibration.probe.GyroAtRest), z `_height`'s."""
         dz, dz_sigma, dz_half95 = 0.0, None, None
         for _ in range(2):
             dxy, planar_sigma, self.lines = solve_planar(self.searches, self.kin_nominal, dz)
             if not self.poses:
                 break
-            fit = self._height_fit(self.poses, dxy)
-            dz, dz_sigma = fit.com_offset_z_m, fit.std_error_m
-            # The two approach directions' heights differ by what the pads' hysteresis adds; the run's own
-            # measure of the residual it may leave, added in quadrature to the fit's noise.
-            level = [p for p in self.poses if p.rpy_rad == (0.0, 0.0)]
-            away = self._height_fit(level + [p for p in self.poses if p.rpy_rad != (0.0, 0.0) and not p.from_beyond],
-                                    dxy).com_offset_z_m
-            back = self._height_fit(level + [p for p in self.poses if p.from_beyond], dxy).com_offset_z_m
-            dz_half95 = float(np.hypot(stats.t.ppf(0.975, 2 * len(self.poses) - 3) * fit.std_error_m,
-                                       0.5 * (away - back)))
+            dz, dz_sigma, dz_half95 = self._height(dxy)
         self.offset_m = np.array([dxy[0], dxy[1], dz])
         self.uncertainty_m = {"planar": planar_sigma, "z": dz_sigma}
         lo, hi = planar_box(self.lines[0], self.lines[1])
         self.offset_interval95_m = {"x": (float(lo[0]), float(hi[0])), "y": (float(lo[1]), float(hi[1])),
                                     "z": None if dz_half95 is None else (dz - dz_half95, dz + dz_half95)}
+
+    def _height(self, dxy: np.ndarray) -> tuple[float, float, float]:
+        """(δ_z, its standard error, the 95 % half-width): the mean of the fits with each tilt reference (feet,
+        IMU). The half-width adds in quadrature to the fits' t₀.₉₇₅(2K − 3) standard errors over K poses (the two
+        share the forces, so their mean's error is taken as their errors' mean) the run's own measures of what the
+        residuals cannot show: half the difference of the two references' heights, and half the difference between
+        the heights of the poses reached moving away from level and of those reached moving back (what the pads'
+        hysteresis adds)."""
+        heights, sigmas, errors, approach = [], [], [], []
+        for imu in (False, True):
+            poses = [p for p in self.poses if p.imu_tilt == imu]
+            fit = self._height_fit(poses, dxy)
+            level = [p for p in poses if p.rpy_rad == (0.0, 0.0)]
+            away = self._height_fit(level + [p for p in poses if p.rpy_rad != (0.0, 0.0) and not p.from_beyond], dxy)
+            back = self._height_fit(level + [p for p in poses if p.from_beyond], dxy)
+            heights.append(fit.com_offset_z_m)
+            sigmas.append(fit.std_error_m)
+            errors.append(stats.t.ppf(0.975, 2 * len(poses) - 3) * fit.std_error_m)
+            approach.append(away.com_offset_z_m - back.com_offset_z_m)
+        half = float(np.sqrt(np.mean(errors) ** 2 + (0.5 * (heights[0] - heights[1])) ** 2
+                             + (0.5 * np.mean(approach)) ** 2))
+        return float(np.mean(heights)), float(np.mean(sigmas)), half
 
     @staticmethod
     def _height_fit(poses: list[PoseSample], dxy: np.ndarray) -> HeightFit:
@@ -668,7 +691,8 @@ class CalibrateCom(ScriptedExperiment):
             paths.append(convergence_plot(self.searches, errors, self.p.tolerance_mm,
                                           out_dir / "calibrate_com_convergence.png"))
             if self.poses:
-                paths.append(height_plot(self.poses, self.offset_m, out_dir / "calibrate_com_height.png"))
+                paths.append(height_plot([p for p in self.poses if not p.imu_tilt], self.offset_m,
+                                         out_dir / "calibrate_com_height.png"))
         if self.balance is not None:
             paths.append(self.balance.plot(out_dir / "calibrate_com_balance.png"))
         return paths

@@ -95,21 +95,23 @@ class PoseTraceRows(Trace):
     com_nominal_m: np.ndarray
     r_tilt: np.ndarray
     from_beyond: np.ndarray
-    DTYPES = {"from_beyond": bool}
+    imu_tilt: np.ndarray
+    DTYPES = {"from_beyond": bool, "imu_tilt": bool}
     SHAPES: ClassVar[dict[str, tuple[int, ...]]] = {
-        "rpy_rad": (2,), "cop_m": (2,), "com_nominal_m": (2,), "r_tilt": (3, 3), "from_beyond": ()}
+        "rpy_rad": (2,), "cop_m": (2,), "com_nominal_m": (2,), "r_tilt": (3, 3), "from_beyond": (), "imu_tilt": ()}
     DESCRIPTIONS = {
         "rpy_rad": "commanded roll, pitch, rad", "cop_m": "mean centre of pressure, m, heading frame (x, y)",
         "com_nominal_m": "mean R_t c_nom, m, heading frame (x, y)", "r_tilt": "mean tilt rotation R_t, rows",
-        "from_beyond": "arrived moving toward level"}
+        "from_beyond": "arrived moving toward level", "imu_tilt": "R_t from the IMU (else from the feet's plane)"}
 
     def add(self, pose: PoseSample) -> None:
         self.append(rpy_rad=pose.rpy_rad, cop_m=pose.cop_m, com_nominal_m=pose.com_nominal_m, r_tilt=pose.r_tilt,
-                    from_beyond=pose.from_beyond)
+                    from_beyond=pose.from_beyond, imu_tilt=pose.imu_tilt)
 
     def poses(self) -> list[PoseSample]:
         return [PoseSample((float(self.rpy_rad[i, 0]), float(self.rpy_rad[i, 1])), self.cop_m[i].copy(),
-                           self.com_nominal_m[i].copy(), self.r_tilt[i].copy(), bool(self.from_beyond[i]))
+                           self.com_nominal_m[i].copy(), self.r_tilt[i].copy(), bool(self.from_beyond[i]),
+                           bool(self.imu_tilt[i]))
                 for i in range(self.n)]
 
 
