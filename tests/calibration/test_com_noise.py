@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from quadcal.calibration.com_search import LineEstimate, Verdict, planar_box, try_again
-from quadcal.calibration.leveling import TiltCorrection, feet_plane_up_base
+from quadcal.calibration.leveling import TiltCorrection, feet_plane_up_base, feet_tilt_rotation
 from quadcal.calibration.lines import Line2D
 from quadcal.calibration.probe import GyroAtRest
 from quadcal.cli.main import main
@@ -57,6 +57,16 @@ def test_tilt_correction_recovers_a_known_tilt():
     assert correction.angle_rad == pytest.approx(np.hypot(0.005, 0.008), rel=1e-4)
     corrected = quat_wxyz_to_matrix(correction.apply(np.array([1.0, 0.0, 0.0, 0.0])))
     assert corrected.T @ np.array([0.0, 0.0, 1.0]) == pytest.approx(up_true, abs=1e-12)
+
+
+def test_feet_tilt_rotation_is_the_attitude_without_yaw():
+    """Feet on a level floor seen from a base rolled 0.12 rad, pitched −0.17 rad and yawed 0.4 rad: the tilt
+    rotation is R_y(−0.17) R_x(0.12), written out by hand."""
+    true_rot = quat_wxyz_to_matrix(rpy_to_quat_wxyz(0.12, -0.17, 0.4))
+    feet_world = np.array([[0.18, -0.13, -0.28], [0.18, 0.13, -0.28], [-0.18, -0.13, -0.28], [-0.18, 0.13, -0.28]])
+    cr, sr, cp, sp = np.cos(0.12), np.sin(0.12), np.cos(-0.17), np.sin(-0.17)
+    expected = np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
+    assert feet_tilt_rotation(feet_world @ true_rot) == pytest.approx(expected, abs=1e-12)
 
 
 def test_planar_box_of_two_perpendicular_lines():
