@@ -69,7 +69,7 @@ def zero_model_profile(tmp_path: Path) -> Callable[..., ProfileFile]:
 # are in and start no other until the group is done (`_alone`), so each sees the machine a serial run gave it. It also
 # runs at WALL_CLOCK_NICE where the user may raise priority (as root in CI), as a robot's computer runs its loop.
 WALL_CLOCK_PATHS = ("hardware_backend/", "hardware/", "record/test_live.py", "record/test_record_writer.py",
-                    "record/test_mujoco_view.py", "experiments/test_run_end_signals.py",
+                    "record/test_mujoco_view.py", "record/test_foxglove_log.py", "experiments/test_run_end_signals.py",
                     "experiments/test_step_timing.py", "foundation/test_progress.py",
                     "foundation/test_runner_interrupt.py", "foundation/test_stop_signals.py",
                     "runs/test_run_folders.py")
