@@ -36,7 +36,7 @@ def _lock_pins() -> dict[str, list[tuple[str, str]]]:
 def test_both_readme_commands_install_from_the_lock() -> None:
     run_job, run_tests = _setup_commands()[:2]
     assert run_job.startswith("pip install -r requirements.lock -e . && quadcal ")
-    assert run_tests == 'pip install -r requirements.lock -e ".[test]" && python -m pytest -n auto --dist loadgroup'
+    assert run_tests == 'pip install -r requirements.lock -e ".[test]" && python -m pytest'
 
 
 def test_ci_runs_the_readme_test_command_in_a_loopback_namespace() -> None:
