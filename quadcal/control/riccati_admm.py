@@ -31,6 +31,7 @@ one factorization (more only if ρ adapts) and one sweep per iteration.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -235,201 +236,218 @@ def stage_model(yaw_rad: np.ndarray, feet_rel_com_world_m: np.ndarray, contact: 
         c[0, A_OFF_ROWS[e]] += a_off[0, e] * x0_local[A_OFF_COLS[e]]
 
 
-# The kernels below keep their inner loops at the fixed lengths NXP and MU over zero-padded rows: at a fixed
-# length the compiler unrolls them and vectorizes across the output entries (about 3× faster here than the
-# same products over the exact, run-time lengths).
+# The Riccati kernels keep their inner loops at fixed lengths over zero-padded rows, NXP for states and a
+# compiled input width for inputs: at a fixed length the compiler unrolls them and vectorizes across the output
+# entries (about 3× faster here than the same products over the exact, run-time lengths). A trot step has
+# 2 stance feet, 6 + n_w inputs; a product over all MU = 16 would spend half its work on padding, so the
+# kernels are compiled once per width in INPUT_WIDTHS and a solve takes the narrowest holding its steps.
+INPUT_WIDTHS = (8, 12, MU)
 
 
-@njit
-def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
-              q_diag: np.ndarray, r_mat: np.ndarray, h_inv: np.ndarray, gain: np.ndarray, gain_t: np.ndarray,
-              pc: np.ndarray) -> bool:
-    """Backward Riccati recursion of  min Σ ½ X_kᵀ diag(q_diag_k) X_k + ½ U_kᵀ r_mat_k U_k  s.t. the dynamics
-    (compact inputs, `stage_model`; r_mat's leading n_in × n_in block); False if some H_k is not positive
-    definite.
+def riccati_kernels(width: int) -> tuple[Callable[..., bool], Callable[..., None]]:
+    """(factorize, riccati_solve) compiled for steps of at most `width` (≤ MU) inputs: they read and write the
+    input entries [0, width) of the MU-wide workspace arrays only."""
 
-    P_{N−1} = Q_{N−1};  H_k = R_k + B_kᵀ P_k B_k,  G_k = B_kᵀ P_k A_k,  K_k = H_k⁻¹ G_k,
-    P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − G_kᵀ K_k.  H⁻¹ from its Cholesky factor, H⁻¹ = L⁻ᵀ L⁻¹, so that the
-    solves are products with no serial chain. P is symmetric, so Bᵀ P is formed from P's rows; A_k = I + N_k
-    enters through N_k's 8 entries, in place. Out: h_inv (H_k⁻¹, zero past n_in), gain (K_k, k ≥ 1, rows from
-    n_in[k] on 0) and gain_t (its transpose), pc (P_k c_k).
-    """
-    n = c.shape[0]
-    p = np.zeros((NXP, NXP))
-    btp = np.zeros((MU, NXP))  # Bᵀ P, then G = Bᵀ P A (rows from n_in on 0)
-    g_t = np.zeros((NXP, MU))  # Gᵀ
-    lk = np.zeros((MU, MU))  # L, then L⁻¹ (lower triangles)
-    hrow = np.empty(MU)
-    row = np.empty(NXP)
-    for i in range(NXP):
-        p[i, i] = q_diag[n - 1, i]
-    for k in range(n - 1, -1, -1):
-        m = n_in[k]
-        bk, btk, off, hk, ck = bt[k], bt_t[k], a_off[k], h_inv[k], c[k]
-        for i in range(NXP):  # P c, P symmetric: Σ_j c_j P[j, i]
-            acc = 0.0
-            for j in range(NXP):
-                acc += ck[j] * p[j, i]
-            pc[k, i] = acc
-        for a in range(m):
-            for j in range(NXP):
-                acc = 0.0
-                for i in range(NXP):
-                    acc += bk[a, i] * p[i, j]
-                btp[a, j] = acc
-        for a in range(m, MU):
-            for j in range(NXP):
-                btp[a, j] = 0.0
-        for a in range(m):  # H = R + (Bᵀ P) B, row a, lower triangle kept
-            for b in range(MU):
+
+
+    @njit
+    def factorize(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
+                  q_diag: np.ndarray, r_mat: np.ndarray, h_inv: np.ndarray, gain: np.ndarray, gain_t: np.ndarray,
+                  pc: np.ndarray) -> bool:
+        """Backward Riccati recursion of  min Σ ½ X_kᵀ diag(q_diag_k) X_k + ½ U_kᵀ r_mat_k U_k  s.t. the dynamics
+        (compact inputs, `stage_model`; r_mat's leading n_in × n_in block); False if some H_k is not positive
+        definite.
+
+        P_{N−1} = Q_{N−1};  H_k = R_k + B_kᵀ P_k B_k,  G_k = B_kᵀ P_k A_k,  K_k = H_k⁻¹ G_k,
+        P_{k−1} = Q_{k−1} + A_kᵀ P_k A_k − G_kᵀ K_k.  H⁻¹ from its Cholesky factor, H⁻¹ = L⁻ᵀ L⁻¹, so that the
+        solves are products with no serial chain. P is symmetric, so Bᵀ P is formed from P's rows; A_k = I + N_k
+        enters through N_k's 8 entries, in place. Out, within the width: h_inv (H_k⁻¹, zero past n_in), gain (K_k,
+        k ≥ 1, rows from n_in[k] on 0) and gain_t (its transpose); pc (P_k c_k).
+        """
+        n = c.shape[0]
+        p = np.zeros((NXP, NXP))
+        btp = np.zeros((width, NXP))  # Bᵀ P, then G = Bᵀ P A (rows from n_in on 0)
+        g_t = np.zeros((NXP, width))  # Gᵀ
+        lk = np.zeros((width, width))  # L, then L⁻¹ (lower triangles)
+        hrow = np.empty(width)
+        row = np.empty(NXP)
+        for i in range(NXP):
+            p[i, i] = q_diag[n - 1, i]
+        for k in range(n - 1, -1, -1):
+            m = n_in[k]
+            bk, btk, off, hk, ck = bt[k], bt_t[k], a_off[k], h_inv[k], c[k]
+            for i in range(NXP):  # P c, P symmetric: Σ_j c_j P[j, i]
                 acc = 0.0
                 for j in range(NXP):
-                    acc += btp[a, j] * btk[j, b]
-                hrow[b] = acc
-            for b in range(a + 1):
-                lk[a, b] = r_mat[k, a, b] + hrow[b]
-        for j in range(m):  # Cholesky H = L Lᵀ, in place
-            d = lk[j, j]
-            for e in range(j):
-                d -= lk[j, e] * lk[j, e]
-            if not d > 0.0:
-                return False
-            d = math.sqrt(d)
-            lk[j, j] = d
-            for i in range(j + 1, m):
-                s = lk[i, j]
+                    acc += ck[j] * p[j, i]
+                pc[k, i] = acc
+            for a in range(m):
+                for j in range(NXP):
+                    acc = 0.0
+                    for i in range(NXP):
+                        acc += bk[a, i] * p[i, j]
+                    btp[a, j] = acc
+            for a in range(m, width):
+                for j in range(NXP):
+                    btp[a, j] = 0.0
+            for a in range(m):  # H = R + (Bᵀ P) B, row a, lower triangle kept
+                for b in range(width):
+                    acc = 0.0
+                    for j in range(NXP):
+                        acc += btp[a, j] * btk[j, b]
+                    hrow[b] = acc
+                for b in range(a + 1):
+                    lk[a, b] = r_mat[k, a, b] + hrow[b]
+            for j in range(m):  # Cholesky H = L Lᵀ, in place
+                d = lk[j, j]
                 for e in range(j):
-                    s -= lk[i, e] * lk[j, e]
-                lk[i, j] = s / d
-        for j in range(m):  # L⁻¹, in place, column by column
-            lk[j, j] = 1.0 / lk[j, j]
-            for i in range(j + 1, m):
-                s = 0.0
-                for e in range(j, i):
-                    s -= lk[i, e] * lk[e, j]
-                lk[i, j] = s / lk[i, i]
-        for a in range(MU):  # H⁻¹ = L⁻ᵀ L⁻¹
-            for b in range(a + 1):
-                s = 0.0
-                if a < m:
-                    for e in range(a, m):
-                        s += lk[e, a] * lk[e, b]
-                hk[a, b] = s
-                hk[b, a] = s
-        if k == 0:
-            break
-        for a in range(m):
-            for e in range(N_OFF):
-                btp[a, A_OFF_COLS[e]] += off[e] * btp[a, A_OFF_ROWS[e]]
-        kk, ktk = gain[k], gain_t[k]
-        for a in range(m):  # K = H⁻¹ G
-            for j in range(NXP):
-                acc = 0.0
-                for e in range(MU):
-                    acc += hk[a, e] * btp[e, j]
-                kk[a, j] = acc
-        for a in range(m, MU):
-            for j in range(NXP):
-                kk[a, j] = 0.0
-        for i in range(NXP):
-            for a in range(MU):
-                ktk[i, a] = kk[a, i]
-                g_t[i, a] = btp[a, i]
-        for e in range(N_OFF):  # P A, then Aᵀ (P A)
-            r, col, v = A_OFF_ROWS[e], A_OFF_COLS[e], off[e]
+                    d -= lk[j, e] * lk[j, e]
+                if not d > 0.0:
+                    return False
+                d = math.sqrt(d)
+                lk[j, j] = d
+                for i in range(j + 1, m):
+                    s = lk[i, j]
+                    for e in range(j):
+                        s -= lk[i, e] * lk[j, e]
+                    lk[i, j] = s / d
+            for j in range(m):  # L⁻¹, in place, column by column
+                lk[j, j] = 1.0 / lk[j, j]
+                for i in range(j + 1, m):
+                    s = 0.0
+                    for e in range(j, i):
+                        s -= lk[i, e] * lk[e, j]
+                    lk[i, j] = s / lk[i, i]
+            for a in range(width):  # H⁻¹ = L⁻ᵀ L⁻¹
+                for b in range(a + 1):
+                    s = 0.0
+                    if a < m:
+                        for e in range(a, m):
+                            s += lk[e, a] * lk[e, b]
+                    hk[a, b] = s
+                    hk[b, a] = s
+            if k == 0:
+                break
+            for a in range(m):
+                for e in range(N_OFF):
+                    btp[a, A_OFF_COLS[e]] += off[e] * btp[a, A_OFF_ROWS[e]]
+            kk, ktk = gain[k], gain_t[k]
+            for a in range(m):  # K = H⁻¹ G
+                for j in range(NXP):
+                    acc = 0.0
+                    for e in range(width):
+                        acc += hk[a, e] * btp[e, j]
+                    kk[a, j] = acc
+            for a in range(m, width):
+                for j in range(NXP):
+                    kk[a, j] = 0.0
             for i in range(NXP):
-                p[i, col] += v * p[i, r]
-        for e in range(N_OFF):
-            r, col, v = A_OFF_ROWS[e], A_OFF_COLS[e], off[e]
-            for j in range(NXP):
-                p[col, j] += v * p[r, j]
-        qk = q_diag[k - 1]
-        for i in range(NXP):  # symmetrize (the in-place products round differently), − Gᵀ K + Q
-            for j in range(NXP):
-                acc = 0.0
-                for a in range(MU):
-                    acc += g_t[i, a] * kk[a, j]
-                row[j] = acc  # row i of Gᵀ K
-            for j in range(i):
-                s = 0.5 * (p[i, j] + p[j, i]) - row[j]
-                p[i, j] = s
-                p[j, i] = s
-            p[i, i] += qk[i] - row[i]
-    return True
-
-
-@njit
-def riccati_solve(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
-                  q_diag: np.ndarray, q_lin: np.ndarray, r_lin: np.ndarray, h_inv: np.ndarray, gain: np.ndarray,
-                  gain_t: np.ndarray, pc: np.ndarray, d: np.ndarray, x_out: np.ndarray, u_out: np.ndarray,
-                  costate_out: np.ndarray) -> None:
-    """The LQR of `factorize` with linear terms q_lin (N, NXP) and r_lin (N, MU, compact, 0 past n_in): X,
-    U (compact, 0 past n_in) and the costates ν_k (multipliers of step k's dynamics: ν_{N−1} = Q X_{N−1} + q,
-    ν_{k−1} = Q X_{k−1} + q + A_kᵀ ν_k). d (N, MU): scratch.
-
-    Backward: s = P_k c_k + p_k, g = r_k + B_kᵀ s, d_k = H_k⁻¹ g, p_{k−1} = q_{k−1} + A_kᵀ s − K_kᵀ g.
-    Forward: U_k = −(K_k X_{k−1} + d_k), X_k = A_k X_{k−1} + B_k U_k + c_k.
-    """
-    n = c.shape[0]
-    p = np.empty(NXP)
-    s = np.empty(NXP)
-    g = np.empty(MU)
-    for i in range(NXP):
-        p[i] = q_lin[n - 1, i]
-    for k in range(n - 1, -1, -1):
-        btk, hk, dk, rk = bt_t[k], h_inv[k], d[k], r_lin[k]
-        for i in range(NXP):
-            s[i] = pc[k, i] + p[i]
-        for a in range(MU):  # g = r + Bᵀ s (0 past n_in)
-            acc = rk[a]
-            for j in range(NXP):
-                acc += s[j] * btk[j, a]
-            g[a] = acc
-        for a in range(MU):
-            acc = 0.0
-            for e in range(MU):
-                acc += g[e] * hk[e, a]
-            dk[a] = acc
-        if k > 0:
-            kk, off = gain[k], a_off[k]
-            for e in range(N_OFF):
-                s[A_OFF_COLS[e]] += off[e] * s[A_OFF_ROWS[e]]  # Aᵀ s (rows and columns disjoint)
-            for i in range(NXP):
-                acc = q_lin[k - 1, i] + s[i]
-                for a in range(MU):
-                    acc -= g[a] * kk[a, i]
-                p[i] = acc
-    for k in range(n):
-        bk, xk, uk, dk = bt[k], x_out[k], u_out[k], d[k]
-        if k > 0:
-            x_prev, ktk, off = x_out[k - 1], gain_t[k], a_off[k]
-            for a in range(MU):  # U = −(K X_{k−1} + d)
-                acc = dk[a]
+                for a in range(width):
+                    ktk[i, a] = kk[a, i]
+                    g_t[i, a] = btp[a, i]
+            for e in range(N_OFF):  # P A, then Aᵀ (P A)
+                r, col, v = A_OFF_ROWS[e], A_OFF_COLS[e], off[e]
                 for i in range(NXP):
-                    acc += x_prev[i] * ktk[i, a]
-                uk[a] = -acc
-            for i in range(NXP):
-                xk[i] = c[k, i] + x_prev[i]
+                    p[i, col] += v * p[i, r]
             for e in range(N_OFF):
-                xk[A_OFF_ROWS[e]] += off[e] * x_prev[A_OFF_COLS[e]]
-        else:
-            for a in range(MU):
-                uk[a] = -dk[a]
+                r, col, v = A_OFF_ROWS[e], A_OFF_COLS[e], off[e]
+                for j in range(NXP):
+                    p[col, j] += v * p[r, j]
+            qk = q_diag[k - 1]
+            for i in range(NXP):  # symmetrize (the in-place products round differently), − Gᵀ K + Q
+                for j in range(NXP):
+                    acc = 0.0
+                    for a in range(width):
+                        acc += g_t[i, a] * kk[a, j]
+                    row[j] = acc  # row i of Gᵀ K
+                for j in range(i):
+                    s = 0.5 * (p[i, j] + p[j, i]) - row[j]
+                    p[i, j] = s
+                    p[j, i] = s
+                p[i, i] += qk[i] - row[i]
+        return True
+
+
+    @njit
+    def riccati_solve(a_off: np.ndarray, bt: np.ndarray, bt_t: np.ndarray, n_in: np.ndarray, c: np.ndarray,
+                      q_diag: np.ndarray, q_lin: np.ndarray, r_lin: np.ndarray, h_inv: np.ndarray, gain: np.ndarray,
+                      gain_t: np.ndarray, pc: np.ndarray, d: np.ndarray, x_out: np.ndarray, u_out: np.ndarray,
+                      costate_out: np.ndarray) -> None:
+        """The LQR of `factorize` with linear terms q_lin (N, NXP) and r_lin (N, MU, compact, 0 past n_in): X,
+        U (compact, 0 past n_in, written within the width) and the costates ν_k (multipliers of step k's dynamics:
+        ν_{N−1} = Q X_{N−1} + q, ν_{k−1} = Q X_{k−1} + q + A_kᵀ ν_k). d (N, MU): scratch.
+
+        Backward: s = P_k c_k + p_k, g = r_k + B_kᵀ s, d_k = H_k⁻¹ g, p_{k−1} = q_{k−1} + A_kᵀ s − K_kᵀ g.
+        Forward: U_k = −(K_k X_{k−1} + d_k), X_k = A_k X_{k−1} + B_k U_k + c_k.
+        """
+        n = c.shape[0]
+        p = np.empty(NXP)
+        s = np.empty(NXP)
+        g = np.empty(width)
+        for i in range(NXP):
+            p[i] = q_lin[n - 1, i]
+        for k in range(n - 1, -1, -1):
+            btk, hk, dk, rk = bt_t[k], h_inv[k], d[k], r_lin[k]
             for i in range(NXP):
-                xk[i] = c[k, i]
+                s[i] = pc[k, i] + p[i]
+            for a in range(width):  # g = r + Bᵀ s (0 past n_in)
+                acc = rk[a]
+                for j in range(NXP):
+                    acc += s[j] * btk[j, a]
+                g[a] = acc
+            for a in range(width):
+                acc = 0.0
+                for e in range(width):
+                    acc += g[e] * hk[e, a]
+                dk[a] = acc
+            if k > 0:
+                kk, off = gain[k], a_off[k]
+                for e in range(N_OFF):
+                    s[A_OFF_COLS[e]] += off[e] * s[A_OFF_ROWS[e]]  # Aᵀ s (rows and columns disjoint)
+                for i in range(NXP):
+                    acc = q_lin[k - 1, i] + s[i]
+                    for a in range(width):
+                        acc -= g[a] * kk[a, i]
+                    p[i] = acc
+        for k in range(n):
+            bk, xk, uk, dk = bt[k], x_out[k], u_out[k], d[k]
+            if k > 0:
+                x_prev, ktk, off = x_out[k - 1], gain_t[k], a_off[k]
+                for a in range(width):  # U = −(K X_{k−1} + d)
+                    acc = dk[a]
+                    for i in range(NXP):
+                        acc += x_prev[i] * ktk[i, a]
+                    uk[a] = -acc
+                for i in range(NXP):
+                    xk[i] = c[k, i] + x_prev[i]
+                for e in range(N_OFF):
+                    xk[A_OFF_ROWS[e]] += off[e] * x_prev[A_OFF_COLS[e]]
+            else:
+                for a in range(width):
+                    uk[a] = -dk[a]
+                for i in range(NXP):
+                    xk[i] = c[k, i]
+            for i in range(NXP):
+                acc = xk[i]
+                for a in range(width):
+                    acc += uk[a] * bk[a, i]
+                xk[i] = acc
         for i in range(NXP):
-            acc = xk[i]
-            for a in range(MU):
-                acc += uk[a] * bk[a, i]
-            xk[i] = acc
-    for i in range(NXP):
-        costate_out[n - 1, i] = q_diag[n - 1, i] * x_out[n - 1, i] + q_lin[n - 1, i]
-    for k in range(n - 1, 0, -1):
-        nk, nm, off = costate_out[k], costate_out[k - 1], a_off[k]
-        for i in range(NXP):
-            nm[i] = q_diag[k - 1, i] * x_out[k - 1, i] + q_lin[k - 1, i] + nk[i]
-        for e in range(N_OFF):
-            nm[A_OFF_COLS[e]] += off[e] * nk[A_OFF_ROWS[e]]
+            costate_out[n - 1, i] = q_diag[n - 1, i] * x_out[n - 1, i] + q_lin[n - 1, i]
+        for k in range(n - 1, 0, -1):
+            nk, nm, off = costate_out[k], costate_out[k - 1], a_off[k]
+            for i in range(NXP):
+                nm[i] = q_diag[k - 1, i] * x_out[k - 1, i] + q_lin[k - 1, i] + nk[i]
+            for e in range(N_OFF):
+                nm[A_OFF_COLS[e]] += off[e] * nk[A_OFF_ROWS[e]]
+
+    return factorize, riccati_solve
+
+
+RICCATI_KERNELS = {width: riccati_kernels(width) for width in INPUT_WIDTHS}
+_factorize_8, _riccati_solve_8 = RICCATI_KERNELS[8]
+_factorize_12, _riccati_solve_12 = RICCATI_KERNELS[12]
+_factorize_16, _riccati_solve_16 = RICCATI_KERNELS[MU]
 
 
 @njit
@@ -624,6 +642,10 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
             gait[k, leg] = 0.0
         for s in range(n_legs[k]):
             gait[k, legs[k, s]] = 1.0
+    width = MU  # the narrowest compiled input width holding every step's inputs (`INPUT_WIDTHS`)
+    for candidate in INPUT_WIDTHS[::-1]:
+        if n_in.max() <= candidate:
+            width = candidate
     for k in range(n):
         for a in range(MU):
             if a < n_in[k]:
@@ -631,8 +653,8 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
                 u[k, a] = u_full[k, j]
                 du[k, a] = d_u[k, j]
                 sig_u[k, a] = sigma / (cost_scale * d_u[k, j] * d_u[k, j])
-            else:
-                u[k, a] = du[k, a] = sig_u[k, a] = 0.0
+            else:  # and the sweep's inputs past n_in, which it writes within the width only
+                u[k, a] = du[k, a] = sig_u[k, a] = ut[k, a] = 0.0
         for i in range(NXP):
             sig_x[k, i] = sigma / (cost_scale * d_x[k, i] * d_x[k, i]) if i < nx else 0.0
 
@@ -644,7 +666,13 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
         if refactor:
             _kkt(rho, n_legs, legs, force_lo, force_hi, tau_max, mom_lo, mom_hi, e_f, e_t, e_m, cost_scale, rho_min,
                  rho_eq_scale, q_weights, r_diag, sig_x, sig_u, idx, n_in, mu, rho_f, rho_t, rho_m, q_diag, r_mat)
-            if not factorize(a_off, bt, bt_t, n_in, c, q_diag, r_mat, h_inv, gain, gain_t, pc):
+            if width == 8:
+                factorized = _factorize_8(a_off, bt, bt_t, n_in, c, q_diag, r_mat, h_inv, gain, gain_t, pc)
+            elif width == 12:
+                factorized = _factorize_12(a_off, bt, bt_t, n_in, c, q_diag, r_mat, h_inv, gain, gain_t, pc)
+            else:
+                factorized = _factorize_16(a_off, bt, bt_t, n_in, c, q_diag, r_mat, h_inv, gain, gain_t, pc)
+            if not factorized:
                 status = NUMERICAL_FAILURE
                 break
             refactor = False
@@ -669,7 +697,14 @@ def admm_solve(q_weights: np.ndarray, r_diag: np.ndarray, force_lo: np.ndarray, 
                 rl[3 * s] -= t[1] + t[2]
                 rl[3 * s + 1] -= t[3] + t[4]
                 rl[3 * s + 2] -= t[0] + mu * (t[2] - t[1] + t[4] - t[3])
-        riccati_solve(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, h_inv, gain, gain_t, pc, w, xt, ut, nut)
+        if width == 8:
+            _riccati_solve_8(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, h_inv, gain, gain_t, pc, w, xt, ut, nut)
+        elif width == 12:
+            _riccati_solve_12(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, h_inv, gain, gain_t, pc, w, xt, ut,
+                              nut)
+        else:
+            _riccati_solve_16(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, h_inv, gain, gain_t, pc, w, xt, ut,
+                              nut)
         # Relaxation, projection, dual update.
         for k in range(n):
             xk, xtk, ck, ntk, dck = x[k], xt[k], costate[k], nut[k], d_costate[k]

@@ -82,14 +82,17 @@ def test_stage_dynamics_are_the_numpy_zoh_model(n_wheels):
     assert not c[:, nx:].any()
 
 
-def test_riccati_recursion_equals_a_dense_kkt_solve():
+@pytest.mark.parametrize("width", ra.INPUT_WIDTHS)
+def test_riccati_recursion_equals_a_dense_kkt_solve(width):
     """Random stage LQR (time-varying A = I + N, dense random input columns of B, dense PD input weights, 0 to
-    MU inputs per step): X, U and the costates ν (ν = −λ of the dense KKT [[H, Dᵀ], [D, 0]] with D w = c)
-    agree."""
+    `width` inputs per step), each compiled input width: X, U and the costates ν (ν = −λ of the dense KKT
+    [[H, Dᵀ], [D, 0]] with D w = c) agree; nothing is written past the width."""
     rng = np.random.default_rng(4)
     n, nx = 7, 14
     a_off = rng.normal(0.0, 0.2, (n, 8))
     n_in = np.array([5, 14, 0, 8, 16, 3, 11], dtype=np.intp)  # a step without inputs (flight, no wheels)
+    n_in = np.minimum(n_in, width)
+    n_in[1] = width  # a step using the whole width
     bt = np.zeros((n, ra.MU, ra.NXP))
     for k in range(n):
         bt[k, :n_in[k], :nx] = rng.normal(0.0, 0.2, (n_in[k], nx))
@@ -102,11 +105,16 @@ def test_riccati_recursion_equals_a_dense_kkt_solve():
     r_mat = m @ np.swapaxes(m, 1, 2) + 0.1 * np.eye(ra.MU)
     chol, gain = np.zeros((n, ra.MU, ra.MU)), np.zeros((n, ra.MU, ra.NXP))
     gain_t, pc = np.zeros((n, ra.NXP, ra.MU)), np.zeros((n, ra.NXP))
-    assert ra.factorize(a_off, bt, bt_t, n_in, c, q_diag, r_mat, chol, gain, gain_t, pc)
+    factorize, riccati_solve = ra.RICCATI_KERNELS[width]
+    assert factorize(a_off, bt, bt_t, n_in, c, q_diag, r_mat, chol, gain, gain_t, pc)
     q_lin, r_lin = np.zeros((n, ra.NXP)), rng.normal(size=(n, ra.MU))
     q_lin[:, :nx] = rng.normal(size=(n, nx))
     w, x, u, costate = np.zeros((n, ra.MU)), np.zeros((n, ra.NXP)), np.zeros((n, ra.MU)), np.zeros((n, ra.NXP))
-    ra.riccati_solve(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, chol, gain, gain_t, pc, w, x, u, costate)
+    r_lin[np.arange(ra.MU) >= n_in[:, None]] = 0.0  # the contract: 0 past n_in
+    u[:] = np.nan  # past the width the sweep leaves its output as it was
+    riccati_solve(a_off, bt, bt_t, n_in, c, q_diag, q_lin, r_lin, chol, gain, gain_t, pc, w, x, u, costate)
+    assert np.isnan(u[:, width:]).all() and not np.isnan(u[:, :width]).any()
+    u[:, width:] = 0.0
 
     a = _a_matrices(a_off, nx)
     cols = [(k, j) for k in range(n) for j in range(n_in[k])]
