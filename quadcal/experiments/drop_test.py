@@ -20,6 +20,13 @@ inertia does not turn with it) while the momentum limit bounds the body rate at 
   - rest to rest (`rest_to_rest_limit_rad`, for reference): τT²/(4(I−J)) when h ≥ τT·I/(2(I−J)), else
     (hT − h²(I−J)/(τI))/I.
 With J = 0 these are FACTS §2's τT²/(2I), (hT − h²/(2τ))/I and τT²/(4I), (hT − h²/τ)/I.
+Both in one form, which also takes the motor's back-EMF envelope (driving torque at most τ(1 − |ω|/ω₀) at the
+wheel's speed ω relative to the body, braking torque τ): the relative speed obeys ω̇ = κ u, κ = I/(J(I − J)), the
+body turns (J/I)∫ω dt, and ω̄(t), the fastest speed reachable by t (full drive torque, capped at ω_max = h/J:
+κτt on a flat torque, ω₀(1 − e^(−κτt/ω₀)) under the envelope), bounds every torque history's ω(t) at every
+instant. So the free end is (J/I)∫₀ᵀ ω̄ dt, and rest to rest (J/I)∫₀ᵀ min(ω̄(t), κτ(T − t)) dt, full braking
+from where that line crosses ω̄. `bound_no_load_speed_rad_s` says which ω₀ a run's bounds take (none on the
+ideal plant); `free_end_limit_flat_torque_rad` is the free end on a flat torque beside it.
 fraction_of_limit = (|e₀| − |e_T|) / min(|e₀|, free-end limit), e the attitude error: on a simulator the true
 attitude (ground truth grades the run), on a robot the IMU's; `estimated_touchdown_attitude_error_rad` is what
 the IMU's onboard filter reported at touchdown, so the two show what the estimate costs. The metrics come from the

@@ -635,8 +635,7 @@ class IdentifyActuators(Experiment):
         out["wheel_step_residual_rms_rad_s"] = {self.wheels[i].name: f.residual_rms_rad_s
                                                 for i, (f, _) in self.current_fits.items()}
         if self.fits or self.wheel_fits:
-            out["profile"] = self._profile_values(ctx.profile)
-            out["profile_left_out"] = self._left_out()
+            out["profile"], out["profile_left_out"] = self._profile_values(ctx.profile)
         if isinstance(ctx.backend, TimedPlant):
             out.update(self._truth(ctx, ctx.backend))
         return out
@@ -646,15 +645,17 @@ class IdentifyActuators(Experiment):
         fit, shift = self.current_fits[wheel]
         return with_systematic(fit.bandwidth_rad_s, shift)
 
-    def _profile_values(self, profile: Profile) -> dict[str, dict[str, Any]]:
+    def _profile_values(self, profile: Profile) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
         """simulation.joint_actuators, timing and wheel_motors keys: friction the mean over joints (an interval
         from the joints' spread, t with n − 1 dof, widened by their mean systematic part; a single joint's own),
         the strength range the fitted strengths' span, the command latency the measured latency less the
         profile's state latency (the two links are not separable from the motion alone), the bearing friction and
         the current-loop bandwidth the means over the wheels (likewise; the bandwidth's widened by the wheels' mean
-        shift to a continuous lag, which they share)."""
+        shift to a continuous lag, which they share); and the fitted keys left out, each with the reason (a
+        negative bearing friction)."""
         fits = list(self.fits.values())
         out: dict[str, dict[str, Any]] = {}
+        left_out: dict[str, str] = {}
         if fits:
             latency = _pooled([f.latency_s for f in fits])
             state_latency = profile.simulation.timing.state_latency_s
@@ -674,26 +675,15 @@ class IdentifyActuators(Experiment):
             out["wheel_motors"] = {"current_bandwidth_rad_s": _pooled(
                 [self._bandwidth(i) for i in self.current_fits],
                 float(np.mean([abs(shift) for _, shift in self.current_fits.values()])))}
-            bearing = self._bearing()
-            if bearing["value"] >= 0.0:  # a negative one is left out (`_left_out`): no friction drives a wheel
+            bearing = _pooled([f.coulomb_nm for f in self.wheel_fits.values()])
+            if bearing["value"] >= 0.0:
                 out["wheel_motors"]["bearing_friction_nm"] = bearing
-        return out
-
-    def _bearing(self) -> dict[str, float]:
-        """The wheels' bearing friction pooled (`_pooled`)."""
-        return _pooled([f.coulomb_nm for f in self.wheel_fits.values()])
-
-    def _left_out(self) -> dict[str, str]:
-        """Fitted keys `_profile_values` does not write, each with the reason."""
-        if not self.wheel_fits:
-            return {}
-        bearing = self._bearing()
-        if bearing["value"] >= 0.0:
-            return {}
-        return {"wheel_motors.bearing_friction_nm":
-                f"the coasts fit {bearing['value']:.3g} N·m: friction cannot drive a wheel, so the coast does not "
-                "follow I ω̇ = −f − b ω (on the ideal plant the MJCF's wheel damping stops the wheel within the "
-                "first window); the profile keeps its value"}
+            else:  # no friction drives a wheel
+                left_out["wheel_motors.bearing_friction_nm"] = (
+                    f"the coasts fit {bearing['value']:.3g} N·m: friction cannot drive a wheel, so the coast does "
+                    "not follow I ω̇ = −f − b ω (on the ideal plant the MJCF's wheel damping stops the wheel within "
+                    "the first window); the profile keeps its value")
+        return out, left_out
 
     def _truth(self, ctx: RunContext, plant: TimedPlant) -> dict[str, Any]:
         summary = plant.sim_summary()
